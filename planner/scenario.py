@@ -1,0 +1,321 @@
+"""Scenario files: the targets of a cruise and how to plan it, loaded from YAML.
+
+A scenario is a YAML mapping. Only ``targets`` is required::
+
+    name: kaifeng                # default: the file name without extension
+    description: free text       # default: ""
+    home: {lon: 114.3194, lat: 34.8249, h: 0}
+                                 # take-off point and origin of the local ENU frame;
+                                 # default: the first target
+    planner:
+      algorithm: improved_prim   # improved_prim | prim | exact | best
+      endpoints: free            # free | fixed_start | closed
+      start: A                   # target the route starts from (fixed_start, closed);
+                                 # default: the first target
+    targets:                     # at least 2, names unique
+      - {name: A, lon: 114.3194, lat: 34.8249}      # geodetic: degrees, optional h in m
+      - {name: B, lon: 114.3191, lat: 34.8253, h: 5}
+    # or, for planar cases such as the paper's example, local metres east/north/up:
+    #   - {name: V1, x: 42, y: 83}                 # optional z in m, default 0
+
+All targets use one coordinate kind, geodetic (CGCS2000 ``lon``/``lat``/``h``) or local
+(``x``/``y``/``z`` in the ENU frame), and ``home`` uses the same kind. Any error raises
+:class:`ScenarioError` whose message names the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from planner.geodesy import LocalENU, geodetic_to_ecef, geodetic_to_ecef_paper_eq1_as_printed
+from planner.problem import Endpoints
+
+ALGORITHM_NAMES = ("improved_prim", "prim", "exact", "best")
+MAX_TARGETS = 100_000
+
+TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets")
+PLANNER_KEYS = ("algorithm", "endpoints", "start")
+GEODETIC_KEYS = ("lon", "lat", "h")
+LOCAL_KEYS = ("x", "y", "z")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used. ``str(err)`` is one line: ``file: field: problem``."""
+
+    def __init__(self, path: str | Path, field: str, problem: str) -> None:
+        self.path, self.field, self.problem = str(path), field, problem
+        where = f"{self.path}: {field}" if field else self.path
+        super().__init__(f"{where}: {problem}")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """How to plan: algorithm name, endpoint mode, start target index (or None)."""
+
+    algorithm: str = "improved_prim"
+    endpoints: Endpoints = Endpoints.FREE
+    start: int | None = None
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Named target points.
+
+    Attributes:
+        names: target names, in file order.
+        kind: ``"geodetic"`` or ``"local"``.
+        geodetic: ``(n, 3)`` lon (deg), lat (deg), h (m), or None for local targets.
+        enu_m: ``(n, 3)`` east, north, up in metres in the scenario's ENU frame.
+    """
+
+    names: tuple[str, ...]
+    kind: str
+    geodetic: NDArray | None
+    enu_m: NDArray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def ecef_m(self, geodesy: str = "pyproj") -> NDArray:
+        """ECEF coordinates ``(n, 3)`` in metres (geodetic targets only).
+
+        Args:
+            geodesy: ``"pyproj"`` (correct) or ``"paper-eq1"`` (the paper's equation (1)
+                as printed, typo included).
+        """
+        if self.geodetic is None:
+            raise ValueError("local targets have no ECEF coordinates")
+        lon, lat, h = self.geodetic.T
+        if geodesy == "pyproj":
+            return geodetic_to_ecef(lon, lat, h)
+        if geodesy == "paper-eq1":
+            return geodetic_to_ecef_paper_eq1_as_printed(lon, lat, h)
+        raise ValueError(f"geodesy must be 'pyproj' or 'paper-eq1', got {geodesy!r}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded, validated scenario.
+
+    Attributes:
+        path: the file it came from.
+        name, description: labels.
+        frame: the local ENU frame (geodetic scenarios), origin at ``home``; None for
+            local scenarios, whose coordinates already are ENU.
+        home_enu_m: ``(3,)`` take-off point in ENU metres.
+        planner: planning configuration.
+        targets: the targets.
+    """
+
+    path: Path
+    name: str
+    description: str
+    frame: LocalENU | None
+    home_enu_m: NDArray
+    planner: PlannerConfig
+    targets: Targets
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses duplicate mapping keys instead of keeping the last."""
+
+
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark
+            )
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read a YAML file safely (no object-constructing tags, no duplicate keys).
+
+    Raises:
+        ScenarioError: a missing or unreadable file, malformed YAML.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(path, "", "file not found") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(path, "", f"cannot read file ({err.__class__.__name__})") from None
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ScenarioError(path, "", f"malformed YAML{where}: {problem}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file.
+
+    Raises:
+        ScenarioError: any problem, with the file and the field named.
+    """
+    path = Path(path)
+    doc = read_yaml(path)
+    v = _Validator(path)
+    if not isinstance(doc, dict):
+        raise ScenarioError(path, "", f"expected a mapping with a 'targets' list, got {_kind(doc)}")
+    v.known_keys(doc, TOP_LEVEL_KEYS, "")
+    name = v.string(doc.get("name", path.stem), "name")
+    description = v.string(doc.get("description", ""), "description")
+    if "targets" not in doc:
+        raise ScenarioError(path, "targets", "missing: expected a list of at least 2 targets")
+    names, kind, coords = v.targets(doc["targets"])
+
+    if "home" in doc:
+        home = v.point(doc["home"], "home", kind)
+    else:
+        home = coords[0]
+    if kind == "geodetic":
+        frame = LocalENU(*home)
+        enu = frame.to_enu(coords[:, 0], coords[:, 1], coords[:, 2])
+        home_enu = np.zeros(3)
+        geodetic = coords
+    else:
+        frame, enu, home_enu, geodetic = None, coords, np.asarray(home, dtype=float), None
+    targets = Targets(tuple(names), kind, geodetic, enu)
+    planner = v.planner(doc.get("planner", {}), names)
+    return Scenario(path, name, description, frame, home_enu, planner, targets)
+
+
+class _Validator:
+    """Field checks that raise :class:`ScenarioError` naming ``path`` and the field."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def fail(self, field: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.path, field, problem)
+
+    def known_keys(self, mapping: dict, allowed: tuple[str, ...], where: str) -> None:
+        for key in mapping:
+            if key not in allowed:
+                field = f"{where}.{key}" if where else str(key)
+                raise self.fail(field, f"unknown key; expected one of: {', '.join(allowed)}")
+
+    def string(self, value: Any, field: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(field, f"expected a string, got {_kind(value)}")
+        return value
+
+    def number(self, value: Any, field: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+        # bool is an int in Python, and YAML turns 'yes' into True: neither is a coordinate.
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(field, f"expected a number, got {_kind(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(field, f"expected a finite number, got {value}")
+        if not lo <= x <= hi:
+            raise self.fail(field, f"expected a number in [{lo:g}, {hi:g}], got {value}")
+        return x
+
+    def point(self, item: Any, field: str, kind: str | None = None) -> tuple[str, tuple[float, ...]] | tuple:
+        """A geodetic or local point mapping (its ``name`` not checked here)."""
+        if not isinstance(item, dict):
+            raise self.fail(field, f"expected a mapping with lon/lat or x/y, got {_kind(item)}")
+        self.known_keys(item, ("name",) + GEODETIC_KEYS + LOCAL_KEYS, field)
+        has_geo = any(k in item for k in GEODETIC_KEYS)
+        has_loc = any(k in item for k in LOCAL_KEYS)
+        if has_geo and has_loc:
+            raise self.fail(field, "both lon/lat/h and x/y/z given; expected one coordinate kind")
+        if not has_geo and not has_loc:
+            raise self.fail(field, "no coordinates; expected lon and lat, or x and y")
+        this = "geodetic" if has_geo else "local"
+        if kind is not None and this != kind:
+            raise self.fail(field, f"{this} coordinates, but the targets are {kind}: expected one kind")
+        if this == "geodetic":
+            for k in ("lon", "lat"):
+                if k not in item:
+                    raise self.fail(f"{field}.{k}", "missing")
+            return (
+                self.number(item["lon"], f"{field}.lon", -180.0, 180.0),
+                self.number(item["lat"], f"{field}.lat", -90.0, 90.0),
+                self.number(item.get("h", 0.0), f"{field}.h", -11_000.0, 100_000.0),
+            )
+        for k in ("x", "y"):
+            if k not in item:
+                raise self.fail(f"{field}.{k}", "missing")
+        return tuple(self.number(item.get(k, 0.0), f"{field}.{k}") for k in LOCAL_KEYS)
+
+    def targets(self, value: Any) -> tuple[list[str], str, NDArray]:
+        if not isinstance(value, list):
+            raise self.fail("targets", f"expected a list of targets, got {_kind(value)}")
+        if len(value) < 2:
+            raise self.fail("targets", f"expected at least 2 targets, got {len(value)}")
+        if len(value) > MAX_TARGETS:
+            raise self.fail("targets", f"expected at most {MAX_TARGETS} targets, got {len(value)}")
+        names: list[str] = []
+        seen: dict[str, int] = {}
+        kinds: str | None = None
+        coords = []
+        for i, item in enumerate(value):
+            field = f"targets[{i}]"
+            if isinstance(item, dict) and "name" not in item:
+                raise self.fail(f"{field}.name", "missing: every target needs a name")
+            xyz = self.point(item, field, kinds)
+            kinds = kinds or ("geodetic" if "lon" in item or "lat" in item or "h" in item else "local")
+            name = item["name"]
+            if isinstance(name, bool) or not isinstance(name, (str, int)):
+                raise self.fail(f"{field}.name", f"expected a string, got {_kind(name)}")
+            name = str(name)
+            if not name.strip():
+                raise self.fail(f"{field}.name", "expected a non-empty name")
+            if name in seen:
+                raise self.fail(f"{field}.name", f"duplicate name {name!r} (also targets[{seen[name]}])")
+            seen[name] = i
+            names.append(name)
+            coords.append(xyz)
+        return names, kinds, np.array(coords, dtype=float)
+
+    def planner(self, value: Any, names: list[str]) -> PlannerConfig:
+        if not isinstance(value, dict):
+            raise self.fail("planner", f"expected a mapping, got {_kind(value)}")
+        self.known_keys(value, PLANNER_KEYS, "planner")
+        algorithm = value.get("algorithm", PlannerConfig.algorithm)
+        if algorithm not in ALGORITHM_NAMES:
+            raise self.fail("planner.algorithm", f"expected one of {', '.join(ALGORITHM_NAMES)}, got {algorithm!r}")
+        raw = value.get("endpoints", PlannerConfig.endpoints.value)
+        try:
+            endpoints = Endpoints(raw)
+        except ValueError:
+            choices = ", ".join(e.value for e in Endpoints)
+            raise self.fail("planner.endpoints", f"expected one of {choices}, got {raw!r}") from None
+        start = None
+        if "start" in value:
+            if endpoints is Endpoints.FREE:
+                raise self.fail("planner.start", "a start needs endpoints fixed_start or closed")
+            label = str(value["start"])
+            if label not in names:
+                raise self.fail("planner.start", f"expected a target name, got {value['start']!r}")
+            start = names.index(label)
+        elif endpoints is not Endpoints.FREE:
+            start = 0
+        return PlannerConfig(algorithm, endpoints, start)
+
+
+def _kind(value: Any) -> str:
+    """A short description of a YAML value's type, for error messages."""
+    if value is None:
+        return "nothing (null)"
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
