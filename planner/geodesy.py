@@ -168,6 +168,9 @@ class LocalENU:
     _transformer: pyproj.Transformer = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        # Plain floats: the pipeline string below needs repr(float), not numpy's repr.
+        for name in ("lon0_deg", "lat0_deg", "h0_m"):
+            object.__setattr__(self, name, float(getattr(self, name)))
         if not (-180.0 <= self.lon0_deg <= 180.0 and -90.0 <= self.lat0_deg <= 90.0):
             raise ValueError(
                 f"ENU origin out of range: lon {self.lon0_deg} (expected -180..180), "
