@@ -32,7 +32,8 @@ class PrimTree:
             ``None`` when grown from a single vertex.
         root: the first vertex of the seed.
         edges: the ``n - 1`` tree edges, canonical, in the order Prim added them (the
-            seed edge first when there is one).
+            seed edge first when there is one); in key order for the sparse tree of
+            :func:`planner.sparse.euclidean_mst`.
         weights: the edges' weights, same order.
     """
 

@@ -86,8 +86,13 @@ class Problem:
             return self._matrix
         if "matrix" not in self._cache:
             p = self.points
-            diff = p[:, None, :] - p[None, :, :]
-            m = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+            m = np.empty((self.n, self.n))
+            # Row blocks bound the (rows, n, d) difference temporary to ~32 MB; each entry
+            # is computed exactly as dist_many computes it, so the two agree bit for bit.
+            rows = max(1, (1 << 22) // (self.n * p.shape[1]))
+            for lo in range(0, self.n, rows):
+                diff = p[lo : lo + rows, None, :] - p[None, :, :]
+                m[lo : lo + rows] = _norm(diff)
             m.setflags(write=False)
             self._cache["matrix"] = m
         return self._cache["matrix"]
@@ -100,15 +105,13 @@ class Problem:
         """Distance between vertices ``i`` and ``j``."""
         if self._matrix is not None or "matrix" in self._cache:
             return float(self.matrix()[i, j])
-        d = self.points[i] - self.points[j]
-        return float(np.sqrt(d @ d))
+        return float(_norm(self.points[i] - self.points[j]))
 
     def dist_many(self, i: NDArray, j: NDArray) -> NDArray:
         """Vectorised distances between paired vertex index arrays ``i`` and ``j``."""
         if self._matrix is not None or "matrix" in self._cache:
             return self.matrix()[i, j]
-        d = self.points[i] - self.points[j]
-        return np.sqrt(np.einsum("...k,...k->...", d, d))
+        return _norm(self.points[i] - self.points[j])
 
     def path_length(self, order: ArrayLike, closed: bool = False) -> float:
         """Length of the path visiting ``order``; with ``closed`` the return edge too."""
@@ -138,6 +141,19 @@ class Problem:
                 nb = _drop_self(idx, k)
             self._cache[key] = nb
         return self._cache[key]
+
+
+def _norm(diff: NDArray) -> NDArray:
+    """Euclidean norm over the last axis, summed in a fixed order.
+
+    Every distance in the package goes through here, so the dense matrix and the sparse
+    code paths agree bit for bit and break exact ties the same way (einsum and BLAS may
+    sum in an order that depends on the array's shape).
+    """
+    sq = diff[..., 0] * diff[..., 0]
+    for k in range(1, diff.shape[-1]):
+        sq = sq + diff[..., k] * diff[..., k]
+    return np.sqrt(sq)
 
 
 def _drop_self(idx: NDArray, k: int) -> NDArray:

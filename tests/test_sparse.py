@@ -1,0 +1,199 @@
+"""The sparse improved Prim (Delaunay MST, k-d-tree joins) against the dense version."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial import Delaunay
+
+import planner.problem
+from planner import DistanceMatrix, Endpoints, PlannerError, improved_prim, prim, sparse
+from planner import trace_improved_prim
+from planner.mst import lightest_edge, prim_dense
+from planner.problem import as_problem
+
+SETTINGS = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _dense_mst(pts):
+    p = as_problem(pts)
+    return prim_dense(p, lightest_edge(p.matrix()))
+
+
+def _assert_same_mst(pts):
+    dense, tree = _dense_mst(pts), sparse.euclidean_mst(as_problem(pts))
+    assert set(tree.edges) == set(dense.edges)
+    assert tree.start_edge == dense.start_edge == tree.edges[0]
+    assert tree.root == tree.start_edge[0]
+    assert all(i < j for i, j in tree.edges)
+    # Kruskal order: ascending by the strict key (w, i, j); weights as in the matrix.
+    keys = [(w, *e) for e, w in zip(tree.edges, tree.weights)]
+    assert keys == sorted(keys)
+    m = as_problem(pts).matrix()
+    assert tree.weights == tuple(float(m[i, j]) for i, j in tree.edges)
+
+
+def _assert_same_trace(pts, mode, start=None):
+    a = trace_improved_prim(pts, mode, start, method="dense")
+    b = trace_improved_prim(pts, mode, start, method="sparse")
+    assert b.order == a.order
+    assert b.added == a.added
+    assert b.first_edge == a.first_edge
+    assert set(b.mst) == set(a.mst)
+    assert (b.deleted, b.ends, b.closing_edge) == (a.deleted, a.ends, a.closing_edge)
+
+
+# Small integer grids force ties and duplicate points; floats are the generic case.
+def _points(dim: int, max_n: int = 60):
+    # Rounded to micrometres: separations below ~1e-154 square to zero in float64, which
+    # makes distinct points coincide in the metric, a case of no physical meaning.
+    coord = st.integers(0, 6).map(float) | st.floats(-50.0, 50.0, allow_nan=False).map(lambda x: round(x, 6))
+    row = st.tuples(*[coord] * dim)
+    return st.lists(row, min_size=2, max_size=max_n).map(lambda p: np.array(p, dtype=float))
+
+
+def _grid(dim: int, side: int, max_n: int = 80):
+    row = st.tuples(*[st.integers(0, side).map(float)] * dim)
+    return st.lists(row, min_size=2, max_size=max_n).map(lambda p: np.array(p, dtype=float))
+
+
+@SETTINGS
+@given(pts=st.sampled_from([1, 2, 3]).flatmap(_points))
+def test_mst_matches_dense_on_mixed_points(pts):
+    _assert_same_mst(pts)
+
+
+@SETTINGS
+@given(pts=st.sampled_from([2, 3]).flatmap(lambda d: _grid(d, 4)))
+def test_mst_matches_dense_on_grids_with_ties_and_duplicates(pts):
+    _assert_same_mst(pts)
+
+
+@SETTINGS
+@given(pts=_grid(2, 8), z=st.sampled_from([0.0, 3.5]))
+def test_mst_matches_dense_on_coplanar_3d_points(pts, z):
+    flat = np.column_stack([pts, np.full(len(pts), z)])
+    _assert_same_mst(flat)
+
+
+def test_mst_matches_dense_on_tilted_planes_lines_and_4d():
+    rng = np.random.default_rng(7)
+    basis = rng.normal(size=(2, 3))
+    _assert_same_mst(rng.random((400, 2)) @ basis + [5.0, -2.0, 1.0])  # a tilted plane
+    _assert_same_mst(np.outer(rng.random(300), [0.1, 0.2, 0.3]) + 1.0)  # a line in 3-D
+    _assert_same_mst(np.outer(rng.integers(0, 50, 300), [1.0, 2.0]))  # a line, duplicates
+    _assert_same_mst(rng.random((300, 1)))
+    _assert_same_mst(rng.random((200, 4)))
+    thin = rng.random((400, 3))
+    thin[:, 2] *= 1e-12  # nearly flat: full rank for the SVD, delicate for Qhull
+    _assert_same_mst(thin)
+
+
+@pytest.mark.parametrize(
+    "pts",
+    [
+        [[0.0, 0.0], [1.0, 1.0]],
+        [[0.0, 0.0], [0.0, 0.0]],
+        [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+        [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
+        [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]],
+        [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+    ],
+)
+def test_tiny_instances(pts):
+    pts = np.array(pts)
+    _assert_same_mst(pts)
+    for mode in Endpoints:
+        for start in [None] if mode is Endpoints.FREE else range(len(pts)):
+            _assert_same_trace(pts, mode, start)
+
+
+def test_points_qhull_leaves_out_are_joined_exactly(monkeypatch):
+    rng = np.random.default_rng(3)
+    pts = rng.random((500, 2))
+    pts[1] = pts[0] + [1e-17, 0.0]
+    pts[2] = pts[0] + [0.0, 3e-16]
+    assert len(np.unique(Delaunay(np.unique(pts, axis=0)).simplices)) < 500, "Qhull drops them"
+    _assert_same_mst(pts)
+    _assert_same_trace(pts, Endpoints.FREE)
+    # Over the all-pairs budget the lost points are joined to their nearest neighbours.
+    monkeypatch.setattr(sparse, "_DROPPED_ALL_PAIRS_BUDGET", 0)
+    _assert_same_mst(pts)
+
+
+def _instance(kind: str, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    if kind == "uniform":
+        return rng.random((n, 2)) * 1000.0
+    if kind == "clustered":
+        centres = rng.random((8, 2)) * 1000.0
+        return centres[rng.integers(0, 8, n)] + rng.normal(0.0, 10.0, (n, 2))
+    if kind == "grid":  # many ties and duplicates
+        return rng.integers(0, int(np.sqrt(n)), (n, 2)).astype(float)
+    return rng.random((n, 3)) * 100.0
+
+
+# The issue asks for the dense route up to n = 2,000.
+SIZES = [("uniform", 50), ("uniform", 300), ("uniform", 2000), ("clustered", 2000)]
+
+
+@pytest.mark.parametrize("mode", list(Endpoints))
+@pytest.mark.parametrize(("kind", "n"), SIZES)
+def test_route_matches_dense(kind, n, mode):
+    pts = _instance(kind, n, seed=n)
+    start = None if mode is Endpoints.FREE else n // 3
+    _assert_same_trace(pts, mode, start)
+
+
+@pytest.mark.parametrize("mode", list(Endpoints))
+@pytest.mark.parametrize("kind", ["grid", "3d"])
+def test_route_matches_dense_on_grids_and_3d(kind, mode):
+    pts = _instance(kind, 600, seed=11)
+    _assert_same_trace(pts, mode, None if mode is Endpoints.FREE else 5)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    pts=st.sampled_from([2, 3]).flatmap(lambda d: _grid(d, 5, max_n=120)) | _points(2, 120),
+    mode=st.sampled_from(list(Endpoints)),
+    data=st.data(),
+)
+def test_route_matches_dense_on_random_instances(pts, mode, data):
+    start = None if mode is Endpoints.FREE else data.draw(st.integers(0, len(pts) - 1))
+    _assert_same_trace(pts, mode, start)
+
+
+@pytest.mark.parametrize("mode", list(Endpoints))
+def test_join_requeries_and_rebuilds_exactly(monkeypatch, mode):
+    # One neighbour per batch query and tiny rebuild threshold: every fallback path runs.
+    monkeypatch.setattr(sparse, "_K_BATCH", 1)
+    monkeypatch.setattr(sparse, "_REBUILD_MIN", 2)
+    for kind in ("uniform", "grid", "3d"):
+        start = None if mode is Endpoints.FREE else 0
+        _assert_same_trace(_instance(kind, 400, seed=5), mode, start)
+
+
+def test_auto_uses_sparse_above_the_dense_limit(monkeypatch):
+    pts = _instance("uniform", 300, seed=2)
+    cases = [(m, None if m is Endpoints.FREE else 4) for m in Endpoints]
+    expected = [(improved_prim(pts, m, s).order, prim(pts, m, s).order) for m, s in cases]
+    monkeypatch.setattr(planner.problem, "DENSE_LIMIT", 10)
+    monkeypatch.setattr(planner.problem.Problem, "matrix", _no_matrix)
+    assert [(improved_prim(pts, m, s).order, prim(pts, m, s).order) for m, s in cases] == expected
+
+
+def _no_matrix(self):
+    raise AssertionError("the sparse path must not build the dense matrix")
+
+
+def test_large_instance_gives_a_valid_path():
+    pts = _instance("uniform", 20_000, seed=1)
+    trace = trace_improved_prim(pts, method="sparse")
+    assert sorted(trace.order) == list(range(20_000))
+    route = prim(pts)
+    assert sorted(route.order) == list(range(20_000))
+
+
+def test_sparse_needs_points():
+    with pytest.raises(PlannerError):
+        trace_improved_prim(DistanceMatrix(np.array([[0.0, 1.0], [1.0, 0.0]])), method="sparse")
