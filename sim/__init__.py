@@ -1,0 +1,1 @@
+"""The simulated vehicle: MuJoCo model, sensors, state estimation (see each module)."""

@@ -1,0 +1,214 @@
+"""State estimation (sim/estimator.py) in closed-loop flights of the MuJoCo quadrotor.
+
+There is no flight controller yet (issue 4): the vehicle is flown by ``_TruthPD``, a
+small geometric PD on the TRUE state defined here as a test fixture, so the flights are
+the same whatever the estimator does; the estimator only watches, from its sensors.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from planner.geodesy import LocalENU
+from sim.estimator import EstimatorConfig, NavigationEstimator
+from sim.rotations import attitude_error_rad, cross3
+from sim.sensors import SensorConfig, SensorSuite
+from sim.vehicle import Vehicle
+
+ENU = LocalENU(114.3194, 34.8249, 75.0)  # home: Kaifeng (the paper's target A)
+SEED = 1
+HOVER_M = np.array([0.0, 0.0, 10.0])
+
+
+class _TruthPD:
+    """Test fixture, not product code: position PD -> thrust vector -> geometric attitude PD.
+
+    Natural frequencies 1.2 rad/s (position) and 8 rad/s (attitude, well inside the
+    20 rad/s of the 50 ms motor lag); tilt limited to 35 deg; the mixer from the model's
+    rotor positions, spin directions and torque/thrust ratio.
+    """
+
+    def __init__(self, params, wn_pos=1.2, zeta_pos=0.9, wn_att=8.0, zeta_att=0.8, tilt_max_deg=35.0):
+        self.p = params
+        r = params.rotor_pos_body_m - params.com_body_m
+        A = np.vstack([np.ones(4), r[:, 1], -r[:, 0], -params.rotor_spin * params.torque_per_thrust_m])
+        self.mix = np.linalg.inv(A)
+        self.kp, self.kd = wn_pos**2, 2.0 * zeta_pos * wn_pos
+        self.kr, self.kw = wn_att**2, 2.0 * zeta_att * wn_att
+        self.tan_max = math.tan(math.radians(tilt_max_deg))
+
+    def __call__(self, s, pos, vel=np.zeros(3), acc=np.zeros(3), yaw=0.0):
+        p = self.p
+        a = acc + self.kp * (pos - s.pos_enu_m) + self.kd * (vel - s.vel_enu_m_s)
+        F = p.mass_kg * (a + np.array([0.0, 0.0, p.gravity_m_s2]))
+        F[2] = max(F[2], 0.2 * p.weight_n)
+        h = math.hypot(F[0], F[1])
+        if h > self.tan_max * F[2]:
+            F[:2] *= self.tan_max * F[2] / h
+        b3 = F / np.linalg.norm(F)
+        b2 = cross3(b3, [math.cos(yaw), math.sin(yaw), 0.0])
+        b2 /= np.linalg.norm(b2)
+        Rd = np.column_stack([cross3(b2, b3), b2, b3])
+        R = s.R_world_body
+        E = 0.5 * (Rd.T @ R - R.T @ Rd)
+        w = s.omega_body_rad_s
+        J = p.inertia_body_kg_m2
+        tau = J @ (-self.kr * np.array([E[2, 1], E[0, 2], E[1, 0]]) - self.kw * w) + cross3(w, J @ w)
+        u = self.mix @ np.concatenate([[F @ R[:, 2]], tau])
+        return np.clip(u, p.thrust_min_n, p.thrust_max_n)
+
+
+@dataclass
+class _Flight:
+    t: np.ndarray  # IMU sample times after alignment, s
+    pos_err: np.ndarray  # estimate - truth, ENU, m, (n, 3)
+    att_err_rad: np.ndarray  # (n,)
+    speed: np.ndarray  # true ground speed, m/s, (n,)
+    pos_std: np.ndarray  # the filter's own 1-sigma, m, (n, 3)
+    gps_t: np.ndarray  # fix validity times, s
+    gps_err: np.ndarray  # fix (back in ENU) - true antenna position, m, (k, 3)
+
+    def window(self, t0, t1):
+        i = (self.t >= t0) & (self.t < t1)
+        j = (self.gps_t >= t0) & (self.gps_t < t1)
+        return self.pos_err[i], self.att_err_rad[i], self.speed[i], self.gps_err[j]
+
+
+def _fly(duration_s, reference, *, sensors=None, landed=False, seed=SEED):
+    """Fly ``reference(t) -> (pos, vel, acc, yaw)`` on truth; estimate from the sensors."""
+    vehicle = Vehicle()
+    p = vehicle.params
+    if landed:
+        vehicle.reset()
+    else:
+        vehicle.reset(HOVER_M, airborne=True)
+    suite = SensorSuite(sensors or SensorConfig(), ENU, np.random.default_rng(seed), p.timestep_s)
+    est = NavigationEstimator.for_vehicle(p, ENU, EstimatorConfig())
+    pd = _TruthPD(p)
+    antenna = {}
+    rec, gps = [], []
+    for _ in range(int(round(duration_s / p.timestep_s))):
+        truth = vehicle.true_state()
+        vehicle.step(pd(truth, *reference(truth.time_s)))
+        m = vehicle.measurands()
+        antenna[round(m.time_s, 6)] = m.gps_pos_enu_m
+        readings = suite.update(m)
+        e = est.update(readings)
+        if readings.gps is not None:
+            f = readings.gps
+            gps.append((f.time_s, ENU.to_enu(f.lon_deg, f.lat_deg, f.h_m) - antenna[round(f.time_s, 6)]))
+        if readings.imu is not None and est.aligned:
+            truth = vehicle.true_state()
+            rec.append(
+                (
+                    truth.time_s,
+                    e.pos_enu_m - truth.pos_enu_m,
+                    attitude_error_rad(e.quat_wxyz, truth.quat_wxyz),
+                    float(np.linalg.norm(truth.vel_enu_m_s)),
+                    est.position.pos_std_m,
+                )
+            )
+    return _Flight(
+        t=np.array([r[0] for r in rec]),
+        pos_err=np.array([r[1] for r in rec]),
+        att_err_rad=np.array([r[2] for r in rec]),
+        speed=np.array([r[3] for r in rec]),
+        pos_std=np.array([r[4] for r in rec]),
+        gps_t=np.array([g[0] for g in gps]),
+        gps_err=np.array([g[1] for g in gps]),
+    )
+
+
+def _rms(v):
+    """RMS of the norm of the rows of ``v`` (n, k)."""
+    return math.sqrt(np.mean(np.sum(v**2, axis=1)))
+
+
+def _manoeuvre(t):
+    """Take off from the ground, a 10 m box with 90 deg yaw turns and a climb, and back."""
+    z = np.zeros(3)
+    if t < 1.5:  # on the ground: the estimator aligns (the first second)
+        return np.array([0.0, 0.0, 0.0]), z, z, 0.0
+    if t < 6.0:
+        return HOVER_M, z, z, 0.0
+    if t < 10.0:
+        return np.array([10.0, 0.0, 10.0]), z, z, 0.0
+    if t < 14.0:
+        return np.array([10.0, 10.0, 12.0]), z, z, math.pi / 2
+    return HOVER_M, z, z, 0.0
+
+
+def test_attitude_estimate_within_2_deg_rms_of_truth_through_a_scripted_manoeuvre():
+    """Default (noisy) sensors, take-off from the ground, steps with tilts up to 35 deg
+    and 90 deg yaw turns: the attitude error stays within 2 deg RMS (and 4 deg at worst)."""
+    f = _fly(19.0, _manoeuvre, landed=True)
+    assert f.t[0] == pytest.approx(1.0, abs=0.01)  # aligned on the ground, then flown
+    assert f.speed.max() > 5.0
+    rms_deg = math.degrees(math.sqrt(np.mean(f.att_err_rad**2)))
+    assert rms_deg < 2.0
+    assert math.degrees(f.att_err_rad.max()) < 4.0
+
+
+def _cruise(t):
+    """Hover, then accelerate east at 2.5 m/s^2 to 10 m/s and cruise."""
+    a, v, t0 = 2.5, 10.0, 2.0
+    z = np.zeros(3)
+    if t < t0:
+        return HOVER_M, z, z, 0.0
+    ta = v / a
+    tt = t - t0
+    if tt < ta:
+        return HOVER_M + [0.5 * a * tt * tt, 0.0, 0.0], np.array([a * tt, 0, 0.0]), np.array([a, 0, 0.0]), 0.0
+    return HOVER_M + [0.5 * a * ta * ta + v * (tt - ta), 0.0, 0.0], np.array([v, 0, 0.0]), z, 0.0
+
+
+def _hover(t):
+    z = np.zeros(3)
+    return HOVER_M, z, z, 0.0
+
+
+@pytest.mark.parametrize(
+    "case, reference, window_s",
+    [("hover", _hover, (2.0, 22.0)), ("cruise at 10 m/s", _cruise, (9.0, 27.0))],
+)
+def test_position_estimate_rms_is_below_the_gps_error(case, reference, window_s):
+    """The estimate's RMS position error is below the RMS error of the GPS fixes it fuses.
+
+    Same flight, same window: the fixes' error is measured end to end (longitude,
+    latitude, height back to ENU, against the antenna's true position at the fix's time
+    of validity). In 3-D (the barometer carries the height) and horizontally (the
+    filter smooths the fixes' white part and compensates their 0.11 s latency, which at
+    10 m/s would otherwise cost 1.1 m along track).
+    """
+    f = _fly(window_s[1], reference)
+    pos_err, _, speed, gps_err = f.window(*window_s)
+    if case.startswith("cruise"):
+        assert np.all(np.abs(speed - 10.0) < 0.5)
+    assert len(gps_err) >= 5 * (window_s[1] - window_s[0]) - 1
+    assert _rms(pos_err) < _rms(gps_err)
+    assert _rms(pos_err[:, :2]) < _rms(gps_err[:, :2])
+
+
+OUTAGE_S = (12.0, 17.0)
+# Documented bound of the drift through a T = 5 s outage in hover, 3-sigma terms:
+# the velocity error left when the fixes stop, 3 x 0.05 m/s (the GPS velocity noise,
+# which the filter barely beats because the tilt it integrates is itself noisy) x T
+# = 0.75 m, plus 1/2 a T^2 for the acceleration error of a residual tilt of
+# 3 x 0.1 deg (the GPS tilt aiding's noise): 3 x 0.017 m/s^2 -> 0.64 m; in all
+# 1.4 m, rounded to 1.5 m horizontally. Vertically the barometer holds the height: 0.3 m.
+OUTAGE_DRIFT_BOUND_H_M = 1.5
+OUTAGE_DRIFT_BOUND_V_M = 0.3
+
+
+def test_position_drift_through_a_5_s_gps_outage_in_hover_is_within_the_bound():
+    """No fixes from 12 s to 17 s: the estimate keeps predicting (its uncertainty grows)
+    and drifts from where it was by at most 1.5 m horizontally, 0.3 m vertically."""
+    f = _fly(18.0, _hover, sensors=SensorConfig().with_gps_outage(*OUTAGE_S))
+    i0 = np.searchsorted(f.t, OUTAGE_S[0])
+    i1 = np.searchsorted(f.t, OUTAGE_S[1] + SensorConfig().gps.latency_s)
+    drift = f.pos_err[i0:i1] - f.pos_err[i0]
+    assert np.max(np.linalg.norm(drift[:, :2], axis=1)) < OUTAGE_DRIFT_BOUND_H_M
+    assert np.max(np.abs(drift[:, 2])) < OUTAGE_DRIFT_BOUND_V_M
+    assert f.pos_std[i1 - 1, 0] > f.pos_std[i0, 0]  # it knows it is dead-reckoning

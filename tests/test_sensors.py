@@ -1,0 +1,162 @@
+"""Simulated sensors (sim/sensors.py): noise statistics and the GPS's geodetic output."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from planner.geodesy import LocalENU
+from sim.sensors import (
+    Barometer,
+    BaroConfig,
+    Gps,
+    GpsConfig,
+    Imu,
+    ImuConfig,
+    MagConfig,
+    Magnetometer,
+    SensorConfig,
+    SensorSuite,
+)
+from sim.state import Measurands
+from sim.vehicle import Vehicle
+
+N = 100_000  # samples per statistic
+REL_TOL = 0.10  # the issue's 10 %
+ENU = LocalENU(114.3194, 34.8249, 75.0)  # Kaifeng (the paper's target A), 75 m
+
+TRUE_F = np.array([0.3, -0.2, 9.8])
+TRUE_W = np.array([0.1, -0.05, 0.2])
+TRUE_B = np.array([-2.2e-6, 3.1e-5, -4.3e-5])
+TRUE_POS = np.array([120.0, -340.0, 35.0])
+TRUE_VEL = np.array([8.0, 6.0, -0.5])
+
+
+def _m(t):
+    return Measurands(t, TRUE_F, TRUE_W, TRUE_B, TRUE_POS, TRUE_VEL, float(TRUE_POS[2]))
+
+
+def _run(sensor, rate_hz, n=N):
+    out = []
+    for k in range(n):
+        s = sensor.sample(_m(k / rate_hz))
+        assert s is not None
+        out.append(s)
+    return out
+
+
+def _assert_std(samples, expected, what):
+    got = np.std(samples, axis=0)
+    np.testing.assert_allclose(got, expected, rtol=REL_TOL, err_msg=what)
+
+
+def _imu_stats():
+    rate = 250.0
+    c = ImuConfig.ideal(rate)
+    # The ICM-20602 densities only (no bias).
+    white = replace(c, gyro_noise_density_mdps_rthz=4.0, accel_noise_density_ug_rthz=100.0)
+    s = _run(Imu(white, np.random.default_rng(1)), rate)
+    acc = np.array([x.accel_body_m_s2 for x in s]) - TRUE_F
+    gyr = np.array([x.gyro_body_rad_s for x in s]) - TRUE_W
+    # Per-sample sigma = density * sqrt(rate), from the datasheet's units.
+    _assert_std(acc, 100e-6 * 9.80665 * math.sqrt(rate), "accelerometer white noise")
+    _assert_std(gyr, 4e-3 * math.pi / 180.0 * math.sqrt(rate), "gyro white noise")
+    assert np.all(np.abs(acc.mean(axis=0)) < 5.0 * white.accel_noise_std_m_s2 / math.sqrt(N))
+
+    walk = replace(c, gyro_bias_random_walk_rad_s_rts=1e-4, accel_bias_random_walk_m_s2_rts=2e-3)
+    s = _run(Imu(walk, np.random.default_rng(2)), rate, N + 1)
+    # Bias increments over the first sample interval onward: sigma_rw sqrt(dt).
+    d_acc = np.diff([x.accel_body_m_s2 for x in s], axis=0)[1:]
+    d_gyr = np.diff([x.gyro_body_rad_s for x in s], axis=0)[1:]
+    _assert_std(d_acc, 2e-3 * math.sqrt(1.0 / rate), "accelerometer bias random walk")
+    _assert_std(d_gyr, 1e-4 * math.sqrt(1.0 / rate), "gyro bias random walk")
+
+    on = replace(c, gyro_turn_on_bias_dps=1.0, accel_turn_on_bias_mg=5.0)
+    rng = np.random.default_rng(3)
+    biases = [Imu(on, rng) for _ in range(N // 3 + 1)]
+    b_acc = np.concatenate([b.accel_bias_m_s2 for b in biases])[:N]
+    b_gyr = np.concatenate([b.gyro_bias_rad_s for b in biases])[:N]
+    _assert_std(b_acc, 5e-3 * 9.80665, "accelerometer turn-on bias")
+    _assert_std(b_gyr, math.radians(1.0), "gyro turn-on bias")
+
+
+def _mag_stats():
+    s = _run(Magnetometer(MagConfig(rate_hz=50.0, noise_mgauss=2.0), np.random.default_rng(4)), 50.0)
+    _assert_std(np.array([x.mag_body_tesla for x in s]) - TRUE_B, 2e-3 * 1e-4, "magnetometer noise")
+
+
+def _baro_stats():
+    rate = 50.0
+    s = _run(Barometer(BaroConfig(rate, noise_rms_mbar=0.012, drift_rw_m_rts=0.0), np.random.default_rng(5)), rate)
+    # 0.012 mbar through dp/dh = rho0 g0 (ISA sea level): 0.0999 m.
+    _assert_std(np.array([x.alt_m for x in s]) - TRUE_POS[2], 1.2 / (1.225 * 9.80665), "baro noise")
+    s = _run(Barometer(BaroConfig(rate, noise_rms_mbar=0.0, drift_rw_m_rts=0.02), np.random.default_rng(6)), rate, N + 1)
+    _assert_std(np.diff([x.alt_m for x in s])[1:], 0.02 * math.sqrt(1.0 / rate), "baro drift")
+
+
+def _gps_stats():
+    rate, tau = 5.0, 1.0  # a short correlation time: 1e5 fixes span 20,000 tau
+    c = GpsConfig(
+        rate_hz=rate,
+        pos_gm_std_h_m=2.0,
+        pos_gm_std_v_m=3.2,
+        pos_gm_tau_s=tau,
+        pos_white_std_h_m=0.7,
+        pos_white_std_v_m=1.1,
+        vel_std_h_m_s=0.05,
+        vel_std_v_m_s=0.08,
+    )
+    gps = Gps(c, ENU, np.random.default_rng(7))
+    fixes = [gps.measure(_m(k / rate))[0] for k in range(N)]
+    # End to end: the fix's longitude, latitude, height back to ENU, minus the truth.
+    err = ENU.to_enu([f.lon_deg for f in fixes], [f.lat_deg for f in fixes], [f.h_m for f in fixes]) - TRUE_POS
+    gm = np.array([2.0, 2.0, 3.2])
+    white = np.array([0.7, 0.7, 1.1])
+    _assert_std(err, np.hypot(gm, white), "GPS position error")
+    # Lag-1 autocovariance of Gauss-Markov + white: exp(-dt / tau) sigma_gm^2.
+    lag1 = np.mean((err[1:] - err.mean(0)) * (err[:-1] - err.mean(0)), axis=0)
+    expected = math.exp(-1.0 / (rate * tau)) * gm**2
+    np.testing.assert_allclose(lag1, expected, rtol=REL_TOL, err_msg="GPS correlation")
+    vel = np.array([f.vel_enu_m_s for f in fixes]) - TRUE_VEL
+    _assert_std(vel, [0.05, 0.05, 0.08], "GPS velocity noise")
+
+
+@pytest.mark.parametrize("sensor", ["imu", "magnetometer", "barometer", "gps"])
+def test_noise_statistics_match_the_configured_values(sensor):
+    """Over 1e5 samples each error's standard deviation is within 10 % of its configuration.
+
+    IMU: white noise = density x sqrt(rate) from the ICM-20602's figures, bias random walk
+    increments = sigma_rw sqrt(dt), turn-on bias over 1e5 draws; magnetometer and
+    barometer white noise and barometer drift; GPS: position error (Gauss-Markov + white,
+    end to end through longitude/latitude/height), its lag-1 autocovariance, velocity noise.
+    """
+    {"imu": _imu_stats, "magnetometer": _mag_stats, "barometer": _baro_stats, "gps": _gps_stats}[sensor]()
+
+
+def test_noise_free_gps_fix_converted_back_to_enu_equals_the_truth_within_1_mm():
+    """Ideal GPS: fixes in lon/lat/h, back through LocalENU, equal the antenna's true ENU
+    position at the fix's time of validity, within 1 mm: in flight near home and far away."""
+    vehicle = Vehicle()
+    vehicle.reset((0.0, 0.0, 30.0), airborne=True, vel_enu_m_s=(10.0, -4.0, 1.0))
+    suite = SensorSuite(SensorConfig.ideal(), ENU, np.random.default_rng(0), vehicle.params.timestep_s)
+    antenna_at = {}
+    fixes = []
+    for _ in range(int(2.0 / vehicle.params.timestep_s)):
+        vehicle.step(np.full(4, vehicle.params.hover_thrust_per_rotor_n))
+        m = vehicle.measurands()
+        antenna_at[round(m.time_s, 6)] = m.gps_pos_enu_m
+        r = suite.update(m)
+        if r.gps is not None:
+            assert r.gps.arrival_s - r.gps.time_s == pytest.approx(suite.config.gps.latency_s)
+            fixes.append(r.gps)
+    assert len(fixes) >= 8
+    for f in fixes:
+        enu = ENU.to_enu(f.lon_deg, f.lat_deg, f.h_m)
+        assert np.linalg.norm(enu - antenna_at[round(f.time_s, 6)]) < 1e-3
+
+    gps = Gps(GpsConfig.ideal(), ENU, np.random.default_rng(0))
+    for k, p in enumerate([(0.0, 0.0, 0.2), (5_000.0, -3_000.0, 120.0), (-20_000.0, 15_000.0, 1_500.0)]):
+        m = Measurands(k / 5.0, TRUE_F, TRUE_W, TRUE_B, np.array(p), TRUE_VEL, p[2])
+        f, _ = gps.measure(m)
+        assert np.linalg.norm(ENU.to_enu(f.lon_deg, f.lat_deg, f.h_m) - np.array(p)) < 1e-3

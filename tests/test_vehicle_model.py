@@ -1,0 +1,121 @@
+"""The MuJoCo quadrotor (models/quad.xml, sim/vehicle.py): physical checks of the model."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.vehicle import Vehicle
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return Vehicle()
+
+
+def _hold(vehicle, thrust_n, duration_s):
+    for _ in range(int(round(duration_s / vehicle.params.timestep_s))):
+        vehicle.step(thrust_n)
+
+
+def test_hover_thrust_per_rotor_is_a_quarter_of_the_weight(vehicle):
+    """m g / 4 on each rotor (mass from mj_getTotalmass) holds the vehicle: |a_z| < 0.1 % g.
+
+    A thrust error of 0.1 % would accelerate the vehicle at 0.001 g, moving it
+    1/2 (0.001 g) t^2 = 4.9 mm in 1 s; the vehicle must also not rotate (the centre of
+    mass lies on the rotors' thrust centroid).
+    """
+    p = vehicle.params
+    hover = p.hover_thrust_per_rotor_n
+    assert hover == pytest.approx(p.mass_kg * p.gravity_m_s2 / 4.0, rel=1e-12)
+    # The airframe class the issue asks for: about 1.5 kg, thrust-to-weight 2 to 2.5.
+    assert 1.4 <= p.mass_kg <= 1.6
+    assert 2.0 <= p.thrust_to_weight <= 2.5
+
+    vehicle.reset((0.0, 0.0, 10.0), airborne=True)
+    np.testing.assert_allclose(vehicle.rotor_thrust_n, hover, rtol=1e-12)
+    t = 1.0
+    _hold(vehicle, np.full(4, hover), t)
+    s = vehicle.true_state()
+    tolerance_m = 0.5 * 1e-3 * p.gravity_m_s2 * t**2
+    assert abs(s.pos_enu_m[2] - 10.0) < tolerance_m
+    assert np.linalg.norm(s.pos_enu_m[:2]) < tolerance_m
+    assert np.linalg.norm(s.omega_body_rad_s) < 1e-9
+    # The IMU reads the thrust as +g of specific force along body z.
+    np.testing.assert_allclose(
+        vehicle.measurands().specific_force_body_m_s2, [0.0, 0.0, p.gravity_m_s2], atol=1e-3 * p.gravity_m_s2
+    )
+
+
+def test_free_fall_matches_half_g_t_squared():
+    """Motors off, drag off: the drop after t equals g t^2 / 2 to the integrator's order.
+
+    MuJoCo's semi-implicit Euler gives exactly g dt^2 N (N + 1) / 2 after N steps, a
+    relative excess of dt / t (0.2 % at 1 s with dt = 2 ms); velocity is exactly g t.
+    The accelerometer reads zero specific force in free fall.
+    """
+    vehicle = Vehicle(drag_enabled=False)
+    p = vehicle.params
+    g, dt, t = p.gravity_m_s2, p.timestep_s, 1.0
+    vehicle.reset((0.0, 0.0, 50.0))
+    _hold(vehicle, np.zeros(4), t)
+    s = vehicle.true_state()
+    drop = 50.0 - s.pos_enu_m[2]
+    assert s.time_s == pytest.approx(t, abs=1e-9)
+    assert abs(drop - 0.5 * g * t**2) <= 0.5 * g * t**2 * (dt / t) + 1e-9
+    assert drop == pytest.approx(0.5 * g * t**2, rel=0.003)
+    assert s.vel_enu_m_s[2] == pytest.approx(-g * t, rel=1e-9)
+    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("rotor", range(4))
+def test_each_rotor_yaw_torque_sign(vehicle, rotor):
+    """A counter-clockwise rotor (seen from above) yaws the body clockwise, and vice versa.
+
+    PX4 quad-X layout: the front-right and rear-left rotors spin counter-clockwise
+    (spin +1), the other diagonal clockwise. One rotor alone at 5 N gives a yaw torque
+    of -spin * k * 5 N about body z (exact), and the body's yaw acceleration has that sign.
+    """
+    p = vehicle.params
+    x, y = p.rotor_pos_body_m[rotor, :2]
+    expected_spin = 1.0 if x * y < 0.0 else -1.0  # front-right / rear-left: CCW
+    assert p.rotor_spin[rotor] == expected_spin
+    assert p.rotor_spin.sum() == 0.0  # the reaction torques cancel at equal thrusts
+
+    thrust = np.zeros(4)
+    thrust[rotor] = 5.0
+    vehicle.reset((0.0, 0.0, 10.0))
+    vehicle.data.act[:] = thrust  # the lagged thrust itself, no ramp
+    vehicle.step(thrust)
+    # Free-joint rotational dofs are body axes; the level body's z is the world's.
+    yaw_torque = vehicle.data.qfrc_actuator[5]
+    assert yaw_torque == pytest.approx(-expected_spin * p.torque_per_thrust_m * 5.0, rel=1e-9)
+    assert math.copysign(1.0, vehicle.true_state().omega_body_rad_s[2]) == -expected_spin
+
+
+def test_motor_lag_reaches_63_percent_after_one_time_constant(vehicle):
+    """First-order motor: a thrust step reaches 1 - 1/e = 63.2 % after tau (0.1 % of the step)."""
+    p = vehicle.params
+    assert 0.03 <= p.motor_tau_s <= 0.05  # the issue's cited range
+    vehicle.reset((0.0, 0.0, 10.0))
+    step_n = p.hover_thrust_per_rotor_n
+    n = int(round(p.motor_tau_s / p.timestep_s))
+    _hold(vehicle, np.full(4, step_n), n * p.timestep_s)
+    np.testing.assert_allclose(vehicle.rotor_thrust_n / step_n, 1.0 - math.exp(-1.0), atol=1e-3)
+
+
+def test_accelerometer_reads_plus_g_along_body_z_at_rest_on_the_ground(vehicle):
+    """Landed at the home point, motors off: the accelerometer reads (0, 0, +g) within
+    0.1 % g, from the first sample (reset settles the contact) and after 1 s."""
+    p = vehicle.params
+    up_g = [0.0, 0.0, p.gravity_m_s2]
+    vehicle.reset()
+    assert vehicle.time_s == 0.0
+    assert vehicle.in_contact()
+    # On its feet at the home point; the soft contact sinks by a fraction of a millimetre.
+    np.testing.assert_allclose(vehicle.true_state().pos_enu_m, [0.0, 0.0, p.landed_height_m], atol=1e-3)
+    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-3 * p.gravity_m_s2)
+    _hold(vehicle, np.zeros(4), 1.0)
+    assert vehicle.in_contact()
+    assert np.linalg.norm(vehicle.true_state().vel_enu_m_s) < 1e-3
+    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-3 * p.gravity_m_s2)
