@@ -1,0 +1,65 @@
+# Default gains of the cascade for models/quad.xml (F450-class X quad, 1.5 kg, inertia
+# diag(0.0141, 0.0147, 0.0231) kg m^2 from the model's geoms, motor lag 50 ms, thrust to
+# weight 2.27). Loaded by controllers.gains.load_gains; a file or a scenario mapping
+# merged over these may set any subset of the keys.
+#
+# Units of each PID block follow its loop (error [E] -> output [U]):
+#   kp [U]/[E], ki [U]/([E] s), kd [U] s/[E], epsilon [E] (integral separation: the
+#   integrator runs only while |e| <= epsilon; null = always), integrator_limit [U]
+#   (clamp of the integral's contribution), output_limit [U], d_cutoff_hz Hz (low-pass
+#   filter on the measurement's derivative; null = none).
+# Missing keys of a block default to 0 (gains), null (epsilon, cutoff), .inf (limits).
+
+rates:
+  rate_hz: 250       # the IMU rate of sim/sensors.py (ICM-20602 class, 250 Hz); issue 4: >= 250 Hz
+  attitude_hz: 250   # issue 4: >= 100 Hz
+  position_hz: 50    # PX4's position-control rate; issue 4: >= 25 Hz
+
+# Position loop: error m -> velocity setpoint m/s. kp 1.5 1/s puts this loop's crossover
+# a factor ~3 below the velocity loop's. The integrator (0.3 / 0.2 1/s^2) removes what
+# the velocity integrator leaves of a disturbance's transient and any offset from a bias
+# of the estimated velocity. Two integrators in cascade overshoot in their linear range;
+# the paper's integral separation confines this one to within 5 cm of the setpoint, so
+# that it is frozen through every step and waypoint change: switched off (epsilon:
+# null), the 5 m step and the 2 m climb overshoot by ~4 % instead of ~0 %.
+# output_limit: horizontal speed (a limit on the norm) and climb rate.
+position:
+  xy: {kp: 1.5, ki: 0.3, kd: 0.0, epsilon: 0.05, integrator_limit: 1.0, output_limit: 10.0}
+  z:  {kp: 1.5, ki: 0.2, kd: 0.0, epsilon: 0.05, integrator_limit: 0.5, output_limit: 3.0}
+
+# Velocity loop: error m/s -> acceleration m/s^2 (vertical: about hover). kp 5 1/s (xy),
+# 6 1/s (z): a bandwidth a factor ~2 below the closed attitude loop's. The integrator
+# (2.5 1/s^2 horizontally: its zero at 0.5 rad/s; 1.0 1/s^2 vertically) rejects drag and
+# wind (5 m/s of wind is ~0.5 m/s^2 on this airframe); it is frozen beyond 0.5 (0.3) m/s
+# of error and while the tilt or thrust limit is met. A small derivative on the
+# measured velocity (filtered at 5 Hz) damps the attitude lag. Output limits: horizontal
+# acceleration (a limit on the norm; the tilt limit usually cuts first) and 0.5 g
+# vertically about hover, inside the motors' range.
+velocity:
+  xy: {kp: 5.0, ki: 2.5, kd: 0.1, epsilon: 0.5, integrator_limit: 3.0, output_limit: 10.0, d_cutoff_hz: 5.0}
+  z:  {kp: 6.0, ki: 1.0, kd: 0.0, epsilon: 0.3, integrator_limit: 4.0, output_limit: 5.0}
+
+# Attitude loop: error rad (body rotation vector) -> rate setpoint rad/s. kp 7 1/s: a
+# crossover of 7.7 rad/s with 59 deg of phase margin on the closed rate loop (whose
+# bandwidth is ~23 rad/s; python-control, linearised). The paper's integral separation
+# is here too: a small integrator (trim, CoM offset) active only within ~6 deg (0.1 rad)
+# of the setpoint. Rate limits: 220 deg/s roll/pitch (PX4's MC_ROLLRATE_MAX default),
+# 90 deg/s yaw (the airframe's yaw authority is weak, ~10 rad/s^2 at hover).
+attitude:
+  roll_pitch: {kp: 7.0, ki: 0.5, kd: 0.0, epsilon: 0.1, integrator_limit: 0.3, output_limit: 3.84}
+  yaw:        {kp: 3.5, ki: 0.3, kd: 0.0, epsilon: 0.1, integrator_limit: 0.3, output_limit: 1.57}
+
+# Rate loop: error rad/s -> angular acceleration rad/s^2 (times the inertia gives the
+# torque, so these gains do not depend on the airframe's size). With the 50 ms motor
+# lag and ~6 ms of sampling delay at 250 Hz, kp 20 1/s, ki 20 1/s^2 and kd 0.3 (on the
+# gyro, filtered at 30 Hz, PX4's IMU_DGYRO_CUTOFF default) give 55 deg of phase margin
+# at a crossover of 16 rad/s and a gain margin of 18 (python-control, linearised, Pade
+# delay). Separation at 2 rad/s (~115 deg/s; PX4 fades its rate integrator out over
+# 400 deg/s). Yaw: reaction torque only, so lower gains; output limits about the
+# airframe's authority at hover.
+rate:
+  roll_pitch: {kp: 20.0, ki: 20.0, kd: 0.3, epsilon: 2.0, integrator_limit: 20.0, output_limit: 200.0, d_cutoff_hz: 30.0}
+  yaw:        {kp: 8.0, ki: 5.0, kd: 0.0, epsilon: 1.0, integrator_limit: 5.0, output_limit: 12.0}
+
+limits:
+  max_tilt_deg: 35   # PX4's MPC_TILTMAX_AIR default is 45 deg; 35 deg leaves thrust for attitude

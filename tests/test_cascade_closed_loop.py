@@ -1,0 +1,315 @@
+"""The cascade flying the MuJoCo quadrotor of ``models/quad.xml``: on truth and on the estimate.
+
+Every flight runs the controller at the physics rate (500 Hz; the loops run at their own
+rates inside) and records the truth. Steps start in hover at 2 m; overshoot is the peak
+beyond the target as a fraction of the step, settling the last time the response is
+outside a band of 2 % of the step around the target.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from controllers.attitude import yaw_of_quat
+from controllers.cascade import CascadeController, Setpoint
+from controllers.gains import CascadeGains, load_gains
+from controllers.mixer import Airframe
+
+vehicle_module = pytest.importorskip("sim.vehicle", reason="the vehicle (issue 3) is not there yet")
+
+HOVER_M = np.array([0.0, 0.0, 2.0])
+
+
+@dataclass(frozen=True)
+class Flight:
+    """What a test flight recorded, one row per physics step.
+
+    Attributes:
+        time_s: (n,) s.
+        pos_enu_m: true position, (n, 3) m.
+        quat_wxyz: true attitude, (n, 4).
+        est_pos_enu_m: the controller's input (the estimate, or the truth), (n, 3) m.
+        gps_error_enu_m: the GPS receiver's current position error, (n, 3) m (NaN on truth).
+        thrust_n: rotor commands, (n, 4) N.
+    """
+
+    time_s: np.ndarray
+    pos_enu_m: np.ndarray
+    quat_wxyz: np.ndarray
+    est_pos_enu_m: np.ndarray
+    gps_error_enu_m: np.ndarray
+    thrust_n: np.ndarray
+
+    def after(self, t0_s: float) -> np.ndarray:
+        """Mask of the samples at or after ``t0_s``."""
+        return self.time_s >= t0_s - 1e-9
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Overshoot (fraction of the step) and 2 % settling time (s) of a step response."""
+
+    overshoot: float
+    settling_s: float
+
+
+def step_metrics(time_s: np.ndarray, y: np.ndarray, y0: float, y1: float, t0_s: float = 0.0) -> StepMetrics:
+    """Overshoot and 2 % settling time of ``y`` stepping from ``y0`` to ``y1`` at ``t0_s``."""
+    keep = time_s >= t0_s - 1e-9
+    t, progress = time_s[keep] - t0_s, (y[keep] - y0) / (y1 - y0)
+    outside = np.nonzero(np.abs(progress - 1.0) > 0.02)[0]
+    if len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] + 1 < len(t):
+        settling = float(t[outside[-1] + 1])
+    else:
+        settling = math.inf  # still outside the band at the end of the record
+    return StepMetrics(max(0.0, float(progress.max()) - 1.0), settling)
+
+
+def new_vehicle():
+    v = vehicle_module.Vehicle()
+    return v, Airframe.from_params(v.params)
+
+
+def fly_on_truth(
+    setpoint, duration_s: float, *, gains: CascadeGains | None = None, wind_enu_m_s=None, landed: bool = False
+) -> Flight:
+    """Fly the controller on the ground truth from hover at 2 m (or landed at home).
+
+    Args:
+        setpoint: a :class:`Setpoint`, or a function of the time returning one.
+        duration_s: simulated time, s.
+        gains: default: the shipped defaults.
+        wind_enu_m_s: constant wind, m/s, (3,); default still air.
+        landed: start on the ground, motors stopped, instead of hovering at 2 m.
+    """
+    v, airframe = new_vehicle()
+    if landed:
+        v.reset()
+    else:
+        v.reset(HOVER_M, airborne=True)
+    controller = CascadeController(airframe, gains)
+    n = int(round(duration_s / v.params.timestep_s))
+    rec = _Recorder(n)
+    for k in range(n):
+        t = v.time_s
+        truth = v.true_state()
+        cmd = controller.update(truth, setpoint(t) if callable(setpoint) else setpoint, t)
+        v.step(cmd.thrust_n, wind_enu_m_s)
+        rec.row(k, t, truth, truth.pos_enu_m, None, cmd.thrust_n)
+    return rec.flight()
+
+
+class _Recorder:
+    def __init__(self, n: int) -> None:
+        self.t = np.empty(n)
+        self.pos, self.est, self.gps = np.empty((n, 3)), np.empty((n, 3)), np.full((n, 3), np.nan)
+        self.quat, self.thrust = np.empty((n, 4)), np.empty((n, 4))
+
+    def row(self, k, t, truth, est_pos, gps_error, thrust) -> None:
+        self.t[k], self.pos[k], self.quat[k], self.est[k], self.thrust[k] = (
+            t, truth.pos_enu_m, truth.quat_wxyz, est_pos, thrust
+        )
+        if gps_error is not None:
+            self.gps[k] = gps_error
+
+    def flight(self) -> Flight:
+        return Flight(self.t, self.pos, self.quat, self.est, self.gps, self.thrust)
+
+
+def fly_on_estimate(setpoint, duration_s: float, *, seed: int = 7, ideal_sensors: bool = False) -> Flight:
+    """Take off from the home point and fly on the navigation estimator's output.
+
+    The controller starts once the estimator has aligned (1 s on the ground); the
+    simulated sensors are the defaults of ``sim.sensors`` (or ideal ones).
+    """
+    sensors_module = pytest.importorskip("sim.sensors", reason="the sensors (issue 3) are not there yet")
+    estimator_module = pytest.importorskip("sim.estimator", reason="the estimator (issue 3) is not there yet")
+    from planner.geodesy import LocalENU
+
+    v, airframe = new_vehicle()
+    v.reset()  # landed at the home point, at rest on its feet
+    enu = LocalENU(114.3194, 34.8249, 0.0)  # Kaifeng, the paper's home point
+    config = sensors_module.SensorConfig.ideal() if ideal_sensors else sensors_module.SensorConfig()
+    sensors = sensors_module.SensorSuite(config, enu, np.random.default_rng(seed), v.params.timestep_s)
+    estimator = estimator_module.NavigationEstimator.for_vehicle(v.params, enu)
+    controller = CascadeController(airframe)
+    n = int(round(duration_s / v.params.timestep_s))
+    rec = _Recorder(n)
+    stopped = np.zeros(4)
+    for k in range(n):
+        t = v.time_s
+        estimate = estimator.update(sensors.update(v.measurands()))
+        thrust = stopped
+        if estimator.aligned:
+            thrust = controller.update(estimate, setpoint(t) if callable(setpoint) else setpoint, t).thrust_n
+        v.step(thrust)
+        rec.row(k, t, v.true_state(), estimate.pos_enu_m, sensors.gps.last_error_enu_m, thrust)
+    return rec.flight()
+
+
+# -- cached flights (each is used by more than one test) --------------------------------------
+
+STEP_S = 7.0
+STEPS = {
+    "east 5 m": (np.array([5.0, 0.0, 2.0]), 0),
+    "climb 2 m": (np.array([0.0, 0.0, 4.0]), 2),
+}
+
+
+@lru_cache(maxsize=None)
+def step_flight(name: str, separation: bool) -> Flight:
+    gains = load_gains() if separation else load_gains().without_integral_separation()
+    return fly_on_truth(Setpoint(STEPS[name][0]), STEP_S, gains=gains)
+
+
+def metrics_of(name: str, separation: bool) -> StepMetrics:
+    target, axis = STEPS[name]
+    f = step_flight(name, separation)
+    return step_metrics(f.time_s, f.pos_enu_m[:, axis], HOVER_M[axis], target[axis])
+
+
+# -- hover -------------------------------------------------------------------------------------
+
+
+def test_hover_30_s_on_truth_within_5_cm():
+    # Take off from the ground, 8 s to climb and settle, then 30 s of hover.
+    f = fly_on_truth(Setpoint(HOVER_M), 38.0, landed=True)
+    hover = f.after(8.0)
+    error = np.linalg.norm(f.pos_enu_m[hover] - HOVER_M, axis=1)
+    assert error.max() < 0.05  # measured: 2.9 mm
+    assert np.all(f.thrust_n >= 0.0)
+
+
+def test_hover_30_s_on_the_estimate_stays_within_the_gps_error():
+    f = fly_on_estimate(Setpoint(HOVER_M), 38.0)
+    hover = f.after(8.0)
+    # The controller holds its estimate on the setpoint ...
+    est_error = f.est_pos_enu_m[hover] - HOVER_M
+    assert np.sqrt(np.mean(est_error**2, axis=0)).max() < 0.10  # measured: 2-4 cm per axis
+    assert np.abs(est_error).max() < 0.30  # measured: 10 cm
+    # ... so the truth is off by the estimate's error, the GPS error filtered: per axis
+    # no larger (RMS) than the receiver's own error over the same 30 s (metres, for a
+    # u-blox M8N); vertically the barometer makes it far smaller.
+    true_error = f.pos_enu_m[hover] - HOVER_M
+    rms_true = np.sqrt(np.mean(true_error**2, axis=0))
+    rms_gps = np.sqrt(np.mean(f.gps_error_enu_m[hover] ** 2, axis=0))
+    assert np.all(rms_true <= 1.1 * rms_gps + 0.1)  # measured: 1.46, 0.76, 0.08 m vs 2.73, 0.87, 1.74 m
+
+
+# -- steps ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", list(STEPS))
+def test_step_overshoots_less_than_10_percent_and_settles_within_4_s(name):
+    m = metrics_of(name, separation=True)
+    assert m.overshoot < 0.10  # measured: 0.1 % (east 5 m), 0.0 % (climb 2 m)
+    assert m.settling_s < 4.0  # measured: 2.2 s, 2.4 s
+    # The other axes stay put: altitude during the horizontal step, position in the climb.
+    target, axis = STEPS[name]
+    f = step_flight(name, True)
+    others = [i for i in range(3) if i != axis]
+    assert np.abs(f.pos_enu_m[:, others] - HOVER_M[others]).max() < 0.10  # measured: 5 cm of height
+
+
+@pytest.mark.parametrize("name", list(STEPS))
+def test_switching_integral_separation_off_increases_the_overshoot(name):
+    on, off = metrics_of(name, separation=True), metrics_of(name, separation=False)
+    # Without separation the position integrator accumulates the whole transit's error
+    # (the saturation-aware anti-windup alone does not stop it: nothing saturates
+    # downstream for most of the transit).
+    assert off.overshoot > on.overshoot + 0.02  # measured: 3.8 % vs 0.1 %, 3.9 % vs 0.0 %
+    assert off.settling_s > 4.0  # outside the 2 % band at the end of the 7 s record
+
+
+def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
+    # The whole chain (5 Hz GPS with 110 ms latency, 250 Hz IMU, the filters) with the
+    # sensor noise switched off: 5 m east and 2 m up at once, 8 s after power-on.
+    def mission(t):
+        return Setpoint(HOVER_M if t < 8.0 else [5.0, 0.0, 4.0])
+
+    f = fly_on_estimate(mission, 15.0, ideal_sensors=True)
+    start = f.pos_enu_m[f.after(8.0)][0]
+    for axis, y1 in ((0, 5.0), (2, 4.0)):
+        m = step_metrics(f.time_s, f.pos_enu_m[:, axis], start[axis], y1, t0_s=8.0)
+        assert m.overshoot < 0.10 and m.settling_s < 4.0, (axis, m)  # measured: 1.0 %/1.7 s, 0.2 %/2.6 s
+
+
+def test_a_90_degree_yaw_step_settles_within_3_s():
+    f = fly_on_truth(Setpoint(HOVER_M, yaw_rad=math.pi / 2), 5.0)
+    yaw = np.array([yaw_of_quat(q) for q in f.quat_wxyz])
+    m = step_metrics(f.time_s, yaw, 0.0, math.pi / 2)
+    assert m.settling_s < 3.0  # measured: 1.19 s
+    assert m.overshoot < 0.10  # measured: 0.01 %
+    assert np.abs(f.pos_enu_m - HOVER_M).max() < 0.05  # the position is held meanwhile (< 0.1 mm)
+
+
+# -- wind ----------------------------------------------------------------------------------------
+
+
+def test_constant_wind_the_integrators_remove_the_steady_state_error():
+    wind = np.array([5.0, 0.0, 0.0])  # m/s, blowing towards the east
+    f = fly_on_truth(Setpoint(HOVER_M), 30.0, wind_enu_m_s=wind)
+    last = f.after(25.0)
+    assert np.abs(f.pos_enu_m[last] - HOVER_M).max() < 0.002  # measured: 0.24 mm (peak 4.7 cm at ~1 s)
+
+
+def test_without_integrators_the_wind_leaves_the_offset_of_the_proportional_loops():
+    wind = np.array([5.0, 0.0, 0.0])
+    no_i = {"position": {"xy": {"ki": 0}, "z": {"ki": 0}}, "velocity": {"xy": {"ki": 0}, "z": {"ki": 0}}}
+    f = fly_on_truth(Setpoint(HOVER_M), 15.0, gains=load_gains(overrides=no_i), wind_enu_m_s=wind)
+    p = new_vehicle()[0].params
+    # Drag on the hovering vehicle, F = 1/2 rho CdA_x |w| w (body x into the wind); the
+    # velocity loop needs v_sp = -a / kv_v, the position loop an error v_sp / kp.
+    accel = 0.5 * p.air_density_kg_m3 * p.drag_cda_body_m2[0] * wind[0] ** 2 / p.mass_kg
+    g = load_gains()
+    predicted = accel / (g.velocity.xy.kp * g.position.xy.kp)
+    offset = f.pos_enu_m[f.after(12.0), 0].mean() - HOVER_M[0]
+    assert offset == pytest.approx(predicted, rel=0.05)  # ~0.106 m downwind
+
+
+# -- the linear prediction ---------------------------------------------------------------------
+
+
+def test_a_small_climb_agrees_with_python_controls_sampled_data_model():
+    """A 0.1 m climb with separation off (so the loops are linear) against the discrete
+    closed loop of python-control: the vertical PI-PI cascade at the position rate, the
+    plant (first-order motor lag, double integrator) discretised with a zero-order hold."""
+    ct = pytest.importorskip("control")
+    gains = load_gains().without_integral_separation()
+    step_m = 0.1
+    f = fly_on_truth(Setpoint(HOVER_M + [0.0, 0.0, step_m]), 6.0, gains=gains)
+
+    p = new_vehicle()[0].params
+    Ts = 1.0 / gains.rates.position_hz
+    tau = p.motor_tau_s
+    # States z, z', thrust acceleration a (lagged): a' = (u - a) / tau.
+    plant = ct.c2d(ct.ss([[0, 1, 0], [0, 0, 1], [0, 0, -1 / tau]], [[0], [0], [1 / tau]], np.eye(3)[:2], 0), Ts)
+    plant = ct.ss(plant.A, plant.B, plant.C, plant.D, Ts, inputs=["u"], outputs=["z", "v"])
+
+    def pi(g, inp, out):
+        # The PID element: I_k = I_(k-1) + ki Ts e_k, u_k = kp e_k + I_k.
+        return ct.ss([[1.0]], [[g.ki * Ts]], [[1.0]], [[g.kp + g.ki * Ts]], Ts, inputs=[inp], outputs=[out])
+
+    loop = ct.interconnect(
+        [
+            plant,
+            pi(gains.position.z, "ep", "vsp"),
+            pi(gains.velocity.z, "ev", "u"),
+            ct.summing_junction(["r", "-z"], "ep", dt=Ts),
+            ct.summing_junction(["vsp", "-v"], "ev", dt=Ts),
+        ],
+        inputs=["r"],
+        outputs=["z"],
+    )
+    n = int(round(6.0 / Ts))
+    t = np.arange(n) * Ts
+    predicted = ct.forced_response(loop, t, np.full(n, step_m)).outputs
+    simulated = f.pos_enu_m[np.round(t / p.timestep_s).astype(int), 2] - HOVER_M[2]
+    assert np.abs(simulated - predicted).max() < 0.01 * step_m  # measured: 0.09 mm
