@@ -1,0 +1,309 @@
+"""2-opt + Or-opt local search with kicks: validity, optimality on small cases, determinism."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.local_search import refine
+from planner.problem import DistanceMatrix, Endpoints, PlannerError, as_problem
+
+# Lengths here are sums of at most a few hundred edges of unit-scale length: relative
+# rounding stays far below this.
+REL_TOL = 1e-9
+
+
+def length(problem, order, endpoints) -> float:
+    return problem.path_length(order, closed=Endpoints(endpoints) is Endpoints.CLOSED)
+
+
+def brute_force_length(problem, endpoints, start) -> float:
+    """Optimal length by enumerating every order (n <= 8), vectorised over permutations."""
+    d = problem.matrix()
+    n = problem.n
+    if endpoints is Endpoints.FREE:
+        perms = np.array(list(itertools.permutations(range(n))))
+    else:
+        rest = [v for v in range(n) if v != start]
+        tails = np.array(list(itertools.permutations(rest)))
+        perms = np.column_stack([np.full(len(tails), start), tails])
+    lengths = d[perms[:, :-1], perms[:, 1:]].sum(axis=1)
+    if endpoints is Endpoints.CLOSED:
+        lengths += d[perms[:, -1], perms[:, 0]]
+    return float(lengths.min())
+
+
+def initial_order(rng, n, endpoints, start):
+    order = rng.permutation(n)
+    if endpoints is not Endpoints.FREE:
+        order = np.concatenate([[start], order[order != start]])
+    return order
+
+
+def assert_valid(result, n, endpoints, start):
+    assert isinstance(result, np.ndarray) and result.dtype == np.intp
+    assert sorted(result.tolist()) == list(range(n)), "not a permutation"
+    if endpoints is not Endpoints.FREE:
+        assert result[0] == start
+
+
+@st.composite
+def instances(draw):
+    n = draw(st.integers(4, 40))
+    seed = draw(st.integers(0, 2**32 - 1))
+    endpoints = draw(st.sampled_from(list(Endpoints)))
+    dim = draw(st.sampled_from([2, 3]))
+    rng = np.random.default_rng(seed)
+    points = rng.random((n, dim)) * 1000.0  # metres
+    start = None if endpoints is Endpoints.FREE else int(rng.integers(n))
+    return points, endpoints, start, initial_order(rng, n, endpoints, start)
+
+
+@settings(max_examples=60, deadline=None)
+@given(instances(), st.sampled_from([0, 30]))
+def test_valid_route_never_longer_than_input(instance, kicks):
+    points, endpoints, start, order = instance
+    problem = as_problem(points)
+    result = refine(problem, order, endpoints, start, kicks=kicks, seed=1)
+    assert_valid(result, problem.n, endpoints, start)
+    before, after = length(problem, order, endpoints), length(problem, result, endpoints)
+    assert after <= before * (1 + REL_TOL)
+
+
+@pytest.mark.parametrize("endpoints", list(Endpoints))
+@pytest.mark.parametrize("seed", range(6))
+def test_finds_the_optimum_of_seven_random_points(endpoints, seed):
+    rng = np.random.default_rng(100 + seed)
+    problem = as_problem(rng.random((7, 2)) * 100.0)
+    start = None if endpoints is Endpoints.FREE else int(rng.integers(7))
+    order = initial_order(rng, 7, endpoints, start)
+    result = refine(problem, order, endpoints, start, seed=seed)
+    assert_valid(result, 7, endpoints, start)
+    optimum = brute_force_length(problem, endpoints, start)
+    assert length(problem, result, endpoints) == pytest.approx(optimum, rel=REL_TOL)
+
+
+@pytest.mark.parametrize("endpoints", list(Endpoints))
+def test_distance_matrix_input_reaches_the_optimum(endpoints):
+    # Manhattan distances between grid-ish points: a metric that is not Euclidean.
+    rng = np.random.default_rng(7)
+    p = rng.integers(0, 20, size=(8, 2)).astype(float) + rng.random((8, 2)) * 0.1
+    matrix = np.abs(p[:, None, :] - p[None, :, :]).sum(axis=2)
+    problem = as_problem(DistanceMatrix(matrix))
+    start = None if endpoints is Endpoints.FREE else 5
+    order = initial_order(rng, 8, endpoints, start)
+    result = refine(problem, order, endpoints, start, kicks=200, seed=3)
+    assert_valid(result, 8, endpoints, start)
+    optimum = brute_force_length(problem, endpoints, start)
+    assert length(problem, result, endpoints) == pytest.approx(optimum, rel=REL_TOL)
+
+
+def test_distance_matrix_and_points_agree():
+    """The same instance as points and as a matrix gives the same route."""
+    rng = np.random.default_rng(11)
+    points = rng.random((60, 2)) * 500.0
+    order = rng.permutation(60)
+    problem = as_problem(points)
+    as_matrix = as_problem(DistanceMatrix(problem.matrix()))
+    from_points = refine(problem, order, Endpoints.FREE, kicks=300, seed=2)
+    from_matrix = refine(as_matrix, order, Endpoints.FREE, kicks=300, seed=2)
+    # Identical up to the last bit of a distance (hypot vs numpy), which can tip a tie.
+    expected = length(problem, from_points, "free")
+    assert length(problem, from_matrix, "free") == pytest.approx(expected, rel=1e-6)
+
+
+def line_problem(n, seed):
+    rng = np.random.default_rng(seed)
+    x_m = np.sort(rng.random(n)) * 1000.0
+    return as_problem(np.column_stack([x_m, np.zeros_like(x_m)])), x_m[-1] - x_m[0], rng
+
+
+def test_reversed_segments_on_a_line_are_straightened_by_plain_local_search():
+    problem, span_m, _ = line_problem(200, 5)
+    order = np.arange(200)
+    for lo, hi in [(0, 17), (20, 60), (61, 62), (90, 150), (170, 200)]:
+        order[lo:hi] = order[lo:hi][::-1]
+    result = refine(problem, order, Endpoints.FREE, kicks=0)
+    assert result.tolist() in (list(range(200)), list(range(199, -1, -1)))
+    assert length(problem, result, "free") == pytest.approx(span_m, rel=REL_TOL)
+
+
+def test_scrambled_points_on_a_line_become_the_straight_line():
+    # Plain local search can stall here: on a line the triangle inequality is tight, so
+    # a zigzag can have no strictly improving 2-opt or Or-opt move. The kicks get out.
+    problem, span_m, rng = line_problem(300, 6)
+    order = rng.permutation(300)
+    free = refine(problem, order, Endpoints.FREE)
+    assert free.tolist() in (list(range(300)), list(range(299, -1, -1)))
+    assert length(problem, free, "free") == pytest.approx(span_m, rel=REL_TOL)
+    closed = refine(problem, order, Endpoints.CLOSED, 0)
+    assert length(problem, closed, "closed") == pytest.approx(2 * span_m, rel=REL_TOL)
+
+
+def test_fixed_start_inside_a_line_goes_to_the_nearer_end_first():
+    problem, _, rng = line_problem(101, 9)
+    x_m = problem.points[:, 0]
+    start = 30  # nearer the left end
+    order = initial_order(rng, 101, Endpoints.FIXED_START, start)
+    result = refine(problem, order, Endpoints.FIXED_START, start)
+    expected_m = (x_m[start] - x_m[0]) + (x_m[-1] - x_m[0])
+    assert result[0] == start
+    assert length(problem, result, "fixed_start") == pytest.approx(expected_m, rel=REL_TOL)
+
+
+def reversal_gains(d, order, closed):
+    """Largest gain of any segment reversal (all 2-opt moves; on a path also end moves)."""
+    n = len(order)
+    cost = lambda o: d[o[:-1], o[1:]].sum() + (d[o[-1], o[0]] if closed else 0.0)  # noqa: E731
+    base, best = cost(order), 0.0
+    for i in range(1 if closed else 0, n - 1):
+        for j in range(i + 1, n):
+            o = order.copy()
+            o[i : j + 1] = o[i : j + 1][::-1]
+            best = max(best, base - cost(o))
+    return best
+
+
+def or_opt_gains(d, order, closed):
+    """Largest gain of moving any 1-3 vertex segment elsewhere, either way round."""
+    n = len(order)
+    cost = lambda o: d[o[:-1], o[1:]].sum() + (d[o[-1], o[0]] if closed else 0.0)  # noqa: E731
+    base, best = cost(order), 0.0
+    for m in (1, 2, 3):
+        for i in range(n - m + 1):
+            seg, rest = order[i : i + m], np.concatenate([order[:i], order[i + m :]])
+            for k in range(len(rest) + 1):
+                for piece in (seg, seg[::-1]):
+                    o = np.concatenate([rest[:k], piece, rest[k:]])
+                    best = max(best, base - cost(o))
+    return best
+
+
+@pytest.mark.parametrize("endpoints", [Endpoints.FREE, Endpoints.CLOSED])
+@pytest.mark.parametrize("seed", range(3))
+def test_plain_local_search_ends_in_a_two_opt_and_or_opt_optimum(endpoints, seed):
+    # With 11 vertices the 10-neighbour candidate lists hold every vertex, so "no
+    # improving move from the candidates" means "no improving move at all".
+    rng = np.random.default_rng(seed)
+    problem = as_problem(rng.random((11, 2)))
+    start = None if endpoints is Endpoints.FREE else 0
+    result = refine(problem, initial_order(rng, 11, endpoints, start), endpoints, start, kicks=0)
+    d, closed = problem.matrix(), endpoints is Endpoints.CLOSED
+    assert reversal_gains(d, result, closed) <= 1e-12
+    assert or_opt_gains(d, result, closed) <= 1e-12
+
+
+def test_kicks_improve_on_plain_local_search():
+    rng = np.random.default_rng(21)
+    problem = as_problem(rng.random((400, 2)) * 1000.0)
+    order = rng.permutation(400)
+    plain = length(problem, refine(problem, order, Endpoints.FREE, kicks=0), "free")
+    kicked = length(problem, refine(problem, order, Endpoints.FREE, kicks=1000), "free")
+    # Uniform random points: 2-opt + Or-opt optima sit ~4-5 % above optimal, and a
+    # thousand kicks (2.5 per vertex) close well over a third of that gap.
+    assert kicked < plain * 0.985
+
+
+def test_same_seed_same_route():
+    rng = np.random.default_rng(3)
+    problem = as_problem(rng.random((300, 2)) * 1000.0)
+    order = rng.permutation(300)
+    start = int(order[0])
+    first, again = (refine(problem, order, "fixed_start", start, kicks=1000, seed=4) for _ in "ab")
+    np.testing.assert_array_equal(first, again)
+
+
+def test_more_kicks_with_the_same_seed_are_never_longer():
+    # A longer run replays the shorter run's kicks first, then only accepts non-increases.
+    rng = np.random.default_rng(12)
+    problem = as_problem(rng.random((150, 2)) * 1000.0)
+    order = rng.permutation(150)
+    routes = [refine(problem, order, "closed", 0, kicks=k, seed=5) for k in (0, 100, 400)]
+    lengths = [length(problem, route, "closed") for route in routes]
+    assert lengths[0] >= lengths[1] >= lengths[2]
+
+
+def test_time_limit_still_returns_a_valid_route():
+    rng = np.random.default_rng(4)
+    problem = as_problem(rng.random((2000, 2)))
+    order = rng.permutation(2000)
+    result = refine(problem, order, Endpoints.CLOSED, 0, time_limit_s=0.05)
+    assert_valid(result, 2000, Endpoints.CLOSED, 0)
+    assert length(problem, result, "closed") <= length(problem, order, "closed")
+
+
+@pytest.mark.parametrize("endpoints", list(Endpoints))
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_tiny_instances(endpoints, n):
+    rng = np.random.default_rng(n)
+    problem = as_problem(rng.random((n, 2)))
+    start = None if endpoints is Endpoints.FREE else n - 1
+    order = initial_order(rng, n, endpoints, start)
+    result = refine(problem, order, endpoints, start)
+    assert_valid(result, n, endpoints, start)
+    optimum = brute_force_length(problem, endpoints, start)
+    assert length(problem, result, endpoints) == pytest.approx(optimum, rel=REL_TOL)
+
+
+def test_coincident_points_give_zero_length():
+    problem = as_problem(np.ones((20, 2)))
+    result = refine(problem, np.arange(20)[::-1], Endpoints.FREE)
+    assert_valid(result, 20, Endpoints.FREE, None)
+    assert length(problem, result, "free") == 0.0
+
+
+def test_fixed_start_route_given_backwards_is_accepted():
+    rng = np.random.default_rng(8)
+    problem = as_problem(rng.random((30, 2)))
+    order = initial_order(rng, 30, Endpoints.FIXED_START, 4)[::-1]
+    assert refine(problem, order, Endpoints.FIXED_START, 4, kicks=10)[0] == 4
+
+
+@pytest.mark.parametrize(
+    "order, endpoints, start",
+    [
+        ([0, 1, 1, 3], Endpoints.FREE, None),  # a repeated vertex
+        ([0, 1, 2], Endpoints.FREE, None),  # a missing vertex
+        ([1, 0, 2, 3], Endpoints.FIXED_START, 2),  # does not start (or end) at the start
+        ([0, 1, 2, 3], Endpoints.FREE, 0),  # a start for free endpoints
+    ],
+)
+def test_bad_requests_raise(order, endpoints, start):
+    problem = as_problem(np.eye(4))
+    with pytest.raises(PlannerError):
+        refine(problem, order, endpoints, start)
+
+
+@pytest.mark.parametrize("endpoints", list(Endpoints))
+def test_search_bookkeeping_stays_exact(endpoints):
+    """White box: positions, cached edge lengths and the tracked length change stay exact.
+
+    The final never-longer guard in refine would hide a bookkeeping error; this does not.
+    """
+    from planner import local_search as ls
+
+    rng = np.random.default_rng(13)
+    problem = as_problem(rng.random((300, 2)) * 1000.0)
+    start = None if endpoints is Endpoints.FREE else 7
+    order = initial_order(rng, 300, endpoints, start)
+    closed = endpoints is Endpoints.CLOSED
+    depot = -1 if closed else 300
+    fixed = start if endpoints is Endpoints.FIXED_START else None
+    dist, scale = ls._distance_function(problem, depot, fixed)
+    cand, cand_d = ls._candidate_lists(problem, dist, depot, fixed)
+    cycle = order.tolist() if closed else [depot] + order.tolist()
+    search = ls._Search(cycle, cand, cand_d, dist, eps=1e-10 * scale, deadline=None)
+    search.descend(cycle)
+    search.iterate(500, np.random.default_rng(0))
+
+    tour = search.tour.tolist()
+    assert [search.pos[v] for v in tour] == list(range(len(tour)))
+    edges = [dist(u, v) for u, v in zip(tour, tour[1:] + tour[:1])]
+    np.testing.assert_allclose(search.edge.tolist(), edges, rtol=0, atol=1e-9)
+    result = ls._unroll(tour, depot, start, endpoints)
+    change = length(problem, result, endpoints) - length(problem, order, endpoints)
+    assert search.length_change == pytest.approx(change, rel=1e-9)
