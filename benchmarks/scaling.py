@@ -9,7 +9,7 @@ research-only licence, never a project dependency), LKH as the reference:
 * larger n: LKH's closed tour with its longest edge removed, an open path a little
   longer than LKH's open optimum would be, so the excess shown is a slight flattery.
 
-    python benchmarks/scaling.py [--sizes 16 100 1000 10000 100000] [--lkh-max-n 10000]
+    python benchmarks/scaling.py [--sizes 16 100 1000 10000 100000] [--lkh-max-n 1000]
 """
 
 from __future__ import annotations
@@ -90,7 +90,8 @@ def measure(algorithm: str, n: int, seed: int) -> tuple[float, float, float]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 100, 1000, 10_000, 100_000])
-    parser.add_argument("--lkh-max-n", type=int, default=10_000, help="largest n given to LKH")
+    # LKH (runs=1) takes ~5 s at n = 1,000 and ~37 min at 10,000 on this machine.
+    parser.add_argument("--lkh-max-n", type=int, default=1000, help="largest n given to LKH")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
     try:

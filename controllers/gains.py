@@ -22,10 +22,9 @@ from dataclasses import dataclass, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from controllers.errors import ParameterError
 from controllers.pid import PIDGains
+from planner.yamlfile import YamlFileError, read_yaml
 
 DEFAULT_GAINS_PATH = Path(__file__).resolve().with_name("gains.yaml")
 
@@ -140,43 +139,16 @@ class CascadeGains:
         )
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe loader that refuses duplicate keys instead of keeping the last one."""
-
-
-def _mapping_without_duplicates(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
-    seen = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
-        seen.add(key)
-    return loader.construct_mapping(node, deep=deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
-
-
 def read_gains_file(path: str | Path) -> dict[str, Any]:
     """Read a gains YAML file (safe loader, no duplicate keys) as a mapping.
 
     Raises:
         GainsError: missing or unreadable file, malformed YAML, not a mapping.
     """
-    path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise GainsError(path, "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise GainsError(path, "", f"cannot read file ({err.__class__.__name__})") from None
-    try:
-        doc = yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise GainsError(path, "", f"malformed YAML{where}: {problem}") from None
+        doc = read_yaml(path)
+    except YamlFileError as err:
+        raise GainsError(path, "", err.problem) from None
     if doc is None:
         return {}
     if not isinstance(doc, dict):

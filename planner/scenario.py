@@ -31,16 +31,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
+from planner import yamlfile
 from planner.geodesy import LocalENU, geodetic_to_ecef, geodetic_to_ecef_paper_eq1_as_printed
 from planner.problem import Endpoints
 
 ALGORITHM_NAMES = ("improved_prim", "prim", "exact", "best")
 MAX_TARGETS = 100_000
 
-TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets")
+# Top-level keys of the flight simulation (``python -m sim.run``). sim.scenario validates
+# them; the planner accepts them and ignores their content.
+SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed")
+TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets") + SIM_SECTIONS
 PLANNER_KEYS = ("algorithm", "endpoints", "start")
 GEODETIC_KEYS = ("lon", "lat", "h")
 LOCAL_KEYS = ("x", "y", "z")
@@ -123,45 +126,16 @@ class Scenario:
     targets: Targets
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses duplicate mapping keys instead of keeping the last."""
-
-
-def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
-    seen = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
-            )
-        seen.add(key)
-    return loader.construct_mapping(node, deep=deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-
-
 def read_yaml(path: str | Path) -> Any:
     """Read a YAML file safely (no object-constructing tags, no duplicate keys).
 
     Raises:
         ScenarioError: a missing or unreadable file, malformed YAML.
     """
-    path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(path, "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScenarioError(path, "", f"cannot read file ({err.__class__.__name__})") from None
-    try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise ScenarioError(path, "", f"malformed YAML{where}: {problem}") from None
+        return yamlfile.read_yaml(path)
+    except yamlfile.YamlFileError as err:
+        raise ScenarioError(path, "", err.problem) from None
 
 
 def load_scenario(path: str | Path) -> Scenario:
