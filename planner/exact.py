@@ -3,7 +3,8 @@
 ``cost[S, k]`` is the length of the shortest path that visits exactly the vertex set
 ``S`` and ends at ``k``. Paths grow one vertex at a time,
 ``cost[S, k] = min_j cost[S - {k}, j] + d[j, k]``, evaluated for all sets of one size at
-once with numpy. Time O(2^n n^2), memory O(2^n n): 8 MB of float64 costs at n = 16.
+once with numpy. Time O(2^n n^2), memory O(2^n n): 8 MB of float64 costs at n = 16. With a fixed start only the
+sets that contain it are evaluated, half the work.
 
 Endpoint modes: a free path starts from every singleton ``{v}``; a fixed start only from
 ``{start}``; a closed tour is a fixed-start path plus the return edge, minimised over the
@@ -64,13 +65,21 @@ def _held_karp(d: np.ndarray, endpoints: Endpoints, start: int | None) -> list[i
         cost[bits[start], start] = 0.0
 
     masks = np.arange(1 << n, dtype=np.int64)
+    if start is not None:
+        masks = masks[(masks & bits[start]) != 0]  # paths from a fixed start contain it
     size = np.bitwise_count(masks)
+    flat = cost.reshape(-1)
+    d_to = np.ascontiguousarray(d.T)  # d_to[k] = distances into k
     for m in range(2, n + 1):
         layer = masks[size == m]
         for k in range(n):
+            if k == start:
+                continue  # a path never returns to its start
             sets = layer[(layer & bits[k]) != 0]
             # Ends j outside S - {k} hold inf, so the min runs over S - {k} alone.
-            cost[sets, k] = np.min(cost[sets ^ bits[k]] + d[:, k], axis=1)
+            via = np.take(cost, sets ^ bits[k], axis=0)
+            via += d_to[k]
+            flat[sets * n + k] = via.min(axis=1)
 
     last_cost = cost[full].copy()
     if endpoints is Endpoints.CLOSED:
