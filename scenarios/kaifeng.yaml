@@ -1,10 +1,20 @@
 # Eleven reconnaissance targets on the Henan University campus, Kaifeng: the paper's
 # Table 4 (longitude and latitude in degrees, CGCS2000, height 0 m).
+# Flight (python -m sim.run; python -m planner ignores these sections): the route is
+# planned from the take-off point (home, here target A) with the paper's improved Prim,
+# flown at 30 m above home at up to 10 m/s, with a 2 s hold over each target.
 name: kaifeng
 description: Henan University, Kaifeng - the paper's eleven test targets (Table 4)
 planner:
   algorithm: improved_prim
-  endpoints: free
+mission:
+  cruise_altitude_m: 30
+  speed_m_s: 10
+  accel_m_s2: 3
+  dwell_s: 2
+  acceptance_radius_m: 5
+  return_home: false
+seed: 1
 targets:
   - {name: A, lon: 114.3194, lat: 34.8249}
   - {name: B, lon: 114.3191, lat: 34.8253}

@@ -1,0 +1,167 @@
+"""From a scenario to a flight plan: the visiting order and the waypoints to fly.
+
+World frame: ENU with its origin at the home point on the ground (for geodetic
+scenarios the planner's frame; for local ones the file's x/y minus home's).
+
+Planning (the order of the targets):
+
+* Default: from the take-off point. Home is added as vertex 0 and the route planned
+  with a fixed start there (``Endpoints.FIXED_START``, start 0); with ``return_home``, a
+  closed tour through home (``Endpoints.CLOSED``, start 0), which is the shortest way
+  back by construction.
+* A scenario that sets ``planner.endpoints`` is planned as the planner plans it, over
+  the targets alone: ``free`` (the paper's open path; flown from the end nearer home),
+  ``fixed_start`` (from ``planner.start``) or ``closed`` (the tour flown from
+  ``planner.start`` back to it). The vehicle flies from home to the first target.
+
+Waypoints: each target's east/north at ``cruise_altitude_m`` above home. The cruise
+path runs from the top of the climb over home through the waypoints (and back over home
+with ``return_home``); its length is the planned length the flight is compared with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner import ALGORITHMS
+from planner.problem import Endpoints, PlannerError
+from planner.route import Route
+from sim.scenario import SimScenario
+
+
+@dataclass(frozen=True)
+class FlightPlan:
+    """The cruise to fly.
+
+    Attributes:
+        names: target names in visiting order (a closed tour's start repeated at the end
+            when the tour closes on a target).
+        targets_enu_m: the targets' positions in the world frame, visiting order, m, (n, 3).
+        waypoints_enu_m: the points flown over, one per entry of ``names``, m, (n, 3).
+        home_enu_m: the take-off point on the ground (the world origin), m, (3,).
+        return_home: whether the vehicle flies home and lands there.
+        route: the planner's result (indices into the planned vertices).
+        algorithm: planner algorithm name.
+        endpoints: the endpoint mode planned with.
+        from_home: whether home was a vertex of the planned problem.
+        cruise_altitude_m: height of the waypoints above home, m.
+    """
+
+    names: tuple[str, ...]
+    targets_enu_m: NDArray
+    waypoints_enu_m: NDArray
+    home_enu_m: NDArray
+    return_home: bool
+    route: Route
+    algorithm: str
+    endpoints: Endpoints
+    from_home: bool
+    cruise_altitude_m: float
+
+    @property
+    def n_visits(self) -> int:
+        """Number of target visits (a target of a closed tour flown twice counts twice)."""
+        return len(self.names)
+
+    @property
+    def top_of_climb_enu_m(self) -> NDArray:
+        """The end of the take-off, over home, m, (3,)."""
+        return self.home_enu_m + np.array([0.0, 0.0, self.cruise_altitude_m])
+
+    @property
+    def cruise_path_enu_m(self) -> NDArray:
+        """The path at cruise altitude: top of climb, waypoints, (top over home), m, (k, 3)."""
+        pts = [self.top_of_climb_enu_m, *self.waypoints_enu_m]
+        if self.return_home:
+            pts.append(self.top_of_climb_enu_m)
+        return np.array(pts)
+
+    @property
+    def landing_point_enu_m(self) -> NDArray:
+        """Where the vehicle lands (on the ground), m, (3,)."""
+        last = self.cruise_path_enu_m[-1]
+        return np.array([last[0], last[1], self.home_enu_m[2]])
+
+    @property
+    def full_path_enu_m(self) -> NDArray:
+        """The whole planned path: home on the ground, the cruise path, the landing point, m, (k + 2, 3)."""
+        return np.vstack([self.home_enu_m, self.cruise_path_enu_m, self.landing_point_enu_m])
+
+    @property
+    def planned_length_m(self) -> float:
+        """Length of the cruise path, m (take-off climb and landing descent excluded)."""
+        return _path_length(self.cruise_path_enu_m)
+
+    @property
+    def climb_m(self) -> float:
+        """Height of the take-off climb, m."""
+        return self.cruise_altitude_m
+
+    @property
+    def descent_m(self) -> float:
+        """Height of the landing descent, m."""
+        return float(self.cruise_path_enu_m[-1, 2] - self.home_enu_m[2])
+
+
+def _path_length(points: NDArray) -> float:
+    if len(points) < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+
+
+def plan_flight(sim: SimScenario, algorithm: str | None = None) -> FlightPlan:
+    """Plan the order of the targets and build the waypoints.
+
+    Args:
+        sim: the scenario.
+        algorithm: a planner algorithm name overriding the scenario's.
+
+    Returns:
+        The flight plan.
+
+    Raises:
+        PlannerError: the planner refused (e.g. ``exact`` above its size limit).
+    """
+    cfg = sim.scenario.planner
+    name = algorithm or cfg.algorithm
+    if name not in ALGORITHMS:
+        raise PlannerError(f"unknown planner algorithm {name!r}")
+    plan_fn = ALGORITHMS[name]
+    targets = sim.targets_world_m
+    names = sim.scenario.targets.names
+    home = np.zeros(3)
+    return_home = sim.mission.return_home
+    if sim.endpoints_given:
+        endpoints, start = cfg.endpoints, cfg.start
+        route = plan_fn(targets, endpoints, start)
+        order = list(route.order)
+        if endpoints is Endpoints.FREE:
+            # Either end may begin an open path: take the one nearer home.
+            if np.linalg.norm(targets[order[-1], :2]) < np.linalg.norm(targets[order[0], :2]):
+                order.reverse()
+        elif endpoints is Endpoints.CLOSED:
+            order.append(order[0])
+        from_home = False
+    else:
+        endpoints = Endpoints.CLOSED if return_home else Endpoints.FIXED_START
+        route = plan_fn(np.vstack([home, targets]), endpoints, 0)
+        order = [i - 1 for i in route.order[1:]]
+        from_home = True
+    pts = targets[order]
+    waypoints = pts.copy()
+    waypoints[:, 2] = home[2] + sim.mission.cruise_altitude_m
+    return FlightPlan(
+        names=tuple(names[i] for i in order),
+        targets_enu_m=pts,
+        waypoints_enu_m=waypoints,
+        home_enu_m=home,
+        return_home=return_home,
+        route=route,
+        algorithm=name,
+        endpoints=endpoints,
+        from_home=from_home,
+        cruise_altitude_m=sim.mission.cruise_altitude_m,
+    )

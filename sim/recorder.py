@@ -1,0 +1,389 @@
+"""The flight recording: one rerun ``.rrd`` per flight (the only module importing rerun).
+
+Samples are buffered in numpy arrays and written with ``send_columns`` in chunks of
+``CHUNK_ROWS`` rows on the ``sim_time`` timeline (seconds from power-on), so recording
+costs little of the run (``rr.log`` per sample would cost more than the physics). The
+file is complete after :meth:`FlightRecorder.close` (flush, then disconnect: the footer
+is written), which ``python -m sim.run`` calls in a ``finally`` on normal exit, failure,
+Ctrl-C and SIGTERM.
+
+Layout (entity paths; world frame ENU, metres, origin at home on the ground)::
+
+    world                       view coordinates: right-handed, z up (static)
+    world/ground                the ground plane around the route (static)
+    world/home                  the take-off point (static)
+    world/targets               targets on the ground, labelled "k: name" in visiting order (static)
+    world/targets/drop_lines    vertical lines from each target up to its waypoint (static)
+    world/route                 the planned path: climb, waypoints in order, landing (static)
+    world/vehicle               true pose: Transform3D(translation, quaternion xyzw)
+    world/vehicle/body          hub, arms and rotor disks, drawn BODY_DRAW_SCALE x enlarged (static)
+    world/trajectory            true position (the 3-D view shows all of it up to the cursor)
+    world/estimate              the estimated position the controller flew on
+    world/gps                   GPS fixes, back in ENU
+    plots/position/{east,north,up}      [true, setpoint, estimate], m
+    plots/position/{east,north,up}/gps  GPS fix (antenna), m, at the fixes' times of validity
+    plots/attitude/{roll,pitch,yaw}     [true, estimate], deg (ZYX Euler angles, ENU/FLU)
+    plots/rotor_thrust          actual (lagged) thrust of rotors 0-3, N
+    plots/cross_track           distance from the planned segment being flown, m
+    plots/path_length           [planned so far (behind the setpoint), flown so far (true)], m
+    plots/speed                 true [horizontal, vertical] speed, m/s
+    plots/nav_error             estimate - truth, [horizontal, vertical], m
+    plots/gps_error             fix - true antenna position, [east, north, up], m
+    plots/wind                  air velocity, [east, north, up], m/s
+    events                      mission events (TextLog: take-off, targets reached, landing, ...)
+
+A blueprint is stored with the recording: the 3-D view and the events on the left, the
+time series in tabs on the right.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from numpy.typing import NDArray
+
+from sim.mission import MissionEvent
+from sim.plan import FlightPlan
+from sim.scenario import SimScenario
+from sim.state import VehicleState
+from sim.summary import FlightSummary
+from sim.vehicle import VehicleParams
+
+APPLICATION_ID = "prim_uav_testbed"
+TIMELINE = "sim_time"
+# Rows per send_columns chunk: 1,000 samples are 20 s of flight at 50 Hz.
+CHUNK_ROWS = 1000
+# The vehicle is 0.45 m across in a scene of a kilometre: its body is drawn enlarged so
+# that its attitude can be seen (the pose is true; only the drawing is scaled).
+BODY_DRAW_SCALE = 10.0
+# The viewer's default gRPC port, and how long the end of a run waits for it, s.
+VIEWER_PORT = 9876
+STREAM_FLUSH_TIMEOUT_S = 5.0
+# Margin of the ground plane around the route, m.
+GROUND_MARGIN_M = 50.0
+_LEVELS = {"info": "INFO", "warn": "WARN", "error": "ERROR"}
+_RED, _GREEN, _BLUE, _GREY = [220, 60, 50], [60, 170, 70], [60, 110, 220], [150, 150, 150]
+_ORANGE, _PURPLE = [240, 150, 30], [150, 80, 200]
+
+# Columns of the sample buffer.
+_T = 0
+_POS = slice(1, 4)
+_QUAT = slice(4, 8)  # true attitude, w x y z
+_VEL = slice(8, 11)
+_EST_POS = slice(11, 14)
+_EST_QUAT = slice(14, 18)
+_SP = slice(18, 21)
+_THRUST = slice(21, 25)
+_WIND = slice(25, 28)
+_CT, _PLANNED, _FLOWN = 28, 29, 30
+_N_COLS = 31
+# GPS buffer: time of validity, fix (3), true antenna (3).
+_GPS_COLS = 7
+
+
+def blueprint() -> rrb.Blueprint:
+    """The default layout of a flight recording."""
+    trail = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.cursor_relative())
+
+    def series(origin: str, name: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(origin=origin, name=name)
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="world", name="flight (ENU, m)", time_ranges=[trail]),
+                rrb.TextLogView(origin="events", name="mission events"),
+                row_shares=[3, 1],
+            ),
+            rrb.Tabs(
+                rrb.Vertical(series("plots/position/east", "east: true / setpoint / estimate / GPS, m"),
+                             series("plots/position/north", "north, m"),
+                             series("plots/position/up", "up, m"), name="position"),
+                rrb.Vertical(series("plots/attitude/roll", "roll: true / estimate, deg"),
+                             series("plots/attitude/pitch", "pitch, deg"),
+                             series("plots/attitude/yaw", "yaw, deg"), name="attitude"),
+                rrb.Vertical(series("plots/rotor_thrust", "rotor thrust, N"),
+                             series("plots/cross_track", "cross-track error, m"),
+                             series("plots/path_length", "path length: planned / flown so far, m"),
+                             series("plots/speed", "speed, m/s"), name="flight"),
+                rrb.Vertical(series("plots/gps_error", "GPS fix - truth, m"),
+                             series("plots/nav_error", "estimate - truth, m"),
+                             series("plots/wind", "wind, m/s"), name="navigation"),
+            ),
+            column_shares=[3, 2],
+        ),
+    )
+
+
+def _port_open(port: int) -> bool:
+    """Whether something accepts TCP connections on localhost:port."""
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def euler_zyx_deg(quat_wxyz: NDArray) -> NDArray:
+    """Roll, pitch, yaw (ZYX Euler angles) of quaternions world <- body, deg, (n, 3)."""
+    w, x, y, z = quat_wxyz.T
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.degrees(np.column_stack([roll, pitch, yaw]))
+
+
+def wxyz_to_xyzw(quat_wxyz: NDArray) -> NDArray:
+    """MuJoCo's quaternion order to rerun's, (n, 4)."""
+    return quat_wxyz[:, [1, 2, 3, 0]]
+
+
+class FlightRecorder:
+    """Writes a flight to a ``.rrd`` file (and to a viewer with ``spawn``).
+
+    Implements :class:`sim.flight.FlightLog`. Use as a context manager, or call
+    :meth:`close` in a ``finally``.
+
+    Args:
+        path: the ``.rrd`` file to write.
+        spawn: also stream to a rerun viewer started now (best effort: a machine that
+            cannot run one records to the file only, see :attr:`spawn_error`).
+        recording_name: shown by the viewer.
+    """
+
+    def __init__(self, path: str | Path, *, spawn: bool = False, recording_name: str | None = None) -> None:
+        self.path = Path(path)
+        self.rec = rr.RecordingStream(APPLICATION_ID)
+        self.spawn_error: str | None = None
+        bp = blueprint()
+        self._streaming = False
+        if spawn:
+            try:
+                self.rec.spawn(port=VIEWER_PORT, connect=False)
+                if not _port_open(VIEWER_PORT):
+                    raise RuntimeError(f"the viewer did not open port {VIEWER_PORT} (no display?)")
+                self.rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"),
+                                   default_blueprint=bp)
+                self._streaming = True
+            except Exception as err:  # no viewer here: record to the file only
+                first_line = (str(err).strip().splitlines() or [""])[0]
+                self.spawn_error = f"{type(err).__name__}: {first_line}"
+        if not self._streaming:
+            self.rec.save(str(self.path), default_blueprint=bp)
+        if recording_name:
+            self.rec.send_recording_name(recording_name)
+        self._buf = np.empty((CHUNK_ROWS, _N_COLS))
+        self._n = 0
+        self._gps = np.empty((CHUNK_ROWS, _GPS_COLS))
+        self._n_gps = 0
+        self.samples = 0
+        self._closed = False
+
+    # -- FlightLog -----------------------------------------------------------------------
+
+    def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:
+        """Log the static scene: ground, home, targets, route, vehicle body, series styles."""
+        rec = self.rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        path = plan.full_path_enu_m
+        pts = np.vstack([path, plan.targets_enu_m])
+        lo, hi = pts[:, :2].min(axis=0) - GROUND_MARGIN_M, pts[:, :2].max(axis=0) + GROUND_MARGIN_M
+        rec.log("world/ground", rr.Boxes3D(centers=[[*(lo + hi) / 2.0, -0.05]], half_sizes=[[*(hi - lo) / 2.0, 0.05]],
+                                           colors=[[90, 120, 80, 255]], fill_mode="solid"), static=True)
+        rec.log("world/home", rr.Points3D([plan.home_enu_m], labels=["home"], radii=1.5, colors=[_GREY]),
+                static=True)
+        labels = [f"{k}: {name}" for k, name in enumerate(plan.names, start=1)]
+        rec.log("world/targets", rr.Points3D(plan.targets_enu_m, labels=labels, radii=2.0, colors=[_ORANGE]),
+                static=True)
+        drops = [[t, w] for t, w in zip(plan.targets_enu_m, plan.waypoints_enu_m)]
+        rec.log("world/targets/drop_lines", rr.LineStrips3D(drops, radii=0.15, colors=[_GREY]), static=True)
+        rec.log("world/route", rr.LineStrips3D([path], radii=0.4, colors=[_ORANGE], labels=["planned route"]),
+                static=True)
+        self._log_body(params)
+        styles = {
+            "world/trajectory": rr.Points3D.from_fields(radii=0.3, colors=[_BLUE]),
+            "world/estimate": rr.Points3D.from_fields(radii=0.2, colors=[_PURPLE]),
+            "world/gps": rr.Points3D.from_fields(radii=0.4, colors=[_RED]),
+        }
+        for entity, style in styles.items():
+            rec.log(entity, style, static=True)
+        three = [_BLUE, _ORANGE, _PURPLE]
+        for axis in ("east", "north", "up"):
+            rec.log(f"plots/position/{axis}", rr.SeriesLines(names=["true", "setpoint", "estimate"], colors=three),
+                    static=True)
+            rec.log(f"plots/position/{axis}/gps", rr.SeriesPoints(names=["GPS fix"], colors=[_RED], marker_sizes=2.0),
+                    static=True)
+        for axis in ("roll", "pitch", "yaw"):
+            rec.log(f"plots/attitude/{axis}", rr.SeriesLines(names=["true", "estimate"], colors=[_BLUE, _PURPLE]),
+                    static=True)
+        rec.log("plots/rotor_thrust", rr.SeriesLines(names=[f"rotor {i}" for i in range(4)],
+                                                      colors=[_RED, _GREEN, _BLUE, _ORANGE]), static=True)
+        rec.log("plots/cross_track", rr.SeriesLines(names=["cross-track"], colors=[_RED]), static=True)
+        rec.log("plots/path_length", rr.SeriesLines(names=["planned so far", "flown so far"], colors=[_ORANGE, _BLUE]),
+                static=True)
+        rec.log("plots/speed", rr.SeriesLines(names=["horizontal", "vertical"], colors=[_BLUE, _GREEN]), static=True)
+        rec.log("plots/nav_error", rr.SeriesLines(names=["horizontal", "vertical"], colors=[_PURPLE, _GREEN]),
+                static=True)
+        enu3 = [_RED, _GREEN, _BLUE]
+        rec.log("plots/gps_error", rr.SeriesPoints(names=["east", "north", "up"], colors=enu3, marker_sizes=2.0),
+                static=True)
+        rec.log("plots/wind", rr.SeriesLines(names=["east", "north", "up"], colors=enu3), static=True)
+
+    def _log_body(self, params: VehicleParams) -> None:
+        rec = self.rec
+        rec.log("world/vehicle/body", rr.Transform3D(scale=BODY_DRAW_SCALE), static=True)
+        rotors = params.rotor_pos_body_m
+        rec.log("world/vehicle/body/arms", rr.LineStrips3D([[[0.0, 0.0, 0.0], r] for r in rotors], radii=0.012,
+                                                           colors=[[40, 40, 40]]), static=True)
+        # Rotor disks: radius from the arm length, front rotors red (PX4 colours the front).
+        arm = float(np.linalg.norm(rotors[0, :2]))
+        radius = 0.55 * arm
+        a = np.linspace(0.0, 2.0 * math.pi, 25)
+        circle = np.column_stack([radius * np.cos(a), radius * np.sin(a), np.zeros_like(a)])
+        disks = [circle + r for r in rotors]
+        colors = [_RED if r[0] > 0 else _GREY for r in rotors]
+        rec.log("world/vehicle/body/rotors", rr.LineStrips3D(disks, radii=0.008, colors=colors), static=True)
+        rec.log("world/vehicle/body/hub", rr.Boxes3D(half_sizes=[[0.07, 0.07, 0.02]], colors=[[50, 50, 60]],
+                                                     fill_mode="solid"), static=True)
+
+    def sample(
+        self,
+        time_s: float,
+        truth: VehicleState,
+        estimate: VehicleState,
+        setpoint_enu_m: NDArray,
+        thrust_n: NDArray,
+        wind_enu_m_s: NDArray,
+        cross_track_m: float,
+        planned_so_far_m: float,
+        flown_so_far_m: float,
+    ) -> None:
+        """Buffer one sample (written when the chunk is full, or at :meth:`close`).
+
+        Args:
+            time_s: simulated time, s.
+            truth, estimate: the true and the estimated state.
+            setpoint_enu_m: position setpoint, m, (3,) (NaN before arming).
+            thrust_n: actual rotor thrusts, N, (4,).
+            wind_enu_m_s: air velocity, m/s, (3,).
+            cross_track_m: distance from the planned segment, m.
+            planned_so_far_m, flown_so_far_m: path lengths, m.
+        """
+        row = self._buf[self._n]
+        row[_T] = time_s
+        row[_POS] = truth.pos_enu_m
+        row[_QUAT] = truth.quat_wxyz
+        row[_VEL] = truth.vel_enu_m_s
+        row[_EST_POS] = estimate.pos_enu_m
+        row[_EST_QUAT] = estimate.quat_wxyz
+        row[_SP] = setpoint_enu_m
+        row[_THRUST] = thrust_n
+        row[_WIND] = wind_enu_m_s
+        row[_CT], row[_PLANNED], row[_FLOWN] = cross_track_m, planned_so_far_m, flown_so_far_m
+        self._n += 1
+        self.samples += 1
+        if self._n == CHUNK_ROWS:
+            self._flush_samples()
+
+    def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
+        """Buffer one GPS fix (ENU) at its time of validity, with the true antenna position."""
+        row = self._gps[self._n_gps]
+        row[0] = time_s
+        row[1:4] = fix_enu_m
+        row[4:7] = truth_enu_m
+        self._n_gps += 1
+        if self._n_gps == CHUNK_ROWS:
+            self._flush_gps()
+
+    def event(self, event: MissionEvent) -> None:
+        """Log one mission event (events are rare: logged at once)."""
+        self.rec.send_columns(
+            "events",
+            indexes=[rr.TimeColumn(TIMELINE, duration=[event.time_s])],
+            columns=rr.TextLog.columns(text=[f"{event.kind}: {event.message}"], level=[_LEVELS[event.level]]),
+        )
+
+    def end(self, summary: FlightSummary) -> None:
+        """Write what is buffered (the file is finished by :meth:`close`)."""
+        self.flush()
+
+    # -- writing -----------------------------------------------------------------------
+
+    def flush(self) -> None:
+        """Send every buffered sample and fix."""
+        self._flush_samples()
+        self._flush_gps()
+
+    def close(self) -> None:
+        """Flush and disconnect: the file is complete. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.flush()
+        finally:
+            try:
+                # A viewer that went away must not hang the run: the gRPC sink's flush
+                # would wait for it forever. The file sink is flushed by the disconnect.
+                self.rec.flush(timeout_sec=STREAM_FLUSH_TIMEOUT_S if self._streaming else math.inf)
+            except RuntimeError:
+                pass
+            self.rec.disconnect()
+
+    def __enter__(self) -> FlightRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _send(self, entity: str, times: rr.TimeColumn, columns) -> None:
+        self.rec.send_columns(entity, indexes=[times], columns=columns)
+
+    def _flush_samples(self) -> None:
+        n = self._n
+        if n == 0:
+            return
+        b = self._buf[:n]
+        self._n = 0
+        times = rr.TimeColumn(TIMELINE, duration=b[:, _T])
+        pos, est, sp = b[:, _POS], b[:, _EST_POS], b[:, _SP]
+        self._send("world/vehicle", times,
+                   rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(b[:, _QUAT])))
+        self._send("world/trajectory", times, rr.Points3D.columns(positions=pos))
+        self._send("world/estimate", times, rr.Points3D.columns(positions=est))
+        for i, axis in enumerate(("east", "north", "up")):
+            self._send(f"plots/position/{axis}", times,
+                       rr.Scalars.columns(scalars=np.column_stack([pos[:, i], sp[:, i], est[:, i]])))
+        true_deg, est_deg = euler_zyx_deg(b[:, _QUAT]), euler_zyx_deg(b[:, _EST_QUAT])
+        for i, axis in enumerate(("roll", "pitch", "yaw")):
+            self._send(f"plots/attitude/{axis}", times,
+                       rr.Scalars.columns(scalars=np.column_stack([true_deg[:, i], est_deg[:, i]])))
+        self._send("plots/rotor_thrust", times, rr.Scalars.columns(scalars=b[:, _THRUST]))
+        self._send("plots/cross_track", times, rr.Scalars.columns(scalars=b[:, _CT]))
+        self._send("plots/path_length", times, rr.Scalars.columns(scalars=b[:, [_PLANNED, _FLOWN]]))
+        vel = b[:, _VEL]
+        self._send("plots/speed", times,
+                   rr.Scalars.columns(scalars=np.column_stack([np.hypot(vel[:, 0], vel[:, 1]), vel[:, 2]])))
+        err = est - pos
+        self._send("plots/nav_error", times,
+                   rr.Scalars.columns(scalars=np.column_stack([np.hypot(err[:, 0], err[:, 1]), err[:, 2]])))
+        self._send("plots/wind", times, rr.Scalars.columns(scalars=b[:, _WIND]))
+
+    def _flush_gps(self) -> None:
+        n = self._n_gps
+        if n == 0:
+            return
+        g = self._gps[:n]
+        self._n_gps = 0
+        times = rr.TimeColumn(TIMELINE, duration=g[:, 0])
+        fix, truth = g[:, 1:4], g[:, 4:7]
+        self._send("world/gps", times, rr.Points3D.columns(positions=fix))
+        for i, axis in enumerate(("east", "north", "up")):
+            self._send(f"plots/position/{axis}/gps", times, rr.Scalars.columns(scalars=fix[:, i]))
+        self._send("plots/gps_error", times, rr.Scalars.columns(scalars=fix - truth))

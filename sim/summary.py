@@ -1,0 +1,151 @@
+"""The result of a flight: a typed summary, its JSON form and its table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sim.mission import MissionEvent, Status, Visit
+
+# Fields that depend on the machine, not on the flight: left out when two runs are
+# compared for determinism.
+WALL_CLOCK_FIELDS = ("wall_time_s", "real_time_factor")
+
+
+@dataclass(frozen=True)
+class FlightSummary:
+    """What a flight achieved.
+
+    Attributes:
+        scenario: the scenario's name.
+        status: how the mission ended; ``message`` says why.
+        seed: the seed of the sensors' noise and the turbulence.
+        truth: whether the controller flew on the ground truth instead of the estimate.
+        algorithm, endpoints: how the route was planned; ``order`` the target names in
+            visiting order.
+        targets_total: number of distinct targets.
+        targets_reached: distinct targets reached (true position within the acceptance radius).
+        planned_length_m: length of the planned cruise path at cruise altitude (top of
+            climb, waypoints, back over home if asked), m; ``route_length_m`` the
+            planner's own figure for its route.
+        climb_m, descent_m: planned heights of the take-off and the landing (of the
+            body origin, from and to its landed height), m.
+        flown_length_m: 3-D length of the true path from arming to landing, sampled at
+            the navigator's rate (50 Hz by default), m.
+        mission_time_s: arming to landing (or to the failure), s;
+            ``estimated_mission_time_s`` the plan's estimate (alignment included).
+        sim_time_s: simulated time of the run, from power-on, s.
+        wall_time_s: wall-clock time of the flight loop, s; ``real_time_factor`` =
+            sim_time_s / wall_time_s.
+        max_cross_track_m, rms_cross_track_m: distance of the true position from the
+            planned segment being flown, while armed, m.
+        energy_j: integral of the rotors' ideal induced power (see :mod:`sim.energy`),
+            J; ``mean_power_w`` = energy_j / mission_time_s.
+        nav_error_max_h_m, nav_error_rms_h_m: horizontal error of the estimate the
+            controller flew on, while armed, m (0 on truth).
+        touchdown_speed_m_s: vertical speed at touchdown, m/s (None: no touchdown).
+        visits: targets reached, in order, with time and closest approach.
+        missed: targets given up.
+        events: the mission's events.
+        recording: the ``.rrd`` path, or None.
+        pose_samples: number of samples recorded.
+        physics_rate_hz, imu_rate_hz, navigator_rate_hz: the rates flown.
+    """
+
+    scenario: str
+    status: Status
+    message: str
+    seed: int
+    truth: bool
+    algorithm: str
+    endpoints: str
+    order: tuple[str, ...]
+    targets_total: int
+    targets_reached: int
+    planned_length_m: float
+    route_length_m: float
+    climb_m: float
+    descent_m: float
+    flown_length_m: float
+    mission_time_s: float
+    estimated_mission_time_s: float
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    max_cross_track_m: float
+    rms_cross_track_m: float
+    energy_j: float
+    mean_power_w: float
+    nav_error_max_h_m: float
+    nav_error_rms_h_m: float
+    touchdown_speed_m_s: float | None
+    visits: tuple[Visit, ...]
+    missed: tuple[str, ...]
+    events: tuple[MissionEvent, ...]
+    recording: str | None
+    pose_samples: int
+    physics_rate_hz: float
+    imu_rate_hz: float
+    navigator_rate_hz: float
+
+    def to_json(self) -> dict:
+        """The ``--summary`` JSON object: the keys of issue 5 first, then the extras."""
+        out = {
+            "status": str(self.status),
+            "targets_total": self.targets_total,
+            "targets_reached": self.targets_reached,
+            "planned_length_m": self.planned_length_m,
+            "flown_length_m": self.flown_length_m,
+            "mission_time_s": self.mission_time_s,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "real_time_factor": self.real_time_factor,
+            "max_cross_track_m": self.max_cross_track_m,
+            "visits": [{"name": v.name, "t_s": v.t_s, "miss_m": v.miss_m} for v in self.visits],
+            # Extras.
+            "message": self.message,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "truth": self.truth,
+            "planner": {"algorithm": self.algorithm, "endpoints": self.endpoints, "order": list(self.order),
+                        "route_length_m": self.route_length_m},
+            "climb_m": self.climb_m,
+            "descent_m": self.descent_m,
+            "estimated_mission_time_s": self.estimated_mission_time_s,
+            "rms_cross_track_m": self.rms_cross_track_m,
+            "energy_j": self.energy_j,
+            "energy_definition": "integral of sum(T_i^1.5) / sqrt(2 rho A): ideal induced power, arming to landing",
+            "mean_power_w": self.mean_power_w,
+            "nav_error_max_h_m": self.nav_error_max_h_m,
+            "nav_error_rms_h_m": self.nav_error_rms_h_m,
+            "touchdown_speed_m_s": self.touchdown_speed_m_s,
+            "missed": list(self.missed),
+            "events": [{"t_s": e.time_s, "kind": str(e.kind), "level": e.level, "message": e.message}
+                       for e in self.events],
+            "recording": self.recording,
+            "pose_samples": self.pose_samples,
+            "rates_hz": {"physics": self.physics_rate_hz, "imu": self.imu_rate_hz,
+                         "navigator": self.navigator_rate_hz},
+        }
+        return out
+
+    def table(self) -> str:
+        """The end-of-run table, one quantity per line."""
+        rows = [
+            ("status", f"{self.status}: {self.message}"),
+            ("targets reached", f"{self.targets_reached} / {self.targets_total}"),
+            ("route", f"{self.algorithm} ({self.endpoints}): {'-'.join(self.order)}"),
+            ("planned length", f"{self.planned_length_m:.1f} m (+ {self.climb_m:.1f} m climb, "
+                               f"{self.descent_m:.1f} m descent)"),
+            ("flown length", f"{self.flown_length_m:.1f} m"),
+            ("mission time", f"{self.mission_time_s:.1f} s (estimated {self.estimated_mission_time_s:.1f} s)"),
+            ("cross-track error", f"max {self.max_cross_track_m:.2f} m, RMS {self.rms_cross_track_m:.2f} m"),
+            ("navigation error", f"horizontal max {self.nav_error_max_h_m:.2f} m, RMS {self.nav_error_rms_h_m:.2f} m"
+                                 + (" (flown on truth)" if self.truth else "")),
+            ("energy (induced)", f"{self.energy_j / 1e3:.1f} kJ, mean {self.mean_power_w:.0f} W"),
+            ("simulated / wall", f"{self.sim_time_s:.1f} s / {self.wall_time_s:.2f} s, "
+                                 f"real-time factor {self.real_time_factor:.1f}"),
+        ]
+        if self.recording:
+            rows.append(("recording", f"{self.recording} ({self.pose_samples} samples)"))
+        width = max(len(k) for k, _ in rows)
+        return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

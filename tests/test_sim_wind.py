@@ -1,0 +1,69 @@
+"""Wind (sim/wind.py): direction convention, the 1-cos gust, Dryden-like turbulence statistics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.wind import FT_TO_M, Gust, Turbulence, WindConfig, WindModel, horizontal_wind_enu, mil_f_8785c_low_altitude
+
+
+@pytest.mark.parametrize(
+    "from_deg, expected",
+    [(270.0, [8.0, 0.0, 0.0]), (0.0, [0.0, -8.0, 0.0]), (90.0, [-8.0, 0.0, 0.0]), (180.0, [0.0, 8.0, 0.0])],
+)
+def test_a_wind_blows_away_from_the_direction_it_comes_from(from_deg, expected):
+    assert np.allclose(horizontal_wind_enu(8.0, from_deg), expected, atol=1e-12)
+
+
+def test_the_1_cos_gust_rises_to_its_peak_at_mid_duration_and_back_to_zero():
+    g = Gust(start_s=10.0, duration_s=4.0, peak_enu_m_s=[4.0, 0.0, -2.0])
+    assert g.velocity(9.99) is None and g.velocity(14.01) is None
+    assert np.allclose(g.velocity(10.0), 0.0) and np.allclose(g.velocity(14.0), 0.0, atol=1e-12)
+    assert np.allclose(g.velocity(12.0), [4.0, 0.0, -2.0])
+    assert np.allclose(g.velocity(11.0), [2.0, 0.0, -1.0])  # half way up: 1/2 (1 - cos(pi/2))
+
+
+def test_still_air_is_none_so_the_vehicle_takes_its_fast_path():
+    model = WindModel(WindConfig(), np.random.default_rng(0), 0.002)
+    assert model.sample(0.0) is None and model.sample(5.0) is None
+
+
+def test_mean_wind_plus_gust():
+    cfg = WindConfig(mean_enu_m_s=[8.0, 0.0, 0.0], gusts=(Gust(1.0, 2.0, [0.0, 3.0, 0.0]),))
+    model = WindModel(cfg, np.random.default_rng(0), 0.002)
+    assert np.allclose(model.sample(0.5), [8.0, 0.0, 0.0])
+    assert np.allclose(model.sample(2.0), [8.0, 3.0, 0.0])
+
+
+def test_mil_f_8785c_low_altitude_values_at_30_m_for_an_8_m_s_wind():
+    sigma_h, sigma_v, length_h, length_v = mil_f_8785c_low_altitude(30.0, 8.0)
+    h_ft = 30.0 / FT_TO_M  # 98.4 ft
+    k = 0.177 + 0.000823 * h_ft  # 0.258
+    assert sigma_v == pytest.approx(0.8)  # 0.1 W20
+    assert sigma_h == pytest.approx(0.8 / k**0.4) and sigma_h == pytest.approx(1.376, abs=0.002)
+    assert length_h == pytest.approx(152.4, abs=0.3)  # 500 ft
+    assert length_v == pytest.approx(30.0)
+
+
+def test_turbulence_has_the_configured_deviation_and_correlation_time():
+    # Exactly discretised, so a coarse step gives the same statistics: 0.5 s steps over
+    # 10^5 s (~3,000 correlation times horizontally) keep the test fast.
+    dt, n = 0.5, 200_000
+    turb = Turbulence(sigma_h_m_s=1.5, sigma_v_m_s=0.8, length_h_m=150.0, length_v_m=30.0)
+    model = WindModel(WindConfig(turbulence=turb, airspeed_ref_m_s=10.0), np.random.default_rng(3), dt)
+    w = np.array([model.sample(k * dt) for k in range(n)])
+    std = w.std(axis=0)
+    assert std == pytest.approx([1.5, 1.5, 0.8], rel=0.10)
+    for axis, tau_s in ((0, 15.0), (2, 3.0)):  # tau = L / V
+        lag = int(round(tau_s / dt))
+        x = w[:, axis] - w[:, axis].mean()
+        rho = float(np.mean(x[:-lag] * x[lag:]) / np.var(x))
+        assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
+
+
+def test_the_same_seed_gives_the_same_wind():
+    turb = Turbulence(1.0, 0.5, 100.0, 20.0)
+    a = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
+    b = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
+    assert all(np.array_equal(a.sample(k * 0.002), b.sample(k * 0.002)) for k in range(5000))
