@@ -387,3 +387,61 @@ class FlightRecorder:
         for i, axis in enumerate(("east", "north", "up")):
             self._send(f"plots/position/{axis}/gps", times, rr.Scalars.columns(scalars=fix[:, i]))
         self._send("plots/gps_error", times, rr.Scalars.columns(scalars=fix - truth))
+
+
+# -- python -m sim.tune --out: predicted and flown step responses (issue 6) ----------------
+# Appended for sim/tune.py (sim/tuning.py's TuningReport, read by duck typing so that this
+# module imports nothing of the tuning code); nothing above uses it.
+#
+# Layout, on the TUNE_TIMELINE timeline (seconds from the step), in each loop's unit:
+#     tune/<loop>/linear      the linear model's step response, at the loop's sample instants
+#     tune/<loop>/mujoco      the same step flown in MuJoCo, every physics step
+#     tune/<loop>/setpoint    the step
+#     tune/summary            the table of python -m sim.tune (TextDocument, static)
+
+TUNE_TIMELINE = "step_time"
+
+
+def tuning_blueprint(loops: list[tuple[str, str]]) -> rrb.Blueprint:
+    """One time-series view per loop (``(name, unit)`` pairs) beside the summary table."""
+    views = [rrb.TimeSeriesView(origin=f"tune/{name}", name=f"{name}: linear / MuJoCo / step, {unit}")
+             for name, unit in loops]
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Grid(*views), rrb.TextDocumentView(origin="tune/summary", name="margins"),
+                       column_shares=[3, 1]),
+    )
+
+
+def record_tuning(path: str | Path, report) -> None:
+    """Write each loop's predicted and simulated step responses to a ``.rrd`` file.
+
+    Args:
+        path: the file (complete on return).
+        report: a ``sim.tuning.TuningReport``: ``loops`` rows with ``name``, ``unit``,
+            ``plan.amplitude``, ``analysis.step`` (``time_s``, unit ``response``) and
+            ``simulated`` (``time_s``, ``response``), and ``table()``.
+    """
+    rows = [r for r in report.loops if r.plan is not None]
+    rec = rr.RecordingStream(f"{APPLICATION_ID}_tune")
+    rec.save(str(path), default_blueprint=tuning_blueprint([(r.name, r.unit) for r in rows]))
+    try:
+        rec.log("tune/summary", rr.TextDocument(report.table(), media_type="text/plain"), static=True)
+        for r in rows:
+            base = f"tune/{r.name}"
+            rec.log(f"{base}/linear", rr.SeriesLines(names=["linear model"], colors=[_ORANGE]), static=True)
+            rec.log(f"{base}/mujoco", rr.SeriesLines(names=["MuJoCo"], colors=[_BLUE]), static=True)
+            rec.log(f"{base}/setpoint", rr.SeriesLines(names=["step"], colors=[_GREY]), static=True)
+            step, sim, a = r.analysis.step, r.simulated, r.plan.amplitude
+            # The prediction runs to the slowest pole's horizon: cut it where the flight ends.
+            end = float(sim.time_s[-1]) if sim is not None else float(step.time_s[-1])
+            keep = step.time_s <= end + 1e-9
+            rec.send_columns(f"{base}/linear", indexes=[rr.TimeColumn(TUNE_TIMELINE, duration=step.time_s[keep])],
+                             columns=rr.Scalars.columns(scalars=a * step.response[keep]))
+            if sim is not None:
+                rec.send_columns(f"{base}/mujoco", indexes=[rr.TimeColumn(TUNE_TIMELINE, duration=sim.time_s)],
+                                 columns=rr.Scalars.columns(scalars=sim.response))
+            rec.send_columns(f"{base}/setpoint", indexes=[rr.TimeColumn(TUNE_TIMELINE, duration=[0.0, end])],
+                             columns=rr.Scalars.columns(scalars=[a, a]))
+    finally:
+        rec.flush()
+        rec.disconnect()

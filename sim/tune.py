@@ -1,0 +1,200 @@
+"""``python -m sim.tune``: each loop's margins and predicted step beside the same step in MuJoCo.
+
+Usage::
+
+    python -m sim.tune [SCENARIO.yaml] [--loop NAME ...] [--gains FILE] [--auto]
+                       [--write FILE] [--json] [--out FILE.rrd]
+
+For every loop of the cascade (or those named with ``--loop``; see
+:data:`sim.linear_models.LOOPS`: rate_roll, rate_pitch, rate_yaw, roll, pitch, yaw,
+velocity, position, vertical_velocity, altitude) it prints the linear model's crossover,
+phase margin, both gain margins, closed-loop bandwidth, the bandwidth separation from the
+loop inside, and the predicted overshoot and settling time of a small step beside those
+of the same step flown in MuJoCo on the true state with that loop isolated.
+
+Gains: ``controllers/gains.yaml``, then the scenario's ``controller`` section (its gains
+file, inline gains and rates; the scenario's ``physics.rate_hz`` sets the timestep), then
+``--gains FILE``, each merged over the one before key by key.
+
+``--auto`` tunes every block by the method of :mod:`sim.autotune` (loop shaping on the
+same models; ``--loop`` then only selects what is reported), reports the tuned gains'
+loops, and ``--write FILE`` writes the gains reported (tuned or not) as a complete gains
+YAML that ``controllers.gains.load_gains`` and a scenario's ``controller.gains_file``
+accept. ``--json`` prints ``{"loops": {NAME: {...}}}`` instead of the table (fields: see
+:meth:`sim.tuning.LoopReport.to_json`; non-finite numbers, such as the lower gain margin
+of a loop that has none, are null). ``--out FILE.rrd`` records, per loop, the predicted
+and the flown step response on one timeline so that they overlay in the rerun viewer
+(:func:`sim.recorder.record_tuning`).
+
+Exit codes: 0 done; 1 a loop's closed loop is unstable, or ``--auto`` found no gains
+meeting its targets; 2 bad input or usage (one line on stderr naming the file and field,
+no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers, read_gains_file
+from planner.scenario import ScenarioError
+from sim.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
+from sim.linear_models import LOOPS, LinearModelError, PlantConstants
+from sim.tuning import TuningReport, evaluate
+from sim.vehicle import VehicleParams, load_model
+
+PROG = "python -m sim.tune"
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line and exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's signature
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m sim.tune``."""
+    p = _Parser(prog=PROG, description="Linear loop analysis of the cascade beside MuJoCo steps; automatic gains.")
+    p.add_argument("scenario", nargs="?", help="scenario YAML (its controller and physics sections)")
+    p.add_argument("--loop", nargs="+", action="extend", choices=list(LOOPS), metavar="NAME",
+                   help=f"loops to report (default: all): {', '.join(LOOPS)}")
+    p.add_argument("--gains", metavar="FILE", help="gains YAML merged over the defaults and the scenario's")
+    p.add_argument("--auto", action="store_true", help="tune every block (sim.autotune) and report the tuned gains")
+    p.add_argument("--write", metavar="FILE", help="write the reported gains as a complete gains YAML")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    p.add_argument("--out", metavar="FILE.rrd", help="record the linear and simulated responses with rerun")
+    return p
+
+
+def _error(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _writable(path: Path, what: str) -> str | None:
+    if path.is_dir():
+        return f"{what} {path}: is a directory"
+    if not path.parent.is_dir():
+        return f"{what} {path}: directory {path.parent} does not exist"
+    return None
+
+
+def _load(args) -> tuple:
+    """The compiled model, the gains and their source name (raises ScenarioError/GainsError)."""
+    model = load_model()
+    layers = [(str(DEFAULT_GAINS_PATH), read_gains_file(DEFAULT_GAINS_PATH))]
+    source = "controllers/gains.yaml"
+    if args.scenario is not None:
+        from sim.scenario import load_sim_scenario  # the flight sections' validation
+
+        sim = load_sim_scenario(args.scenario)
+        model.opt.timestep = sim.physics.timestep_s
+        # The scenario's merged gains, as one layer over the defaults.
+        layers.append((str(args.scenario), asdict(sim.gains)))
+        source = f"{args.scenario} (controller section)"
+    if args.gains is not None:
+        layers.append((str(args.gains), read_gains_file(args.gains)))
+        source = str(args.gains)
+    return model, gains_from_layers(layers), source
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 done, 1 unstable or not tunable, 2 bad input)."""
+    args = build_parser().parse_args(argv)
+    for path, what in ((args.write, "--write"), (args.out, "--out")):
+        problem = _writable(Path(path), what) if path is not None else None
+        if problem:
+            return _error(problem)
+    if args.out is not None and Path(args.out).suffix != ".rrd":
+        return _error(f"--out {args.out}: expected a .rrd file")
+    try:
+        model, gains, source = _load(args)
+    except (ScenarioError, GainsError) as err:
+        return _error(str(err))
+
+    tuned = None
+    try:
+        if args.auto:
+            constants = PlantConstants.from_params(VehicleParams.from_model(model))
+            tuned = autotune(constants, gains, TuningTargets())
+            gains, source = tuned.gains, f"sim.autotune, starting from {source}"
+        report = evaluate(gains, args.loop, model=model, gains_source=source)
+    except LinearModelError as err:
+        if args.gains is not None:
+            return _error(f"{args.gains}: {err}")
+        if args.scenario is not None:
+            return _error(f"{args.scenario}: controller.{err}")
+        return _error(f"{DEFAULT_GAINS_PATH}: {err}")
+    except AutoTuneError as err:
+        print(f"{PROG}: {err}", file=sys.stderr)
+        return EXIT_FAILED
+
+    if args.write is not None:
+        header = _header(report, tuned)
+        Path(args.write).write_text(gains_yaml(gains, header), encoding="utf-8")
+    if args.out is not None:
+        from sim.recorder import record_tuning  # rerun is imported by sim.recorder alone
+
+        record_tuning(args.out, report)
+
+    if args.json:
+        doc = report.to_json()
+        if tuned is not None:
+            doc["auto"] = {
+                "targets": asdict(tuned.targets),
+                "blocks": {t.key: {"kp": t.gains.kp, "ki": t.gains.ki, "kd": t.gains.kd,
+                                   "crossover_rad_s": t.crossover_rad_s,
+                                   "crossover_limit_rad_s": _finite(t.crossover_limit_rad_s)}
+                           for t in tuned.loops},
+            }
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    else:
+        print(f"{PROG}: gains {source}; physics {report.physics_rate_hz:g} Hz; "
+              "steps flown on the true state with the loop isolated")
+        if tuned is not None:
+            print(_tuned_lines(tuned))
+        print(report.table())
+        if args.write is not None:
+            print(f"{PROG}: gains written to {args.write}")
+    return 0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED
+
+
+def _finite(x: float) -> float | None:
+    return x if x == x and abs(x) != float("inf") else None
+
+
+def _tuned_lines(tuned) -> str:
+    t = tuned.targets
+    lines = [f"auto: loop shaping, PM >= {t.phase_margin_deg:g} deg, GM >= {t.gain_margin_db:g} dB, "
+             f"|1 + L| >= {t.stability_margin:g}, overshoot <= {t.max_overshoot_pct:g} %, "
+             f"inner bandwidth >= {t.separation:g} x crossover"]
+    for b in tuned.loops:
+        lines.append(f"  {b.key:<20} kp {b.gains.kp:<8.4g} ki {b.gains.ki:<8.4g} kd {b.gains.kd:<8.4g}"
+                     f" crossover {b.crossover_rad_s:.3g} rad/s")
+    return "\n".join(lines)
+
+
+def _header(report: TuningReport, tuned) -> str:
+    lines = ["Gains of the cascade written by python -m sim.tune"
+             + (" --auto (sim.autotune: sequential loop shaping on the sampled-data models)" if tuned else ""),
+             f"Gains: {report.gains_source}. Loadable with controllers.gains.load_gains(path) or as a",
+             "scenario's controller.gains_file. Per loop: crossover rad/s, phase margin deg, gain margin dB,",
+             "overshoot % of a small step (linear / MuJoCo):"]
+    for r in report.loops:
+        m = r.analysis.margins
+        lin = r.analysis.step.metrics.overshoot_pct if r.analysis.step else float("nan")
+        sim = r.simulated.metrics.overshoot_pct if r.simulated else float("nan")
+        lines.append(f"  {r.name:<18} {m.crossover_rad_s:6.2f} {m.phase_margin_deg:5.1f} {m.gain_margin_db:5.1f}"
+                     f"  {lin:5.1f} / {sim:5.1f}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

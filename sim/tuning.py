@@ -1,0 +1,191 @@
+"""The tuning workflow: each loop's linear analysis beside the same small step flown in MuJoCo.
+
+:func:`evaluate` builds, for each requested loop, the sampled-data model of
+:mod:`sim.linear_models` from the compiled model and the gains, analyses it
+(:mod:`sim.loop_analysis`: crossover, margins, bandwidth, predicted step), sizes a small
+step (:func:`sim.loop_steps.plan_step`) and flies it with the loop isolated
+(:func:`sim.loop_steps.simulate_step`). The result is a :class:`TuningReport` of frozen
+:class:`LoopReport` rows, printable as a table or as JSON; ``python -m sim.tune`` is its
+command line.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+
+from controllers.gains import CascadeGains
+from controllers.mixer import Airframe
+from sim.autotune import separation_ratio
+from sim.linear_models import LOOPS, PlantConstants, loop_model
+from sim.loop_analysis import LoopAnalysis, StepPrediction, analyse
+from sim.loop_steps import SimulatedStep, StepPlan, plan_step, simulate_step
+from sim.vehicle import Vehicle, VehicleParams
+
+
+@dataclass(frozen=True)
+class LoopReport:
+    """One loop: the linear analysis, the step flown, and how they compare.
+
+    Attributes:
+        name: the loop (a key of :data:`sim.linear_models.LOOPS`).
+        gains_key: the dotted key of the loop's own PID block.
+        analysis: margins, bandwidth and the unit-step prediction.
+        plan: the step's size and length.
+        simulated: the MuJoCo step (None when not simulated or unstable).
+        separation: closed-loop bandwidth of the loop inside over this loop's crossover
+            (inf for an innermost loop).
+    """
+
+    name: str
+    gains_key: str
+    analysis: LoopAnalysis
+    plan: StepPlan | None
+    simulated: SimulatedStep | None
+    separation: float
+
+    @property
+    def unit(self) -> str:
+        """Unit of the loop's output."""
+        return LOOPS[self.name].unit
+
+    @property
+    def prediction(self) -> StepPrediction | None:
+        """The linear unit-step response (None if the loop is unstable)."""
+        return self.analysis.step
+
+    def to_json(self) -> dict:
+        """The JSON object of ``python -m sim.tune --json`` (non-finite numbers as null)."""
+        a, m = self.analysis, self.analysis.margins
+        lin = a.step.metrics if a.step is not None else None
+        sim = self.simulated.metrics if self.simulated is not None else None
+        out = {
+            "crossover_rad_s": m.crossover_rad_s,
+            "phase_margin_deg": m.phase_margin_deg,
+            "gain_margin_db": m.gain_margin_db,
+            "gain_margin_lower_db": m.gain_margin_lower_db,
+            "phase_crossover_rad_s": m.phase_crossover_rad_s,
+            "phase_crossover_lower_rad_s": m.phase_crossover_lower_rad_s,
+            "stability_margin": m.stability_margin,
+            "bandwidth_rad_s": a.bandwidth_rad_s,
+            "overshoot_pct_linear": lin.overshoot_pct if lin else None,
+            "overshoot_pct_sim": sim.overshoot_pct if sim else None,
+            "settling_s_linear": lin.settling_s if lin else None,
+            "settling_s_sim": sim.settling_s if sim else None,
+            "step": self.plan.amplitude if self.plan else None,
+            "step_unit": self.unit,
+            "step_limited_by": self.plan.limited_by if self.plan else None,
+            "stable": a.stable,
+            "period_s": a.period_s,
+            "separation": self.separation,
+            "gains_key": self.gains_key,
+        }
+        return {k: _finite_or_none(v) for k, v in out.items()}
+
+
+def _finite_or_none(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+@dataclass(frozen=True)
+class TuningReport:
+    """The loops of one gains set.
+
+    Attributes:
+        gains: the gains analysed.
+        gains_source: where they came from, for display.
+        physics_rate_hz: the physics rate of the model flown, Hz.
+        loops: one row per loop, in the order requested.
+    """
+
+    gains: CascadeGains
+    gains_source: str
+    physics_rate_hz: float
+    loops: tuple[LoopReport, ...]
+
+    def to_json(self) -> dict:
+        """``{"loops": {name: {...}}}`` plus the source and the physics rate."""
+        return {
+            "gains_source": self.gains_source,
+            "physics_rate_hz": self.physics_rate_hz,
+            "loops": {r.name: r.to_json() for r in self.loops},
+        }
+
+    def table(self) -> str:
+        """A fixed-width text table, one loop per line."""
+        head = (
+            f"{'loop':<18} {'crossover':>9} {'PM':>6} {'GM up':>6} {'GM low':>7} {'BW':>7} {'sep':>5}"
+            f"  {'step':>16}  {'overshoot %':>13}  {'settling s':>13}\n"
+            f"{'':<18} {'rad/s':>9} {'deg':>6} {'dB':>6} {'dB':>7} {'rad/s':>7} {'x':>5}"
+            f"  {'':>16}  {'linear':>6} {'sim':>6}  {'linear':>6} {'sim':>6}"
+        )
+        lines = [head]
+        for r in self.loops:
+            m = r.analysis.margins
+            lin = r.analysis.step.metrics if r.analysis.step is not None else None
+            sim = r.simulated.metrics if r.simulated is not None else None
+            step = f"{r.plan.amplitude:.3g} {r.unit}" if r.plan else "-"
+            lines.append(
+                f"{r.name:<18} {_fmt(m.crossover_rad_s, 9, 2)} {_fmt(m.phase_margin_deg, 6, 1)} "
+                f"{_fmt(m.gain_margin_db, 6, 1)} {_fmt(m.gain_margin_lower_db, 7, 1)} "
+                f"{_fmt(r.analysis.bandwidth_rad_s, 7, 2)} {_fmt(r.separation, 5, 1)}  {step:>16}  "
+                f"{_fmt(lin.overshoot_pct if lin else None, 6, 1)} {_fmt(sim.overshoot_pct if sim else None, 6, 1)}  "
+                f"{_fmt(lin.settling_s if lin else None, 6, 2)} {_fmt(sim.settling_s if sim else None, 6, 2)}"
+                + ("" if r.analysis.stable else "  UNSTABLE")
+            )
+        return "\n".join(lines)
+
+
+def _fmt(x: float | None, width: int, digits: int) -> str:
+    # No value (a loop not simulated, no lower gain margin, an innermost loop's
+    # separation, a response still outside the band at the end): a dash.
+    if x is None or not math.isfinite(x):
+        return f"{'-':>{width}}"
+    return f"{x:{width}.{digits}f}"
+
+
+def evaluate(
+    gains: CascadeGains,
+    loops: Sequence[str] | None = None,
+    *,
+    model: mujoco.MjModel | None = None,
+    simulate: bool = True,
+    gains_source: str = "gains",
+) -> TuningReport:
+    """Analyse and fly each loop.
+
+    Args:
+        gains: the cascade's gains.
+        loops: names from :data:`sim.linear_models.LOOPS` (default: all, in that order).
+        model: the compiled vehicle model (default ``models/quad.xml``), its timestep the
+            physics rate flown.
+        simulate: also fly the steps in MuJoCo.
+        gains_source: a name for the gains, for display.
+
+    Raises:
+        KeyError: an unknown loop.
+        sim.linear_models.LinearModelError: rates the model cannot represent.
+    """
+    names = list(LOOPS) if loops is None else list(loops)
+    vehicle = Vehicle(model)
+    params: VehicleParams = vehicle.params
+    constants = PlantConstants.from_params(params)
+    airframe = Airframe.from_params(params)
+    rows = []
+    for name in names:
+        lm = loop_model(constants, gains, name)
+        a = analyse(lm)
+        plan = sim = None
+        if a.step is not None:
+            plan = plan_step(lm, a.step, airframe)
+            if simulate:
+                sim = simulate_step(name, gains, plan.amplitude, plan.duration_s,
+                                    final=plan.amplitude * a.step.dc_gain, vehicle=vehicle)
+        sep = separation_ratio(constants, gains, name, a.margins.crossover_rad_s) if a.stable else math.nan
+        rows.append(LoopReport(name, lm.levels[-1].key, a, plan, sim, sep))
+    return TuningReport(gains, gains_source, 1.0 / params.timestep_s, tuple(rows))
