@@ -53,6 +53,8 @@ class ScenarioError(ValueError):
     """A scenario that cannot be used. ``str(err)`` is one line: ``file: field: problem``."""
 
     def __init__(self, path: str | Path, field: str, problem: str) -> None:
+        # One line whatever the file holds: a key or a value may contain a line break.
+        field, problem = _one_line(field), _one_line(problem)
         self.path, self.field, self.problem = str(path), field, problem
         where = f"{self.path}: {field}" if field else self.path
         super().__init__(f"{where}: {problem}")
@@ -196,14 +198,17 @@ class _Validator:
         # bool is an int in Python, and YAML turns 'yes' into True: neither is a coordinate.
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(field, f"expected a number, got {_kind(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            raise self.fail(field, "expected a finite number, got an integer too large for a float") from None
         if not math.isfinite(x):
             raise self.fail(field, f"expected a finite number, got {value}")
         if not lo <= x <= hi:
             raise self.fail(field, f"expected a number in [{lo:g}, {hi:g}], got {value}")
         return x
 
-    def point(self, item: Any, field: str, kind: str | None = None) -> tuple[str, tuple[float, ...]] | tuple:
+    def point(self, item: Any, field: str, kind: str | None = None) -> tuple[float, float, float]:
         """A geodetic or local point mapping (its ``name`` not checked here)."""
         if not isinstance(item, dict):
             raise self.fail(field, f"expected a mapping with lon/lat or x/y, got {_kind(item)}")
@@ -266,21 +271,25 @@ class _Validator:
             raise self.fail("planner", f"expected a mapping, got {_kind(value)}")
         self.known_keys(value, PLANNER_KEYS, "planner")
         algorithm = value.get("algorithm", PlannerConfig.algorithm)
-        if algorithm not in ALGORITHM_NAMES:
-            raise self.fail("planner.algorithm", f"expected one of {', '.join(ALGORITHM_NAMES)}, got {algorithm!r}")
+        if not isinstance(algorithm, str) or algorithm not in ALGORITHM_NAMES:
+            raise self.fail("planner.algorithm",
+                            f"expected one of {', '.join(ALGORITHM_NAMES)}, got {_show(algorithm)}")
         raw = value.get("endpoints", PlannerConfig.endpoints.value)
+        choices = ", ".join(e.value for e in Endpoints)
+        if not isinstance(raw, str):
+            raise self.fail("planner.endpoints", f"expected one of {choices}, got {_show(raw)}")
         try:
             endpoints = Endpoints(raw)
         except ValueError:
-            choices = ", ".join(e.value for e in Endpoints)
             raise self.fail("planner.endpoints", f"expected one of {choices}, got {raw!r}") from None
         start = None
         if "start" in value:
             if endpoints is Endpoints.FREE:
                 raise self.fail("planner.start", "a start needs endpoints fixed_start or closed")
-            label = str(value["start"])
+            raw_start = value["start"]
+            label = str(raw_start) if isinstance(raw_start, (str, int)) and not isinstance(raw_start, bool) else None
             if label not in names:
-                raise self.fail("planner.start", f"expected a target name, got {value['start']!r}")
+                raise self.fail("planner.start", f"expected a target name, got {_show(raw_start)}")
             start = names.index(label)
         elif endpoints is not Endpoints.FREE:
             start = 0
@@ -293,3 +302,16 @@ def _kind(value: Any) -> str:
         return "nothing (null)"
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
+
+
+def _show(value: Any) -> str:
+    """A scalar as written (repr), anything else by its kind: a list may be an alias bomb
+    of a billion items, which repr would try to spell out."""
+    if value is None or isinstance(value, (str, int, float)):
+        text = repr(value)
+        return text if len(text) <= 80 else text[:77] + "..."
+    return _kind(value)
+
+
+def _one_line(text: str) -> str:
+    return text.replace("\r", "\\r").replace("\n", "\\n")

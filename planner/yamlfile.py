@@ -57,3 +57,13 @@ def read_yaml(path: str | Path) -> Any:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         raise YamlFileError(path, f"malformed YAML{where}: {problem}") from None
+    except ValueError as err:  # PyYAML's own int(): more than sys.get_int_max_str_digits() digits
+        raise YamlFileError(path, f"malformed YAML: {_one_line(str(err))}") from None
+    except RecursionError:  # thousands of nested brackets exhaust the parser's stack
+        raise YamlFileError(path, "malformed YAML: nested too deeply") from None
+    except TypeError as err:  # a list or mapping as a mapping key (the duplicate check hashes keys)
+        raise YamlFileError(path, f"malformed YAML: {_one_line(str(err))}") from None
+
+
+def _one_line(text: str) -> str:
+    return text.replace("\r", "\\r").replace("\n", "\\n")

@@ -279,7 +279,10 @@ class _Fields:
         # bool is an int in Python, and YAML reads 'yes' as True: neither is a number here.
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(field_, f"expected a number, got {_kind(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            raise self.fail(field_, "expected a finite number, got an integer too large for a float") from None
         if not math.isfinite(x):
             raise self.fail(field_, f"expected a finite number, got {value}")
         if (x <= lo if lo_open else x < lo) or x > hi:
@@ -405,13 +408,22 @@ class _Fields:
                 if not isinstance(name, str) or not name.strip():
                     raise self.fail("controller.gains_file", f"expected a file name, got {_kind(name)}")
                 gains_path = Path(name) if Path(name).is_absolute() else self.path.parent / name
-                layers.append((str(gains_path), read_gains_file(gains_path)))
+                try:
+                    gains_doc = read_gains_file(gains_path)
+                except GainsError:
+                    raise
+                except (RecursionError, TypeError, ValueError) as err:  # as planner.scenario.read_yaml
+                    problem = "nested too deeply" if isinstance(err, RecursionError) else str(err)
+                    raise ScenarioError(gains_path, "", f"malformed YAML: {problem}") from None
+                _check_gain_leaves(gains_doc, "", lambda key, problem: ScenarioError(gains_path, key, problem))
+                layers.append((str(gains_path), gains_doc))
             for key, prefix in (("gains", "controller.gains"), ("rates", "controller.rates")):
                 if d.get(key) is None:
                     continue
                 layer = d[key]
                 if not isinstance(layer, dict):
                     raise self.fail(prefix, f"expected a mapping, got {_kind(layer)}")
+                _check_gain_leaves(layer, prefix, self.fail)
                 source = f"{self.path}: {prefix}"
                 sources[source] = prefix
                 layers.append((source, {"rates": layer} if key == "rates" else layer))
@@ -480,6 +492,34 @@ class _Fields:
             raise self.fail("physics.rate_hz", f"must be an integer multiple of the IMU rate ({imu:g} Hz)")
         if recording.rate_hz > physics.rate_hz:
             raise self.fail("recording.rate_hz", f"must not exceed the physics rate ({physics.rate_hz:g} Hz)")
+
+
+def _check_gain_leaves(doc: Mapping, prefix: str, fail) -> None:
+    """Refuse gain values that are neither mappings, numbers nor null, before
+    controllers.gains quotes them: a YAML alias bomb (a billion-item list) in a gain would
+    be spelt out in full, an integer of hundreds of digits overflows a float. Each object
+    is visited once, so shared (aliased) mappings cost nothing."""
+    seen: set[int] = set()
+
+    def walk(node: Mapping, where: str) -> None:
+        if id(node) in seen:
+            return
+        seen.add(id(node))
+        for key, value in node.items():
+            dotted = f"{where}.{key}" if where else str(key)
+            if isinstance(value, dict):
+                walk(value, dotted)
+            elif value is None:
+                continue
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise fail(dotted, f"expected a number, got {_kind(value)}")
+            else:
+                try:
+                    float(value)
+                except OverflowError:
+                    raise fail(dotted, "expected a finite number, got an integer too large for a float") from None
+
+    walk(doc, prefix)
 
 
 def _kind(value: Any) -> str:

@@ -1,0 +1,622 @@
+"""``python -m sim.batch SCENARIO.yaml --runs N``: a Monte Carlo batch of flights.
+
+Usage::
+
+    python -m sim.batch SCENARIO.yaml --runs N [--jobs J] [--vary seed,wind,noise,gains]
+                        [--out results.csv] [--seed S] [--engine pool|dask] [--scheduler ADDRESS]
+
+Flies the scenario N times on a process pool of J workers (default: ``os.cpu_count()``),
+without recording, each run with its own seed of the sensor noise and turbulence and,
+with ``--vary``, its own draw of:
+
+* ``wind``: the mean wind, speed uniform in ``WIND_SPEED_RANGE_M_S`` and the direction
+  it blows from uniform in [0, 360) deg; the scenario's turbulence and gusts are kept
+  as the file gives them.
+* ``noise``: one scale factor per sensor (IMU, magnetometer, GPS, barometer),
+  log-uniform in ``NOISE_SCALE_RANGE``, on every noise, bias and drift figure of that
+  sensor (not its rate, latency or correlation time). The estimator is told the scaled
+  figures, as an autopilot is configured for its receiver.
+* ``gains``: one factor per loop (position, velocity, attitude, rate), log-uniform in
+  ``GAIN_SCALE_RANGE``, on kp, ki and kd of both PIDs of that loop (limits untouched).
+
+Everything is drawn from one master seed (``--seed``, default the scenario's seed): run
+i draws from the i-th child of ``numpy.random.SeedSequence(master)``, always all values
+in the same order, so a batch is reproducible, does not depend on J, and ``--vary wind``
+and ``--vary wind,noise`` fly the same winds. ``seed`` is always varied.
+
+Prints a progress bar on stderr (when it is a terminal), then a summary table: success
+rate, percentiles p5 / p50 / p95 of mission time, flown length and max / RMS cross-track
+error (over the runs that flew), throughput (flights per minute, simulated seconds per
+wall second) and the parallel efficiency. Per-run results go to ``--out`` (CSV, one row
+per run; default ``<scenario name>_batch.csv`` in the current directory).
+
+Parallel efficiency is J-worker throughput / (J x one-worker throughput), ESTIMATED from
+the batch itself: a flight is single-threaded and CPU-bound, so one uncontended worker
+flies one in about its CPU time (``time.process_time`` in the worker); the efficiency is
+then ``sum(flight CPU times) / (J x batch wall time)``. It counts the pool's start-up,
+loading, planning, pickling, idle workers and cores taken by other processes (a worker
+waiting for a core loses wall time, not CPU time); it does not see slower memory or
+caches under load, which lengthen the CPU time too, so it is an upper bound: the
+measured figure is the flights per minute of ``--jobs J`` over J times that of
+``--jobs 1``.
+
+``--engine dask`` flies the same runs (the same draws, the same CSV) on a Dask
+distributed cluster: ``--scheduler ADDRESS`` names an existing one, else a LocalCluster
+of ``--jobs`` single-threaded worker processes is started on 127.0.0.1 for the batch.
+It needs the optional extra ``DASK_REQUIREMENT``; the workers must be able to import
+this project.
+
+Exit codes: 0 every run completed its mission; 1 a run failed (any status other than
+completed, or an error in the worker); 2 bad input or usage (one line on stderr, no
+traceback); 130 interrupted by Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+import time
+from collections import Counter
+from contextlib import contextmanager
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from controllers.gains import CascadeGains, RotationGains, TranslationGains
+from planner.problem import PlannerError
+from planner.scenario import ScenarioError
+from sim.flight import FlightOptions, fly
+from sim.mission import Status
+from sim.plan import FlightPlan, plan_flight
+from sim.scenario import SimScenario, load_sim_scenario
+from sim.sensors import SensorConfig
+from sim.wind import horizontal_wind_enu
+
+PROG = "python -m sim.batch"
+EXIT_USAGE = 2
+EXIT_SIGINT = 130
+
+# What --vary accepts; "seed" is always varied.
+VARY_CHOICES = ("seed", "wind", "noise", "gains")
+# Mean wind speed drawn uniformly in this range, m/s: still air up to the 8 m/s of
+# scenarios/kaifeng_windy.yaml (a "moderate breeze", Beaufort 4), which the default
+# gains fly within the acceptance radius.
+WIND_SPEED_RANGE_M_S = (0.0, 8.0)
+# Sensor noise scale factors, log-uniform (median 1): half to twice the datasheet figures.
+NOISE_SCALE_RANGE = (0.5, 2.0)
+# Gain factors, log-uniform (median 1): +-20 %, inside the margins of controllers/gains.yaml
+# (phase margins >= 55 deg, rate-loop gain margin 18).
+GAIN_SCALE_RANGE = (1.0 / 1.2, 1.2)
+SENSORS = ("imu", "mag", "gps", "baro")
+LOOPS = ("position", "velocity", "attitude", "rate")
+# Fields of the sensor configs that are not noise: kept when the noise is scaled.
+_NOT_NOISE = ("rate_hz", "latency_s", "pos_gm_tau_s", "outage_start_s", "outage_end_s")
+# Seeds drawn for the flights: below 2**32, so that they read and retype easily.
+_SEED_LIMIT = 2**32
+MAX_RUNS = 1_000_000
+ENGINES = ("pool", "dask")
+# The optional extra of --engine dask (pyproject: [project.optional-dependencies] dask).
+DASK_REQUIREMENT = "dask[distributed]>=2024.1"
+DASK_CONNECT_TIMEOUT_S = 10.0
+# Status of a run whose worker raised instead of returning a summary.
+ERROR_STATUS = "error"
+_BAR_WIDTH = 30
+_PROGRESS_REDRAW_S = 0.2
+# Percentiles of the summary table.
+PERCENTILES = (5, 50, 95)
+
+
+class BatchError(ValueError):
+    """A batch that cannot be run (bad runs / jobs / vary)."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What one run of a batch flies.
+
+    Attributes:
+        index: the run's number in the batch, from 0.
+        seed: the flight's seed (sensor noise and turbulence).
+        wind_speed_m_s, wind_from_deg: the mean wind, m/s and deg clockwise from north
+            (the meteorological "from"); the scenario's when wind is not varied.
+        noise_scale: factors on the noise of (imu, mag, gps, baro); 1 when not varied.
+        gain_scale: factors on kp, ki, kd of the (position, velocity, attitude, rate)
+            loops; 1 when not varied.
+    """
+
+    index: int
+    seed: int
+    wind_speed_m_s: float
+    wind_from_deg: float
+    noise_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    gain_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The outcome of one run.
+
+    Attributes:
+        spec: what was flown.
+        status: the mission's status (``sim.mission.Status`` as text) or ``"error"``.
+        message: why it ended (the worker's exception for an error).
+        targets_reached, targets_total: distinct targets reached, of all.
+        mission_time_s: arming to landing (or the failure), s.
+        sim_time_s: simulated time from power-on, s.
+        flown_length_m: 3-D length of the true path, m.
+        max_cross_track_m, rms_cross_track_m: cross-track error while armed, m.
+        wall_time_s: wall time of the flight in its worker, s (loading and planning
+            excluded); ``cpu_time_s`` its CPU time there, s.
+    """
+
+    spec: RunSpec
+    status: str
+    message: str
+    targets_reached: int = 0
+    targets_total: int = 0
+    mission_time_s: float = math.nan
+    sim_time_s: float = 0.0
+    flown_length_m: float = math.nan
+    max_cross_track_m: float = math.nan
+    rms_cross_track_m: float = math.nan
+    wall_time_s: float = 0.0
+    cpu_time_s: float = 0.0
+
+    @property
+    def succeeded(self) -> bool:
+        return self.status == str(Status.COMPLETED)
+
+    @property
+    def flew(self) -> bool:
+        return self.status != ERROR_STATUS
+
+
+CSV_COLUMNS = (
+    "run", "seed", "wind_speed_m_s", "wind_from_deg",
+    *(f"noise_{s}" for s in SENSORS), *(f"gain_{loop}" for loop in LOOPS),
+    "status", "targets_reached", "targets_total", "mission_time_s", "sim_time_s", "flown_length_m",
+    "max_cross_track_m", "rms_cross_track_m", "wall_time_s", "cpu_time_s", "message",
+)
+# Columns that depend on the machine, not on the flight.
+WALL_CLOCK_COLUMNS = ("wall_time_s", "cpu_time_s")
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """A finished batch.
+
+    Attributes:
+        scenario: the scenario's name.
+        master_seed: the seed all runs were drawn from.
+        vary: what was varied.
+        jobs: the number of workers.
+        runs: per-run results, in run order.
+        wall_time_s: wall time of the whole batch (pool start-up included), s.
+    """
+
+    scenario: str
+    master_seed: int
+    vary: tuple[str, ...]
+    jobs: int
+    runs: tuple[RunResult, ...]
+    wall_time_s: float
+
+    @property
+    def n_succeeded(self) -> int:
+        return sum(r.succeeded for r in self.runs)
+
+    @property
+    def flights_per_minute(self) -> float:
+        return 60.0 * len(self.runs) / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    @property
+    def sim_s_per_wall_s(self) -> float:
+        """Simulated seconds flown per second of the batch's wall time."""
+        total = sum(r.sim_time_s for r in self.runs)
+        return total / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    @property
+    def parallel_efficiency(self) -> float:
+        """Estimated: sum of the flights' CPU times / (jobs x batch wall time); see the module docstring."""
+        busy = sum(r.cpu_time_s for r in self.runs)
+        return busy / (self.jobs * self.wall_time_s) if self.wall_time_s > 0 else math.nan
+
+    def percentiles(self, name: str) -> tuple[float, ...]:
+        """p5, p50, p95 of a RunResult field over the runs that flew (NaN if none did)."""
+        values = [getattr(r, name) for r in self.runs if r.flew]
+        if not values:
+            return tuple(math.nan for _ in PERCENTILES)
+        return tuple(float(v) for v in np.percentile(values, PERCENTILES))
+
+    def table(self) -> str:
+        """The summary table."""
+        n = len(self.runs)
+        statuses = Counter(r.status for r in self.runs)
+        lines = [
+            f"{self.scenario}: {n} runs on {self.jobs} worker{'s' if self.jobs != 1 else ''}, "
+            f"master seed {self.master_seed}, varying {', '.join(self.vary)}",
+            f"  success rate          {self.n_succeeded}/{n} ({100.0 * self.n_succeeded / n:.1f} %)   "
+            + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())),
+            f"  {'':22}{'p5':>9}{'p50':>9}{'p95':>9}   (over the {sum(r.flew for r in self.runs)} runs that flew)",
+        ]
+        for label, name in (("mission time, s", "mission_time_s"), ("flown length, m", "flown_length_m"),
+                            ("max cross-track, m", "max_cross_track_m"), ("RMS cross-track, m", "rms_cross_track_m")):
+            lines.append(f"  {label:22}" + "".join(f"{v:9.2f}" for v in self.percentiles(name)))
+        lines += [
+            f"  throughput            {self.flights_per_minute:.1f} flights/min, "
+            f"{self.sim_s_per_wall_s:.1f} simulated s per wall s ({self.wall_time_s:.1f} s wall)",
+            f"  parallel efficiency   {100.0 * self.parallel_efficiency:.0f} % "
+            f"(estimated: sum of flight CPU times / ({self.jobs} x batch wall time))",
+        ]
+        return "\n".join(lines)
+
+    def write_csv(self, path: str | Path) -> None:
+        """Write one row per run (``CSV_COLUMNS``); floats at full precision."""
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(CSV_COLUMNS)
+            for r in self.runs:
+                s = r.spec
+                writer.writerow([
+                    s.index, s.seed, s.wind_speed_m_s, s.wind_from_deg, *s.noise_scale, *s.gain_scale,
+                    r.status, r.targets_reached, r.targets_total, r.mission_time_s, r.sim_time_s,
+                    r.flown_length_m, r.max_cross_track_m, r.rms_cross_track_m, r.wall_time_s, r.cpu_time_s, r.message,
+                ])
+
+
+# -- drawing the runs ---------------------------------------------------------------
+
+
+def _log_uniform(rng: np.random.Generator, bounds: tuple[float, float], size: int) -> tuple[float, ...]:
+    lo, hi = bounds
+    return tuple(float(x) for x in np.exp(rng.uniform(math.log(lo), math.log(hi), size)))
+
+
+def scenario_wind(sim: SimScenario) -> tuple[float, float]:
+    """The scenario's mean wind as (speed m/s, from deg clockwise from north, in [0, 360))."""
+    east, north = float(sim.wind.mean_enu_m_s[0]), float(sim.wind.mean_enu_m_s[1])
+    speed = math.hypot(east, north)
+    # The wind blows towards (east, north): it comes from the opposite direction.
+    from_deg = math.degrees(math.atan2(-east, -north)) % 360.0 if speed > 0.0 else 270.0
+    return speed, from_deg
+
+
+def draw_runs(sim: SimScenario, runs: int, master_seed: int, vary: Sequence[str]) -> tuple[RunSpec, ...]:
+    """Draw the runs of a batch from one master seed.
+
+    Args:
+        sim: the scenario (its wind is kept where wind is not varied).
+        runs: number of runs, >= 1.
+        master_seed: the seed of the whole batch, >= 0.
+        vary: any of ``VARY_CHOICES`` (``seed`` is always varied).
+
+    Returns:
+        One RunSpec per run, in order.
+
+    Raises:
+        BatchError: runs or vary out of range.
+    """
+    unknown = [v for v in vary if v not in VARY_CHOICES]
+    if unknown:
+        raise BatchError(f"--vary: unknown {unknown[0]!r}; expected any of {', '.join(VARY_CHOICES)}")
+    if not 1 <= runs <= MAX_RUNS:
+        raise BatchError(f"--runs: expected 1 to {MAX_RUNS}, got {runs}")
+    base_speed, base_from = scenario_wind(sim)
+    specs = []
+    for index, child in enumerate(np.random.SeedSequence(master_seed).spawn(runs)):
+        rng = np.random.default_rng(child)
+        # Always every draw, in this order: a run's wind does not depend on what else varies.
+        seed = int(rng.integers(_SEED_LIMIT))
+        speed = float(rng.uniform(*WIND_SPEED_RANGE_M_S))
+        from_deg = float(rng.uniform(0.0, 360.0))
+        noise = _log_uniform(rng, NOISE_SCALE_RANGE, len(SENSORS))
+        gains = _log_uniform(rng, GAIN_SCALE_RANGE, len(LOOPS))
+        specs.append(RunSpec(
+            index, seed,
+            speed if "wind" in vary else base_speed,
+            from_deg if "wind" in vary else base_from,
+            noise if "noise" in vary else (1.0,) * len(SENSORS),
+            gains if "gains" in vary else (1.0,) * len(LOOPS),
+        ))
+    return tuple(specs)
+
+
+def _scale_noise(sensors: SensorConfig, scale: Sequence[float]) -> SensorConfig:
+    parts = {}
+    for name, factor in zip(SENSORS, scale):
+        cfg = getattr(sensors, name)
+        parts[name] = replace(cfg, **{f.name: getattr(cfg, f.name) * factor for f in fields(cfg)
+                                      if f.name not in _NOT_NOISE and getattr(cfg, f.name) is not None})
+    return SensorConfig(**parts)
+
+
+def _scale_gains(gains: CascadeGains, scale: Sequence[float]) -> CascadeGains:
+    def pid(g, k):
+        return replace(g, kp=g.kp * k, ki=g.ki * k, kd=g.kd * k)
+
+    loops = {}
+    for name, k in zip(LOOPS, scale):
+        loop = getattr(gains, name)
+        if isinstance(loop, TranslationGains):
+            loops[name] = TranslationGains(pid(loop.xy, k), pid(loop.z, k))
+        else:
+            loops[name] = RotationGains(pid(loop.roll_pitch, k), pid(loop.yaw, k))
+    return replace(gains, **loops)
+
+
+def varied_scenario(sim: SimScenario, spec: RunSpec) -> SimScenario:
+    """The scenario as run ``spec`` flies it."""
+    wind = sim.wind
+    if (spec.wind_speed_m_s, spec.wind_from_deg) != scenario_wind(sim):  # not the file's own, bit for bit
+        wind = replace(sim.wind, mean_enu_m_s=horizontal_wind_enu(spec.wind_speed_m_s, spec.wind_from_deg))
+    return replace(sim, seed=spec.seed, wind=wind, sensors=_scale_noise(sim.sensors, spec.noise_scale),
+                   gains=_scale_gains(sim.gains, spec.gain_scale))
+
+
+# -- flying ---------------------------------------------------------------------------
+
+# Per worker process: the scenario and its plan, loaded once (planning does not depend
+# on anything a run varies).
+_LOADED: dict[tuple[str, str | None], tuple[SimScenario, FlightPlan]] = {}
+
+
+def _load(path: str, algorithm: str | None) -> tuple[SimScenario, FlightPlan]:
+    key = (path, algorithm)
+    if key not in _LOADED:
+        sim = load_sim_scenario(path)
+        _LOADED[key] = (sim, plan_flight(sim, algorithm))
+    return _LOADED[key]
+
+
+def fly_run(path: str, spec: RunSpec, algorithm: str | None = None) -> RunResult:
+    """Fly one run of a batch, without recording (the function a worker runs).
+
+    An exception is returned as a result with status ``"error"``, so that one bad run
+    does not lose the batch.
+    """
+    try:
+        sim, plan = _load(path, algorithm)
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        s = fly(varied_scenario(sim, spec), plan, FlightOptions(), log=None)
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    except Exception as err:  # noqa: BLE001 - reported in the run's row, the batch goes on
+        text = " ".join(str(err).split())
+        return RunResult(spec, ERROR_STATUS, f"{type(err).__name__}: {text}")
+    return RunResult(spec, str(s.status), " ".join(s.message.split()), s.targets_reached, s.targets_total,
+                     s.mission_time_s, s.sim_time_s, s.flown_length_m, s.max_cross_track_m,
+                     s.rms_cross_track_m, wall, cpu)
+
+
+def run_batch(
+    sim: SimScenario,
+    specs: Sequence[RunSpec],
+    executor: Executor,
+    jobs: int,
+    vary: Sequence[str],
+    master_seed: int,
+    algorithm: str | None = None,
+    on_done: Callable[[int, int], None] | None = None,
+) -> BatchResult:
+    """Fly the runs on an executor (a process pool, or any ``concurrent.futures.Executor``).
+
+    Args:
+        sim: the loaded scenario (its path is what the workers load).
+        specs: the runs (:func:`draw_runs`).
+        executor: where to fly them; ``jobs`` is its number of workers.
+        vary, master_seed: recorded in the result.
+        algorithm: a planner algorithm overriding the scenario's.
+        on_done: called with (runs done, runs in all) as runs finish.
+
+    Returns:
+        The batch's result, runs in run order. ``wall_time_s`` runs from this call to
+        the last result: a process pool's workers start within it (they start on the
+        first submission), a Dask cluster's start is not counted.
+    """
+    wall0 = time.perf_counter()
+    futures = {executor.submit(fly_run, str(sim.path), spec, algorithm): spec for spec in specs}
+    results: dict[int, RunResult] = {}
+    try:
+        for future in as_completed(futures):
+            spec = futures[future]
+            err = future.exception()
+            if err is not None:  # the worker died (e.g. killed), not the flight
+                results[spec.index] = RunResult(spec, ERROR_STATUS, f"{type(err).__name__}: {err}")
+            else:
+                results[spec.index] = future.result()
+            if on_done is not None:
+                on_done(len(results), len(specs))
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
+    wall = time.perf_counter() - wall0
+    return BatchResult(sim.name, master_seed, tuple(["seed", *[v for v in VARY_CHOICES[1:] if v in vary]]),
+                       jobs, tuple(results[s.index] for s in specs), wall)
+
+
+# -- command line ---------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line and exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's signature
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _count(lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {text!r}")
+        return value
+
+    return parse
+
+
+def _vary(text: str) -> tuple[str, ...]:
+    items = tuple(v.strip() for v in text.split(",") if v.strip())
+    for v in items:
+        if v not in VARY_CHOICES:
+            raise argparse.ArgumentTypeError(f"unknown {v!r}; expected a comma-separated list of {', '.join(VARY_CHOICES)}")
+    return items
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Fly a scenario many times (Monte Carlo) on a process pool.")
+    parser.add_argument("scenario", help="scenario YAML file")
+    parser.add_argument("--runs", type=_count(1, MAX_RUNS), required=True, help="number of flights")
+    parser.add_argument("--jobs", type=_count(1, 1024), default=None,
+                        help="worker processes (default: os.cpu_count())")
+    parser.add_argument("--vary", type=_vary, default=("seed",),
+                        help="what to vary, comma-separated: seed (always), wind, noise, gains")
+    parser.add_argument("--out", metavar="FILE.csv", help="per-run results (default: <scenario name>_batch.csv)")
+    parser.add_argument("--seed", type=_count(0, 2**63 - 1), help="master seed of the batch (default: the scenario's)")
+    parser.add_argument("--engine", choices=ENGINES, default="pool",
+                        help="pool: a local process pool (default); dask: a Dask distributed cluster "
+                        f"(the optional extra: pip install '{DASK_REQUIREMENT}')")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="with --engine dask: the scheduler to use (e.g. tcp://10.0.0.5:8786); default: a "
+                        "LocalCluster of --jobs single-threaded worker processes on 127.0.0.1")
+    return parser
+
+
+@contextmanager
+def process_pool(jobs: int) -> Iterator[tuple[Executor, int]]:
+    """A local process pool of ``jobs`` workers, as (executor, workers)."""
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        yield pool, jobs
+
+
+@contextmanager
+def dask_executor(address: str | None, jobs: int) -> Iterator[tuple[Executor, int]]:
+    """A Dask distributed cluster as a ``concurrent.futures`` executor, as (executor, workers).
+
+    Args:
+        address: the scheduler's address; None starts a LocalCluster of ``jobs``
+            single-threaded worker processes on the loopback interface (and stops it after).
+        jobs: workers of the local cluster (ignored with an address: the cluster's
+            worker threads are counted instead).
+
+    Raises:
+        BatchError: the extra is not installed, or the scheduler cannot be reached.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise BatchError(f"--engine dask needs the dask extra: pip install '{DASK_REQUIREMENT}'") from None
+    cluster = None
+    try:
+        if address is None:
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as err:
+        if cluster is not None:
+            cluster.close()
+        where = f"--scheduler {address}" if address else "local Dask cluster"
+        raise BatchError(f"{where}: cannot connect ({' '.join(str(err).split()) or type(err).__name__})") from None
+    try:
+        workers = sum(client.nthreads().values())
+        if workers < 1:
+            raise BatchError(f"--scheduler {address}: the cluster has no workers")
+        yield client.get_executor(), workers
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+class _Progress:
+    """A one-line progress bar of finished flights on a terminal."""
+
+    def __init__(self, stream) -> None:
+        self.stream = stream
+        self._wall0 = time.perf_counter()
+        self._last = -math.inf
+        self._drawn = False
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if now - self._last < _PROGRESS_REDRAW_S and done < total:
+            return
+        self._last = now
+        filled = int(round(_BAR_WIDTH * done / total))
+        elapsed = now - self._wall0
+        eta = elapsed / done * (total - done) if done else math.nan
+        self.stream.write(f"\r[{'#' * filled}{'.' * (_BAR_WIDTH - filled)}] {done}/{total} flights  "
+                          f"{elapsed:.0f} s, ~{eta:.0f} s left ")
+        self.stream.flush()
+        self._drawn = True
+
+    def clear(self) -> None:
+        if self._drawn:
+            self.stream.write("\r" + " " * (_BAR_WIDTH + 50) + "\r")
+            self.stream.flush()
+
+
+def _error(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        sim = load_sim_scenario(args.scenario)
+        plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
+        master_seed = sim.seed if args.seed is None else args.seed
+        specs = draw_runs(sim, args.runs, master_seed, args.vary)
+    except (ScenarioError, PlannerError, BatchError) as err:
+        return _error(str(err))
+    out = Path(args.out or f"{sim.name}_batch.csv")
+    if out.is_dir():
+        return _error(f"--out {out}: is a directory")
+    if not out.parent.is_dir():
+        return _error(f"--out {out}: directory {out.parent} does not exist")
+    if args.scheduler is not None and args.engine != "dask":
+        return _error("--scheduler needs --engine dask")
+    jobs = min(args.jobs or os.cpu_count() or 1, len(specs))
+    engine = process_pool(jobs) if args.engine == "pool" else dask_executor(args.scheduler, jobs)
+    progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
+    try:
+        with engine as (executor, workers):
+            result = run_batch(sim, specs, executor, workers, args.vary, master_seed, on_done=progress)
+    except BatchError as err:
+        return _error(str(err))
+    except KeyboardInterrupt:
+        if progress is not None:
+            progress.clear()
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
+    if progress is not None:
+        progress.clear()
+    try:
+        result.write_csv(out)
+    except OSError as err:
+        return _error(f"--out {out}: cannot write ({err.strerror or err})")
+    print(result.table())
+    print(f"per-run results: {out}")
+    failed = [r for r in result.runs if not r.succeeded]
+    if failed:
+        first = failed[0]
+        print(f"{PROG}: {len(failed)} of {len(result.runs)} runs failed; first: run {first.spec.index} "
+              f"(seed {first.spec.seed}): {first.status}: {first.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

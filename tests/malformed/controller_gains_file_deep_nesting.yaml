@@ -1,0 +1,6 @@
+# expect: malformed YAML: nested too deeply
+# expect-file: gains_files/deep.yaml
+targets:
+  - {name: a, x: 20, y: 0}
+  - {name: b, x: 20, y: 20}
+controller: {gains_file: gains_files/deep.yaml}

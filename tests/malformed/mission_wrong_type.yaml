@@ -1,0 +1,5 @@
+# expect: mission: expected a mapping, got a list
+targets:
+  - {name: a, x: 20, y: 0}
+  - {name: b, x: 20, y: 20}
+mission: [30, 5]

@@ -1,0 +1,5 @@
+# expect: planner: expected a mapping, got a string
+targets:
+  - {name: a, x: 20, y: 0}
+  - {name: b, x: 20, y: 20}
+planner: improved_prim

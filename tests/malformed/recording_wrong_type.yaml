@@ -1,0 +1,5 @@
+# expect: recording: expected a mapping, got a string
+targets:
+  - {name: a, x: 20, y: 0}
+  - {name: b, x: 20, y: 20}
+recording: out.rrd

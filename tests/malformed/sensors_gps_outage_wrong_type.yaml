@@ -1,0 +1,5 @@
+# expect: sensors.gps.outage: expected a mapping, got a list
+targets:
+  - {name: a, x: 20, y: 0}
+  - {name: b, x: 20, y: 20}
+sensors: {gps: {outage: [60, 75]}}

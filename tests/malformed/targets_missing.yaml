@@ -1,0 +1,2 @@
+# expect: targets: missing
+name: no_targets

@@ -1,0 +1,2 @@
+# expect: expected a mapping with a 'targets' list
+# nothing but a comment

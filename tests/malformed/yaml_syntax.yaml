@@ -1,0 +1,2 @@
+# expect: malformed YAML
+targets: [{name: a, x: 1, y: 2}, {name: b, x: 3

@@ -1,0 +1,2 @@
+# expect: targets: expected a list of targets, got set
+targets: !!set {a, b}
