@@ -40,35 +40,36 @@ def quat_to_rotmat(quat_wxyz: ArrayLike) -> NDArray:
 
 def body_z_axis(quat_wxyz: ArrayLike) -> NDArray:
     """The body z axis in world axes, the third column of ``R_world_body``, (3,)."""
-    w, x, y, z = (float(c) for c in quat_wxyz)
+    w, x, y, z = _floats4(quat_wxyz)
     return np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
-
-
-def _cross(a: NDArray, b: NDArray) -> NDArray:
-    # np.cross costs ~20 us on 3-vectors; the attitude setpoint is built at 50 Hz+.
-    ax, ay, az = a.tolist()
-    bx, by, bz = b.tolist()
-    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
 
 
 def rotmat_to_quat(R: ArrayLike) -> NDArray:
     """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (3, 3)."""
-    m = np.asarray(R, dtype=float)
+    return _rows_to_quat(np.asarray(R, dtype=float).tolist())
+
+
+def _rows_to_quat(m: list[list[float]]) -> NDArray:
+    """:func:`rotmat_to_quat` of the rows of a matrix as lists of floats.
+
+    Python floats rather than numpy: the attitude setpoint is built at the position-loop
+    rate, where numpy's per-call cost on a handful of numbers dominates; the norm stays
+    numpy (BLAS), so the result is the vectorised one to the last bit.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
     # 4 q_k^2 for k = w, x, y, z from the diagonal; the largest is the best-conditioned
     # pivot, the other three follow from off-diagonal sums and differences.
-    d = np.array(
-        [
-            1.0 + m[0, 0] + m[1, 1] + m[2, 2],
-            1.0 + m[0, 0] - m[1, 1] - m[2, 2],
-            1.0 - m[0, 0] + m[1, 1] - m[2, 2],
-            1.0 - m[0, 0] - m[1, 1] + m[2, 2],
-        ]
-    )
-    k = int(np.argmax(d))
+    d = [
+        1.0 + m00 + m11 + m22,
+        1.0 + m00 - m11 - m22,
+        1.0 - m00 + m11 - m22,
+        1.0 - m00 - m11 + m22,
+    ]
+    k = d.index(max(d))  # the first largest, as np.argmax
     r = 0.5 * math.sqrt(max(d[k], 0.0))  # |q_k|
     s = 0.25 / r
-    sk = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]  # 4 w (x, y, z)
-    sym = m[0, 1] + m[1, 0], m[0, 2] + m[2, 0], m[1, 2] + m[2, 1]  # 4 (xy, xz, yz)
+    sk = m21 - m12, m02 - m20, m10 - m01  # 4 w (x, y, z)
+    sym = m01 + m10, m02 + m20, m12 + m21  # 4 (xy, xz, yz)
     if k == 0:
         q = [r, sk[0] * s, sk[1] * s, sk[2] * s]
     elif k == 1:
@@ -77,8 +78,8 @@ def rotmat_to_quat(R: ArrayLike) -> NDArray:
         q = [sk[1] * s, sym[0] * s, r, sym[2] * s]
     else:
         q = [sk[2] * s, sym[1] * s, sym[2] * s, r]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
+    q = np.array(q)
+    q /= math.sqrt(np.dot(q, q))  # np.linalg.norm(q), without its overhead
     return q if q[0] >= 0.0 else -q
 
 
@@ -130,15 +131,17 @@ def attitude_from_thrust(thrust_dir_enu: ArrayLike, yaw_rad: float) -> NDArray:
     Returns:
         ``quat_wxyz`` world <- body setpoint, (4,).
     """
-    b3 = np.asarray(thrust_dir_enu, dtype=float)
-    b3 = b3 / np.linalg.norm(b3)
-    y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
+    t = np.asarray(thrust_dir_enu, dtype=float)
+    n3 = math.sqrt(np.dot(t, t))  # np.linalg.norm, without its overhead
+    z0, z1, z2 = (c / n3 for c in t.tolist())
+    y0, y1 = -math.sin(yaw_rad), math.cos(yaw_rad)
     # b3 has a positive up component (the tilt limit guarantees it), so it is never
     # parallel to the horizontal y_c and the cross product is well conditioned.
-    b1 = _cross(y_c, b3)
-    b1 /= np.linalg.norm(b1)
-    b2 = _cross(b3, b1)
-    return rotmat_to_quat(np.column_stack([b1, b2, b3]))
+    # b1 = y_c x b3 (y_c = (y0, y1, 0)), normalised; b2 = b3 x b1.
+    b1 = np.array([y1 * z2 - 0.0 * z1, 0.0 * z0 - y0 * z2, y0 * z1 - y1 * z0])
+    x0, x1, x2 = (b1 / math.sqrt(np.dot(b1, b1))).tolist()
+    w0, w1, w2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+    return _rows_to_quat([[x0, w0, z0], [x1, w1, z1], [x2, w2, z2]])
 
 
 def attitude_error_body(quat_wxyz: ArrayLike, quat_sp_wxyz: ArrayLike) -> NDArray:
@@ -152,5 +155,31 @@ def attitude_error_body(quat_wxyz: ArrayLike, quat_sp_wxyz: ArrayLike) -> NDArra
         ``log(q^-1 (x) q_sp)``: rotating the body by this vector (in its own axes) reaches
         the setpoint; roll, pitch, yaw errors for small angles.
     """
-    w, x, y, z = (float(c) for c in quat_wxyz)
-    return quat_to_rotvec(quat_multiply((w, -x, -y, -z), quat_sp_wxyz))
+    return np.array(attitude_error_body_list(quat_wxyz, quat_sp_wxyz))
+
+
+def attitude_error_body_list(quat_wxyz: ArrayLike, quat_sp_wxyz: ArrayLike) -> list[float]:
+    """:func:`attitude_error_body` as a list of floats, the same operations on scalars: the
+    attitude loop calls it at the IMU rate, where numpy's per-call cost on a quaternion
+    would dominate."""
+    w, x, y, z = _floats4(quat_wxyz)
+    bw, bx, by, bz = _floats4(quat_sp_wxyz)
+    aw, ax, ay, az = w, -x, -y, -z
+    # quat_multiply(a, b), then quat_to_rotvec, inlined.
+    qw = aw * bw - ax * bx - ay * by - az * bz
+    qx = aw * bx + ax * bw + ay * bz - az * by
+    qy = aw * by + ay * bw + az * bx - ax * bz
+    qz = aw * bz + az * bw + ax * by - ay * bx
+    if qw < 0.0:
+        qw, qx, qy, qz = -qw, -qx, -qy, -qz
+    s = math.sqrt(qx * qx + qy * qy + qz * qz)
+    if s < 1e-9:
+        return [2.0 * qx, 2.0 * qy, 2.0 * qz]
+    k = 2.0 * math.atan2(s, qw) / s
+    return [qx * k, qy * k, qz * k]
+
+
+def _floats4(q: ArrayLike) -> list[float]:
+    if isinstance(q, np.ndarray):
+        return q.tolist()
+    return [float(c) for c in q]

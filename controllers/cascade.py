@@ -45,7 +45,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.attitude import attitude_error_body, attitude_from_thrust, body_z_axis
+from controllers.attitude import attitude_error_body_list, attitude_from_thrust, body_z_axis
 from controllers.errors import ParameterError
 from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe, Mixer, MixerResult
@@ -60,6 +60,7 @@ MIN_VERTICAL_ACC_FRACTION_G = 0.2
 # Loops are due when the time reaches their next tick within this fraction of the
 # period: the caller's clock is a sum of float timesteps.
 _DUE_TOLERANCE = 1e-6
+_ZEROS3 = (0.0, 0.0, 0.0)
 
 
 class VehicleStateLike(Protocol):
@@ -80,7 +81,8 @@ class VehicleStateLike(Protocol):
 
 def _vector(value: ArrayLike | None, name: str) -> NDArray:
     a = np.zeros(3) if value is None else np.array(value, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    # all(map(isfinite)) on a list: a tenth of np.all(np.isfinite()) on a 3-vector.
+    if a.shape != (3,) or not all(map(math.isfinite, a.tolist())):
         raise ParameterError("Setpoint", name, f"expected 3 finite numbers, got {value!r}")
     a.flags.writeable = False
     return a
@@ -174,17 +176,19 @@ class _Schedule:
         return dt
 
 
-def _limit_norm_xy(v: NDArray, limit: float) -> NDArray:
+def _limit_norm_xy(v: list[float], limit: float) -> list[int]:
     """Scale ``v[:2]`` in place to a horizontal norm of at most ``limit``.
 
     Returns:
-        Per horizontal axis, the direction (+1/-1) in which it was cut, else 0, (2,) int.
+        Per horizontal axis, the direction (+1/-1) in which it was cut, else 0, [2] int.
     """
     norm = math.hypot(v[0], v[1])
     if norm <= limit:
-        return np.zeros(2, dtype=int)
-    v[:2] *= limit / norm
-    return np.sign(v[:2]).astype(int)
+        return [0, 0]
+    k = limit / norm
+    v[0] *= k
+    v[1] *= k
+    return [(x > 0.0) - (x < 0.0) for x in v[:2]]
 
 
 class CascadeController:
@@ -230,11 +234,11 @@ class CascadeController:
         self._quat_sp = np.array([1.0, 0.0, 0.0, 0.0])
         self._rate_sp = np.zeros(3)
         self._torque = np.zeros(3)
-        self._speed_sat = np.zeros(2, dtype=int)
-        self._acc_sat = np.zeros(2, dtype=int)
+        self._speed_sat = [0, 0]
+        self._acc_sat = [0, 0]
         self._acc_z_sat = 0
         self._tilt_limited = False
-        self._mixer_result = self.mixer.allocate(np.array([self.airframe.weight_n, 0.0, 0.0, 0.0]))
+        self._set_mixer_result(self.mixer.allocate(np.array([self.airframe.weight_n, 0.0, 0.0, 0.0])))
         self._last_time_s: float | None = None
 
     def update(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> ControlCommand:
@@ -251,22 +255,7 @@ class CascadeController:
         Raises:
             ValueError: time going backwards.
         """
-        if self._last_time_s is not None and time_s < self._last_time_s:
-            raise ValueError(f"CascadeController.update: time went backwards ({time_s} < {self._last_time_s})")
-        self._last_time_s = time_s
-        ran = []
-        dt = self._pos_schedule.due(time_s)
-        if dt is not None:
-            self._run_position(state, setpoint, dt)
-            ran.append("position")
-        dt = self._att_schedule.due(time_s)
-        if dt is not None:
-            self._run_attitude(state, dt)
-            ran.append("attitude")
-        dt = self._rate_schedule.due(time_s)
-        if dt is not None:
-            self._run_rate(state, dt)
-            ran.append("rate")
+        ran = self._run_due(state, setpoint, time_s)
         m = self._mixer_result
         # The command shares the held setpoints (new arrays at every run of a loop):
         # read-only, so that a caller's change cannot reach the controller's state.
@@ -286,57 +275,98 @@ class CascadeController:
             loops_run=tuple(ran),
         )
 
+    def update_thrust(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> NDArray:
+        """:meth:`update` returning only the rotor thrusts, N, (n,), read-only.
+
+        The flight loop's path: it reads nothing else of the command, and building the
+        :class:`ControlCommand` at every IMU sample would cost about as much as the
+        rate loop itself.
+        """
+        self._run_due(state, setpoint, time_s)
+        thrust = self._mixer_result.thrust_n
+        thrust.flags.writeable = False
+        return thrust
+
+    def _run_due(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> list[str]:
+        """Run the loops due at ``time_s``; return their names, fastest last."""
+        if self._last_time_s is not None and time_s < self._last_time_s:
+            raise ValueError(f"CascadeController.update: time went backwards ({time_s} < {self._last_time_s})")
+        self._last_time_s = time_s
+        ran = []
+        dt = self._pos_schedule.due(time_s)
+        if dt is not None:
+            self._run_position(state, setpoint, dt)
+            ran.append("position")
+        dt = self._att_schedule.due(time_s)
+        if dt is not None:
+            self._run_attitude(state, dt)
+            ran.append("attitude")
+        dt = self._rate_schedule.due(time_s)
+        if dt is not None:
+            self._run_rate(state, dt)
+            ran.append("rate")
+        return ran
+
     # -- the loops ---------------------------------------------------------------------
 
     def _run_position(self, state: VehicleStateLike, sp: Setpoint, dt: float) -> None:
-        vel = np.asarray(state.vel_enu_m_s, dtype=float)
+        vel = np.asarray(state.vel_enu_m_s, dtype=float).tolist()
         # Limits met downstream at the last run freeze the integrators in their direction:
         # horizontally the speed limit (position loop) and the acceleration and tilt limits
         # (both loops); vertically the mixer's collective thrust, and for the position
         # loop also the vertical acceleration limits.
-        thrust_sat = int(self._mixer_result.saturation[0])
-        vel_sat = np.array([*self._acc_sat, thrust_sat])
+        thrust_sat = self._mixer_sat[0]
+        vel_sat = [*self._acc_sat, thrust_sat]
         z_sat = thrust_sat or self._acc_z_sat
-        pos_sat = np.array([*np.where(self._speed_sat != 0, self._speed_sat, self._acc_sat), z_sat])
-        vel_sp = self._position.update(
+        pos_sat = [s if s != 0 else a for s, a in zip(self._speed_sat, self._acc_sat)] + [z_sat]
+        vel_sp = self._position.update_list(
             sp.pos_enu_m, state.pos_enu_m, dt,
             measurement_rate=vel, feedforward=sp.vel_ff_enu_m_s, saturation=pos_sat,
         )
         self._speed_sat = _limit_norm_xy(vel_sp, self.gains.position.xy.output_limit)
 
-        acc = self._velocity.update(vel_sp, vel, dt, feedforward=sp.acc_ff_enu_m_s2, saturation=vel_sat)
+        acc = self._velocity.update_list(vel_sp, vel, dt, feedforward=sp.acc_ff_enu_m_s2, saturation=vel_sat)
         acc_z = acc[2] + self.airframe.gravity_m_s2
         acc[2] = max(acc_z, self._min_vertical_acc)
         self._acc_z_sat = -1 if acc_z < self._min_vertical_acc else self._velocity.axes[2].state.output_saturation
         # Altitude first: the tilt limit scales the horizontal part, never the vertical.
         max_h = min(self.gains.velocity.xy.output_limit, acc[2] * self._tan_max_tilt)
         self._acc_sat = _limit_norm_xy(acc, max_h)
-        self._tilt_limited = bool(self._acc_sat.any())
-        self._vel_sp = vel_sp
-        self._acc_sp = acc
-        self._quat_sp = attitude_from_thrust(acc, sp.yaw_rad)
+        self._tilt_limited = any(self._acc_sat)
+        self._vel_sp = np.array(vel_sp)
+        self._acc_sp = np.array(acc)
+        self._quat_sp = attitude_from_thrust(self._acc_sp, sp.yaw_rad)
+
+    # The attitude and rate loops run at the IMU rate (250 Hz): they work on Python floats
+    # (numpy costs ~1 us per call on a 3-vector, several times the arithmetic), keeping
+    # numpy only for the matrix products, so that the results are those of the
+    # vectorised formulas to the last bit.
 
     def _run_attitude(self, state: VehicleStateLike, dt: float) -> None:
-        error = attitude_error_body(state.quat_wxyz, self._quat_sp)
+        ex, ey, ez = attitude_error_body_list(state.quat_wxyz, self._quat_sp)
         # The loop's "measurement" is the attitude relative to the setpoint, -error; its
         # rate is the gyro's, so the derivative term (if any) needs no differencing.
-        self._rate_sp = self._attitude.update(
-            np.zeros(3),
-            -error,
-            dt,
-            measurement_rate=state.omega_body_rad_s,
-            saturation=self._mixer_result.saturation[1:],
-        )
+        self._rate_sp = np.array(self._attitude.update_list(
+            _ZEROS3, [-ex, -ey, -ez], dt,
+            measurement_rate=state.omega_body_rad_s, saturation=self._mixer_sat[1:],
+        ))
 
     def _run_rate(self, state: VehicleStateLike, dt: float) -> None:
         omega = np.asarray(state.omega_body_rad_s, dtype=float)
-        alpha = self._rate.update(self._rate_sp, omega, dt, saturation=self._mixer_result.saturation[1:])
-        J = self._J
         wx, wy, wz = omega.tolist()
-        hx, hy, hz = (J @ omega).tolist()
-        # omega x (J omega): the gyroscopic torque the rotating body needs (np.cross is
-        # ~20 us per call; this runs at the rate-loop rate).
-        gyroscopic = np.array([wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx])
-        self._torque = J @ alpha + gyroscopic
-        thrust = max(self.airframe.mass_kg * float(self._acc_sp @ body_z_axis(state.quat_wxyz)), 0.0)
-        self._mixer_result = self.mixer.allocate(np.array([thrust, *self._torque]))
+        alpha = self._rate.update_list(self._rate_sp, [wx, wy, wz], dt, saturation=self._mixer_sat[1:])
+        J = self._J
+        # np.dot rather than @: the same BLAS product, with less overhead per call.
+        hx, hy, hz = np.dot(J, omega).tolist()
+        # omega x (J omega): the gyroscopic torque the rotating body needs.
+        tx, ty, tz = np.dot(J, np.array(alpha)).tolist()
+        torque = [tx + (wy * hz - wz * hy), ty + (wz * hx - wx * hz), tz + (wx * hy - wy * hx)]
+        self._torque = np.array(torque)
+        # Collective thrust: the thrust setpoint on the current body z axis.
+        thrust = max(self.airframe.mass_kg * float(np.dot(self._acc_sp, body_z_axis(state.quat_wxyz))), 0.0)
+        self._set_mixer_result(self.mixer.allocate(np.array([thrust, *torque])))
+
+    def _set_mixer_result(self, result: MixerResult) -> None:
+        self._mixer_result = result
+        # The saturation flags as Python ints, for the anti-windup of the loops above.
+        self._mixer_sat = result.saturation.tolist()

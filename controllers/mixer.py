@@ -24,6 +24,7 @@ upstream.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -230,6 +231,10 @@ class Mixer:
             raise ValueError("Mixer: collective thrust does not raise every rotor; unsupported geometry")
         self._lo = airframe.thrust_min_n
         self._hi = airframe.thrust_max_n
+        self._lo_slack = self._lo - _FEASIBILITY_SLACK_N
+        self._hi_slack = self._hi + _FEASIBILITY_SLACK_N
+        self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()
+        self._lo_slack_list, self._hi_slack_list = self._lo_slack.tolist(), self._hi_slack.tolist()
 
     @property
     def effectiveness(self) -> NDArray:
@@ -256,15 +261,23 @@ class Mixer:
             The thrusts, the wrench achieved, and the per-axis saturation.
         """
         w = np.asarray(wrench_cmd, dtype=float)
-        if w.shape != (4,) or not np.all(np.isfinite(w)):
+        # Called at the IMU rate: the checks and the feasible case (nearly every call) run
+        # on Python floats, where numpy would cost ~1 us per call on these 4-vectors.
+        if w.shape != (4,) or not all(map(math.isfinite, w.tolist())):
             raise ValueError(f"Mixer.allocate: expected a finite wrench of shape (4,), got {w}")
         A, lo, hi, u = self._A, self._lo, self._hi, self._u
-        f = A @ w
+        f = np.dot(A, w)  # A @ w: the same BLAS product, with less overhead per call
         # Rotor limits widened by rounding slack, so that exactly feasible commands (a
         # rotor at 0 N) are not sent down the saturation path by a -1e-17.
-        lo_s, hi_s = lo - _FEASIBILITY_SLACK_N, hi + _FEASIBILITY_SLACK_N
-        if np.all(f >= lo_s) and np.all(f <= hi_s):
-            return MixerResult(np.clip(f, lo, hi), w, w.copy(), np.zeros(4, dtype=int), 1.0, 1.0)
+        lo_s, hi_s = self._lo_slack, self._hi_slack
+        fl = f.tolist()
+        for lo_i, f_i, hi_i in zip(self._lo_slack_list, fl, self._hi_slack_list):
+            if not lo_i <= f_i <= hi_i:
+                break
+        else:
+            # Feasible: np.clip(f, lo, hi), element by element.
+            clipped = np.array([min(max(f_i, lo_i), hi_i) for lo_i, f_i, hi_i in zip(self._lo_list, fl, self._hi_list)])
+            return MixerResult(clipped, w, w.copy(), np.zeros(4, dtype=int), 1.0, 1.0)
 
         f_thrust = u * w[0]
         f_att = A[:, 1] * w[1] + A[:, 2] * w[2]

@@ -129,6 +129,9 @@ class PID:
     def __init__(self, gains: PIDGains) -> None:
         self.gains = gains
         self.state = PIDState()
+        # The derivative filter's coefficient, cached with the dt and cutoff it is for.
+        self._alpha_dt = self._alpha_fc = math.nan
+        self._alpha = 0.0
 
     def reset(self, integral: float = 0.0) -> None:
         """Forget the history; optionally preload the integrator (output units)."""
@@ -166,42 +169,63 @@ class PID:
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"PID.update: dt must be positive and finite, got {dt}")
+        return self._step(
+            setpoint, measurement, dt,
+            None if measurement_rate is None else float(measurement_rate), feedforward, saturation,
+        )
+
+    def _step(
+        self, setpoint: float, measurement: float, dt: float, measurement_rate: float | None,
+        feedforward: float, saturation: int,
+    ) -> float:
+        """:meth:`update` without the argument checks, positional: the hot path of
+        :class:`PIDAxes`, called three times per loop at the IMU rate, where keyword
+        parsing and re-validation would cost more than the arithmetic (``dt`` is checked
+        by the caller)."""
         g, s = self.gains, self.state
         error = setpoint - measurement
 
+        prev = s.prev_measurement
         if measurement_rate is not None:
-            raw_rate = float(measurement_rate)
-        elif s.prev_measurement is None:
+            raw_rate = measurement_rate
+        elif prev is None:
             # No history: a zero derivative rather than a kick from an unknown past.
             raw_rate = 0.0
         else:
-            raw_rate = (measurement - s.prev_measurement) / dt
-        first = s.prev_measurement is None
-        if g.d_cutoff_hz is None or first:
-            s.derivative = raw_rate
+            raw_rate = (measurement - prev) / dt
+        fc = g.d_cutoff_hz
+        if fc is None or prev is None:
+            derivative = raw_rate
         else:
-            alpha = 1.0 - math.exp(-2.0 * math.pi * g.d_cutoff_hz * dt)
-            s.derivative += alpha * (raw_rate - s.derivative)
+            if dt != self._alpha_dt or fc != self._alpha_fc:
+                # The loops run on a fixed grid: exp() only when dt (or the gain) changes.
+                self._alpha_dt, self._alpha_fc = dt, fc
+                self._alpha = 1.0 - math.exp(-2.0 * math.pi * fc * dt)
+            derivative = s.derivative + self._alpha * (raw_rate - s.derivative)
+        s.derivative = derivative
         s.prev_measurement = measurement
 
         p_term = g.kp * error
-        d_term = -g.kd * s.derivative
+        d_term = -g.kd * derivative
         lim = g.output_limit
+        integral = s.integral
         # The element's own saturation is judged on the output before this step's
         # increment: integrating further into a clamped output only winds it up.
-        unclamped = p_term + s.integral + d_term + feedforward
+        unclamped = p_term + integral + d_term + feedforward
         own = 1 if unclamped > lim else (-1 if unclamped < -lim else 0)
 
-        separated = g.epsilon is not None and abs(error) > g.epsilon
+        eps = g.epsilon
+        separated = eps is not None and abs(error) > eps
         # ki >= 0, so a positive error pushes the output up: blocked when the output, or
         # the actuator downstream, is saturated upwards (and vice versa).
         blocked = (own * error > 0.0) or (saturation * error > 0.0)
-        s.integrating = g.ki > 0.0 and not separated and not blocked
-        if s.integrating:
+        ki = g.ki
+        s.integrating = integrating = ki > 0.0 and not separated and not blocked
+        if integrating:
             ilim = g.integrator_limit
-            s.integral = min(max(s.integral + g.ki * error * dt, -ilim), ilim)
+            s.integral = integral = min(max(integral + ki * error * dt, -ilim), ilim)
 
-        u = p_term + s.integral + d_term + feedforward
+        u = p_term + integral + d_term + feedforward
         if u > lim:
             u, s.output_saturation = lim, 1
         elif u < -lim:
@@ -246,18 +270,37 @@ class PIDAxes:
         Returns:
             Outputs, shape (n,).
         """
+        return np.array(self.update_list(setpoint, measurement, dt, measurement_rate, feedforward, saturation))
+
+    def update_list(
+        self,
+        setpoint: ArrayLike,
+        measurement: ArrayLike,
+        dt: float,
+        measurement_rate: ArrayLike | None = None,
+        feedforward: ArrayLike | None = None,
+        saturation: ArrayLike | None = None,
+    ) -> list[float]:
+        """:meth:`update` returning a list of floats: the cascade's hot path, which works on
+        Python floats (numpy costs ~1 us per call on a 3-vector, the arithmetic of one
+        PID element a fraction of that)."""
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"PID.update: dt must be positive and finite, got {dt}")
         n = len(self.axes)
-        sp = np.asarray(setpoint, dtype=float).tolist()
-        meas = np.asarray(measurement, dtype=float).tolist()
-        rate = [None] * n if measurement_rate is None else np.asarray(measurement_rate, dtype=float).tolist()
-        ff = [0.0] * n if feedforward is None else np.asarray(feedforward, dtype=float).tolist()
-        sat = [0] * n if saturation is None else [int(x) for x in np.asarray(saturation).tolist()]
-        return np.array(
-            [
-                pid.update(sp[i], meas[i], dt, measurement_rate=rate[i], feedforward=ff[i], saturation=sat[i])
-                for i, pid in enumerate(self.axes)
-            ]
-        )
+        rate = (None,) * n if measurement_rate is None else _floats(measurement_rate)
+        ff = (0.0,) * n if feedforward is None else _floats(feedforward)
+        if saturation is None:
+            sat = (0,) * n
+        elif isinstance(saturation, (list, tuple)):
+            sat = saturation
+        else:
+            sat = [int(x) for x in np.asarray(saturation).tolist()]
+        return [
+            pid._step(s, m, dt, r, f, u)
+            for pid, s, m, r, f, u in zip(
+                self.axes, _floats(setpoint), _floats(measurement), rate, ff, sat, strict=True
+            )
+        ]
 
     @property
     def integral(self) -> NDArray:
@@ -268,3 +311,10 @@ class PIDAxes:
     def output_saturation(self) -> NDArray:
         """Per-axis output clamp direction of the last update (+1, -1, 0), (n,)."""
         return np.array([pid.state.output_saturation for pid in self.axes], dtype=int)
+
+
+def _floats(values: ArrayLike) -> list | tuple:
+    """``values`` as a sequence of Python numbers (no copy for a list or tuple)."""
+    if isinstance(values, (list, tuple)):
+        return values
+    return np.asarray(values, dtype=float).tolist()

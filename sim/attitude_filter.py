@@ -28,12 +28,13 @@ inclined field cannot tilt the estimate. Pure numpy: no MuJoCo.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim.rotations import cross3, quat_from_rotvec, quat_multiply, quat_to_rotmat, rotmat_to_quat
+from sim.rotations import cross3, rotmat_to_quat
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,7 @@ class MahonyFilter:
         if h == 0.0:
             raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
         self._mag_ref_h = np.array([ref[0] / h, ref[1] / h, 0.0])
+        self._mag_ref_h0, self._mag_ref_h1 = float(self._mag_ref_h[0]), float(self._mag_ref_h[1])
         self.mag_ref_enu_tesla = ref
         self.quat_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
         self.gyro_bias_rad_s = np.zeros(3)
@@ -174,43 +176,76 @@ class MahonyFilter:
         Returns:
             The new attitude, w x y z, (4,).
         """
+        # This runs at the IMU rate: the vector algebra is written out on Python floats
+        # (numpy costs ~1 us per call on a 3-vector, many times the arithmetic). The dot
+        # and matrix-vector products stay numpy (BLAS, fused multiply-adds), so that the
+        # result is that of the vectorised formulas to the last bit.
         c = self.config
-        R = quat_to_rotmat(self.quat_wxyz)
-        err_tilt = np.zeros(3)
-        err_yaw = np.zeros(3)
-        err_gps = np.zeros(3)
+        qw, qx, qy, qz = self.quat_wxyz.tolist()
+        # quat_to_rotmat(q), element by element.
+        R = np.array(
+            [
+                [1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy)],
+                [2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx)],
+                [2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)],
+            ]
+        )
+        # R[2, :] = R^T e_z: the estimated world vertical in body axes.
+        ux, uy, uz = 2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+        tx = ty = tz = 0.0  # tilt error (accelerometer), body axes
+        yx = yy = yz = 0.0  # yaw error (magnetometer), body axes
+        gx = gy = gz = 0.0  # tilt error (GPS), body axes
         kp_accel = c.kp_accel_rad_s if gps_tilt_rate_world_rad_s is None else c.kp_accel_aided_rad_s
         ki_accel = c.ki_accel_rad_s2 * kp_accel / c.kp_accel_rad_s if c.kp_accel_rad_s > 0.0 else 0.0
 
-        f_norm = float(np.sqrt(accel_body_m_s2 @ accel_body_m_s2))
+        f_norm = math.sqrt(np.dot(accel_body_m_s2, accel_body_m_s2))
         w = accel_weight(f_norm, self.gravity_m_s2, c.accel_gate_g) if f_norm > 0.0 else 0.0
         self.last_accel_weight = w
         if w > 0.0:
-            up_body_est = R[2, :]  # R^T e_z: the estimated world vertical in body axes
-            # (a x v_hat) rotates the estimate so that its vertical moves towards the measured one.
-            err_tilt = w * cross3(accel_body_m_s2 / f_norm, up_body_est)
+            ax, ay, az = accel_body_m_s2.tolist()
+            ax, ay, az = ax / f_norm, ay / f_norm, az / f_norm
+            # w (a x v_hat) rotates the estimate so that its vertical moves towards the measured one.
+            tx, ty, tz = w * (ay * uz - az * uy), w * (az * ux - ax * uz), w * (ax * uy - ay * ux)
 
         if mag_body_tesla is not None:
-            m_world = R @ mag_body_tesla
-            h = math.hypot(m_world[0], m_world[1])
+            m0, m1, _ = np.dot(R, mag_body_tesla).tolist()
+            h = math.hypot(m0, m1)
             if h > 0.0:
                 # Horizontal field direction: estimated vs reference, error about the world
                 # vertical only, then into body axes.
-                ez_err = (m_world[0] * self._mag_ref_h[1] - m_world[1] * self._mag_ref_h[0]) / h
-                err_yaw = ez_err * R[2, :]
+                ez_err = (m0 * self._mag_ref_h1 - m1 * self._mag_ref_h0) / h
+                yx, yy, yz = ez_err * ux, ez_err * uy, ez_err * uz
 
         if gps_tilt_rate_world_rad_s is not None:
-            err_gps = R.T @ gps_tilt_rate_world_rad_s
+            gx, gy, gz = np.dot(R.T, gps_tilt_rate_world_rad_s).tolist()
 
-        bias_dot = -(ki_accel * err_tilt + c.ki_mag_rad_s2 * err_yaw + c.ki_gps_rad_s2 * err_gps)
-        self.gyro_bias_rad_s = np.clip(
-            self.gyro_bias_rad_s + bias_dot * dt_s, -c.gyro_bias_limit_rad_s, c.gyro_bias_limit_rad_s
+        ki_mag, ki_gps, lim = c.ki_mag_rad_s2, c.ki_gps_rad_s2, c.gyro_bias_limit_rad_s
+        bx, by, bz = self.gyro_bias_rad_s.tolist()
+        bx = min(max(bx + -(ki_accel * tx + ki_mag * yx + ki_gps * gx) * dt_s, -lim), lim)
+        by = min(max(by + -(ki_accel * ty + ki_mag * yy + ki_gps * gy) * dt_s, -lim), lim)
+        bz = min(max(bz + -(ki_accel * tz + ki_mag * yz + ki_gps * gz) * dt_s, -lim), lim)
+        self.gyro_bias_rad_s = np.array([bx, by, bz])
+        kp_mag = c.kp_mag_rad_s
+        wx, wy, wz = gyro_body_rad_s.tolist()
+        vx = (wx - bx + kp_accel * tx + kp_mag * yx + gx) * dt_s
+        vy = (wy - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
+        vz = (wz - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
+        # q (x) quat_from_rotvec(omega dt), written out.
+        angle = math.sqrt(np.dot(v := np.array([vx, vy, vz]), v))
+        if angle < 1e-12:
+            dw, dx, dy, dz = 1.0 - angle * angle / 8.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
+        else:
+            sa = math.sin(0.5 * angle) / angle
+            dw, dx, dy, dz = math.cos(0.5 * angle), sa * vx, sa * vy, sa * vz
+        q = np.array(
+            [
+                qw * dw - qx * dx - qy * dy - qz * dz,
+                qw * dx + qx * dw + qy * dz - qz * dy,
+                qw * dy - qx * dz + qy * dw + qz * dx,
+                qw * dz + qx * dy - qy * dx + qz * dw,
+            ]
         )
-        omega = (
-            gyro_body_rad_s - self.gyro_bias_rad_s + kp_accel * err_tilt + c.kp_mag_rad_s * err_yaw + err_gps
-        )
-        q = quat_multiply(self.quat_wxyz, quat_from_rotvec(omega * dt_s))
-        self.quat_wxyz = q / math.sqrt(q @ q)
+        self.quat_wxyz = q / math.sqrt(np.dot(q, q))
         return self.quat_wxyz
 
 
@@ -234,7 +269,7 @@ class GpsTiltAiding:
     def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float) -> None:
         self.config = config
         self._g_up = np.array([0.0, 0.0, float(gravity_m_s2)])
-        self._impulses: list[tuple[float, NDArray]] = []
+        self._impulses: deque[tuple[float, NDArray]] = deque()
         self._window_start: tuple[float, NDArray] | None = None
         self._rate_world = np.zeros(3)
         self._rate_until_s = -math.inf
@@ -242,14 +277,12 @@ class GpsTiltAiding:
 
     def add_imu(self, time_s: float, specific_force_world_m_s2: NDArray, dt_s: float) -> None:
         """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s)."""
-        self._impulses.append((time_s, specific_force_world_m_s2 * dt_s))
-        # Keep two windows plus the GPS latency.
+        impulses = self._impulses
+        impulses.append((time_s, specific_force_world_m_s2 * dt_s))
+        # Keep two windows plus the GPS latency (a deque: one drop per sample, at 250 Hz).
         horizon = time_s - 2.0 * self.config.gps_tilt_window_s - 0.5
-        drop = 0
-        while drop < len(self._impulses) and self._impulses[drop][0] < horizon:
-            drop += 1
-        if drop:
-            del self._impulses[:drop]
+        while impulses and impulses[0][0] < horizon:
+            impulses.popleft()
 
     def add_fix(self, time_s: float, vel_enu_m_s: NDArray, now_s: float) -> None:
         """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at ``now_s``."""

@@ -218,7 +218,7 @@ class NavigationEstimator:
         gps_tilt_rate = self.tilt_aiding.correction_rate_world_rad_s(time_s)
         q = self.attitude.update(gyro, accel, self._mag, dt, gps_tilt_rate)
         self._omega_body_rad_s = gyro - self.attitude.gyro_bias_rad_s
-        f_world = quat_to_rotmat(q) @ accel
+        f_world = np.dot(quat_to_rotmat(q), accel)  # R f (np.dot: the same BLAS product as @, cheaper)
         self.tilt_aiding.add_imu(time_s, f_world, dt)
         self.position.predict(time_s, f_world + self._g_vec)
 
@@ -235,10 +235,13 @@ class NavigationEstimator:
     def _publish(self) -> None:
         t = self._last_imu_s if self._last_imu_s is not None else 0.0
         if self._aligned:
-            pos, vel = self.position.x[0:3], self.position.x[3:6]
+            x = self.position.x
+            pos, vel = x[0:3].copy(), x[3:6].copy()
         else:
             pos, vel = self._state.pos_enu_m, np.zeros(3)
-        self._state = VehicleState(t, pos, vel, self.attitude.quat_wxyz, self._omega_body_rad_s)
+        # Fresh arrays the filters do not write to again (they assign new ones): no checks
+        # of shapes, no copies (VehicleState.trusted), at every IMU sample.
+        self._state = VehicleState.trusted(t, pos, vel, self.attitude.quat_wxyz.copy(), self._omega_body_rad_s)
 
 
 class TruthEstimator:

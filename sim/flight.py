@@ -198,63 +198,66 @@ def fly(
     try:
         while True:
             t = data.time
-            readings = sensors.update(vehicle.measurands())
-            if log is not None:
-                if gps.last_error_enu_m is not last_gps_err:
-                    # A fix was taken now (delivered after the latency, or never in an
-                    # outage): keep the true antenna position for the recording.
-                    last_gps_err = gps.last_error_enu_m
-                    gps_truth.append((t, vehicle.measurands().gps_pos_enu_m))
-                if readings.gps is not None:
-                    fix = readings.gps
-                    while gps_truth and gps_truth[0][0] < fix.time_s:
-                        gps_truth.pop(0)
-                    if gps_truth and gps_truth[0][0] == fix.time_s:
-                        log.gps_fix(fix.time_s, enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), gps_truth.pop(0)[1])
-            imu = readings.imu
-            if imu is not None:
-                estimator.update(readings)
-            elif not options.truth and (readings.gps is not None or readings.baro is not None
-                                        or readings.mag is not None):
-                estimator.update(readings)
-            if imu is not None:
-                if t >= next_nav - _DUE_TOLERANCE * nav_period:
-                    # The navigator's grid; restarted from now if ticks were skipped.
-                    next_nav = next_nav + nav_period if next_nav + nav_period > t else t + nav_period
-                    pos = qpos[0:3].copy()
-                    qx, qy = qpos[4], qpos[5]
-                    metrics.move_to(pos)
-                    guidance = mission.update(t, pos, float(qvel[2]), 1.0 - 2.0 * (qx * qx + qy * qy),
-                                              vehicle.in_contact(), estimator.aligned)
+            # Between IMU samples nothing is sampled (any_due is false): nothing to fuse
+            # or control, only the physics to step.
+            if sensors.any_due(t):
+                readings = sensors.update(vehicle.measurands())
+                if log is not None:
+                    if gps.last_error_enu_m is not last_gps_err:
+                        # A fix was taken now (delivered after the latency, or never in an
+                        # outage): keep the true antenna position for the recording.
+                        last_gps_err = gps.last_error_enu_m
+                        gps_truth.append((t, vehicle.measurands().gps_pos_enu_m))
+                    if readings.gps is not None:
+                        fix = readings.gps
+                        while gps_truth and gps_truth[0][0] < fix.time_s:
+                            gps_truth.pop(0)
+                        if gps_truth and gps_truth[0][0] == fix.time_s:
+                            log.gps_fix(fix.time_s, enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), gps_truth.pop(0)[1])
+                imu = readings.imu
+                if imu is not None:
+                    estimator.update(readings)
+                elif not options.truth and (readings.gps is not None or readings.baro is not None
+                                            or readings.mag is not None):
+                    estimator.update(readings)
+                if imu is not None:
+                    if t >= next_nav - _DUE_TOLERANCE * nav_period:
+                        # The navigator's grid; restarted from now if ticks were skipped.
+                        next_nav = next_nav + nav_period if next_nav + nav_period > t else t + nav_period
+                        pos = qpos[0:3].copy()
+                        qx, qy = qpos[4], qpos[5]
+                        metrics.move_to(pos)
+                        guidance = mission.update(t, pos, float(qvel[2]), 1.0 - 2.0 * (qx * qx + qy * qy),
+                                                  vehicle.in_contact(), estimator.aligned)
+                        if mission.armed:
+                            metrics.armed_tick(pos, estimator.state.pos_enu_m, mission.cross_track_m(pos),
+                                               vehicle.rotor_thrust_n)
+                        if not outage_noted[0] and t >= outage[0]:
+                            outage_noted[0] = True
+                            mission.note(t, EventKind.SENSOR, "GPS outage begins", "warn")
+                        if not outage_noted[1] and t >= outage[1]:
+                            outage_noted[1] = True
+                            mission.note(t, EventKind.SENSOR, "GPS outage ends")
+                        if log is not None:
+                            for ev in mission.events[n_logged:]:
+                                log.event(ev)
+                        n_logged = len(mission.events)
+                        if mission.finished:
+                            break
+                        if guidance is not last_guidance and guidance is not None:
+                            ref = guidance.reference
+                            setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
+                            last_guidance = guidance
+                        if progress is not None and t >= next_progress:
+                            next_progress = t + PROGRESS_PERIOD_S
+                            progress(t, mission.estimated_duration_s)
                     if mission.armed:
-                        metrics.armed_tick(pos, estimator.state.pos_enu_m, mission.cross_track_m(pos),
-                                           vehicle.rotor_thrust_n)
-                    if not outage_noted[0] and t >= outage[0]:
-                        outage_noted[0] = True
-                        mission.note(t, EventKind.SENSOR, "GPS outage begins", "warn")
-                    if not outage_noted[1] and t >= outage[1]:
-                        outage_noted[1] = True
-                        mission.note(t, EventKind.SENSOR, "GPS outage ends")
-                    if log is not None:
-                        for ev in mission.events[n_logged:]:
-                            log.event(ev)
-                    n_logged = len(mission.events)
-                    if mission.finished:
-                        break
-                    if guidance is not last_guidance and guidance is not None:
-                        ref = guidance.reference
-                        setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
-                        last_guidance = guidance
-                    if progress is not None and t >= next_progress:
-                        next_progress = t + PROGRESS_PERIOD_S
-                        progress(t, mission.estimated_duration_s)
-                if mission.armed:
-                    if not was_armed:
-                        controller.reset()
-                        was_armed = True
-                    thrust = controller.update(estimator.state, setpoint, t).thrust_n
-                else:
-                    thrust = stopped
+                        if not was_armed:
+                            controller.reset()
+                            was_armed = True
+                        thrust = controller.update_thrust(estimator.state, setpoint, t)
+                    else:
+                        thrust = stopped
             if log is not None and t >= next_rec - _DUE_TOLERANCE * rec_period:
                 next_rec = next_rec + rec_period if next_rec + rec_period > t else t + rec_period
                 record(t)

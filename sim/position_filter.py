@@ -29,6 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 N_STATES = 8
 _P, _V, _BA, _BB = slice(0, 3), slice(3, 6), 6, 7
+_EYE = np.eye(N_STATES)
+_EYE.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -72,7 +74,7 @@ class PositionFilterConfig:
                 raise ValueError(f"PositionFilterConfig.{name} must be a finite number > 0, got {value!r}")
 
 
-@dataclass
+@dataclass(slots=True)
 class _Entry:
     """One step of the filter's history: what was done at ``time_s`` and its posterior."""
 
@@ -99,6 +101,8 @@ class PositionFilter:
         self.time_s = 0.0
         self._history: list[_Entry] = []
         self._fq_cache: dict[float, tuple[NDArray, NDArray]] = {}
+        self._last_dt = math.nan  # the dt of the last transition built, and it
+        self._last_fq: tuple[NDArray, NDArray] | None = None
         c = config
         self._H_gps = np.zeros((6, N_STATES))
         self._H_gps[0:6, 0:6] = np.eye(6)
@@ -159,7 +163,7 @@ class PositionFilter:
         if dt < 0.0:
             raise ValueError(f"PositionFilter.predict: time goes back from {self.time_s} to {time_s}")
         payload = (dt, np.array(accel_world_m_s2, dtype=float))
-        self._do("predict", payload)
+        self._predict(*payload)  # what _do("predict", payload) dispatches to
         self.time_s = float(time_s)
         self._record(time_s, "predict", payload)
 
@@ -189,16 +193,18 @@ class PositionFilter:
         # Rewind to the posterior at the fix's time, insert the fix, replay to now.
         self.x, self.P = h[k].x.copy(), h[k].P.copy()
         self._do("gps", payload)
-        h.insert(k + 1, _Entry(time_s, "gps", payload, self.x.copy(), self.P.copy()))
+        h.insert(k + 1, _Entry(time_s, "gps", payload, self.x, self.P))
         for e in h[k + 2 :]:
             self._do(e.kind, e.payload)
-            e.x, e.P = self.x.copy(), self.P.copy()
+            e.x, e.P = self.x, self.P
 
     # -- internals -------------------------------------------------------------------
 
     def _record(self, time_s: float, kind: str, payload: tuple) -> None:
         h = self._history
-        h.append(_Entry(float(time_s), kind, payload, self.x.copy(), self.P.copy()))
+        # No copies: x and P are never written in place after a step (every step assigns
+        # new arrays), so the history can share them.
+        h.append(_Entry(float(time_s), kind, payload, self.x, self.P))
         horizon = time_s - self.config.history_s
         # Keep one entry at or before the horizon as the rewind point.
         drop = 0
@@ -219,9 +225,13 @@ class PositionFilter:
             raise AssertionError(kind)
 
     def _transition(self, dt: float) -> tuple[NDArray, NDArray]:
+        if dt == self._last_dt:
+            # The IMU period, nearly always: skip the rounding and the dictionary.
+            return self._last_fq
         key = round(dt, 9)
         cached = self._fq_cache.get(key)
         if cached is not None:
+            self._last_dt, self._last_fq = dt, cached
             return cached
         c = self.config
         F = np.eye(N_STATES)
@@ -238,18 +248,24 @@ class PositionFilter:
         Q[_BB, _BB] = c.baro_bias_rw_m_rts**2 * dt
         if len(self._fq_cache) < 64:
             self._fq_cache[key] = (F, Q)
+        self._last_dt, self._last_fq = dt, (F, Q)
         return F, Q
 
     def _predict(self, dt: float, accel_world_m_s2: NDArray) -> None:
         if dt == 0.0:
             return
-        x = self.x
-        a = accel_world_m_s2.copy()
-        a[2] -= x[_BA]
-        x[_P] += x[_V] * dt + 0.5 * a * dt * dt
-        x[_V] += a * dt
+        # x[_P] += x[_V] dt + a dt^2 / 2; x[_V] += a dt, on Python floats (numpy costs
+        # ~1 us per call on these 3-vectors; the operations, and so the bits, are the same).
+        px, py, pz, vx, vy, vz, ba, bb = self.x.tolist()
+        ax, ay, az = accel_world_m_s2.tolist()
+        az -= ba
+        self.x = np.array([
+            px + (vx * dt + 0.5 * ax * dt * dt), py + (vy * dt + 0.5 * ay * dt * dt),
+            pz + (vz * dt + 0.5 * az * dt * dt), vx + ax * dt, vy + ay * dt, vz + az * dt, ba, bb,
+        ])
         F, Q = self._transition(dt)
-        self.P = F @ self.P @ F.T + Q
+        # np.dot rather than @: the same BLAS product, with less overhead per call.
+        self.P = np.dot(np.dot(F, self.P), F.T) + Q
 
     def _update(self, z: NDArray, H: NDArray, R: NDArray) -> None:
         P = self.P
@@ -258,5 +274,5 @@ class PositionFilter:
         K = np.linalg.solve(S, PHt.T).T
         self.x = self.x + K @ (z - H @ self.x)
         # Joseph form: stays symmetric positive definite through thousands of updates.
-        I_KH = np.eye(N_STATES) - K @ H
+        I_KH = _EYE - K @ H
         self.P = I_KH @ P @ I_KH.T + K @ R @ K.T

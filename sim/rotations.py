@@ -19,7 +19,9 @@ from numpy.typing import ArrayLike, NDArray
 
 def quat_to_rotmat(quat_wxyz: ArrayLike) -> NDArray:
     """Rotation matrix ``R_world_body`` (3x3) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=float)
+    # Python floats, not numpy scalars: the same arithmetic at a fraction of the cost
+    # (this runs several times per IMU sample).
+    w, x, y, z = np.asarray(quat_wxyz, dtype=float).tolist()
     return np.array(
         [
             [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],

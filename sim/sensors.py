@@ -417,6 +417,10 @@ class _Scheduled:
         self._count = 0  # samples taken; the next is due at t0 + count * period
         self._last_s: float | None = None
 
+    def is_due(self, time_s: float) -> bool:
+        """Whether :meth:`_due` would take a sample at ``time_s`` (changes nothing)."""
+        return self._t0_s is None or time_s + self._EPS_S >= self._t0_s + self._count * self.period_s
+
     def _due(self, time_s: float) -> float | None:
         """Return dt since the previous sample (0 for the first) if a sample is due."""
         if self._t0_s is None:
@@ -449,15 +453,24 @@ class Imu(_Scheduled):
         if dt is None:
             return None
         c, rng = self.config, self._rng
-        w = rng.standard_normal(12)
+        # The same draws and operations as on arrays, on Python floats: at 250 Hz numpy's
+        # per-call cost on 3-vectors would be most of this method's time.
+        a0, a1, a2, g0, g1, g2, wg0, wg1, wg2, wa0, wa1, wa2 = rng.standard_normal(12).tolist()
         if dt > 0.0:
             sq = math.sqrt(dt)
-            self.gyro_bias_rad_s = self.gyro_bias_rad_s + c.gyro_bias_random_walk_rad_s_rts * sq * w[6:9]
-            self.accel_bias_m_s2 = self.accel_bias_m_s2 + c.accel_bias_random_walk_m_s2_rts * sq * w[9:12]
+            kg = c.gyro_bias_random_walk_rad_s_rts * sq
+            ka = c.accel_bias_random_walk_m_s2_rts * sq
+            x, y, z = self.gyro_bias_rad_s.tolist()
+            self.gyro_bias_rad_s = np.array([x + kg * wg0, y + kg * wg1, z + kg * wg2])
+            x, y, z = self.accel_bias_m_s2.tolist()
+            self.accel_bias_m_s2 = np.array([x + ka * wa0, y + ka * wa1, z + ka * wa2])
+        sa, sg = self._accel_std, self._gyro_std
+        f = (m.specific_force_body_m_s2 + self.accel_bias_m_s2).tolist()
+        om = (m.omega_body_rad_s + self.gyro_bias_rad_s).tolist()
         return ImuSample(
-            time_s=m.time_s,
-            accel_body_m_s2=m.specific_force_body_m_s2 + self.accel_bias_m_s2 + self._accel_std * w[0:3],
-            gyro_body_rad_s=m.omega_body_rad_s + self.gyro_bias_rad_s + self._gyro_std * w[3:6],
+            m.time_s,
+            np.array([f[0] + sa * a0, f[1] + sa * a1, f[2] + sa * a2]),
+            np.array([om[0] + sg * g0, om[1] + sg * g1, om[2] + sg * g2]),
         )
 
 
@@ -526,6 +539,10 @@ class Gps(_Scheduled):
         self.last_error_enu_m = err
         return fix, err
 
+    def pending_due(self, time_s: float) -> bool:
+        """Whether a fix taken earlier is to be delivered at ``time_s``."""
+        return bool(self._pending) and self._pending[0][0].arrival_s <= time_s + self._EPS_S
+
     def sample(self, m: Measurands) -> GpsFix | None:
         """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
         taken = self.measure(m)
@@ -581,6 +598,15 @@ class SensorSuite:
         self.mag = Magnetometer(config.mag, rng_mag)
         self.gps = Gps(config.gps, enu, rng_gps)
         self.baro = Barometer(config.baro, rng_baro)
+
+    def any_due(self, time_s: float) -> bool:
+        """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``.
+
+        When not, :meth:`update` would return empty readings and change no state: the
+        flight loop then skips it, and the measurands (half the physics steps at the
+        default rates)."""
+        return (self.imu.is_due(time_s) or self.mag.is_due(time_s) or self.gps.is_due(time_s)
+                or self.baro.is_due(time_s) or self.gps.pending_due(time_s))
 
     def update(self, m: Measurands) -> SensorReadings:
         """Sample every sensor that is due at ``m.time_s``."""

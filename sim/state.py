@@ -45,6 +45,30 @@ class VehicleState:
             a.flags.writeable = False
             object.__setattr__(self, name, a)
 
+    @classmethod
+    def trusted(
+        cls, time_s: float, pos_enu_m: NDArray, vel_enu_m_s: NDArray, quat_wxyz: NDArray,
+        omega_body_rad_s: NDArray,
+    ) -> VehicleState:
+        """A state from float arrays of the right shapes, handed over (not copied).
+
+        For producers that build fresh arrays at every sample (the estimator, 250 Hz):
+        the shape checks and defensive copies of ``__init__`` cost about 10 us, more than
+        the attitude filter's arithmetic. The arrays become read-only, the caller must
+        not keep writing to them; the finiteness check is kept (it is what turns a
+        diverged filter into an error rather than a silent NaN).
+        """
+        arrays = {"pos_enu_m": pos_enu_m, "vel_enu_m_s": vel_enu_m_s, "quat_wxyz": quat_wxyz,
+                  "omega_body_rad_s": omega_body_rad_s}
+        for name, a in arrays.items():
+            if not math.isfinite(sum(a.tolist())):
+                raise ValueError(f"VehicleState.{name} is not finite: {a}")
+            a.flags.writeable = False
+        self = object.__new__(cls)
+        # A frozen dataclass keeps its fields in __dict__ (no __slots__): set them there.
+        self.__dict__.update(time_s=time_s, **arrays)
+        return self
+
     @property
     def R_world_body(self) -> NDArray:
         """Rotation matrix world <- body, 3x3."""

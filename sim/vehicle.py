@@ -17,6 +17,7 @@ force during the step that just ended, as an integrating IMU would.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -259,9 +260,15 @@ def drag_force_enu_n(
     Returns:
         Drag force in ENU, N, shape (3,).
     """
-    v_body = R_world_body.T @ vel_air_enu_m_s
-    speed = float(np.sqrt(v_body @ v_body))
-    return R_world_body @ (-0.5 * rho_kg_m3 * speed * cda_body_m2 * v_body)
+    # Called at every physics step: the element-wise part on Python floats (numpy costs
+    # ~1 us per call on a 3-vector); the products stay numpy (BLAS), bit for bit the
+    # vectorised formula.
+    v_body = np.dot(R_world_body.T, vel_air_enu_m_s)
+    speed = math.sqrt(np.dot(v_body, v_body))
+    k = -0.5 * rho_kg_m3 * speed
+    cx, cy, cz = cda_body_m2.tolist() if isinstance(cda_body_m2, np.ndarray) else cda_body_m2
+    bx, by, bz = v_body.tolist()
+    return np.dot(R_world_body, np.array([k * cx * bx, k * cy * by, k * cz * bz]))
 
 
 class Vehicle:
@@ -288,6 +295,15 @@ class Vehicle:
             )
         }
         self._wind_enu_m_s = _ZERO3
+        # Cached views into MjData (its buffers are allocated once, reset included):
+        # slicing and fancy indexing at every step would cost more than the physics.
+        d = self.data
+        ids = self._act_ids.tolist()
+        self._ctrl = d.ctrl[ids[0]:ids[-1] + 1] if ids == list(range(ids[0], ids[0] + len(ids))) else None
+        self._qvel_lin = d.qvel[0:3]
+        self._xmat_body = d.xmat[self._body].reshape(3, 3)
+        self._xfrc_force = d.xfrc_applied[self._body, 0:3]
+        self._cda = self.params.drag_cda_body_m2.tolist()
         self.reset()
 
     def _sensor_slice(self, name: str) -> slice:
@@ -349,14 +365,20 @@ class Vehicle:
                 on the velocity relative to the air.
         """
         m, d = self.model, self.data
-        d.ctrl[self._act_ids] = thrust_cmd_n
-        self._wind_enu_m_s = _ZERO3 if wind_enu_m_s is None else np.asarray(wind_enu_m_s, dtype=float)
+        if self._ctrl is not None:
+            self._ctrl[:] = thrust_cmd_n
+        else:
+            d.ctrl[self._act_ids] = thrust_cmd_n
+        if wind_enu_m_s is None:
+            self._wind_enu_m_s = _ZERO3
+            v_air = self._qvel_lin  # v - 0 is v, to the bit
+        else:
+            self._wind_enu_m_s = np.asarray(wind_enu_m_s, dtype=float)
+            v_air = self._qvel_lin - self._wind_enu_m_s
         if self.drag_enabled:
-            v_air = d.qvel[0:3] - self._wind_enu_m_s
-            R = d.xmat[self._body].reshape(3, 3)
             # xfrc_applied acts at the body's centre of mass, in world axes.
-            d.xfrc_applied[self._body, 0:3] = drag_force_enu_n(
-                v_air, R, self.params.drag_cda_body_m2, self.params.air_density_kg_m3
+            self._xfrc_force[:] = drag_force_enu_n(
+                v_air, self._xmat_body, self._cda, self.params.air_density_kg_m3
             )
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
@@ -378,28 +400,28 @@ class Vehicle:
 
     def true_state(self) -> VehicleState:
         """The ground truth from the model's frame sensors (the body frame, not the CoM)."""
-        sd, s = self.data.sensordata, self._s
+        # Fresh copies handed to VehicleState.trusted (finiteness still checked): the
+        # truth is read at the IMU rate when flying on it.
+        sd, s = self.data.sensordata.copy(), self._s
         quat = sd[s["truth_quat"]]
         R = quat_to_rotmat(quat)
-        return VehicleState(
-            time_s=self.time_s,
-            pos_enu_m=sd[s["truth_pos"]],
-            vel_enu_m_s=sd[s["truth_linvel"]],
-            quat_wxyz=quat,
-            omega_body_rad_s=R.T @ sd[s["truth_angvel"]],
+        return VehicleState.trusted(
+            float(self.data.time), sd[s["truth_pos"]], sd[s["truth_linvel"]], quat, np.dot(R.T, sd[s["truth_angvel"]]),
         )
 
     def measurands(self) -> Measurands:
         """What ideal sensors would read now (see the module docstring for the timing)."""
-        sd, s = self.data.sensordata, self._s
+        # One copy of all sensor data, the fields views into it (one copy instead of five,
+        # at every physics step).
+        sd, s = self.data.sensordata.copy(), self._s
         return Measurands(
-            time_s=self.time_s,
-            specific_force_body_m_s2=sd[s["imu_accel"]].copy(),
-            omega_body_rad_s=sd[s["imu_gyro"]].copy(),
-            mag_body_tesla=sd[s["imu_mag"]].copy(),
-            gps_pos_enu_m=sd[s["gps_pos"]].copy(),
-            gps_vel_enu_m_s=sd[s["gps_linvel"]].copy(),
-            height_enu_m=float(sd[s["truth_pos"]][2]),
+            time_s=float(self.data.time),
+            specific_force_body_m_s2=sd[s["imu_accel"]],
+            omega_body_rad_s=sd[s["imu_gyro"]],
+            mag_body_tesla=sd[s["imu_mag"]],
+            gps_pos_enu_m=sd[s["gps_pos"]],
+            gps_vel_enu_m_s=sd[s["gps_linvel"]],
+            height_enu_m=float(sd[s["truth_pos"].start + 2]),
         )
 
     def in_contact(self) -> bool:
