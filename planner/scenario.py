@@ -42,7 +42,7 @@ MAX_TARGETS = 100_000
 
 # Top-level keys of the flight simulation (``python -m sim.run``). sim.scenario validates
 # them; the planner accepts them and ignores their content.
-SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed")
+SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "faults")
 TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets") + SIM_SECTIONS
 PLANNER_KEYS = ("algorithm", "endpoints", "start")
 GEODETIC_KEYS = ("lon", "lat", "h")

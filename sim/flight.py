@@ -36,7 +36,8 @@ from controllers.cascade import CascadeController, Setpoint
 from controllers.mixer import Airframe
 from sim.energy import induced_power_w, rotor_disk_area_m2
 from sim.estimator import EstimatorConfig, NavigationEstimator, TruthEstimator
-from sim.mission import EventKind, Mission, MissionEvent, Status
+from sim.faults import MotorFaults, fault_notes
+from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, refusal
 from sim.plan import FlightPlan
 from sim.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
@@ -138,6 +139,10 @@ def fly(
 
     Returns:
         The summary.
+
+    Raises:
+        MissionRefused: a mission that cannot be flown (:func:`check_flyable`), before
+            anything is stepped or logged.
     """
     model = load_model()
     model.opt.timestep = sim.physics.timestep_s
@@ -146,7 +151,7 @@ def fly(
     dt = params.timestep_s
     enu = sim.enu
     rng_sensors, rng_wind = np.random.default_rng(sim.seed).spawn(2)
-    sensors = SensorSuite(sim.sensors, enu, rng_sensors, dt)
+    sensors = SensorSuite(sim.sensors, enu, rng_sensors, dt, sim.faults if sim.faults.any else None)
     est_cfg = estimator_config(sim.sensors)
     if options.truth:
         estimator = TruthEstimator(vehicle.true_state)
@@ -158,6 +163,18 @@ def fly(
     wind = WindModel(sim.wind, rng_wind, dt)
     mission = Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
                       align_time_s=align_s)
+    problem = refusal(mission)
+    if problem is not None:
+        raise MissionRefused(problem)
+    if mission.time_limit_s < mission.estimated_duration_s:
+        mission.note(0.0, EventKind.FAULT, f"time limit of {mission.time_limit_s:.1f} s is shorter than the "
+                     f"estimated mission time of {mission.estimated_duration_s:.1f} s: the mission will time out",
+                     "warn")
+    # Faults (sim.faults): the motors' thrust scale below the controller, and the events
+    # of the faults' start and end, noted at the navigator's ticks.
+    motors = MotorFaults(sim.faults.motor_losses)
+    motor_next_s = motors.next_s
+    notes = fault_notes(sim.faults)
     disk_area = rotor_disk_area_m2(model)
     rho = params.air_density_kg_m3
 
@@ -238,6 +255,9 @@ def fly(
                         if not outage_noted[1] and t >= outage[1]:
                             outage_noted[1] = True
                             mission.note(t, EventKind.SENSOR, "GPS outage ends")
+                        while notes and t >= notes[0][0]:
+                            _, text, level = notes.pop(0)
+                            mission.note(t, EventKind.FAULT, text, level)
                         if log is not None:
                             for ev in mission.events[n_logged:]:
                                 log.event(ev)
@@ -264,7 +284,10 @@ def fly(
             w = wind.sample(t)
             if w is not None:
                 wind_now = w
-            vehicle.step(thrust, w)
+            if t >= motor_next_s:
+                motors.advance(t)
+                motor_next_s = motors.next_s
+            vehicle.step(motors.apply(thrust) if motors.active else thrust, w)
     except (KeyboardInterrupt, SystemExit) as err:
         reason = "Ctrl-C (SIGINT)" if isinstance(err, KeyboardInterrupt) else (str(err) or "SystemExit")
         mission.interrupt(float(data.time), f"interrupted by {reason}")
@@ -375,3 +398,14 @@ class _Metrics:
 def exit_code(status: Status) -> int:
     """The CLI's exit code for a mission status: 0 completed, 1 any failure."""
     return 0 if status.succeeded else 1
+
+
+def check_flyable(sim: SimScenario, plan: FlightPlan, options: FlightOptions = FlightOptions()) -> str | None:
+    """Why the planned mission cannot be flown (one line), or None: what :func:`fly`
+    would refuse, found without stepping anything (``python -m sim.run`` exits 2 on it)."""
+    model = load_model()
+    params = VehicleParams.from_model(model)
+    align_s = 0.0 if options.truth else estimator_config(sim.sensors).align_time_s
+    mission = Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
+                      align_time_s=align_s)
+    return refusal(mission)

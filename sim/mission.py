@@ -52,6 +52,14 @@ MAX_TILT_DEG = 80.0
 _COS_MAX_TILT = math.cos(math.radians(MAX_TILT_DEG))
 # Height above the landed position at which the vehicle counts as lifted off, m.
 LIFTOFF_HEIGHT_M = 0.3
+# The longest mission the sim flies, s of estimated mission time: an hour, twice the
+# endurance of a small quadrotor's battery. Longer (targets hundreds of km apart) is
+# refused before the flight (:func:`refusal`), not simulated for hours.
+MAX_MISSION_TIME_S = 3600.0
+
+
+class MissionRefused(Exception):
+    """A mission that cannot be flown, refused before the flight (one-line reason)."""
 
 
 class Phase(enum.StrEnum):
@@ -101,6 +109,7 @@ class EventKind(enum.StrEnum):
     TOUCHDOWN = "touchdown"
     LANDED = "landed"
     SENSOR = "sensor"
+    FAULT = "fault"
     END = "end"
 
 
@@ -333,7 +342,10 @@ class Mission:
         if not (math.isfinite(float(pos_enu_m.sum())) and math.isfinite(vel_up_m_s) and math.isfinite(tilt_cos)):
             return self._end(time_s, Status.DIVERGED, "the simulated state is not finite")
         if time_s > self.time_limit_s:
-            return self._end(time_s, Status.TIMEOUT, f"time limit of {self.time_limit_s:.1f} s reached in phase {self.phase}")
+            short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
+                     if self.time_limit_s < self.estimated_duration_s else "")
+            return self._end(time_s, Status.TIMEOUT,
+                             f"time limit of {self.time_limit_s:.1f} s reached in phase {self.phase}{short}")
         if self.armed:
             if tilt_cos < _COS_MAX_TILT:
                 return self._end(time_s, Status.DIVERGED, f"attitude lost: tilt above {MAX_TILT_DEG:g} deg")
@@ -535,3 +547,16 @@ class Mission:
 def _dist(a: NDArray, b: NDArray) -> float:
     d = a - b
     return math.sqrt(float(d @ d))
+
+
+def refusal(mission: Mission) -> str | None:
+    """Why ``mission`` cannot be flown (one line), or None: an estimated mission time over
+    :data:`MAX_MISSION_TIME_S` (targets far apart). A time limit shorter than the estimate
+    is flown: the flight ends as TIMEOUT at the limit (with the estimate in the message)."""
+    est = mission.estimated_duration_s
+    if not math.isfinite(est) or est > MAX_MISSION_TIME_S:
+        longest = max((seg.length_m for seg in mission._segments), default=0.0)
+        return (f"mission cannot be flown: estimated mission time {est:.0f} s exceeds the "
+                f"{MAX_MISSION_TIME_S:.0f} s limit (planned {mission.planned_total_m / 1000:.1f} km, "
+                f"longest leg {longest / 1000:.1f} km at {mission.config.speed_m_s:g} m/s)")
+    return None

@@ -11,7 +11,9 @@ scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current direc
 ``--summary`` writes the summary as JSON.
 
 Exit codes: 0 mission completed; 1 mission failed (crashed, diverged, timeout, a target
-missed); 2 bad input or usage (one line on stderr, no traceback); 130 / 143 interrupted
+missed); 2 bad input or usage, or a mission that cannot be flown (estimated mission time
+over ``sim.mission.MAX_MISSION_TIME_S``: targets hundreds of km apart), refused before
+the flight (one line on stderr, no traceback, no recording); 130 / 143 interrupted
 by Ctrl-C / SIGTERM (128 + the signal's number, the shell's convention), with the
 recording complete and the summary written.
 """
@@ -30,7 +32,7 @@ from pathlib import Path
 
 from planner.problem import PlannerError
 from planner.scenario import ALGORITHM_NAMES, ScenarioError
-from sim.flight import FlightOptions, exit_code, fly
+from sim.flight import FlightOptions, check_flyable, exit_code, fly
 from sim.mission import Status
 from sim.plan import plan_flight
 from sim.recorder import FlightRecorder
@@ -145,6 +147,9 @@ def _run(args: argparse.Namespace) -> int:
         plan = plan_flight(sim, args.planner)
     except (ScenarioError, PlannerError) as err:
         return _error(str(err))
+    problem = check_flyable(sim, plan, FlightOptions(truth=args.truth))
+    if problem is not None:
+        return _error(f"{args.scenario}: {problem}")
     out = Path(args.out or sim.recording.path or f"{sim.name}.rrd")
     summary_path = Path(args.summary) if args.summary else None
     for path, what in ((out, "--out"), (summary_path, "--summary")):

@@ -47,6 +47,10 @@ sections into typed, frozen objects. Every key has a default: a file with only
     recording:
       path: null                  # null: <scenario name>.rrd in the current directory
       rate_hz: 50                 # samples per second of simulated time
+    faults: []                    # injected faults (sim.faults), each one of:
+      # {type: gps_jump, start_s, end_s, offset_m: [e, n, u]}       fixes valid in [start, end) offset, m
+      # {type: imu_bias_step, start_s, accel_m_s2: [0, 0, 0], gyro_rad_s: [0, 0, 0]}   body axes
+      # {type: motor_loss, start_s, rotor (0..3), thrust_fraction: 0.7}   from start_s on
 
 Defaults of the mission are PX4's multicopter defaults where PX4 has one (parameter
 names in :class:`MissionConfig`). The sim's default plan is improved Prim from the
@@ -79,6 +83,7 @@ from controllers.gains import (
 )
 from planner.geodesy import LocalENU
 from planner.scenario import Scenario, ScenarioError, load_scenario, read_yaml
+from sim.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
 from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
 from sim.vehicle import load_model
 from sim.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
@@ -190,6 +195,7 @@ class SimScenario:
         seed: the seed of all randomness.
         endpoints_given: whether the file set ``planner.endpoints`` (else the sim plans
             from the take-off point).
+        faults: injected faults (:mod:`sim.faults`); empty by default.
     """
 
     scenario: Scenario
@@ -201,6 +207,7 @@ class SimScenario:
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     seed: int = 0
     endpoints_given: bool = False
+    faults: FaultConfig = field(default_factory=FaultConfig)
 
     @property
     def name(self) -> str:
@@ -245,7 +252,8 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
     planner_doc = doc.get("planner", {})
     endpoints_given = isinstance(planner_doc, dict) and "endpoints" in planner_doc
     v.rates(physics, sensors, gains, recording)
-    return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given)
+    faults = v.faults(doc.get("faults", []))
+    return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given, faults)
 
 
 # -- validation ----------------------------------------------------------------------
@@ -475,6 +483,56 @@ class _Fields:
             gusts.append(Gust(self.number(g["start_s"], f"{f}.start_s", 0.0),
                               self.positive(g["duration_s"], f"{f}.duration_s"), peak))
         return WindConfig(horizontal_wind_enu(speed, from_deg), turbulence, tuple(gusts), mission.speed_m_s)
+
+    def vector(self, value: Any, field_: str, hi: float) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.fail(field_, f"expected a list of 3 numbers, got {_kind(value)}")
+        return tuple(self.number(x, f"{field_}[{i}]", -hi, hi) for i, x in enumerate(value))
+
+    def faults(self, value: Any) -> FaultConfig:
+        if value is None:
+            return FaultConfig()
+        if not isinstance(value, list):
+            raise self.fail("faults", f"expected a list of faults, got {_kind(value)}")
+        if len(value) > 1000:
+            raise self.fail("faults", f"expected at most 1000 faults, got {len(value)}")
+        jumps, steps, losses = [], [], []
+        keys = {"gps_jump": ("type", "start_s", "end_s", "offset_m"),
+                "imu_bias_step": ("type", "start_s", "accel_m_s2", "gyro_rad_s"),
+                "motor_loss": ("type", "start_s", "rotor", "thrust_fraction")}
+        for i, raw in enumerate(value):
+            f = f"faults[{i}]"
+            if not isinstance(raw, dict):
+                raise self.fail(f, f"expected a mapping, got {_kind(raw)}")
+            kind = raw.get("type")
+            if kind not in FAULT_TYPES:
+                shown = repr(kind) if isinstance(kind, str) else _kind(kind)
+                raise self.fail(f"{f}.type", f"expected one of: {', '.join(FAULT_TYPES)}; got {shown}")
+            d = self.mapping(raw, f, keys[kind])
+            if "start_s" not in d:
+                raise self.fail(f"{f}.start_s", "missing")
+            start = self.number(d["start_s"], f"{f}.start_s", 0.0)
+            if kind == "gps_jump":
+                for key in ("end_s", "offset_m"):
+                    if key not in d:
+                        raise self.fail(f"{f}.{key}", "missing")
+                end = self.number(d["end_s"], f"{f}.end_s", 0.0)
+                if end <= start:
+                    raise self.fail(f"{f}.end_s", f"must be after start_s ({start:g} s), got {end:g}")
+                jumps.append(GpsJump(start, end, self.vector(d["offset_m"], f"{f}.offset_m", 10_000.0)))
+            elif kind == "imu_bias_step":
+                if "accel_m_s2" not in d and "gyro_rad_s" not in d:
+                    raise self.fail(f, "give accel_m_s2 or gyro_rad_s (or both)")
+                accel = self.vector(d.get("accel_m_s2", [0, 0, 0]), f"{f}.accel_m_s2", 100.0)
+                gyro = self.vector(d.get("gyro_rad_s", [0, 0, 0]), f"{f}.gyro_rad_s", 10.0)
+                steps.append(ImuBiasStep(start, accel, gyro))
+            else:
+                if "rotor" not in d:
+                    raise self.fail(f"{f}.rotor", "missing")
+                rotor = self.integer(d["rotor"], f"{f}.rotor", 0, 3)
+                fraction = self.number(d.get("thrust_fraction", 0.7), f"{f}.thrust_fraction", 0.0, 1.0)
+                losses.append(MotorLoss(start, rotor, fraction))
+        return FaultConfig(tuple(jumps), tuple(steps), tuple(losses))
 
     def rates(self, physics: PhysicsConfig, sensors: SensorConfig, gains: CascadeGains,
               recording: RecordingConfig) -> None:

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.geodesy import LocalENU
+from sim.faults import FaultConfig, bias_steps_due, gps_offset_enu_m
 from sim.state import Measurands
 
 # Unit conversions, exact by definition.
@@ -446,6 +447,8 @@ class Imu(_Scheduled):
         self.accel_bias_m_s2 = config.accel_turn_on_bias_m_s2 * rng.standard_normal(3)
         self._gyro_std = config.gyro_noise_std_rad_s
         self._accel_std = config.accel_noise_std_m_s2
+        # Injected bias steps (sim.faults), sorted by start; empty: none.
+        self.bias_steps: list = []
 
     def sample(self, m: Measurands) -> ImuSample | None:
         """An IMU sample if one is due at ``m.time_s``, else None."""
@@ -464,6 +467,11 @@ class Imu(_Scheduled):
             self.gyro_bias_rad_s = np.array([x + kg * wg0, y + kg * wg1, z + kg * wg2])
             x, y, z = self.accel_bias_m_s2.tolist()
             self.accel_bias_m_s2 = np.array([x + ka * wa0, y + ka * wa1, z + ka * wa2])
+        if self.bias_steps:
+            step = bias_steps_due(self.bias_steps, m.time_s)
+            if step is not None:
+                self.accel_bias_m_s2 = self.accel_bias_m_s2 + step[0]
+                self.gyro_bias_rad_s = self.gyro_bias_rad_s + step[1]
         sa, sg = self._accel_std, self._gyro_std
         f = (m.specific_force_body_m_s2 + self.accel_bias_m_s2).tolist()
         om = (m.omega_body_rad_s + self.gyro_bias_rad_s).tolist()
@@ -511,6 +519,8 @@ class Gps(_Scheduled):
         self._vel_std = np.array([c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s])
         self._pending: list[tuple[GpsFix, NDArray]] = []
         self.last_error_enu_m = np.zeros(3)
+        # Injected jumps (sim.faults.GpsJump); empty: none.
+        self.jumps: tuple = ()
 
     def measure(self, m: Measurands) -> tuple[GpsFix, NDArray] | None:
         """Take a fix now if one is due (before latency and outage), with its ENU error.
@@ -527,6 +537,10 @@ class Gps(_Scheduled):
         slow = self._gm.step(dt) if dt > 0.0 else self._gm.value
         err = slow + self._white_std * self._rng.standard_normal(3)
         vel = m.gps_vel_enu_m_s + self._vel_std * self._rng.standard_normal(3)
+        if self.jumps:
+            offset = gps_offset_enu_m(self.jumps, m.time_s)
+            if offset is not None:
+                err = err + offset  # multipath: the fix (and its error) steps
         lon, lat, h = self.enu.to_geodetic(m.gps_pos_enu_m + err)
         fix = GpsFix(
             time_s=m.time_s,
@@ -581,10 +595,12 @@ class SensorSuite:
         enu: the world's local frame (origin at the home point on the ground).
         rng: the one seeded generator all noise comes from.
         timestep_s: physics timestep, s; every sensor rate must be at most 1 / timestep_s.
+        faults: injected GPS jumps and IMU bias steps (:mod:`sim.faults`), or None.
     """
 
     def __init__(
-        self, config: SensorConfig, enu: LocalENU, rng: np.random.Generator, timestep_s: float
+        self, config: SensorConfig, enu: LocalENU, rng: np.random.Generator, timestep_s: float,
+        faults: FaultConfig | None = None,
     ) -> None:
         for name in ("imu", "mag", "gps", "baro"):
             rate = getattr(config, name).rate_hz
@@ -598,6 +614,9 @@ class SensorSuite:
         self.mag = Magnetometer(config.mag, rng_mag)
         self.gps = Gps(config.gps, enu, rng_gps)
         self.baro = Barometer(config.baro, rng_baro)
+        if faults is not None:
+            self.gps.jumps = tuple(faults.gps_jumps)
+            self.imu.bias_steps = sorted(faults.imu_bias_steps, key=lambda s: s.start_s)
 
     def any_due(self, time_s: float) -> bool:
         """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``.
