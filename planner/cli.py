@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner import ALGORITHMS, EXACT_MAX_N
+from planner.cli_support import OneLineParser
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
 from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError, load_scenario
@@ -22,15 +23,8 @@ from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError, load_scen
 PROG = "python -m planner"
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line and exit code 2."""
-
-    def error(self, message: str):  # noqa: D401 - argparse's signature
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Plan a UAV cruise order over a scenario's targets.")
+    parser = OneLineParser(prog=PROG, description="Plan a UAV cruise order over a scenario's targets.")
     parser.add_argument("scenario", help="scenario YAML file")
     parser.add_argument(
         "-a", "--algorithm", action="append", choices=ALGORITHM_NAMES, dest="algorithms",

@@ -69,6 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.gains import CascadeGains, RotationGains, TranslationGains
+from planner.cli_support import OneLineParser
 from planner.problem import PlannerError
 from planner.scenario import ScenarioError
 from sim.flight import FlightOptions, fly
@@ -443,13 +444,6 @@ def run_batch(
 # -- command line ---------------------------------------------------------------------
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line and exit code 2."""
-
-    def error(self, message: str):  # noqa: D401 - argparse's signature
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
 def _count(lo: int, hi: int):
     def parse(text: str) -> int:
         try:
@@ -472,7 +466,7 @@ def _vary(text: str) -> tuple[str, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Fly a scenario many times (Monte Carlo) on a process pool.")
+    parser = OneLineParser(prog=PROG, description="Fly a scenario many times (Monte Carlo) on a process pool.")
     parser.add_argument("scenario", help="scenario YAML file")
     parser.add_argument("--runs", type=_count(1, MAX_RUNS), required=True, help="number of flights")
     parser.add_argument("--jobs", type=_count(1, 1024), default=None,

@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from planner.cli_support import OneLineParser, writable_problem
 from planner.problem import PlannerError
 from planner.scenario import ALGORITHM_NAMES, ScenarioError
 from sim.flight import FlightOptions, check_flyable, exit_code, fly
@@ -57,13 +58,6 @@ class Terminated(SystemExit):
         return "SIGTERM"
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line and exit code 2."""
-
-    def error(self, message: str):  # noqa: D401 - argparse's signature
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
 def _seed(text: str) -> int:
     try:
         value = int(text)
@@ -75,7 +69,7 @@ def _seed(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Plan a UAV reconnaissance cruise, fly it in MuJoCo, record it with rerun.")
+    parser = OneLineParser(prog=PROG, description="Plan a UAV reconnaissance cruise, fly it in MuJoCo, record it with rerun.")
     parser.add_argument("scenario", help="scenario YAML file")
     parser.add_argument("--out", metavar="FILE.rrd", help="recording (default: the scenario's recording.path, "
                         "else <scenario name>.rrd in the current directory)")
@@ -121,15 +115,6 @@ def _error(message: str) -> int:
     return EXIT_USAGE
 
 
-def _writable(path: Path, what: str) -> str | None:
-    """A one-line problem if ``path`` cannot be written, else None."""
-    if path.is_dir():
-        return f"{what} {path}: is a directory"
-    if not path.parent.is_dir():
-        return f"{what} {path}: directory {path.parent} does not exist"
-    return None
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     try:
@@ -153,7 +138,7 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out or sim.recording.path or f"{sim.name}.rrd")
     summary_path = Path(args.summary) if args.summary else None
     for path, what in ((out, "--out"), (summary_path, "--summary")):
-        problem = _writable(path, what) if path is not None else None
+        problem = writable_problem(path, what) if path is not None else None
         if problem:
             return _error(problem)
 

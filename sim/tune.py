@@ -40,6 +40,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+from planner.cli_support import OneLineParser, writable_problem
 from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers, read_gains_file
 from planner.scenario import ScenarioError
 from sim.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
@@ -52,16 +53,9 @@ EXIT_FAILED = 1
 EXIT_USAGE = 2
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line and exit code 2."""
-
-    def error(self, message: str):  # noqa: D401 - argparse's signature
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m sim.tune``."""
-    p = _Parser(prog=PROG, description="Linear loop analysis of the cascade beside MuJoCo steps; automatic gains.")
+    p = OneLineParser(prog=PROG, description="Linear loop analysis of the cascade beside MuJoCo steps; automatic gains.")
     p.add_argument("scenario", nargs="?", help="scenario YAML (its controller and physics sections)")
     p.add_argument("--loop", nargs="+", action="extend", choices=list(LOOPS), metavar="NAME",
                    help=f"loops to report (default: all): {', '.join(LOOPS)}")
@@ -76,14 +70,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _error(message: str) -> int:
     print(f"{PROG}: error: {message}", file=sys.stderr)
     return EXIT_USAGE
-
-
-def _writable(path: Path, what: str) -> str | None:
-    if path.is_dir():
-        return f"{what} {path}: is a directory"
-    if not path.parent.is_dir():
-        return f"{what} {path}: directory {path.parent} does not exist"
-    return None
 
 
 def _load(args) -> tuple:
@@ -109,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 done, 1 unstable or not tunable, 2 bad input)."""
     args = build_parser().parse_args(argv)
     for path, what in ((args.write, "--write"), (args.out, "--out")):
-        problem = _writable(Path(path), what) if path is not None else None
+        problem = writable_problem(Path(path), what) if path is not None else None
         if problem:
             return _error(problem)
     if args.out is not None and Path(args.out).suffix != ".rrd":
