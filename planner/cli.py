@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner import ALGORITHMS, EXACT_MAX_N
+from planner.best import BEST_EXACT_MAX_N
 from planner.cli_support import OneLineParser
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
@@ -110,8 +111,6 @@ def plan_all(
 def _optimum(routes: dict[str, Route], n: int) -> float | None:
     if "exact" in routes:
         return routes["exact"].length
-    from planner.best import BEST_EXACT_MAX_N
-
     if "best" in routes and n <= BEST_EXACT_MAX_N:
         return routes["best"].length
     return None
