@@ -148,9 +148,9 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     doc = read_yaml(path)
-    v = _Validator(path)
+    v = FieldChecks(path)
     if not isinstance(doc, dict):
-        raise ScenarioError(path, "", f"expected a mapping with a 'targets' list, got {_kind(doc)}")
+        raise ScenarioError(path, "", f"expected a mapping with a 'targets' list, got {describe(doc)}")
     v.known_keys(doc, TOP_LEVEL_KEYS, "")
     name = v.string(doc.get("name", path.stem), "name")
     description = v.string(doc.get("description", ""), "description")
@@ -174,8 +174,11 @@ def load_scenario(path: str | Path) -> Scenario:
     return Scenario(path, name, description, frame, home_enu, planner, targets)
 
 
-class _Validator:
-    """Field checks that raise :class:`ScenarioError` naming ``path`` and the field."""
+class FieldChecks:
+    """Field checks that raise :class:`ScenarioError` naming ``path`` and the field.
+
+    The planner's sections are checked here; ``sim.scenario`` extends it for the flight's.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -191,27 +194,33 @@ class _Validator:
 
     def string(self, value: Any, field: str) -> str:
         if not isinstance(value, str):
-            raise self.fail(field, f"expected a string, got {_kind(value)}")
+            raise self.fail(field, f"expected a string, got {describe(value)}")
         return value
 
-    def number(self, value: Any, field: str, lo: float = -math.inf, hi: float = math.inf) -> float:
-        # bool is an int in Python, and YAML turns 'yes' into True: neither is a coordinate.
+    def number(self, value: Any, field: str, lo: float = -math.inf, hi: float = math.inf,
+               *, lo_open: bool = False) -> float:
+        """A finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+        # bool is an int in Python, and YAML turns 'yes' into True: neither is a number.
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(field, f"expected a number, got {_kind(value)}")
+            raise self.fail(field, f"expected a number, got {describe(value)}")
         try:
             x = float(value)
         except OverflowError:  # an integer of hundreds of digits
             raise self.fail(field, "expected a finite number, got an integer too large for a float") from None
         if not math.isfinite(x):
             raise self.fail(field, f"expected a finite number, got {value}")
-        if not lo <= x <= hi:
-            raise self.fail(field, f"expected a number in [{lo:g}, {hi:g}], got {value}")
+        if (x <= lo if lo_open else x < lo) or x > hi:
+            if hi == math.inf:
+                wanted = f"> {lo:g}" if lo_open else f">= {lo:g}"
+            else:
+                wanted = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            raise self.fail(field, f"expected a number {wanted}, got {value}")
         return x
 
     def point(self, item: Any, field: str, kind: str | None = None) -> tuple[float, float, float]:
         """A geodetic or local point mapping (its ``name`` not checked here)."""
         if not isinstance(item, dict):
-            raise self.fail(field, f"expected a mapping with lon/lat or x/y, got {_kind(item)}")
+            raise self.fail(field, f"expected a mapping with lon/lat or x/y, got {describe(item)}")
         self.known_keys(item, ("name",) + GEODETIC_KEYS + LOCAL_KEYS, field)
         has_geo = any(k in item for k in GEODETIC_KEYS)
         has_loc = any(k in item for k in LOCAL_KEYS)
@@ -238,7 +247,7 @@ class _Validator:
 
     def targets(self, value: Any) -> tuple[list[str], str, NDArray]:
         if not isinstance(value, list):
-            raise self.fail("targets", f"expected a list of targets, got {_kind(value)}")
+            raise self.fail("targets", f"expected a list of targets, got {describe(value)}")
         if len(value) < 2:
             raise self.fail("targets", f"expected at least 2 targets, got {len(value)}")
         if len(value) > MAX_TARGETS:
@@ -255,7 +264,7 @@ class _Validator:
             kinds = kinds or ("geodetic" if "lon" in item or "lat" in item or "h" in item else "local")
             name = item["name"]
             if isinstance(name, bool) or not isinstance(name, (str, int)):
-                raise self.fail(f"{field}.name", f"expected a string, got {_kind(name)}")
+                raise self.fail(f"{field}.name", f"expected a string, got {describe(name)}")
             name = str(name)
             if not name.strip():
                 raise self.fail(f"{field}.name", "expected a non-empty name")
@@ -268,7 +277,7 @@ class _Validator:
 
     def planner(self, value: Any, names: list[str]) -> PlannerConfig:
         if not isinstance(value, dict):
-            raise self.fail("planner", f"expected a mapping, got {_kind(value)}")
+            raise self.fail("planner", f"expected a mapping, got {describe(value)}")
         self.known_keys(value, PLANNER_KEYS, "planner")
         algorithm = value.get("algorithm", PlannerConfig.algorithm)
         if not isinstance(algorithm, str) or algorithm not in ALGORITHM_NAMES:
@@ -296,7 +305,7 @@ class _Validator:
         return PlannerConfig(algorithm, endpoints, start)
 
 
-def _kind(value: Any) -> str:
+def describe(value: Any) -> str:
     """A short description of a YAML value's type, for error messages."""
     if value is None:
         return "nothing (null)"
@@ -310,7 +319,7 @@ def _show(value: Any) -> str:
     if value is None or isinstance(value, (str, int, float)):
         text = repr(value)
         return text if len(text) <= 80 else text[:77] + "..."
-    return _kind(value)
+    return describe(value)
 
 
 def _one_line(text: str) -> str:

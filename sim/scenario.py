@@ -82,7 +82,7 @@ from controllers.gains import (
     read_gains_file,
 )
 from planner.geodesy import LocalENU
-from planner.scenario import Scenario, ScenarioError, load_scenario, read_yaml
+from planner.scenario import FieldChecks, Scenario, ScenarioError, describe, load_scenario, read_yaml
 from sim.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
 from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
 from sim.vehicle import load_model
@@ -263,43 +263,16 @@ def _dataclass_keys(cls: type, exclude: tuple[str, ...] = ()) -> tuple[str, ...]
     return tuple(f.name for f in fields(cls) if f.name not in exclude)
 
 
-class _Fields:
-    """Field checks raising :class:`ScenarioError` with ``path`` and the dotted field."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def fail(self, field_: str, problem: str) -> ScenarioError:
-        return ScenarioError(self.path, field_, problem)
+class _Fields(FieldChecks):
+    """The flight sections' field checks, on top of the planner's."""
 
     def mapping(self, value: Any, field_: str, allowed: tuple[str, ...]) -> Mapping:
         if value is None:
             return {}
         if not isinstance(value, dict):
-            raise self.fail(field_, f"expected a mapping, got {_kind(value)}")
-        for key in value:
-            if key not in allowed:
-                raise self.fail(f"{field_}.{key}", f"unknown key; expected one of: {', '.join(allowed)}")
+            raise self.fail(field_, f"expected a mapping, got {describe(value)}")
+        self.known_keys(value, allowed, field_)
         return value
-
-    def number(self, value: Any, field_: str, lo: float = -math.inf, hi: float = math.inf,
-               *, lo_open: bool = False) -> float:
-        # bool is an int in Python, and YAML reads 'yes' as True: neither is a number here.
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(field_, f"expected a number, got {_kind(value)}")
-        try:
-            x = float(value)
-        except OverflowError:  # an integer of hundreds of digits
-            raise self.fail(field_, "expected a finite number, got an integer too large for a float") from None
-        if not math.isfinite(x):
-            raise self.fail(field_, f"expected a finite number, got {value}")
-        if (x <= lo if lo_open else x < lo) or x > hi:
-            if hi == math.inf:
-                wanted = f"> {lo:g}" if lo_open else f">= {lo:g}"
-            else:
-                wanted = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
-            raise self.fail(field_, f"expected a number {wanted}, got {value}")
-        return x
 
     def positive(self, value: Any, field_: str, hi: float = math.inf) -> float:
         return self.number(value, field_, 0.0, hi, lo_open=True)
@@ -309,14 +282,14 @@ class _Fields:
 
     def integer(self, value: Any, field_: str, lo: int, hi: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(field_, f"expected an integer, got {_kind(value)}")
+            raise self.fail(field_, f"expected an integer, got {describe(value)}")
         if not lo <= value <= hi:
             raise self.fail(field_, f"expected an integer in [{lo}, {hi}], got {value}")
         return value
 
     def boolean(self, value: Any, field_: str) -> bool:
         if not isinstance(value, bool):
-            raise self.fail(field_, f"expected true or false, got {_kind(value)}")
+            raise self.fail(field_, f"expected true or false, got {describe(value)}")
         return value
 
     # -- sections ----------------------------------------------------------------------
@@ -359,7 +332,7 @@ class _Fields:
         if d.get("path") is not None:
             p = d["path"]
             if not isinstance(p, str) or not p.strip():
-                raise self.fail("recording.path", f"expected a file name, got {_kind(p)}")
+                raise self.fail("recording.path", f"expected a file name, got {describe(p)}")
             kw["path"] = p
         if "rate_hz" in d:
             kw["rate_hz"] = self.number(d["rate_hz"], "recording.rate_hz", 1.0, 10_000.0)
@@ -414,7 +387,7 @@ class _Fields:
             if d.get("gains_file") is not None:
                 name = d["gains_file"]
                 if not isinstance(name, str) or not name.strip():
-                    raise self.fail("controller.gains_file", f"expected a file name, got {_kind(name)}")
+                    raise self.fail("controller.gains_file", f"expected a file name, got {describe(name)}")
                 gains_path = Path(name) if Path(name).is_absolute() else self.path.parent / name
                 try:
                     gains_doc = read_gains_file(gains_path)
@@ -430,7 +403,7 @@ class _Fields:
                     continue
                 layer = d[key]
                 if not isinstance(layer, dict):
-                    raise self.fail(prefix, f"expected a mapping, got {_kind(layer)}")
+                    raise self.fail(prefix, f"expected a mapping, got {describe(layer)}")
                 _check_gain_leaves(layer, prefix, self.fail)
                 source = f"{self.path}: {prefix}"
                 sources[source] = prefix
@@ -468,7 +441,7 @@ class _Fields:
         if raw_gusts is None:
             raw_gusts = []
         if not isinstance(raw_gusts, list):
-            raise self.fail("wind.gusts", f"expected a list of gusts, got {_kind(raw_gusts)}")
+            raise self.fail("wind.gusts", f"expected a list of gusts, got {describe(raw_gusts)}")
         for i, g in enumerate(raw_gusts):
             f = f"wind.gusts[{i}]"
             g = self.mapping(g, f, ("start_s", "duration_s", "speed_m_s", "from_deg", "up_m_s"))
@@ -486,14 +459,14 @@ class _Fields:
 
     def vector(self, value: Any, field_: str, hi: float) -> tuple[float, float, float]:
         if not isinstance(value, list) or len(value) != 3:
-            raise self.fail(field_, f"expected a list of 3 numbers, got {_kind(value)}")
+            raise self.fail(field_, f"expected a list of 3 numbers, got {describe(value)}")
         return tuple(self.number(x, f"{field_}[{i}]", -hi, hi) for i, x in enumerate(value))
 
     def faults(self, value: Any) -> FaultConfig:
         if value is None:
             return FaultConfig()
         if not isinstance(value, list):
-            raise self.fail("faults", f"expected a list of faults, got {_kind(value)}")
+            raise self.fail("faults", f"expected a list of faults, got {describe(value)}")
         if len(value) > 1000:
             raise self.fail("faults", f"expected at most 1000 faults, got {len(value)}")
         jumps, steps, losses = [], [], []
@@ -503,10 +476,10 @@ class _Fields:
         for i, raw in enumerate(value):
             f = f"faults[{i}]"
             if not isinstance(raw, dict):
-                raise self.fail(f, f"expected a mapping, got {_kind(raw)}")
+                raise self.fail(f, f"expected a mapping, got {describe(raw)}")
             kind = raw.get("type")
             if kind not in FAULT_TYPES:
-                shown = repr(kind) if isinstance(kind, str) else _kind(kind)
+                shown = repr(kind) if isinstance(kind, str) else describe(kind)
                 raise self.fail(f"{f}.type", f"expected one of: {', '.join(FAULT_TYPES)}; got {shown}")
             d = self.mapping(raw, f, keys[kind])
             if "start_s" not in d:
@@ -570,7 +543,7 @@ def _check_gain_leaves(doc: Mapping, prefix: str, fail) -> None:
             elif value is None:
                 continue
             elif isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise fail(dotted, f"expected a number, got {_kind(value)}")
+                raise fail(dotted, f"expected a number, got {describe(value)}")
             else:
                 try:
                     float(value)
@@ -578,11 +551,3 @@ def _check_gain_leaves(doc: Mapping, prefix: str, fail) -> None:
                     raise fail(dotted, "expected a finite number, got an integer too large for a float") from None
 
     walk(doc, prefix)
-
-
-def _kind(value: Any) -> str:
-    """A short description of a YAML value's type, for error messages."""
-    if value is None:
-        return "nothing (null)"
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
-            list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
