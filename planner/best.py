@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 from planner.exact import exact
 from planner.improved_prim import trace_improved_prim
 from planner.local_search import refine
-from planner.problem import DistanceMatrix, Endpoints, Problem, as_problem, check_start
+from planner.problem import DistanceMatrix, Endpoints, Problem, prepare
 from planner.route import Route, make_route, timed
 
 ALGORITHM = "best"
@@ -43,9 +43,7 @@ def best(
         The exact optimum for ``n <= BEST_EXACT_MAX_N``, else the refined
         improved-Prim route.
     """
-    p = as_problem(problem)
-    endpoints = Endpoints(endpoints)
-    s = check_start(p, endpoints, start)
+    p, endpoints, s = prepare(problem, endpoints, start)
     if p.n <= BEST_EXACT_MAX_N:
         order = exact(p, endpoints, s).order
     else:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.problem import DistanceMatrix, Endpoints, PlannerError, Problem, as_problem, check_start
+from planner.problem import DistanceMatrix, Endpoints, PlannerError, Problem, prepare
 from planner.route import Route, make_route, timed
 
 ALGORITHM = "exact"
@@ -42,9 +42,7 @@ def exact(
     Raises:
         PlannerError: ``n > EXACT_MAX_N``.
     """
-    p = as_problem(problem)
-    endpoints = Endpoints(endpoints)
-    s = check_start(p, endpoints, start)
+    p, endpoints, s = prepare(problem, endpoints, start)
     if p.n > EXACT_MAX_N:
         raise PlannerError(
             f"exact search is limited to {EXACT_MAX_N} targets (O(2^n n^2)); got {p.n}: "

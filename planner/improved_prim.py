@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from planner.mst import Edge, PrimTree, edge, lightest_edge, prim_dense
-from planner.problem import DistanceMatrix, Endpoints, Problem, as_problem, check_start
+from planner.problem import DistanceMatrix, Endpoints, Problem, prepare
 from planner.route import Route, make_route, timed
 
 ALGORITHM = "improved_prim"
@@ -93,9 +93,7 @@ def improved_prim(
     Returns:
         The route, with its length and compute time.
     """
-    p = as_problem(problem)
-    endpoints = Endpoints(endpoints)
-    s = check_start(p, endpoints, start)
+    p, endpoints, s = prepare(problem, endpoints, start)
     order = trace_improved_prim(p, endpoints, s).order
     return make_route(p, order, ALGORITHM, endpoints, s)
 
@@ -115,9 +113,7 @@ def trace_improved_prim(
             Delaunay MST and k-d-tree joins, no matrix) or ``"auto"`` (dense while the
             matrix is cheap, else sparse).
     """
-    p = as_problem(problem)
-    endpoints = Endpoints(endpoints)
-    s = check_start(p, endpoints, start)
+    p, endpoints, s = prepare(problem, endpoints, start)
     if method == "auto":
         method = "dense" if p.dense_is_cheap() else "sparse"
     if method == "dense":

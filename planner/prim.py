@@ -18,7 +18,7 @@ from __future__ import annotations
 from numpy.typing import ArrayLike
 
 from planner.mst import preorder, prim_dense
-from planner.problem import DistanceMatrix, Endpoints, Problem, as_problem, check_start
+from planner.problem import DistanceMatrix, Endpoints, Problem, prepare
 from planner.route import Route, make_route, timed
 
 ALGORITHM = "prim"
@@ -40,9 +40,7 @@ def prim(
     Returns:
         The route, with its length and compute time.
     """
-    p = as_problem(problem)
-    endpoints = Endpoints(endpoints)
-    s = check_start(p, endpoints, start)
+    p, endpoints, s = prepare(problem, endpoints, start)
     root = 0 if s is None else s
     if p.dense_is_cheap():
         tree = prim_dense(p, root)

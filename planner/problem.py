@@ -194,6 +194,19 @@ def as_problem(problem: ArrayLike | DistanceMatrix | Problem) -> Problem:
     return Problem(n=p.shape[0], points=p)
 
 
+def prepare(
+    problem: ArrayLike | DistanceMatrix | Problem, endpoints: Endpoints | str, start: int | None
+) -> tuple[Problem, Endpoints, int | None]:
+    """The common preamble of every algorithm: normalise the instance, the mode and the start.
+
+    Raises:
+        PlannerError: as :func:`as_problem` and :func:`check_start`.
+    """
+    p = as_problem(problem)
+    mode = Endpoints(endpoints)
+    return p, mode, check_start(p, mode, start)
+
+
 def check_start(problem: Problem, endpoints: Endpoints, start: int | None) -> int | None:
     """Validate ``start`` for the endpoint mode; FIXED_START and CLOSED default to vertex 0."""
     endpoints = Endpoints(endpoints)
