@@ -52,9 +52,10 @@ attitude:
 # Rate loop: error rad/s -> angular acceleration rad/s^2 (times the inertia gives the
 # torque, so these gains do not depend on the airframe's size). With the 50 ms motor
 # lag and ~6 ms of sampling delay at 250 Hz, kp 20 1/s, ki 20 1/s^2 and kd 0.3 (on the
-# gyro, filtered at 30 Hz, PX4's IMU_DGYRO_CUTOFF default) give 55 deg of phase margin
-# at a crossover of 16 rad/s and a gain margin of 18 (python-control, linearised, Pade
-# delay). Separation at 2 rad/s (~115 deg/s; PX4 fades its rate integrator out over
+# gyro, filtered at 30 Hz, PX4's IMU_DGYRO_CUTOFF default) give 58 deg of phase margin
+# at a crossover of 16 rad/s and a gain margin of 30 dB (`python -m sim.tune --loop
+# rate_roll`: the sampled-data model of the compiled vehicle; a continuous Pade model
+# gives 55 deg). Separation at 2 rad/s (~115 deg/s; PX4 fades its rate integrator out over
 # 400 deg/s). Yaw: reaction torque only, so lower gains; output limits about the
 # airframe's authority at hover.
 rate:
