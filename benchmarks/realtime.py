@@ -11,6 +11,11 @@ factors and their ratio (the flight's wall time over the bare physics'), against
 issue's goals: at least 100x real time, at most 3x the bare physics cost.
 
     python benchmarks/realtime.py [--scenario scenarios/kaifeng.yaml] [--seed 1] [--repeat 3]
+                                  [--engines compiled,python]
+
+Both engines of :func:`sim.flight.fly` are measured by default: ``compiled`` (the
+default, after a short warm-up flight so that numba's compilation is not timed) and
+``python`` (the readable reference, step by step).
 
 The flight's wall time is that of :func:`sim.flight.fly` plus closing the recording (the
 last chunks are written then). Timings are of the machine it runs on: run it alone.
@@ -26,7 +31,7 @@ from pathlib import Path
 
 import mujoco
 
-from sim.flight import FlightOptions, fly
+from sim.flight import ENGINES, FlightOptions, fly
 from sim.plan import plan_flight
 from sim.recorder import FlightRecorder
 from sim.scenario import load_sim_scenario
@@ -57,48 +62,74 @@ def bare_steps(timestep_s: float, n_steps: int, *, one_call: bool = False) -> fl
     return time.perf_counter() - t0
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario YAML (default: Kaifeng)")
-    parser.add_argument("--seed", type=int, default=1, help="flight seed (default 1, as in the README's table)")
-    parser.add_argument("--repeat", type=int, default=3, help="bare-physics repetitions, best kept (default 3)")
-    args = parser.parse_args(argv)
-
-    sim = load_sim_scenario(args.scenario).with_seed(args.seed)
-    plan = plan_flight(sim)
+def fly_timed(sim, plan, engine: str) -> tuple[object, float, float]:
+    """One recorded flight: its summary, wall time (fly() and closing the recording), MB."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / f"{sim.name}.rrd"
         recorder = FlightRecorder(out, recording_name=f"{sim.name} (benchmark)")
         t0 = time.perf_counter()
         try:
-            summary = fly(sim, plan, FlightOptions(), log=recorder)
+            summary = fly(sim, plan, FlightOptions(engine=engine), log=recorder)
         finally:
             recorder.close()
-        flight_wall = time.perf_counter() - t0
-        rrd_mb = out.stat().st_size / 1e6
+        return summary, time.perf_counter() - t0, out.stat().st_size / 1e6
 
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario YAML (default: Kaifeng)")
+    parser.add_argument("--seed", type=int, default=1, help="flight seed (default 1, as in the README's table)")
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions of each measurement, best kept (default 3)")
+    parser.add_argument("--engines", default=",".join(ENGINES),
+                        help=f"comma-separated flight engines to measure (default: {','.join(ENGINES)})")
+    args = parser.parse_args(argv)
+    engines = [e for e in args.engines.split(",") if e]
+    unknown = sorted(set(engines) - set(ENGINES))
+    if unknown:
+        parser.error(f"--engines: unknown {unknown}; expected some of {list(ENGINES)}")
+
+    sim = load_sim_scenario(args.scenario).with_seed(args.seed)
+    plan = plan_flight(sim)
+    if "compiled" in engines:
+        # numba compiles on first use (cached on disk after the first process): a short
+        # flight first, so that the timings below are of the flight alone.
+        t0 = time.perf_counter()
+        fly(sim, plan, FlightOptions(time_limit_s=2.0))
+        print(f"compiled engine warm-up (numba compilation, cached on disk after the first run): "
+              f"{time.perf_counter() - t0:.2f} s")
+    results = {}
+    for engine in engines:
+        runs = [fly_timed(sim, plan, engine) for _ in range(args.repeat if engine == "compiled" else 1)]
+        results[engine] = min(runs, key=lambda r: r[1])
+
+    summary, _, rrd_mb = results[engines[0]]
     dt = sim.physics.timestep_s
     n_steps = int(round(summary.sim_time_s / dt))
     loop_wall = min(bare_steps(dt, n_steps) for _ in range(args.repeat))
     one_call_wall = min(bare_steps(dt, n_steps, one_call=True) for _ in range(args.repeat))
 
     sim_s = summary.sim_time_s
-    rtf = sim_s / flight_wall
-    ratio = flight_wall / loop_wall
     print(f"{sim.name}, seed {sim.seed}: {summary.status}, {summary.targets_reached}/{summary.targets_total} targets, "
           f"{sim_s:.1f} s simulated = {n_steps} physics steps at {1.0 / dt:.0f} Hz "
           f"(IMU and rate loop {summary.imu_rate_hz:.0f} Hz, navigator {summary.navigator_rate_hz:.0f} Hz, "
           f"recording {sim.recording.rate_hz:.0f} Hz: {summary.pose_samples} samples, {rrd_mb:.1f} MB)")
-    print(f"  full flight (sensors, estimator, cascade, mission, recording): {flight_wall:8.2f} s wall  "
-          f"x{rtf:7.1f} real time   (fly() alone: {summary.wall_time_s:.2f} s)")
-    print(f"  bare mj_step, Python loop of {n_steps} calls:              {loop_wall:8.2f} s wall  "
-          f"x{sim_s / loop_wall:7.1f} real time")
-    print(f"  bare mj_step, one call with nstep={n_steps}:            {one_call_wall:8.2f} s wall  "
+    for engine, (s, wall, _) in results.items():
+        print(f"  full flight, {engine:8s} engine (sensors, estimator, cascade, mission, recording): {wall:6.2f} s wall"
+              f"  x{s.sim_time_s / wall:7.1f} real time  = {wall / loop_wall:5.2f}x bare (loop), "
+              f"{wall / one_call_wall:5.2f}x bare (one call)")
+    print(f"  bare mj_step, Python loop of {n_steps} calls:  {loop_wall:6.2f} s wall  x{sim_s / loop_wall:7.1f} real time")
+    print(f"  bare mj_step, one call with nstep={n_steps}: {one_call_wall:6.2f} s wall  "
           f"x{sim_s / one_call_wall:7.1f} real time")
-    print(f"  ratio full / bare (Python loop): {ratio:.2f}x the bare physics cost "
-          f"(goal <= {GOAL_COST_OVER_BARE:g}x: {'met' if ratio <= GOAL_COST_OVER_BARE else 'not met'}); "
-          f"real-time factor x{rtf:.1f} (goal >= {GOAL_REAL_TIME_FACTOR:g}x: "
-          f"{'met' if rtf >= GOAL_REAL_TIME_FACTOR else 'not met'})")
+    if len(results) > 1:
+        base = results["python"][1]
+        for engine, (_, wall, _) in results.items():
+            if engine != "python":
+                print(f"  {engine} engine: {base / wall:.1f}x faster than the python engine")
+    s, wall, _ = results[engines[0]]
+    rtf, ratio = s.sim_time_s / wall, wall / loop_wall
+    print(f"  goals ({engines[0]} engine): <= {GOAL_COST_OVER_BARE:g}x the bare physics cost (Python loop): "
+          f"{ratio:.2f}x, {'met' if ratio <= GOAL_COST_OVER_BARE else 'not met'}; "
+          f">= {GOAL_REAL_TIME_FACTOR:g}x real time: x{rtf:.1f}, {'met' if rtf >= GOAL_REAL_TIME_FACTOR else 'not met'}")
     return 0
 
 

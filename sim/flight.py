@@ -41,7 +41,7 @@ from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status
 from sim.plan import FlightPlan
 from sim.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
-from sim.sensors import SensorConfig, SensorSuite
+from sim.sensors import GpsFix, SensorConfig, SensorSuite
 from sim.state import VehicleState
 from sim.summary import FlightSummary
 from sim.vehicle import Vehicle, VehicleParams, load_model
@@ -57,6 +57,17 @@ PROGRESS_PERIOD_S = 0.5
 # Scheduling slack: ticks are due within this fraction of their period (the clock is a
 # sum of float timesteps).
 _DUE_TOLERANCE = 1e-6
+# The engines (FlightOptions.engine).
+ENGINES = ("compiled", "python")
+# The compiled loop hands over to the Python side this long before its next event is due,
+# s: far above the rounding of the clocks (1e-13 s after hours), far below a timestep.
+_HANDOFF_MARGIN_S = 1e-9
+# Wind samples drawn ahead for the compiled loop, physics steps.
+_WIND_AHEAD_STEPS = 256
+_STOPPED = np.zeros(4)
+_STOPPED.flags.writeable = False
+_NO_SETPOINT = np.full(3, np.nan)
+_NO_SETPOINT.flags.writeable = False
 
 
 class FlightLog(Protocol):
@@ -97,10 +108,15 @@ class FlightOptions:
         truth: fly the controller on the ground truth (``TruthEstimator``) instead of
             the navigation estimate: named as such in the summary.
         time_limit_s: overrides the scenario's time limit, s.
+        engine: ``"compiled"`` (default): after the estimator's alignment, the per-step
+            work runs in :mod:`sim.compiled`; ``"python"``: the readable classes at every
+            step, the reference the compiled engine is tested against. Flying on truth
+            always uses the Python engine.
     """
 
     truth: bool = False
     time_limit_s: float | None = None
+    engine: str = "compiled"
 
 
 def estimator_config(sensors: SensorConfig) -> EstimatorConfig:
@@ -132,7 +148,7 @@ def fly(
     Args:
         sim: the scenario.
         plan: its flight plan (:func:`sim.plan.plan_flight`).
-        options: truth / time-limit switches.
+        options: truth / time-limit / engine switches.
         log: where the samples go (a recorder), or None.
         progress: called with ``(sim_time_s, estimated_total_s)`` every
             ``PROGRESS_PERIOD_S`` of simulated time.
@@ -144,75 +160,184 @@ def fly(
         MissionRefused: a mission that cannot be flown (:func:`check_flyable`), before
             anything is stepped or logged.
     """
-    model = load_model()
-    model.opt.timestep = sim.physics.timestep_s
-    vehicle = Vehicle(model)
-    params = vehicle.params
-    dt = params.timestep_s
-    enu = sim.enu
-    rng_sensors, rng_wind = np.random.default_rng(sim.seed).spawn(2)
-    sensors = SensorSuite(sim.sensors, enu, rng_sensors, dt, sim.faults if sim.faults.any else None)
-    est_cfg = estimator_config(sim.sensors)
-    if options.truth:
-        estimator = TruthEstimator(vehicle.true_state)
-        align_s = 0.0
-    else:
-        estimator = NavigationEstimator.for_vehicle(params, enu, est_cfg)
-        align_s = est_cfg.align_time_s
-    controller = CascadeController(Airframe.from_params(params), sim.gains)
-    wind = WindModel(sim.wind, rng_wind, dt)
-    mission = Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
-                      align_time_s=align_s)
-    problem = refusal(mission)
-    if problem is not None:
-        raise MissionRefused(problem)
-    if mission.time_limit_s < mission.estimated_duration_s:
-        mission.note(0.0, EventKind.FAULT, f"time limit of {mission.time_limit_s:.1f} s is shorter than the "
-                     f"estimated mission time of {mission.estimated_duration_s:.1f} s: the mission will time out",
-                     "warn")
-    # Faults (sim.faults): the motors' thrust scale below the controller, and the events
-    # of the faults' start and end, noted at the navigator's ticks.
-    motors = MotorFaults(sim.faults.motor_losses)
-    motor_next_s = motors.next_s
-    notes = fault_notes(sim.faults)
-    disk_area = rotor_disk_area_m2(model)
-    rho = params.air_density_kg_m3
-
-    nav_period = 1.0 / sim.gains.rates.position_hz
-    rec_period = 1.0 / sim.recording.rate_hz
-    outage = (sim.sensors.gps.outage_start_s, sim.sensors.gps.outage_end_s)
-    outage_noted = [outage[0] is None, outage[0] is None]
-
-    if log is not None:
-        log.begin(sim, plan, params)
-
-    data = vehicle.data
+    flight = _Flight(sim, plan, options, log, progress)
+    data = flight.data
     qpos, qvel = data.qpos, data.qvel
-    stopped = np.zeros(4)
-    thrust = stopped
-    setpoint: Setpoint | None = None
-    no_setpoint = np.full(3, np.nan)
-    last_guidance = None
-    was_armed = False
-    next_nav = next_rec = next_progress = 0.0
-    n_logged = 0  # mission events passed to the log
-    metrics = _Metrics(rho, disk_area, nav_period)
-    n_samples = 0
-    gps = sensors.gps
-    last_gps_err = gps.last_error_enu_m
-    gps_truth: list[tuple[float, NDArray]] = []  # (time of validity, true antenna position)
-    wind_now = np.zeros(3)
     wall0 = time.perf_counter()
-
-    def record(t_s: float) -> None:
-        nonlocal n_samples
-        log.sample(t_s, vehicle.true_state(), estimator.state,
-                   setpoint.pos_enu_m if setpoint is not None else no_setpoint,
-                   vehicle.rotor_thrust_n, wind_now, metrics.cross_track_m, mission.planned_so_far_m(),
-                   metrics.flown_m)
-        n_samples += 1
-
     try:
+        if options.engine == "python" or options.truth:
+            flight.run_python()
+        elif flight.run_python(until_aligned=True):
+            # Aligned (the first second, on the ground): the rest in compiled code.
+            flight.run_compiled()
+    except (KeyboardInterrupt, SystemExit) as err:
+        reason = "Ctrl-C (SIGINT)" if isinstance(err, KeyboardInterrupt) else (str(err) or "SystemExit")
+        flight.mission.interrupt(float(data.time), f"interrupted by {reason}")
+    except ValueError:
+        # A non-finite state trips the checks of VehicleState and the filters before the
+        # navigator sees it: that is a divergence, anything else a bug.
+        if np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)):
+            raise
+        flight.mission.diverge(float(data.time), "the simulated state is not finite")
+    wall = time.perf_counter() - wall0
+    return flight.finish(wall)
+
+
+class _Flight:
+    """One flight's objects and bookkeeping, stepped by either engine.
+
+    :meth:`run_python` steps the readable classes at every physics step;
+    :meth:`run_compiled` hands the per-step work (IMU, estimator propagation, controller,
+    physics) to :mod:`sim.compiled` and keeps in Python what runs at the navigator's,
+    recorder's and slower sensors' rates, through the same methods (:meth:`_nav_tick`,
+    :meth:`_record`, :meth:`_log_gps`), so that both engines fly the same mission logic.
+    """
+
+    def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
+                 progress: Callable[[float, float], None] | None) -> None:
+        if options.engine not in ENGINES:
+            raise ValueError(f"FlightOptions.engine must be one of {ENGINES}, got {options.engine!r}")
+        self.sim, self.plan, self.options, self.log, self.progress = sim, plan, options, log, progress
+        model = load_model()
+        model.opt.timestep = sim.physics.timestep_s
+        self.vehicle = vehicle = Vehicle(model)
+        self.params = params = vehicle.params
+        self.dt = params.timestep_s
+        self.enu = sim.enu
+        rng_sensors, rng_wind = np.random.default_rng(sim.seed).spawn(2)
+        self.sensors = SensorSuite(sim.sensors, self.enu, rng_sensors, self.dt,
+                                   sim.faults if sim.faults.any else None)
+        est_cfg = estimator_config(sim.sensors)
+        if options.truth:
+            self.estimator = TruthEstimator(vehicle.true_state)
+            align_s = 0.0
+        else:
+            self.estimator = NavigationEstimator.for_vehicle(params, self.enu, est_cfg)
+            align_s = est_cfg.align_time_s
+        # The estimate as the Python side reads it (the compiled engine replaces both).
+        self.estimate: Callable[[], VehicleState] = lambda: self.estimator.state
+        self.estimate_pos: Callable[[], NDArray] = lambda: self.estimator.state.pos_enu_m
+        self.controller = CascadeController(Airframe.from_params(params), sim.gains)
+        self.wind = WindModel(sim.wind, rng_wind, self.dt)
+        self.mission = mission = Mission(plan, sim.mission, params.landed_height_m,
+                                         time_limit_s=options.time_limit_s, align_time_s=align_s)
+        problem = refusal(mission)
+        if problem is not None:
+            raise MissionRefused(problem)
+        if mission.time_limit_s < mission.estimated_duration_s:
+            mission.note(0.0, EventKind.FAULT, f"time limit of {mission.time_limit_s:.1f} s is shorter than the "
+                         f"estimated mission time of {mission.estimated_duration_s:.1f} s: the mission will time out",
+                         "warn")
+        # Faults (sim.faults): the motors' thrust scale below the controller, and the events
+        # of the faults' start and end, noted at the navigator's ticks.
+        self.motors = MotorFaults(sim.faults.motor_losses)
+        self.motor_next_s = self.motors.next_s
+        self.notes = fault_notes(sim.faults)
+        self.nav_period = 1.0 / sim.gains.rates.position_hz
+        self.rec_period = 1.0 / sim.recording.rate_hz
+        self.outage = (sim.sensors.gps.outage_start_s, sim.sensors.gps.outage_end_s)
+        self.outage_noted = [self.outage[0] is None, self.outage[0] is None]
+        self.metrics = _Metrics(params.air_density_kg_m3, rotor_disk_area_m2(model), self.nav_period)
+        if log is not None:
+            log.begin(sim, plan, params)
+
+        self.data = vehicle.data
+        self.thrust = _STOPPED
+        self.setpoint: Setpoint | None = None
+        self.last_guidance = None
+        self.was_armed = False
+        self.next_nav = self.next_rec = self.next_progress = 0.0
+        self.n_logged = 0  # mission events passed to the log
+        self.n_samples = 0
+        self.last_gps_err = self.sensors.gps.last_error_enu_m
+        self.gps_truth: list[tuple[float, NDArray]] = []  # (time of validity, true antenna position)
+        self.wind_now = np.zeros(3)
+
+    # -- shared by both engines ------------------------------------------------------
+
+    def _record(self, t_s: float) -> None:
+        self.log.sample(t_s, self.vehicle.true_state(), self.estimate(),
+                        self.setpoint.pos_enu_m if self.setpoint is not None else _NO_SETPOINT,
+                        self.vehicle.rotor_thrust_n, self.wind_now, self.metrics.cross_track_m,
+                        self.mission.planned_so_far_m(), self.metrics.flown_m)
+        self.n_samples += 1
+
+    def _record_due(self, t: float) -> None:
+        if self.log is not None and t >= self.next_rec - _DUE_TOLERANCE * self.rec_period:
+            self.next_rec = self.next_rec + self.rec_period if self.next_rec + self.rec_period > t else t + self.rec_period
+            self._record(t)
+
+    def _log_gps(self, t: float, fix: GpsFix | None, taken: bool = True) -> None:
+        """Keep the true antenna position of each fix taken now (unless ``taken`` is False:
+        the caller keeps it), and log a fix delivered."""
+        gps = self.sensors.gps
+        if taken and gps.last_error_enu_m is not self.last_gps_err:
+            # A fix was taken now (delivered after the latency, or never in an outage):
+            # keep the true antenna position for the recording.
+            self.last_gps_err = gps.last_error_enu_m
+            self.gps_truth.append((t, self.vehicle.measurands().gps_pos_enu_m))
+        if fix is not None:
+            gps_truth = self.gps_truth
+            while gps_truth and gps_truth[0][0] < fix.time_s:
+                gps_truth.pop(0)
+            if gps_truth and gps_truth[0][0] == fix.time_s:
+                self.log.gps_fix(fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), gps_truth.pop(0)[1])
+
+    def _nav_due(self, t: float) -> bool:
+        return t >= self.next_nav - _DUE_TOLERANCE * self.nav_period
+
+    def _nav_tick(self, t: float) -> bool:
+        """The navigator's tick (on the TRUE state): mission, metrics, events, setpoint.
+        True when the mission has finished."""
+        # The navigator's grid; restarted from now if ticks were skipped.
+        nav_period = self.nav_period
+        self.next_nav = self.next_nav + nav_period if self.next_nav + nav_period > t else t + nav_period
+        qpos, qvel, mission, metrics = self.data.qpos, self.data.qvel, self.mission, self.metrics
+        pos = qpos[0:3].copy()
+        qx, qy = qpos[4], qpos[5]
+        metrics.move_to(pos)
+        guidance = mission.update(t, pos, float(qvel[2]), 1.0 - 2.0 * (qx * qx + qy * qy),
+                                  self.vehicle.in_contact(), self.estimator.aligned)
+        if mission.armed:
+            metrics.armed_tick(pos, self.estimate_pos(), mission.cross_track_m(pos),
+                               self.vehicle.rotor_thrust_n)
+        outage, outage_noted = self.outage, self.outage_noted
+        if not outage_noted[0] and t >= outage[0]:
+            outage_noted[0] = True
+            mission.note(t, EventKind.SENSOR, "GPS outage begins", "warn")
+        if not outage_noted[1] and t >= outage[1]:
+            outage_noted[1] = True
+            mission.note(t, EventKind.SENSOR, "GPS outage ends")
+        notes = self.notes
+        while notes and t >= notes[0][0]:
+            _, text, level = notes.pop(0)
+            mission.note(t, EventKind.FAULT, text, level)
+        self._log_events()
+        if mission.finished:
+            return True
+        if guidance is not self.last_guidance and guidance is not None:
+            ref = guidance.reference
+            self.setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
+            self.last_guidance = guidance
+        if self.progress is not None and t >= self.next_progress:
+            self.next_progress = t + PROGRESS_PERIOD_S
+            self.progress(t, mission.estimated_duration_s)
+        return False
+
+    def _log_events(self) -> None:
+        if self.log is not None:
+            for ev in self.mission.events[self.n_logged:]:
+                self.log.event(ev)
+        self.n_logged = len(self.mission.events)
+
+    # -- the engines -----------------------------------------------------------------
+
+    def run_python(self, until_aligned: bool = False) -> bool:
+        """Step the readable classes at every physics step until the mission finishes
+        (False) or, with ``until_aligned``, until the estimator has aligned (True)."""
+        sensors, estimator, controller, vehicle = self.sensors, self.estimator, self.controller, self.vehicle
+        mission, wind, motors, data, log = self.mission, self.wind, self.motors, self.data, self.log
+        truth = self.options.truth
         while True:
             t = data.time
             # Between IMU samples nothing is sampled (any_due is false): nothing to fuse
@@ -220,133 +345,214 @@ def fly(
             if sensors.any_due(t):
                 readings = sensors.update(vehicle.measurands())
                 if log is not None:
-                    if gps.last_error_enu_m is not last_gps_err:
-                        # A fix was taken now (delivered after the latency, or never in an
-                        # outage): keep the true antenna position for the recording.
-                        last_gps_err = gps.last_error_enu_m
-                        gps_truth.append((t, vehicle.measurands().gps_pos_enu_m))
-                    if readings.gps is not None:
-                        fix = readings.gps
-                        while gps_truth and gps_truth[0][0] < fix.time_s:
-                            gps_truth.pop(0)
-                        if gps_truth and gps_truth[0][0] == fix.time_s:
-                            log.gps_fix(fix.time_s, enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), gps_truth.pop(0)[1])
+                    self._log_gps(t, readings.gps)
                 imu = readings.imu
                 if imu is not None:
                     estimator.update(readings)
-                elif not options.truth and (readings.gps is not None or readings.baro is not None
-                                            or readings.mag is not None):
+                elif not truth and (readings.gps is not None or readings.baro is not None
+                                    or readings.mag is not None):
                     estimator.update(readings)
                 if imu is not None:
-                    if t >= next_nav - _DUE_TOLERANCE * nav_period:
-                        # The navigator's grid; restarted from now if ticks were skipped.
-                        next_nav = next_nav + nav_period if next_nav + nav_period > t else t + nav_period
-                        pos = qpos[0:3].copy()
-                        qx, qy = qpos[4], qpos[5]
-                        metrics.move_to(pos)
-                        guidance = mission.update(t, pos, float(qvel[2]), 1.0 - 2.0 * (qx * qx + qy * qy),
-                                                  vehicle.in_contact(), estimator.aligned)
-                        if mission.armed:
-                            metrics.armed_tick(pos, estimator.state.pos_enu_m, mission.cross_track_m(pos),
-                                               vehicle.rotor_thrust_n)
-                        if not outage_noted[0] and t >= outage[0]:
-                            outage_noted[0] = True
-                            mission.note(t, EventKind.SENSOR, "GPS outage begins", "warn")
-                        if not outage_noted[1] and t >= outage[1]:
-                            outage_noted[1] = True
-                            mission.note(t, EventKind.SENSOR, "GPS outage ends")
-                        while notes and t >= notes[0][0]:
-                            _, text, level = notes.pop(0)
-                            mission.note(t, EventKind.FAULT, text, level)
-                        if log is not None:
-                            for ev in mission.events[n_logged:]:
-                                log.event(ev)
-                        n_logged = len(mission.events)
-                        if mission.finished:
-                            break
-                        if guidance is not last_guidance and guidance is not None:
-                            ref = guidance.reference
-                            setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
-                            last_guidance = guidance
-                        if progress is not None and t >= next_progress:
-                            next_progress = t + PROGRESS_PERIOD_S
-                            progress(t, mission.estimated_duration_s)
+                    if self._nav_due(t) and self._nav_tick(t):
+                        return False
                     if mission.armed:
-                        if not was_armed:
+                        if not self.was_armed:
                             controller.reset()
-                            was_armed = True
-                        thrust = controller.update_thrust(estimator.state, setpoint, t)
+                            self.was_armed = True
+                        self.thrust = controller.update_thrust(estimator.state, self.setpoint, t)
                     else:
-                        thrust = stopped
-            if log is not None and t >= next_rec - _DUE_TOLERANCE * rec_period:
-                next_rec = next_rec + rec_period if next_rec + rec_period > t else t + rec_period
-                record(t)
+                        self.thrust = _STOPPED
+            self._record_due(t)
             w = wind.sample(t)
             if w is not None:
-                wind_now = w
-            if t >= motor_next_s:
+                self.wind_now = w
+            if t >= self.motor_next_s:
                 motors.advance(t)
-                motor_next_s = motors.next_s
-            vehicle.step(motors.apply(thrust) if motors.active else thrust, w)
-    except (KeyboardInterrupt, SystemExit) as err:
-        reason = "Ctrl-C (SIGINT)" if isinstance(err, KeyboardInterrupt) else (str(err) or "SystemExit")
-        mission.interrupt(float(data.time), f"interrupted by {reason}")
-    except ValueError:
-        # A non-finite state trips the checks of VehicleState and the filters before the
-        # navigator sees it: that is a divergence, anything else a bug.
-        if np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)):
-            raise
-        mission.diverge(float(data.time), "the simulated state is not finite")
-    wall = time.perf_counter() - wall0
-    t = float(data.time)
+                self.motor_next_s = motors.next_s
+            vehicle.step(motors.apply(self.thrust) if motors.active else self.thrust, w)
+            if until_aligned and estimator.aligned:
+                return True
 
-    if log is not None:
-        for ev in mission.events[n_logged:]:
-            log.event(ev)
-        if np.all(np.isfinite(qpos)):
-            record(t)  # the final state, so that the recording ends where the summary does
-    mission_time = mission.mission_time_s
-    reached = {v.name for v in mission.visits}
-    summary = FlightSummary(
-        scenario=sim.name,
-        status=mission.status,
-        message=mission.message,
-        seed=sim.seed,
-        truth=options.truth,
-        algorithm=plan.algorithm,
-        endpoints=str(plan.endpoints) + (" from home" if plan.from_home else ""),
-        order=plan.names,
-        targets_total=len(sim.scenario.targets),
-        targets_reached=len(reached),
-        planned_length_m=plan.planned_length_m,
-        route_length_m=float(plan.route.length),
-        climb_m=mission.climb_m,
-        descent_m=mission.descent_m,
-        flown_length_m=metrics.flown_m,
-        mission_time_s=mission_time,
-        estimated_mission_time_s=mission.estimated_duration_s,
-        sim_time_s=t,
-        wall_time_s=wall,
-        real_time_factor=t / wall if wall > 0.0 else math.inf,
-        max_cross_track_m=metrics.cross_track_max_m,
-        rms_cross_track_m=metrics.rms(metrics.cross_track_sq),
-        energy_j=metrics.energy_j,
-        mean_power_w=metrics.energy_j / mission_time if mission_time > 0.0 else 0.0,
-        nav_error_max_h_m=metrics.nav_error_max_h_m,
-        nav_error_rms_h_m=metrics.rms(metrics.nav_error_sq),
-        touchdown_speed_m_s=mission.touchdown_speed_m_s,
-        visits=tuple(mission.visits),
-        missed=tuple(mission.missed),
-        events=tuple(mission.events),
-        recording=None,
-        pose_samples=n_samples,
-        physics_rate_hz=1.0 / dt,
-        imu_rate_hz=sim.sensors.imu.rate_hz,
-        navigator_rate_hz=sim.gains.rates.position_hz,
-    )
-    if log is not None:
-        log.end(summary)
-    return summary
+    def run_compiled(self) -> None:
+        """Step the compiled loop (:mod:`sim.compiled`) from an aligned estimator until the
+        mission finishes. The Python side runs at the steps where it has work (navigator,
+        recorder, GPS fix to take, motor faults), after their sensing half and before
+        their acting half, in the Python engine's order."""
+        # Imported here: numba loads (or compiles) the kernels on first use, and the Python
+        # engine needs none of it.
+        from controllers.compiled import CompiledCascade, pack_setpoint
+        from sim.compiled.estimator import CompiledEstimator, est_gps, est_publish
+        from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
+                                       FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
+        from sim.compiled.sensors import CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue
+
+        vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
+        gps = self.sensors.gps
+        compiled_sensors = (CompiledImu(self.sensors.imu), CompiledMagnetometer(self.sensors.mag),
+                            CompiledBarometer(self.sensors.baro))
+        queue = GpsQueue(gps)
+        for fix in gps.pending:  # taken before the hand-over, still to be delivered
+            queue.push(fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s)
+        sensors_k = tuple(c.kernel for c in compiled_sensors) + (queue.kernel,)
+        nav = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt)
+        est_k = nav.kernel
+        ctl_k = CompiledCascade.from_controller(self.controller).kernel
+        phys = physics_arrays(vehicle).kernel
+        est = np.zeros(14)  # the published estimate, sim.compiled.estimator's layout
+        est_publish(est_k, est)
+        self.estimate = lambda: _state_of(est)
+        self.estimate_pos = lambda: est[1:4].copy()
+        sp = np.zeros(10)  # the controller's setpoint, controllers.compiled's layout
+        setpoint = self.setpoint
+        if setpoint is not None:
+            pack_setpoint(setpoint, sp)
+        thrust = np.array(self.thrust, dtype=float)
+        imu_out, mag_out = np.zeros(6), np.zeros(3)
+        flags = np.zeros(N_FLAGS, dtype=np.int64)
+        flags[FLAG_ARMED] = mission.armed
+        flags[FLAG_DRAG] = vehicle.drag_enabled
+        still = self.wind.still
+        flags[FLAG_WIND] = not still
+        flags[FLAG_MOTOR_FAULTS] = motors.active
+        # The wind of the coming steps, drawn ahead (it does not depend on the vehicle).
+        wind_buf = np.zeros((1 if still else _WIND_AHEAD_STEPS, 3))
+        wind_pos = wind_buf.shape[0]
+        log = self.log
+        qpos, qvel = data.qpos, data.qvel
+        to_enu = self.enu.to_enu
+        eps = gps._EPS_S
+        t = data.time
+        phase, have_imu = SENSE, False
+        while True:
+            t, phase, have_imu, wind_pos, reason = run(
+                phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, sp, est, thrust,
+                imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
+            if not still and wind_pos > 0:
+                self.wind_now = wind_buf[wind_pos - 1].copy()
+            if reason == NEED_NOISE:
+                for sensor in compiled_sensors:
+                    sensor.draw_noise()
+                continue
+            if reason == NEED_WIND:
+                self._draw_wind(t, wind_buf)
+                wind_pos = 0
+                continue
+            # A step in the Python side's hands, its sensing done (reason STOP).
+            if t != data.time:
+                raise AssertionError(f"the compiled loop's clock {t!r} differs from MuJoCo's {data.time!r}")
+            if not (math.isfinite(est[1]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
+                raise ValueError("the simulated or estimated state is not finite")
+            if gps.is_due(t):
+                m = vehicle.measurands()
+                fix = gps.take(m)
+                if fix is not None:
+                    if log is not None:
+                        self.gps_truth.append((t, m.gps_pos_enu_m))
+                    antenna = to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
+                    if fix.arrival_s <= t + eps:
+                        # No latency: delivered at once, after the step's other sensors.
+                        est_gps(est_k, fix.time_s, antenna, fix.vel_enu_m_s, t)
+                        est_publish(est_k, est)
+                    else:
+                        queue.push(fix.arrival_s, fix.time_s, antenna, fix.vel_enu_m_s)
+            # The fixes the compiled loop delivered up to now, for the recording.
+            while (delivered := gps.deliver(t)) is not None:
+                if log is not None:
+                    self._log_gps(t, delivered, taken=False)
+            if have_imu:
+                if self._nav_due(t) and self._nav_tick(t):
+                    return
+                if self.setpoint is not setpoint:
+                    setpoint = self.setpoint
+                    pack_setpoint(setpoint, sp)
+                if mission.armed and not self.was_armed:
+                    flags[FLAG_RESET_CONTROLLER] = 1
+                    self.was_armed = True
+                flags[FLAG_ARMED] = mission.armed
+            self._record_due(t)
+            if t >= self.motor_next_s:
+                motors.advance(t)
+                self.motor_next_s = motors.next_s
+                flags[FLAG_MOTOR_FAULTS] = motors.active
+            phase = ACT
+
+    def _draw_wind(self, t: float, out: NDArray) -> None:
+        """The wind of the physics steps from ``t`` on, one row per step (``WindModel.sample``
+        at each step's time, the clock advanced as MuJoCo advances it)."""
+        sample, dt = self.wind.sample, self.dt
+        for k in range(out.shape[0]):
+            out[k] = sample(t)
+            t = t + dt
+
+    def _next_python_time(self) -> float:
+        """A time before which the Python side has no work in the compiled engine
+        (navigator, recorder, a GPS fix to take, motor faults). Early by a margin far
+        above the clocks' rounding: a step handed to the Python side with nothing due is
+        handled all the same."""
+        t = min(
+            self.next_nav - _DUE_TOLERANCE * self.nav_period,
+            self.next_rec - _DUE_TOLERANCE * self.rec_period if self.log is not None else math.inf,
+            self.sensors.gps.next_due_s(), self.motor_next_s,
+        )
+        return t - _HANDOFF_MARGIN_S
+
+    # -- the end ---------------------------------------------------------------------
+
+    def finish(self, wall: float) -> FlightSummary:
+        """The final record and the summary."""
+        sim, plan, mission, metrics, data = self.sim, self.plan, self.mission, self.metrics, self.data
+        t = float(data.time)
+        if self.log is not None:
+            self._log_events()
+            if np.all(np.isfinite(data.qpos)):
+                self._record(t)  # the final state, so that the recording ends where the summary does
+        mission_time = mission.mission_time_s
+        reached = {v.name for v in mission.visits}
+        summary = FlightSummary(
+            scenario=sim.name,
+            status=mission.status,
+            message=mission.message,
+            seed=sim.seed,
+            truth=self.options.truth,
+            algorithm=plan.algorithm,
+            endpoints=str(plan.endpoints) + (" from home" if plan.from_home else ""),
+            order=plan.names,
+            targets_total=len(sim.scenario.targets),
+            targets_reached=len(reached),
+            planned_length_m=plan.planned_length_m,
+            route_length_m=float(plan.route.length),
+            climb_m=mission.climb_m,
+            descent_m=mission.descent_m,
+            flown_length_m=metrics.flown_m,
+            mission_time_s=mission_time,
+            estimated_mission_time_s=mission.estimated_duration_s,
+            sim_time_s=t,
+            wall_time_s=wall,
+            real_time_factor=t / wall if wall > 0.0 else math.inf,
+            max_cross_track_m=metrics.cross_track_max_m,
+            rms_cross_track_m=metrics.rms(metrics.cross_track_sq),
+            energy_j=metrics.energy_j,
+            mean_power_w=metrics.energy_j / mission_time if mission_time > 0.0 else 0.0,
+            nav_error_max_h_m=metrics.nav_error_max_h_m,
+            nav_error_rms_h_m=metrics.rms(metrics.nav_error_sq),
+            touchdown_speed_m_s=mission.touchdown_speed_m_s,
+            visits=tuple(mission.visits),
+            missed=tuple(mission.missed),
+            events=tuple(mission.events),
+            recording=None,
+            pose_samples=self.n_samples,
+            physics_rate_hz=1.0 / self.dt,
+            imu_rate_hz=sim.sensors.imu.rate_hz,
+            navigator_rate_hz=sim.gains.rates.position_hz,
+        )
+        if self.log is not None:
+            self.log.end(summary)
+        return summary
+
+
+def _state_of(est: NDArray) -> VehicleState:
+    """The estimate in a compiled estimator's array (t, position, velocity, attitude, rates)."""
+    return VehicleState.trusted(float(est[0]), est[1:4].copy(), est[4:7].copy(), est[7:11].copy(), est[11:14].copy())
 
 
 class _Metrics:

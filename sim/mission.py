@@ -33,6 +33,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -169,7 +170,7 @@ class _Segment:
     end_enu_m: NDArray
     offset_m: float
 
-    @property
+    @cached_property
     def length_m(self) -> float:
         return float(np.linalg.norm(self.end_enu_m - self.start_enu_m))
 

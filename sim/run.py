@@ -3,12 +3,14 @@
 Usage::
 
     python -m sim.run SCENARIO.yaml [--out FILE.rrd] [--summary FILE.json] [--seed N]
-                      [--planner NAME] [--truth] [--spawn]
+                      [--planner NAME] [--truth] [--engine compiled|python] [--spawn]
 
 Prints one line about the flight, a progress bar on stderr while flying (when stderr is
 a terminal), then the summary table. The recording goes to ``--out``, else the
 scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current directory;
-``--summary`` writes the summary as JSON.
+``--summary`` writes the summary as JSON. ``--engine python`` steps the readable classes
+at every physics step (the reference of the default compiled engine, several times
+slower; ``--truth`` always flies on it).
 
 Exit codes: 0 mission completed; 1 mission failed (crashed, diverged, timeout, a target
 missed); 2 bad input or usage, or a mission that cannot be flown (estimated mission time
@@ -33,7 +35,7 @@ from pathlib import Path
 from planner.cli_support import OneLineParser, writable_problem
 from planner.problem import PlannerError
 from planner.scenario import ALGORITHM_NAMES, ScenarioError
-from sim.flight import FlightOptions, check_flyable, exit_code, fly
+from sim.flight import ENGINES, FlightOptions, check_flyable, exit_code, fly
 from sim.mission import Status
 from sim.plan import plan_flight
 from sim.recorder import FlightRecorder
@@ -78,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--planner", choices=ALGORITHM_NAMES, help="planner algorithm (default: the scenario's)")
     parser.add_argument("--truth", action="store_true",
                         help="fly the controller on the ground truth instead of the navigation estimate")
+    parser.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
+                        help="compiled (default) or python: the readable reference, step by step")
     parser.add_argument("--spawn", action="store_true", help="also stream to a rerun viewer (where one can run)")
     return parser
 
@@ -164,7 +168,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{PROG}: {sim.name}: {len(sim.scenario.targets)} targets, {plan.algorithm} "
               f"({plan.endpoints}{' from home' if plan.from_home else ''}), planned {plan.planned_length_m:.0f} m, "
               f"flying {mode}, seed {sim.seed}; recording to {out}", flush=True)
-        summary = fly(sim, plan, FlightOptions(truth=args.truth), log=recorder, progress=progress)
+        summary = fly(sim, plan, FlightOptions(truth=args.truth, engine=args.engine), log=recorder,
+                      progress=progress)
     finally:
         if progress is not None:
             progress.clear()

@@ -422,6 +422,13 @@ class _Scheduled:
         """Whether :meth:`_due` would take a sample at ``time_s`` (changes nothing)."""
         return self._t0_s is None or time_s + self._EPS_S >= self._t0_s + self._count * self.period_s
 
+    def next_due_s(self) -> float:
+        """The time from which the next sample is due (``is_due`` within its slack), s;
+        -inf before the first sample."""
+        if self._t0_s is None:
+            return -math.inf
+        return self._t0_s + self._count * self.period_s - self._EPS_S
+
     def _due(self, time_s: float) -> float | None:
         """Return dt since the previous sample (0 for the first) if a sample is due."""
         if self._t0_s is None:
@@ -557,14 +564,35 @@ class Gps(_Scheduled):
         """Whether a fix taken earlier is to be delivered at ``time_s``."""
         return bool(self._pending) and self._pending[0][0].arrival_s <= time_s + self._EPS_S
 
-    def sample(self, m: Measurands) -> GpsFix | None:
-        """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
+    def next_delivery_s(self) -> float:
+        """The time from which the next pending fix is delivered (``pending_due`` within
+        its slack), s; inf when none is pending."""
+        return self._pending[0][0].arrival_s - self._EPS_S if self._pending else math.inf
+
+    @property
+    def pending(self) -> tuple[GpsFix, ...]:
+        """The fixes taken and not yet delivered, in order of arrival."""
+        return tuple(fix for fix, _ in self._pending)
+
+    def take(self, m: Measurands) -> GpsFix | None:
+        """Take a fix if one is due and queue it for delivery, unless it falls in the
+        outage: the fix queued, else None (the first half of :meth:`sample`)."""
         taken = self.measure(m)
         if taken is not None and not self.config.in_outage(taken[0].time_s):
             self._pending.append(taken)
-        if self._pending and self._pending[0][0].arrival_s <= m.time_s + self._EPS_S:
+            return taken[0]
+        return None
+
+    def deliver(self, time_s: float) -> GpsFix | None:
+        """The queued fix to be delivered at ``time_s``, if any (the second half of :meth:`sample`)."""
+        if self._pending and self._pending[0][0].arrival_s <= time_s + self._EPS_S:
             return self._pending.pop(0)[0]
         return None
+
+    def sample(self, m: Measurands) -> GpsFix | None:
+        """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
+        self.take(m)
+        return self.deliver(m.time_s)
 
 
 class Barometer(_Scheduled):

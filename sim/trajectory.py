@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,11 +58,13 @@ class TrapezoidalLeg:
         object.__setattr__(self, "start_enu_m", np.array(self.start_enu_m, dtype=float))
         object.__setattr__(self, "end_enu_m", np.array(self.end_enu_m, dtype=float))
 
-    @property
+    # The leg is immutable: its length, profile and direction are computed once (the
+    # navigator samples the leg 50 times a second).
+    @cached_property
     def length_m(self) -> float:
         return float(np.linalg.norm(self.end_enu_m - self.start_enu_m))
 
-    @property
+    @cached_property
     def _profile(self) -> tuple[float, float, float]:
         """``(t_accel_s, t_cruise_s, v_peak_m_s)`` of the speed profile."""
         length, v, a = self.length_m, self.speed_max_m_s, self.accel_max_m_s2
@@ -92,5 +95,10 @@ class TrapezoidalLeg:
             s, ds, dds = length - 0.5 * a * r * r, a * r, -a
             if r == 0.0:
                 dds = 0.0
-        u = (self.end_enu_m - self.start_enu_m) / length
+        u = self._direction
         return Reference(self.start_enu_m + s * u, ds * u, dds * u)
+
+    @cached_property
+    def _direction(self) -> NDArray:
+        """Unit vector from start to end (the leg has a length)."""
+        return (self.end_enu_m - self.start_enu_m) / self.length_m

@@ -300,6 +300,8 @@ class Vehicle:
         d = self.data
         ids = self._act_ids.tolist()
         self._ctrl = d.ctrl[ids[0]:ids[-1] + 1] if ids == list(range(ids[0], ids[0] + len(ids))) else None
+        adr = self._act_adr.tolist()
+        self._act_view = d.act[adr[0]:adr[-1] + 1] if adr == list(range(adr[0], adr[0] + len(adr))) else None
         self._qvel_lin = d.qvel[0:3]
         self._xmat_body = d.xmat[self._body].reshape(3, 3)
         self._xfrc_force = d.xfrc_applied[self._body, 0:3]
@@ -391,6 +393,8 @@ class Vehicle:
     @property
     def rotor_thrust_n(self) -> NDArray:
         """Actual (lagged) thrust of each rotor, N, (4,)."""
+        if self._act_view is not None:
+            return self._act_view.copy()
         return self.data.act[self._act_adr].copy()
 
     @property

@@ -110,6 +110,8 @@ def test_an_imu_bias_step_adds_to_the_samples_from_its_start():
 
 
 def test_a_motor_loss_drives_the_rotor_at_70_percent_of_the_controllers_command(monkeypatch):
+    # On the Python engine, whose per-step calls can be intercepted; the compiled engine
+    # flies the same scenario to rounding (tests/test_compiled_flight.py).
     sim = load_sim_scenario(SCENARIOS / "fault_motor_loss.yaml")
     sim = replace(sim, faults=FaultConfig(motor_losses=(MotorLoss(6.0, 0, 0.7),)))
     commands: list[np.ndarray] = []
@@ -129,7 +131,7 @@ def test_a_motor_loss_drives_the_rotor_at_70_percent_of_the_controllers_command(
 
     monkeypatch.setattr(flight.CascadeController, "update_thrust", update_thrust)
     monkeypatch.setattr(flight.Vehicle, "step", step)
-    summary = fly(sim, plan_flight(sim), FlightOptions(time_limit_s=9.0))
+    summary = fly(sim, plan_flight(sim), FlightOptions(time_limit_s=9.0, engine="python"))
     assert summary.status.value == "timeout"  # the limit cut it short, as asked
     assert any(e.kind == "fault" and "motor 0 loses 30 %" in e.message for e in summary.events)
     before = [(c, d) for t, c, d in driven if t < 6.0]

@@ -1,0 +1,88 @@
+"""Two pieces of numba plumbing the compiled flight loop needs.
+
+* :func:`njit_cached`: numba's on-disk cache keyed on several source files. numba
+  checks only the file a cached function is written in, but the fused loop compiles the
+  kernels of other files into itself: changing ``sim/compiled/estimator.py`` alone
+  would leave a stale loop in the cache. Here the cache's source stamp is the hash of
+  every file listed. It relies on numba's cache classes (``numba.core.caching``); should
+  they move, the function is compiled in every process instead (correct, only slower).
+* :func:`call_c2`: a call to a C function ``void f(void *, void *)`` at an address held in
+  a variable, such as MuJoCo's ``mj_step1(m, d)``. A ctypes function in a compiled
+  function would be a dynamic global, which numba refuses to cache; an address passed in
+  as data is not.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import os
+from collections.abc import Callable
+from types import ModuleType
+
+import numba
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+
+def _stamp(files: tuple[str, ...]) -> str:
+    digest = hashlib.sha256()
+    for path in files:
+        with open(path, "rb") as f:
+            digest.update(f.read())
+    return digest.hexdigest()
+
+
+def _cache_for(py_func: Callable, files: tuple[str, ...]):
+    """A numba FunctionCache whose source stamp covers ``files``."""
+    from numba.core import caching
+
+    class Stamped:
+        def get_source_stamp(self) -> str:
+            return _stamp(files)
+
+    class InTree(Stamped, caching.InTreeCacheLocator):
+        pass
+
+    class UserWide(Stamped, caching.UserWideCacheLocator):
+        pass
+
+    class Impl(caching.CompileResultCacheImpl):
+        _locator_classes = [InTree, UserWide]
+
+    class Cache(caching.FunctionCache):
+        _impl_class = Impl
+
+    return Cache(py_func)
+
+
+def njit_cached(*depends_on: ModuleType) -> Callable:
+    """``numba.njit(cache=True)``, the cache also invalidated by the modules ``depends_on``."""
+
+    def wrap(py_func: Callable):
+        dispatcher = numba.njit(py_func)
+        files = tuple(os.path.abspath(f) for f in (inspect.getfile(py_func), *(m.__file__ for m in depends_on)))
+        try:
+            dispatcher._cache = _cache_for(dispatcher.py_func, files)
+        except (AttributeError, ImportError, TypeError, RuntimeError):
+            pass  # numba's cache classes moved: no disk cache for this function
+        return dispatcher
+
+    return wrap
+
+
+@intrinsic
+def call_c2(typingctx, address, a, b):
+    """``((void (*)(void *, void *)) address)(a, b)``: all three are int64 (addresses)."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        fn_address, a_address, b_address = args
+        pointer = ir.IntType(8).as_pointer()
+        fn_type = ir.FunctionType(ir.VoidType(), [pointer, pointer])
+        fn = builder.inttoptr(fn_address, fn_type.as_pointer())
+        builder.call(fn, [builder.inttoptr(a_address, pointer), builder.inttoptr(b_address, pointer)])
+        return context.get_dummy_value()
+
+    return sig, codegen

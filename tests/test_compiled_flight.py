@@ -1,0 +1,130 @@
+"""The compiled flight engine against the Python engine (sim.flight.fly, FlightOptions.engine).
+
+The compiled engine hands the per-step work to sim.compiled after the estimator's
+alignment; everything slower stays in the same Python code. Its kernels reproduce the
+reference classes bit for bit except the body drag, whose 3x3 products go through a
+different BLAS call: the two flights differ by rounding only, which the closed loop keeps
+at the 1e-12 level over a flight (measured: 1e-14 m on the flown length of the short
+hop). Hence the tolerances: 1e-7 relative on lengths and errors (five orders above what
+was measured, five below anything physical), the same visits at the same times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
+from sim.flight import FlightOptions, fly
+from sim.plan import plan_flight
+from sim.scenario import load_sim_scenario
+from sim.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = REPO / "scenarios"
+REL = 1e-7
+
+
+class _Log:
+    """A FlightLog that keeps what it is given (to compare the engines' recordings)."""
+
+    def __init__(self) -> None:
+        self.samples: list[tuple] = []
+        self.fixes: list[tuple] = []
+        self.events: list = []
+
+    def begin(self, sim, plan, params) -> None:
+        pass
+
+    def sample(self, time_s, truth, estimate, setpoint_enu_m, thrust_n, wind_enu_m_s, cross_track_m,
+               planned_so_far_m, flown_so_far_m) -> None:
+        self.samples.append((time_s, truth.pos_enu_m.copy(), estimate.pos_enu_m.copy(), estimate.quat_wxyz.copy(),
+                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, flown_so_far_m))
+
+    def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
+        self.fixes.append((time_s, np.array(fix_enu_m), np.array(truth_enu_m)))
+
+    def event(self, event) -> None:
+        self.events.append(event)
+
+    def end(self, summary) -> None:
+        pass
+
+
+def _both(sim, **options):
+    plan = plan_flight(sim)
+    logs = {engine: _Log() for engine in ("python", "compiled")}
+    summaries = {engine: fly(sim, plan, FlightOptions(engine=engine, **options), log=logs[engine])
+                 for engine in logs}
+    return summaries["python"], summaries["compiled"], logs["python"], logs["compiled"]
+
+
+def _assert_same_flight(a, b) -> None:
+    assert b.status == a.status and b.message == a.message
+    assert [(v.name, v.t_s) for v in b.visits] == [(v.name, v.t_s) for v in a.visits]
+    assert [(e.kind, e.time_s) for e in b.events] == [(e.kind, e.time_s) for e in a.events]
+    assert b.sim_time_s == a.sim_time_s and b.mission_time_s == a.mission_time_s
+    for field in ("flown_length_m", "max_cross_track_m", "rms_cross_track_m", "energy_j", "nav_error_max_h_m",
+                  "nav_error_rms_h_m"):
+        assert getattr(b, field) == pytest.approx(getattr(a, field), rel=REL), field
+    assert b.touchdown_speed_m_s == pytest.approx(a.touchdown_speed_m_s, rel=1e-6, abs=1e-9)
+
+
+def _assert_same_log(a: _Log, b: _Log) -> None:
+    assert len(b.samples) == len(a.samples) > 0
+    for x, y in zip(a.samples, b.samples):
+        assert y[0] == x[0]
+        for u, v in zip(x[1:], y[1:]):
+            np.testing.assert_allclose(v, u, rtol=REL, atol=1e-9)
+    assert [f[0] for f in b.fixes] == [f[0] for f in a.fixes] and a.fixes
+    for x, y in zip(a.fixes, b.fixes):
+        np.testing.assert_allclose(y[1], x[1], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(y[2], x[2], rtol=0, atol=1e-9)
+
+
+def test_short_hop_flies_the_same_on_both_engines() -> None:
+    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
+    a, b, la, lb = _both(sim)
+    assert a.status.succeeded
+    _assert_same_flight(a, b)
+    _assert_same_log(la, lb)
+    assert b.flown_length_m == pytest.approx(a.flown_length_m, rel=1e-12)  # rounding only, as measured
+
+
+@pytest.mark.parametrize("name", ["fault_gps_jump", "fault_imu_bias", "fault_motor_loss", "fault_gust"])
+def test_fault_scenarios_fly_the_same_on_both_engines(name: str) -> None:
+    sim = load_sim_scenario(SCENARIOS / f"{name}.yaml")
+    a, b, _, _ = _both(sim)
+    _assert_same_flight(a, b)
+
+
+def test_turbulence_outage_and_every_fault_together_fly_the_same() -> None:
+    """Wind drawn ahead in blocks, a GPS outage (no fixes, the tilt aiding restarting),
+    a jump, a bias step and a motor loss in one short flight."""
+    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
+    wind = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
+                      turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
+                      gusts=(Gust(start_s=6.0, duration_s=2.0, peak_enu_m_s=np.array([-4.0, 0.0, 1.0])),))
+    faults = FaultConfig(gps_jumps=(GpsJump(9.0, 10.5, (3.0, -2.0, 0.0)),),
+                         imu_bias_steps=(ImuBiasStep(4.0, (0.05, 0.0, 0.02), (0.0, 0.002, 0.0)),),
+                         motor_losses=(MotorLoss(7.0, 2, 0.8),))
+    sim = replace(sim, wind=wind, faults=faults, sensors=sim.sensors.with_gps_outage(3.0, 6.5))
+    a, b, la, lb = _both(sim)
+    _assert_same_flight(a, b)
+    _assert_same_log(la, lb)
+    assert {e.kind for e in a.events} >= {"fault", "sensor"}
+
+
+def test_the_compiled_engine_repeats_itself_and_truth_flies_on_python() -> None:
+    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
+    plan = plan_flight(sim)
+    first, second = (fly(sim, plan, FlightOptions()) for _ in range(2))
+    assert first.to_json() | {"wall_time_s": 0, "real_time_factor": 0} == \
+        second.to_json() | {"wall_time_s": 0, "real_time_factor": 0}
+    truth = fly(sim, plan, FlightOptions(truth=True))  # the Python engine (no estimator to compile)
+    assert truth.status.succeeded and truth.truth
+    with pytest.raises(ValueError, match="engine"):
+        fly(sim, plan, FlightOptions(engine="fortran"))
