@@ -31,7 +31,8 @@ from pathlib import Path
 
 import mujoco
 
-from sim.flight import ENGINES, FlightOptions, fly
+from sim.compiled import compiled_on_disk
+from sim.flight import ENGINES, FlightOptions, fly, prepare_engine
 from sim.plan import plan_flight
 from sim.recorder import FlightRecorder
 from sim.scenario import load_sim_scenario
@@ -93,10 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     if "compiled" in engines:
         # numba compiles on first use (cached on disk after the first process): a short
         # flight first, so that the timings below are of the flight alone.
-        t0 = time.perf_counter()
-        fly(sim, plan, FlightOptions(time_limit_s=2.0))
-        print(f"compiled engine warm-up (numba compilation, cached on disk after the first run): "
-              f"{time.perf_counter() - t0:.2f} s")
+        what = "loading the kernels from numba's disk cache" if compiled_on_disk() else "numba compiling the kernels"
+        print(f"compiled engine warm-up ({what}): {prepare_engine(sim, plan):.2f} s")
     results = {}
     for engine in engines:
         runs = [fly_timed(sim, plan, engine) for _ in range(args.repeat if engine == "compiled" else 1)]

@@ -72,7 +72,8 @@ from controllers.gains import CascadeGains, RotationGains, TranslationGains
 from planner.cli_support import OneLineParser
 from planner.problem import PlannerError
 from planner.scenario import ScenarioError
-from sim.flight import FlightOptions, fly
+from sim.compiled import compiled_on_disk
+from sim.flight import FlightOptions, fly, prepare_engine
 from sim.mission import Status
 from sim.plan import FlightPlan, plan_flight
 from sim.scenario import SimScenario, load_sim_scenario
@@ -583,6 +584,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.scheduler is not None and args.engine != "dask":
         return _error("--scheduler needs --engine dask")
     jobs = min(args.jobs or os.cpu_count() or 1, len(specs))
+    if not compiled_on_disk():
+        # Once, here, rather than in every worker at the same time (they load the cache).
+        print(f"{PROG}: compiling the flight loop with numba (the first flight after installing: about a "
+              "minute; cached on disk after)", file=sys.stderr, flush=True)
+        prepare_engine(sim, plan_flight(sim))
     engine = process_pool(jobs) if args.engine == "pool" else dask_executor(args.scheduler, jobs)
     progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
     try:

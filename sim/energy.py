@@ -42,5 +42,10 @@ def induced_power_w(thrust_n: NDArray, air_density_kg_m3: float, disk_area_m2: f
         air_density_kg_m3: air density, kg/m^3.
         disk_area_m2: disk area of one rotor, m^2.
     """
-    t = np.maximum(thrust_n, 0.0)
-    return float(np.sum(t * np.sqrt(t))) / math.sqrt(2.0 * air_density_kg_m3 * disk_area_m2)
+    # On Python floats (called at the navigator's rate; numpy's calls on four numbers cost
+    # ten times the arithmetic): the same sum, left to right, as numpy's on this size.
+    total = 0.0
+    for thrust in np.asarray(thrust_n, dtype=float).tolist():
+        t = thrust if thrust > 0.0 else 0.0
+        total += t * math.sqrt(t)
+    return total / math.sqrt(2.0 * air_density_kg_m3 * disk_area_m2)

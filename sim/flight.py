@@ -244,6 +244,8 @@ class _Flight:
         self.data = vehicle.data
         self.thrust = _STOPPED
         self.setpoint: Setpoint | None = None
+        self.setpoint_pos: NDArray = _NO_SETPOINT  # what the recording shows, ENU, m
+        self.steer: Callable[[object], None] = self._steer
         self.last_guidance = None
         self.was_armed = False
         self.next_nav = self.next_rec = self.next_progress = 0.0
@@ -257,7 +259,7 @@ class _Flight:
 
     def _record(self, t_s: float) -> None:
         self.log.sample(t_s, self.vehicle.true_state(), self.estimate(),
-                        self.setpoint.pos_enu_m if self.setpoint is not None else _NO_SETPOINT,
+                        self.setpoint_pos,
                         self.vehicle.rotor_thrust_n, self.wind_now, self.metrics.cross_track_m,
                         self.mission.planned_so_far_m(), self.metrics.flown_m)
         self.n_samples += 1
@@ -316,13 +318,18 @@ class _Flight:
         if mission.finished:
             return True
         if guidance is not self.last_guidance and guidance is not None:
-            ref = guidance.reference
-            self.setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
+            self.steer(guidance)
             self.last_guidance = guidance
         if self.progress is not None and t >= self.next_progress:
             self.next_progress = t + PROGRESS_PERIOD_S
             self.progress(t, mission.estimated_duration_s)
         return False
+
+    def _steer(self, guidance) -> None:
+        """The controller's new setpoint (``steer``; the compiled engine packs it instead)."""
+        ref = guidance.reference
+        self.setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
+        self.setpoint_pos = self.setpoint.pos_enu_m
 
     def _log_events(self) -> None:
         if self.log is not None:
@@ -380,10 +387,11 @@ class _Flight:
         their acting half, in the Python engine's order."""
         # Imported here: numba loads (or compiles) the kernels on first use, and the Python
         # engine needs none of it.
-        from controllers.compiled import CompiledCascade, pack_setpoint
+        from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW, CompiledCascade, pack_setpoint
         from sim.compiled.estimator import CompiledEstimator, est_gps, est_publish
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
+        from sim.compiled.jit import without_dispatch
         from sim.compiled.sensors import CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue
 
         vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
@@ -394,8 +402,7 @@ class _Flight:
         for fix in gps.pending:  # taken before the hand-over, still to be delivered
             queue.push(fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s)
         sensors_k = tuple(c.kernel for c in compiled_sensors) + (queue.kernel,)
-        nav = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt)
-        est_k = nav.kernel
+        est_k = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt).kernel
         ctl_k = CompiledCascade.from_controller(self.controller).kernel
         phys = physics_arrays(vehicle).kernel
         est = np.zeros(14)  # the published estimate, sim.compiled.estimator's layout
@@ -403,9 +410,20 @@ class _Flight:
         self.estimate = lambda: _state_of(est)
         self.estimate_pos = lambda: est[1:4].copy()
         sp = np.zeros(10)  # the controller's setpoint, controllers.compiled's layout
-        setpoint = self.setpoint
-        if setpoint is not None:
-            pack_setpoint(setpoint, sp)
+        if self.setpoint is not None:
+            pack_setpoint(self.setpoint, sp)
+
+        def steer(guidance) -> None:
+            # The mission's guidance straight into the setpoint array (Setpoint's checks are
+            # for callers; a non-finite guidance would stop the flight at the next step).
+            ref = guidance.reference
+            sp[SP_POS:SP_POS + 3] = ref.pos_enu_m
+            sp[SP_YAW] = guidance.yaw_rad
+            sp[SP_VEL_FF:SP_VEL_FF + 3] = ref.vel_enu_m_s
+            sp[SP_ACC_FF:SP_ACC_FF + 3] = ref.acc_enu_m_s2
+            self.setpoint_pos = ref.pos_enu_m
+
+        self.steer = steer
         thrust = np.array(self.thrust, dtype=float)
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
@@ -423,10 +441,14 @@ class _Flight:
         eps = gps._EPS_S
         t = data.time
         phase, have_imu = SENSE, False
+        step = None  # run, after its first call without numba's type dispatch (the same types each time)
         while True:
-            t, phase, have_imu, wind_pos, reason = run(
-                phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, sp, est, thrust,
-                imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
+            args = (phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, sp, est, thrust,
+                    imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
+            if step is None:
+                (t, phase, have_imu, wind_pos, reason), step = without_dispatch(run, *args)
+            else:
+                t, phase, have_imu, wind_pos, reason = step(*args)
             if not still and wind_pos > 0:
                 self.wind_now = wind_buf[wind_pos - 1].copy()
             if reason == NEED_NOISE:
@@ -462,9 +484,6 @@ class _Flight:
             if have_imu:
                 if self._nav_due(t) and self._nav_tick(t):
                     return
-                if self.setpoint is not setpoint:
-                    setpoint = self.setpoint
-                    pack_setpoint(setpoint, sp)
                 if mission.armed and not self.was_armed:
                     flags[FLAG_RESET_CONTROLLER] = 1
                     self.was_armed = True
@@ -578,8 +597,10 @@ class _Metrics:
     def move_to(self, pos_enu_m: NDArray) -> None:
         """Add the way from the last armed tick to here to the flown length."""
         if self._prev is not None:
-            d = pos_enu_m - self._prev
-            self.flown_m += math.sqrt(float(d @ d))
+            x, y, z = pos_enu_m.tolist()
+            x0, y0, z0 = self._prev.tolist()
+            dx, dy, dz = x - x0, y - y0, z - z0
+            self.flown_m += math.sqrt(dx * dx + dy * dy + dz * dz)
             self._prev = pos_enu_m
 
     def armed_tick(self, pos_enu_m: NDArray, est_pos_enu_m: NDArray, cross_track_m: float,
@@ -604,6 +625,19 @@ class _Metrics:
 def exit_code(status: Status) -> int:
     """The CLI's exit code for a mission status: 0 completed, 1 any failure."""
     return 0 if status.succeeded else 1
+
+
+def prepare_engine(sim: SimScenario, plan: FlightPlan) -> float:
+    """Load the compiled engine's kernels, compiling them first if numba's disk cache has
+    none (about a minute, once per installation): a flight of the scenario cut short just
+    after the hand-over to compiled code. Returns the wall time it took, s."""
+    wall0 = time.perf_counter()
+    cut = estimator_config(sim.sensors).align_time_s + 0.5
+    try:
+        fly(sim, plan, FlightOptions(time_limit_s=cut))
+    except MissionRefused:
+        pass  # nothing to fly: the caller reports the refusal
+    return time.perf_counter() - wall0
 
 
 def check_flyable(sim: SimScenario, plan: FlightPlan, options: FlightOptions = FlightOptions()) -> str | None:

@@ -177,11 +177,18 @@ class _Segment:
 
 def distance_to_segment(p: NDArray, a: NDArray, b: NDArray) -> float:
     """Distance from a point to the segment ``[a, b]``, m (all ``(3,)`` in m)."""
-    ab = b - a
-    denom = float(ab @ ab)
-    u = 0.0 if denom == 0.0 else min(max(float((p - a) @ ab) / denom, 0.0), 1.0)
-    d = p - (a + u * ab)
-    return math.sqrt(float(d @ d))
+    # On Python floats: the navigator calls this 50 times a second, where numpy's calls
+    # on 3-vectors cost several times the arithmetic.
+    px, py, pz = p.tolist()
+    ax, ay, az = a.tolist()
+    bx, by, bz = b.tolist()
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    denom = abx * abx + aby * aby + abz * abz
+    u = 0.0
+    if denom != 0.0:
+        u = min(max(((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / denom, 0.0), 1.0)
+    dx, dy, dz = px - (ax + u * abx), py - (ay + u * aby), pz - (az + u * abz)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 class Mission:
@@ -311,7 +318,8 @@ class Mission:
         if self.phase is Phase.PREFLIGHT or self._guidance is None:
             return 0.0
         s = self._segments[self._seg]
-        along = float(np.linalg.norm(self._guidance.reference.pos_enu_m - s.start_enu_m))
+        d = self._guidance.reference.pos_enu_m - s.start_enu_m
+        along = math.sqrt(float(d.dot(d)))  # np.linalg.norm's own formula, without its overhead
         return s.offset_m + min(along, s.length_m)
 
     # -- the machine -----------------------------------------------------------------

@@ -35,7 +35,8 @@ from pathlib import Path
 from planner.cli_support import OneLineParser, writable_problem
 from planner.problem import PlannerError
 from planner.scenario import ALGORITHM_NAMES, ScenarioError
-from sim.flight import ENGINES, FlightOptions, check_flyable, exit_code, fly
+from sim.compiled import compiled_on_disk
+from sim.flight import ENGINES, FlightOptions, check_flyable, exit_code, fly, prepare_engine
 from sim.mission import Status
 from sim.plan import plan_flight
 from sim.recorder import FlightRecorder
@@ -164,6 +165,10 @@ def _run(args: argparse.Namespace) -> int:
             return _error(f"--out {out}: cannot write ({err})")
         if recorder.spawn_error:
             print(f"{PROG}: warning: no viewer ({recorder.spawn_error}); recording to {out} only", file=sys.stderr)
+        if args.engine == "compiled" and not args.truth and not compiled_on_disk():
+            print(f"{PROG}: compiling the flight loop with numba (the first flight after installing: "
+                  "about a minute; cached on disk after)", file=sys.stderr, flush=True)
+            prepare_engine(sim, plan)
         mode = "on ground truth" if args.truth else "on the navigation estimate"
         print(f"{PROG}: {sim.name}: {len(sim.scenario.targets)} targets, {plan.algorithm} "
               f"({plan.endpoints}{' from home' if plan.from_home else ''}), planned {plan.planned_length_m:.0f} m, "

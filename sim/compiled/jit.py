@@ -6,6 +6,10 @@
   would leave a stale loop in the cache. Here the cache's source stamp is the hash of
   every file listed. It relies on numba's cache classes (``numba.core.caching``); should
   they move, the function is compiled in every process instead (correct, only slower).
+* :func:`without_dispatch`: a compiled function called without numba's per-call type
+  dispatch, for the flight loop's call from Python (60 times a second of simulated time).
+* :func:`cached_on_disk`: whether the first compilation is still to come (the CLIs say
+  so, it takes about a minute).
 * :func:`call_c2`: a call to a C function ``void f(void *, void *)`` at an address held in
   a variable, such as MuJoCo's ``mj_step1(m, d)``. A ctypes function in a compiled
   function would be a dynamic global, which numba refuses to cache; an address passed in
@@ -70,6 +74,30 @@ def njit_cached(*depends_on: ModuleType) -> Callable:
         return dispatcher
 
     return wrap
+
+
+def without_dispatch(dispatcher, *args):
+    """Call a compiled function and return ``(result, fast)``: ``fast`` calls the same
+    compiled code for arguments of the same types as ``args`` without numba's type
+    dispatch (which costs ~0.1 us per array argument, ~8 us for the flight loop's call).
+    ``fast`` is the dispatcher itself where that is not possible (numba's internals moved,
+    or more than one compiled signature)."""
+    result = dispatcher(*args)
+    try:
+        (signature,) = dispatcher.signatures
+        fast = dispatcher.overloads[signature].entry_point
+    except (AttributeError, KeyError, ValueError):
+        fast = dispatcher
+    return result, fast
+
+
+def cached_on_disk(dispatcher) -> bool:
+    """Whether a cached function's disk cache has an index (it was compiled once since its
+    sources last changed, as far as can be told without loading it); False if unknown."""
+    try:
+        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    except AttributeError:
+        return False
 
 
 @intrinsic
