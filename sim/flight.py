@@ -387,8 +387,9 @@ class _Flight:
         their acting half, in the Python engine's order."""
         # Imported here: numba loads (or compiles) the kernels on first use, and the Python
         # engine needs none of it.
-        from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW, CompiledCascade, pack_setpoint
-        from sim.compiled.estimator import CompiledEstimator, est_gps, est_publish
+        from controllers.compiled import (SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW, CompiledCascade,
+                                          pack_setpoint)
+        from sim.compiled.estimator import EST_POS, EST_SIZE, CompiledEstimator, est_gps, est_publish, state_of
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
         from sim.compiled.jit import without_dispatch
@@ -404,12 +405,13 @@ class _Flight:
         sensors_k = tuple(c.kernel for c in compiled_sensors) + (queue.kernel,)
         est_k = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt).kernel
         ctl_k = CompiledCascade.from_controller(self.controller).kernel
-        phys = physics_arrays(vehicle).kernel
-        est = np.zeros(14)  # the published estimate, sim.compiled.estimator's layout
+        physics = physics_arrays(vehicle)  # (self.vehicle keeps the model and data alive, too)
+        phys = physics.kernel
+        est = np.zeros(EST_SIZE)  # the published estimate
         est_publish(est_k, est)
-        self.estimate = lambda: _state_of(est)
-        self.estimate_pos = lambda: est[1:4].copy()
-        sp = np.zeros(10)  # the controller's setpoint, controllers.compiled's layout
+        self.estimate = lambda: state_of(est)
+        self.estimate_pos = lambda: est[EST_POS:EST_POS + 3].copy()
+        sp = np.zeros(SP_SIZE)  # the controller's setpoint
         if self.setpoint is not None:
             pack_setpoint(self.setpoint, sp)
 
@@ -462,7 +464,7 @@ class _Flight:
             # A step in the Python side's hands, its sensing done (reason STOP).
             if t != data.time:
                 raise AssertionError(f"the compiled loop's clock {t!r} differs from MuJoCo's {data.time!r}")
-            if not (math.isfinite(est[1]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
+            if not (math.isfinite(est[EST_POS]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
                 raise ValueError("the simulated or estimated state is not finite")
             if gps.is_due(t):
                 m = vehicle.measurands()
@@ -567,11 +569,6 @@ class _Flight:
         if self.log is not None:
             self.log.end(summary)
         return summary
-
-
-def _state_of(est: NDArray) -> VehicleState:
-    """The estimate in a compiled estimator's array (t, position, velocity, attitude, rates)."""
-    return VehicleState.trusted(float(est[0]), est[1:4].copy(), est[4:7].copy(), est[7:11].copy(), est[11:14].copy())
 
 
 class _Metrics:

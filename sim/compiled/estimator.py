@@ -841,6 +841,12 @@ def _vec(a, n: int) -> NDArray:
     return out
 
 
+def state_of(est: NDArray) -> VehicleState:
+    """The estimate in a published array (``EST_*`` layout) as a :class:`sim.state.VehicleState`."""
+    return VehicleState.trusted(float(est[EST_T]), est[EST_POS:EST_POS + 3].copy(), est[EST_VEL:EST_VEL + 3].copy(),
+                                est[EST_QUAT:EST_QUAT + 4].copy(), est[EST_OMEGA:EST_OMEGA + 3].copy())
+
+
 class CompiledEstimator:
     """A compiled copy of an aligned :class:`sim.estimator.NavigationEstimator`.
 
@@ -1036,9 +1042,7 @@ class CompiledEstimator:
             self._state = self._state_from_est()
 
     def _state_from_est(self) -> VehicleState:
-        e = self._est
-        return VehicleState.trusted(float(e[EST_T]), e[EST_POS:EST_POS + 3].copy(), e[EST_VEL:EST_VEL + 3].copy(),
-                                    e[EST_QUAT:EST_QUAT + 4].copy(), e[EST_OMEGA:EST_OMEGA + 3].copy())
+        return state_of(self._est)
 
     @property
     def aligned(self) -> bool:

@@ -46,6 +46,9 @@ def _cache_for(py_func: Callable, files: tuple[str, ...]):
         def get_source_stamp(self) -> str:
             return _stamp(files)
 
+    class UserProvided(Stamped, caching.UserProvidedCacheLocator):  # NUMBA_CACHE_DIR, when set
+        pass
+
     class InTree(Stamped, caching.InTreeCacheLocator):
         pass
 
@@ -53,7 +56,7 @@ def _cache_for(py_func: Callable, files: tuple[str, ...]):
         pass
 
     class Impl(caching.CompileResultCacheImpl):
-        _locator_classes = [InTree, UserWide]
+        _locator_classes = [UserProvided, InTree, UserWide]
 
     class Cache(caching.FunctionCache):
         _impl_class = Impl

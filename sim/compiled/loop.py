@@ -83,6 +83,8 @@ class PhysicsArrays:
     """
 
     kernel: tuple
+    # The vehicle whose model and data the addresses point into: kept alive with them.
+    owner: object
 
 
 def physics_arrays(vehicle) -> PhysicsArrays:
@@ -97,7 +99,7 @@ def physics_arrays(vehicle) -> PhysicsArrays:
     params = np.array([*vehicle.params.drag_cda_body_m2, vehicle.params.air_density_kg_m3, m.opt.timestep])
     kernel = (addresses, vehicle._act_ids.astype(np.int64), d.ctrl, d.qvel, d.xmat[body], d.xfrc_applied[body],
               d.sensordata, sensors, params)
-    return PhysicsArrays(kernel)
+    return PhysicsArrays(kernel, vehicle)
 
 
 # Slots of the sensor addresses in MjData.sensordata (int64): the measurands of sim.state.Measurands.
