@@ -498,12 +498,9 @@ class _Flight:
             phase = ACT
 
     def _draw_wind(self, t: float, out: NDArray) -> None:
-        """The wind of the physics steps from ``t`` on, one row per step (``WindModel.sample``
-        at each step's time, the clock advanced as MuJoCo advances it)."""
-        sample, dt = self.wind.sample, self.dt
-        for k in range(out.shape[0]):
-            out[k] = sample(t)
-            t = t + dt
+        """The wind of the physics steps from ``t`` on, one row per step (what
+        ``WindModel.sample`` gives at each step's time)."""
+        self.wind.fill(t, self.dt, out)
 
     def _next_python_time(self) -> float:
         """A time before which the Python side has no work in the compiled engine

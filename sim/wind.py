@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.signal import lfilter
 
 FT_TO_M = 0.3048  # exact (international foot)
 
@@ -229,3 +230,45 @@ class WindModel:
                 w = w + g
         self.last_enu_m_s = w
         return w
+
+    def fill(self, time_s: float, timestep_s: float, out: NDArray) -> None:
+        """What :meth:`sample` would return at each of the ``len(out)`` steps from
+        ``time_s`` (the clock advanced by ``timestep_s`` per step, as MuJoCo advances it),
+        into the rows of ``out`` (ENU, m/s, (n, 3); zeros in still air); the model
+        advances as if sampled at each of them. The same numbers as :meth:`sample`: the
+        same draws in the same order, and the turbulence's recursion
+        ``x_k = phi x_(k-1) + drive w_k`` run per axis by ``scipy.signal.lfilter``, whose
+        direct form computes exactly that sum; the compiled flight loop draws the wind
+        ahead this way, a block of steps per call."""
+        n = out.shape[0]
+        if self.still:
+            out[:] = 0.0
+            return
+        out[:] = self._mean
+        if self._turbulent:
+            draws = np.empty((n, 3))
+            filled = 0
+            while filled < n:
+                if self._k == len(self._block):
+                    self._block = self._rng.standard_normal((_BLOCK_STEPS, 3))
+                    self._k = 0
+                take = min(n - filled, len(self._block) - self._k)
+                draws[filled:filled + take] = self._block[self._k:self._k + take]
+                self._k += take
+                filled += take
+            drive = self._drive * draws
+            gust = np.empty((n, 3))
+            for axis in range(3):
+                phi = self._phi[axis]
+                gust[:, axis], _ = lfilter([1.0], [1.0, -phi], drive[:, axis], zi=[phi * self._gust_state[axis]])
+            self._gust_state = gust[-1].copy()
+            out += gust
+        if self._gusts:
+            t = time_s
+            for k in range(n):
+                for g in self._gusts:
+                    v = g.velocity(t)
+                    if v is not None:
+                        out[k] += v
+                t = t + timestep_s
+        self.last_enu_m_s = out[-1].copy()

@@ -67,3 +67,31 @@ def test_the_same_seed_gives_the_same_wind():
     a = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
     b = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
     assert all(np.array_equal(a.sample(k * 0.002), b.sample(k * 0.002)) for k in range(5000))
+
+
+def test_fill_draws_ahead_what_sample_would_give_step_by_step() -> None:
+    """The compiled flight loop draws the wind ahead in blocks (WindModel.fill): the same
+    numbers, bit for bit, as one sample per step, across block boundaries of the draws
+    (4096 steps) and through two overlapping gusts."""
+    config = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
+                        turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
+                        gusts=(Gust(0.3, 0.5, np.array([-4.0, 0.0, 1.0])), Gust(0.5, 0.2, np.array([1.0, 2.0, 0.0]))))
+    dt = 0.002
+    stepped, ahead = (WindModel(config, np.random.default_rng(3), dt) for _ in range(2))
+    expected, t = [], 0.0
+    for _ in range(10000):
+        expected.append(stepped.sample(t).copy())
+        t = t + dt
+    got, t = [], 0.0
+    for n in (1, 255, 256, 3000, 4096, 2392):
+        block = np.empty((n, 3))
+        ahead.fill(t, dt, block)
+        got.append(block)
+        for _ in range(n):
+            t = t + dt
+    np.testing.assert_array_equal(np.vstack(got), np.array(expected))
+    np.testing.assert_array_equal(ahead.last_enu_m_s, stepped.last_enu_m_s)
+    still = WindModel(WindConfig(), np.random.default_rng(3), dt)
+    block = np.ones((4, 3))
+    still.fill(0.0, dt, block)
+    assert not block.any()
