@@ -4,11 +4,13 @@ Flies a scenario (default: the Kaifeng mission) with everything on: sensors, the
 navigation estimator, the cascade controller on the estimate, the mission and the rerun
 recording to a file. Then, in the same process, steps the same model (same timestep) the
 same number of times with nothing else: ``mujoco.mj_step`` called from a Python loop,
-as the flight calls it, from a hover (motors at m g / 4, airborne: no ground contact to
-compute, as in most of the flight); and, for reference, the same steps in one
-``mj_step(..., nstep=N)`` call, without Python's per-call overhead. Prints both real-time
-factors and their ratio (the flight's wall time over the bare physics'), against the
-issue's goals: at least 100x real time, at most 3x the bare physics cost.
+as the Python engine calls it, from a hover (motors at m g / 4, airborne: no ground
+contact to compute, as in most of the flight); and the same steps in one
+``mj_step(..., nstep=N)`` call, without Python's per-call overhead (the compiled engine
+calls MuJoCo from compiled code, so this is its stricter baseline). Prints the real-time
+factors and the ratios (a flight's wall time over the bare physics'), against the goals
+set for the testbed: at least 100x real time, at most 3x the bare physics cost (judged
+on the Python loop, the baseline the goal was set against).
 
     python benchmarks/realtime.py [--scenario scenarios/kaifeng.yaml] [--seed 1] [--repeat 3]
                                   [--engines compiled,python]

@@ -564,11 +564,6 @@ class Gps(_Scheduled):
         """Whether a fix taken earlier is to be delivered at ``time_s``."""
         return bool(self._pending) and self._pending[0][0].arrival_s <= time_s + self._EPS_S
 
-    def next_delivery_s(self) -> float:
-        """The time from which the next pending fix is delivered (``pending_due`` within
-        its slack), s; inf when none is pending."""
-        return self._pending[0][0].arrival_s - self._EPS_S if self._pending else math.inf
-
     @property
     def pending(self) -> tuple[GpsFix, ...]:
         """The fixes taken and not yet delivered, in order of arrival."""
