@@ -389,7 +389,8 @@ class _Flight:
         # engine needs none of it.
         from controllers.compiled import (SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW, CompiledCascade,
                                           pack_setpoint)
-        from sim.compiled.estimator import EST_POS, EST_SIZE, CompiledEstimator, est_gps, est_publish, state_of
+        from sim.compiled.estimator import (EST_POS, EST_QUAT, EST_SIZE, CompiledEstimator, est_gps, est_publish,
+                                            state_of)
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
         from sim.compiled.jit import without_dispatch
@@ -426,6 +427,18 @@ class _Flight:
             self.setpoint_pos = ref.pos_enu_m
 
         self.steer = steer
+        if hasattr(self.log, "sample_arrays"):
+            # The recorder takes the arrays themselves: no VehicleState to build per sample.
+            truth_pos, truth_quat, truth_vel = (vehicle.sensor(n) for n in ("truth_pos", "truth_quat", "truth_linvel"))
+            est_pos, est_quat = est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4]
+
+            def record(t_s: float) -> None:
+                self.log.sample_arrays(t_s, truth_pos, truth_quat, truth_vel, est_pos, est_quat, self.setpoint_pos,
+                                       vehicle.rotor_thrust_n, self.wind_now, self.metrics.cross_track_m,
+                                       mission.planned_so_far_m(), self.metrics.flown_m)
+                self.n_samples += 1
+
+            self._record = record
         thrust = np.array(self.thrust, dtype=float)
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)

@@ -275,13 +275,35 @@ class FlightRecorder:
             cross_track_m: distance from the planned segment, m.
             planned_so_far_m, flown_so_far_m: path lengths, m.
         """
+        self.sample_arrays(time_s, truth.pos_enu_m, truth.quat_wxyz, truth.vel_enu_m_s, estimate.pos_enu_m,
+                           estimate.quat_wxyz, setpoint_enu_m, thrust_n, wind_enu_m_s, cross_track_m,
+                           planned_so_far_m, flown_so_far_m)
+
+    def sample_arrays(
+        self,
+        time_s: float,
+        pos_enu_m: NDArray,
+        quat_wxyz: NDArray,
+        vel_enu_m_s: NDArray,
+        est_pos_enu_m: NDArray,
+        est_quat_wxyz: NDArray,
+        setpoint_enu_m: NDArray,
+        thrust_n: NDArray,
+        wind_enu_m_s: NDArray,
+        cross_track_m: float,
+        planned_so_far_m: float,
+        flown_so_far_m: float,
+    ) -> None:
+        """:meth:`sample` from the arrays themselves (copied now, so they may be views of
+        buffers that change later): the compiled engine's path, which has no
+        :class:`sim.state.VehicleState` to build at each sample."""
         row = self._buf[self._n]
         row[_T] = time_s
-        row[_POS] = truth.pos_enu_m
-        row[_QUAT] = truth.quat_wxyz
-        row[_VEL] = truth.vel_enu_m_s
-        row[_EST_POS] = estimate.pos_enu_m
-        row[_EST_QUAT] = estimate.quat_wxyz
+        row[_POS] = pos_enu_m
+        row[_QUAT] = quat_wxyz
+        row[_VEL] = vel_enu_m_s
+        row[_EST_POS] = est_pos_enu_m
+        row[_EST_QUAT] = est_quat_wxyz
         row[_SP] = setpoint_enu_m
         row[_THRUST] = thrust_n
         row[_WIND] = wind_enu_m_s

@@ -428,6 +428,12 @@ class Vehicle:
             height_enu_m=float(sd[s["truth_pos"].start + 2]),
         )
 
+    def sensor(self, name: str) -> NDArray:
+        """A view of one sensor's reading in ``MjData.sensordata`` (it changes as the model
+        is stepped): ``imu_accel``, ``imu_gyro``, ``imu_mag``, ``truth_pos``, ``truth_quat``,
+        ``truth_linvel``, ``truth_angvel`` (world axes), ``gps_pos``, ``gps_linvel``."""
+        return self.data.sensordata[self._s[name]]
+
     def in_contact(self) -> bool:
         """Whether any vehicle geom touches the world (landed, or crashed)."""
         d, m = self.data, self.model

@@ -54,9 +54,24 @@ class _Log:
         pass
 
 
+class _ArrayLog(_Log):
+    """A FlightLog with the recorder's array path (FlightRecorder.sample_arrays), which
+    the compiled engine uses instead of sample()."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.by_arrays = 0
+
+    def sample_arrays(self, time_s, pos_enu_m, quat_wxyz, vel_enu_m_s, est_pos_enu_m, est_quat_wxyz, setpoint_enu_m,
+                      thrust_n, wind_enu_m_s, cross_track_m, planned_so_far_m, flown_so_far_m) -> None:
+        self.by_arrays += 1
+        self.samples.append((time_s, np.array(pos_enu_m), np.array(est_pos_enu_m), np.array(est_quat_wxyz),
+                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, flown_so_far_m))
+
+
 def _both(sim, **options):
     plan = plan_flight(sim)
-    logs = {engine: _Log() for engine in ("python", "compiled")}
+    logs = {"python": _Log(), "compiled": _ArrayLog()}
     summaries = {engine: fly(sim, plan, FlightOptions(engine=engine, **options), log=logs[engine])
                  for engine in logs}
     return summaries["python"], summaries["compiled"], logs["python"], logs["compiled"]
@@ -91,6 +106,8 @@ def test_short_hop_flies_the_same_on_both_engines() -> None:
     assert a.status.succeeded
     _assert_same_flight(a, b)
     _assert_same_log(la, lb)
+    # After the alignment (the first second, on the Python engine) through the array path.
+    assert lb.by_arrays >= len(lb.samples) - int(1.5 * sim.recording.rate_hz)
     assert b.flown_length_m == pytest.approx(a.flown_length_m, rel=1e-12)  # rounding only, as measured
 
 
