@@ -252,7 +252,8 @@ class _Flight:
         self.n_logged = 0  # mission events passed to the log
         self.n_samples = 0
         self.last_gps_err = self.sensors.gps.last_error_enu_m
-        self.gps_truth: list[tuple[float, NDArray]] = []  # (time of validity, true antenna position)
+        # (time of validity, true antenna position, the fix in ENU if already converted)
+        self.gps_truth: list[tuple[float, NDArray, NDArray | None]] = []
         self.wind_now = np.zeros(3)
 
     # -- shared by both engines ------------------------------------------------------
@@ -277,13 +278,16 @@ class _Flight:
             # A fix was taken now (delivered after the latency, or never in an outage):
             # keep the true antenna position for the recording.
             self.last_gps_err = gps.last_error_enu_m
-            self.gps_truth.append((t, self.vehicle.measurands().gps_pos_enu_m))
+            self.gps_truth.append((t, self.vehicle.measurands().gps_pos_enu_m, None))
         if fix is not None:
             gps_truth = self.gps_truth
             while gps_truth and gps_truth[0][0] < fix.time_s:
                 gps_truth.pop(0)
             if gps_truth and gps_truth[0][0] == fix.time_s:
-                self.log.gps_fix(fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), gps_truth.pop(0)[1])
+                _, truth, fix_enu = gps_truth.pop(0)
+                if fix_enu is None:
+                    fix_enu = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
+                self.log.gps_fix(fix.time_s, fix_enu, truth)
 
     def _nav_due(self, t: float) -> bool:
         return t >= self.next_nav - _DUE_TOLERANCE * self.nav_period
@@ -483,9 +487,9 @@ class _Flight:
                 m = vehicle.measurands()
                 fix = gps.take(m)
                 if fix is not None:
-                    if log is not None:
-                        self.gps_truth.append((t, m.gps_pos_enu_m))
                     antenna = to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
+                    if log is not None:
+                        self.gps_truth.append((t, m.gps_pos_enu_m, antenna))
                     if fix.arrival_s <= t + eps:
                         # No latency: delivered at once, after the step's other sensors.
                         est_gps(est_k, fix.time_s, antenna, fix.vel_enu_m_s, t)

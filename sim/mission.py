@@ -348,7 +348,7 @@ class Mission:
         """
         if self.finished:
             return None
-        if not (math.isfinite(float(pos_enu_m.sum())) and math.isfinite(vel_up_m_s) and math.isfinite(tilt_cos)):
+        if not (math.isfinite(sum(pos_enu_m.tolist())) and math.isfinite(vel_up_m_s) and math.isfinite(tilt_cos)):
             return self._end(time_s, Status.DIVERGED, "the simulated state is not finite")
         if time_s > self.time_limit_s:
             short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
