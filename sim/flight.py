@@ -11,6 +11,13 @@ The loop, per physics step (500 Hz by default)::
     the recorder takes a sample when due (50 Hz by default)
     the vehicle is stepped with the rotor commands and the wind
 
+Two engines step this loop (:class:`FlightOptions`): ``python`` runs the readable classes
+at every physics step; ``compiled`` (the default) runs the first second (the estimator's
+alignment on the ground) the same way, then hands the sensors, estimator, controller and
+physics to :mod:`sim.compiled` and keeps in Python, through the same methods, what runs
+at the navigator's rate or slower (mission, metrics, recorder, GPS receiver, faults).
+Both fly the same mission to rounding (``tests/test_compiled_flight.py``).
+
 The controller and the navigator share one time grid from arming, so that each run of the
 position loop sees a fresh setpoint. The metrics (flown length, cross-track error,
 energy, navigation error) are sampled at the navigator's rate, from arming to landing.
