@@ -7,7 +7,7 @@ operations, so the samples must be equal to the bit, not only close.
 import numpy as np
 import pytest
 
-from sim.compiled.sensors import IMU_BLOCK, CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue, gps_next
+from sim.compiled.sensors import FIX_POS, IMU_BLOCK, CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue, gps_next
 from sim.faults import ImuBiasStep
 from planner.geodesy import LocalENU
 from sim.sensors import Barometer, BaroConfig, Gps, GpsConfig, Imu, ImuConfig, Magnetometer, MagConfig
@@ -113,6 +113,6 @@ def test_gps_queue_delivers_at_the_receivers_arrival_times() -> None:
         queue.push(0.5, 0.4, np.zeros(3), np.zeros(3))
     assert gps_next(queue.kernel, 0.31 - 2e-9) == -1  # early
     row = gps_next(queue.kernel, 0.31 - 0.5e-9)  # within the slack
-    assert row >= 0 and queue.kernel[0][row, 2] == 1.0
+    assert row >= 0 and queue.kernel[0][row, FIX_POS] == 1.0
     assert gps_next(queue.kernel, 0.31) >= 0 and len(queue) == 0
     assert gps_next(queue.kernel, 1.0) == -1

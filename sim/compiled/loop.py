@@ -42,7 +42,8 @@ import sim.compiled.estimator as compiled_estimator
 import sim.compiled.sensors as compiled_sensors
 from controllers.compiled import cascade_reset, cascade_update_thrust
 from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
-from sim.compiled.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
+from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
+                                  mag_sample, schedule_is_due)
 from sim.compiled import jit
 from sim.compiled.jit import call_c2, njit_cached
 
@@ -173,7 +174,7 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
     row = gps_next(gps, time_s)  # at most one fix per step, as the receiver delivers them
     if row >= 0:
         fix = gps[0][row]
-        est_gps(estimator, fix[1], fix[2:5], fix[5:8], time_s)
+        est_gps(estimator, fix[FIX_VALID], fix[FIX_POS:FIX_POS + 3], fix[FIX_VEL:FIX_VEL + 3], time_s)
         fused = True
     if fused:
         est_publish(estimator, est)

@@ -176,7 +176,7 @@ class CompiledBarometer(_CompiledSensor):
 
 
 # Columns of the GPS queue: arrival (s), time of validity (s), antenna ENU (m, 3), velocity ENU (m/s, 3).
-_FIX_ARRIVAL, _FIX_VALID, _FIX_POS, _FIX_VEL, _FIX_SIZE = 0, 1, 2, 5, 8
+FIX_ARRIVAL, FIX_VALID, FIX_POS, FIX_VEL, FIX_SIZE = 0, 1, 2, 5, 8
 # Slots of its index array: next to deliver, next free (both grow; modulo the capacity).
 _HEAD, _TAIL = 0, 1
 
@@ -190,7 +190,7 @@ class GpsQueue:
     """
 
     def __init__(self, gps: Gps, capacity: int = 64) -> None:
-        self.kernel = (np.zeros((capacity, _FIX_SIZE)), np.zeros(2, dtype=np.int64), np.array([gps._EPS_S]))
+        self.kernel = (np.zeros((capacity, FIX_SIZE)), np.zeros(2, dtype=np.int64), np.array([gps._EPS_S]))
 
     def push(self, arrival_s: float, time_valid_s: float, antenna_enu_m: NDArray, vel_enu_m_s: NDArray) -> None:
         """Queue a fix (in order of arrival)."""
@@ -198,9 +198,9 @@ class GpsQueue:
         if index[_TAIL] - index[_HEAD] == fixes.shape[0]:
             raise RuntimeError(f"GpsQueue: more than {fixes.shape[0]} fixes in flight")
         row = fixes[index[_TAIL] % fixes.shape[0]]
-        row[_FIX_ARRIVAL], row[_FIX_VALID] = arrival_s, time_valid_s
-        row[_FIX_POS:_FIX_POS + 3] = antenna_enu_m
-        row[_FIX_VEL:_FIX_VEL + 3] = vel_enu_m_s
+        row[FIX_ARRIVAL], row[FIX_VALID] = arrival_s, time_valid_s
+        row[FIX_POS:FIX_POS + 3] = antenna_enu_m
+        row[FIX_VEL:FIX_VEL + 3] = vel_enu_m_s
         index[_TAIL] += 1
 
     def __len__(self) -> int:
@@ -327,7 +327,7 @@ def gps_next(q, time_s):
     if index[_HEAD] == index[_TAIL]:
         return -1
     row = index[_HEAD] % fixes.shape[0]
-    if fixes[row, _FIX_ARRIVAL] <= time_s + eps[0]:
+    if fixes[row, FIX_ARRIVAL] <= time_s + eps[0]:
         index[_HEAD] += 1
         return row
     return -1
