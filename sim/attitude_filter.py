@@ -301,9 +301,12 @@ class GpsTiltAiding:
                 S += impulse
         T = vel_enu_m_s - v0 + self._g_up * (time_s - t0)
         self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
-        axis = cross3(S, T) / (np.linalg.norm(S) * np.linalg.norm(T))
+        den = float(np.linalg.norm(S)) * float(np.linalg.norm(T))
+        if not den > 0.0:
+            return  # no IMU sample in the window (or no velocity change): nothing to compare
+        axis = cross3(S, T) / den
         axis[2] = 0.0  # tilt only: yaw is the magnetometer's
-        if float(np.linalg.norm(axis)) > math.sin(self.MAX_ERROR_RAD):
+        if not float(np.linalg.norm(axis)) <= math.sin(self.MAX_ERROR_RAD):  # NaN rejected too
             return
         self.last_error_world_rad = axis
         window = time_s - t0

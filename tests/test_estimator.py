@@ -212,3 +212,22 @@ def test_position_drift_through_a_5_s_gps_outage_in_hover_is_within_the_bound():
     assert np.max(np.linalg.norm(drift[:, :2], axis=1)) < OUTAGE_DRIFT_BOUND_H_M
     assert np.max(np.abs(drift[:, 2])) < OUTAGE_DRIFT_BOUND_V_M
     assert f.pos_std[i1 - 1, 0] > f.pos_std[i0, 0]  # it knows it is dead-reckoning
+
+
+def test_gps_tilt_aiding_skips_a_window_without_imu_samples() -> None:
+    """Two fixes a window apart with no IMU impulse between them (S = 0): nothing to
+    compare, so no correction, and no NaN (the rejection test lets none through)."""
+    from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
+
+    aiding = GpsTiltAiding(AttitudeFilterConfig(), 9.81)
+    aiding.add_fix(0.0, np.zeros(3), 0.11)
+    aiding.add_fix(1.0, np.array([0.5, 0.0, 0.0]), 1.11)
+    assert aiding.correction_rate_world_rad_s(1.2) is None
+    assert np.all(np.isfinite(aiding.last_error_world_rad))
+    # With the impulses of a level, still vehicle (R f dt = g dt up): a zero error.
+    aiding.add_fix(2.0, np.zeros(3), 2.11)  # a second empty window: it only moves the window start
+    for k in range(1, 251):
+        aiding.add_imu(2.0 + k * 0.004, np.array([0.0, 0.0, 9.81]), 0.004)
+    aiding.add_fix(3.0, np.zeros(3), 3.11)
+    rate = aiding.correction_rate_world_rad_s(3.2)
+    assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)

@@ -393,11 +393,13 @@ def _tilt_add_fix(k, time_s, vel, now_s):
     _copy(k.window_vel, vel)
     # np.linalg.norm of a float vector is sqrt(dot(x, x)).
     den = math.sqrt(np.dot(S, S)) * math.sqrt(np.dot(T, T))
+    if not den > 0.0:
+        return  # no IMU sample in the window (or no velocity change): nothing to compare
     axis = np.empty(3)
     axis[0] = (S[1] * T[2] - S[2] * T[1]) / den
     axis[1] = (S[2] * T[0] - S[0] * T[2]) / den
     axis[2] = 0.0  # tilt only: yaw is the magnetometer's (written after the cross product)
-    if math.sqrt(np.dot(axis, axis)) > p[P_SIN_MAX_TILT]:
+    if not math.sqrt(np.dot(axis, axis)) <= p[P_SIN_MAX_TILT]:  # NaN rejected too
         c[C_TILT_REJECTED] += 1
         return
     _copy(k.tilt_error, axis)
