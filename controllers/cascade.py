@@ -79,11 +79,11 @@ class VehicleStateLike(Protocol):
     omega_body_rad_s: NDArray
 
 
-def _vector(value: ArrayLike | None, name: str) -> NDArray:
+def _vector(value: ArrayLike | None, name: str, owner: str = "Setpoint") -> NDArray:
     a = np.zeros(3) if value is None else np.array(value, dtype=float)
     # all(map(isfinite)) on a list: a tenth of np.all(np.isfinite()) on a 3-vector.
     if a.shape != (3,) or not all(map(math.isfinite, a.tolist())):
-        raise ParameterError("Setpoint", name, f"expected 3 finite numbers, got {value!r}")
+        raise ParameterError(owner, name, f"expected 3 finite numbers, got {value!r}")
     a.flags.writeable = False
     return a
 
@@ -220,7 +220,23 @@ class CascadeController:
         self._J = airframe.inertia_body_kg_m2
         self._tan_max_tilt = math.tan(g.limits.max_tilt_rad)
         self._min_vertical_acc = MIN_VERTICAL_ACC_FRACTION_G * airframe.gravity_m_s2
+        self._rate_mode: NDArray | None = None
         self.reset()
+
+    @property
+    def rate_mode(self) -> NDArray | None:
+        """The body-rate setpoint flown instead of the attitude loop's (rad/s, FLU, (3,)),
+        or None: attitude control (see :meth:`set_rate_mode`)."""
+        return None if self._rate_mode is None else self._rate_mode.copy()
+
+    def set_rate_mode(self, rate_sp_body_rad_s: ArrayLike | None) -> None:
+        """Fly the rate loop on a fixed body-rate setpoint instead of the attitude loop's
+        output (an autopilot's rate, or acro, mode: to test and tune the rate loop on its
+        own); None returns to attitude control. Everything else (schedules, the rate PID
+        and its anti-windup, the gyroscopic term, the mixer, the loops above feeding the
+        collective thrust) runs as usual; the attitude loop does not run meanwhile."""
+        self._rate_mode = (None if rate_sp_body_rad_s is None
+                           else _vector(rate_sp_body_rad_s, "rate_sp_body_rad_s", "CascadeController.set_rate_mode"))
 
     def reset(self) -> None:
         """Clear every integrator, filter, hold and schedule: the state of power-on."""
@@ -343,6 +359,10 @@ class CascadeController:
     # vectorised formulas to the last bit.
 
     def _run_attitude(self, state: VehicleStateLike, dt: float) -> None:
+        if self._rate_mode is not None:
+            # A fresh array each run: update() marks the held setpoints read-only.
+            self._rate_sp = self._rate_mode.copy()
+            return
         ex, ey, ez = attitude_error_body_list(state.quat_wxyz, self._quat_sp)
         # The loop's "measurement" is the attitude relative to the setpoint, -error; its
         # rate is the gyro's, so the derivative term (if any) needs no differencing.

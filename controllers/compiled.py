@@ -1064,7 +1064,15 @@ class CompiledCascade:
     def from_controller(cls, controller: CascadeController) -> CompiledCascade:
         """A compiled copy of a reference controller with its complete current state
         (integrators, filters and their caches, holds, schedules, limit flags, mixer
-        result, last time): run on the same inputs, both give the same thrusts."""
+        result, last time): run on the same inputs, both give the same thrusts.
+
+        Raises:
+            ValueError: the controller is in rate mode (``set_rate_mode``), which the
+                compiled twin does not have.
+        """
+        if controller.rate_mode is not None:
+            raise ValueError("CompiledCascade.from_controller: the controller is in rate mode, "
+                             "which the compiled twin does not have")
         self = cls.__new__(cls)
         self._load(controller)
         return self

@@ -11,9 +11,9 @@ under test opened and its setpoint injected where the outer loop's output would 
 =================  =====================================================================
 loop               how it is isolated
 =================  =====================================================================
-rate_*             the attitude loop is replaced by the held rate setpoint (the one hook
-                   that needs a subclass: ``_run_attitude``); horizontal loops zeroed, so
-                   that the thrust stays vertical; altitude held
+rate_*             the controller's rate mode (``set_rate_mode``: the rate setpoint
+                   held, the attitude loop off); horizontal loops zeroed, so that the
+                   thrust stays vertical; altitude held
 roll, pitch        horizontal velocity (and position) gains zeroed; the tilt setpoint is
                    the acceleration feed-forward ``(g tan theta, -g tan phi)``; altitude
                    and heading held
@@ -159,24 +159,6 @@ class SimulatedStep:
     max_tilt_rad: float
 
 
-class _HeldRateController(CascadeController):
-    """The cascade with its attitude loop replaced by a constant body-rate setpoint.
-
-    ``CascadeController`` has no public input for a rate setpoint; overriding its
-    attitude step is the smallest hook, and every other part (schedules, rate PID,
-    gyroscopic term, mixer, anti-windup) is the real controller's.
-    """
-
-    def __init__(self, airframe: Airframe, gains: CascadeGains, rate_sp_body_rad_s: NDArray) -> None:
-        self._held_rate_sp = np.array(rate_sp_body_rad_s, dtype=float)
-        super().__init__(airframe, gains)
-
-    def _run_attitude(self, state, dt: float) -> None:
-        # A fresh array each run: update() marks the held setpoints read-only.
-        self._rate_sp = self._held_rate_sp.copy()
-
-
-
 def _open(block: PIDGains) -> PIDGains:
     """The block with kp = ki = kd = 0 (output: the feed-forward alone), limits kept."""
     return replace(block, kp=0.0, ki=0.0, kd=0.0)
@@ -265,7 +247,8 @@ def simulate_step(
     if loop.startswith("rate_"):
         rate_sp = np.zeros(3)
         rate_sp[("rate_roll", "rate_pitch", "rate_yaw").index(loop)] = amplitude
-        controller: CascadeController = _HeldRateController(airframe, flown, rate_sp)
+        controller = CascadeController(airframe, flown)
+        controller.set_rate_mode(rate_sp)
     else:
         controller = CascadeController(airframe, flown)
     setpoint = _setpoint(loop, amplitude, airframe.gravity_m_s2)

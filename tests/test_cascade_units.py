@@ -184,3 +184,30 @@ def test_a_30_degree_roll_error_is_minus_30_degrees_about_body_x():
 def test_attitude_from_a_vertical_thrust_is_a_pure_yaw(yaw_deg):
     q = attitude_from_thrust([0, 0, 9.8], math.radians(yaw_deg))
     assert np.allclose(quat_to_rotmat(q), quat_to_rotmat(quat_about([0, 0, 1], math.radians(yaw_deg))), atol=1e-12)
+
+
+def test_rate_mode_flies_the_rate_loop_on_a_held_body_rate() -> None:
+    """set_rate_mode: the attitude loop stops and the rate loop tracks the given body rates
+    (an autopilot's acro mode); None returns to attitude control."""
+    from controllers.cascade import CascadeController, Setpoint
+    from controllers.compiled import CompiledCascade
+    from controllers.mixer import Airframe
+    from sim.state import VehicleState
+    from sim.vehicle import VehicleParams, load_model
+
+    controller = CascadeController(Airframe.from_params(VehicleParams.from_model(load_model())))
+    level = VehicleState(time_s=0.0, pos_enu_m=np.zeros(3), vel_enu_m_s=np.zeros(3),
+                         quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), omega_body_rad_s=np.zeros(3))
+    hold = Setpoint(np.zeros(3))
+    controller.set_rate_mode([0.5, 0.0, 0.0])
+    assert controller.rate_mode.tolist() == [0.5, 0.0, 0.0]
+    with pytest.raises(ValueError, match="rate mode"):
+        CompiledCascade.from_controller(controller)
+    cmd = controller.update(level, hold, 0.0)
+    assert cmd.rate_setpoint_body_rad_s.tolist() == [0.5, 0.0, 0.0]
+    assert cmd.torque_body_nm[0] > 0.0  # rolling right-wing-down about +x needs a positive roll torque
+    controller.set_rate_mode(None)
+    cmd = controller.update(level, hold, 0.004)
+    assert np.allclose(cmd.rate_setpoint_body_rad_s, 0.0, atol=1e-12)  # level at the setpoint: no rate asked
+    with pytest.raises(Exception, match="rate_sp_body_rad_s"):
+        controller.set_rate_mode([0.0, float("nan"), 0.0])
