@@ -170,8 +170,11 @@ class _Schedule:
         dt = period if self.last_s is None else time_s - self.last_s
         self.last_s = time_s
         self.next_s = period + (time_s if self.next_s is None else self.next_s)
-        if self.next_s <= time_s:
-            # The caller skipped ticks: restart the grid from now instead of catching up.
+        if self.next_s <= time_s + _DUE_TOLERANCE * period:
+            # The caller skipped ticks (or calls slower than the loop): restart the grid
+            # from now instead of catching up. Within the due tolerance too, else a tick
+            # landing within rounding of now would make a second call at the same time
+            # due again, with dt = 0.
             self.next_s = time_s + period
         return dt
 

@@ -350,8 +350,9 @@ def schedule_due(sched, is_set, periods, due_tolerance, i, time_s):
     sched[i, SCHED_LAST_S] = time_s
     is_set[i, SCHED_LAST_S] = 1
     nxt = period + (sched[i, SCHED_NEXT_S] if has_next else time_s)
-    if nxt <= time_s:
-        # The caller skipped ticks: restart the grid from now instead of catching up.
+    if nxt <= time_s + due_tolerance * period:
+        # The caller skipped ticks: restart the grid from now instead of catching up
+        # (within the due tolerance, as the reference).
         nxt = time_s + period
     sched[i, SCHED_NEXT_S] = nxt
     is_set[i, SCHED_NEXT_S] = 1

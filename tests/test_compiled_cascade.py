@@ -327,33 +327,25 @@ def test_time_going_backwards_raises_like_the_reference(airframe):
     assert run_both(reference, compiled, later) <= THRUST_TOL_N
 
 
-def test_a_repeated_time_after_a_skipped_tick_fails_in_both(airframe):
-    """Questionable in the reference, mirrored here: when a call comes a whole number of
-    periods after a loop's tick (a skipped tick, or a loop faster than the calls), the
-    next tick lands within float rounding of the call time, inside the due tolerance, and
-    the restart (``next_s <= time_s``) may miss it by an ulp; a second call at the same
-    time is then due again with dt = 0, which the PID refuses (ValueError). Both must do
-    the same at every call; should the reference change, the kernel must follow."""
+def test_a_repeated_time_after_a_skipped_tick_is_not_run_twice_in_either(airframe):
+    """A loop faster than the calls (rate loop 500 Hz, calls at 250 Hz) restarts its grid
+    at every call; a second call at the same time must find nothing due (it once ran the
+    loop again with dt = 0, which the PID refuses: the restart ignored the due tolerance).
+    Both controllers must do the same at every call."""
     gains = replace(load_gains(), rates=LoopRates(rate_hz=500.0, attitude_hz=250.0, position_hz=50.0))
     reference = CascadeController(airframe, gains)
     compiled = cc.CompiledCascade(airframe, gains)
     t = 0.0
-    refused = 0
     for _, state, setpoint in random_flight(seed=1, n_calls=300):
         t += 0.004
         for controller in (reference, compiled):
             controller.update_thrust(state, setpoint, t)
-        outcome = []
-        for controller in (reference, compiled):
-            try:
-                controller.update_thrust(state, setpoint, t)
-                outcome.append(None)
-            except ValueError as err:
-                outcome.append(str(err).split(",")[0])
-        assert outcome[0] == outcome[1], f"t={t}: reference {outcome[0]!r}, compiled {outcome[1]!r}"
-        refused += outcome[0] is not None
+        first = np.array(reference.update_thrust(state, setpoint, t))
+        # Again at the same time: nothing runs, the same thrusts are held.
+        assert reference.update(state, setpoint, t).loops_run == ()
+        np.testing.assert_array_equal(reference.update_thrust(state, setpoint, t), first)
+        np.testing.assert_allclose(compiled.update_thrust(state, setpoint, t), first, rtol=0, atol=1e-9)
         assert_same_state(reference, compiled, f"t={t}")
-    assert refused > 0
 
 
 def _hexarotor():
