@@ -43,6 +43,7 @@ flag.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from numba import njit
@@ -211,6 +212,10 @@ _ROTVEC_SMALL = 1e-9
 _SATURATION_ATOL = 1e-9
 _PAIR_DB_MIN = 1e-12
 _DBL_MIN = 2.2250738585072014e-308
+# Veltkamp's splitting constant for float64, 2^27 + 1 (exact products without an FMA).
+_SPLITTER = 134217729.0
+# How this interpreter's math.hypot treats two subnormal coordinates (see hypot2).
+_HYPOT_RESCALES_SUBNORMALS = sys.version_info >= (3, 12)
 
 
 # -- Python's semantics of scalar helpers ------------------------------------------------------
@@ -245,77 +250,84 @@ def _sign(x):
 
 
 @njit(cache=True)
-def _split(x):
-    """Veltkamp split of ``x`` into 26-bit halves, ``hi + lo == x`` exactly."""
-    t = x * 134217729.0  # 2**27 + 1
-    hi = t - (t - x)
-    return hi, x - hi
+def _two_product(a, b):
+    """``(p, e)`` with ``p = fl(a b)`` and ``p + e = a b`` exactly (Dekker, Veltkamp split)."""
+    p = a * b
+    c = _SPLITTER * a
+    a1 = c - (c - a)
+    a2 = a - a1
+    c = _SPLITTER * b
+    b1 = c - (c - b)
+    b2 = b - b1
+    e = a2 * b2 - (((p - a1 * b1) - a2 * b1) - a1 * b2)
+    return p, e
 
 
 @njit(cache=True)
-def _two_product(x, y):
-    """Dekker's exact product: ``hi + lo == x * y``, ``hi`` the rounded product."""
-    xh, xl = _split(x)
-    yh, yl = _split(y)
-    p = xh * yh
-    q = xh * yl + xl * yh
-    z = p + q
-    return z, p - z + q + xl * yl
+def _vector_norm2(x, y, mx):
+    """CPython's ``vector_norm`` (Modules/mathmodule.c, 3.10 on) for two finite
+    non-negative coordinates whose maximum ``mx > 0`` is at least 2^-1024."""
+    max_e = math.frexp(mx)[1]
+    scale = math.ldexp(1.0, -max_e)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    for v in (x, y):
+        v = v * scale  # lossless scaling
+        hi, lo = _two_product(v, v)  # lossless squaring
+        s = csum + hi  # dl_fast_sum(csum, hi)
+        frac2 += (csum - s) + hi
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_product(-h, h)
+    s = csum + hi
+    frac2 += (csum - s) + hi
+    csum = s
+    frac1 += lo
+    d = csum - 1.0 + (frac1 + frac2)
+    h += d / (2.0 * h)  # differential correction
+    return h / scale
 
 
 @njit(cache=True)
 def hypot2(x, y):
-    """``math.hypot(x, y)`` as CPython >= 3.10 computes it (its ``vector_norm``).
+    """``math.hypot(x, y)`` as CPython >= 3.10 computes it (its ``vector_norm``), for the
+    compiled controller and estimator alike.
 
     The C library's ``hypot`` (what numba's ``math.hypot`` calls) differs from Python's in
     the last bit for ~0.5 % of arguments; this mirrors CPython's algorithm (lossless
     scaling, exact squares and sums, one differential correction) so that the norm limits
-    cut at the same bit. Agreement with the running interpreter is a test of this module.
+    cut at the same bit. Two subnormal coordinates follow the running interpreter's rule.
+    Agreement with the running interpreter is a test of this module.
     """
-    ax = abs(x)
-    ay = abs(y)
+    x = abs(x)
+    y = abs(y)
     mx = 0.0
-    if ax > mx:
-        mx = ax
-    if ay > mx:
-        mx = ay
+    if x > mx:
+        mx = x
+    if y > mx:
+        mx = y
     if math.isinf(mx):
         return mx
-    if math.isnan(ax) or math.isnan(ay):
+    if math.isnan(x) or math.isnan(y):
         return math.nan
     if mx == 0.0:
         return mx
-    factor = 1.0
-    e = math.frexp(mx)[1]
-    if e < -1023:
-        # Subnormal: convert to normals first (CPython recurses the same way).
-        ax /= _DBL_MIN
-        ay /= _DBL_MIN
-        mx /= _DBL_MIN
-        factor = _DBL_MIN
-        e = math.frexp(mx)[1]
-    scale = math.ldexp(1.0, -e)
-    csum = 1.0
-    frac1 = 0.0
-    frac2 = 0.0
-    for v in (ax, ay):
-        v *= scale
-        p_hi, p_lo = _two_product(v, v)
-        s = csum + p_hi  # fast two-sum, |csum| >= |p_hi|
-        s_lo = p_hi - (s - csum)
-        csum = s
-        frac1 += p_lo
-        frac2 += s_lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    p_hi, p_lo = _two_product(-h, h)
-    s = csum + p_hi
-    s_lo = p_hi - (s - csum)
-    csum = s
-    frac1 += p_lo
-    frac2 += s_lo
-    v = csum - 1.0 + (frac1 + frac2)
-    h += v / (2.0 * h)
-    return factor * (h / scale)
+    if math.frexp(mx)[1] < -1023:  # both subnormal (ldexp(1, -max_e) would overflow)
+        if _HYPOT_RESCALES_SUBNORMALS:  # CPython 3.12 on: into the normal range first
+            return _DBL_MIN * _vector_norm2(x / _DBL_MIN, y / _DBL_MIN, mx / _DBL_MIN)
+        # CPython 3.10 and 3.11: divide by the maximum, compensated sum, no correction.
+        csum = 1.0
+        frac = 0.0
+        for v in (x, y):
+            v = v / mx
+            v = v * v
+            old = csum
+            csum += v
+            frac += (old - csum) + v
+        return mx * math.sqrt(csum - 1.0 + frac)
+    return _vector_norm2(x, y, mx)
 
 
 # -- the elements --------------------------------------------------------------------------

@@ -78,7 +78,12 @@ _NO_SETPOINT.flags.writeable = False
 
 
 class FlightLog(Protocol):
-    """Where a flight's samples go (``sim.recorder.FlightRecorder`` writes them to rerun)."""
+    """Where a flight's samples go (``sim.recorder.FlightRecorder`` writes them to rerun).
+
+    A log may also have ``sample_arrays`` (as ``FlightRecorder.sample_arrays``: the same
+    sample from the arrays themselves, copied at once): the compiled engine then uses it
+    instead of :meth:`sample`, to build no state objects per sample.
+    """
 
     def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:
         """The static scene, before the first sample."""

@@ -475,6 +475,9 @@ def test_hypot2_is_pythons_hypot():
     rng = np.random.default_rng(0)
     xs = rng.normal(size=(20000, 2)) * np.exp(rng.uniform(-30.0, 30.0, size=(20000, 1)))
     special = [(0.0, 0.0), (-0.0, 3.0), (math.inf, math.nan), (math.nan, 1.0), (5e-324, 1e-320), (1e308, 1e308)]
+    # Both coordinates subnormal: CPython's rule changed in 3.12 (hypot2 follows the running one).
+    tiny = rng.uniform(0.0, 2.2e-308, size=(2000, 2))
+    special += [tuple(p) for p in tiny.tolist()] + [(2.2e-308, 1e-310), (4e-320, 4e-320)]
     for x, y in [*xs.tolist(), *special]:
         expected, got = math.hypot(x, y), cc.hypot2(x, y)
         assert got == expected or (math.isnan(got) and math.isnan(expected)), (x, y)

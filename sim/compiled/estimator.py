@@ -29,9 +29,9 @@ arrays of the same shapes and memory layouts, which go to the same routines (dge
 dgemv, ddot, dgesv, with the same transposition flags) of the OpenBLAS that scipy
 bundles (numpy bundles its own build: on the machine this was written on, 0.3.31 and
 0.3.30, which give the same bits; a future pair may differ by ulps, which the tests'
-tolerances allow). Where the reference uses
-``math.hypot`` (CPython's own correctly rounded algorithm, not the C library's),
-:func:`_py_hypot` ports it. Divisions follow IEEE (``error_model="numpy"``), as the
+tolerances allow). Where the reference uses ``math.hypot`` (CPython's own correctly
+rounded algorithm, not the C library's), :func:`controllers.compiled.hypot2`, the
+controller's port, is used. Divisions follow IEEE (``error_model="numpy"``), as the
 reference's numpy arrays do. The one known departure: the transition cache's key
 ``round(dt, 9)`` is numba's ``rint(dt * 1e9) / 1e9``, which differs from CPython's
 correctly rounded decimal rounding only for a ``dt`` within an ulp of a half-nanosecond
@@ -48,7 +48,6 @@ step), with a margin. A buffer that would overflow raises :class:`BufferOverflow
 from __future__ import annotations
 
 import math
-import sys
 from typing import NamedTuple
 
 import numpy as np
@@ -56,7 +55,10 @@ from numba import njit, types
 from numba.np.linalg import F_INT_nptype, _LAPACK
 from numpy.typing import NDArray
 
+import controllers.compiled as compiled_controller
+from controllers.compiled import hypot2
 from sim.attitude_filter import GpsTiltAiding
+from sim.compiled.jit import njit_cached
 from sim.estimator import NavigationEstimator
 from sim.position_filter import N_STATES
 from sim.sensors import SensorReadings
@@ -140,14 +142,9 @@ ENTRIES_PER_STEP = 3
 # Margin on the steps a horizon spans (clock rounding, uneven sensor periods).
 CAPACITY_MARGIN = 1.25
 
-# Veltkamp's splitting constant for float64, 2^27 + 1 (exact products without an FMA).
-_SPLITTER = 134217729.0
-_DBL_MIN = 2.2250738585072014e-308
 # numba's binding of LAPACK's dgesv (scipy's), the one behind its np.linalg.solve.
 _dgesv = _LAPACK().numba_xgesv(types.float64)
 _KIND_DOUBLE = ord("d")  # numba's LAPACK kind code for float64
-# How this interpreter's math.hypot treats two subnormal coordinates (see _py_hypot).
-_HYPOT_RESCALES_SUBNORMALS = sys.version_info >= (3, 12)
 
 
 class BufferOverflowError(RuntimeError):
@@ -214,80 +211,6 @@ def impulse_capacity(window_s: float, max_rate_hz: float) -> int:
 
 
 # -- small numerical helpers --------------------------------------------------------------
-
-
-@njit(cache=True, error_model="numpy")
-def _two_product(a, b):
-    """``(p, e)`` with ``p = fl(a b)`` and ``p + e = a b`` exactly (Dekker, Veltkamp split)."""
-    p = a * b
-    c = _SPLITTER * a
-    a1 = c - (c - a)
-    a2 = a - a1
-    c = _SPLITTER * b
-    b1 = c - (c - b)
-    b2 = b - b1
-    e = a2 * b2 - (((p - a1 * b1) - a2 * b1) - a1 * b2)
-    return p, e
-
-
-@njit(cache=True, error_model="numpy")
-def _vector_norm2(x, y, mx):
-    """CPython's ``vector_norm`` (Modules/mathmodule.c, 3.10 on) for two finite
-    non-negative coordinates whose maximum ``mx > 0`` is at least 2^-1024."""
-    max_e = math.frexp(mx)[1]
-    scale = math.ldexp(1.0, -max_e)
-    csum = 1.0
-    frac1 = 0.0
-    frac2 = 0.0
-    for v in (x, y):
-        v = v * scale  # lossless scaling
-        hi, lo = _two_product(v, v)  # lossless squaring
-        s = csum + hi  # dl_fast_sum(csum, hi)
-        frac2 += (csum - s) + hi
-        csum = s
-        frac1 += lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    hi, lo = _two_product(-h, h)
-    s = csum + hi
-    frac2 += (csum - s) + hi
-    csum = s
-    frac1 += lo
-    d = csum - 1.0 + (frac1 + frac2)
-    h += d / (2.0 * h)  # differential correction
-    return h / scale
-
-
-@njit(cache=True, error_model="numpy")
-def _py_hypot(x, y):
-    """``math.hypot(x, y)`` as CPython computes it (the C library's ``hypot``, which
-    numba calls, differs from it in the last bit for about 0.5 % of inputs)."""
-    x = abs(x)
-    y = abs(y)
-    mx = 0.0
-    if x > mx:
-        mx = x
-    if y > mx:
-        mx = y
-    if math.isinf(mx):
-        return mx
-    if math.isnan(x) or math.isnan(y):
-        return math.nan
-    if mx == 0.0:
-        return mx
-    if math.frexp(mx)[1] < -1023:  # both subnormal (ldexp(1, -max_e) would overflow)
-        if _HYPOT_RESCALES_SUBNORMALS:  # CPython 3.12 on: into the normal range first
-            return _DBL_MIN * _vector_norm2(x / _DBL_MIN, y / _DBL_MIN, mx / _DBL_MIN)
-        # CPython 3.10 and 3.11: divide by the maximum, compensated sum, no correction.
-        csum = 1.0
-        frac = 0.0
-        for v in (x, y):
-            v = v / mx
-            v = v * v
-            old = csum
-            csum += v
-            frac += (old - csum) + v
-        return mx * math.sqrt(csum - 1.0 + frac)
-    return _vector_norm2(x, y, mx)
 
 
 @njit(cache=True, error_model="numpy")
@@ -413,7 +336,7 @@ def _tilt_add_fix(k, time_s, vel, now_s):
 # -- attitude: MahonyFilter.update -------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(compiled_controller, error_model="numpy")  # compiles in controllers.compiled.hypot2
 def _mahony_update(k, gyro, accel, dt_s, tilt_mode):
     """``MahonyFilter.update`` with the held magnetometer sample and the tilt aiding's
     rate (``tilt_mode``, TILT_*): writes ``k.quat``, ``k.bias`` and the accel weight."""
@@ -446,7 +369,7 @@ def _mahony_update(k, gyro, accel, dt_s, tilt_mode):
     if k.counts[C_HAS_MAG] != 0:
         m = k.vec3[1]
         np.dot(R, k.mag, m)
-        h = _py_hypot(m[0], m[1])
+        h = hypot2(m[0], m[1])
         if h > 0.0:
             # Horizontal field direction: estimated vs reference, error about the world
             # vertical only, then into body axes.
@@ -722,7 +645,7 @@ def est_set_mag(k, mag_body_tesla):
     k.counts[C_HAS_MAG] = 1
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(compiled_controller, error_model="numpy")  # through _mahony_update
 def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
     """One IMU sample (``NavigationEstimator._propagate``): the attitude update, then the
     position prediction with the specific force rotated into ENU.

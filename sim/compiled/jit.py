@@ -64,11 +64,12 @@ def _cache_for(py_func: Callable, files: tuple[str, ...]):
     return Cache(py_func)
 
 
-def njit_cached(*depends_on: ModuleType) -> Callable:
-    """``numba.njit(cache=True)``, the cache also invalidated by the modules ``depends_on``."""
+def njit_cached(*depends_on: ModuleType, **options) -> Callable:
+    """``numba.njit(cache=True, **options)``, the cache also invalidated by the modules
+    ``depends_on``."""
 
     def wrap(py_func: Callable):
-        dispatcher = numba.njit(py_func)
+        dispatcher = numba.njit(**options)(py_func)
         files = tuple(os.path.abspath(f) for f in (inspect.getfile(py_func), *(m.__file__ for m in depends_on)))
         try:
             dispatcher._cache = _cache_for(dispatcher.py_func, files)
