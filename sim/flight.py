@@ -14,9 +14,11 @@ The loop, per physics step (500 Hz by default)::
 Two engines step this loop (:class:`FlightOptions`): ``python`` runs the readable classes
 at every physics step; ``compiled`` (the default) runs the first second (the estimator's
 alignment on the ground) the same way, then hands the sensors, estimator, controller and
-physics to :mod:`sim.compiled` and keeps in Python, through the same methods, what runs
-at the navigator's rate or slower (mission, metrics, recorder, GPS receiver, faults).
-Both fly the same mission to rounding (``tests/test_compiled_flight.py``).
+physics to :mod:`sim.compiled`, and with them the navigator's quiet ticks (setpoint and
+metrics, when nothing can happen in the mission) and the recorder's samples
+(:mod:`sim.compiled.navigator`). It keeps in Python, through the same methods, the rest:
+every tick where the mission might change (events, phases, failures), the GPS receiver,
+the faults. Both fly the same mission to rounding (``tests/test_compiled_flight.py``).
 
 The controller and the navigator share one time grid from arming, so that each run of the
 position loop sees a fresh setpoint. The metrics (flown length, cross-track error,
@@ -267,6 +269,10 @@ class _Flight:
         # (time of validity, true antenna position, the fix in ENU if already converted)
         self.gps_truth: list[tuple[float, NDArray, NDArray | None]] = []
         self.wind_now = np.zeros(3)
+        # The compiled engine's: whether its loop takes the navigator's and the recorder's
+        # ticks, and what writes its state back into the objects above.
+        self.kernel_nav = self.kernel_rec = False
+        self.sync: Callable[[], None] = lambda: None
 
     # -- shared by both engines ------------------------------------------------------
 
@@ -410,6 +416,7 @@ class _Flight:
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
         from sim.compiled.jit import without_dispatch
+        from sim.compiled.navigator import NI_REC, NavigatorKernel
         from sim.compiled.sensors import CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue
 
         vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
@@ -455,6 +462,12 @@ class _Flight:
                 self.n_samples += 1
 
             self._record = record
+        # The navigator's quiet ticks and the recorder's samples in compiled code (the
+        # recorder's only if it lends its buffer); the others come back here.
+        navk = NavigatorKernel(self, record=hasattr(self.log, "sample_buffer"),
+                               clear_z_m=vehicle.contact_free_height_m(), due_tolerance=_DUE_TOLERANCE)
+        self.kernel_nav, self.kernel_rec = True, bool(navk.navi[NI_REC])
+        self.sync = navk.store
         thrust = np.array(self.thrust, dtype=float)
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
@@ -474,14 +487,14 @@ class _Flight:
         phase, have_imu = SENSE, False
         step = None  # run, after its first call without numba's type dispatch (the same types each time)
         while True:
-            args = (phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, sp, est, thrust,
-                    imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
+            navk.load(self._python_nav_from())
+            args = (phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, navk.kernel, sp, est,
+                    thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
             if step is None:
                 (t, phase, have_imu, wind_pos, reason), step = without_dispatch(run, *args)
             else:
                 t, phase, have_imu, wind_pos, reason = step(*args)
-            if not still and wind_pos > 0:
-                self.wind_now = wind_buf[wind_pos - 1].copy()
+            navk.store()
             if reason == NEED_NOISE:
                 for sensor in compiled_sensors:
                     sensor.draw_noise()
@@ -532,21 +545,35 @@ class _Flight:
         self.wind.fill(t, self.dt, out)
 
     def _next_python_time(self) -> float:
-        """A time before which the Python side has no work in the compiled engine
-        (navigator, recorder, a GPS fix to take, motor faults). Early by a margin far
-        above the clocks' rounding: a step handed to the Python side with nothing due is
-        handled all the same."""
+        """A time before which the Python side has no work in the compiled engine (a GPS
+        fix to take, motor faults; the navigator and the recorder where the compiled
+        loop does not take their ticks). Early by a margin far above the clocks'
+        rounding: a step handed to the Python side with nothing due is handled all the
+        same."""
         t = min(
-            self.next_nav - _DUE_TOLERANCE * self.nav_period,
-            self.next_rec - _DUE_TOLERANCE * self.rec_period if self.log is not None else math.inf,
+            self.next_nav - _DUE_TOLERANCE * self.nav_period if not self.kernel_nav else math.inf,
+            self.next_rec - _DUE_TOLERANCE * self.rec_period if self.log is not None and not self.kernel_rec
+            else math.inf,
             self.sensors.gps.next_due_s(), self.motor_next_s,
         )
         return t - _HANDOFF_MARGIN_S
+
+    def _python_nav_from(self) -> float:
+        """The time from which the navigator's ticks are the Python side's again, whatever
+        the mission does: a note due (GPS outage, fault) or a progress report, s."""
+        t = self.next_progress if self.progress is not None else math.inf
+        for start, noted in zip(self.outage, self.outage_noted):
+            if not noted:
+                t = min(t, start)
+        if self.notes:
+            t = min(t, self.notes[0][0])
+        return t
 
     # -- the end ---------------------------------------------------------------------
 
     def finish(self, wall: float) -> FlightSummary:
         """The final record and the summary."""
+        self.sync()  # what the compiled loop changed since its last return (an interrupt)
         sim, plan, mission, metrics, data = self.sim, self.plan, self.mission, self.metrics, self.data
         t = float(data.time)
         if self.log is not None:

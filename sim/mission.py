@@ -318,9 +318,7 @@ class Mission:
         if self.phase is Phase.PREFLIGHT or self._guidance is None:
             return 0.0
         s = self._segments[self._seg]
-        d = self._guidance.reference.pos_enu_m - s.start_enu_m
-        along = math.sqrt(float(d.dot(d)))  # np.linalg.norm's own formula, without its overhead
-        return s.offset_m + min(along, s.length_m)
+        return s.offset_m + min(_dist(self._guidance.reference.pos_enu_m, s.start_enu_m), s.length_m)
 
     # -- the machine -----------------------------------------------------------------
 
@@ -359,11 +357,11 @@ class Mission:
             if tilt_cos < _COS_MAX_TILT:
                 return self._end(time_s, Status.DIVERGED, f"attitude lost: tilt above {MAX_TILT_DEG:g} deg")
             if self._guidance is not None:
-                dev = pos_enu_m - self._guidance.reference.pos_enu_m
-                if math.sqrt(float(dev @ dev)) > self.config.max_deviation_m:
+                dev = _dist(pos_enu_m, self._guidance.reference.pos_enu_m)
+                if dev > self.config.max_deviation_m:
                     return self._end(
                         time_s, Status.DIVERGED,
-                        f"{math.sqrt(float(dev @ dev)):.1f} m from the setpoint (limit {self.config.max_deviation_m:g} m)",
+                        f"{dev:.1f} m from the setpoint (limit {self.config.max_deviation_m:g} m)",
                     )
             if in_contact and self._airborne and self.phase not in (Phase.DESCENT, Phase.FINAL):
                 return self._end(time_s, Status.CRASHED, f"ground contact in phase {self.phase}")
@@ -554,8 +552,13 @@ class Mission:
 
 
 def _dist(a: NDArray, b: NDArray) -> float:
-    d = a - b
-    return math.sqrt(float(d @ d))
+    """Distance between two points, m (both ``(3,)`` in m)."""
+    # On Python floats, as distance_to_segment: a BLAS dot on a 3-vector, called between
+    # stretches of the compiled loop, costs microseconds with its code out of the caches.
+    ax, ay, az = a.tolist()
+    bx, by, bz = b.tolist()
+    dx, dy, dz = ax - bx, ay - by, az - bz
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def refusal(mission: Mission) -> str | None:

@@ -313,6 +313,32 @@ class FlightRecorder:
         if self._n == CHUNK_ROWS:
             self._flush_samples()
 
+    def sample_buffer(self) -> tuple[NDArray, tuple[int, ...]]:
+        """The sample buffer, for a writer that fills its rows itself (the compiled
+        engine, :mod:`sim.compiled.navigator`) and reports them with
+        :meth:`samples_written`, and the first column of each field, in the order of
+        :meth:`sample_arrays`' arguments: time, position, attitude, velocity, estimated
+        position and attitude, setpoint, rotor thrusts, wind, cross-track error, planned
+        and flown lengths (the widths are theirs in :meth:`sample_arrays`)."""
+        starts = (_T, _POS.start, _QUAT.start, _VEL.start, _EST_POS.start, _EST_QUAT.start, _SP.start,
+                  _THRUST.start, _WIND.start, _CT, _PLANNED, _FLOWN)
+        return self._buf, starts
+
+    @property
+    def buffered_samples(self) -> int:
+        """Rows of the sample buffer filled and not yet written."""
+        return self._n
+
+    def samples_written(self, n_rows: int) -> None:
+        """``n_rows`` more rows of :meth:`sample_buffer`, after those buffered, were filled
+        by the caller: count them (written when the buffer is full, or at :meth:`close`)."""
+        if not 0 <= n_rows <= CHUNK_ROWS - self._n:
+            raise ValueError(f"samples_written: {n_rows} rows do not fit the {CHUNK_ROWS - self._n} left")
+        self._n += n_rows
+        self.samples += n_rows
+        if self._n == CHUNK_ROWS:
+            self._flush_samples()
+
     def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
         """Buffer one GPS fix (ENU) at its time of validity, with the true antenna position."""
         row = self._gps[self._n_gps]

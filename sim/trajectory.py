@@ -89,7 +89,7 @@ class TrapezoidalLeg:
         if t < t_acc:
             s, ds, dds = 0.5 * a * t * t, a * t, a
         elif t < t_acc + t_cruise:
-            s, ds, dds = 0.5 * a * t_acc**2 + v_peak * (t - t_acc), v_peak, 0.0
+            s, ds, dds = 0.5 * a * (t_acc * t_acc) + v_peak * (t - t_acc), v_peak, 0.0
         else:
             r = 2.0 * t_acc + t_cruise - t  # time left
             s, ds, dds = length - 0.5 * a * r * r, a * r, -a

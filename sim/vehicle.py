@@ -39,6 +39,9 @@ _SETTLE_S = 0.3
 _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
 AIR_DENSITY_NUMERIC = "air_density_kg_m3"
+# Slack on top of the vehicle's reach in :meth:`Vehicle.contact_free_height_m`, m (the
+# height is compared with the contacts of the same instant: the slack is only for safety).
+CONTACT_FREE_MARGIN_M = 0.5
 
 
 def model_path() -> Path:
@@ -260,15 +263,17 @@ def drag_force_enu_n(
     Returns:
         Drag force in ENU, N, shape (3,).
     """
-    # Called at every physics step: the element-wise part on Python floats (numpy costs
-    # ~1 us per call on a 3-vector); the products stay numpy (BLAS), bit for bit the
-    # vectorised formula.
-    v_body = np.dot(R_world_body.T, vel_air_enu_m_s)
-    speed = math.sqrt(np.dot(v_body, v_body))
-    k = -0.5 * rho_kg_m3 * speed
+    # Called at every physics step: on Python floats (numpy costs ~1 us per call on a
+    # 3-vector), each sum left to right, as sim.compiled.loop.drag_force_enu computes it.
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_world_body, dtype=float).tolist()
+    vx, vy, vz = np.asarray(vel_air_enu_m_s, dtype=float).tolist()
+    bx = r00 * vx + r10 * vy + r20 * vz  # v_body = R^T v_air
+    by = r01 * vx + r11 * vy + r21 * vz
+    bz = r02 * vx + r12 * vy + r22 * vz
+    k = -0.5 * rho_kg_m3 * math.sqrt(bx * bx + by * by + bz * bz)
     cx, cy, cz = cda_body_m2.tolist() if isinstance(cda_body_m2, np.ndarray) else cda_body_m2
-    bx, by, bz = v_body.tolist()
-    return np.dot(R_world_body, np.array([k * cx * bx, k * cy * by, k * cz * bz]))
+    fx, fy, fz = k * cx * bx, k * cy * by, k * cz * bz
+    return np.array([r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz])
 
 
 class Vehicle:
@@ -433,6 +438,32 @@ class Vehicle:
         is stepped): ``imu_accel``, ``imu_gyro``, ``imu_mag``, ``truth_pos``, ``truth_quat``,
         ``truth_linvel``, ``truth_angvel`` (world axes), ``gps_pos``, ``gps_linvel``."""
         return self.data.sensordata[self._s[name]]
+
+    def contact_free_height_m(self) -> float:
+        """Height of the body origin above which no geom of the vehicle can touch the
+        world, whatever the attitude, m: the highest horizontal plane it collides with,
+        plus the vehicle's reach from its origin (bounding spheres and contact margins of
+        its geoms), plus :data:`CONTACT_FREE_MARGIN_M`. +inf if it can collide with a world
+        geom other than a horizontal plane; -inf if with none."""
+        m = self.model
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)  # the reference pose: only distances within the vehicle are used
+        root = m.body_rootid[self._body]
+        geoms = range(m.ngeom)
+        own = [g for g in geoms if m.body_rootid[m.geom_bodyid[g]] == root]
+        reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[self._body])) + m.geom_rbound[g] + m.geom_margin[g]
+                    for g in own)
+        ground = -math.inf
+        for g in geoms:
+            if m.geom_bodyid[g] != 0 or not any(
+                    (m.geom_contype[g] & m.geom_conaffinity[v]) or (m.geom_contype[v] & m.geom_conaffinity[g])
+                    for v in own):
+                continue
+            normal = d.geom_xmat[g].reshape(3, 3)[:, 2]
+            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or not np.allclose(normal, (0.0, 0.0, 1.0)):
+                return math.inf
+            ground = max(ground, float(d.geom_xpos[g, 2]) + m.geom_margin[g])
+        return ground + reach + CONTACT_FREE_MARGIN_M
 
     def in_contact(self) -> bool:
         """Whether any vehicle geom touches the world (landed, or crashed)."""

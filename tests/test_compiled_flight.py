@@ -41,8 +41,10 @@ class _Log:
 
     def sample(self, time_s, truth, estimate, setpoint_enu_m, thrust_n, wind_enu_m_s, cross_track_m,
                planned_so_far_m, flown_so_far_m) -> None:
-        self.samples.append((time_s, truth.pos_enu_m.copy(), estimate.pos_enu_m.copy(), estimate.quat_wxyz.copy(),
-                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, flown_so_far_m))
+        self.samples.append((time_s, truth.pos_enu_m.copy(), truth.quat_wxyz.copy(), truth.vel_enu_m_s.copy(),
+                             estimate.pos_enu_m.copy(), estimate.quat_wxyz.copy(), np.array(setpoint_enu_m),
+                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, planned_so_far_m,
+                             flown_so_far_m))
 
     def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
         self.fixes.append((time_s, np.array(fix_enu_m), np.array(truth_enu_m)))
@@ -65,13 +67,67 @@ class _ArrayLog(_Log):
     def sample_arrays(self, time_s, pos_enu_m, quat_wxyz, vel_enu_m_s, est_pos_enu_m, est_quat_wxyz, setpoint_enu_m,
                       thrust_n, wind_enu_m_s, cross_track_m, planned_so_far_m, flown_so_far_m) -> None:
         self.by_arrays += 1
-        self.samples.append((time_s, np.array(pos_enu_m), np.array(est_pos_enu_m), np.array(est_quat_wxyz),
-                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, flown_so_far_m))
+        self.samples.append((time_s, np.array(pos_enu_m), np.array(quat_wxyz), np.array(vel_enu_m_s),
+                             np.array(est_pos_enu_m), np.array(est_quat_wxyz), np.array(setpoint_enu_m),
+                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, planned_so_far_m,
+                             flown_so_far_m))
 
 
-def _both(sim, **options):
+class _BufferLog(_ArrayLog):
+    """A FlightLog that also lends its sample buffer (FlightRecorder.sample_buffer), which
+    the compiled engine's loop fills itself; a small buffer in its own column order, so
+    that flushes and the layout are exercised."""
+
+    ROWS = 64
+    # Column starts of time, position, attitude, velocity, estimated position and
+    # attitude, setpoint, thrusts, wind, cross-track, planned and flown lengths.
+    WIDTHS = (1, 3, 4, 3, 3, 4, 3, 4, 3, 1, 1, 1)
+    ORDER = (11, 0, 5, 1, 9, 2, 10, 3, 6, 4, 7, 8)  # fields as laid out in the buffer
+
+    def __init__(self) -> None:
+        super().__init__()
+        starts, col = [0] * 12, 0
+        for field in self.ORDER:
+            starts[field] = col
+            col += self.WIDTHS[field]
+        self.starts = tuple(starts)
+        self.buf = np.full((self.ROWS, col), np.nan)
+        self.n = 0
+        self.by_buffer = 0
+
+    def sample_arrays(self, *args) -> None:
+        self._take()  # the rows buffered come first
+        super().sample_arrays(*args)
+
+    def sample_buffer(self):
+        return self.buf, self.starts
+
+    @property
+    def buffered_samples(self) -> int:
+        return self.n
+
+    def samples_written(self, n_rows: int) -> None:
+        assert 0 <= n_rows <= self.ROWS - self.n
+        self.n += n_rows
+        self.by_buffer += n_rows
+        if self.n == self.ROWS:
+            self._take()
+
+    def _take(self) -> None:
+        for row in self.buf[:self.n]:
+            f = [row[a:a + w] for a, w in zip(self.starts, self.WIDTHS)]
+            self.samples.append((float(f[0][0]), *(x.copy() for x in f[1:9]), float(f[9][0]), float(f[10][0]),
+                                 float(f[11][0])))
+        self.buf[:] = np.nan
+        self.n = 0
+
+    def end(self, summary) -> None:
+        self._take()
+
+
+def _both(sim, log=_BufferLog, **options):
     plan = plan_flight(sim)
-    logs = {"python": _Log(), "compiled": _ArrayLog()}
+    logs = {"python": _Log(), "compiled": log()}
     summaries = {engine: fly(sim, plan, FlightOptions(engine=engine, **options), log=logs[engine])
                  for engine in logs}
     return summaries["python"], summaries["compiled"], logs["python"], logs["compiled"]
@@ -100,14 +156,22 @@ def _assert_same_log(a: _Log, b: _Log) -> None:
         np.testing.assert_allclose(y[2], x[2], rtol=0, atol=1e-9)
 
 
-def test_short_hop_flies_the_same_on_both_engines() -> None:
+@pytest.mark.parametrize("log", [_BufferLog, _ArrayLog])
+def test_short_hop_flies_the_same_on_both_engines(log) -> None:
+    """With a log that lends its buffer, the compiled loop records; with one that takes
+    arrays, the Python side does (and the compiled loop only takes navigator ticks)."""
     sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
-    a, b, la, lb = _both(sim)
+    a, b, la, lb = _both(sim, log)
     assert a.status.succeeded
     _assert_same_flight(a, b)
     _assert_same_log(la, lb)
-    # After the alignment (the first second, on the Python engine) through the array path.
-    assert lb.by_arrays >= len(lb.samples) - int(1.5 * sim.recording.rate_hz)
+    n = len(lb.samples)
+    if log is _BufferLog:
+        # Mostly by the loop: not the alignment (the first second, on the Python engine),
+        # the steps of the GPS fixes (1 in 10), lift-off and landing (near the ground).
+        assert lb.by_buffer >= 0.6 * n and lb.by_buffer + lb.by_arrays >= n - int(1.5 * sim.recording.rate_hz)
+    else:
+        assert lb.by_arrays >= n - int(1.5 * sim.recording.rate_hz)
     assert b.flown_length_m == pytest.approx(a.flown_length_m, rel=1e-12)  # rounding only, as measured
 
 

@@ -2,13 +2,16 @@
 barometer, the estimator and the cascade controller, step after step, without returning
 to Python.
 
-:func:`run` advances the simulation until a step at which the Python side has work (the
-navigator and the recorder, 50 times a second by default; a GPS fix to take, 5 times a
-second; a motor fault), or until the noise or wind drawn ahead runs out. Per step:
+:func:`run` advances the simulation until a step at which the Python side has work (a GPS
+fix to take, 5 times a second by default; a motor fault; a navigator tick in which the
+mission may change, :mod:`sim.compiled.navigator`), or until the noise or wind drawn ahead
+runs out. Per step:
 
 * sensing (:func:`sense_step`): :func:`sim.compiled.sensors.imu_sample`,
   ``mag_sample``, ``baro_sample`` (:mod:`sim.sensors`), the GPS fix arriving, and
   :mod:`sim.compiled.estimator` fed in ``NavigationEstimator.update``'s order;
+* the navigator's quiet tick and the recorder's sample when due
+  (:func:`sim.compiled.navigator.nav_and_record`);
 * acting: :func:`controllers.compiled.cascade_update_thrust` at each IMU sample
   (``CascadeController.update_thrust``), then :func:`physics_step`
   (:meth:`sim.vehicle.Vehicle.step`: the rotor commands with the motor faults' scale,
@@ -39,9 +42,11 @@ from numba import njit
 
 import controllers.compiled as compiled_controller
 import sim.compiled.estimator as compiled_estimator
+import sim.compiled.navigator as compiled_navigator
 import sim.compiled.sensors as compiled_sensors
 from controllers.compiled import cascade_reset, cascade_update_thrust
 from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
+from sim.compiled.navigator import V_WIND, nav_and_record
 from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
                                   mag_sample, schedule_is_due)
 from sim.compiled import jit
@@ -114,16 +119,19 @@ _DT = 4  # physics timestep, s
 
 
 @njit(cache=True)
-def drag_force_enu(vel_air_enu, xmat, params, out):
-    """:func:`sim.vehicle.drag_force_enu_n` into ``out``: quadratic body drag, ENU, N."""
-    R = xmat.reshape((3, 3))
-    v_body = np.dot(R.T, vel_air_enu)
-    speed = math.sqrt(np.dot(v_body, v_body))
-    k = -0.5 * params[_RHO] * speed
-    f_body = np.empty(3)
-    for i in range(3):
-        f_body[i] = k * params[_CDA + i] * v_body[i]
-    out[:] = np.dot(R, f_body)
+def drag_force_enu(vx, vy, vz, xmat, params, out):
+    """:func:`sim.vehicle.drag_force_enu_n` of the air velocity ``(vx, vy, vz)`` (ENU,
+    m/s) into ``out``: quadratic body drag, ENU, N, with the same operations."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (xmat[0], xmat[1], xmat[2], xmat[3], xmat[4], xmat[5], xmat[6],
+                                                    xmat[7], xmat[8])
+    bx = r00 * vx + r10 * vy + r20 * vz  # v_body = R^T v_air
+    by = r01 * vx + r11 * vy + r21 * vz
+    bz = r02 * vx + r12 * vy + r22 * vz
+    k = -0.5 * params[_RHO] * math.sqrt(bx * bx + by * by + bz * bz)
+    fx, fy, fz = k * params[_CDA] * bx, k * params[_CDA + 1] * by, k * params[_CDA + 2] * bz
+    out[0] = r00 * fx + r01 * fy + r02 * fz
+    out[1] = r10 * fx + r11 * fy + r12 * fz
+    out[2] = r20 * fx + r21 * fy + r22 * fz
 
 
 @njit_cached(jit)
@@ -134,14 +142,10 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     for i in range(act_ids.shape[0]):
         ctrl[act_ids[i]] = thrust_cmd[i] * motor_scale[i] if scaled else thrust_cmd[i]
     if flags[FLAG_DRAG] != 0:
-        v_air = np.empty(3)
-        for i in range(3):
-            v_air[i] = qvel[i] - wind[i] if flags[FLAG_WIND] != 0 else qvel[i]
-        f = np.empty(3)
-        drag_force_enu(v_air, xmat, params, f)
-        xfrc[0] = f[0]
-        xfrc[1] = f[1]
-        xfrc[2] = f[2]
+        if flags[FLAG_WIND] != 0:
+            drag_force_enu(qvel[0] - wind[0], qvel[1] - wind[1], qvel[2] - wind[2], xmat, params, xfrc)
+        else:
+            drag_force_enu(qvel[0], qvel[1], qvel[2], xmat, params, xfrc)
     call_c2(addresses[_STEP2], addresses[_MODEL], addresses[_DATA])
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
@@ -190,18 +194,19 @@ def noise_short(time_s, sensors):
             or (not has_noise(baro) and schedule_is_due(baro[0], time_s)))
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_sensors, jit)
-def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, setpoint, est, thrust, imu_out,
-        mag_out, flags, motor_scale, wind, wind_pos):
+@njit_cached(compiled_controller, compiled_estimator, compiled_navigator, compiled_sensors, jit)
+def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
+        imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.
 
     Each physics step has two halves: sensing (:func:`sense_step`) and acting (the
     controller at an IMU sample, armed, else the rotors stopped; then the physics step
     with the wind sample ``wind[wind_pos]``). The loop returns, with the reason:
 
-    * ``STOP``: at the first step at or after ``until_s``, its sensing done: the Python
-      side's work of that step (navigator, recorder, GPS fix, faults) comes next, then
-      this function again with ``phase=ACT``;
+    * ``STOP``: at the first step at or after ``until_s``, or at a step whose navigator
+      tick or recorder sample is the Python side's (:func:`sim.compiled.navigator.nav_and_record`),
+      its sensing done: the Python side's work of that step (navigator, recorder, GPS fix,
+      faults) comes next, then this function again with ``phase=ACT``;
     * ``NEED_NOISE``: a sensor due has no noise left (the Python side draws the next
       block), before the step's sensing;
     * ``NEED_WIND``: no wind sample left, before the step's acting.
@@ -214,6 +219,8 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         phys: :attr:`PhysicsArrays.kernel`.
         sensors: the compiled IMU's, magnetometer's, barometer's and GPS queue's kernels.
         estimator, controller: the compiled estimator's and controller's kernels.
+        navigator: :attr:`sim.compiled.navigator.NavigatorKernel.kernel` (the quiet
+            navigator ticks and the recorder's samples; its wind row is written).
         setpoint: the controller's setpoint (``controllers.compiled`` layout).
         est: the published estimate (written), float64[14].
         thrust: the rotor commands held between IMU samples (written), N.
@@ -235,7 +242,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
                 return time_s, SENSE, have_imu, wind_pos, NEED_NOISE
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out)
             phase = ACT
-            if time_s >= until_s:
+            if time_s >= until_s or not nav_and_record(time_s, have_imu, navigator, phys[6], est, setpoint):
                 return time_s, ACT, have_imu, wind_pos, STOP
         if use_wind and wind_pos >= wind.shape[0]:
             return time_s, ACT, have_imu, wind_pos, NEED_WIND
@@ -249,6 +256,9 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
                 thrust[:] = 0.0
         physics_step(phys, thrust, motor_scale, flags, wind[wind_pos] if use_wind else wind[0])
         if use_wind:
+            wind_now = navigator[2][V_WIND]
+            for i in range(3):
+                wind_now[i] = wind[wind_pos, i]
             wind_pos += 1
         time_s = time_s + dt
         phase = SENSE
