@@ -172,3 +172,26 @@ def test_euler_angles_and_quaternion_order():
     r = np.array([[math.cos(math.radians(5)), math.sin(math.radians(5)), 0.0, 0.0]])
     assert np.allclose(euler_zyx_deg(r), [[10.0, 0.0, 0.0]])
     assert np.array_equal(wxyz_to_xyzw(np.array([[1.0, 2.0, 3.0, 4.0]])), [[2.0, 3.0, 4.0, 1.0]])
+
+
+def test_a_writer_can_fill_the_sample_buffer_itself(tmp_path):
+    """The compiled engine's path: rows written into sample_buffer() in its column
+    layout, then reported with samples_written (flushed when full)."""
+    with FlightRecorder(tmp_path / "b.rrd") as rec:
+        buf, starts = rec.sample_buffer()
+        t_col, pos_col, quat_col, flown_col = starts[0], starts[1], starts[2], starts[11]
+        n = CHUNK_ROWS + 10
+        for k in range(n):
+            row = buf[rec.buffered_samples]
+            row[:] = 0.0
+            row[quat_col] = 1.0  # w of a unit quaternion (w x y z)
+            row[t_col], row[pos_col:pos_col + 3], row[flown_col] = k * DT, (k, 0.0, 1.0), 2.0 * k
+            rec.samples_written(1)
+        assert rec.samples == n and rec.buffered_samples == 10
+        with pytest.raises(ValueError, match="do not fit"):
+            rec.samples_written(CHUNK_ROWS)
+    data = read_rrd(tmp_path / "b.rrd")
+    pose = data["/world/vehicle"]
+    assert len(pose.time_s) == n and np.allclose(pose.time_s, np.arange(n) * DT)
+    flown = np.array(data["/plots/path_length"].column("Scalars:scalars"))[:, 1]
+    assert np.allclose(flown, 2.0 * np.arange(n))

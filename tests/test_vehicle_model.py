@@ -2,10 +2,11 @@
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
-from sim.vehicle import Vehicle
+from sim.vehicle import CONTACT_FREE_MARGIN_M, Vehicle
 
 
 @pytest.fixture(scope="module")
@@ -119,3 +120,23 @@ def test_accelerometer_reads_plus_g_along_body_z_at_rest_on_the_ground(vehicle):
     assert vehicle.in_contact()
     assert np.linalg.norm(vehicle.true_state().vel_enu_m_s) < 1e-3
     np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-3 * p.gravity_m_s2)
+
+
+def test_no_geom_touches_the_ground_above_the_contact_free_height():
+    """The compiled navigator skips MuJoCo's contacts above this height: check it against
+    them, at the worst attitudes (upside down, on its side, on a diagonal)."""
+    vehicle = Vehicle()
+    m, d = vehicle.model, vehicle.data
+    h = vehicle.contact_free_height_m()
+    prop_tip_m = math.hypot(0.1591, 0.1591) + 0.127  # models/quad.xml: rotor hub offset + radius
+    assert prop_tip_m < h - CONTACT_FREE_MARGIN_M < prop_tip_m + 0.1
+    half = math.sqrt(0.5)
+    for quat in ([1, 0, 0, 0], [0, 1, 0, 0], [half, half, 0, 0], [half, 0, half, 0], [0.88, 0.33, 0.33, 0.0]):
+        vehicle.reset(pos_enu_m=(0.0, 0.0, h - CONTACT_FREE_MARGIN_M + 1e-3))
+        d.qpos[3:7] = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+        mujoco.mj_forward(m, d)
+        assert d.ncon == 0 and not vehicle.in_contact()
+    vehicle.reset(pos_enu_m=(0.0, 0.0, 0.1))  # and the check can fail: low down it touches
+    d.qpos[3:7] = (half, half, 0.0, 0.0)
+    mujoco.mj_forward(m, d)
+    assert vehicle.in_contact()
