@@ -202,9 +202,11 @@ class _Flight:
 
     :meth:`run_python` steps the readable classes at every physics step;
     :meth:`run_compiled` hands the per-step work (IMU, estimator propagation, controller,
-    physics) to :mod:`sim.compiled` and keeps in Python what runs at the navigator's,
-    recorder's and slower sensors' rates, through the same methods (:meth:`_nav_tick`,
-    :meth:`_record`, :meth:`_log_gps`), so that both engines fly the same mission logic.
+    physics) to :mod:`sim.compiled`, with the navigator's quiet ticks and the recorder's
+    samples (:mod:`sim.compiled.navigator`, twins of :meth:`_nav_tick` and :meth:`_record`),
+    and keeps in Python the navigator's other ticks, the GPS receiver and the faults,
+    through the same methods (:meth:`_nav_tick`, :meth:`_record`, :meth:`_log_gps`), so
+    that both engines fly the same mission logic.
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
