@@ -22,7 +22,14 @@ DCM). While it runs, the accelerometer's own tilt gain drops to ``kp_accel_aided
 in a GPS outage the filter falls back to the gated accelerometer alone.
 
 The magnetometer correction is projected on the world vertical, so a disturbed or
-inclined field cannot tilt the estimate. Pure numpy: no MuJoCo.
+inclined field cannot tilt the estimate.
+
+The per-sample vector algebra (rotations, norms, the quaternion product) is written out
+on Python floats (:func:`rotation_rows`, :func:`rotate`, :func:`rotate_back`,
+:func:`norm3`): no BLAS call, whose summation order and fused multiply-adds are the
+library's choice, so that the compiled twin (:mod:`sim.compiled.estimator`) can repeat
+each operation and get the same bits; and numpy's per-call cost (~1 us on a 3-vector) is
+many times this arithmetic's. Pure numpy: no MuJoCo.
 """
 
 from __future__ import annotations
@@ -114,6 +121,37 @@ def triad_attitude(accel_body: ArrayLike, mag_body: ArrayLike, mag_ref_enu: Arra
     return rotmat_to_quat(W @ B.T)
 
 
+def rotation_rows(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
+    """The rotation matrix ``R`` (world <- body) of a unit quaternion, row by row: nine
+    floats ``(R00, R01, R02, R10, ..., R22)``, the elements of
+    :func:`sim.rotations.quat_to_rotmat` by the same operations."""
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
+def rotate(R: tuple[float, ...], x: float, y: float, z: float) -> tuple[float, float, float]:
+    """``R v`` for ``R`` from :func:`rotation_rows` (body to world): each row's three
+    products summed left to right."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
+
+
+def rotate_back(R: tuple[float, ...], x: float, y: float, z: float) -> tuple[float, float, float]:
+    """``R' v`` for ``R`` from :func:`rotation_rows` (world to body): each column's three
+    products summed top to bottom."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z
+
+
+def norm3(x: float, y: float, z: float) -> float:
+    """Euclidean norm of ``(x, y, z)``: the squares summed left to right, then the
+    (correctly rounded) square root."""
+    return math.sqrt(x * x + y * y + z * z)
+
+
 def _unit(v: ArrayLike) -> NDArray:
     v = np.asarray(v, dtype=float)
     n = float(np.linalg.norm(v))
@@ -177,38 +215,29 @@ class MahonyFilter:
             The new attitude, w x y z, (4,).
         """
         # This runs at the IMU rate: the vector algebra is written out on Python floats
-        # (numpy costs ~1 us per call on a 3-vector, many times the arithmetic). The dot
-        # and matrix-vector products stay numpy (BLAS, fused multiply-adds), so that the
-        # result is that of the vectorised formulas to the last bit.
+        # (see the module's docstring), in the order the compiled twin repeats.
         c = self.config
         qw, qx, qy, qz = self.quat_wxyz.tolist()
-        # quat_to_rotmat(q), element by element.
-        R = np.array(
-            [
-                [1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy)],
-                [2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx)],
-                [2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)],
-            ]
-        )
+        R = rotation_rows(qw, qx, qy, qz)
         # R[2, :] = R^T e_z: the estimated world vertical in body axes.
-        ux, uy, uz = 2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+        ux, uy, uz = R[6], R[7], R[8]
         tx = ty = tz = 0.0  # tilt error (accelerometer), body axes
         yx = yy = yz = 0.0  # yaw error (magnetometer), body axes
         gx = gy = gz = 0.0  # tilt error (GPS), body axes
         kp_accel = c.kp_accel_rad_s if gps_tilt_rate_world_rad_s is None else c.kp_accel_aided_rad_s
         ki_accel = c.ki_accel_rad_s2 * kp_accel / c.kp_accel_rad_s if c.kp_accel_rad_s > 0.0 else 0.0
 
-        f_norm = math.sqrt(np.dot(accel_body_m_s2, accel_body_m_s2))
+        ax, ay, az = accel_body_m_s2.tolist()
+        f_norm = norm3(ax, ay, az)
         w = accel_weight(f_norm, self.gravity_m_s2, c.accel_gate_g) if f_norm > 0.0 else 0.0
         self.last_accel_weight = w
         if w > 0.0:
-            ax, ay, az = accel_body_m_s2.tolist()
             ax, ay, az = ax / f_norm, ay / f_norm, az / f_norm
             # w (a x v_hat) rotates the estimate so that its vertical moves towards the measured one.
             tx, ty, tz = w * (ay * uz - az * uy), w * (az * ux - ax * uz), w * (ax * uy - ay * ux)
 
         if mag_body_tesla is not None:
-            m0, m1, _ = np.dot(R, mag_body_tesla).tolist()
+            m0, m1, _ = rotate(R, *mag_body_tesla.tolist())
             h = math.hypot(m0, m1)
             if h > 0.0:
                 # Horizontal field direction: estimated vs reference, error about the world
@@ -217,7 +246,7 @@ class MahonyFilter:
                 yx, yy, yz = ez_err * ux, ez_err * uy, ez_err * uz
 
         if gps_tilt_rate_world_rad_s is not None:
-            gx, gy, gz = np.dot(R.T, gps_tilt_rate_world_rad_s).tolist()
+            gx, gy, gz = rotate_back(R, *gps_tilt_rate_world_rad_s.tolist())
 
         ki_mag, ki_gps, lim = c.ki_mag_rad_s2, c.ki_gps_rad_s2, c.gyro_bias_limit_rad_s
         bx, by, bz = self.gyro_bias_rad_s.tolist()
@@ -231,21 +260,18 @@ class MahonyFilter:
         vy = (wy - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
         vz = (wz - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
         # q (x) quat_from_rotvec(omega dt), written out.
-        angle = math.sqrt(np.dot(v := np.array([vx, vy, vz]), v))
+        angle = norm3(vx, vy, vz)
         if angle < 1e-12:
             dw, dx, dy, dz = 1.0 - angle * angle / 8.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
         else:
             sa = math.sin(0.5 * angle) / angle
             dw, dx, dy, dz = math.cos(0.5 * angle), sa * vx, sa * vy, sa * vz
-        q = np.array(
-            [
-                qw * dw - qx * dx - qy * dy - qz * dz,
-                qw * dx + qx * dw + qy * dz - qz * dy,
-                qw * dy - qx * dz + qy * dw + qz * dx,
-                qw * dz + qx * dy - qy * dx + qz * dw,
-            ]
-        )
-        self.quat_wxyz = q / math.sqrt(np.dot(q, q))
+        nw = qw * dw - qx * dx - qy * dy - qz * dz
+        nx = qw * dx + qx * dw + qy * dz - qz * dy
+        ny = qw * dy - qx * dz + qy * dw + qz * dx
+        nz = qw * dz + qx * dy - qy * dx + qz * dw
+        n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        self.quat_wxyz = np.array([nw / n, nx / n, ny / n, nz / n])
         return self.quat_wxyz
 
 
@@ -301,12 +327,12 @@ class GpsTiltAiding:
                 S += impulse
         T = vel_enu_m_s - v0 + self._g_up * (time_s - t0)
         self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
-        den = float(np.linalg.norm(S)) * float(np.linalg.norm(T))
+        den = norm3(*S.tolist()) * norm3(*T.tolist())
         if not den > 0.0:
             return  # no IMU sample in the window (or no velocity change): nothing to compare
         axis = cross3(S, T) / den
         axis[2] = 0.0  # tilt only: yaw is the magnetometer's
-        if not float(np.linalg.norm(axis)) <= math.sin(self.MAX_ERROR_RAD):  # NaN rejected too
+        if not norm3(*axis.tolist()) <= math.sin(self.MAX_ERROR_RAD):  # NaN rejected too
             return
         self.last_error_world_rad = axis
         window = time_s - t0

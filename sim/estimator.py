@@ -14,6 +14,10 @@
    :class:`planner.geodesy.LocalENU` the planner uses, the antenna's lever arm removed,
    and placed at its time of validity (latency handled by replay in the position filter).
 
+The aligned path is plain float64 arithmetic, elementwise or on Python floats, without
+BLAS or LAPACK: :mod:`sim.compiled.estimator` repeats it operation for operation, for
+the compiled flight loop, and must give the same bits.
+
 :class:`TruthEstimator` has the same interface and returns the ground truth: the switch
 for flying on truth, named as such. Both return :class:`sim.state.VehicleState`, the
 type the controller consumes.
@@ -29,9 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planner.geodesy import LocalENU
-from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, triad_attitude
+from sim.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, rotate, rotation_rows,
+                                 triad_attitude)
 from sim.position_filter import PositionFilter, PositionFilterConfig
-from sim.rotations import cross3, quat_to_rotmat
 from sim.sensors import GpsFix, SensorReadings
 from sim.state import VehicleState
 
@@ -218,7 +222,8 @@ class NavigationEstimator:
         gps_tilt_rate = self.tilt_aiding.correction_rate_world_rad_s(time_s)
         q = self.attitude.update(gyro, accel, self._mag, dt, gps_tilt_rate)
         self._omega_body_rad_s = gyro - self.attitude.gyro_bias_rad_s
-        f_world = np.dot(quat_to_rotmat(q), accel)  # R f (np.dot: the same BLAS product as @, cheaper)
+        # R f on Python floats (no BLAS: the compiled twin repeats the same operations).
+        f_world = np.array(rotate(rotation_rows(*q.tolist()), *accel.tolist()))
         self.tilt_aiding.add_imu(time_s, f_world, dt)
         self.position.predict(time_s, f_world + self._g_vec)
 
@@ -227,9 +232,13 @@ class NavigationEstimator:
         ant = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
         # The current attitude stands for the one at the fix's time: over the 0.1 s of
         # latency the lever arm's direction changes by well under a centimetre.
-        R = quat_to_rotmat(self.attitude.quat_wxyz)
-        lever = R @ self._lever_body_m
-        vel = fix.vel_enu_m_s - R @ cross3(self._omega_body_rad_s, self._lever_body_m)
+        R = rotation_rows(*self.attitude.quat_wxyz.tolist())
+        lx, ly, lz = self._lever_body_m.tolist()
+        lever = np.array(rotate(R, lx, ly, lz))
+        wx, wy, wz = self._omega_body_rad_s.tolist()
+        # omega x lever (sim.rotations.cross3's operations), rotated into ENU.
+        lever_vel = rotate(R, wy * lz - wz * ly, wz * lx - wx * lz, wx * ly - wy * lx)
+        vel = fix.vel_enu_m_s - np.array(lever_vel)
         return ant - lever, vel
 
     def _publish(self) -> None:

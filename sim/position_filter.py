@@ -16,21 +16,44 @@ history: the filter rewinds to the posterior just before ``t``, applies the fix 
 replays the stored predictions and updates up to now. This is the exact Kalman solution
 for a delayed measurement, to within one IMU period of timestamp resolution. A fix older
 than the history is dropped (and counted). During a GPS outage the filter simply keeps
-predicting, its covariance growing. Pure numpy: no MuJoCo.
+predicting, its covariance growing.
+
+Arithmetic. Every step is elementwise float64 arithmetic, without BLAS or LAPACK, so
+that the compiled twin (:mod:`sim.compiled.estimator`) can repeat it operation for
+operation and get the same bits:
+
+* prediction ``P <- F P F' + Q``: ``F`` is the identity plus ``dt`` from velocity to
+  position, ``-dt^2/2`` and ``-dt`` from ``b_acc_up`` to the vertical position and
+  velocity, so ``F P`` is a few row updates (``row_i += f row_j``) and ``(F P) F'`` the
+  same on the columns; then ``+ Q``, and the upper triangle copied onto the lower one,
+  which keeps ``P`` exactly symmetric;
+* measurements (the GPS' six components, diagonal noise, and the barometer) are fused
+  sequentially, one scalar at a time, as PX4's EKF2 does: for a row ``h`` and noise
+  variance ``r``, ``c = P h``, ``s = h'c + r``, ``K = c / s``, ``x += K (z - h'x)`` and
+  the Joseph form ``(I - K h') P (I - K h')' + r K K'``, which for a scalar is
+  ``P - (K c' + c K') + s K K'`` (symmetric operand by operand). For a diagonal noise
+  covariance this equals the batch update exactly in exact arithmetic, and needs no
+  matrix inverse.
+
+Pure numpy: no MuJoCo.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 N_STATES = 8
 _P, _V, _BA, _BB = slice(0, 3), slice(3, 6), 6, 7
-_EYE = np.eye(N_STATES)
-_EYE.flags.writeable = False
+N_GPS = 6  # the GPS measures position and velocity: the first six states
+# Flat indices (row-major) of the covariance's strict lower triangle, and of the upper
+# elements mirrored onto them: P.flat[_LOWER] = P.flat[_UPPER] makes P symmetric.
+_LOWER = np.array([i * N_STATES + j for i in range(N_STATES) for j in range(i)])
+_UPPER = np.array([j * N_STATES + i for i in range(N_STATES) for j in range(i)])
 
 
 @dataclass(frozen=True)
@@ -74,6 +97,75 @@ class PositionFilterConfig:
                 raise ValueError(f"PositionFilterConfig.{name} must be a finite number > 0, got {value!r}")
 
 
+class Transition(NamedTuple):
+    """The state transition of a prediction over ``dt``: ``F``'s non-zero off-diagonal
+    elements (F is the identity otherwise) and the process noise ``Q``.
+
+    Attributes:
+        pos_vel: ``F[i, 3 + i]`` for i < 3 (position from velocity): ``dt``, s.
+        pos_acc: ``F[2, 6]`` (vertical position from ``b_acc_up``): ``-dt^2 / 2``, s^2.
+        vel_acc: ``F[5, 6]`` (vertical velocity from ``b_acc_up``): ``-dt``, s.
+        Q: process noise covariance, (8, 8), read-only.
+    """
+
+    pos_vel: float
+    pos_acc: float
+    vel_acc: float
+    Q: NDArray
+
+
+def predict_covariance(P: NDArray, tr: Transition) -> NDArray:
+    """``F P F' + Q`` for the transition ``tr``, as a new array; exactly symmetric.
+
+    ``F P`` adds ``dt`` times the velocity rows 3, 4, 5 to the position rows 0, 1, 2, then
+    ``-dt^2/2`` and ``-dt`` times the ``b_acc_up`` row 6 to rows 2 and 5; ``(F P) F'``
+    does the same to the columns. Each update is one multiply and one add per element,
+    in this order (which the compiled twin's loops follow). Then ``Q`` is added and the
+    upper triangle copied onto the lower one: the two halves would otherwise differ by
+    rounding, and an exactly symmetric ``P`` stays so through the updates
+    (:func:`fuse_scalar`).
+    """
+    f_pv, f_pa, f_va, Q = tr
+    P = P.copy()
+    # F P: rows (row 5 is read by the first update before its own).
+    P[0:3] += f_pv * P[3:6]
+    P[2] += f_pa * P[6]
+    P[5] += f_va * P[6]
+    # (F P) F': the same on the columns.
+    P[:, 0:3] += f_pv * P[:, 3:6]
+    P[:, 2] += f_pa * P[:, 6]
+    P[:, 5] += f_va * P[:, 6]
+    P += Q
+    flat = P.reshape(-1)  # a view
+    flat[_LOWER] = flat[_UPPER]
+    return P
+
+
+def fuse_scalar(x: NDArray, P: NDArray, c: NDArray, s: float, innovation: float) -> tuple[NDArray, NDArray]:
+    """One scalar measurement update, as new arrays: state and covariance.
+
+    Args:
+        x: prior state, (8,).
+        P: prior covariance, (8, 8), symmetric.
+        c: ``P h`` for the measurement's row ``h``, (8,).
+        s: the innovation variance ``h'P h + r`` (``r``: the measurement's noise variance).
+        innovation: ``z - h'x``.
+
+    Returns:
+        ``x + K innovation`` with the gain ``K = c / s``, and the Joseph form
+        ``(I - K h') P (I - K h')' + r K K'``. With ``h'P = c'`` and ``h'c + r = s`` it
+        expands to ``P - K c' - c K' + s K K'``, computed elementwise as
+        ``(P[a, b] - (K[a] c[b] + K[b] c[a])) + (K[a] K[b]) s``: symmetric in ``a, b``
+        operand by operand, so a symmetric ``P`` stays exactly symmetric. (The Joseph
+        form rather than the shorter ``P - K c'``: for any gain it is a congruence of
+        ``P`` plus a positive term, so the rounding error of ``K`` enters only at second
+        order, and ``P`` stays positive definite over long runs.)
+    """
+    K = c / s
+    Kc = np.multiply.outer(K, c)
+    return x + K * innovation, (P - (Kc + Kc.T)) + np.multiply.outer(K, K) * s
+
+
 @dataclass(slots=True)
 class _Entry:
     """One step of the filter's history: what was done at ``time_s`` and its posterior."""
@@ -100,22 +192,20 @@ class PositionFilter:
         self.P = np.eye(N_STATES)
         self.time_s = 0.0
         self._history: list[_Entry] = []
-        self._fq_cache: dict[float, tuple[NDArray, NDArray]] = {}
-        self._last_dt = math.nan  # the dt of the last transition built, and it
-        self._last_fq: tuple[NDArray, NDArray] | None = None
+        self._fq_cache: dict[float, Transition] = {}
+        self._last_dt = math.nan  # the dt of the last transition looked up, and it
+        self._last_fq: Transition | None = None
         c = config
-        self._H_gps = np.zeros((6, N_STATES))
-        self._H_gps[0:6, 0:6] = np.eye(6)
-        self._R_gps = np.diag(
+        # Noise variances of the GPS' components (position E, N, U, velocity E, N, U),
+        # m^2 and (m/s)^2, and of the barometer, m^2: the measurement noise covariances
+        # are diagonal, which is what lets the components be fused one at a time.
+        self._r_gps = (
             [c.gps_pos_std_h_m**2] * 2
             + [c.gps_pos_std_v_m**2]
             + [c.gps_vel_std_h_m_s**2] * 2
             + [c.gps_vel_std_v_m_s**2]
         )
-        self._H_baro = np.zeros((1, N_STATES))
-        self._H_baro[0, 2] = 1.0
-        self._H_baro[0, _BB] = 1.0
-        self._R_baro = np.array([[c.baro_std_m**2]])
+        self._r_baro = c.baro_std_m**2
         self.dropped_fixes = 0
 
     # -- state -----------------------------------------------------------------------
@@ -217,14 +307,13 @@ class PositionFilter:
         if kind == "predict":
             self._predict(*payload)
         elif kind == "baro":
-            z = np.array([payload[0]])
-            self._update(z, self._H_baro, self._R_baro)
+            self._update_baro(payload[0])
         elif kind == "gps":
-            self._update(payload[0], self._H_gps, self._R_gps)
+            self._update_gps(payload[0])
         else:  # "init" is only ever a rewind point
             raise AssertionError(kind)
 
-    def _transition(self, dt: float) -> tuple[NDArray, NDArray]:
+    def _transition(self, dt: float) -> Transition:
         if dt == self._last_dt:
             # The IMU period, nearly always: skip the rounding and the dictionary.
             return self._last_fq
@@ -234,10 +323,6 @@ class PositionFilter:
             self._last_dt, self._last_fq = dt, cached
             return cached
         c = self.config
-        F = np.eye(N_STATES)
-        F[0:3, 3:6] = dt * np.eye(3)
-        F[2, _BA] = -0.5 * dt * dt
-        F[5, _BA] = -dt
         q = c.accel_psd_m2_s3
         Q = np.zeros((N_STATES, N_STATES))
         for i in range(3):
@@ -246,10 +331,12 @@ class PositionFilter:
             Q[3 + i, 3 + i] = q * dt
         Q[_BA, _BA] = c.accel_bias_rw_m_s2_rts**2 * dt
         Q[_BB, _BB] = c.baro_bias_rw_m_rts**2 * dt
+        Q.flags.writeable = False
+        tr = Transition(dt, -0.5 * dt * dt, -dt, Q)
         if len(self._fq_cache) < 64:
-            self._fq_cache[key] = (F, Q)
-        self._last_dt, self._last_fq = dt, (F, Q)
-        return F, Q
+            self._fq_cache[key] = tr
+        self._last_dt, self._last_fq = dt, tr
+        return tr
 
     def _predict(self, dt: float, accel_world_m_s2: NDArray) -> None:
         if dt == 0.0:
@@ -263,16 +350,20 @@ class PositionFilter:
             px + (vx * dt + 0.5 * ax * dt * dt), py + (vy * dt + 0.5 * ay * dt * dt),
             pz + (vz * dt + 0.5 * az * dt * dt), vx + ax * dt, vy + ay * dt, vz + az * dt, ba, bb,
         ])
-        F, Q = self._transition(dt)
-        # np.dot rather than @: the same BLAS product, with less overhead per call.
-        self.P = np.dot(np.dot(F, self.P), F.T) + Q
+        self.P = predict_covariance(self.P, self._transition(dt))
 
-    def _update(self, z: NDArray, H: NDArray, R: NDArray) -> None:
-        P = self.P
-        PHt = P @ H.T
-        S = H @ PHt + R
-        K = np.linalg.solve(S, PHt.T).T
-        self.x = self.x + K @ (z - H @ self.x)
-        # Joseph form: stays symmetric positive definite through thousands of updates.
-        I_KH = _EYE - K @ H
-        self.P = I_KH @ P @ I_KH.T + K @ R @ K.T
+    def _update_baro(self, alt_m: float) -> None:
+        """Fuse ``z = p_up + b_baro``: the row ``h = e_2 + e_7``."""
+        P, x = self.P, self.x
+        c = P[:, 2] + P[:, _BB]  # P h
+        s = float(c[2] + c[_BB]) + self._r_baro  # h'P h + r
+        self.x, self.P = fuse_scalar(x, P, c, s, alt_m - float(x[2] + x[_BB]))
+
+    def _update_gps(self, z: NDArray) -> None:
+        """Fuse a fix ``z = [p, v]`` component by component: the rows ``h = e_i``, i < 6."""
+        x, P = self.x, self.P
+        for i in range(N_GPS):
+            # P e_i is the column i; e_i'P e_i + r its diagonal element plus the noise.
+            x, P = fuse_scalar(x, P, P[:, i], float(P[i, i]) + self._r_gps[i], float(z[i] - x[i]))
+        self.x, self.P = x, P
+

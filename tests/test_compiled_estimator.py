@@ -13,15 +13,13 @@ the history), a 3.6 s GPS outage (more than two tilt windows: the tilt aiding st
 restarts), a velocity glitch (a tilt window beyond ``MAX_ERROR_RAD``, rejected) and one
 fix delivered 0.8 s late (older than the 0.5 s history: dropped).
 
-Tolerances. Both sides run the same float64 operations in the same order, through the
-same BLAS/LAPACK routines (numpy's and scipy's bundled OpenBLAS builds may still pick
-different kernels, a few ulps per product) and the filters are stable, so differences
-stay at rounding: positions of tens of metres carry ulps of 4e-15 m, and after 10^4
-steps of a contracting filter a few hundred ulps at most. The bounds below (1e-9 m,
-1e-9 m/s, 1e-12 for the quaternion, rad/s for the rates) are orders of magnitude above
-that and orders below any modelling difference (a missed branch moves the estimate by
-millimetres at least). Measured where this was written (numpy 2.4 with OpenBLAS 0.3.31,
-scipy 1.17 with 0.3.30, numba 0.68): no difference at all, bit for bit.
+Tolerances: none. Both sides run the same float64 operations in the same order, with no
+BLAS or LAPACK (the prediction is row and column updates, the measurements are fused one
+scalar at a time), no fused multiply-adds, and the same correctly rounded square roots
+and C library ``sin``/``cos``: every published estimate, the filters' full states and
+the history's posteriors must be equal bit for bit. (The one documented departure,
+numba's ``round(dt, 9)``, needs a ``dt`` within an ulp of a half-nanosecond boundary,
+which the stream's IMU periods are not.)
 """
 
 import math
@@ -34,6 +32,7 @@ from numba import njit
 from planner.geodesy import LocalENU
 from sim.compiled.estimator import (
     _KINDS,
+    C_FQ_CUR,
     C_FQ_LEN,
     C_HIST_HEAD,
     C_IMP_HEAD,
@@ -45,6 +44,9 @@ from sim.compiled.estimator import (
     EST_SIZE,
     EST_T,
     EST_VEL,
+    FQ_CACHE_SIZE,
+    FQ_UNCACHED,
+    S_LAST_DT,
     S_RATE_UNTIL,
     BufferOverflowError,
     CompiledEstimator,
@@ -72,10 +74,11 @@ OUTAGE_S = (20.0, 23.6)  # no fix valid in [start, end): 3.6 s, more than two ti
 GLITCH_FIX_S = 12.0  # this fix's velocity is off by 3 m/s: its tilt window is rejected
 STALE_FIX_S, STALE_DELAY_STEPS = 30.0, 400  # delivered 0.8 s late: older than the history
 
-POS_TOL_M = 1e-9
-VEL_TOL_M_S = 1e-9
-QUAT_TOL = 1e-12
-OMEGA_TOL_RAD_S = 1e-12
+# Bit for bit: see the module's docstring.
+POS_TOL_M = 0.0
+VEL_TOL_M_S = 0.0
+QUAT_TOL = 0.0
+OMEGA_TOL_RAD_S = 0.0
 
 
 def _config():
@@ -179,6 +182,31 @@ def _diff(a, b):
     return float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
 
 
+def _assert_same_filter_state(comp, nav):
+    """The position filters' complete states are equal: state, covariance (exactly
+    symmetric), history (times, kinds, posteriors), transition cache and current
+    transition."""
+    k, pos = comp.kernel, nav.position
+    np.testing.assert_array_equal(k.x, pos.x)
+    np.testing.assert_array_equal(k.P, pos.P)
+    np.testing.assert_array_equal(k.P, k.P.T)
+    np.testing.assert_array_equal(comp.pos_std_m, pos.pos_std_m)
+    h = pos._history
+    assert comp.history_len == len(h)
+    slots = [(k.counts[C_HIST_HEAD] + i) % k.hist_t.shape[0] for i in range(len(h))]
+    assert [k.hist_t[j] for j in slots] == [e.time_s for e in h]
+    assert [_KINDS[e.kind] for e in h] == [k.hist_kind[j] for j in slots]
+    for j, e in zip(slots, h):
+        np.testing.assert_array_equal(k.hist_x[j], e.x)
+        np.testing.assert_array_equal(k.hist_P[j], e.P)
+    assert list(k.fq_key[:k.counts[C_FQ_LEN]]) == list(pos._fq_cache)
+    assert k.scalars[S_LAST_DT] == pos._last_dt or (math.isnan(pos._last_dt) and math.isnan(k.scalars[S_LAST_DT]))
+    tr, cur = pos._last_fq, k.counts[C_FQ_CUR]
+    if tr is not None:
+        assert list(k.fq_tr[cur]) == [tr.pos_vel, tr.pos_acc, tr.vel_acc]
+        np.testing.assert_array_equal(k.fq_Q[cur], tr.Q)
+
+
 def test_compiled_estimator_publishes_the_reference_estimate_at_every_step():
     nav, start = _aligned_reference()
     t0 = time.perf_counter()
@@ -221,25 +249,17 @@ def test_compiled_estimator_publishes_the_reference_estimate_at_every_step():
     assert worst["quat"] <= QUAT_TOL
     assert worst["omega"] <= OMEGA_TOL_RAD_S
     assert worst["bias"] <= OMEGA_TOL_RAD_S
-    assert worst["weight"] <= 1e-12
-    assert worst["rate"] <= 1e-15
+    assert worst["weight"] == 0.0
+    assert worst["rate"] == 0.0
 
     # The filters' full states agree at the end too.
+    _assert_same_filter_state(comp, nav)
     k = comp.kernel
-    assert _diff(k.x, nav.position.x) <= POS_TOL_M
-    assert _diff(k.P, nav.position.P) <= 1e-12
-    assert _diff(comp.pos_std_m, nav.position.pos_std_m) <= 1e-12
-    h = nav.position._history
-    assert comp.history_len == len(h)
-    slots = [(k.counts[C_HIST_HEAD] + i) % k.hist_t.shape[0] for i in range(len(h))]
-    assert [k.hist_t[j] for j in slots] == [e.time_s for e in h]
-    assert [_KINDS[e.kind] for e in h] == [k.hist_kind[j] for j in slots]
-    assert list(k.fq_key[:k.counts[C_FQ_LEN]]) == list(nav.position._fq_cache)
     tilt = nav.tilt_aiding
     assert comp.impulses_len == len(tilt._impulses)
     assert k.imp_t[k.counts[C_IMP_HEAD]] == tilt._impulses[0][0]
     assert k.scalars[S_RATE_UNTIL] == tilt._rate_until_s
-    assert _diff(k.tilt_error, tilt.last_error_world_rad) <= 1e-15
+    np.testing.assert_array_equal(k.tilt_error, tilt.last_error_world_rad)
 
     # The branches were exercised, on both sides alike.
     assert comp.dropped_fixes == nav.position.dropped_fixes == 1
@@ -268,6 +288,35 @@ def test_a_copy_made_at_the_alignment_instant_agrees_too():
         assert _diff(c.vel_enu_m_s, e.vel_enu_m_s) <= VEL_TOL_M_S
         assert _diff(c.quat_wxyz, e.quat_wxyz) <= QUAT_TOL
         assert _diff(c.omega_body_rad_s, e.omega_body_rad_s) <= OMEGA_TOL_RAD_S
+    _assert_same_filter_state(comp, nav)
+
+
+def test_a_copy_with_a_full_transition_cache_agrees_too():
+    """The reference's transition cache filled (64 distinct IMU periods) and one
+    transition built past it, uncached: the copy takes both, and the next distinct
+    period is built uncached on both sides alike."""
+    nav, start = _aligned_reference()
+    pos = nav.position
+    a = np.array([0.01, -0.02, 0.03])
+    t = pos.time_s
+    for i in range(FQ_CACHE_SIZE - len(pos._fq_cache) + 1):
+        t += 1e-6 * (i + 1)  # distinct dts (keys a microsecond apart), 2 ms in all
+        pos.predict(t, a)
+    assert len(pos._fq_cache) == FQ_CACHE_SIZE and pos._last_fq not in pos._fq_cache.values()
+    comp = CompiledEstimator.from_navigation(nav, MAX_RATE_HZ)
+    assert comp.kernel.counts[C_FQ_CUR] == FQ_UNCACHED
+    _assert_same_filter_state(comp, nav)
+    while STREAM[start].imu is None or STREAM[start].imu.time_s <= t:
+        start += 1
+    slots = []
+    for r in STREAM[start:start + 500]:  # the first period is a new one, then 0.004 s (cached)
+        nav.update(r)
+        comp.update(r)
+        for name in ("pos_enu_m", "vel_enu_m_s", "quat_wxyz", "omega_body_rad_s"):
+            np.testing.assert_array_equal(getattr(comp.state, name), getattr(nav.state, name))
+        slots.append(int(comp.kernel.counts[C_FQ_CUR]))
+    _assert_same_filter_state(comp, nav)
+    assert slots[0] == FQ_UNCACHED and slots[-1] < FQ_CACHE_SIZE
 
 
 @njit(cache=True)

@@ -231,3 +231,148 @@ def test_gps_tilt_aiding_skips_a_window_without_imu_samples() -> None:
     aiding.add_fix(3.0, np.zeros(3), 3.11)
     rate = aiding.correction_rate_world_rad_s(3.2)
     assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
+
+
+# -- the position filter's arithmetic (sim/position_filter.py) ------------------------
+
+class _BatchPositionFilter:
+    """The textbook forms the position filter's arithmetic replaces, for comparison:
+    ``F P F' + Q`` as matrix products, and a measurement update with the gain from a
+    linear solve, ``K = P H' (H P H' + R)^-1``, and the Joseph form
+    ``(I - K H) P (I - K H)' + K R K'``."""
+
+    @staticmethod
+    def predict_covariance(P, tr):
+        F = np.eye(8)
+        F[0:3, 3:6] = tr.pos_vel * np.eye(3)
+        F[2, 6], F[5, 6] = tr.pos_acc, tr.vel_acc
+        return F @ P @ F.T + tr.Q
+
+    @staticmethod
+    def update(x, P, z, H, R):
+        PHt = P @ H.T
+        K = np.linalg.solve(H @ PHt + R, PHt.T).T
+        I_KH = np.eye(8) - K @ H
+        return x + K @ (z - H @ x), I_KH @ P @ I_KH.T + K @ R @ K.T
+
+
+def _position_filter():
+    from sim.position_filter import PositionFilter, PositionFilterConfig
+
+    return PositionFilter(PositionFilterConfig(), 9.81)
+
+
+def _gps_and_baro_models(pf):
+    H_gps = np.hstack([np.eye(6), np.zeros((6, 2))])
+    H_baro = np.zeros((1, 8))
+    H_baro[0, 2] = H_baro[0, 7] = 1.0
+    return (H_gps, np.diag(pf._r_gps)), (H_baro, np.array([[pf._r_baro]]))
+
+
+def _random_covariance(rng):
+    """A random SPD 8x8 covariance: a random correlation matrix scaled by standard
+    deviations from 0.01 to 3 (the filter's range: m, m/s, m/s^2)."""
+    A = rng.standard_normal((8, 8))
+    C = A @ A.T + 0.5 * np.eye(8)
+    d = np.sqrt(np.diag(C))
+    std = np.exp(rng.uniform(math.log(0.01), math.log(3.0), 8))
+    return C / np.outer(d, d) * np.outer(std, std)
+
+
+def test_sequential_scalar_updates_equal_the_batch_update():
+    """The GPS fix fused one component at a time (diagonal R) and the barometer's scalar
+    update give the batch update's state and covariance, to 1e-12 relative, on random
+    SPD covariances (in exact arithmetic they are equal)."""
+    pf = _position_filter()
+    (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
+    worst_x = worst_P = 0.0
+    for seed in range(100):
+        rng = np.random.default_rng(seed)
+        P = _random_covariance(rng)
+        x = 30.0 * rng.standard_normal(8)
+        z = x[:6] + 3.0 * rng.standard_normal(6)
+        for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: pf._update_gps(z)),
+                                    (z[2:3], H_baro, R_baro, lambda: pf._update_baro(float(z[2])))):
+            pf.x, pf.P = x.copy(), P.copy()
+            fuse()
+            x_b, P_b = _BatchPositionFilter.update(x, P, z_batch, H, R)
+            worst_x = max(worst_x, np.max(np.abs(pf.x - x_b)) / np.max(np.abs(x_b)))
+            worst_P = max(worst_P, np.max(np.abs(pf.P - P_b)) / np.max(np.abs(P_b)))
+    assert worst_x <= 1e-12
+    assert worst_P <= 1e-12
+
+
+def test_structured_prediction_equals_the_matrix_product():
+    """``predict_covariance`` (row and column updates) is ``F P F' + Q`` to rounding, and
+    exactly symmetric."""
+    from sim.position_filter import predict_covariance
+
+    pf = _position_filter()
+    for seed, dt in enumerate((0.004, 0.002, 0.0037, 0.1)):
+        P = _random_covariance(np.random.default_rng(seed))
+        tr = pf._transition(dt)
+        got = predict_covariance(P, tr)
+        want = _BatchPositionFilter.predict_covariance(P, tr)
+        np.testing.assert_array_equal(got, got.T)
+        assert np.max(np.abs(got - want)) <= 1e-14 * np.max(np.abs(want))
+
+
+def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
+    """Two minutes at 250 Hz (30 000 predictions, 6 000 barometer updates, 500 GPS fixes,
+    a 20 s GPS outage), fixes delivered 0.11 s late and replayed: ``P`` stays exactly
+    symmetric (the prediction mirrors its upper triangle, the scalar updates are
+    symmetric operand by operand) and positive definite. Each step agrees with the
+    textbook batch formulas (matrix products, linear solve) from the same prior to
+    1e-12 relative, and replaying the late fixes ends on exactly the estimate of fusing
+    them on time."""
+    pf = _position_filter()  # fixes delivered late, replayed
+    seq = _position_filter()  # the same fixes fused on time, checked step by step
+    (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
+    rng = np.random.default_rng(3)
+    home = np.array([10.0, -5.0, 20.0])
+    pf.initialise(0.0, home)
+    seq.initialise(0.0, home)
+    dt, latency = 0.004, 0.11
+    pending = []
+    min_eig = math.inf
+    worst = {"predict": 0.0, "x": 0.0, "P": 0.0}
+
+    def rel(a, b):
+        return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+    for n in range(1, 30_001):
+        t = n * dt
+        a_world = np.array([0.3 * math.sin(0.2 * t), 0.2 * math.cos(0.3 * t), 0.1 * math.sin(t)])
+        a_world += 0.05 * rng.standard_normal(3)
+        P_prior = seq.P
+        pf.predict(t, a_world)
+        seq.predict(t, a_world)
+        worst["predict"] = max(worst["predict"],
+                               rel(seq.P, _BatchPositionFilter.predict_covariance(P_prior, seq._last_fq)))
+        xb, Pb = seq.x, seq.P
+        if n % 5 == 0:
+            alt = home[2] + 0.1 * rng.standard_normal()
+            pf.update_baro(t, alt)
+            seq.update_baro(t, alt)
+            xb, Pb = _BatchPositionFilter.update(xb, Pb, np.array([alt]), H_baro, R_baro)
+        if n % 50 == 0 and not 60.0 <= t < 80.0:
+            z = np.concatenate([home + 2.0 * rng.standard_normal(3), 0.05 * rng.standard_normal(3)])
+            pending.append((t + latency, t, z))
+            seq.update_gps(t, z[:3], z[3:])
+            xb, Pb = _BatchPositionFilter.update(xb, Pb, z, H_gps, R_gps)
+        worst["x"] = max(worst["x"], rel(seq.x, xb))
+        worst["P"] = max(worst["P"], rel(seq.P, Pb))
+        while pending and pending[0][0] <= t + 1e-9:
+            _, t_valid, z = pending.pop(0)
+            pf.update_gps(t_valid, z[:3], z[3:])
+        if n % 100 == 0:
+            for P in (pf.P, seq.P):
+                assert np.array_equal(P, P.T)
+                min_eig = min(min_eig, float(np.linalg.eigvalsh(P)[0]))
+    for _, t_valid, z in pending:  # the last ones, still within the history
+        pf.update_gps(t_valid, z[:3], z[3:])
+    assert min_eig > 0.0
+    assert worst["predict"] <= 1e-14 and worst["x"] <= 1e-12 and worst["P"] <= 1e-12, worst
+    assert pf.dropped_fixes == 0
+    np.testing.assert_array_equal(pf.x, seq.x)
+    np.testing.assert_array_equal(pf.P, seq.P)

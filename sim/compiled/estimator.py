@@ -18,18 +18,18 @@ the IMU rate without the interpreter:
   as ``EST_*``.
 
 All state lives in :class:`EstimatorKernel`, a named tuple of numpy arrays passed as one
-argument; :class:`CompiledEstimator` builds it from an aligned reference estimator
-(alignment stays in Python) and offers the reference's ``update(readings)`` for tests.
+argument to the entry points above; :class:`CompiledEstimator` builds it from an aligned
+reference estimator (alignment stays in Python) and offers the reference's
+``update(readings)`` for tests.
 
-Numerical equivalence. Each formula is written with the reference's operation order on
-float64, without fastmath (no contraction into fused multiply-adds, no reassociation).
-Where the reference calls BLAS or LAPACK (numpy's ``dot``, ``@``, ``linalg.solve``,
-``linalg.norm``), this module calls numba's ``np.dot`` (and dgesv, :func:`_solve`) on
-arrays of the same shapes and memory layouts, which go to the same routines (dgemm,
-dgemv, ddot, dgesv, with the same transposition flags) of the OpenBLAS that scipy
-bundles (numpy bundles its own build: on the machine this was written on, 0.3.31 and
-0.3.30, which give the same bits; a future pair may differ by ulps, which the tests'
-tolerances allow). Where the reference uses ``math.hypot`` (CPython's own correctly
+Numerical equivalence. The reference is plain float64 arithmetic, elementwise or on
+Python floats, with no BLAS or LAPACK (the Kalman filter's prediction is a few row and
+column updates, its measurements are fused one scalar at a time: see
+:mod:`sim.position_filter`). Each formula is written here with the reference's operands
+and operation order, without fastmath (no contraction into fused multiply-adds, no
+reassociation), so both round identically: the estimates agree bit for bit. The square
+roots are IEEE's (correctly rounded on both sides); ``sin`` and ``cos`` are the C
+library's on both sides; where the reference uses ``math.hypot`` (CPython's own correctly
 rounded algorithm, not the C library's), :func:`controllers.compiled.hypot2`, the
 controller's port, is used. Divisions follow IEEE (``error_model="numpy"``), as the
 reference's numpy arrays do. The one known departure: the transition cache's key
@@ -37,6 +37,14 @@ reference's numpy arrays do. The one known departure: the transition cache's key
 correctly rounded decimal rounding only for a ``dt`` within an ulp of a half-nanosecond
 boundary (then a transition built for a ``dt`` a nanosecond away is used or not: a
 change of order 1e-9 relative in F and Q).
+
+Structure. numba reference-counts the arrays a compiled function receives (an atomic
+increment at its entry and a decrement at its exit, for each member of a tuple): the
+helpers below never receive the kernel, only the few arrays they use, unpacked by the
+entry points, and scalars; the ring-buffer arithmetic is written inline; and the helpers
+are inlined into the entry points at numba's IR level (``inline="always"``). An IMU
+sample is thus a single compiled call, :func:`est_propagate`, which allocates nothing
+and calls nothing but the controller's :func:`controllers.compiled.hypot2` (on floats).
 
 Capacities. The reference keeps its history and impulses in growable containers; here
 they are ring buffers sized from the configuration's horizons times ``max_rate_hz`` (the
@@ -51,8 +59,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, types
-from numba.np.linalg import F_INT_nptype, _LAPACK
+from numba import njit
 from numpy.typing import NDArray
 
 import controllers.compiled as compiled_controller
@@ -60,9 +67,15 @@ from controllers.compiled import hypot2
 from sim.attitude_filter import GpsTiltAiding
 from sim.compiled.jit import njit_cached
 from sim.estimator import NavigationEstimator
-from sim.position_filter import N_STATES
+from sim.position_filter import N_GPS, N_STATES
 from sim.sensors import SensorReadings
 from sim.state import VehicleState
+
+# The state's and the GPS' sizes, as literals: a global of another module would be
+# frozen into the cached machine code without invalidating it when that module changes.
+NX = 8
+NZ_GPS = 6
+assert (NX, NZ_GPS) == (N_STATES, N_GPS), "sim.position_filter's layout changed: update this module"
 
 # -- the published estimate ------------------------------------------------------------
 
@@ -94,7 +107,8 @@ P_ACCEL_PSD = 14  # accel_psd_m2_s3, (m/s^2)^2/Hz
 P_ACCEL_BIAS_RW = 15  # accel_bias_rw_m_s2_rts, m/s^2/sqrt(s)
 P_BARO_BIAS_RW = 16  # baro_bias_rw_m_rts, m/sqrt(s)
 P_SIN_MAX_TILT = 17  # sin(GpsTiltAiding.MAX_ERROR_RAD)
-N_PARAMS = 18
+P_R_BARO = 18  # barometer noise variance, m^2 (PositionFilter._r_baro)
+N_PARAMS = 19
 
 # ``scalars``: mutable float state, float64[N_SCALARS].
 S_IMU_T = 0  # time of the last IMU sample, s (NavigationEstimator._last_imu_s)
@@ -117,7 +131,8 @@ C_DROPPED = 7  # PositionFilter.dropped_fixes
 C_REPLAYED = 8  # delayed fixes inserted into the history and replayed (diagnostic)
 C_TILT_ACCEPTED = 9  # tilt windows that set a correction rate (diagnostic)
 C_TILT_REJECTED = 10  # tilt windows beyond MAX_ERROR_RAD (diagnostic)
-N_COUNTS = 11
+C_FQ_CUR = 11  # slot of PositionFilter._last_fq in fq_tr and fq_Q (-1: none yet)
+N_COUNTS = 12
 
 # History entry kinds (PositionFilter._Entry.kind).
 KIND_INIT = 0
@@ -132,8 +147,12 @@ TILT_NONE = 0  # None: no recent window, the filter runs unaided
 TILT_ZERO = 1  # zeros: aided gain, no correction
 TILT_RATE = 2  # the window's correction rate
 
-# PositionFilter._transition's cache holds at most this many transitions.
+# PositionFilter._transition's cache holds at most this many transitions; the kernel's
+# arrays have one slot more, for a transition built once the cache is full.
 FQ_CACHE_SIZE = 64
+FQ_UNCACHED = FQ_CACHE_SIZE
+# Slots of a transition (sim.position_filter.Transition) in fq_tr.
+TR_POS_VEL, TR_POS_ACC, TR_VEL_ACC = 0, 1, 2
 
 # Ring buffer sizing: GpsTiltAiding.add_imu keeps two windows plus this, s.
 IMPULSE_EXTRA_S = 0.5
@@ -142,21 +161,17 @@ ENTRIES_PER_STEP = 3
 # Margin on the steps a horizon spans (clock rounding, uneven sensor periods).
 CAPACITY_MARGIN = 1.25
 
-# numba's binding of LAPACK's dgesv (scipy's), the one behind its np.linalg.solve.
-_dgesv = _LAPACK().numba_xgesv(types.float64)
-_KIND_DOUBLE = ord("d")  # numba's LAPACK kind code for float64
-
 
 class BufferOverflowError(RuntimeError):
     """A compiled estimator's ring buffer is full (its ``max_rate_hz`` was too low)."""
 
 
 class EstimatorKernel(NamedTuple):
-    """All parameters and state of a compiled estimator: one argument for the njit functions.
+    """All parameters and state of a compiled estimator: one argument for the entry points.
 
     Scalars are in ``params`` (``P_*``), ``scalars`` (``S_*``) and ``counts`` (``C_*``);
-    vectors and matrices in their own arrays, with the reference's shapes (numba's BLAS
-    calls need contiguous arrays). Ring buffers are indexed ``(head + i) % capacity``.
+    vectors and matrices in their own arrays, with the reference's shapes. Ring buffers
+    are indexed ``(head + i) % capacity``.
     """
 
     params: NDArray  # float64[N_PARAMS]
@@ -172,7 +187,6 @@ class EstimatorKernel(NamedTuple):
     window_vel: NDArray  # velocity at the tilt window's start, m/s, (3,)
     tilt_rate: NDArray  # GpsTiltAiding._rate_world, rad/s, (3,)
     tilt_error: NDArray  # GpsTiltAiding.last_error_world_rad, (3,)
-    zeros3: NDArray  # the zero correction rate (never written), (3,)
     x: NDArray  # Kalman state, (8,)
     P: NDArray  # its covariance, (8, 8)
     hist_t: NDArray  # history: entry times, s, (H,)
@@ -183,18 +197,10 @@ class EstimatorKernel(NamedTuple):
     imp_t: NDArray  # specific-force impulses: sample times, s, (I,)
     imp_v: NDArray  # R_est f dt, ENU, m/s, (I, 3)
     fq_key: NDArray  # transition cache: round(dt, 9), s, (64,)
-    fq_F: NDArray  # (64, 8, 8)
-    fq_Q: NDArray  # (64, 8, 8)
-    last_F: NDArray  # the transition of _last_dt, (8, 8)
-    last_Q: NDArray  # (8, 8)
-    H_gps: NDArray  # (6, 8)
-    R_gps: NDArray  # (6, 6)
-    H_baro: NDArray  # (1, 8)
-    R_baro: NDArray  # (1, 1)
-    eye: NDArray  # identity, (8, 8)
-    rot: NDArray  # scratch: rotation matrix, (3, 3)
-    vec3: NDArray  # scratch: 3-vectors, (4, 3)
-    mat8: NDArray  # scratch: 8x8 products, (2, 8, 8)
+    fq_tr: NDArray  # the transitions' F elements (TR_*), (65, 3)
+    fq_Q: NDArray  # and process noise, (65, 8, 8)
+    r_gps: NDArray  # GPS noise variances, position (m^2) and velocity ((m/s)^2), (6,)
+    work: NDArray  # scratch of the scalar updates: P h and the gain, (2, 8)
 
 
 def history_capacity(history_s: float, max_rate_hz: float) -> int:
@@ -210,182 +216,182 @@ def impulse_capacity(window_s: float, max_rate_hz: float) -> int:
     return math.ceil((2.0 * window_s + IMPULSE_EXTRA_S) * max_rate_hz * CAPACITY_MARGIN) + 2
 
 
-# -- small numerical helpers --------------------------------------------------------------
+# -- small numerical helpers (floats in, floats out) -------------------------------------
+#
+# All helpers are inlined into their callers (inline="always"; see the module's docstring).
 
 
-@njit(cache=True, error_model="numpy")
-def _copy(dst, src):
-    """``dst[:] = src`` for 1-d arrays of the same length (a loop: slice assignment
-    costs numba seconds of compilation for its shape checks)."""
-    for i in range(dst.shape[0]):
-        dst[i] = src[i]
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotation_rows(qw, qx, qy, qz):
+    """``sim.attitude_filter.rotation_rows``: R(q), world <- body, row by row (9 floats)."""
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy),
+    )
 
 
-@njit(cache=True, error_model="numpy")
-def _copy2(dst, src):
-    """``dst[:, :] = src`` for 2-d arrays of the same shape."""
-    for i in range(dst.shape[0]):
-        for j in range(dst.shape[1]):
-            dst[i, j] = src[i, j]
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotate(R, x, y, z):
+    """``sim.attitude_filter.rotate``: ``R v``, each row's products summed left to right."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
 
 
-@njit(cache=True, error_model="numpy")
-def _rotmat(q, R):
-    """``sim.rotations.quat_to_rotmat(q)`` into ``R`` (3, 3), element by element."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - w * z)
-    R[0, 2] = 2.0 * (x * z + w * y)
-    R[1, 0] = 2.0 * (x * y + w * z)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - w * x)
-    R[2, 0] = 2.0 * (x * z - w * y)
-    R[2, 1] = 2.0 * (y * z + w * x)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotate_back(R, x, y, z):
+    """``sim.attitude_filter.rotate_back``: ``R' v``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _norm3(x, y, z):
+    """``sim.attitude_filter.norm3``: ``sqrt((x x + y y) + z z)``."""
+    return math.sqrt(x * x + y * y + z * z)
 
 
 # -- attitude: GpsTiltAiding ---------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def _tilt_rate_mode(k, time_s):
-    """``GpsTiltAiding.correction_rate_world_rad_s(time_s)`` as ``TILT_*`` (the rate
-    itself is ``k.tilt_rate`` for TILT_RATE, ``k.zeros3`` for TILT_ZERO)."""
-    until = k.scalars[S_RATE_UNTIL]
-    if time_s > until + k.params[P_TILT_WINDOW]:
-        return TILT_NONE
-    if time_s > until:
-        return TILT_ZERO
-    return TILT_RATE
+@njit(cache=True, error_model="numpy", inline="always")
+def _tilt_add_imu(imp_t, imp_v, counts, window_s, time_s, fx, fy, fz, dt_s):
+    """``GpsTiltAiding.add_imu``: record ``f_world dt`` (ENU, m/s), forget the old ones.
 
-
-@njit(cache=True, error_model="numpy")
-def _tilt_add_imu(k, time_s, f_world, dt_s):
-    """``GpsTiltAiding.add_imu``: record ``f_world dt`` (ENU, m/s), forget the old ones."""
-    c = k.counts
-    cap = k.imp_t.shape[0]
-    n = c[C_IMP_LEN]
+    Args:
+        imp_t, imp_v: the impulses' ring buffer (kernel's ``imp_t``, ``imp_v``).
+        counts: the kernel's ``counts`` (C_IMP_HEAD, C_IMP_LEN).
+        window_s: the tilt window, s.
+        time_s: the sample's time, s.
+        fx, fy, fz: the specific force in the estimated world frame, m/s^2.
+        dt_s: the IMU period, s.
+    """
+    cap = imp_t.shape[0]
+    n = counts[C_IMP_LEN]
     if n == cap:
         raise BufferOverflowError("compiled estimator: the tilt aiding's impulse buffer is full "
                                   "(max_rate_hz too low for the IMU rate)")
-    j = (c[C_IMP_HEAD] + n) % cap
-    k.imp_t[j] = time_s
-    for i in range(3):
-        k.imp_v[j, i] = f_world[i] * dt_s
+    head = counts[C_IMP_HEAD]
+    j = (head + n) % cap
+    imp_t[j] = time_s
+    imp_v[j, 0] = fx * dt_s
+    imp_v[j, 1] = fy * dt_s
+    imp_v[j, 2] = fz * dt_s
     n += 1
-    horizon = time_s - 2.0 * k.params[P_TILT_WINDOW] - 0.5
-    head = c[C_IMP_HEAD]
-    while n > 0 and k.imp_t[head] < horizon:
+    horizon = time_s - 2.0 * window_s - 0.5
+    while n > 0 and imp_t[head] < horizon:
         head = (head + 1) % cap
         n -= 1
-    c[C_IMP_HEAD] = head
-    c[C_IMP_LEN] = n
+    counts[C_IMP_HEAD] = head
+    counts[C_IMP_LEN] = n
 
 
 @njit(cache=True, error_model="numpy")
-def _tilt_add_fix(k, time_s, vel, now_s):
-    """``GpsTiltAiding.add_fix``: a GPS velocity (body origin, ENU, m/s, (3,)) valid at
-    ``time_s``, delivered at ``now_s``."""
-    p, sc, c = k.params, k.scalars, k.counts
-    window = p[P_TILT_WINDOW]
-    t0 = sc[S_WINDOW_T]
-    if c[C_HAS_WINDOW] == 0 or time_s - t0 > 2.0 * window or time_s <= t0:
+def _tilt_add_fix(params, scalars, counts, imp_t, imp_v, window_vel, g_up, tilt_rate, tilt_error,
+                  time_s, vx, vy, vz, now_s):
+    """``GpsTiltAiding.add_fix``: a GPS velocity (body origin, ENU, m/s) valid at
+    ``time_s``, delivered at ``now_s``. The arrays are the kernel's of the same names."""
+    window = params[P_TILT_WINDOW]
+    t0 = scalars[S_WINDOW_T]
+    if counts[C_HAS_WINDOW] == 0 or time_s - t0 > 2.0 * window or time_s <= t0:
         # First fix, or after an outage: start a new window.
-        sc[S_WINDOW_T] = time_s
-        _copy(k.window_vel, vel)
-        c[C_HAS_WINDOW] = 1
+        scalars[S_WINDOW_T] = time_s
+        window_vel[0], window_vel[1], window_vel[2] = vx, vy, vz
+        counts[C_HAS_WINDOW] = 1
         return
     if time_s - t0 + 1e-9 < window:
         return
     # S: the specific force integrated over (t0, time_s], in the order it was recorded.
-    S = np.zeros(3)
-    cap = k.imp_t.shape[0]
-    head = c[C_IMP_HEAD]
-    for i in range(c[C_IMP_LEN]):
+    s0 = s1 = s2 = 0.0
+    cap = imp_t.shape[0]
+    head = counts[C_IMP_HEAD]
+    for i in range(counts[C_IMP_LEN]):
         j = (head + i) % cap
-        t = k.imp_t[j]
+        t = imp_t[j]
         if t0 < t <= time_s + 1e-9:
-            S[0] += k.imp_v[j, 0]
-            S[1] += k.imp_v[j, 1]
-            S[2] += k.imp_v[j, 2]
-    T = np.empty(3)
+            s0 += imp_v[j, 0]
+            s1 += imp_v[j, 1]
+            s2 += imp_v[j, 2]
     dtw = time_s - t0
-    for i in range(3):
-        T[i] = vel[i] - k.window_vel[i] + k.g_up[i] * dtw
-    sc[S_WINDOW_T] = time_s
-    _copy(k.window_vel, vel)
-    # np.linalg.norm of a float vector is sqrt(dot(x, x)).
-    den = math.sqrt(np.dot(S, S)) * math.sqrt(np.dot(T, T))
+    # T: the velocity change minus gravity's over the window.
+    T0 = vx - window_vel[0] + g_up[0] * dtw
+    T1 = vy - window_vel[1] + g_up[1] * dtw
+    T2 = vz - window_vel[2] + g_up[2] * dtw
+    scalars[S_WINDOW_T] = time_s
+    window_vel[0], window_vel[1], window_vel[2] = vx, vy, vz
+    den = _norm3(s0, s1, s2) * _norm3(T0, T1, T2)
     if not den > 0.0:
         return  # no IMU sample in the window (or no velocity change): nothing to compare
-    axis = np.empty(3)
-    axis[0] = (S[1] * T[2] - S[2] * T[1]) / den
-    axis[1] = (S[2] * T[0] - S[0] * T[2]) / den
-    axis[2] = 0.0  # tilt only: yaw is the magnetometer's (written after the cross product)
-    if not math.sqrt(np.dot(axis, axis)) <= p[P_SIN_MAX_TILT]:  # NaN rejected too
-        c[C_TILT_REJECTED] += 1
+    a0 = (s1 * T2 - s2 * T1) / den
+    a1 = (s2 * T0 - s0 * T2) / den
+    # The third component of S x T is replaced by 0: tilt only, yaw is the magnetometer's.
+    if not _norm3(a0, a1, 0.0) <= params[P_SIN_MAX_TILT]:  # NaN rejected too
+        counts[C_TILT_REJECTED] += 1
         return
-    _copy(k.tilt_error, axis)
-    gain = p[P_GPS_TILT_GAIN]
-    for i in range(3):
-        k.tilt_rate[i] = gain * axis[i] / window
-    sc[S_RATE_UNTIL] = now_s + window
-    c[C_TILT_ACCEPTED] += 1
+    tilt_error[0], tilt_error[1], tilt_error[2] = a0, a1, 0.0
+    gain = params[P_GPS_TILT_GAIN]
+    tilt_rate[0] = gain * a0 / window
+    tilt_rate[1] = gain * a1 / window
+    tilt_rate[2] = gain * 0.0 / window
+    scalars[S_RATE_UNTIL] = now_s + window
+    counts[C_TILT_ACCEPTED] += 1
 
 
 # -- attitude: MahonyFilter.update -------------------------------------------------------
 
 
-@njit_cached(compiled_controller, error_model="numpy")  # compiles in controllers.compiled.hypot2
-def _mahony_update(k, gyro, accel, dt_s, tilt_mode):
-    """``MahonyFilter.update`` with the held magnetometer sample and the tilt aiding's
-    rate (``tilt_mode``, TILT_*): writes ``k.quat``, ``k.bias`` and the accel weight."""
-    p = k.params
-    q = k.quat
-    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
-    R = k.rot
-    _rotmat(q, R)
+@njit_cached(compiled_controller, error_model="numpy", inline="always")  # compiles in controllers.compiled.hypot2
+def _mahony_update(params, quat, bias, wx, wy, wz, ax, ay, az, has_mag, mx, my, mz, aided, rx, ry, rz, dt_s):
+    """``MahonyFilter.update``: writes ``quat`` (w x y z) and ``bias`` (rad/s), returns the
+    accelerometer's weight (``last_accel_weight``).
+
+    Args:
+        params: the kernel's ``params``.
+        quat, bias: the kernel's attitude and gyro bias (updated).
+        wx, wy, wz: measured angular rate, rad/s.
+        ax, ay, az: measured specific force, m/s^2.
+        has_mag: whether a magnetometer sample is held; mx, my, mz: it, T.
+        aided: whether the GPS tilt aiding runs (its rate is not None); rx, ry, rz: the
+            rate, world axes, rad/s (zeros for TILT_ZERO).
+        dt_s: time since the previous sample, s.
+    """
+    p = params
+    qw, qx, qy, qz = quat[0], quat[1], quat[2], quat[3]
+    R = _rotation_rows(qw, qx, qy, qz)
     # R[2, :] = R^T e_z: the estimated world vertical in body axes.
-    ux = 2.0 * (qx * qz - qw * qy)
-    uy = 2.0 * (qy * qz + qw * qx)
-    uz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    ux, uy, uz = R[6], R[7], R[8]
     tx = ty = tz = 0.0  # tilt error (accelerometer), body axes
     yx = yy = yz = 0.0  # yaw error (magnetometer), body axes
     gx = gy = gz = 0.0  # tilt error (GPS), body axes
-    kp_accel = p[P_KP_ACCEL] if tilt_mode == TILT_NONE else p[P_KP_ACCEL_AIDED]
+    kp_accel = p[P_KP_ACCEL_AIDED] if aided else p[P_KP_ACCEL]
     ki_accel = p[P_KI_ACCEL] * kp_accel / p[P_KP_ACCEL] if p[P_KP_ACCEL] > 0.0 else 0.0
 
-    f_norm = math.sqrt(np.dot(accel, accel))
+    f_norm = _norm3(ax, ay, az)
     w = 0.0
     if f_norm > 0.0:  # sim.attitude_filter.accel_weight: max(0, 1 - | |f| - g | / (gate g))
         g = p[P_GRAVITY]
         v = 1.0 - abs(f_norm - g) / (p[P_ACCEL_GATE] * g)
         w = v if v > 0.0 else 0.0
-    k.scalars[S_ACCEL_WEIGHT] = w
     if w > 0.0:
-        ax, ay, az = accel[0] / f_norm, accel[1] / f_norm, accel[2] / f_norm
+        ax, ay, az = ax / f_norm, ay / f_norm, az / f_norm
         tx, ty, tz = w * (ay * uz - az * uy), w * (az * ux - ax * uz), w * (ax * uy - ay * ux)
 
-    if k.counts[C_HAS_MAG] != 0:
-        m = k.vec3[1]
-        np.dot(R, k.mag, m)
-        h = hypot2(m[0], m[1])
+    if has_mag:
+        m0, m1, _ = _rotate(R, mx, my, mz)
+        h = hypot2(m0, m1)
         if h > 0.0:
             # Horizontal field direction: estimated vs reference, error about the world
             # vertical only, then into body axes.
-            ez_err = (m[0] * p[P_MAG_REF_H1] - m[1] * p[P_MAG_REF_H0]) / h
+            ez_err = (m0 * p[P_MAG_REF_H1] - m1 * p[P_MAG_REF_H0]) / h
             yx, yy, yz = ez_err * ux, ez_err * uy, ez_err * uz
 
-    if tilt_mode != TILT_NONE:
-        gb = k.vec3[2]
-        np.dot(R.T, k.tilt_rate if tilt_mode == TILT_RATE else k.zeros3, gb)
-        gx, gy, gz = gb[0], gb[1], gb[2]
+    if aided:
+        gx, gy, gz = _rotate_back(R, rx, ry, rz)
 
     ki_mag, ki_gps, lim = p[P_KI_MAG], p[P_KI_GPS], p[P_BIAS_LIMIT]
-    b = k.bias
-    bx = b[0] + -(ki_accel * tx + ki_mag * yx + ki_gps * gx) * dt_s
-    by = b[1] + -(ki_accel * ty + ki_mag * yy + ki_gps * gy) * dt_s
-    bz = b[2] + -(ki_accel * tz + ki_mag * yz + ki_gps * gz) * dt_s
+    bx = bias[0] + -(ki_accel * tx + ki_mag * yx + ki_gps * gx) * dt_s
+    by = bias[1] + -(ki_accel * ty + ki_mag * yy + ki_gps * gy) * dt_s
+    bz = bias[2] + -(ki_accel * tz + ki_mag * yz + ki_gps * gz) * dt_s
     # min(max(b, -lim), lim), with Python's choice of operand on ties.
     bx = -lim if -lim > bx else bx
     bx = lim if lim < bx else bx
@@ -393,81 +399,70 @@ def _mahony_update(k, gyro, accel, dt_s, tilt_mode):
     by = lim if lim < by else by
     bz = -lim if -lim > bz else bz
     bz = lim if lim < bz else bz
-    b[0], b[1], b[2] = bx, by, bz
+    bias[0], bias[1], bias[2] = bx, by, bz
     kp_mag = p[P_KP_MAG]
-    rv = k.vec3[3]
-    rv[0] = (gyro[0] - bx + kp_accel * tx + kp_mag * yx + gx) * dt_s
-    rv[1] = (gyro[1] - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
-    rv[2] = (gyro[2] - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
-    vx, vy, vz = rv[0], rv[1], rv[2]
+    vx = (wx - bx + kp_accel * tx + kp_mag * yx + gx) * dt_s
+    vy = (wy - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
+    vz = (wz - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
     # q (x) quat_from_rotvec(omega dt), written out.
-    angle = math.sqrt(np.dot(rv, rv))
+    angle = _norm3(vx, vy, vz)
     if angle < 1e-12:
         dw, dx, dy, dz = 1.0 - angle * angle / 8.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
     else:
         sa = math.sin(0.5 * angle) / angle
         dw, dx, dy, dz = math.cos(0.5 * angle), sa * vx, sa * vy, sa * vz
-    q[0] = qw * dw - qx * dx - qy * dy - qz * dz
-    q[1] = qw * dx + qx * dw + qy * dz - qz * dy
-    q[2] = qw * dy - qx * dz + qy * dw + qz * dx
-    q[3] = qw * dz + qx * dy - qy * dx + qz * dw
-    n = math.sqrt(np.dot(q, q))
-    for i in range(4):
-        q[i] = q[i] / n
+    nw = qw * dw - qx * dx - qy * dy - qz * dz
+    nx = qw * dx + qx * dw + qy * dz - qz * dy
+    ny = qw * dy - qx * dz + qy * dw + qz * dx
+    nz = qw * dz + qx * dy - qy * dx + qz * dw
+    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    quat[0], quat[1], quat[2], quat[3] = nw / n, nx / n, ny / n, nz / n
+    return w
 
 
 # -- position: PositionFilter ------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def _transition(k, dt):
-    """``PositionFilter._transition(dt)`` into ``k.last_F``, ``k.last_Q``, with the
-    reference's cache: the first ``dt`` that rounds to a key builds the key's F and Q."""
-    sc, c = k.scalars, k.counts
-    if dt == sc[S_LAST_DT]:
-        return  # the IMU period, nearly always
+@njit(cache=True, error_model="numpy", inline="always")
+def _transition(params, scalars, counts, fq_key, fq_tr, fq_Q, dt):
+    """``PositionFilter._transition(dt)`` for a ``dt`` other than the last one (the
+    callers test ``dt != scalars[S_LAST_DT]`` first, the reference's shortcut): sets
+    ``counts[C_FQ_CUR]`` to the slot of the transition, found in the cache by
+    ``round(dt, 9)`` or built there (in slot FQ_UNCACHED once the cache is full)."""
+    scalars[S_LAST_DT] = dt
     key = round(dt, 9)
-    for i in range(c[C_FQ_LEN]):
-        if k.fq_key[i] == key:
-            sc[S_LAST_DT] = dt
-            _copy2(k.last_F, k.fq_F[i])
-            _copy2(k.last_Q, k.fq_Q[i])
+    n = counts[C_FQ_LEN]
+    for i in range(n):
+        if fq_key[i] == key:
+            counts[C_FQ_CUR] = i
             return
-    p = k.params
-    F = k.last_F
-    _copy2(F, k.eye)
-    for i in range(3):
-        F[i, 3 + i] = dt * 1.0
-    F[2, 6] = -0.5 * dt * dt
-    F[5, 6] = -dt
-    q = p[P_ACCEL_PSD]
-    Q = k.last_Q
-    for i in range(N_STATES):
-        for j in range(N_STATES):
+    slot = n if n < FQ_CACHE_SIZE else FQ_UNCACHED
+    fq_tr[slot, TR_POS_VEL] = dt
+    fq_tr[slot, TR_POS_ACC] = -0.5 * dt * dt
+    fq_tr[slot, TR_VEL_ACC] = -dt
+    q = params[P_ACCEL_PSD]
+    Q = fq_Q[slot]
+    for i in range(NX):
+        for j in range(NX):
             Q[i, j] = 0.0
     for i in range(3):
         Q[i, i] = q * dt ** 3.0 / 3.0  # dt**3: C pow, as CPython's float power
         Q[i, 3 + i] = Q[3 + i, i] = q * dt ** 2.0 / 2.0
         Q[3 + i, 3 + i] = q * dt
-    Q[6, 6] = p[P_ACCEL_BIAS_RW] ** 2.0 * dt
-    Q[7, 7] = p[P_BARO_BIAS_RW] ** 2.0 * dt
-    n = c[C_FQ_LEN]
+    Q[6, 6] = params[P_ACCEL_BIAS_RW] ** 2.0 * dt
+    Q[7, 7] = params[P_BARO_BIAS_RW] ** 2.0 * dt
     if n < FQ_CACHE_SIZE:
-        k.fq_key[n] = key
-        _copy2(k.fq_F[n], F)
-        _copy2(k.fq_Q[n], Q)
-        c[C_FQ_LEN] = n + 1
-    sc[S_LAST_DT] = dt
+        fq_key[n] = key
+        counts[C_FQ_LEN] = n + 1
+    counts[C_FQ_CUR] = slot
 
 
-@njit(cache=True, error_model="numpy")
-def _kf_predict(k, dt, accel):
-    """``PositionFilter._predict(dt, accel_world)`` (accel = R f + g_vec, m/s^2)."""
-    if dt == 0.0:
-        return
-    x = k.x
+@njit(cache=True, error_model="numpy", inline="always")
+def _kf_predict(x, P, fq_tr, fq_Q, slot, dt, ax, ay, az):
+    """``PositionFilter._predict(dt, accel_world)`` for ``dt != 0`` with the transition in
+    ``slot`` (accel = R f + g_vec, m/s^2): the state, then
+    ``sim.position_filter.predict_covariance`` in place, a loop for each slice operation."""
     px, py, pz, vx, vy, vz = x[0], x[1], x[2], x[3], x[4], x[5]
-    ax, ay, az = accel[0], accel[1], accel[2]
     az -= x[6]
     x[0] = px + (vx * dt + 0.5 * ax * dt * dt)
     x[1] = py + (vy * dt + 0.5 * ay * dt * dt)
@@ -475,164 +470,92 @@ def _kf_predict(k, dt, accel):
     x[3] = vx + ax * dt
     x[4] = vy + ay * dt
     x[5] = vz + az * dt
-    _transition(k, dt)
-    FP = k.mat8[0]
-    FPFt = k.mat8[1]
-    np.dot(k.last_F, k.P, FP)
-    np.dot(FP, k.last_F.T, FPFt)
-    P = k.P
-    for i in range(N_STATES):
-        for j in range(N_STATES):
-            P[i, j] = FPFt[i, j] + k.last_Q[i, j]
+    f_pv, f_pa, f_va = fq_tr[slot, TR_POS_VEL], fq_tr[slot, TR_POS_ACC], fq_tr[slot, TR_VEL_ACC]
+    # F P: P[0:3] += f_pv P[3:6]; P[2] += f_pa P[6]; P[5] += f_va P[6].
+    for i in range(3):
+        for j in range(NX):
+            P[i, j] = P[i, j] + f_pv * P[3 + i, j]
+    for j in range(NX):
+        P[2, j] = P[2, j] + f_pa * P[6, j]
+    for j in range(NX):
+        P[5, j] = P[5, j] + f_va * P[6, j]
+    # (F P) F': the same on the columns.
+    for i in range(NX):
+        for j in range(3):
+            P[i, j] = P[i, j] + f_pv * P[i, 3 + j]
+        P[i, 2] = P[i, 2] + f_pa * P[i, 6]
+        P[i, 5] = P[i, 5] + f_va * P[i, 6]
+    # + Q, then the upper triangle onto the lower one.
+    for i in range(NX):
+        for j in range(NX):
+            P[i, j] = P[i, j] + fq_Q[slot, i, j]
+    for i in range(1, NX):
+        for j in range(i):
+            P[i, j] = P[j, i]
 
 
-@njit(cache=True, error_model="numpy")
-def _solve(A, B):
-    """``np.linalg.solve(A, B)`` for ``A`` (n, n) and ``B`` (n, m): LAPACK's dgesv on
-    Fortran-ordered copies, the call numpy's and numba's ``solve`` make; the solution
-    (n, m) returned C-ordered, as numpy returns it.
-
-    numba's own ``np.linalg.solve`` makes the same call but compiles about ten seconds
-    longer (its slice copies format shape errors; its finiteness checks raise where
-    numpy would return NaN): this calls numba's binding of dgesv directly.
-
-    Raises:
-        numpy.linalg.LinAlgError: ``A`` is singular.
-    """
-    n, m = B.shape
-    a = np.empty((n, n)).T  # Fortran order
-    b = np.empty((m, n)).T
-    for j in range(n):
-        for i in range(n):
-            a[i, j] = A[i, j]
-    for j in range(m):
-        for i in range(n):
-            b[i, j] = B[i, j]
-    ipiv = np.empty(n, dtype=F_INT_nptype)
-    info = _dgesv(_KIND_DOUBLE, n, m, a.ctypes, n, ipiv.ctypes, b.ctypes, n)
-    if info < 0:
-        raise ValueError("dgesv: illegal argument")
-    if info > 0:
-        raise np.linalg.LinAlgError("Singular matrix")
-    out = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            out[i, j] = b[i, j]
-    return out
+@njit(cache=True, error_model="numpy", inline="always")
+def _fuse_scalar(x, P, work, s, innovation):
+    """``sim.position_filter.fuse_scalar`` in place: ``work[0]`` holds ``c = P h`` (set by
+    the caller), ``work[1]`` receives the gain ``K = c / s``; then ``x += K innovation``
+    and ``P[a, b] = (P[a, b] - (K[a] c[b] + K[b] c[a])) + (K[a] K[b]) s``."""
+    c = work[0]
+    K = work[1]
+    for a in range(NX):
+        K[a] = c[a] / s
+    for a in range(NX):
+        x[a] = x[a] + K[a] * innovation
+    for a in range(NX):
+        for b in range(NX):
+            P[a, b] = (P[a, b] - (K[a] * c[b] + K[b] * c[a])) + K[a] * K[b] * s
 
 
-@njit(cache=True, error_model="numpy")
-def _kf_update(k, z, H, R):
-    """``PositionFilter._update``: Kalman gain by a linear solve, Joseph-form covariance.
-
-    The products keep the reference's shapes and memory layouts (``K``, the transpose of
-    a C-ordered solution, is Fortran-ordered as in numpy), so that each goes to the same
-    BLAS routine, with the same transposition flags, as numpy's.
-    """
-    P = k.P
-    x = k.x
-    PHt = np.dot(P, H.T)
-    S = np.dot(H, PHt) + R
-    K = _solve(S, PHt.T).T
-    x_new = x + np.dot(K, z - np.dot(H, x))
-    I_KH = k.eye - np.dot(K, H)
-    P_new = np.dot(np.dot(I_KH, P), I_KH.T) + np.dot(np.dot(K, R), K.T)
-    _copy(x, x_new)
-    _copy2(P, P_new)
+@njit(cache=True, error_model="numpy", inline="always")
+def _kf_baro(x, P, work, r, alt_m):
+    """``PositionFilter._update_baro``: ``z = p_up + b_baro``, noise variance ``r`` (m^2)."""
+    c = work[0]
+    for a in range(NX):
+        c[a] = P[a, 2] + P[a, 7]
+    _fuse_scalar(x, P, work, c[2] + c[7] + r, alt_m - (x[2] + x[7]))
 
 
-@njit(cache=True, error_model="numpy")
-def _kf_do(k, kind, payload):
-    """``PositionFilter._do``: apply one history step to ``k.x``, ``k.P``."""
-    if kind == KIND_PREDICT:
-        _kf_predict(k, payload[0], payload[1:4])
-    elif kind == KIND_BARO:
-        z = np.empty(1)
-        z[0] = payload[0]
-        _kf_update(k, z, k.H_baro, k.R_baro)
-    elif kind == KIND_GPS:
-        _kf_update(k, payload.copy(), k.H_gps, k.R_gps)
-    else:  # "init" is only ever a rewind point
-        raise AssertionError("compiled estimator: an 'init' history entry cannot be replayed")
+@njit(cache=True, error_model="numpy", inline="always")
+def _kf_gps(x, P, work, r_gps, z):
+    """``PositionFilter._update_gps``: a fix ``z`` (position, m, velocity, m/s, ENU, (6,))
+    fused component by component, noise variances ``r_gps`` (6,)."""
+    c = work[0]
+    for i in range(NZ_GPS):
+        for a in range(NX):
+            c[a] = P[a, i]
+        _fuse_scalar(x, P, work, P[i, i] + r_gps[i], z[i] - x[i])
 
 
-@njit(cache=True, error_model="numpy")
-def _hist_slot(k, i):
-    """Ring index of the history's ``i``-th entry (0: the oldest)."""
-    return (k.counts[C_HIST_HEAD] + i) % k.hist_t.shape[0]
-
-
-@njit(cache=True, error_model="numpy")
-def _hist_store(k, j, time_s, kind, payload):
-    """Write one entry (time, kind, payload and the current posterior) into slot ``j``."""
-    k.hist_t[j] = time_s
-    k.hist_kind[j] = kind
-    _copy(k.hist_payload[j], payload)
-    _copy(k.hist_x[j], k.x)
-    _copy2(k.hist_P[j], k.P)
-
-
-@njit(cache=True, error_model="numpy")
-def _kf_record(k, time_s, kind, payload):
-    """``PositionFilter._record``: append, then keep one entry at or before the horizon."""
-    c = k.counts
-    cap = k.hist_t.shape[0]
-    n = c[C_HIST_LEN]
+@njit(cache=True, error_model="numpy", inline="always")
+def _kf_record(hist_t, hist_kind, hist_payload, hist_x, hist_P, counts, x, P, horizon, time_s, kind,
+               p0, p1, p2, p3, p4, p5):
+    """``PositionFilter._record``: append an entry (``time_s``, ``kind``, payload ``p0..p5``,
+    the posterior ``x``, ``P``), then keep one entry at or before ``horizon`` (s)."""
+    cap = hist_t.shape[0]
+    n = counts[C_HIST_LEN]
     if n == cap:
         raise BufferOverflowError("compiled estimator: the position filter's history is full "
                                   "(max_rate_hz too low for the sensor rates)")
-    _hist_store(k, _hist_slot(k, n), time_s, kind, payload)
+    head = counts[C_HIST_HEAD]
+    j = (head + n) % cap
+    hist_t[j] = time_s
+    hist_kind[j] = kind
+    pl = hist_payload[j]
+    pl[0], pl[1], pl[2], pl[3], pl[4], pl[5] = p0, p1, p2, p3, p4, p5
+    for a in range(NX):
+        hist_x[j, a] = x[a]
+        for b in range(NX):
+            hist_P[j, a, b] = P[a, b]
     n += 1
-    horizon = time_s - k.params[P_HISTORY]
     drop = 0
-    while drop + 1 < n and k.hist_t[_hist_slot(k, drop + 1)] <= horizon:
+    while drop + 1 < n and hist_t[(head + drop + 1) % cap] <= horizon:
         drop += 1
-    c[C_HIST_HEAD] = (c[C_HIST_HEAD] + drop) % cap
-    c[C_HIST_LEN] = n - drop
-
-
-@njit(cache=True, error_model="numpy")
-def _kf_update_gps(k, time_s, z):
-    """``PositionFilter.update_gps``: a fix ``z`` (body origin position, m, and velocity,
-    m/s, ENU, (6,)) valid at ``time_s``, maybe in the past: rewind, insert, replay; a
-    fix older than the history is dropped and counted."""
-    c = k.counts
-    n = c[C_HIST_LEN]
-    if time_s >= k.hist_t[_hist_slot(k, n - 1)]:
-        _kf_update(k, z, k.H_gps, k.R_gps)
-        _kf_record(k, time_s, np.int64(KIND_GPS), z)
-        return
-    i = n - 1
-    while i >= 0 and k.hist_t[_hist_slot(k, i)] > time_s:
-        i -= 1
-    if i < 0:
-        c[C_DROPPED] += 1
-        return
-    cap = k.hist_t.shape[0]
-    if n == cap:
-        raise BufferOverflowError("compiled estimator: the position filter's history is full "
-                                  "(max_rate_hz too low for the sensor rates)")
-    # Rewind to the posterior at the fix's time, insert the fix, replay to now.
-    j = _hist_slot(k, i)
-    _copy(k.x, k.hist_x[j])
-    _copy2(k.P, k.hist_P[j])
-    _kf_update(k, z, k.H_gps, k.R_gps)
-    # Make room at i + 1: move the later entries one slot on (their posteriors are
-    # rewritten by the replay).
-    for m in range(n - 1, i, -1):
-        src = _hist_slot(k, m)
-        dst = _hist_slot(k, m + 1)
-        k.hist_t[dst] = k.hist_t[src]
-        k.hist_kind[dst] = k.hist_kind[src]
-        _copy(k.hist_payload[dst], k.hist_payload[src])
-    _hist_store(k, _hist_slot(k, i + 1), time_s, np.int64(KIND_GPS), z)
-    c[C_HIST_LEN] = n + 1
-    for m in range(i + 2, n + 1):
-        s = _hist_slot(k, m)
-        _kf_do(k, k.hist_kind[s], k.hist_payload[s])
-        _copy(k.hist_x[s], k.x)
-        _copy2(k.hist_P[s], k.P)
-    c[C_REPLAYED] += 1
+    counts[C_HIST_HEAD] = (head + drop) % cap
+    counts[C_HIST_LEN] = n - drop
 
 
 # -- the estimator's steps (the API a fused loop calls) ----------------------------------
@@ -641,7 +564,8 @@ def _kf_update_gps(k, time_s, z):
 @njit(cache=True, error_model="numpy")
 def est_set_mag(k, mag_body_tesla):
     """Hold the latest magnetometer sample (body axes, T, (3,)) for the attitude filter."""
-    _copy(k.mag, mag_body_tesla)
+    m = k.mag
+    m[0], m[1], m[2] = mag_body_tesla[0], mag_body_tesla[1], mag_body_tesla[2]
     k.counts[C_HAS_MAG] = 1
 
 
@@ -656,49 +580,58 @@ def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
         gyro_body_rad_s: measured angular rate, rad/s, (3,).
         accel_body_m_s2: measured specific force, m/s^2, (3,).
     """
-    sc = k.scalars
-    # Contiguous copies of the inputs (any layout may be passed).
-    gyro = np.empty(3)
-    accel = np.empty(3)
-    _copy(gyro, gyro_body_rad_s)
-    _copy(accel, accel_body_m_s2)
+    p, sc, c = k.params, k.scalars, k.counts
+    wx, wy, wz = gyro_body_rad_s[0], gyro_body_rad_s[1], gyro_body_rad_s[2]
+    ax, ay, az = accel_body_m_s2[0], accel_body_m_s2[1], accel_body_m_s2[2]
     dt = time_s - sc[S_IMU_T]
     sc[S_IMU_T] = time_s
-    mode = _tilt_rate_mode(k, time_s)
-    _mahony_update(k, gyro, accel, dt, mode)
-    for i in range(3):
-        k.omega[i] = gyro[i] - k.bias[i]
-    R = k.rot
-    _rotmat(k.quat, R)
-    f_world = k.vec3[0]
-    np.dot(R, accel, f_world)  # R f (np.dot: the same BLAS product as the reference's)
-    _tilt_add_imu(k, time_s, f_world, dt)
+    # GpsTiltAiding.correction_rate_world_rad_s(time_s): None (unaided), zeros or the rate.
+    until = sc[S_RATE_UNTIL]
+    aided = not time_s > until + p[P_TILT_WINDOW]
+    rx = ry = rz = 0.0
+    if aided and not time_s > until:
+        rate = k.tilt_rate
+        rx, ry, rz = rate[0], rate[1], rate[2]
+    mag, quat, bias = k.mag, k.quat, k.bias
+    sc[S_ACCEL_WEIGHT] = _mahony_update(p, quat, bias, wx, wy, wz, ax, ay, az, c[C_HAS_MAG] != 0,
+                                        mag[0], mag[1], mag[2], aided, rx, ry, rz, dt)
+    om = k.omega
+    om[0], om[1], om[2] = wx - bias[0], wy - bias[1], wz - bias[2]
+    # R f, with the attitude just updated.
+    fx, fy, fz = _rotate(_rotation_rows(quat[0], quat[1], quat[2], quat[3]), ax, ay, az)
+    _tilt_add_imu(k.imp_t, k.imp_v, c, p[P_TILT_WINDOW], time_s, fx, fy, fz, dt)
     # PositionFilter.predict(time_s, f_world + g_vec)
     kf_dt = time_s - sc[S_KF_T]
     if kf_dt < 0.0:
         raise ValueError("PositionFilter.predict: time goes back")
-    payload = np.zeros(PAYLOAD_SIZE)
-    payload[0] = kf_dt
-    for i in range(3):
-        payload[1 + i] = f_world[i] + k.g_vec[i]
-    _kf_predict(k, kf_dt, payload[1:4])
+    g = k.g_vec
+    fx, fy, fz = fx + g[0], fy + g[1], fz + g[2]
+    x, P = k.x, k.P
+    if kf_dt != 0.0:
+        if kf_dt != sc[S_LAST_DT]:
+            _transition(p, sc, c, k.fq_key, k.fq_tr, k.fq_Q, kf_dt)
+        _kf_predict(x, P, k.fq_tr, k.fq_Q, c[C_FQ_CUR], kf_dt, fx, fy, fz)
     sc[S_KF_T] = time_s
-    _kf_record(k, time_s, np.int64(KIND_PREDICT), payload)
+    _kf_record(k.hist_t, k.hist_kind, k.hist_payload, k.hist_x, k.hist_P, c, x, P, time_s - p[P_HISTORY],
+               time_s, np.int64(KIND_PREDICT), kf_dt, fx, fy, fz, 0.0, 0.0)
 
 
 @njit(cache=True, error_model="numpy")
 def est_baro(k, time_s, alt_m):
     """One barometric altitude above the home point, m, taken at ``time_s``
     (``PositionFilter.update_baro``)."""
-    payload = np.zeros(PAYLOAD_SIZE)
-    payload[0] = alt_m
-    _kf_do(k, np.int64(KIND_BARO), payload)
-    _kf_record(k, time_s, np.int64(KIND_BARO), payload)
+    x, P = k.x, k.P
+    _kf_baro(x, P, k.work, k.params[P_R_BARO], alt_m)
+    _kf_record(k.hist_t, k.hist_kind, k.hist_payload, k.hist_x, k.hist_P, k.counts, x, P,
+               time_s - k.params[P_HISTORY], time_s, np.int64(KIND_BARO), alt_m, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True, error_model="numpy")
 def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
-    """One GPS fix (the aligned GPS branch of ``NavigationEstimator.update``).
+    """One GPS fix (the aligned GPS branch of ``NavigationEstimator.update``): the lever
+    arm removed (``_gps_body_origin``), the fix fused at its time of validity
+    (``PositionFilter.update_gps``: rewind, insert, replay; a fix older than the history is
+    dropped and counted), then the tilt aiding (``GpsTiltAiding.add_fix``).
 
     Args:
         k: the kernel.
@@ -708,26 +641,84 @@ def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
         vel_enu_m_s: the antenna's velocity, ENU, m/s, (3,).
         now_s: the time it is delivered, s (``SensorReadings.time_s``).
     """
+    p, sc, c = k.params, k.scalars, k.counts
     # _gps_body_origin: the current attitude stands for the one at the fix's time.
-    R = k.rot
-    _rotmat(k.quat, R)
-    lever_world = k.vec3[0]
-    np.dot(R, k.lever, lever_world)
-    om, lv = k.omega, k.lever
-    cr = np.empty(3)  # cross3(omega, lever)
-    cr[0] = om[1] * lv[2] - om[2] * lv[1]
-    cr[1] = om[2] * lv[0] - om[0] * lv[2]
-    cr[2] = om[0] * lv[1] - om[1] * lv[0]
-    rot_vel = k.vec3[1]
-    np.dot(R, cr, rot_vel)
-    z = np.empty(6)
-    vel = np.empty(3)
-    for i in range(3):
-        z[i] = antenna_enu_m[i] - lever_world[i]
-        vel[i] = vel_enu_m_s[i] - rot_vel[i]
-        z[3 + i] = vel[i]
-    _kf_update_gps(k, time_valid_s, z)
-    _tilt_add_fix(k, time_valid_s, vel, now_s)
+    q, om, lv = k.quat, k.omega, k.lever
+    R = _rotation_rows(q[0], q[1], q[2], q[3])
+    lx, ly, lz = _rotate(R, lv[0], lv[1], lv[2])
+    wx, wy, wz = om[0], om[1], om[2]
+    rvx, rvy, rvz = _rotate(R, wy * lv[2] - wz * lv[1], wz * lv[0] - wx * lv[2], wx * lv[1] - wy * lv[0])
+    vx, vy, vz = vel_enu_m_s[0] - rvx, vel_enu_m_s[1] - rvy, vel_enu_m_s[2] - rvz
+    z = np.empty(NZ_GPS)
+    z[0], z[1], z[2] = antenna_enu_m[0] - lx, antenna_enu_m[1] - ly, antenna_enu_m[2] - lz
+    z[3], z[4], z[5] = vx, vy, vz
+
+    x, P, work, r_gps = k.x, k.P, k.work, k.r_gps
+    hist_t, hist_kind, hist_payload, hist_x, hist_P = k.hist_t, k.hist_kind, k.hist_payload, k.hist_x, k.hist_P
+    cap = hist_t.shape[0]
+    head = c[C_HIST_HEAD]
+    n = c[C_HIST_LEN]
+    t = time_valid_s
+    if t >= hist_t[(head + n - 1) % cap]:
+        _kf_gps(x, P, work, r_gps, z)
+        _kf_record(hist_t, hist_kind, hist_payload, hist_x, hist_P, c, x, P, t - p[P_HISTORY], t, np.int64(KIND_GPS),
+                   z[0], z[1], z[2], z[3], z[4], z[5])
+    else:
+        i = n - 1
+        while i >= 0 and hist_t[(head + i) % cap] > t:
+            i -= 1
+        if i < 0:
+            c[C_DROPPED] += 1
+        else:
+            if n == cap:
+                raise BufferOverflowError("compiled estimator: the position filter's history is full "
+                                          "(max_rate_hz too low for the sensor rates)")
+            # Rewind to the posterior at the fix's time, insert the fix, replay to now.
+            j = (head + i) % cap
+            for a in range(NX):
+                x[a] = hist_x[j, a]
+                for b in range(NX):
+                    P[a, b] = hist_P[j, a, b]
+            _kf_gps(x, P, work, r_gps, z)
+            # Make room at i + 1: move the later entries one slot on (their posteriors
+            # are rewritten by the replay).
+            for m in range(n - 1, i, -1):
+                src = (head + m) % cap
+                dst = (head + m + 1) % cap
+                hist_t[dst] = hist_t[src]
+                hist_kind[dst] = hist_kind[src]
+                for a in range(PAYLOAD_SIZE):
+                    hist_payload[dst, a] = hist_payload[src, a]
+            j = (head + i + 1) % cap
+            hist_t[j] = t
+            hist_kind[j] = np.int64(KIND_GPS)
+            for a in range(NZ_GPS):
+                hist_payload[j, a] = z[a]
+            c[C_HIST_LEN] = n + 1
+            for m in range(i + 1, n + 1):
+                s = (head + m) % cap
+                if m > i + 1:  # PositionFilter._do of the later entries
+                    kind = hist_kind[s]
+                    if kind == KIND_PREDICT:
+                        dt = hist_payload[s, 0]
+                        if dt != 0.0:
+                            if dt != sc[S_LAST_DT]:
+                                _transition(p, sc, c, k.fq_key, k.fq_tr, k.fq_Q, dt)
+                            _kf_predict(x, P, k.fq_tr, k.fq_Q, c[C_FQ_CUR], dt, hist_payload[s, 1],
+                                        hist_payload[s, 2], hist_payload[s, 3])
+                    elif kind == KIND_BARO:
+                        _kf_baro(x, P, work, p[P_R_BARO], hist_payload[s, 0])
+                    elif kind == KIND_GPS:
+                        _kf_gps(x, P, work, r_gps, hist_payload[s])
+                    else:  # "init" is only ever a rewind point
+                        raise AssertionError("compiled estimator: an 'init' history entry cannot be replayed")
+                for a in range(NX):
+                    hist_x[s, a] = x[a]
+                    for b in range(NX):
+                        hist_P[s, a, b] = P[a, b]
+            c[C_REPLAYED] += 1
+    _tilt_add_fix(p, sc, c, k.imp_t, k.imp_v, k.window_vel, k.g_up, k.tilt_rate, k.tilt_error,
+                  time_valid_s, vx, vy, vz, now_s)
 
 
 @njit(cache=True, error_model="numpy")
@@ -735,25 +726,30 @@ def est_publish(k, est_out):
     """The estimate (``NavigationEstimator._publish``) into ``est_out``, float64[EST_SIZE]:
     time of the last IMU sample, position and velocity (the Kalman state), attitude,
     body rates (gyro minus bias)."""
+    x, om, q = k.x, k.omega, k.quat
     est_out[EST_T] = k.scalars[S_IMU_T]
     for i in range(3):
-        est_out[EST_POS + i] = k.x[i]
-        est_out[EST_VEL + i] = k.x[3 + i]
-        est_out[EST_OMEGA + i] = k.omega[i]
+        est_out[EST_POS + i] = x[i]
+        est_out[EST_VEL + i] = x[3 + i]
+        est_out[EST_OMEGA + i] = om[i]
     for i in range(4):
-        est_out[EST_QUAT + i] = k.quat[i]
+        est_out[EST_QUAT + i] = q[i]
 
 
 @njit(cache=True, error_model="numpy")
 def est_tilt_rate(k, time_s, rate_out):
     """``GpsTiltAiding.correction_rate_world_rad_s(time_s)``: returns ``TILT_*`` and, unless
     TILT_NONE, writes the rate (world axes, rad/s) into ``rate_out`` (3,)."""
-    mode = _tilt_rate_mode(k, time_s)
-    if mode == TILT_RATE:
-        _copy(rate_out, k.tilt_rate)
-    elif mode == TILT_ZERO:
-        _copy(rate_out, k.zeros3)
-    return mode
+    until = k.scalars[S_RATE_UNTIL]
+    if time_s > until + k.params[P_TILT_WINDOW]:
+        return TILT_NONE
+    if time_s > until:
+        for i in range(3):
+            rate_out[i] = 0.0
+        return TILT_ZERO
+    for i in range(3):
+        rate_out[i] = k.tilt_rate[i]
+    return TILT_RATE
 
 
 # -- the Python side ---------------------------------------------------------------------
@@ -832,6 +828,7 @@ class CompiledEstimator:
         params[P_ACCEL_BIAS_RW] = pc.accel_bias_rw_m_s2_rts
         params[P_BARO_BIAS_RW] = pc.baro_bias_rw_m_rts
         params[P_SIN_MAX_TILT] = math.sin(GpsTiltAiding.MAX_ERROR_RAD)
+        params[P_R_BARO] = pos._r_baro
 
         scalars = np.zeros(N_SCALARS)
         counts = np.zeros(N_COUNTS, dtype=np.int64)
@@ -870,8 +867,8 @@ class CompiledEstimator:
         hist_t = np.zeros(n_hist)
         hist_kind = np.zeros(n_hist, dtype=np.int64)
         hist_payload = np.zeros((n_hist, PAYLOAD_SIZE))
-        hist_x = np.zeros((n_hist, N_STATES))
-        hist_P = np.zeros((n_hist, N_STATES, N_STATES))
+        hist_x = np.zeros((n_hist, NX))
+        hist_P = np.zeros((n_hist, NX, NX))
         for i, e in enumerate(pos._history):
             hist_t[i] = e.time_s
             kind = _KINDS[e.kind]
@@ -887,17 +884,24 @@ class CompiledEstimator:
             hist_P[i] = e.P
         counts[C_HIST_LEN] = len(pos._history)
 
-        # The transition cache, as built (F and Q copied, not rebuilt).
+        # The transition cache, as built (copied, not rebuilt), and the current transition:
+        # a cached one, or one built once the cache was full (in the spare slot).
         fq_key = np.zeros(FQ_CACHE_SIZE)
-        fq_F = np.zeros((FQ_CACHE_SIZE, N_STATES, N_STATES))
-        fq_Q = np.zeros((FQ_CACHE_SIZE, N_STATES, N_STATES))
-        for i, (key, (F, Q)) in enumerate(pos._fq_cache.items()):
-            fq_key[i], fq_F[i], fq_Q[i] = key, F, Q
+        fq_tr = np.zeros((FQ_CACHE_SIZE + 1, 3))
+        fq_Q = np.zeros((FQ_CACHE_SIZE + 1, NX, NX))
+        counts[C_FQ_CUR] = -1
+        for i, (key, tr) in enumerate(pos._fq_cache.items()):
+            fq_key[i] = key
+            fq_tr[i] = tr.pos_vel, tr.pos_acc, tr.vel_acc
+            fq_Q[i] = tr.Q
+            if tr is pos._last_fq:
+                counts[C_FQ_CUR] = i
         counts[C_FQ_LEN] = len(pos._fq_cache)
-        last_F = np.zeros((N_STATES, N_STATES))
-        last_Q = np.zeros((N_STATES, N_STATES))
-        if pos._last_fq is not None:
-            last_F[:], last_Q[:] = pos._last_fq
+        if pos._last_fq is not None and counts[C_FQ_CUR] < 0:
+            tr = pos._last_fq
+            fq_tr[FQ_UNCACHED] = tr.pos_vel, tr.pos_acc, tr.vel_acc
+            fq_Q[FQ_UNCACHED] = tr.Q
+            counts[C_FQ_CUR] = FQ_UNCACHED
         counts[C_DROPPED] = pos.dropped_fixes
 
         kernel = EstimatorKernel(
@@ -914,8 +918,7 @@ class CompiledEstimator:
             window_vel=window_vel,
             tilt_rate=_vec(tilt._rate_world, 3),
             tilt_error=_vec(tilt.last_error_world_rad, 3),
-            zeros3=np.zeros(3),
-            x=_vec(pos.x, N_STATES),
+            x=_vec(pos.x, NX),
             P=np.array(pos.P, dtype=np.float64),
             hist_t=hist_t,
             hist_kind=hist_kind,
@@ -925,18 +928,10 @@ class CompiledEstimator:
             imp_t=imp_t,
             imp_v=imp_v,
             fq_key=fq_key,
-            fq_F=fq_F,
+            fq_tr=fq_tr,
             fq_Q=fq_Q,
-            last_F=last_F,
-            last_Q=last_Q,
-            H_gps=np.array(pos._H_gps, dtype=np.float64),
-            R_gps=np.array(pos._R_gps, dtype=np.float64),
-            H_baro=np.array(pos._H_baro, dtype=np.float64),
-            R_baro=np.array(pos._R_baro, dtype=np.float64),
-            eye=np.eye(N_STATES),
-            rot=np.zeros((3, 3)),
-            vec3=np.zeros((4, 3)),
-            mat8=np.zeros((2, N_STATES, N_STATES)),
+            r_gps=_vec(pos._r_gps, NZ_GPS),
+            work=np.zeros((2, NX)),
         )
         return cls(kernel, nav.enu, max_rate_hz)
 
