@@ -53,8 +53,9 @@ def _rows_to_quat(m: list[list[float]]) -> NDArray:
     """:func:`rotmat_to_quat` of the rows of a matrix as lists of floats.
 
     Python floats rather than numpy: the attitude setpoint is built at the position-loop
-    rate, where numpy's per-call cost on a handful of numbers dominates; the norm stays
-    numpy (BLAS), so the result is the vectorised one to the last bit.
+    rate, where numpy's per-call cost on a handful of numbers dominates. The norm is the
+    sum of squares left to right, as :mod:`controllers.compiled` computes it (a BLAS dot
+    may round differently).
     """
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
     # 4 q_k^2 for k = w, x, y, z from the diagonal; the largest is the best-conditioned
@@ -78,8 +79,8 @@ def _rows_to_quat(m: list[list[float]]) -> NDArray:
         q = [sk[1] * s, sym[0] * s, r, sym[2] * s]
     else:
         q = [sk[2] * s, sym[1] * s, sym[2] * s, r]
-    q = np.array(q)
-    q /= math.sqrt(np.dot(q, q))  # np.linalg.norm(q), without its overhead
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    q = np.array([c / n for c in q])
     return q if q[0] >= 0.0 else -q
 
 
@@ -131,15 +132,16 @@ def attitude_from_thrust(thrust_dir_enu: ArrayLike, yaw_rad: float) -> NDArray:
     Returns:
         ``quat_wxyz`` world <- body setpoint, (4,).
     """
-    t = np.asarray(thrust_dir_enu, dtype=float)
-    n3 = math.sqrt(np.dot(t, t))  # np.linalg.norm, without its overhead
-    z0, z1, z2 = (c / n3 for c in t.tolist())
+    t0, t1, t2 = np.asarray(thrust_dir_enu, dtype=float).tolist()
+    n3 = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)  # the norms' sums left to right, as the compiled twin's
+    z0, z1, z2 = t0 / n3, t1 / n3, t2 / n3
     y0, y1 = -math.sin(yaw_rad), math.cos(yaw_rad)
     # b3 has a positive up component (the tilt limit guarantees it), so it is never
     # parallel to the horizontal y_c and the cross product is well conditioned.
     # b1 = y_c x b3 (y_c = (y0, y1, 0)), normalised; b2 = b3 x b1.
-    b1 = np.array([y1 * z2 - 0.0 * z1, 0.0 * z0 - y0 * z2, y0 * z1 - y1 * z0])
-    x0, x1, x2 = (b1 / math.sqrt(np.dot(b1, b1))).tolist()
+    b0, b1, b2 = y1 * z2 - 0.0 * z1, 0.0 * z0 - y0 * z2, y0 * z1 - y1 * z0
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    x0, x1, x2 = b0 / nb, b1 / nb, b2 / nb
     w0, w1, w2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
     return _rows_to_quat([[x0, w0, z0], [x1, w1, z1], [x2, w2, z2]])
 

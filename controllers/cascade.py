@@ -179,6 +179,25 @@ class _Schedule:
         return dt
 
 
+def mat3_vec(m: list[list[float]], x: float, y: float, z: float) -> list[float]:
+    """The product of a 3x3 matrix, given as its rows of Python floats, with ``(x, y, z)``.
+
+    Each component is the left-to-right sum ``(m_i0 x + m_i1 y) + m_i2 z``. Scalar
+    arithmetic rather than BLAS: on a 3-vector numpy's call costs several times the nine
+    products, and a BLAS kernel may round differently (fused multiply-adds, an order of
+    summation that depends on the CPU and on the operands' alignment). This order is the
+    one :mod:`controllers.compiled` repeats, so that the two agree bit for bit.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    return [m00 * x + m01 * y + m02 * z, m10 * x + m11 * y + m12 * z, m20 * x + m21 * y + m22 * z]
+
+
+def dot3(a: list[float], b: list[float]) -> float:
+    """The dot product of two 3-vectors of Python floats, ``(a0 b0 + a1 b1) + a2 b2`` (the
+    order of :func:`mat3_vec`, for the same reasons)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def _limit_norm_xy(v: list[float], limit: float) -> list[int]:
     """Scale ``v[:2]`` in place to a horizontal norm of at most ``limit``.
 
@@ -221,6 +240,7 @@ class CascadeController:
         self._att_schedule = _Schedule(g.rates.attitude_hz)
         self._rate_schedule = _Schedule(g.rates.rate_hz)
         self._J = airframe.inertia_body_kg_m2
+        self._J_rows = self._J.tolist()  # for mat3_vec, on Python floats
         self._tan_max_tilt = math.tan(g.limits.max_tilt_rad)
         self._min_vertical_acc = MIN_VERTICAL_ACC_FRACTION_G * airframe.gravity_m_s2
         self._rate_mode: NDArray | None = None
@@ -357,9 +377,8 @@ class CascadeController:
         self._quat_sp = attitude_from_thrust(self._acc_sp, sp.yaw_rad)
 
     # The attitude and rate loops run at the IMU rate (250 Hz): they work on Python floats
-    # (numpy costs ~1 us per call on a 3-vector, several times the arithmetic), keeping
-    # numpy only for the matrix products, so that the results are those of the
-    # vectorised formulas to the last bit.
+    # (numpy costs ~1 us per call on a 3-vector, several times the arithmetic), the
+    # products with the inertia and the thrust's projection included (mat3_vec, dot3).
 
     def _run_attitude(self, state: VehicleStateLike, dt: float) -> None:
         if self._rate_mode is not None:
@@ -375,18 +394,17 @@ class CascadeController:
         ))
 
     def _run_rate(self, state: VehicleStateLike, dt: float) -> None:
-        omega = np.asarray(state.omega_body_rad_s, dtype=float)
-        wx, wy, wz = omega.tolist()
+        wx, wy, wz = np.asarray(state.omega_body_rad_s, dtype=float).tolist()
         alpha = self._rate.update_list(self._rate_sp, [wx, wy, wz], dt, saturation=self._mixer_sat[1:])
-        J = self._J
-        # np.dot rather than @: the same BLAS product, with less overhead per call.
-        hx, hy, hz = np.dot(J, omega).tolist()
-        # omega x (J omega): the gyroscopic torque the rotating body needs.
-        tx, ty, tz = np.dot(J, np.array(alpha)).tolist()
+        J = self._J_rows
+        hx, hy, hz = mat3_vec(J, wx, wy, wz)
+        # J alpha + omega x (J omega): the gyroscopic torque the rotating body needs.
+        tx, ty, tz = mat3_vec(J, *alpha)
         torque = [tx + (wy * hz - wz * hy), ty + (wz * hx - wx * hz), tz + (wx * hy - wy * hx)]
         self._torque = np.array(torque)
         # Collective thrust: the thrust setpoint on the current body z axis.
-        thrust = max(self.airframe.mass_kg * float(np.dot(self._acc_sp, body_z_axis(state.quat_wxyz))), 0.0)
+        body_z = body_z_axis(state.quat_wxyz).tolist()
+        thrust = max(self.airframe.mass_kg * dot3(self._acc_sp.tolist(), body_z), 0.0)
         self._set_mixer_result(self.mixer.allocate(np.array([thrust, *torque])))
 
     def _set_mixer_result(self, result: MixerResult) -> None:

@@ -11,12 +11,17 @@ separation, directional anti-windup, speed/acceleration/tilt limits, mixer satur
 with yaw given up first, multi-rate scheduling). A change to the reference must be
 mirrored here; the tests say where.
 
-"The same operations in the same order" extends to the library calls: the matrix and
-dot products go through BLAS as in the reference (``np.dot``, which numba hands to
-scipy's OpenBLAS, the library numpy's wheels use too), and :func:`hypot2` is CPython's
-``math.hypot``. Measured on x86-64 the thrusts agree bit for bit; OpenBLAS's small-size
-kernels may round the last bit by the memory alignment of their operands, so that is not
-guaranteed, only agreement to rounding.
+"The same operations in the same order" extends to the library calls. The products
+with the inertia, the thrust's projection on the body z axis and the mixer's matrix
+products are explicit sums of scalar products in both, in the same order
+(:func:`controllers.cascade.mat3_vec`, ``controllers.mixer._mat_vec``; numba without
+``fastmath`` neither reorders nor fuses them). The norms of the attitude setpoint's
+vectors (:mod:`controllers.attitude`, ``np.dot`` of a vector with itself, at the position
+loop's rate) go through BLAS in both (numba hands ``np.dot`` to scipy's OpenBLAS, the
+library numpy's wheels use too), and :func:`hypot2` is CPython's ``math.hypot``. Measured
+on x86-64 the thrusts and the complete state agree bit for bit; OpenBLAS's small-size
+kernels may round the last bit of those norms by the memory alignment of their operands,
+so that is not guaranteed, only agreement to rounding.
 
 Layout of the data (every index a module-level int, a compile-time constant in numba):
 
@@ -28,16 +33,29 @@ Layout of the data (every index a module-level int, a compile-time constant in n
   aff_x, aff_y, aff_z]``: ENU position m, heading rad (counter-clockwise from east),
   velocity feed-forward m/s, acceleration feed-forward m/s^2. Build it with
   :func:`pack_setpoint`.
-* The controller, :attr:`CompiledCascade.kernel`: one tuple of numpy arrays (parameters,
-  state and scratch, slots ``K_*``), passed as a single argument to
+* The controller, :attr:`CompiledCascade.kernel`: one tuple of float64 numpy arrays
+  (parameters, state and scratch, slots ``K_*``), passed as a single argument to
   :func:`cascade_update_thrust` and :func:`cascade_reset`, which other ``@njit`` code (the
-  fused flight loop) may call from inside its own compiled code.
+  fused flight loop) may call from inside its own compiled code; :func:`kernel_state`
+  reads the state out of it.
 
-The controller's twelve PID elements are rows of the PID arrays, row ``3 * loop + axis``
-with the loops :data:`LOOP_POSITION`, :data:`LOOP_VELOCITY`, :data:`LOOP_ATTITUDE`,
-:data:`LOOP_RATE` (axes: ENU x, y, z for the first two, body roll, pitch, yaw for the
-others). Optional numbers of the reference (``None``) are a value slot (NaN) plus an int
-flag.
+The controller's twelve PID elements are rows of ``K_PID`` (gains and state side by
+side, as a ``controllers.pid.PID`` holds both), row ``3 * loop + axis`` with the loops
+:data:`LOOP_POSITION`, :data:`LOOP_VELOCITY`, :data:`LOOP_ATTITUDE`, :data:`LOOP_RATE`
+(axes: ENU x, y, z for the first two, body roll, pitch, yaw for the others); the rotors
+are rows of ``K_ROTOR``. Optional numbers of the reference (``None``) are NaN: alone for
+the gains (which are never NaN otherwise), with a 0/1 flag beside it for the state (where
+NaN could be a value). Integers (flags, saturation directions) are held as floats, which
+represent them exactly.
+
+Speed: the entry points unpack the tuple once and hand each loop only the arrays it uses.
+numba counts references to every array passed to a compiled function that is not inlined
+(an atomic increment and decrement per array and call) unless its optimiser can prove
+them redundant; hence few arrays per call (:func:`pid_step` takes one), and on the path
+of every IMU sample (the attitude and rate loops) the loops and their PID steps are
+inlined into :func:`cascade_update_thrust`, which leaves one compiled call per rate tick,
+:func:`mixer_allocate`. None of the loops raises: the entry point checks the time steps
+and the wrench, as the reference does before it changes anything.
 """
 
 from __future__ import annotations
@@ -71,43 +89,20 @@ SP_ACC_FF = 7  # ENU acceleration feed-forward, m/s^2, 3 slots
 SP_SIZE = 10
 
 # -- slots of the kernel tuple -------------------------------------------------------------
-# Parameters (constant after construction).
-K_PAR = 0  # float64[N_PAR], the scalars PAR_*
-K_SCHED_PERIOD = 1  # float64[N_SCHED], loop periods, s
-K_GAIN = 2  # float64[N_PID, N_GAIN], PID gains GAIN_* (NaN for None)
-K_GAIN_SET = 3  # int64[N_PID, 2], whether the optional gains are set (GAIN_HAS_*)
-K_INERTIA = 4  # float64[3, 3], inertia about the CoM in body FLU, kg m^2
-K_ALLOCATION = 5  # float64[n, 4], A = pinv(B): wrench to rotor thrusts
-K_EFFECTIVENESS = 6  # float64[4, n], B: rotor thrusts to wrench
-K_ROTOR_LIMIT = 7  # float64[4, n], rows LIM_*: rotor thrust limits, N
-# State (what CascadeController.reset() clears, plus the derivative-filter caches).
-K_PID = 8  # float64[N_PID, N_PID_F], PID_* float state
-K_PID_INT = 9  # int64[N_PID, N_PID_I], PID_* int state
-K_SCHED = 10  # float64[N_SCHED, 2], SCHED_NEXT_S / SCHED_LAST_S (NaN for None)
-K_SCHED_SET = 11  # int64[N_SCHED, 2], whether next_s / last_s are set
-K_VEL_SP = 12  # float64[3], held velocity setpoint (position loop output), ENU m/s
-K_ACC_SP = 13  # float64[3], held thrust acceleration setpoint incl. gravity, ENU m/s^2
-K_QUAT_SP = 14  # float64[4], held attitude setpoint world <- body, w x y z
-K_RATE_SP = 15  # float64[3], held body-rate setpoint, rad/s
-K_TORQUE = 16  # float64[3], held body torque command, FLU N m
-K_FLAGS = 17  # int64[N_FLAG], limit flags FLAG_*
-K_LAST_TIME = 18  # float64[1], time of the last call, s (set iff FLAG_HAS_LAST_TIME)
-K_MIX_THRUST = 19  # float64[n], held rotor thrusts of the last allocation, N
-K_MIX_SAT = 20  # int64[4], saturation per wrench axis SAT_* of the last allocation
-K_MIX_WRENCH = 21  # float64[2, 4], rows WRENCH_CMD / WRENCH_ACHIEVED, [N, N m, N m, N m]
-K_MIX_FRACTION = 22  # float64[2], FRACTION_YAW / FRACTION_ATTITUDE of the last allocation
-# Scratch (no meaning between calls): contiguous rows for the BLAS products.
-K_WORK3 = 23  # float64[N_W3, 3]
-K_WORK4 = 24  # float64[N_W4, 4]
-K_WORK_ROTOR = 25  # float64[N_WR, n]
-N_KERNEL = 26
-
-PARAMETER_SLOTS = (K_PAR, K_SCHED_PERIOD, K_GAIN, K_GAIN_SET, K_INERTIA, K_ALLOCATION, K_EFFECTIVENESS, K_ROTOR_LIMIT)
-STATE_SLOTS = (
-    K_PID, K_PID_INT, K_SCHED, K_SCHED_SET, K_VEL_SP, K_ACC_SP, K_QUAT_SP, K_RATE_SP, K_TORQUE,
-    K_FLAGS, K_LAST_TIME, K_MIX_THRUST, K_MIX_SAT, K_MIX_WRENCH, K_MIX_FRACTION,
-)
-SCRATCH_SLOTS = (K_WORK3, K_WORK4, K_WORK_ROTOR)
+# Eight arrays, most of them the twin of one object of the reference (a PID element is a
+# row of K_PID with its gains and its state, as controllers.pid.PID holds both; a loop
+# schedule a row of K_SCHED; a rotor of the mixer a row of K_ROTOR): few arrays, since
+# every array handed to a compiled function that is not inlined costs an atomic
+# reference-count increment and decrement, and the loops take only those they use.
+K_PAR = 0  # float64[N_PAR], the scalar parameters PAR_*
+K_INERTIA = 1  # float64[3, 3], inertia about the CoM in body FLU, kg m^2
+K_PID = 2  # float64[N_PID, N_PID_COL], per PID element its gains GAIN_* and state PID_*
+K_SCHED = 3  # float64[N_SCHED, N_SCHED_COL], per loop schedule its period and state SCHED_*
+K_HOLD = 4  # float64[N_HOLD], the held setpoints, torque, limit flags, last time (HOLD_*)
+K_ROTOR = 5  # float64[n, N_ROTOR_COL], per rotor its allocation, limits, held thrust, scratch
+K_MIX_OUT = 6  # float64[N_MIX_OUT], the rest of the last allocation's result (MIX_*)
+K_WORK = 7  # float64[N_WORK, 4], scratch rows (WORK_*) for the BLAS norms of the attitude setpoint
+N_KERNEL = 8
 
 # K_PAR: scalar parameters. The reference's tolerances are read from its modules at
 # construction rather than compiled in: numba's cache watches this file only, so a
@@ -123,7 +118,7 @@ PAR_DUE_TOLERANCE = 7  # schedule tolerance, fraction of the period (cascade._DU
 PAR_SATURATION_RTOL = 8  # relative tolerance of the mixer's unmet-command test
 N_PAR = 9
 
-# Loops (row 3 * loop + axis of the PID arrays) and their schedules.
+# Loops (row 3 * loop + axis of K_PID) and their schedules (rows of K_SCHED).
 LOOP_POSITION = 0
 LOOP_VELOCITY = 1
 LOOP_ATTITUDE = 2
@@ -133,77 +128,94 @@ SCHED_POSITION = 0  # position and velocity loops
 SCHED_ATTITUDE = 1
 SCHED_RATE = 2  # rate loop and mixer
 N_SCHED = 3
-SCHED_NEXT_S = 0
-SCHED_LAST_S = 1
 
-# K_GAIN columns (units of the loop, see controllers.pid.PIDGains) and K_GAIN_SET columns.
+# K_PID columns. Gains (constant; units of the loop, see controllers.pid.PIDGains):
 GAIN_KP = 0
 GAIN_KI = 1
 GAIN_KD = 2
-GAIN_EPSILON = 3  # NaN when None (then GAIN_HAS_EPSILON is 0)
+GAIN_EPSILON = 3  # NaN when None (no integral separation)
 GAIN_INTEGRATOR_LIMIT = 4
 GAIN_OUTPUT_LIMIT = 5  # inf for the horizontal translational elements (norm-limited)
-GAIN_D_CUTOFF_HZ = 6  # NaN when None (then GAIN_HAS_D_CUTOFF is 0)
-N_GAIN = 7
-GAIN_HAS_EPSILON = 0
-GAIN_HAS_D_CUTOFF = 1
+GAIN_D_CUTOFF_HZ = 6  # NaN when None (no derivative filter)
+# State (controllers.pid.PIDState and the PID's derivative-filter cache), floats first:
+PID_INTEGRAL = 7
+PID_PREV_MEASUREMENT = 8  # NaN when None (then PID_HAS_PREV is 0)
+PID_DERIVATIVE = 9
+PID_OUTPUT = 10
+PID_ALPHA_DT_S = 11  # the dt the cached filter coefficient is for (NaN: none yet)
+PID_ALPHA_FC_HZ = 12  # the cutoff it is for
+PID_ALPHA = 13  # the cached coefficient 1 - exp(-2 pi fc dt)
+# ... then the integers, held as floats (exact): columns PID_FLAGS on.
+PID_FLAGS = 14
+PID_HAS_PREV = 14  # 0/1
+PID_OUTPUT_SATURATION = 15  # +1, -1, 0
+PID_INTEGRATING = 16  # 0/1
+N_PID_COL = 17
 
-# K_PID columns (controllers.pid.PIDState and the PID's derivative-filter cache).
-PID_INTEGRAL = 0
-PID_PREV_MEASUREMENT = 1  # NaN when None (then PID_HAS_PREV is 0)
-PID_DERIVATIVE = 2
-PID_OUTPUT = 3
-PID_ALPHA_DT_S = 4  # the dt the cached filter coefficient is for (NaN: none yet)
-PID_ALPHA_FC_HZ = 5  # the cutoff it is for
-PID_ALPHA = 6  # the cached coefficient 1 - exp(-2 pi fc dt)
-N_PID_F = 7
-# K_PID_INT columns.
-PID_HAS_PREV = 0
-PID_OUTPUT_SATURATION = 1  # +1, -1, 0
-PID_INTEGRATING = 2  # 0/1
-N_PID_I = 3
+# K_SCHED columns (controllers.cascade._Schedule): the period, then next_s and last_s (NaN
+# for None) and, from SCHED_FLAGS on, whether they are set (0/1).
+SCHED_PERIOD_S = 0
+SCHED_NEXT_S = 1
+SCHED_LAST_S = 2
+SCHED_FLAGS = 3
+SCHED_HAS_NEXT = 3
+SCHED_HAS_LAST = 4
+N_SCHED_COL = 5
 
-# K_FLAGS.
-FLAG_SPEED_SAT = 0  # 2 slots: direction the speed limit cut, per horizontal axis
-FLAG_ACC_SAT = 2  # 2 slots: direction the acceleration/tilt limit cut
-FLAG_ACC_Z_SAT = 4  # vertical acceleration limit met (+1/-1/0)
-FLAG_TILT_LIMITED = 5
-FLAG_HAS_LAST_TIME = 6
-N_FLAG = 7
+# K_HOLD slots (CascadeController's holds), floats first ...
+HOLD_VEL_SP = 0  # 3 slots: velocity setpoint (position loop output), ENU m/s
+HOLD_ACC_SP = 3  # 3 slots: thrust acceleration setpoint incl. gravity, ENU m/s^2
+HOLD_QUAT_SP = 6  # 4 slots: attitude setpoint world <- body, w x y z
+HOLD_RATE_SP = 10  # 3 slots: body-rate setpoint, rad/s
+HOLD_TORQUE = 13  # 3 slots: body torque command, FLU N m
+HOLD_LAST_TIME = 16  # time of the last call, s (NaN until HOLD_HAS_LAST_TIME)
+# ... then the limit flags, integers held as floats (exact): slots HOLD_FLAGS on.
+HOLD_FLAGS = 17
+HOLD_SPEED_SAT = 17  # 2 slots: direction the speed limit cut, per horizontal axis
+HOLD_ACC_SAT = 19  # 2 slots: direction the acceleration/tilt limit cut
+HOLD_ACC_Z_SAT = 21  # vertical acceleration limit met (+1/-1/0)
+HOLD_TILT_LIMITED = 22  # 0/1
+HOLD_HAS_LAST_TIME = 23  # 0/1
+N_HOLD = 24
 
-# Mixer.
+# K_ROTOR columns, row i for rotor i (controllers.mixer.Mixer). Constant:
+ROTOR_A = 0  # 4 columns: row i of A = pinv(B), wrench to this rotor's thrust
+ROTOR_B = 4  # 4 columns: column i of B, this rotor's thrust to the wrench
+ROTOR_LO = 8  # thrust_min_n, N
+ROTOR_HI = 9  # thrust_max_n, N
+ROTOR_LO_SLACK = 10  # thrust_min_n - feasibility slack, N
+ROTOR_HI_SLACK = 11  # thrust_max_n + feasibility slack, N
+# State: the thrust of the last allocation, N.
+ROTOR_THRUST = 12
+# Scratch of the allocation (no meaning between calls).
+ROTOR_F = 13  # A w
+ROTOR_F_THRUST = 14
+ROTOR_F_ATT = 15
+ROTOR_F_YAW = 16
+ROTOR_BASE = 17
+ROTOR_G = 18
+ROTOR_H = 19
+ROTOR_RATIO = 20  # f_att / u
+N_ROTOR_COL = 21
+
+# K_MIX_OUT slots (controllers.mixer.MixerResult, but its thrusts, which are in K_ROTOR).
+MIX_WRENCH_CMD = 0  # 4 slots: [thrust N, tau_x, tau_y, tau_z N m] requested
+MIX_WRENCH_ACHIEVED = 4  # 4 slots: B thrust
+MIX_FRACTION_YAW = 8
+MIX_FRACTION_ATTITUDE = 9
+MIX_FLAGS = 10  # from here on integers held as floats (exact):
+MIX_SAT = 10  # 4 slots: saturation per wrench axis (+1/-1/0), offsets SAT_*
+N_MIX_OUT = 14
 SAT_THRUST = 0
 SAT_ROLL = 1
 SAT_PITCH = 2
 SAT_YAW = 3
-WRENCH_CMD = 0
-WRENCH_ACHIEVED = 1
-FRACTION_YAW = 0
-FRACTION_ATTITUDE = 1
-LIM_LO = 0  # thrust_min_n
-LIM_HI = 1  # thrust_max_n
-LIM_LO_SLACK = 2  # thrust_min_n - feasibility slack
-LIM_HI_SLACK = 3  # thrust_max_n + feasibility slack
-# Scratch rows.
-W3_OMEGA = 0
-W3_ALPHA = 1
-W3_J_OMEGA = 2
-W3_J_ALPHA = 3
-W3_BODY_Z = 4
-W3_B1 = 5
-N_W3 = 6
-W4_QUAT = 0
-W4_WRENCH = 1
-N_W4 = 2
-WR_F = 0
-WR_F_THRUST = 1
-WR_F_ATT = 2
-WR_F_YAW = 3
-WR_BASE = 4
-WR_G = 5
-WR_H = 6
-WR_B = 7
-N_WR = 8
+
+# K_WORK rows: contiguous float64[4] operands of np.dot, as the reference's fresh arrays.
+WORK_THRUST_DIR = 0  # the acceleration setpoint (3 of the 4 slots)
+WORK_B1 = 1  # body x before normalisation (3 of the 4 slots)
+WORK_QUAT = 2  # the attitude setpoint before normalisation
+N_WORK = 3
 
 # Literals of the reference, repeated (they are literals there too): the small-angle
 # branch of the rotation vector (controllers.attitude), the absolute part of the mixer's
@@ -330,6 +342,17 @@ def hypot2(x, y):
     return _vector_norm2(x, y, mx)
 
 
+@njit(cache=True)
+def mat3_vec(m, x, y, z):
+    """:func:`controllers.cascade.mat3_vec`: ``m (x, y, z)`` of a float64[3, 3], each
+    component the left-to-right sum ``(m_i0 x + m_i1 y) + m_i2 z``, as ``(u, v, w)``."""
+    return (
+        m[0, 0] * x + m[0, 1] * y + m[0, 2] * z,
+        m[1, 0] * x + m[1, 1] * y + m[1, 2] * z,
+        m[2, 0] * x + m[2, 1] * y + m[2, 2] * z,
+    )
+
+
 # -- the elements --------------------------------------------------------------------------
 
 
@@ -341,121 +364,137 @@ def _check_dt(dt):
 
 
 @njit(cache=True)
-def schedule_due(sched, is_set, periods, due_tolerance, i, time_s):
+def _check_wrench(w0, w1, w2, w3):
+    """``Mixer.allocate``'s check of the wrench."""
+    if not (math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2) and math.isfinite(w3)):
+        raise ValueError("Mixer.allocate: expected a finite wrench of shape (4,)")
+
+
+@njit(cache=True)
+def schedule_due(sched, i, due_tolerance, time_s):
     """:meth:`controllers.cascade._Schedule.due` of schedule ``i`` (``SCHED_*``).
 
     Args:
-        sched, is_set, periods: the slots K_SCHED, K_SCHED_SET, K_SCHED_PERIOD.
+        sched: the slot K_SCHED.
+        i: the schedule, its row.
         due_tolerance: ``PAR_DUE_TOLERANCE``, a fraction of the period.
-        i: the schedule.
         time_s: the time of the call, s.
 
     Returns:
         ``(due, dt_s)``: whether the loop runs at ``time_s`` (then it is marked run) and
         the time elapsed since it last ran (its period at the first run).
     """
-    period = periods[i]
-    has_next = is_set[i, SCHED_NEXT_S] != 0
+    period = sched[i, SCHED_PERIOD_S]
+    has_next = sched[i, SCHED_HAS_NEXT] != 0.0
     if has_next and time_s < sched[i, SCHED_NEXT_S] - due_tolerance * period:
         return False, 0.0
-    dt = period if is_set[i, SCHED_LAST_S] == 0 else time_s - sched[i, SCHED_LAST_S]
+    dt = period if sched[i, SCHED_HAS_LAST] == 0.0 else time_s - sched[i, SCHED_LAST_S]
     sched[i, SCHED_LAST_S] = time_s
-    is_set[i, SCHED_LAST_S] = 1
+    sched[i, SCHED_HAS_LAST] = 1.0
     nxt = period + (sched[i, SCHED_NEXT_S] if has_next else time_s)
     if nxt <= time_s + due_tolerance * period:
         # The caller skipped ticks: restart the grid from now instead of catching up
         # (within the due tolerance, as the reference).
         nxt = time_s + period
     sched[i, SCHED_NEXT_S] = nxt
-    is_set[i, SCHED_NEXT_S] = 1
+    sched[i, SCHED_HAS_NEXT] = 1.0
     return True, dt
 
 
 @njit(cache=True)
-def pid_step(
-    gain, gain_set, st, st_i, j, setpoint, measurement, dt, has_rate, measurement_rate, feedforward, saturation
-):
-    """:meth:`controllers.pid.PID._step` of PID row ``j``: advance it one step.
+def pid_step(pid, j, setpoint, measurement, dt, has_rate, measurement_rate, feedforward, saturation):
+    """:meth:`controllers.pid.PID._step` of PID element ``j``: advance it one step.
+
+    Its one array argument (the element's gains and state are a row of it) keeps the call
+    free of reference counting.
 
     Args:
-        gain, gain_set, st, st_i: the slots K_GAIN, K_GAIN_SET, K_PID, K_PID_INT.
-        j: the PID row, ``3 * LOOP_* + axis``.
+        pid: the slot K_PID.
+        j: the element, its row ``3 * LOOP_* + axis``.
         setpoint, measurement: [E].
         dt: time step, s (checked by the caller).
         has_rate: whether ``measurement_rate`` ([E]/s) replaces differencing.
         feedforward: [U], inside the output limit.
-        saturation: +1/-1/0, the direction in which the actuator downstream is saturated.
+        saturation: +1/-1/0 (a float), the direction in which the actuator downstream is
+            saturated.
 
     Returns:
         The output, [U].
     """
     error = setpoint - measurement
 
-    has_prev = st_i[j, PID_HAS_PREV] != 0
+    has_prev = pid[j, PID_HAS_PREV] != 0.0
     if has_rate:
         raw_rate = measurement_rate
     elif not has_prev:
         # No history: a zero derivative rather than a kick from an unknown past.
         raw_rate = 0.0
     else:
-        raw_rate = (measurement - st[j, PID_PREV_MEASUREMENT]) / dt
-    if gain_set[j, GAIN_HAS_D_CUTOFF] == 0 or not has_prev:
+        raw_rate = (measurement - pid[j, PID_PREV_MEASUREMENT]) / dt
+    fc = pid[j, GAIN_D_CUTOFF_HZ]
+    if math.isnan(fc) or not has_prev:  # no filter (d_cutoff_hz None), or no history
         derivative = raw_rate
     else:
-        fc = gain[j, GAIN_D_CUTOFF_HZ]
-        if dt != st[j, PID_ALPHA_DT_S] or fc != st[j, PID_ALPHA_FC_HZ]:
-            st[j, PID_ALPHA_DT_S] = dt
-            st[j, PID_ALPHA_FC_HZ] = fc
-            st[j, PID_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * fc * dt)
-        d_prev = st[j, PID_DERIVATIVE]
-        derivative = d_prev + st[j, PID_ALPHA] * (raw_rate - d_prev)
-    st[j, PID_DERIVATIVE] = derivative
-    st[j, PID_PREV_MEASUREMENT] = measurement
-    st_i[j, PID_HAS_PREV] = 1
+        if dt != pid[j, PID_ALPHA_DT_S] or fc != pid[j, PID_ALPHA_FC_HZ]:
+            pid[j, PID_ALPHA_DT_S] = dt
+            pid[j, PID_ALPHA_FC_HZ] = fc
+            pid[j, PID_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * fc * dt)
+        d_prev = pid[j, PID_DERIVATIVE]
+        derivative = d_prev + pid[j, PID_ALPHA] * (raw_rate - d_prev)
+    pid[j, PID_DERIVATIVE] = derivative
+    pid[j, PID_PREV_MEASUREMENT] = measurement
+    pid[j, PID_HAS_PREV] = 1.0
 
-    p_term = gain[j, GAIN_KP] * error
-    d_term = -gain[j, GAIN_KD] * derivative
-    lim = gain[j, GAIN_OUTPUT_LIMIT]
-    integral = st[j, PID_INTEGRAL]
+    p_term = pid[j, GAIN_KP] * error
+    d_term = -pid[j, GAIN_KD] * derivative
+    lim = pid[j, GAIN_OUTPUT_LIMIT]
+    integral = pid[j, PID_INTEGRAL]
     # Own saturation judged on the output before this step's increment.
     unclamped = p_term + integral + d_term + feedforward
-    own = 1 if unclamped > lim else (-1 if unclamped < -lim else 0)
+    own = 1.0 if unclamped > lim else (-1.0 if unclamped < -lim else 0.0)
 
-    separated = gain_set[j, GAIN_HAS_EPSILON] != 0 and abs(error) > gain[j, GAIN_EPSILON]
+    eps = pid[j, GAIN_EPSILON]
+    separated = not math.isnan(eps) and abs(error) > eps  # epsilon None: never
     blocked = (own * error > 0.0) or (saturation * error > 0.0)
-    ki = gain[j, GAIN_KI]
+    ki = pid[j, GAIN_KI]
     integrating = ki > 0.0 and not separated and not blocked
-    st_i[j, PID_INTEGRATING] = 1 if integrating else 0
+    pid[j, PID_INTEGRATING] = 1.0 if integrating else 0.0
     if integrating:
-        ilim = gain[j, GAIN_INTEGRATOR_LIMIT]
+        ilim = pid[j, GAIN_INTEGRATOR_LIMIT]
         integral = _py_min(_py_max(integral + ki * error * dt, -ilim), ilim)
-        st[j, PID_INTEGRAL] = integral
+        pid[j, PID_INTEGRAL] = integral
 
     u = p_term + integral + d_term + feedforward
     if u > lim:
         u = lim
-        st_i[j, PID_OUTPUT_SATURATION] = 1
+        pid[j, PID_OUTPUT_SATURATION] = 1.0
     elif u < -lim:
         u = -lim
-        st_i[j, PID_OUTPUT_SATURATION] = -1
+        pid[j, PID_OUTPUT_SATURATION] = -1.0
     else:
-        st_i[j, PID_OUTPUT_SATURATION] = 0
-    st[j, PID_OUTPUT] = u
+        pid[j, PID_OUTPUT_SATURATION] = 0.0
+    pid[j, PID_OUTPUT] = u
     return u
 
 
+# The same step inlined by numba where the calls are on the rate path (the attitude and
+# rate loops, 250 Hz: no call, no reference counting); the position loop (50 Hz) calls
+# pid_step, which keeps the compile time down (each inlined copy is compiled anew).
+_pid_step_inline = njit(cache=True, inline="always")(pid_step.py_func)
+
+
 @njit(cache=True)
-def _pid_reset(gain, st, st_i):
+def _pid_reset(pid):
     """``PIDAxes.reset()`` of every loop: a fresh ``PIDState`` (the filter cache is kept)."""
     for j in range(N_PID):
-        lim = gain[j, GAIN_INTEGRATOR_LIMIT]
-        st[j, PID_INTEGRAL] = _py_min(_py_max(0.0, -lim), lim)
-        st[j, PID_PREV_MEASUREMENT] = math.nan
-        st[j, PID_DERIVATIVE] = 0.0
-        st[j, PID_OUTPUT] = 0.0
-        st_i[j, PID_HAS_PREV] = 0
-        st_i[j, PID_OUTPUT_SATURATION] = 0
-        st_i[j, PID_INTEGRATING] = 0
+        lim = pid[j, GAIN_INTEGRATOR_LIMIT]
+        pid[j, PID_INTEGRAL] = _py_min(_py_max(0.0, -lim), lim)
+        pid[j, PID_PREV_MEASUREMENT] = math.nan
+        pid[j, PID_DERIVATIVE] = 0.0
+        pid[j, PID_OUTPUT] = 0.0
+        pid[j, PID_HAS_PREV] = 0.0
+        pid[j, PID_OUTPUT_SATURATION] = 0.0
+        pid[j, PID_INTEGRATING] = 0.0
 
 
 @njit(cache=True)
@@ -463,16 +502,16 @@ def limit_norm_xy(x, y, limit):
     """``cascade._limit_norm_xy``: scale ``(x, y)`` to a norm of at most ``limit``.
 
     Returns:
-        ``(cut_x, cut_y, x, y)``: per axis the direction (+1/-1) in which it was cut, else
-        0, and the (scaled) components.
+        ``(cut_x, cut_y, x, y)``: per axis the direction (+1.0/-1.0) in which it was cut,
+        else 0.0, and the (scaled) components.
     """
     norm = hypot2(x, y)
     if norm <= limit:
-        return 0, 0, x, y
+        return 0.0, 0.0, x, y
     s = limit / norm
     x *= s
     y *= s
-    return _sign(x), _sign(y), x, y
+    return float(_sign(x)), float(_sign(y)), x, y
 
 
 # -- attitude geometry (controllers.attitude) ------------------------------------------------
@@ -507,7 +546,7 @@ def _rows_to_quat(m00, m01, m02, m10, m11, m12, m20, m21, m22, q):
         q[0], q[1], q[2], q[3] = sk1 * s, sy0 * s, r, sy2 * s
     else:
         q[0], q[1], q[2], q[3] = sk2 * s, sy1 * s, sy2 * s, r
-    n = math.sqrt(np.dot(q, q))  # the reference's BLAS dot
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     for i in range(4):
         q[i] = q[i] / n
     if not q[0] >= 0.0:
@@ -523,7 +562,7 @@ def attitude_from_thrust(thrust_dir, yaw_rad, quat_out, b1, q):
     length, positive up component; the heading is ``yaw_rad``. ``b1`` (float64[3]) and
     ``q`` (float64[4]) are contiguous scratch.
     """
-    n3 = math.sqrt(np.dot(thrust_dir, thrust_dir))
+    n3 = math.sqrt(thrust_dir[0] * thrust_dir[0] + thrust_dir[1] * thrust_dir[1] + thrust_dir[2] * thrust_dir[2])
     z0 = thrust_dir[0] / n3
     z1 = thrust_dir[1] / n3
     z2 = thrust_dir[2] / n3
@@ -533,7 +572,7 @@ def attitude_from_thrust(thrust_dir, yaw_rad, quat_out, b1, q):
     b1[0] = y1 * z2 - 0.0 * z1
     b1[1] = 0.0 * z0 - y0 * z2
     b1[2] = y0 * z1 - y1 * z0
-    nb = math.sqrt(np.dot(b1, b1))
+    nb = math.sqrt(b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2])
     x0 = b1[0] / nb
     x1 = b1[1] / nb
     x2 = b1[2] / nb
@@ -567,16 +606,17 @@ def attitude_error_body(w, x, y, z, bw, bx, by, bz):
 
 
 @njit(cache=True)
-def _fraction_interval(base, direction, lo, hi):
-    """``mixer._fraction_interval``: the interval of ``s`` with ``lo <= base + s direction
-    <= hi`` for every rotor, ``(s_lo, s_hi)`` (empty: ``s_lo > s_hi``)."""
+def _fraction_interval(rotor, base_col, direction_col):
+    """``mixer._fraction_interval`` with the rotor limits widened by the feasibility slack:
+    the interval of ``s`` with ``lo <= base + s direction <= hi`` for every rotor, ``(s_lo,
+    s_hi)`` (empty: ``s_lo > s_hi``); ``base`` and ``direction`` are columns of K_ROTOR."""
     s_lo = -math.inf
     s_hi = math.inf
-    for i in range(base.shape[0]):
-        b_i = base[i]
-        d_i = direction[i]
-        l_i = lo[i]
-        h_i = hi[i]
+    for i in range(rotor.shape[0]):
+        b_i = rotor[i, base_col]
+        d_i = rotor[i, direction_col]
+        l_i = rotor[i, ROTOR_LO_SLACK]
+        h_i = rotor[i, ROTOR_HI_SLACK]
         if d_i > 0.0:
             s_lo = _py_max(s_lo, (l_i - b_i) / d_i)
             s_hi = _py_min(s_hi, (h_i - b_i) / d_i)
@@ -589,87 +629,80 @@ def _fraction_interval(base, direction, lo, hi):
 
 
 @njit(cache=True)
-def mixer_allocate(A, B, lim, rtol, work, w, thrust, sat, wrench, fraction):
-    """:meth:`controllers.mixer.Mixer.allocate` of the wrench ``w`` (contiguous float64[4],
-    ``[thrust_z N, tau_x, tau_y, tau_z N m]``): rotor thrusts within the limits, yaw given up
-    first, then a collective shift, then roll/pitch scaled.
+def mixer_allocate(rotor, out, rtol, w0, w1, w2, w3):
+    """:meth:`controllers.mixer.Mixer.allocate` of the wrench ``(w0, w1, w2, w3)`` =
+    ``[thrust_z N, tau_x, tau_y, tau_z N m]``, finite (checked by the caller): rotor
+    thrusts within the limits, yaw given up first, then a collective shift, then
+    roll/pitch scaled.
 
     Args:
-        A, B, lim: the slots K_ALLOCATION, K_EFFECTIVENESS, K_ROTOR_LIMIT.
+        rotor: the slot K_ROTOR: the allocation and limits, read; the thrusts
+            (``ROTOR_THRUST``) and the scratch columns, written.
+        out: the slot K_MIX_OUT, written: the wrench commanded and achieved, the
+            saturation flags, the yaw and roll/pitch fractions.
         rtol: ``PAR_SATURATION_RTOL``.
-        work: K_WORK_ROTOR, scratch.
-        w: the wrench.
-        thrust, sat, wrench, fraction: the result slots K_MIX_THRUST, K_MIX_SAT,
-            K_MIX_WRENCH, K_MIX_FRACTION, written.
-
-    Raises:
-        ValueError: a non-finite wrench.
     """
-    for i in range(4):
-        if not math.isfinite(w[i]):
-            raise ValueError("Mixer.allocate: expected a finite wrench of shape (4,)")
-    lo = lim[LIM_LO]
-    hi = lim[LIM_HI]
-    lo_s = lim[LIM_LO_SLACK]
-    hi_s = lim[LIM_HI_SLACK]
-    n = A.shape[0]
-    for i in range(4):
-        wrench[WRENCH_CMD, i] = w[i]
-    f = work[WR_F]
-    np.dot(A, w, f)  # the reference's BLAS product
+    n = rotor.shape[0]
+    out[MIX_WRENCH_CMD] = w0
+    out[MIX_WRENCH_CMD + 1] = w1
+    out[MIX_WRENCH_CMD + 2] = w2
+    out[MIX_WRENCH_CMD + 3] = w3
     feasible = True
     for i in range(n):
-        if not (lo_s[i] <= f[i] and f[i] <= hi_s[i]):
+        # A w, in mixer._mat_vec's order.
+        f = (rotor[i, ROTOR_A] * w0 + rotor[i, ROTOR_A + 1] * w1 + rotor[i, ROTOR_A + 2] * w2
+             + rotor[i, ROTOR_A + 3] * w3)
+        rotor[i, ROTOR_F] = f
+        if not (rotor[i, ROTOR_LO_SLACK] <= f and f <= rotor[i, ROTOR_HI_SLACK]):
             feasible = False
-            break
     if feasible:
         for i in range(n):
-            thrust[i] = _py_min(_py_max(f[i], lo[i]), hi[i])
-        for i in range(4):
-            wrench[WRENCH_ACHIEVED, i] = w[i]
-            sat[i] = 0
-        fraction[FRACTION_YAW] = 1.0
-        fraction[FRACTION_ATTITUDE] = 1.0
+            rotor[i, ROTOR_THRUST] = _py_min(_py_max(rotor[i, ROTOR_F], rotor[i, ROTOR_LO]), rotor[i, ROTOR_HI])
+        out[MIX_WRENCH_ACHIEVED] = w0
+        out[MIX_WRENCH_ACHIEVED + 1] = w1
+        out[MIX_WRENCH_ACHIEVED + 2] = w2
+        out[MIX_WRENCH_ACHIEVED + 3] = w3
+        for a in range(4):
+            out[MIX_SAT + a] = 0.0
+        out[MIX_FRACTION_YAW] = 1.0
+        out[MIX_FRACTION_ATTITUDE] = 1.0
         return
 
-    f_thrust = work[WR_F_THRUST]
-    f_att = work[WR_F_ATT]
-    f_yaw = work[WR_F_YAW]
-    base = work[WR_BASE]
     for i in range(n):
-        f_thrust[i] = A[i, 0] * w[0]  # u = A[:, 0]
-        f_att[i] = A[i, 1] * w[1] + A[i, 2] * w[2]
-        f_yaw[i] = A[i, 3] * w[3]
-        base[i] = f_thrust[i] + f_att[i]
+        f_thrust = rotor[i, ROTOR_A] * w0  # u = A[:, 0]
+        f_att = rotor[i, ROTOR_A + 1] * w1 + rotor[i, ROTOR_A + 2] * w2
+        rotor[i, ROTOR_F_THRUST] = f_thrust
+        rotor[i, ROTOR_F_ATT] = f_att
+        rotor[i, ROTOR_F_YAW] = rotor[i, ROTOR_A + 3] * w3
+        rotor[i, ROTOR_BASE] = f_thrust + f_att
 
     # 1. Thrust, roll and pitch exactly, with as much of the yaw as fits.
     kappa = 1.0
-    lam_lo, lam_hi = _fraction_interval(base, f_yaw, lo_s, hi_s)
+    lam_lo, lam_hi = _fraction_interval(rotor, ROTOR_BASE, ROTOR_F_YAW)
     if not (lam_lo <= lam_hi and lam_hi >= 0.0 and lam_lo <= 1.0):
         # 2. Not even with yaw given up: roll/pitch with a collective shift t (units of u):
         # g_i <= t + kappa b_i <= h_i; each pair with b_j > b_i bounds kappa.
-        g = work[WR_G]
-        h = work[WR_H]
-        b = work[WR_B]
         for i in range(n):
-            u_i = A[i, 0]
-            g[i] = (lo[i] - f_thrust[i]) / u_i
-            h[i] = (hi[i] - f_thrust[i]) / u_i
-            b[i] = f_att[i] / u_i
+            u_i = rotor[i, ROTOR_A]
+            f_thrust = rotor[i, ROTOR_F_THRUST]
+            rotor[i, ROTOR_G] = (rotor[i, ROTOR_LO] - f_thrust) / u_i
+            rotor[i, ROTOR_H] = (rotor[i, ROTOR_HI] - f_thrust) / u_i
+            rotor[i, ROTOR_RATIO] = rotor[i, ROTOR_F_ATT] / u_i
         bound = math.inf  # np.min(slack[pairs] / db[pairs], initial=np.inf)
         for i in range(n):
             for j in range(n):
-                db = b[j] - b[i]
+                db = rotor[j, ROTOR_RATIO] - rotor[i, ROTOR_RATIO]
                 if db > _PAIR_DB_MIN:
-                    r = (h[j] - g[i]) / db
+                    r = (rotor[j, ROTOR_H] - rotor[i, ROTOR_G]) / db
                     if r < bound or math.isnan(r):
                         bound = r
         kappa = _np_clip(bound, 0.0, 1.0)
         t_low = -math.inf  # np.max(g - kappa * b)
         t_high = math.inf  # np.min(h - kappa * b)
         for i in range(n):
-            lo_i = g[i] - kappa * b[i]
-            hi_i = h[i] - kappa * b[i]
+            b_i = rotor[i, ROTOR_RATIO]
+            lo_i = rotor[i, ROTOR_G] - kappa * b_i
+            hi_i = rotor[i, ROTOR_H] - kappa * b_i
             if lo_i > t_low or math.isnan(lo_i):
                 t_low = lo_i
             if hi_i < t_high or math.isnan(hi_i):
@@ -680,150 +713,142 @@ def mixer_allocate(A, B, lim, rtol, work, w, thrust, sat, wrench, fraction):
         else:
             t = 0.5 * (t_low + t_high)
         for i in range(n):
-            base[i] = f_thrust[i] + t * A[i, 0] + kappa * f_att[i]
-        lam_lo, lam_hi = _fraction_interval(base, f_yaw, lo_s, hi_s)
+            rotor[i, ROTOR_BASE] = rotor[i, ROTOR_F_THRUST] + t * rotor[i, ROTOR_A] + kappa * rotor[i, ROTOR_F_ATT]
+        lam_lo, lam_hi = _fraction_interval(rotor, ROTOR_BASE, ROTOR_F_YAW)
     # 3. The largest yaw fraction in [0, 1] that fits (the yaw never reverses).
     lam = _py_min(_py_max(lam_hi, 0.0), 1.0) if lam_lo <= lam_hi else 0.0
 
     for i in range(n):
-        thrust[i] = _np_clip(base[i] + lam * f_yaw[i], lo[i], hi[i])
-    achieved = wrench[WRENCH_ACHIEVED]
-    np.dot(B, thrust, achieved)
-    for i in range(4):
-        diff = w[i] - achieved[i]
-        tol = rtol * abs(w[i]) + _SATURATION_ATOL
-        sat[i] = 1 if diff > tol else (-1 if diff < -tol else 0)
-    fraction[FRACTION_YAW] = lam
-    fraction[FRACTION_ATTITUDE] = kappa
+        rotor[i, ROTOR_THRUST] = _np_clip(rotor[i, ROTOR_BASE] + lam * rotor[i, ROTOR_F_YAW], rotor[i, ROTOR_LO],
+                                          rotor[i, ROTOR_HI])
+    for a in range(4):
+        achieved = rotor[0, ROTOR_B + a] * rotor[0, ROTOR_THRUST]  # B thrust, in mixer._mat_vec's order
+        for i in range(1, n):
+            achieved = achieved + rotor[i, ROTOR_B + a] * rotor[i, ROTOR_THRUST]
+        out[MIX_WRENCH_ACHIEVED + a] = achieved
+        w_a = out[MIX_WRENCH_CMD + a]
+        diff = w_a - achieved
+        tol = rtol * abs(w_a) + _SATURATION_ATOL
+        out[MIX_SAT + a] = 1.0 if diff > tol else (-1.0 if diff < -tol else 0.0)
+    out[MIX_FRACTION_YAW] = lam
+    out[MIX_FRACTION_ATTITUDE] = kappa
 
 
 @njit(cache=True)
 def kernel_allocate(k, w):
-    """:func:`mixer_allocate` of the wrench ``w`` into the kernel's result slots."""
-    mixer_allocate(
-        k[K_ALLOCATION], k[K_EFFECTIVENESS], k[K_ROTOR_LIMIT], k[K_PAR][PAR_SATURATION_RTOL], k[K_WORK_ROTOR],
-        w, k[K_MIX_THRUST], k[K_MIX_SAT], k[K_MIX_WRENCH], k[K_MIX_FRACTION],
-    )
+    """:func:`mixer_allocate` of the wrench ``w`` (float64[4]) into the kernel's result slots.
+
+    Raises:
+        ValueError: a non-finite wrench, or not 4 numbers.
+    """
+    if w.shape[0] != 4:
+        raise ValueError("Mixer.allocate: expected a finite wrench of shape (4,)")
+    w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+    _check_wrench(w0, w1, w2, w3)
+    mixer_allocate(k[K_ROTOR], k[K_MIX_OUT], k[K_PAR][PAR_SATURATION_RTOL], w0, w1, w2, w3)
 
 
 # -- the loops (CascadeController._run_*) ----------------------------------------------------
+# Each takes the arrays it reads or writes, and the time step checked by the caller (as
+# PIDAxes.update_list checks it before any element steps); none raises. The attitude and
+# rate loops, which run at every IMU sample, are inlined into cascade_update_thrust with
+# their PID steps: per rate tick, the mixer is the one compiled call left.
 
 
 @njit(cache=True)
-def _run_position(k, est, sp, dt):
+def _run_position(par, pid, hold, mix_out, work, est, sp, dt):
     """``CascadeController._run_position``: position and velocity loops, limits, attitude
-    setpoint."""
-    par = k[K_PAR]
-    flags = k[K_FLAGS]
-    gain, gain_set, st, st_i = k[K_GAIN], k[K_GAIN_SET], k[K_PID], k[K_PID_INT]
+    setpoint (written to ``hold``)."""
     # Limits met downstream at the last run freeze the integrators in their direction.
-    thrust_sat = k[K_MIX_SAT][SAT_THRUST]
-    acc_sat_x = flags[FLAG_ACC_SAT]
-    acc_sat_y = flags[FLAG_ACC_SAT + 1]
-    speed_sat_x = flags[FLAG_SPEED_SAT]
-    speed_sat_y = flags[FLAG_SPEED_SAT + 1]
-    z_sat = thrust_sat if thrust_sat != 0 else flags[FLAG_ACC_Z_SAT]  # `thrust_sat or acc_z_sat`
-    pos_sat_x = speed_sat_x if speed_sat_x != 0 else acc_sat_x
-    pos_sat_y = speed_sat_y if speed_sat_y != 0 else acc_sat_y
+    thrust_sat = mix_out[MIX_SAT + SAT_THRUST]
+    acc_sat_x = hold[HOLD_ACC_SAT]
+    acc_sat_y = hold[HOLD_ACC_SAT + 1]
+    speed_sat_x = hold[HOLD_SPEED_SAT]
+    speed_sat_y = hold[HOLD_SPEED_SAT + 1]
+    z_sat = thrust_sat if thrust_sat != 0.0 else hold[HOLD_ACC_Z_SAT]  # `thrust_sat or acc_z_sat`
+    pos_sat_x = speed_sat_x if speed_sat_x != 0.0 else acc_sat_x
+    pos_sat_y = speed_sat_y if speed_sat_y != 0.0 else acc_sat_y
     vx = est[EST_VEL]
     vy = est[EST_VEL + 1]
     vz = est[EST_VEL + 2]
 
-    _check_dt(dt)
     jp = 3 * LOOP_POSITION
     # The derivative term (if any) uses the estimated velocity.
-    v0 = pid_step(gain, gain_set, st, st_i, jp, sp[SP_POS], est[EST_POS], dt, True, vx, sp[SP_VEL_FF], pos_sat_x)
-    v1 = pid_step(
-        gain, gain_set, st, st_i, jp + 1, sp[SP_POS + 1], est[EST_POS + 1], dt, True, vy, sp[SP_VEL_FF + 1], pos_sat_y
-    )
-    v2 = pid_step(
-        gain, gain_set, st, st_i, jp + 2, sp[SP_POS + 2], est[EST_POS + 2], dt, True, vz, sp[SP_VEL_FF + 2], z_sat
-    )
+    v0 = pid_step(pid, jp, sp[SP_POS], est[EST_POS], dt, True, vx, sp[SP_VEL_FF], pos_sat_x)
+    v1 = pid_step(pid, jp + 1, sp[SP_POS + 1], est[EST_POS + 1], dt, True, vy, sp[SP_VEL_FF + 1], pos_sat_y)
+    v2 = pid_step(pid, jp + 2, sp[SP_POS + 2], est[EST_POS + 2], dt, True, vz, sp[SP_VEL_FF + 2], z_sat)
     cut_x, cut_y, v0, v1 = limit_norm_xy(v0, v1, par[PAR_POS_XY_LIMIT_M_S])
-    flags[FLAG_SPEED_SAT] = cut_x
-    flags[FLAG_SPEED_SAT + 1] = cut_y
+    hold[HOLD_SPEED_SAT] = cut_x
+    hold[HOLD_SPEED_SAT + 1] = cut_y
 
-    _check_dt(dt)
     jv = 3 * LOOP_VELOCITY
-    a0 = pid_step(gain, gain_set, st, st_i, jv, v0, vx, dt, False, 0.0, sp[SP_ACC_FF], acc_sat_x)
-    a1 = pid_step(gain, gain_set, st, st_i, jv + 1, v1, vy, dt, False, 0.0, sp[SP_ACC_FF + 1], acc_sat_y)
-    a2 = pid_step(gain, gain_set, st, st_i, jv + 2, v2, vz, dt, False, 0.0, sp[SP_ACC_FF + 2], thrust_sat)
+    a0 = pid_step(pid, jv, v0, vx, dt, False, 0.0, sp[SP_ACC_FF], acc_sat_x)
+    a1 = pid_step(pid, jv + 1, v1, vy, dt, False, 0.0, sp[SP_ACC_FF + 1], acc_sat_y)
+    a2 = pid_step(pid, jv + 2, v2, vz, dt, False, 0.0, sp[SP_ACC_FF + 2], thrust_sat)
     min_vertical = par[PAR_MIN_VERTICAL_ACC_M_S2]
     acc_z = a2 + par[PAR_GRAVITY_M_S2]
     a2 = _py_max(acc_z, min_vertical)
-    flags[FLAG_ACC_Z_SAT] = -1 if acc_z < min_vertical else st_i[jv + 2, PID_OUTPUT_SATURATION]
+    hold[HOLD_ACC_Z_SAT] = -1.0 if acc_z < min_vertical else pid[jv + 2, PID_OUTPUT_SATURATION]
     # Altitude first: the tilt limit scales the horizontal part, never the vertical.
     max_h = _py_min(par[PAR_VEL_XY_LIMIT_M_S2], a2 * par[PAR_TAN_MAX_TILT])
     cut_x, cut_y, a0, a1 = limit_norm_xy(a0, a1, max_h)
-    flags[FLAG_ACC_SAT] = cut_x
-    flags[FLAG_ACC_SAT + 1] = cut_y
-    flags[FLAG_TILT_LIMITED] = 1 if (cut_x != 0 or cut_y != 0) else 0
+    hold[HOLD_ACC_SAT] = cut_x
+    hold[HOLD_ACC_SAT + 1] = cut_y
+    hold[HOLD_TILT_LIMITED] = 1.0 if (cut_x != 0.0 or cut_y != 0.0) else 0.0
 
-    vel_sp = k[K_VEL_SP]
-    vel_sp[0], vel_sp[1], vel_sp[2] = v0, v1, v2
-    acc_sp = k[K_ACC_SP]
-    acc_sp[0], acc_sp[1], acc_sp[2] = a0, a1, a2
-    attitude_from_thrust(acc_sp, sp[SP_YAW], k[K_QUAT_SP], k[K_WORK3][W3_B1], k[K_WORK4][W4_QUAT])
+    hold[HOLD_VEL_SP], hold[HOLD_VEL_SP + 1], hold[HOLD_VEL_SP + 2] = v0, v1, v2
+    hold[HOLD_ACC_SP], hold[HOLD_ACC_SP + 1], hold[HOLD_ACC_SP + 2] = a0, a1, a2
+    thrust_dir = work[WORK_THRUST_DIR, :3]
+    thrust_dir[0], thrust_dir[1], thrust_dir[2] = a0, a1, a2
+    attitude_from_thrust(thrust_dir, sp[SP_YAW], hold[HOLD_QUAT_SP:HOLD_QUAT_SP + 4], work[WORK_B1, :3],
+                         work[WORK_QUAT])
 
 
-@njit(cache=True)
-def _run_attitude(k, est, dt):
-    """``CascadeController._run_attitude``: attitude error to the body-rate setpoint."""
-    q_sp = k[K_QUAT_SP]
+@njit(cache=True, inline="always")  # into cascade_update_thrust
+def _run_attitude(pid, hold, mix_out, est, dt):
+    """``CascadeController._run_attitude``: attitude error to the body-rate setpoint
+    (written to ``hold``)."""
     ex, ey, ez = attitude_error_body(
         est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3],
-        q_sp[0], q_sp[1], q_sp[2], q_sp[3],
+        hold[HOLD_QUAT_SP], hold[HOLD_QUAT_SP + 1], hold[HOLD_QUAT_SP + 2], hold[HOLD_QUAT_SP + 3],
     )
-    sat = k[K_MIX_SAT]
-    gain, gain_set, st, st_i = k[K_GAIN], k[K_GAIN_SET], k[K_PID], k[K_PID_INT]
-    _check_dt(dt)
     ja = 3 * LOOP_ATTITUDE
     # Measurement: the attitude relative to the setpoint (-error); its rate: the gyro.
-    r0 = pid_step(gain, gain_set, st, st_i, ja, 0.0, -ex, dt, True, est[EST_OMEGA], 0.0, sat[SAT_ROLL])
-    r1 = pid_step(gain, gain_set, st, st_i, ja + 1, 0.0, -ey, dt, True, est[EST_OMEGA + 1], 0.0, sat[SAT_PITCH])
-    r2 = pid_step(gain, gain_set, st, st_i, ja + 2, 0.0, -ez, dt, True, est[EST_OMEGA + 2], 0.0, sat[SAT_YAW])
-    rate_sp = k[K_RATE_SP]
-    rate_sp[0], rate_sp[1], rate_sp[2] = r0, r1, r2
+    r0 = _pid_step_inline(pid, ja, 0.0, -ex, dt, True, est[EST_OMEGA], 0.0, mix_out[MIX_SAT + SAT_ROLL])
+    r1 = _pid_step_inline(pid, ja + 1, 0.0, -ey, dt, True, est[EST_OMEGA + 1], 0.0, mix_out[MIX_SAT + SAT_PITCH])
+    r2 = _pid_step_inline(pid, ja + 2, 0.0, -ez, dt, True, est[EST_OMEGA + 2], 0.0, mix_out[MIX_SAT + SAT_YAW])
+    hold[HOLD_RATE_SP], hold[HOLD_RATE_SP + 1], hold[HOLD_RATE_SP + 2] = r0, r1, r2
 
 
-@njit(cache=True)
-def _run_rate(k, est, dt):
-    """``CascadeController._run_rate``: rate loop, torque, collective thrust, mixer."""
-    work3 = k[K_WORK3]
-    omega = work3[W3_OMEGA]
-    for i in range(3):
-        omega[i] = est[EST_OMEGA + i]
-    wx, wy, wz = omega[0], omega[1], omega[2]
-    rate_sp = k[K_RATE_SP]
-    sat = k[K_MIX_SAT]
-    gain, gain_set, st, st_i = k[K_GAIN], k[K_GAIN_SET], k[K_PID], k[K_PID_INT]
-    _check_dt(dt)
+@njit(cache=True, inline="always")  # into cascade_update_thrust
+def _run_rate(par, J, pid, hold, mix_out, est, dt):
+    """``CascadeController._run_rate`` up to the mixer: rate loop, torque (written to
+    ``hold``), collective thrust.
+
+    Returns:
+        The wrench for the mixer, ``(thrust N, tau_x, tau_y, tau_z N m)``.
+    """
+    wx, wy, wz = est[EST_OMEGA], est[EST_OMEGA + 1], est[EST_OMEGA + 2]
     jr = 3 * LOOP_RATE
-    alpha = work3[W3_ALPHA]
-    alpha[0] = pid_step(gain, gain_set, st, st_i, jr, rate_sp[0], wx, dt, False, 0.0, 0.0, sat[SAT_ROLL])
-    alpha[1] = pid_step(gain, gain_set, st, st_i, jr + 1, rate_sp[1], wy, dt, False, 0.0, 0.0, sat[SAT_PITCH])
-    alpha[2] = pid_step(gain, gain_set, st, st_i, jr + 2, rate_sp[2], wz, dt, False, 0.0, 0.0, sat[SAT_YAW])
-    J = k[K_INERTIA]
-    h = work3[W3_J_OMEGA]
-    np.dot(J, omega, h)  # the reference's BLAS products
-    tau = work3[W3_J_ALPHA]
-    np.dot(J, alpha, tau)
-    hx, hy, hz = h[0], h[1], h[2]
-    torque = k[K_TORQUE]
+    sat = MIX_SAT
+    alpha0 = _pid_step_inline(pid, jr, hold[HOLD_RATE_SP], wx, dt, False, 0.0, 0.0, mix_out[sat + SAT_ROLL])
+    alpha1 = _pid_step_inline(pid, jr + 1, hold[HOLD_RATE_SP + 1], wy, dt, False, 0.0, 0.0, mix_out[sat + SAT_PITCH])
+    alpha2 = _pid_step_inline(pid, jr + 2, hold[HOLD_RATE_SP + 2], wz, dt, False, 0.0, 0.0, mix_out[sat + SAT_YAW])
+    hx, hy, hz = mat3_vec(J, wx, wy, wz)
+    tx, ty, tz = mat3_vec(J, alpha0, alpha1, alpha2)
     # J alpha + omega x (J omega): the gyroscopic torque the rotating body needs.
-    torque[0] = tau[0] + (wy * hz - wz * hy)
-    torque[1] = tau[1] + (wz * hx - wx * hz)
-    torque[2] = tau[2] + (wx * hy - wy * hx)
+    tx = tx + (wy * hz - wz * hy)
+    ty = ty + (wz * hx - wx * hz)
+    tz = tz + (wx * hy - wy * hx)
+    hold[HOLD_TORQUE], hold[HOLD_TORQUE + 1], hold[HOLD_TORQUE + 2] = tx, ty, tz
     # Collective thrust: the thrust setpoint on the current body z axis.
     qw, qx, qy, qz = est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3]
-    body_z = work3[W3_BODY_Z]
-    body_z[0] = 2.0 * (qx * qz + qw * qy)
-    body_z[1] = 2.0 * (qy * qz - qw * qx)
-    body_z[2] = 1.0 - 2.0 * (qx * qx + qy * qy)
-    thrust = _py_max(k[K_PAR][PAR_MASS_KG] * np.dot(k[K_ACC_SP], body_z), 0.0)
-    w = k[K_WORK4][W4_WRENCH]
-    w[0], w[1], w[2], w[3] = thrust, torque[0], torque[1], torque[2]
-    kernel_allocate(k, w)
+    bx = 2.0 * (qx * qz + qw * qy)
+    by = 2.0 * (qy * qz - qw * qx)
+    bz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    proj = hold[HOLD_ACC_SP] * bx + hold[HOLD_ACC_SP + 1] * by + hold[HOLD_ACC_SP + 2] * bz  # cascade.dot3
+    thrust = _py_max(par[PAR_MASS_KG] * proj, 0.0)
+    return thrust, tx, ty, tz
 
 
 # -- the entry points ------------------------------------------------------------------------
@@ -833,35 +858,27 @@ def _run_rate(k, est, dt):
 def cascade_reset(k):
     """The state of :meth:`CascadeController.reset`: integrators, filters, holds,
     schedules cleared, the mixer's result that of the weight alone."""
-    _pid_reset(k[K_GAIN], k[K_PID], k[K_PID_INT])
-    sched = k[K_SCHED]
-    is_set = k[K_SCHED_SET]
+    par, _, pid, sched, hold, rotor, mix_out, _ = k
+    _pid_reset(pid)
     for i in range(N_SCHED):
-        for c in range(2):
-            sched[i, c] = math.nan
-            is_set[i, c] = 0
-    par = k[K_PAR]
-    for i in range(3):
-        k[K_VEL_SP][i] = 0.0
-        k[K_ACC_SP][i] = 0.0
-        k[K_RATE_SP][i] = 0.0
-        k[K_TORQUE][i] = 0.0
-    k[K_ACC_SP][2] = par[PAR_GRAVITY_M_S2]
-    q_sp = k[K_QUAT_SP]
-    q_sp[0], q_sp[1], q_sp[2], q_sp[3] = 1.0, 0.0, 0.0, 0.0
-    flags = k[K_FLAGS]
-    for i in range(N_FLAG):
-        flags[i] = 0
-    k[K_LAST_TIME][0] = math.nan
-    w = k[K_WORK4][W4_WRENCH]
-    w[0], w[1], w[2], w[3] = par[PAR_WEIGHT_N], 0.0, 0.0, 0.0
-    kernel_allocate(k, w)
+        sched[i, SCHED_NEXT_S] = math.nan
+        sched[i, SCHED_LAST_S] = math.nan
+        sched[i, SCHED_HAS_NEXT] = 0.0
+        sched[i, SCHED_HAS_LAST] = 0.0
+    for i in range(N_HOLD):
+        hold[i] = 0.0
+    hold[HOLD_ACC_SP + 2] = par[PAR_GRAVITY_M_S2]
+    hold[HOLD_QUAT_SP] = 1.0
+    hold[HOLD_LAST_TIME] = math.nan
+    mixer_allocate(rotor, mix_out, par[PAR_SATURATION_RTOL], par[PAR_WEIGHT_N], 0.0, 0.0, 0.0)
 
 
 @njit(cache=True)
 def cascade_update_thrust(k, est, sp, time_s, thrust_out):
     """:meth:`CascadeController.update_thrust`: run the loops due at ``time_s`` and write
     the rotor thrusts (N, actuator order, float64[n]) into ``thrust_out``.
+
+    The kernel tuple is unpacked here, once; each loop gets the arrays it uses.
 
     Args:
         k: :attr:`CompiledCascade.kernel`.
@@ -874,31 +891,33 @@ def cascade_update_thrust(k, est, sp, time_s, thrust_out):
         ValueError: time going backwards, wrong array sizes, a non-positive loop step, a
             non-finite wrench.
     """
+    par, J, pid, sched, hold, rotor, mix_out, work = k
     if est.shape[0] != EST_SIZE or sp.shape[0] != SP_SIZE:
         raise ValueError("cascade_update_thrust: est and sp must have EST_SIZE and SP_SIZE elements")
-    thrust = k[K_MIX_THRUST]
-    n = thrust.shape[0]
+    n = rotor.shape[0]
     if thrust_out.shape[0] != n:
         raise ValueError("cascade_update_thrust: thrust_out must have n_rotors elements")
-    flags = k[K_FLAGS]
-    last = k[K_LAST_TIME]
-    if flags[FLAG_HAS_LAST_TIME] != 0 and time_s < last[0]:
+    if hold[HOLD_HAS_LAST_TIME] != 0.0 and time_s < hold[HOLD_LAST_TIME]:
         raise ValueError("CascadeController.update: time went backwards")
-    last[0] = time_s
-    flags[FLAG_HAS_LAST_TIME] = 1
-    sched, is_set, periods = k[K_SCHED], k[K_SCHED_SET], k[K_SCHED_PERIOD]
-    tol = k[K_PAR][PAR_DUE_TOLERANCE]
-    due, dt = schedule_due(sched, is_set, periods, tol, SCHED_POSITION, time_s)
+    hold[HOLD_LAST_TIME] = time_s
+    hold[HOLD_HAS_LAST_TIME] = 1.0
+    tol = par[PAR_DUE_TOLERANCE]
+    due, dt = schedule_due(sched, SCHED_POSITION, tol, time_s)
     if due:
-        _run_position(k, est, sp, dt)
-    due, dt = schedule_due(sched, is_set, periods, tol, SCHED_ATTITUDE, time_s)
+        _check_dt(dt)
+        _run_position(par, pid, hold, mix_out, work, est, sp, dt)
+    due, dt = schedule_due(sched, SCHED_ATTITUDE, tol, time_s)
     if due:
-        _run_attitude(k, est, dt)
-    due, dt = schedule_due(sched, is_set, periods, tol, SCHED_RATE, time_s)
+        _check_dt(dt)
+        _run_attitude(pid, hold, mix_out, est, dt)
+    due, dt = schedule_due(sched, SCHED_RATE, tol, time_s)
     if due:
-        _run_rate(k, est, dt)
+        _check_dt(dt)
+        w0, w1, w2, w3 = _run_rate(par, J, pid, hold, mix_out, est, dt)
+        _check_wrench(w0, w1, w2, w3)
+        mixer_allocate(rotor, mix_out, par[PAR_SATURATION_RTOL], w0, w1, w2, w3)
     for i in range(n):
-        thrust_out[i] = thrust[i]
+        thrust_out[i] = rotor[i, ROTOR_THRUST]
 
 
 # -- Python side -------------------------------------------------------------------------------
@@ -950,9 +969,9 @@ def pack_setpoint(setpoint: Setpoint, out: NDArray | None = None) -> NDArray:
     return out
 
 
-def _optional(value: float | None) -> tuple[float, int]:
-    """An optional number as (value or NaN, is-set flag)."""
-    return (math.nan, 0) if value is None else (float(value), 1)
+def _optional(value: float | None) -> tuple[float, float]:
+    """An optional number as (value or NaN, is-set flag 1.0/0.0)."""
+    return (math.nan, 0.0) if value is None else (float(value), 1.0)
 
 
 def _kernel_of(controller: CascadeController) -> tuple[NDArray, ...]:
@@ -978,72 +997,100 @@ def _kernel_of(controller: CascadeController) -> tuple[NDArray, ...]:
     par[PAR_DUE_TOLERANCE] = _cascade._DUE_TOLERANCE
     par[PAR_SATURATION_RTOL] = _mixer._SATURATION_RTOL
     k[K_PAR] = par
+    k[K_INERTIA] = np.array(c._J, dtype=np.float64, order="C")
 
-    schedules = (c._pos_schedule, c._att_schedule, c._rate_schedule)
-    k[K_SCHED_PERIOD] = np.array([s.period_s for s in schedules], dtype=np.float64)
-    sched = np.full((N_SCHED, 2), math.nan)
-    sched_set = np.zeros((N_SCHED, 2), dtype=np.int64)
-    for i, s in enumerate(schedules):
-        sched[i, SCHED_NEXT_S], sched_set[i, SCHED_NEXT_S] = _optional(s.next_s)
-        sched[i, SCHED_LAST_S], sched_set[i, SCHED_LAST_S] = _optional(s.last_s)
-    k[K_SCHED] = sched
-    k[K_SCHED_SET] = sched_set
-
-    gain = np.zeros((N_PID, N_GAIN))
-    gain_set = np.zeros((N_PID, 2), dtype=np.int64)
-    pid_f = np.zeros((N_PID, N_PID_F))
-    pid_i = np.zeros((N_PID, N_PID_I), dtype=np.int64)
+    pid = np.zeros((N_PID, N_PID_COL))
     loops = {LOOP_POSITION: c._position, LOOP_VELOCITY: c._velocity, LOOP_ATTITUDE: c._attitude, LOOP_RATE: c._rate}
     for loop, axes in loops.items():
-        for axis, pid in enumerate(axes.axes):
-            j = 3 * loop + axis
-            g, s = pid.gains, pid.state
-            gain[j, GAIN_KP], gain[j, GAIN_KI], gain[j, GAIN_KD] = g.kp, g.ki, g.kd
-            gain[j, GAIN_EPSILON], gain_set[j, GAIN_HAS_EPSILON] = _optional(g.epsilon)
-            gain[j, GAIN_INTEGRATOR_LIMIT] = g.integrator_limit
-            gain[j, GAIN_OUTPUT_LIMIT] = g.output_limit
-            gain[j, GAIN_D_CUTOFF_HZ], gain_set[j, GAIN_HAS_D_CUTOFF] = _optional(g.d_cutoff_hz)
-            pid_f[j, PID_INTEGRAL] = s.integral
-            pid_f[j, PID_PREV_MEASUREMENT], pid_i[j, PID_HAS_PREV] = _optional(s.prev_measurement)
-            pid_f[j, PID_DERIVATIVE] = s.derivative
-            pid_f[j, PID_OUTPUT] = s.output
-            pid_f[j, PID_ALPHA_DT_S] = pid._alpha_dt
-            pid_f[j, PID_ALPHA_FC_HZ] = pid._alpha_fc
-            pid_f[j, PID_ALPHA] = pid._alpha
-            pid_i[j, PID_OUTPUT_SATURATION] = s.output_saturation
-            pid_i[j, PID_INTEGRATING] = 1 if s.integrating else 0
-    k[K_GAIN], k[K_GAIN_SET], k[K_PID], k[K_PID_INT] = gain, gain_set, pid_f, pid_i
+        for axis, element in enumerate(axes.axes):
+            row = pid[3 * loop + axis]
+            g, s = element.gains, element.state
+            row[GAIN_KP], row[GAIN_KI], row[GAIN_KD] = g.kp, g.ki, g.kd
+            row[GAIN_EPSILON] = _optional(g.epsilon)[0]
+            row[GAIN_INTEGRATOR_LIMIT] = g.integrator_limit
+            row[GAIN_OUTPUT_LIMIT] = g.output_limit
+            row[GAIN_D_CUTOFF_HZ] = _optional(g.d_cutoff_hz)[0]
+            row[PID_INTEGRAL] = s.integral
+            row[PID_PREV_MEASUREMENT], row[PID_HAS_PREV] = _optional(s.prev_measurement)
+            row[PID_DERIVATIVE] = s.derivative
+            row[PID_OUTPUT] = s.output
+            row[PID_ALPHA_DT_S] = element._alpha_dt
+            row[PID_ALPHA_FC_HZ] = element._alpha_fc
+            row[PID_ALPHA] = element._alpha
+            row[PID_OUTPUT_SATURATION] = s.output_saturation
+            row[PID_INTEGRATING] = 1.0 if s.integrating else 0.0
+    k[K_PID] = pid
 
-    k[K_INERTIA] = np.array(c._J, dtype=np.float64, order="C")
-    k[K_ALLOCATION] = np.array(mixer._A, dtype=np.float64, order="C")
-    k[K_EFFECTIVENESS] = np.array(mixer._B, dtype=np.float64, order="C")
-    k[K_ROTOR_LIMIT] = np.array([mixer._lo, mixer._hi, mixer._lo_slack, mixer._hi_slack], dtype=np.float64)
+    sched = np.zeros((N_SCHED, N_SCHED_COL))
+    for i, s in enumerate((c._pos_schedule, c._att_schedule, c._rate_schedule)):
+        sched[i, SCHED_PERIOD_S] = s.period_s
+        sched[i, SCHED_NEXT_S], sched[i, SCHED_HAS_NEXT] = _optional(s.next_s)
+        sched[i, SCHED_LAST_S], sched[i, SCHED_HAS_LAST] = _optional(s.last_s)
+    k[K_SCHED] = sched
 
-    k[K_VEL_SP] = np.array(c._vel_sp, dtype=np.float64)
-    k[K_ACC_SP] = np.array(c._acc_sp, dtype=np.float64)
-    k[K_QUAT_SP] = np.array(c._quat_sp, dtype=np.float64)
-    k[K_RATE_SP] = np.array(c._rate_sp, dtype=np.float64)
-    k[K_TORQUE] = np.array(c._torque, dtype=np.float64)
-    flags = np.zeros(N_FLAG, dtype=np.int64)
-    flags[FLAG_SPEED_SAT:FLAG_SPEED_SAT + 2] = c._speed_sat
-    flags[FLAG_ACC_SAT:FLAG_ACC_SAT + 2] = c._acc_sat
-    flags[FLAG_ACC_Z_SAT] = c._acc_z_sat
-    flags[FLAG_TILT_LIMITED] = 1 if c._tilt_limited else 0
-    last_time, flags[FLAG_HAS_LAST_TIME] = _optional(c._last_time_s)
-    k[K_FLAGS] = flags
-    k[K_LAST_TIME] = np.array([last_time])
+    hold = np.zeros(N_HOLD)
+    hold[HOLD_VEL_SP:HOLD_VEL_SP + 3] = c._vel_sp
+    hold[HOLD_ACC_SP:HOLD_ACC_SP + 3] = c._acc_sp
+    hold[HOLD_QUAT_SP:HOLD_QUAT_SP + 4] = c._quat_sp
+    hold[HOLD_RATE_SP:HOLD_RATE_SP + 3] = c._rate_sp
+    hold[HOLD_TORQUE:HOLD_TORQUE + 3] = c._torque
+    hold[HOLD_SPEED_SAT:HOLD_SPEED_SAT + 2] = c._speed_sat
+    hold[HOLD_ACC_SAT:HOLD_ACC_SAT + 2] = c._acc_sat
+    hold[HOLD_ACC_Z_SAT] = c._acc_z_sat
+    hold[HOLD_TILT_LIMITED] = 1.0 if c._tilt_limited else 0.0
+    hold[HOLD_LAST_TIME], hold[HOLD_HAS_LAST_TIME] = _optional(c._last_time_s)
+    k[K_HOLD] = hold
 
     m = c._mixer_result
-    k[K_MIX_THRUST] = np.array(m.thrust_n, dtype=np.float64)
-    k[K_MIX_SAT] = np.array(c._mixer_sat, dtype=np.int64)  # what the loops read
-    k[K_MIX_WRENCH] = np.array([m.wrench_cmd, m.wrench_achieved], dtype=np.float64)
-    k[K_MIX_FRACTION] = np.array([m.yaw_fraction, m.attitude_fraction], dtype=np.float64)
+    rotor = np.zeros((n, N_ROTOR_COL))
+    rotor[:, ROTOR_A:ROTOR_A + 4] = mixer._A
+    rotor[:, ROTOR_B:ROTOR_B + 4] = mixer._B.T
+    rotor[:, ROTOR_LO] = mixer._lo
+    rotor[:, ROTOR_HI] = mixer._hi
+    rotor[:, ROTOR_LO_SLACK] = mixer._lo_slack
+    rotor[:, ROTOR_HI_SLACK] = mixer._hi_slack
+    rotor[:, ROTOR_THRUST] = m.thrust_n
+    k[K_ROTOR] = rotor
+    mix_out = np.zeros(N_MIX_OUT)
+    mix_out[MIX_WRENCH_CMD:MIX_WRENCH_CMD + 4] = m.wrench_cmd
+    mix_out[MIX_WRENCH_ACHIEVED:MIX_WRENCH_ACHIEVED + 4] = m.wrench_achieved
+    mix_out[MIX_FRACTION_YAW] = m.yaw_fraction
+    mix_out[MIX_FRACTION_ATTITUDE] = m.attitude_fraction
+    mix_out[MIX_SAT:MIX_SAT + 4] = c._mixer_sat  # what the loops read
+    k[K_MIX_OUT] = mix_out
 
-    k[K_WORK3] = np.zeros((N_W3, 3))
-    k[K_WORK4] = np.zeros((N_W4, 4))
-    k[K_WORK_ROTOR] = np.zeros((N_WR, n))
-    assert all(a is not None and a.flags.c_contiguous for a in k)
+    k[K_WORK] = np.zeros((N_WORK, 4))
+    assert all(a is not None and a.dtype == np.float64 and a.flags.c_contiguous for a in k)
     return tuple(k)
+
+
+def kernel_state(kernel: tuple[NDArray, ...]) -> dict[str, NDArray]:
+    """The controller's state held in a kernel, by name, as new arrays: what
+    :meth:`CascadeController.reset` clears, the derivative filters' caches, and the
+    constants stored beside them (the PID gains, the loop periods). The integers (flags,
+    held as floats in the kernel) come as int64 arrays; the rotors' allocation, limits and
+    the scratch are left out.
+
+    Entries: ``pid`` (float64[N_PID, PID_FLAGS]: gains and float state, columns
+    ``GAIN_*``, ``PID_*``), ``pid_flags`` (int64[N_PID, 3]: ``PID_HAS_PREV`` on),
+    ``schedule`` (float64[N_SCHED, SCHED_FLAGS]), ``schedule_set`` (int64[N_SCHED, 2]),
+    ``hold`` (float64[HOLD_FLAGS]), ``flags`` (int64[N_HOLD - HOLD_FLAGS]),
+    ``mixer_thrust`` (float64[n], N), ``mixer_result`` (float64[MIX_FLAGS]: wrenches and
+    fractions), ``mixer_saturation`` (int64[4]).
+    """
+    pid, sched, hold = kernel[K_PID], kernel[K_SCHED], kernel[K_HOLD]
+    mix_out = kernel[K_MIX_OUT]
+    return {
+        "pid": pid[:, :PID_FLAGS].copy(),
+        "pid_flags": pid[:, PID_FLAGS:].astype(np.int64),
+        "schedule": sched[:, :SCHED_FLAGS].copy(),
+        "schedule_set": sched[:, SCHED_FLAGS:].astype(np.int64),
+        "hold": hold[:HOLD_FLAGS].copy(),
+        "flags": hold[HOLD_FLAGS:].astype(np.int64),
+        "mixer_thrust": kernel[K_ROTOR][:, ROTOR_THRUST].copy(),
+        "mixer_result": mix_out[:MIX_FLAGS].copy(),
+        "mixer_saturation": mix_out[MIX_FLAGS:].astype(np.int64),
+    }
 
 
 class CompiledCascade:
@@ -1056,7 +1103,8 @@ class CompiledCascade:
     Attributes:
         kernel: the tuple of arrays (parameters, state, scratch; slots ``K_*``) to pass to
             :func:`cascade_update_thrust` and :func:`cascade_reset`. The arrays are the
-            controller's state: mutated in place, never replaced.
+            controller's state: mutated in place, never replaced (:func:`kernel_state`
+            reads it).
     """
 
     def __init__(self, airframe: Airframe, gains: CascadeGains | None = None) -> None:
@@ -1093,7 +1141,7 @@ class CompiledCascade:
     @property
     def n_rotors(self) -> int:
         """Number of rotors (length of the thrust vector)."""
-        return int(self.kernel[K_MIX_THRUST].shape[0])
+        return int(self.kernel[K_ROTOR].shape[0])
 
     def reset(self) -> None:
         """:meth:`CascadeController.reset`, via :func:`cascade_reset`."""

@@ -234,6 +234,7 @@ class Mixer:
         self._lo_slack = self._lo - _FEASIBILITY_SLACK_N
         self._hi_slack = self._hi + _FEASIBILITY_SLACK_N
         self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()
+        self._A_rows, self._B_rows = self._A.tolist(), self._B.tolist()  # for the products in allocate
         self._lo_slack_list, self._hi_slack_list = self._lo_slack.tolist(), self._hi_slack.tolist()
 
     @property
@@ -263,14 +264,16 @@ class Mixer:
         w = np.asarray(wrench_cmd, dtype=float)
         # Called at the IMU rate: the checks and the feasible case (nearly every call) run
         # on Python floats, where numpy would cost ~1 us per call on these 4-vectors.
-        if w.shape != (4,) or not all(map(math.isfinite, w.tolist())):
+        wl = w.tolist()
+        if w.shape != (4,) or not all(map(math.isfinite, wl)):
             raise ValueError(f"Mixer.allocate: expected a finite wrench of shape (4,), got {w}")
         A, lo, hi, u = self._A, self._lo, self._hi, self._u
-        f = np.dot(A, w)  # A @ w: the same BLAS product, with less overhead per call
+        # f = A w, each rotor's sum left to right (see _mat_vec).
+        w0, w1, w2, w3 = wl
+        fl = [a0 * w0 + a1 * w1 + a2 * w2 + a3 * w3 for a0, a1, a2, a3 in self._A_rows]
         # Rotor limits widened by rounding slack, so that exactly feasible commands (a
         # rotor at 0 N) are not sent down the saturation path by a -1e-17.
         lo_s, hi_s = self._lo_slack, self._hi_slack
-        fl = f.tolist()
         for lo_i, f_i, hi_i in zip(self._lo_slack_list, fl, self._hi_slack_list):
             if not lo_i <= f_i <= hi_i:
                 break
@@ -309,11 +312,29 @@ class Mixer:
         lam = min(max(lam_hi, 0.0), 1.0) if lam_lo <= lam_hi else 0.0
 
         f = np.clip(base + lam * f_yaw, lo, hi)
-        achieved = self._B @ f
+        achieved = np.array(_mat_vec(self._B_rows, f.tolist()))
         diff = w - achieved
         tol = _SATURATION_RTOL * np.abs(w) + 1e-9
         saturation = np.where(diff > tol, 1, np.where(diff < -tol, -1, 0)).astype(int)
         return MixerResult(f, w, achieved, saturation, lam, kappa)
+
+
+def _mat_vec(rows: list[list[float]], v: list[float]) -> list[float]:
+    """The product of a matrix, given as its rows of Python floats, with the vector ``v``.
+
+    Each component is the left-to-right sum ``((r_0 v_0 + r_1 v_1) + r_2 v_2) + ...``.
+    Scalar arithmetic rather than BLAS: on these few numbers numpy's call costs more than
+    the products, and a BLAS kernel may round differently (fused multiply-adds, an order
+    of summation that depends on the CPU and on the operands' alignment). This order is
+    the one :mod:`controllers.compiled` repeats, so that the two agree bit for bit.
+    """
+    out = []
+    for row in rows:
+        acc = row[0] * v[0]
+        for r_i, v_i in zip(row[1:], v[1:]):
+            acc = acc + r_i * v_i
+        out.append(acc)
+    return out
 
 
 def _fraction_interval(base: NDArray, direction: NDArray, lo: NDArray, hi: NDArray) -> tuple[float, float]:

@@ -20,7 +20,7 @@ from controllers.attitude import (
     rotmat_to_quat,
     yaw_of_quat,
 )
-from controllers.cascade import CascadeController, Setpoint
+from controllers.cascade import CascadeController, Setpoint, dot3, mat3_vec
 from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe
 
@@ -130,6 +130,41 @@ def test_the_rate_loop_torque_is_inertia_times_angular_acceleration():
     kp_rate = gains.rate.roll_pitch.kp
     # omega x J omega vanishes for a rotation about a principal axis.
     assert cmd.torque_body_nm[0] == pytest.approx(-0.0141 * kp_rate * 0.1, rel=1e-12)
+
+
+def test_the_small_products_are_left_to_right_sums_of_python_floats():
+    """mat3_vec and dot3 (the rate loop's products, which the compiled twin repeats in the
+    same order): each component (a0 b0 + a1 b1) + a2 b2, exactly; numpy's to rounding."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        m = rng.normal(size=(3, 3)) * np.exp(rng.uniform(-5.0, 5.0))
+        v = rng.normal(size=3)
+        rows, (x, y, z) = m.tolist(), v.tolist()
+        got = mat3_vec(rows, x, y, z)
+        assert all(type(c) is float for c in got)
+        assert got == [(r0 * x + r1 * y) + r2 * z for r0, r1, r2 in rows]
+        np.testing.assert_allclose(got, m @ v, rtol=1e-12, atol=1e-12 * np.abs(m).max())
+        a = m[0].tolist()
+        assert dot3(a, [x, y, z]) == (a[0] * x + a[1] * y) + a[2] * z
+        assert dot3(a, [x, y, z]) == pytest.approx(float(np.dot(m[0], v)), rel=1e-12, abs=1e-12 * np.abs(m).max())
+
+
+def test_the_rate_loop_torque_includes_the_gyroscopic_term_for_a_full_inertia():
+    """tau = J alpha + omega x (J omega) with a non-diagonal J, against numpy's products
+    (to rounding: the controller sums its products in a fixed order, numpy's BLAS may not)."""
+    J = np.array([[0.0141, 0.0004, -0.0002], [0.0004, 0.0147, 0.0003], [-0.0002, 0.0003, 0.0231]])
+    frame = replace(F450, inertia_body_kg_m2=J)
+    gains = load_gains(overrides={"rate": {"roll_pitch": {"ki": 0, "kd": 0}, "yaw": {"ki": 0, "kd": 0}}})
+    c = CascadeController(frame, gains)
+    omega = np.array([0.7, -0.4, 1.1])
+    cmd = c.update(state(omega=tuple(omega)), Setpoint([0, 0, 2]), 0.0)
+    alpha = np.array([gains.rate.roll_pitch.kp, gains.rate.roll_pitch.kp, gains.rate.yaw.kp])
+    alpha = alpha * (cmd.rate_setpoint_body_rad_s - omega)
+    limits = np.array([gains.rate.roll_pitch.output_limit, gains.rate.roll_pitch.output_limit,
+                       gains.rate.yaw.output_limit])
+    alpha = np.clip(alpha, -limits, limits)
+    expected = J @ alpha + np.cross(omega, J @ omega)
+    np.testing.assert_allclose(cmd.torque_body_nm, expected, rtol=1e-12, atol=1e-15)
 
 
 def test_the_command_accepts_the_sim_state_type():

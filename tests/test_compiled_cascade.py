@@ -9,13 +9,16 @@ agree too; and the branches the sequence is meant to reach are checked to have b
 reached, in the reference.
 
 Tolerance: the kernels perform the reference's IEEE-754 double operations in its order
-and call the same BLAS for its matrix products, so on this platform they agree bit for
-bit (max difference 0 N measured). What may differ elsewhere is the last bit of a library
-routine: OpenBLAS's small-size kernels round by the memory alignment of their operands,
-and libm's exp/sin/atan2 may differ between builds. One ulp of a thrust (<= 8.34 N) is
-~1e-15 N and the loops are contractive, so such differences stay many orders of magnitude
-below 1e-9 N; a real discrepancy (a missed branch, a wrong operation) shows as >= 1e-6 N.
-1e-9 N is also far below anything physical (a motor's thrust resolution is ~1e-3 N).
+(the small matrix and dot products included, as explicit sums of scalar products in both)
+and call the same BLAS for the norms of the attitude setpoint, so on this platform they
+agree bit for bit, thrusts and complete state (max difference 0 N measured). What may
+differ elsewhere is the last bit of a library routine: OpenBLAS's small-size kernels may
+round by the memory alignment of their operands, and libm's exp/sin/atan2 may differ
+between builds. One ulp of a thrust (<= 8.34 N) is ~1e-15 N and the loops are
+contractive, so such differences stay many orders of magnitude below 1e-9 N; a real
+discrepancy (a missed branch, a wrong operation) shows as >= 1e-6 N. 1e-9 N is also far
+below anything physical (a motor's thrust resolution is ~1e-3 N). The mixer alone calls
+no library routine at all: there the test asks for the same bits.
 """
 
 from __future__ import annotations
@@ -36,7 +39,6 @@ from controllers.mixer import Airframe, Mixer
 THRUST_TOL_N = 1e-9  # see the module docstring
 STATE_ATOL = 1e-9  # state floats: m, m/s, rad, s, N, N m and the like
 STATE_RTOL = 1e-12
-SLOT_NAMES = {v: k for k, v in vars(cc).items() if k.startswith("K_") and isinstance(v, int)}
 LOOPS = ("position", "velocity", "attitude", "rate")
 
 
@@ -188,15 +190,18 @@ def observe(controller: CascadeController) -> dict:
 
 
 def assert_same_state(reference: CascadeController, compiled: cc.CompiledCascade, where: str = "") -> None:
-    """Every state slot of ``compiled`` equals the reference's (floats to STATE_ATOL)."""
-    expected = cc.CompiledCascade.from_controller(reference).kernel
-    for slot in cc.STATE_SLOTS:
-        a, b = compiled.kernel[slot], expected[slot]
-        assert a.dtype == b.dtype and a.shape == b.shape, SLOT_NAMES[slot]
+    """Every part of ``compiled``'s state (cc.kernel_state) equals the reference's: the
+    integers exactly, the floats to STATE_ATOL."""
+    got = cc.kernel_state(compiled.kernel)
+    expected = cc.kernel_state(cc.CompiledCascade.from_controller(reference).kernel)
+    assert got.keys() == expected.keys()
+    for name, b in expected.items():
+        a = got[name]
+        assert a.dtype == b.dtype and a.shape == b.shape, name
         if a.dtype == np.int64:
-            np.testing.assert_array_equal(a, b, err_msg=f"{SLOT_NAMES[slot]} {where}")
+            np.testing.assert_array_equal(a, b, err_msg=f"{name} {where}")
         else:
-            np.testing.assert_allclose(a, b, rtol=STATE_RTOL, atol=STATE_ATOL, err_msg=f"{SLOT_NAMES[slot]} {where}")
+            np.testing.assert_allclose(a, b, rtol=STATE_RTOL, atol=STATE_ATOL, err_msg=f"{name} {where}")
 
 
 def run_both(reference, compiled, calls, *, check_state_every=25, stats=None):
@@ -286,7 +291,8 @@ def test_a_fresh_compiled_cascade_is_a_fresh_controller(airframe):
         compiled = cc.CompiledCascade(airframe, gains)
         assert_same_state(CascadeController(airframe, gains), compiled)
         assert compiled.n_rotors == airframe.n_rotors == 4
-        np.testing.assert_allclose(compiled.kernel[cc.K_MIX_THRUST], airframe.weight_n / 4.0, rtol=1e-12)
+        thrust = compiled.kernel[cc.K_ROTOR][:, cc.ROTOR_THRUST]
+        np.testing.assert_allclose(thrust, airframe.weight_n / 4.0, rtol=1e-12)
 
 
 def test_reset_equals_the_reference_reset(airframe):
@@ -299,14 +305,13 @@ def test_reset_equals_the_reference_reset(airframe):
     compiled.reset()
     # Including what reset keeps: the filter coefficient caches.
     assert_same_state(reference, compiled, "after reset")
-    fresh = cc.CompiledCascade(airframe, gains)
-    for slot in cc.STATE_SLOTS:
-        if slot != cc.K_PID:
-            np.testing.assert_array_equal(compiled.kernel[slot], fresh.kernel[slot], err_msg=SLOT_NAMES[slot])
+    fresh = cc.kernel_state(cc.CompiledCascade(airframe, gains).kernel)
+    state = cc.kernel_state(compiled.kernel)
+    for name in fresh:
+        if name != "pid":
+            np.testing.assert_array_equal(state[name], fresh[name], err_msg=name)
     cached = [cc.PID_ALPHA_DT_S, cc.PID_ALPHA_FC_HZ, cc.PID_ALPHA]
-    np.testing.assert_array_equal(
-        np.delete(compiled.kernel[cc.K_PID], cached, axis=1), np.delete(fresh.kernel[cc.K_PID], cached, axis=1)
-    )
+    np.testing.assert_array_equal(np.delete(state["pid"], cached, axis=1), np.delete(fresh["pid"], cached, axis=1))
     # After a reset the clock may start again from zero.
     restart = [(t - calls[800][0], s, sp) for t, s, sp in calls[800:]]
     assert run_both(reference, compiled, restart) <= THRUST_TOL_N
@@ -395,11 +400,15 @@ def test_the_mixer_allocates_like_the_reference_alone(airframe):
                 w[rng.integers(0, 4)] = 0.0  # a zero axis (a rotor's direction of zero length)
             expected = mixer.allocate(w)
             cc.kernel_allocate(k, w)
-            assert np.max(np.abs(k[cc.K_MIX_THRUST] - expected.thrust_n)) <= THRUST_TOL_N, (name, w)
-            np.testing.assert_array_equal(k[cc.K_MIX_SAT], expected.saturation, err_msg=f"{name} {w}")
-            np.testing.assert_allclose(k[cc.K_MIX_WRENCH][cc.WRENCH_ACHIEVED], expected.wrench_achieved, atol=1e-12)
-            got_fractions = k[cc.K_MIX_FRACTION]
-            np.testing.assert_allclose(got_fractions, [expected.yaw_fraction, expected.attitude_fraction], atol=1e-12)
+            out = k[cc.K_MIX_OUT]
+            # Pure arithmetic in the reference's order on both sides: the same bits.
+            np.testing.assert_array_equal(k[cc.K_ROTOR][:, cc.ROTOR_THRUST], expected.thrust_n, err_msg=f"{name} {w}")
+            np.testing.assert_array_equal(out[cc.MIX_SAT:cc.MIX_SAT + 4], expected.saturation, err_msg=f"{name} {w}")
+            np.testing.assert_array_equal(out[cc.MIX_WRENCH_CMD:cc.MIX_WRENCH_CMD + 4], w)
+            achieved = out[cc.MIX_WRENCH_ACHIEVED:cc.MIX_WRENCH_ACHIEVED + 4]
+            np.testing.assert_array_equal(achieved, expected.wrench_achieved, err_msg=f"{name} {w}")
+            got_fractions = out[[cc.MIX_FRACTION_YAW, cc.MIX_FRACTION_ATTITUDE]]
+            np.testing.assert_array_equal(got_fractions, [expected.yaw_fraction, expected.attitude_fraction])
             fractions.append(got_fractions.copy())
         fractions = np.array(fractions)
         assert np.any(fractions[:, 0] < 1.0) and np.any(fractions[:, 1] < 1.0), name
@@ -437,9 +446,15 @@ def test_the_kernels_run_inside_other_compiled_code(airframe):
 def test_the_kernel_is_one_tuple_of_contiguous_arrays(airframe):
     k = cc.CompiledCascade(airframe).kernel
     assert isinstance(k, tuple) and len(k) == cc.N_KERNEL
-    assert sorted(cc.PARAMETER_SLOTS + cc.STATE_SLOTS + cc.SCRATCH_SLOTS) == list(range(cc.N_KERNEL))
+    slots = sorted(v for name, v in vars(cc).items() if name.startswith("K_") and isinstance(v, int))
+    assert slots == list(range(cc.N_KERNEL))
     for a in k:
-        assert isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype in (np.float64, np.int64)
+        assert isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype == np.float64
+    shapes = {cc.K_PAR: (cc.N_PAR,), cc.K_INERTIA: (3, 3), cc.K_PID: (cc.N_PID, cc.N_PID_COL),
+              cc.K_SCHED: (cc.N_SCHED, cc.N_SCHED_COL), cc.K_HOLD: (cc.N_HOLD,),
+              cc.K_ROTOR: (airframe.n_rotors, cc.N_ROTOR_COL), cc.K_MIX_OUT: (cc.N_MIX_OUT,),
+              cc.K_WORK: (cc.N_WORK, 4)}
+    assert {slot: k[slot].shape for slot in shapes} == shapes
 
 
 def test_pack_state_and_setpoint_follow_the_documented_layout():
@@ -467,6 +482,16 @@ def test_pack_state_and_setpoint_follow_the_documented_layout():
     np.testing.assert_array_equal(sp, [1.0, 2.0, 3.0, 0.5, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
     assert (cc.SP_POS, cc.SP_YAW, cc.SP_VEL_FF, cc.SP_ACC_FF) == (0, 3, 4, 7)
     np.testing.assert_array_equal(cc.pack_setpoint(Setpoint([1.0, 2.0, 3.0]))[cc.SP_YAW:], np.zeros(7))
+
+
+def test_mat3_vec_is_the_references():
+    """The rate loop's products with the inertia: the same sums as cascade.mat3_vec, bit for bit."""
+    from controllers.cascade import mat3_vec
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        m = rng.normal(size=(3, 3)) * np.exp(rng.uniform(-20.0, 20.0))
+        x, y, z = (rng.normal(size=3) * np.exp(rng.uniform(-20.0, 20.0, 3))).tolist()
+        assert list(cc.mat3_vec(m, x, y, z)) == mat3_vec(m.tolist(), x, y, z)
 
 
 def test_hypot2_is_pythons_hypot():

@@ -107,10 +107,15 @@ def _stream(seed=7, duration_s=DURATION_S):
     accel_bias = np.array([0.03, -0.02, 0.05])  # m/s^2
     q = quat_from_rotvec([0.0, 0.0, 0.3])  # initial yaw 0.3 rad
     n_steps = int(round(duration_s / DT))
+    # The physics clock as MuJoCo keeps it, t += DT per step (not n DT): the tilt windows
+    # between fixes are then not exactly their nominal length, as in a flight.
+    clock = [0.0]
+    for _ in range(n_steps + GPS_LATENCY_STEPS + STALE_DELAY_STEPS):
+        clock.append(clock[-1] + DT)
     fixes = []  # (step valid, step delivered, antenna ENU, velocity)
     steps = []
     for n in range(n_steps + 1):
-        t = n * DT
+        t = clock[n]
         p, v, a, omega = _truth(t)
         R = quat_to_rotmat(q)
         imu = mag = baro = None
@@ -137,7 +142,7 @@ def _stream(seed=7, duration_s=DURATION_S):
     delivered = {}
     for (n_valid, n_deliver, _, vel), (lon, lat, h) in zip(fixes, geo):
         assert n_deliver not in delivered  # at most one fix per physics step
-        delivered[n_deliver] = GpsFix(n_valid * DT, n_deliver * DT, float(lon), float(lat), float(h), vel)
+        delivered[n_deliver] = GpsFix(clock[n_valid], clock[n_deliver], float(lon), float(lat), float(h), vel)
     return [
         SensorReadings(t, imu=imu, mag=mag, gps=delivered.get(n), baro=baro)
         for n, (t, imu, mag, baro) in enumerate(steps)

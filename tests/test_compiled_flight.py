@@ -1,12 +1,12 @@
 """The compiled flight engine against the Python engine (sim.flight.fly, FlightOptions.engine).
 
 The compiled engine hands the per-step work to sim.compiled after the estimator's
-alignment; everything slower stays in the same Python code. Its kernels reproduce the
-reference classes bit for bit except the body drag, whose 3x3 products go through a
-different BLAS call: the two flights differ by rounding only, which the closed loop keeps
-at the 1e-12 level over a flight (measured: 1e-14 m on the flown length of the short
-hop). Hence the tolerances: 1e-7 relative on lengths and errors (five orders above what
-was measured, five below anything physical), the same visits at the same times.
+alignment, with the navigator's quiet ticks and the recorder's samples; the rest stays in
+the same Python code. Every kernel repeats its reference's floating-point operations in
+the same order (no BLAS or LAPACK on either side; libm's functions are the same), so the
+two engines fly the same flight to the last bit: the summaries, the events and every
+recorded value are compared for equality. A difference means that a kernel and its
+reference have drifted apart (as the tilt aiding's window length once did).
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from sim.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
-REL = 1e-7
 
 
 class _Log:
@@ -139,9 +138,8 @@ def _assert_same_flight(a, b) -> None:
     assert [(e.kind, e.time_s) for e in b.events] == [(e.kind, e.time_s) for e in a.events]
     assert b.sim_time_s == a.sim_time_s and b.mission_time_s == a.mission_time_s
     for field in ("flown_length_m", "max_cross_track_m", "rms_cross_track_m", "energy_j", "nav_error_max_h_m",
-                  "nav_error_rms_h_m"):
-        assert getattr(b, field) == pytest.approx(getattr(a, field), rel=REL), field
-    assert b.touchdown_speed_m_s == pytest.approx(a.touchdown_speed_m_s, rel=1e-6, abs=1e-9)
+                  "nav_error_rms_h_m", "touchdown_speed_m_s"):
+        assert getattr(b, field) == getattr(a, field), field
 
 
 def _assert_same_log(a: _Log, b: _Log) -> None:
@@ -149,11 +147,11 @@ def _assert_same_log(a: _Log, b: _Log) -> None:
     for x, y in zip(a.samples, b.samples):
         assert y[0] == x[0]
         for u, v in zip(x[1:], y[1:]):
-            np.testing.assert_allclose(v, u, rtol=REL, atol=1e-9)
+            np.testing.assert_array_equal(v, u)
     assert [f[0] for f in b.fixes] == [f[0] for f in a.fixes] and a.fixes
     for x, y in zip(a.fixes, b.fixes):
-        np.testing.assert_allclose(y[1], x[1], rtol=0, atol=1e-9)
-        np.testing.assert_allclose(y[2], x[2], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(y[1], x[1])
+        np.testing.assert_array_equal(y[2], x[2])
 
 
 @pytest.mark.parametrize("log", [_BufferLog, _ArrayLog])
@@ -172,7 +170,6 @@ def test_short_hop_flies_the_same_on_both_engines(log) -> None:
         assert lb.by_buffer >= 0.6 * n and lb.by_buffer + lb.by_arrays >= n - int(1.5 * sim.recording.rate_hz)
     else:
         assert lb.by_arrays >= n - int(1.5 * sim.recording.rate_hz)
-    assert b.flown_length_m == pytest.approx(a.flown_length_m, rel=1e-12)  # rounding only, as measured
 
 
 @pytest.mark.parametrize("name", ["fault_gps_jump", "fault_imu_bias", "fault_motor_loss", "fault_gust"])

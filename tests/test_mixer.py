@@ -4,11 +4,11 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controllers.errors import ParameterError
-from controllers.mixer import Airframe, Mixer, effectiveness_matrix
+from controllers.mixer import _FEASIBILITY_SLACK_N, Airframe, Mixer, _mat_vec, effectiveness_matrix
 
 # A 450 mm X quad in PX4's numbering (0 front-right, 1 rear-left, 2 front-left,
 # 3 rear-right; 0 and 1 counter-clockwise), the numbers of models/quad.xml: arms of
@@ -97,6 +97,27 @@ def test_any_feasible_thrusts_round_trip_through_wrench_and_allocation(thrusts):
     assert not r.saturated
 
 
+def test_the_products_are_left_to_right_sums():
+    """A w (the feasible path) and B f (the achieved wrench): each component a left-to-right
+    sum of products, exactly (the order the compiled twin repeats); numpy's to rounding."""
+    m = Mixer(F450)
+    A, B = m.allocation, m.effectiveness
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        w = np.array([rng.uniform(0.0, 30.0), *rng.normal(0.0, 0.3, 3)])
+        wl = w.tolist()
+        rows = A.tolist()
+        w0, w1, w2, w3 = wl
+        assert _mat_vec(rows, wl) == [((a0 * w0 + a1 * w1) + a2 * w2) + a3 * w3 for a0, a1, a2, a3 in rows]
+        np.testing.assert_allclose(_mat_vec(rows, wl), A @ w, rtol=1e-12, atol=1e-12)
+        r = m.allocate(w)
+        if not r.saturated:  # the feasible path: np.clip(A w, lo, hi) of the same sums
+            assert r.thrust_n.tolist() == np.clip(_mat_vec(rows, wl), 0.0, T_MAX_N).tolist()
+        else:
+            assert r.wrench_achieved.tolist() == _mat_vec(B.tolist(), r.thrust_n.tolist())
+        np.testing.assert_allclose(r.wrench_achieved, B @ r.thrust_n, rtol=1e-12, atol=1e-12)
+
+
 def test_under_saturation_yaw_is_given_up_first():
     m = Mixer(F450)
     cmd = np.array([F450.weight_n, 0.3, -0.2, 0.4])  # 0.4 N m of yaw is out of reach here
@@ -145,12 +166,17 @@ def test_an_impossible_roll_is_scaled_keeping_its_direction():
     pitch=st.floats(-3.0, 3.0),
     yaw=st.floats(-0.5, 0.5),
 )
+# A command feasible within the rotor limits' slack: two rotors asked for -6e-10 N are
+# clipped to 0, and the wrench reported (the one asked) is 1.1e-9 N off the thrusts'.
+@example(thrust=0.0, roll=0.0, pitch=0.0, yaw=3.6625458622278626e-11)
 def test_priorities_hold_for_any_command(thrust, roll, pitch, yaw):
     m = Mixer(F450)
     cmd = np.array([thrust, roll, pitch, yaw])
     r = m.allocate(cmd)
     assert np.all(r.thrust_n >= -1e-12) and np.all(r.thrust_n <= T_MAX_N + 1e-12)
-    assert np.allclose(m.wrench(r.thrust_n), r.wrench_achieved, atol=1e-9)
+    # The wrench reported is the thrusts' to within the clipping inside the feasibility
+    # slack: at most the slack on each of the four rotors (thrust column 1 N per N).
+    assert np.allclose(m.wrench(r.thrust_n), r.wrench_achieved, atol=4 * _FEASIBILITY_SLACK_N + 1e-12)
     # Yaw never reverses and is never larger than asked.
     assert r.wrench_achieved[3] * yaw >= -1e-12 and abs(r.wrench_achieved[3]) <= abs(yaw) + 1e-9
     # Whenever thrust, roll and pitch are feasible without yaw, they are met exactly.

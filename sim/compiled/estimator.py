@@ -329,11 +329,12 @@ def _tilt_add_fix(params, scalars, counts, imp_t, imp_v, window_vel, g_up, tilt_
         counts[C_TILT_REJECTED] += 1
         return
     tilt_error[0], tilt_error[1], tilt_error[2] = a0, a1, 0.0
+    # Spread over the window's own length (the fixes' times apart), as the reference does.
     gain = params[P_GPS_TILT_GAIN]
-    tilt_rate[0] = gain * a0 / window
-    tilt_rate[1] = gain * a1 / window
-    tilt_rate[2] = gain * 0.0 / window
-    scalars[S_RATE_UNTIL] = now_s + window
+    tilt_rate[0] = gain * a0 / dtw
+    tilt_rate[1] = gain * a1 / dtw
+    tilt_rate[2] = gain * 0.0 / dtw
+    scalars[S_RATE_UNTIL] = now_s + dtw
     counts[C_TILT_ACCEPTED] += 1
 
 
