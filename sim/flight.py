@@ -84,7 +84,11 @@ class FlightLog(Protocol):
 
     A log may also have ``sample_arrays`` (as ``FlightRecorder.sample_arrays``: the same
     sample from the arrays themselves, copied at once): the compiled engine then uses it
-    instead of :meth:`sample`, to build no state objects per sample.
+    instead of :meth:`sample`, to build no state objects per sample. And it may lend its
+    sample buffer (``sample_buffer``, ``buffered_samples`` and ``samples_written``, as
+    ``FlightRecorder``'s): the compiled loop then writes most samples' rows into it
+    itself, and the Python side's samples (``sample_arrays`` or :meth:`sample`) come
+    after the rows reported written.
     """
 
     def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:

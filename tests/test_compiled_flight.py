@@ -206,3 +206,23 @@ def test_the_compiled_engine_repeats_itself_and_truth_flies_on_python() -> None:
     assert truth.status.succeeded and truth.truth
     with pytest.raises(ValueError, match="engine"):
         fly(sim, plan, FlightOptions(engine="fortran"))
+
+
+def test_return_home_fixed_heading_and_a_progress_report_fly_the_same(tmp_path) -> None:
+    """The way home (a leg with no target name), a fixed heading, and the progress
+    callback's ticks (the Python side's, every PROGRESS_PERIOD_S) on both engines."""
+    path = tmp_path / "home.yaml"
+    path.write_text((SCENARIOS / "short_hop.yaml").read_text().replace(
+        "mission: {cruise_altitude_m: 5, dwell_s: 0.5}",
+        "mission: {cruise_altitude_m: 5, dwell_s: 0.5, return_home: true, heading_deg: 30}"))
+    sim = load_sim_scenario(path)
+    plan = plan_flight(sim)
+    assert plan.return_home
+    reports = {"python": [], "compiled": []}
+    logs = {"python": _Log(), "compiled": _BufferLog()}
+    a, b = (fly(sim, plan, FlightOptions(engine=e), log=logs[e], progress=lambda t, est, e=e: reports[e].append(t))
+            for e in ("python", "compiled"))
+    assert a.status.succeeded and {e.kind for e in a.events} >= {"home"}
+    _assert_same_flight(a, b)
+    _assert_same_log(logs["python"], logs["compiled"])
+    assert reports["compiled"] == reports["python"] and len(reports["python"]) >= 2 * a.sim_time_s - 2
