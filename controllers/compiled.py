@@ -4,9 +4,9 @@ The Python classes (:mod:`controllers.cascade`, :mod:`controllers.pid`,
 :mod:`controllers.mixer`, :mod:`controllers.attitude`) are the readable model of the
 flight controller; this module runs the same computation, branch for branch and in the
 same order of floating-point operations, as numba ``nopython`` kernels, so that the fused
-flight loop can call it at the IMU rate without the interpreter (~1 us a call instead of
-~65 us). The tests (``tests/test_compiled_cascade.py``) hold it to the reference: the same
-rotor thrusts to rounding over long random sequences that drive every branch (integral
+flight loop can call it at the IMU rate without the interpreter (~0.17 us a call instead
+of ~65 us). The tests (``tests/test_compiled_cascade.py``) hold it to the reference: the
+same rotor thrusts, bit for bit, over long random sequences that drive every branch (integral
 separation, directional anti-windup, speed/acceleration/tilt limits, mixer saturation
 with yaw given up first, multi-rate scheduling). A change to the reference must be
 mirrored here; the tests say where.
@@ -15,13 +15,10 @@ mirrored here; the tests say where.
 with the inertia, the thrust's projection on the body z axis and the mixer's matrix
 products are explicit sums of scalar products in both, in the same order
 (:func:`controllers.cascade.mat3_vec`, ``controllers.mixer._mat_vec``; numba without
-``fastmath`` neither reorders nor fuses them). The norms of the attitude setpoint's
-vectors (:mod:`controllers.attitude`, ``np.dot`` of a vector with itself, at the position
-loop's rate) go through BLAS in both (numba hands ``np.dot`` to scipy's OpenBLAS, the
-library numpy's wheels use too), and :func:`hypot2` is CPython's ``math.hypot``. Measured
-on x86-64 the thrusts and the complete state agree bit for bit; OpenBLAS's small-size
-kernels may round the last bit of those norms by the memory alignment of their operands,
-so that is not guaranteed, only agreement to rounding.
+``fastmath`` neither reorders nor fuses them), and so are the norms of the attitude
+setpoint's vectors (:mod:`controllers.attitude`: sums of squares, then the square root);
+:func:`hypot2` is CPython's ``math.hypot``. No BLAS call is left on either side, so the
+thrusts and the complete state agree bit for bit.
 
 Layout of the data (every index a module-level int, a compile-time constant in numba):
 
@@ -101,7 +98,7 @@ K_SCHED = 3  # float64[N_SCHED, N_SCHED_COL], per loop schedule its period and s
 K_HOLD = 4  # float64[N_HOLD], the held setpoints, torque, limit flags, last time (HOLD_*)
 K_ROTOR = 5  # float64[n, N_ROTOR_COL], per rotor its allocation, limits, held thrust, scratch
 K_MIX_OUT = 6  # float64[N_MIX_OUT], the rest of the last allocation's result (MIX_*)
-K_WORK = 7  # float64[N_WORK, 4], scratch rows (WORK_*) for the BLAS norms of the attitude setpoint
+K_WORK = 7  # float64[N_WORK, 4], scratch rows (WORK_*) of the attitude setpoint
 N_KERNEL = 8
 
 # K_PAR: scalar parameters. The reference's tolerances are read from its modules at
@@ -211,7 +208,7 @@ SAT_ROLL = 1
 SAT_PITCH = 2
 SAT_YAW = 3
 
-# K_WORK rows: contiguous float64[4] operands of np.dot, as the reference's fresh arrays.
+# K_WORK rows: contiguous float64[4] scratch of the attitude setpoint.
 WORK_THRUST_DIR = 0  # the acceleration setpoint (3 of the 4 slots)
 WORK_B1 = 1  # body x before normalisation (3 of the 4 slots)
 WORK_QUAT = 2  # the attitude setpoint before normalisation

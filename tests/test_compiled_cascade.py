@@ -8,17 +8,12 @@ complete state (the reference's, copied with ``CompiledCascade.from_controller``
 agree too; and the branches the sequence is meant to reach are checked to have been
 reached, in the reference.
 
-Tolerance: the kernels perform the reference's IEEE-754 double operations in its order
-(the small matrix and dot products included, as explicit sums of scalar products in both)
-and call the same BLAS for the norms of the attitude setpoint, so on this platform they
-agree bit for bit, thrusts and complete state (max difference 0 N measured). What may
-differ elsewhere is the last bit of a library routine: OpenBLAS's small-size kernels may
-round by the memory alignment of their operands, and libm's exp/sin/atan2 may differ
-between builds. One ulp of a thrust (<= 8.34 N) is ~1e-15 N and the loops are
-contractive, so such differences stay many orders of magnitude below 1e-9 N; a real
-discrepancy (a missed branch, a wrong operation) shows as >= 1e-6 N. 1e-9 N is also far
-below anything physical (a motor's thrust resolution is ~1e-3 N). The mixer alone calls
-no library routine at all: there the test asks for the same bits.
+Tolerance: none. The kernels perform the reference's IEEE-754 double operations in its
+order (the small matrix and dot products and the attitude setpoint's norms included, as
+explicit sums of scalar products in both; no BLAS on either side), and the only library
+functions (libm's sqrt, sin, cos, atan2, exp) are the same C library's in both, so the
+thrusts and the complete state must agree bit for bit. A difference means that the twin
+and the reference have drifted apart: a missed branch, or an operation reordered.
 """
 
 from __future__ import annotations
@@ -36,9 +31,9 @@ from controllers.cascade import CascadeController, Setpoint
 from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe, Mixer
 
-THRUST_TOL_N = 1e-9  # see the module docstring
-STATE_ATOL = 1e-9  # state floats: m, m/s, rad, s, N, N m and the like
-STATE_RTOL = 1e-12
+THRUST_TOL_N = 0.0  # bit for bit: see the module docstring
+STATE_ATOL = 0.0  # state floats (m, m/s, rad, s, N, N m and the like), bit for bit
+STATE_RTOL = 0.0
 LOOPS = ("position", "velocity", "attitude", "rate")
 
 
