@@ -685,7 +685,7 @@ def exit_code(status: Status) -> int:
 
 def prepare_engine(sim: SimScenario, plan: FlightPlan) -> float:
     """Load the compiled engine's kernels, compiling them first if numba's disk cache has
-    none (about a minute, once per installation): a flight of the scenario cut short just
+    none (30-40 s, once per installation): a flight of the scenario cut short just
     after the hand-over to compiled code. Returns the wall time it took, s."""
     wall0 = time.perf_counter()
     cut = estimator_config(sim.sensors).align_time_s + 0.5

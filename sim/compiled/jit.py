@@ -9,7 +9,7 @@
 * :func:`without_dispatch`: a compiled function called without numba's per-call type
   dispatch, for the flight loop's call from Python (60 times a second of simulated time).
 * :func:`cached_on_disk`: whether the first compilation is still to come (the CLIs say
-  so, it takes about a minute).
+  so, it takes 30-40 s).
 * :func:`call_c2`: a call to a C function ``void f(void *, void *)`` at an address held in
   a variable, such as MuJoCo's ``mj_step1(m, d)``. A ctypes function in a compiled
   function would be a dynamic global, which numba refuses to cache; an address passed in

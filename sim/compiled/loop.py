@@ -23,7 +23,7 @@ state arrays are the ``MjData`` buffers themselves, so what the Python side read
 between calls is current. The simulated time is carried as ``t + timestep`` per step,
 the addition MuJoCo makes (the caller checks that the clocks agree).
 
-numba caches all of it on disk after the first compilation (about a minute, once per
+numba caches all of it on disk after the first compilation (30-40 s, once per
 installation); :func:`run`'s cache also depends on the kernels it compiles in
 (:func:`sim.compiled.jit.njit_cached`).
 """
