@@ -282,7 +282,9 @@ class GpsTiltAiding:
     apart, ``S = sum R_est f dt`` (the IMU's velocity change without gravity, in the
     estimated world frame) must equal ``T = v_k - v_j - g_vec (t_k - t_j)``; the
     rotation taking ``S`` to ``T``, horizontal part only, is the tilt error. It is
-    corrected at a constant rate over the next window.
+    corrected at a constant rate over the next window. A window whose error is beyond
+    :attr:`MAX_ERROR_RAD` is rejected and its start kept: the next fix closes a longer
+    window that leaves the suspect velocity out.
 
     Args:
         config: the attitude filter's configuration (window, gain).
@@ -326,14 +328,19 @@ class GpsTiltAiding:
             if t0 < t <= time_s + 1e-9:
                 S += impulse
         T = vel_enu_m_s - v0 + self._g_up * (time_s - t0)
-        self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
         den = norm3(*S.tolist()) * norm3(*T.tolist())
         if not den > 0.0:
-            return  # no IMU sample in the window (or no velocity change): nothing to compare
+            # No IMU sample in the window (or no velocity change): nothing to compare.
+            self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
+            return
         axis = cross3(S, T) / den
         axis[2] = 0.0  # tilt only: yaw is the magnetometer's
         if not norm3(*axis.tolist()) <= math.sin(self.MAX_ERROR_RAD):  # NaN rejected too
+            # Not trusted: most likely this fix's velocity glitched. The window keeps its
+            # start, so that the next fix closes a longer one without this velocity
+            # (beyond two windows a new one starts), rather than starting from it.
             return
+        self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
         self.last_error_world_rad = axis
         window = time_s - t0
         self._rate_world = c.gps_tilt_gain * axis / window

@@ -233,6 +233,34 @@ def test_gps_tilt_aiding_skips_a_window_without_imu_samples() -> None:
     assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
 
 
+def test_a_glitched_fix_is_left_out_of_the_tilt_windows() -> None:
+    """A fix whose velocity is off by 3 m/s: its window is rejected (a 17 deg error) and
+    keeps its start, so that the next fix closes a 1.2 s window from that start, which
+    leaves the glitch out and is accepted with the true (zero) error. Starting the next
+    window from the glitched velocity would have spoiled it too."""
+    from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
+
+    dt = 0.004  # 250 Hz
+    aiding = GpsTiltAiding(AttitudeFilterConfig(), 9.81)
+
+    def hover_until(t0: float, t1: float) -> None:  # level and still: R f dt = g dt up
+        for k in range(1, int(round((t1 - t0) / dt)) + 1):
+            aiding.add_imu(t0 + k * dt, np.array([0.0, 0.0, 9.81]), dt)
+
+    aiding.add_fix(0.0, np.zeros(3), 0.11)
+    hover_until(0.0, 1.0)
+    aiding.add_fix(1.0, np.zeros(3), 1.11)  # accepted: zero error
+    hover_until(1.0, 2.0)
+    aiding.add_fix(2.0, np.array([3.0, 0.0, 0.0]), 2.11)  # the glitch: rejected
+    assert aiding._window_start[0] == 1.0
+    hover_until(2.0, 2.2)
+    aiding.add_fix(2.2, np.zeros(3), 2.31)  # the window (1.0, 2.2]: accepted
+    assert aiding._window_start[0] == 2.2
+    assert np.allclose(aiding.last_error_world_rad, 0.0, atol=1e-12)
+    rate = aiding.correction_rate_world_rad_s(2.4)
+    assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
+
+
 # -- the position filter's arithmetic (sim/position_filter.py) ------------------------
 
 class _BatchPositionFilter:

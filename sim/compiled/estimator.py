@@ -317,17 +317,20 @@ def _tilt_add_fix(params, scalars, counts, imp_t, imp_v, window_vel, g_up, tilt_
     T0 = vx - window_vel[0] + g_up[0] * dtw
     T1 = vy - window_vel[1] + g_up[1] * dtw
     T2 = vz - window_vel[2] + g_up[2] * dtw
-    scalars[S_WINDOW_T] = time_s
-    window_vel[0], window_vel[1], window_vel[2] = vx, vy, vz
     den = _norm3(s0, s1, s2) * _norm3(T0, T1, T2)
     if not den > 0.0:
-        return  # no IMU sample in the window (or no velocity change): nothing to compare
+        # No IMU sample in the window (or no velocity change): nothing to compare.
+        scalars[S_WINDOW_T] = time_s
+        window_vel[0], window_vel[1], window_vel[2] = vx, vy, vz
+        return
     a0 = (s1 * T2 - s2 * T1) / den
     a1 = (s2 * T0 - s0 * T2) / den
     # The third component of S x T is replaced by 0: tilt only, yaw is the magnetometer's.
     if not _norm3(a0, a1, 0.0) <= params[P_SIN_MAX_TILT]:  # NaN rejected too
         counts[C_TILT_REJECTED] += 1
-        return
+        return  # the window keeps its start (the reference's reason)
+    scalars[S_WINDOW_T] = time_s
+    window_vel[0], window_vel[1], window_vel[2] = vx, vy, vz
     tilt_error[0], tilt_error[1], tilt_error[2] = a0, a1, 0.0
     # Spread over the window's own length (the fixes' times apart), as the reference does.
     gain = params[P_GPS_TILT_GAIN]

@@ -378,12 +378,11 @@ class NavigatorKernel:
         nav[NV_POWER_DEN] = math.sqrt(2.0 * metrics._rho * metrics._area)
         nav[NV_ENERGY_DT] = metrics._dt
         navi[NI_NAV] = 1
-        self.buffer = None
         if record:
             self.buffer, cols = flight.log.sample_buffer()
             self.cols = np.asarray(cols, dtype=np.int64)
             navi[NI_REC] = 1
-        else:
+        else:  # placeholders of the same types (the kernel never writes them)
             self.buffer, self.cols = np.zeros((1, 1)), np.zeros(12, dtype=np.int64)
         s = vehicle._s
         truth_adr = np.array([s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start], dtype=np.int64)
