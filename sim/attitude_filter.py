@@ -61,6 +61,10 @@ class AttitudeFilterConfig:
             window's noise down to 0.1 deg and is well damped with one window of delay).
         gps_tilt_window_s: length of the GPS velocity window, s (1 s: a velocity noise
             of 0.05 m/s per fix maps to 0.4 deg of tilt per window).
+        gps_tilt_latency_s: the longest GPS latency the windows allow for, s: the IMU
+            impulses are kept for two windows plus this (a window ends at a fix valid
+            that long ago). At least the receiver's latency (sim.flight.estimator_config
+            sets it so).
         ki_gps_rad_s2: integral (gyro bias) gain of the GPS tilt error, rad/s^2.
         kp_mag_rad_s: yaw correction gain, rad/s per unit error.
         ki_mag_rad_s2: integral gain of the yaw error (the bias about the vertical), rad/s^2.
@@ -75,6 +79,7 @@ class AttitudeFilterConfig:
     kp_accel_aided_rad_s: float = 0.02
     gps_tilt_gain: float = 0.2
     gps_tilt_window_s: float = 1.0
+    gps_tilt_latency_s: float = 0.5
     ki_gps_rad_s2: float = 0.005
     kp_mag_rad_s: float = 0.3
     ki_mag_rad_s2: float = 0.005
@@ -88,7 +93,7 @@ class AttitudeFilterConfig:
         ):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"AttitudeFilterConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("accel_gate_g", "gyro_bias_limit_rad_s", "gps_tilt_window_s"):
+        for name in ("accel_gate_g", "gyro_bias_limit_rad_s", "gps_tilt_window_s", "gps_tilt_latency_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"AttitudeFilterConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -308,7 +313,7 @@ class GpsTiltAiding:
         impulses = self._impulses
         impulses.append((time_s, specific_force_world_m_s2 * dt_s))
         # Keep two windows plus the GPS latency (a deque: one drop per sample, at 250 Hz).
-        horizon = time_s - 2.0 * self.config.gps_tilt_window_s - 0.5
+        horizon = time_s - 2.0 * self.config.gps_tilt_window_s - self.config.gps_tilt_latency_s
         while impulses and impulses[0][0] < horizon:
             impulses.popleft()
 

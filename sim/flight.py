@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from controllers.cascade import CascadeController, Setpoint
 from controllers.mixer import Airframe
+from sim.attitude_filter import AttitudeFilterConfig
 from sim.energy import induced_power_w, rotor_disk_area_m2
 from sim.estimator import EstimatorConfig, NavigationEstimator, TruthEstimator
 from sim.faults import MotorFaults, fault_notes
@@ -151,7 +152,10 @@ def estimator_config(sensors: SensorConfig) -> EstimatorConfig:
         # A delayed fix must find its time of validity in the filter's history.
         history_s=max(PositionFilterConfig().history_s, 2.0 * g.latency_s + 0.1),
     )
-    return EstimatorConfig(position=position)
+    # And the tilt aiding the IMU impulses of a window that ended at a delayed fix.
+    attitude = replace(AttitudeFilterConfig(),
+                       gps_tilt_latency_s=max(AttitudeFilterConfig().gps_tilt_latency_s, g.latency_s + 0.1))
+    return EstimatorConfig(attitude=attitude, position=position)
 
 
 def fly(

@@ -368,7 +368,8 @@ def test_from_navigation_needs_an_aligned_estimator():
 def test_capacities_cover_the_horizons_at_the_physics_rate():
     cfg = _config()
     assert history_capacity(cfg.position.history_s, 500.0) >= 3 * 0.5 * 500 + 2
-    assert impulse_capacity(cfg.attitude.gps_tilt_window_s, 500.0) >= (2 * 1.0 + 0.5) * 500
+    assert impulse_capacity(cfg.attitude.gps_tilt_window_s, cfg.attitude.gps_tilt_latency_s, 500.0) >= \
+        (2 * 1.0 + 0.5) * 500
 
 
 @pytest.mark.parametrize("max_rate_hz, buffer", [(20.0, "history"), (100.0, "impulse")])

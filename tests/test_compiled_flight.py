@@ -226,3 +226,16 @@ def test_return_home_fixed_heading_and_a_progress_report_fly_the_same(tmp_path) 
     _assert_same_flight(a, b)
     _assert_same_log(logs["python"], logs["compiled"])
     assert reports["compiled"] == reports["python"] and len(reports["python"]) >= 2 * a.sim_time_s - 2
+
+
+def test_a_late_receiver_flies_the_same(tmp_path) -> None:
+    """A GPS 0.8 s late: longer history and tilt-impulse horizons (sim.flight.estimator_config),
+    the same on both engines."""
+    path = tmp_path / "late.yaml"
+    path.write_text((SCENARIOS / "short_hop.yaml").read_text() + "sensors: {gps: {latency_s: 0.8}}\n")
+    sim = load_sim_scenario(path)
+    assert sim.sensors.gps.latency_s == 0.8
+    a, b, la, lb = _both(sim)
+    assert a.status.succeeded
+    _assert_same_flight(a, b)
+    _assert_same_log(la, lb)

@@ -261,6 +261,28 @@ def test_a_glitched_fix_is_left_out_of_the_tilt_windows() -> None:
     assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
 
 
+def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
+    """A receiver 0.8 s late: a window ends at a fix valid 0.8 s ago and may span two
+    windows, so the impulses are kept for 2 windows + 0.8 s and more (they were kept for a
+    fixed 0.5 s, and such windows lost their oldest samples)."""
+    from dataclasses import replace as dc_replace
+
+    from sim.attitude_filter import GpsTiltAiding
+    from sim.flight import estimator_config
+
+    late = SensorConfig()
+    late = dc_replace(late, gps=dc_replace(late.gps, latency_s=0.8))
+    cfg = estimator_config(late).attitude
+    assert cfg.gps_tilt_latency_s >= 0.8
+    assert estimator_config(SensorConfig()).attitude.gps_tilt_latency_s == 0.5  # the default receiver: as before
+    aiding = GpsTiltAiding(cfg, 9.81)
+    dt = 0.004
+    n = int(round((2.0 * cfg.gps_tilt_window_s + 0.8) / dt))
+    for k in range(n + 1):
+        aiding.add_imu(k * dt, np.array([0.0, 0.0, 9.81]), dt)
+    assert aiding._impulses[0][0] == 0.0  # 2.8 s old, still there
+
+
 # -- the position filter's arithmetic (sim/position_filter.py) ------------------------
 
 class _BatchPositionFilter:

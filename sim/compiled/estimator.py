@@ -108,7 +108,8 @@ P_ACCEL_BIAS_RW = 15  # accel_bias_rw_m_s2_rts, m/s^2/sqrt(s)
 P_BARO_BIAS_RW = 16  # baro_bias_rw_m_rts, m/sqrt(s)
 P_SIN_MAX_TILT = 17  # sin(GpsTiltAiding.MAX_ERROR_RAD)
 P_R_BARO = 18  # barometer noise variance, m^2 (PositionFilter._r_baro)
-N_PARAMS = 19
+P_TILT_LATENCY = 19  # AttitudeFilterConfig.gps_tilt_latency_s, s
+N_PARAMS = 20
 
 # ``scalars``: mutable float state, float64[N_SCALARS].
 S_IMU_T = 0  # time of the last IMU sample, s (NavigationEstimator._last_imu_s)
@@ -154,8 +155,6 @@ FQ_UNCACHED = FQ_CACHE_SIZE
 # Slots of a transition (sim.position_filter.Transition) in fq_tr.
 TR_POS_VEL, TR_POS_ACC, TR_VEL_ACC = 0, 1, 2
 
-# Ring buffer sizing: GpsTiltAiding.add_imu keeps two windows plus this, s.
-IMPULSE_EXTRA_S = 0.5
 # History entries per physics step at most: a prediction, a barometer update, a fix.
 ENTRIES_PER_STEP = 3
 # Margin on the steps a horizon spans (clock rounding, uneven sensor periods).
@@ -210,10 +209,10 @@ def history_capacity(history_s: float, max_rate_hz: float) -> int:
     return ENTRIES_PER_STEP * steps + 2
 
 
-def impulse_capacity(window_s: float, max_rate_hz: float) -> int:
-    """Impulses the tilt aiding can hold: ``2 window + 0.5 s`` of IMU samples at most
-    ``max_rate_hz``, with margin."""
-    return math.ceil((2.0 * window_s + IMPULSE_EXTRA_S) * max_rate_hz * CAPACITY_MARGIN) + 2
+def impulse_capacity(window_s: float, latency_s: float, max_rate_hz: float) -> int:
+    """Impulses the tilt aiding can hold: ``2 window + latency`` (what
+    ``GpsTiltAiding.add_imu`` keeps) of IMU samples at most ``max_rate_hz``, with margin."""
+    return math.ceil((2.0 * window_s + latency_s) * max_rate_hz * CAPACITY_MARGIN) + 2
 
 
 # -- small numerical helpers (floats in, floats out) -------------------------------------
@@ -255,13 +254,14 @@ def _norm3(x, y, z):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _tilt_add_imu(imp_t, imp_v, counts, window_s, time_s, fx, fy, fz, dt_s):
+def _tilt_add_imu(imp_t, imp_v, counts, window_s, latency_s, time_s, fx, fy, fz, dt_s):
     """``GpsTiltAiding.add_imu``: record ``f_world dt`` (ENU, m/s), forget the old ones.
 
     Args:
         imp_t, imp_v: the impulses' ring buffer (kernel's ``imp_t``, ``imp_v``).
         counts: the kernel's ``counts`` (C_IMP_HEAD, C_IMP_LEN).
         window_s: the tilt window, s.
+        latency_s: the GPS latency allowed for (gps_tilt_latency_s), s.
         time_s: the sample's time, s.
         fx, fy, fz: the specific force in the estimated world frame, m/s^2.
         dt_s: the IMU period, s.
@@ -278,7 +278,7 @@ def _tilt_add_imu(imp_t, imp_v, counts, window_s, time_s, fx, fy, fz, dt_s):
     imp_v[j, 1] = fy * dt_s
     imp_v[j, 2] = fz * dt_s
     n += 1
-    horizon = time_s - 2.0 * window_s - 0.5
+    horizon = time_s - 2.0 * window_s - latency_s
     while n > 0 and imp_t[head] < horizon:
         head = (head + 1) % cap
         n -= 1
@@ -603,7 +603,7 @@ def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
     om[0], om[1], om[2] = wx - bias[0], wy - bias[1], wz - bias[2]
     # R f, with the attitude just updated.
     fx, fy, fz = _rotate(_rotation_rows(quat[0], quat[1], quat[2], quat[3]), ax, ay, az)
-    _tilt_add_imu(k.imp_t, k.imp_v, c, p[P_TILT_WINDOW], time_s, fx, fy, fz, dt)
+    _tilt_add_imu(k.imp_t, k.imp_v, c, p[P_TILT_WINDOW], p[P_TILT_LATENCY], time_s, fx, fy, fz, dt)
     # PositionFilter.predict(time_s, f_world + g_vec)
     kf_dt = time_s - sc[S_KF_T]
     if kf_dt < 0.0:
@@ -833,6 +833,7 @@ class CompiledEstimator:
         params[P_BARO_BIAS_RW] = pc.baro_bias_rw_m_rts
         params[P_SIN_MAX_TILT] = math.sin(GpsTiltAiding.MAX_ERROR_RAD)
         params[P_R_BARO] = pos._r_baro
+        params[P_TILT_LATENCY] = tilt.config.gps_tilt_latency_s
 
         scalars = np.zeros(N_SCALARS)
         counts = np.zeros(N_COUNTS, dtype=np.int64)
@@ -852,7 +853,7 @@ class CompiledEstimator:
         scalars[S_LAST_DT] = pos._last_dt
 
         # Tilt aiding's impulses, oldest first from slot 0.
-        n_imp = impulse_capacity(tilt.config.gps_tilt_window_s, max_rate_hz)
+        n_imp = impulse_capacity(tilt.config.gps_tilt_window_s, tilt.config.gps_tilt_latency_s, max_rate_hz)
         if len(tilt._impulses) > n_imp:
             raise BufferOverflowError(f"the reference holds {len(tilt._impulses)} impulses, more than the "
                                       f"capacity {n_imp} for max_rate_hz={max_rate_hz}")
