@@ -128,7 +128,9 @@ def test_no_geom_touches_the_ground_above_the_contact_free_height():
     vehicle = Vehicle()
     m, d = vehicle.model, vehicle.data
     h = vehicle.contact_free_height_m()
-    prop_tip_m = math.hypot(0.1591, 0.1591) + 0.127  # models/quad.xml: rotor hub offset + radius
+    # The farthest point is a propeller's rim: its hub's offset from the origin plus its radius.
+    prop = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "prop0")
+    prop_tip_m = float(np.linalg.norm(m.geom_pos[prop])) + float(m.geom_size[prop, 0])
     assert prop_tip_m < h - CONTACT_FREE_MARGIN_M < prop_tip_m + 0.1
     half = math.sqrt(0.5)
     for quat in ([1, 0, 0, 0], [0, 1, 0, 0], [half, half, 0, 0], [half, 0, half, 0], [0.88, 0.33, 0.33, 0.0]):

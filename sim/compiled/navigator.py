@@ -35,14 +35,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 import controllers.compiled as compiled_controller
+import sim.compiled.estimator as compiled_estimator
+import sim.mission as mission_module
 from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW, _py_max, _py_min, hypot2
 from sim.compiled.estimator import EST_POS, EST_QUAT
 from sim.compiled.jit import njit_cached
 from sim.mission import _COS_MAX_TILT, Guidance, Phase
 from sim.trajectory import Reference
+
+# Every kernel here compiles in what it imports: controllers.compiled's helpers and
+# slots, the estimate's slots, the mission's tilt limit. numba's disk cache would key a
+# kernel on this file alone and keep it stale after a change there.
+_kernel = njit_cached(compiled_controller, compiled_estimator, mission_module)
 
 # Phases (Mission.phase) as codes.
 PHASES = (Phase.PREFLIGHT, Phase.TAKEOFF, Phase.LEG, Phase.DWELL, Phase.DESCENT, Phase.FINAL, Phase.LANDED)
@@ -117,14 +123,14 @@ T_POS, T_QUAT, T_VEL = 0, 1, 2
 _EPS_DONE_S = 1e-9  # Mission's slack on leg and dwell ends, s
 
 
-@njit(cache=True)
+@_kernel
 def _dist(px, py, pz, b):
     """``sim.mission._dist(p, b)``, m."""
     dx, dy, dz = px - b[0], py - b[1], pz - b[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True)
+@_kernel
 def _distance_to_segment(px, py, pz, a, b):
     """``sim.mission.distance_to_segment(p, a, b)``, m."""
     ax, ay, az = a[0], a[1], a[2]
@@ -137,7 +143,7 @@ def _distance_to_segment(px, py, pz, a, b):
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True)
+@_kernel
 def _hold(vec, pos):
     """A hover at ``pos``: the guidance of ``Reference.hold``."""
     for i in range(3):
@@ -146,7 +152,7 @@ def _hold(vec, pos):
         vec[V_GUID_ACC, i] = 0.0
 
 
-@njit(cache=True)
+@_kernel
 def _leg_sample(nav, vec, t_s):
     """``TrapezoidalLeg.sample(t_s)`` of the current leg into the guidance rows."""
     length = nav[NV_LEG_LEN]
@@ -172,7 +178,7 @@ def _leg_sample(nav, vec, t_s):
         vec[V_GUID_ACC, i] = dds * u[i]
 
 
-@njit(cache=True)
+@_kernel
 def _guidance(nav, navi, vec, time_s):
     """``Mission._compute_guidance(time_s)`` (armed phases) into the guidance rows."""
     phase = navi[NI_PHASE]
@@ -196,7 +202,7 @@ def _guidance(nav, navi, vec, time_s):
     navi[NI_GUIDANCE_NEW] = 1
 
 
-@njit_cached(compiled_controller)  # compiles in controllers.compiled.hypot2
+@_kernel
 def nav_tick(time_s, nav, navi, vec, qpos, qvel, est, sp, act, act_adr):
     """``_Flight._nav_tick(time_s)`` if it is quiet (see the module docstring): the grid,
     the metrics, the mission's closest approach and guidance, the setpoint ``sp``.
@@ -276,7 +282,7 @@ def nav_tick(time_s, nav, navi, vec, qpos, qvel, est, sp, act, act_adr):
     return True
 
 
-@njit(cache=True)
+@_kernel
 def _planned_so_far(nav, navi, vec):
     """``Mission.planned_so_far_m()``, m."""
     phase = navi[NI_PHASE]
@@ -288,7 +294,7 @@ def _planned_so_far(nav, navi, vec):
     return nav[NV_SEG_OFFSET] + _py_min(_dist(g[0], g[1], g[2], vec[V_SEG_START]), nav[NV_SEG_LEN])
 
 
-@njit(cache=True)
+@_kernel
 def record(time_s, nav, navi, vec, sensordata, truth_adr, est, act, act_adr, buf, cols):
     """``_Flight._record_due(time_s)`` into the recorder's buffer ``buf``.
 
@@ -325,7 +331,7 @@ def record(time_s, nav, navi, vec, sensordata, truth_adr, est, act, act_adr, buf
     return True
 
 
-@njit_cached(compiled_controller)  # through nav_tick
+@_kernel
 def nav_and_record(time_s, have_imu, nk, sensordata, est, sp):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
