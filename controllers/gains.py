@@ -24,7 +24,7 @@ from typing import Any
 
 from controllers.errors import ParameterError
 from controllers.pid import PIDGains
-from planner.yamlfile import YamlFileError, read_yaml
+from core.yamlfile import YamlFileError, read_yaml
 
 DEFAULT_GAINS_PATH = Path(__file__).resolve().with_name("gains.yaml")
 

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import yamlfile
+from core import yamlfile
 from planner.geodesy import LocalENU, geodetic_to_ecef, geodetic_to_ecef_paper_eq1_as_printed
 from planner.problem import Endpoints
 

@@ -425,7 +425,7 @@ class _Flight:
                                             state_of)
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
-        from sim.compiled.jit import without_dispatch
+        from core.jit import without_dispatch
         from sim.compiled.navigator import NI_REC, NavigatorKernel
         from sim.compiled.sensors import CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue
 

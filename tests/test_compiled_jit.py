@@ -1,4 +1,4 @@
-"""sim.compiled.jit: the disk cache keyed on several files, the dispatch-free call.
+"""core.jit: the disk cache keyed on several files, the dispatch-free call.
 
 The cache test compiles in fresh interpreters (the disk cache is what is under test), in
 a temporary package, so it never touches the project's own cache.
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from sim.compiled.jit import cached_on_disk, njit_cached, without_dispatch
+from core.jit import cached_on_disk, njit_cached, without_dispatch
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -29,7 +29,7 @@ def gain():
 
 FUSED = """
 import dep
-from sim.compiled.jit import njit_cached
+from core.jit import njit_cached
 
 @njit_cached(dep)
 def fused(x):
@@ -48,7 +48,7 @@ def fused(x):
 CALL = """
 import sys
 sys.path.insert(0, {folder!r})
-from sim.compiled.jit import cached_on_disk
+from core.jit import cached_on_disk
 import {module} as m
 print(cached_on_disk(m.fused), m.fused(2.0), cached_on_disk(m.fused))
 """

@@ -9,7 +9,7 @@ interpreter's per-operation cost, and its tests hold it to those classes.
 def compiled_on_disk() -> bool:
     """Whether the compiled flight loop is in numba's disk cache (else the next compiled
     flight compiles it first: 30-40 s, once per installation; ``python -m sim.compiled`` builds it)."""
-    from sim.compiled.jit import cached_on_disk
+    from core.jit import cached_on_disk
     from sim.compiled.loop import run
 
     return cached_on_disk(run)

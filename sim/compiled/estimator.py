@@ -65,7 +65,7 @@ from numpy.typing import NDArray
 import controllers.compiled as compiled_controller
 from controllers.compiled import hypot2
 from sim.attitude_filter import GpsTiltAiding
-from sim.compiled.jit import njit_cached
+from core.jit import njit_cached
 from sim.estimator import NavigationEstimator
 from sim.position_filter import N_GPS, N_STATES
 from sim.sensors import SensorReadings

@@ -18,14 +18,14 @@ runs out. Per step:
   the body drag on the air-relative velocity, ``mj_step2`` then ``mj_step1``).
 
 MuJoCo is called from compiled code through its C library (``mj_step1`` and ``mj_step2``
-at their addresses, on the model's and data's, :func:`sim.compiled.jit.call_c2`); the
+at their addresses, on the model's and data's, :func:`core.jit.call_c2`); the
 state arrays are the ``MjData`` buffers themselves, so what the Python side reads
 between calls is current. The simulated time is carried as ``t + timestep`` per step,
 the addition MuJoCo makes (the caller checks that the clocks agree).
 
 numba caches all of it on disk after the first compilation (30-40 s, once per
 installation); :func:`run`'s cache also depends on the kernels it compiles in
-(:func:`sim.compiled.jit.njit_cached`).
+(:func:`core.jit.njit_cached`).
 """
 
 from __future__ import annotations
@@ -49,8 +49,8 @@ from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish
 from sim.compiled.navigator import V_WIND, nav_and_record
 from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
                                   mag_sample, schedule_is_due)
-from sim.compiled import jit
-from sim.compiled.jit import call_c2, njit_cached
+from core import jit
+from core.jit import call_c2, njit_cached
 
 
 def _mujoco_library() -> ctypes.CDLL:

@@ -41,7 +41,7 @@ import sim.compiled.estimator as compiled_estimator
 import sim.mission as mission_module
 from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW, _py_max, _py_min, hypot2
 from sim.compiled.estimator import EST_POS, EST_QUAT
-from sim.compiled.jit import njit_cached
+from core.jit import njit_cached
 from sim.mission import _COS_MAX_TILT, Guidance, Phase
 from sim.trajectory import Reference
 
