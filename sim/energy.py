@@ -18,23 +18,37 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike
+
+from core.jit import njit_cached
 
 PROPELLER_GEOM = "prop0"  # a rotor disk of models/quad.xml; all four are alike
 
 
-def rotor_disk_area_m2(model: mujoco.MjModel) -> float:
-    """Disk area of one rotor, m^2, from the radius of the model's propeller cylinder."""
-    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, PROPELLER_GEOM)
-    if g < 0:
-        raise ValueError(f"the model has no geom named {PROPELLER_GEOM!r}")
-    radius = float(model.geom_size[g, 0])
+def rotor_disk_area_m2(model) -> float:
+    """Disk area of one rotor, m^2, from the radius of the model's propeller cylinder
+    (``model``: a ``mujoco.MjModel``)."""
+    try:
+        radius = float(model.geom(PROPELLER_GEOM).size[0])
+    except KeyError:
+        raise ValueError(f"the model has no geom named {PROPELLER_GEOM!r}") from None
     return math.pi * radius * radius
 
 
-def induced_power_w(thrust_n: NDArray, air_density_kg_m3: float, disk_area_m2: float) -> float:
+@njit_cached()
+def induced_power_sum(thrust_n, air_density_kg_m3, disk_area_m2):
+    """Ideal induced power of all rotors, W (``thrust_n``: float64 (n,), N; negative
+    thrusts count as 0; air density kg/m^3; one rotor's disk area m^2)."""
+    total = 0.0
+    for i in range(thrust_n.shape[0]):
+        t = thrust_n[i]
+        t = t if t > 0.0 else 0.0
+        total += t * math.sqrt(t)
+    return total / math.sqrt(2.0 * air_density_kg_m3 * disk_area_m2)
+
+
+def induced_power_w(thrust_n: ArrayLike, air_density_kg_m3: float, disk_area_m2: float) -> float:
     """Ideal induced power of all rotors, W.
 
     Args:
@@ -42,10 +56,4 @@ def induced_power_w(thrust_n: NDArray, air_density_kg_m3: float, disk_area_m2: f
         air_density_kg_m3: air density, kg/m^3.
         disk_area_m2: disk area of one rotor, m^2.
     """
-    # On Python floats (called at the navigator's rate; numpy's calls on four numbers cost
-    # ten times the arithmetic): the same sum, left to right, as numpy's on this size.
-    total = 0.0
-    for thrust in np.asarray(thrust_n, dtype=float).tolist():
-        t = thrust if thrust > 0.0 else 0.0
-        total += t * math.sqrt(t)
-    return total / math.sqrt(2.0 * air_density_kg_m3 * disk_area_m2)
+    return float(induced_power_sum(np.asarray(thrust_n, dtype=float), float(air_density_kg_m3), float(disk_area_m2)))

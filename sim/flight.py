@@ -42,12 +42,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.cascade import CascadeController, Setpoint
+from controllers.compiled import SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW
 from controllers.mixer import Airframe
 from sim.attitude_filter import AttitudeFilterConfig
-from sim.energy import induced_power_w, rotor_disk_area_m2
+from sim.energy import rotor_disk_area_m2
 from sim.estimator import EstimatorConfig, NavigationEstimator, TruthEstimator
 from sim.faults import MotorFaults, fault_notes
-from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, refusal
+from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal, tick_due
 from sim.plan import FlightPlan
 from sim.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
@@ -76,8 +77,6 @@ _HANDOFF_MARGIN_S = 1e-9
 _WIND_AHEAD_STEPS = 256
 _STOPPED = np.zeros(4)
 _STOPPED.flags.writeable = False
-_NO_SETPOINT = np.full(3, np.nan)
-_NO_SETPOINT.flags.writeable = False
 
 
 class FlightLog(Protocol):
@@ -243,8 +242,11 @@ class _Flight:
         self.estimate_pos: Callable[[], NDArray] = lambda: self.estimator.state.pos_enu_m
         self.controller = CascadeController(Airframe.from_params(params), sim.gains)
         self.wind = WindModel(sim.wind, rng_wind, self.dt)
+        self.nav_period = 1.0 / sim.gains.rates.position_hz
         self.mission = mission = Mission(plan, sim.mission, params.landed_height_m,
-                                         time_limit_s=options.time_limit_s, align_time_s=align_s)
+                                         time_limit_s=options.time_limit_s, align_time_s=align_s,
+                                         period_s=self.nav_period, air_density_kg_m3=params.air_density_kg_m3,
+                                         disk_area_m2=rotor_disk_area_m2(model))
         problem = refusal(mission)
         if problem is not None:
             raise MissionRefused(problem)
@@ -257,40 +259,38 @@ class _Flight:
         self.motors = MotorFaults(sim.faults.motor_losses)
         self.motor_next_s = self.motors.next_s
         self.notes = fault_notes(sim.faults)
-        self.nav_period = 1.0 / sim.gains.rates.position_hz
         self.rec_period = 1.0 / sim.recording.rate_hz
         self.outage = (sim.sensors.gps.outage_start_s, sim.sensors.gps.outage_end_s)
         self.outage_noted = [self.outage[0] is None, self.outage[0] is None]
-        self.metrics = _Metrics(params.air_density_kg_m3, rotor_disk_area_m2(model), self.nav_period)
         if log is not None:
             log.begin(sim, plan, params)
 
         self.data = vehicle.data
         self.thrust = _STOPPED
-        self.setpoint: Setpoint | None = None
-        self.setpoint_pos: NDArray = _NO_SETPOINT  # what the recording shows, ENU, m
-        self.steer: Callable[[object], None] = self._steer
-        self.last_guidance = None
+        self.sp = np.zeros(SP_SIZE)  # the controller's setpoint, as the mission's tick writes it
+        self.setpoint: Setpoint | None = None  # the same, for the Python engine's controller
+        # What the recording shows of the setpoint, ENU, m (NaN until the first guidance).
+        self.setpoint_pos = mission.record[0].setpoint_shown_enu_m
         self.was_armed = False
-        self.next_nav = self.next_rec = self.next_progress = 0.0
+        self.next_rec = self.next_progress = 0.0
         self.n_logged = 0  # mission events passed to the log
         self.n_samples = 0
         self.last_gps_err = self.sensors.gps.last_error_enu_m
         # (time of validity, true antenna position, the fix in ENU if already converted)
         self.gps_truth: list[tuple[float, NDArray, NDArray | None]] = []
         self.wind_now = np.zeros(3)
-        # The compiled engine's: whether its loop takes the navigator's and the recorder's
-        # ticks, and what writes its state back into the objects above.
-        self.kernel_nav = self.kernel_rec = False
+        # The compiled engine's: whether its loop takes the recorder's samples, and what
+        # reports the rows it wrote to the log.
+        self.kernel_rec = False
         self.sync: Callable[[], None] = lambda: None
 
     # -- shared by both engines ------------------------------------------------------
 
     def _record(self, t_s: float) -> None:
-        self.log.sample(t_s, self.vehicle.true_state(), self.estimate(),
-                        self.setpoint_pos,
-                        self.vehicle.rotor_thrust_n, self.wind_now, self.metrics.cross_track_m,
-                        self.mission.planned_so_far_m(), self.metrics.flown_m)
+        m = self.mission.record[0]
+        self.log.sample(t_s, self.vehicle.true_state(), self.estimate(), self.setpoint_pos,
+                        self.vehicle.rotor_thrust_n, self.wind_now, float(m.cross_track_m),
+                        self.mission.planned_so_far_m(), float(m.flown_m))
         self.n_samples += 1
 
     def _record_due(self, t: float) -> None:
@@ -318,23 +318,23 @@ class _Flight:
                 self.log.gps_fix(fix.time_s, fix_enu, truth)
 
     def _nav_due(self, t: float) -> bool:
-        return t >= self.next_nav - _DUE_TOLERANCE * self.nav_period
+        return bool(tick_due(self.mission.record, t, _DUE_TOLERANCE))
 
     def _nav_tick(self, t: float) -> bool:
-        """The navigator's tick (on the TRUE state): mission, metrics, events, setpoint.
+        """The navigator's tick (the mission on the TRUE state, the metrics, the setpoint:
+        :func:`sim.mission.navigator_tick`, what the compiled loop runs), then its events.
         True when the mission has finished."""
-        # The navigator's grid; restarted from now if ticks were skipped.
-        nav_period = self.nav_period
-        self.next_nav = self.next_nav + nav_period if self.next_nav + nav_period > t else t + nav_period
-        qpos, qvel, mission, metrics = self.data.qpos, self.data.qvel, self.mission, self.metrics
-        pos = qpos[0:3].copy()
-        qx, qy = qpos[4], qpos[5]
-        metrics.move_to(pos)
-        guidance = mission.update(t, pos, float(qvel[2]), 1.0 - 2.0 * (qx * qx + qy * qy),
-                                  self.vehicle.in_contact(), self.estimator.aligned)
-        if mission.armed:
-            metrics.armed_tick(pos, self.estimate_pos(), mission.cross_track_m(pos),
-                               self.vehicle.rotor_thrust_n)
+        mission, data = self.mission, self.data
+        if navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, data.qpos, data.qvel,
+                          self.estimate_pos(), self.vehicle.rotor_thrust_n, self.vehicle.in_contact(),
+                          self.estimator.aligned, self.sp):
+            self.steer()
+        return self._after_tick(t)
+
+    def _after_tick(self, t: float) -> bool:
+        """What follows a navigator tick: the notes due (GPS outage, faults), the events to
+        the log, the progress report. True when the mission has finished."""
+        mission = self.mission
         outage, outage_noted = self.outage, self.outage_noted
         if not outage_noted[0] and t >= outage[0]:
             outage_noted[0] = True
@@ -349,21 +349,20 @@ class _Flight:
         self._log_events()
         if mission.finished:
             return True
-        if guidance is not self.last_guidance and guidance is not None:
-            self.steer(guidance)
-            self.last_guidance = guidance
         if self.progress is not None and t >= self.next_progress:
             self.next_progress = t + PROGRESS_PERIOD_S
             self.progress(t, mission.estimated_duration_s)
         return False
 
-    def _steer(self, guidance) -> None:
-        """The controller's new setpoint (``steer``; the compiled engine packs it instead)."""
-        ref = guidance.reference
-        self.setpoint = Setpoint(ref.pos_enu_m, guidance.yaw_rad, ref.vel_enu_m_s, ref.acc_enu_m_s2)
-        self.setpoint_pos = self.setpoint.pos_enu_m
+    def steer(self) -> None:
+        """The Python engine's controller takes the setpoint the tick wrote (the compiled
+        engine's reads the array itself)."""
+        sp = self.sp
+        self.setpoint = Setpoint(sp[SP_POS:SP_POS + 3], float(sp[SP_YAW]), sp[SP_VEL_FF:SP_VEL_FF + 3],
+                                 sp[SP_ACC_FF:SP_ACC_FF + 3])
 
     def _log_events(self) -> None:
+        self.mission.drain()
         if self.log is not None:
             for ev in self.mission.events[self.n_logged:]:
                 self.log.event(ev)
@@ -414,19 +413,20 @@ class _Flight:
 
     def run_compiled(self) -> None:
         """Step the compiled loop (:mod:`sim.compiled`) from an aligned estimator until the
-        mission finishes. The Python side runs at the steps where it has work (navigator,
-        recorder, GPS fix to take, motor faults), after their sensing half and before
-        their acting half, in the Python engine's order."""
+        mission finishes. The loop takes the navigator's ticks (the mission's own
+        functions) and the recorder's samples; the Python side runs at the steps where it
+        has work (a tick's events, notes or progress, a tick near the ground, a GPS fix
+        to take, motor faults), after their sensing half and before their acting half,
+        in the Python engine's order."""
         # Imported here: numba loads (or compiles) the kernels on first use, and the Python
         # engine needs none of it.
-        from controllers.compiled import (SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW, CompiledCascade,
-                                          pack_setpoint)
-        from sim.compiled.estimator import (EST_POS, EST_QUAT, EST_SIZE, CompiledEstimator, est_gps, est_publish,
-                                            state_of)
-        from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
-                                       FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
+        from controllers.compiled import CompiledCascade
         from core.jit import without_dispatch
-        from sim.compiled.navigator import NI_REC, NavigatorKernel
+        from sim.compiled.estimator import EST_POS, EST_QUAT, EST_SIZE, CompiledEstimator, est_gps, est_publish, \
+            state_of
+        from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
+                                       FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED,
+                                       physics_arrays, run)
         from sim.compiled.sensors import CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue
 
         vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
@@ -445,39 +445,54 @@ class _Flight:
         est_publish(est_k, est)
         self.estimate = lambda: state_of(est)
         self.estimate_pos = lambda: est[EST_POS:EST_POS + 3].copy()
-        sp = np.zeros(SP_SIZE)  # the controller's setpoint
-        if self.setpoint is not None:
-            pack_setpoint(self.setpoint, sp)
+        sp = self.sp
 
-        def steer(guidance) -> None:
-            # The mission's guidance straight into the setpoint array (Setpoint's checks are
-            # for callers; a non-finite guidance would stop the flight at the next step).
-            ref = guidance.reference
-            sp[SP_POS:SP_POS + 3] = ref.pos_enu_m
-            sp[SP_YAW] = guidance.yaw_rad
-            sp[SP_VEL_FF:SP_VEL_FF + 3] = ref.vel_enu_m_s
-            sp[SP_ACC_FF:SP_ACC_FF + 3] = ref.acc_enu_m_s2
-            self.setpoint_pos = ref.pos_enu_m
+        # The loop's own record: the recorder's schedule (the Python side's until now) and
+        # the wind of the last step.
+        loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
+        lp = loop[0]
+        lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
+        lp.rec_next_s, lp.rec_period_s = self.next_rec, self.rec_period
+        lp.wind_enu_m_s = self.wind_now
+        self.wind_now = lp.wind_enu_m_s  # a view: the Python side's records read the loop's wind
+        s = vehicle._s
+        truth_adr = np.array([s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start], dtype=np.int64)
+        truth_pos, truth_quat, truth_vel = (vehicle.sensor(n) for n in ("truth_pos", "truth_quat", "truth_linvel"))
+        est_pos, est_quat = est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4]
+        log = self.log
+        if log is not None and hasattr(log, "sample_buffer"):
+            # The loop writes the recorder's rows into its buffer itself.
+            buffer, cols = log.sample_buffer()
+            cols = np.asarray(cols, dtype=np.int64)
+            lp.record = self.kernel_rec = True
+        else:  # placeholders of the same types (the loop never writes them)
+            buffer, cols = np.zeros((1, 1)), np.zeros(12, dtype=np.int64)
 
-        self.steer = steer
-        if hasattr(self.log, "sample_arrays"):
-            # The recorder takes the arrays themselves: no VehicleState to build per sample.
-            truth_pos, truth_quat, truth_vel = (vehicle.sensor(n) for n in ("truth_pos", "truth_quat", "truth_linvel"))
-            est_pos, est_quat = est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4]
+        def sync() -> None:
+            # The recorder's schedule and the rows the loop wrote, back to the Python side.
+            self.next_rec = float(lp.rec_next_s)
+            if self.kernel_rec:
+                added = int(lp.rec_rows) - log.buffered_samples
+                if added:
+                    self.n_samples += added
+                    log.samples_written(added)
 
-            def record(t_s: float) -> None:
-                self.log.sample_arrays(t_s, truth_pos, truth_quat, truth_vel, est_pos, est_quat, self.setpoint_pos,
-                                       vehicle.rotor_thrust_n, self.wind_now, self.metrics.cross_track_m,
-                                       mission.planned_so_far_m(), self.metrics.flown_m)
-                self.n_samples += 1
+        def record(t_s: float) -> None:
+            m = mission.record[0]
+            if hasattr(log, "sample_arrays"):  # the arrays themselves: no VehicleState to build
+                log.sample_arrays(t_s, truth_pos, truth_quat, truth_vel, est_pos, est_quat, self.setpoint_pos,
+                                  vehicle.rotor_thrust_n, self.wind_now, float(m.cross_track_m),
+                                  mission.planned_so_far_m(), float(m.flown_m))
+            else:
+                log.sample(t_s, vehicle.true_state(), state_of(est), self.setpoint_pos, vehicle.rotor_thrust_n,
+                           self.wind_now, float(m.cross_track_m), mission.planned_so_far_m(), float(m.flown_m))
+            self.n_samples += 1
+            lp.rec_next_s = self.next_rec
 
-            self._record = record
-        # The navigator's quiet ticks and the recorder's samples in compiled code (the
-        # recorder's only if it lends its buffer); the others come back here.
-        navk = NavigatorKernel(self, record=hasattr(self.log, "sample_buffer"),
-                               clear_z_m=vehicle.contact_free_height_m(), due_tolerance=_DUE_TOLERANCE)
-        self.kernel_nav, self.kernel_rec = True, bool(navk.navi[NI_REC])
-        self.sync = navk.store
+        self._record = record
+        self.sync = sync
+        nav = (mission.record, mission.targets, mission.segments, mission.queue, loop, data.qpos, data.qvel, data.act,
+               vehicle._act_adr.astype(np.int64), np.zeros(len(vehicle._act_adr)), truth_adr, buffer, cols)
         thrust = np.array(self.thrust, dtype=float)
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
@@ -489,7 +504,6 @@ class _Flight:
         # The wind of the coming steps, drawn ahead (it does not depend on the vehicle).
         wind_buf = np.zeros((1 if still else _WIND_AHEAD_STEPS, 3))
         wind_pos = wind_buf.shape[0]
-        log = self.log
         qpos, qvel = data.qpos, data.qvel
         to_enu = self.enu.to_enu
         eps = gps._EPS_S
@@ -497,14 +511,16 @@ class _Flight:
         phase, have_imu = SENSE, False
         step = None  # run, after its first call without numba's type dispatch (the same types each time)
         while True:
-            navk.load(self._python_nav_from())
-            args = (phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, navk.kernel, sp, est,
+            lp.py_from_s = self._python_nav_from()
+            if self.kernel_rec:
+                lp.rec_rows = log.buffered_samples  # the Python side may have added rows, or flushed them
+            args = (phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, nav, sp, est,
                     thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
             if step is None:
                 (t, phase, have_imu, wind_pos, reason), step = without_dispatch(run, *args)
             else:
                 t, phase, have_imu, wind_pos, reason = step(*args)
-            navk.store()
+            sync()
             if reason == NEED_NOISE:
                 for sensor in compiled_sensors:
                     sensor.draw_noise()
@@ -513,7 +529,8 @@ class _Flight:
                 self._draw_wind(t, wind_buf)
                 wind_pos = 0
                 continue
-            # A step in the Python side's hands, its sensing done (reason STOP).
+            # A step in the Python side's hands, its sensing done (STOP, or TICKED: the
+            # navigator's tick done too).
             if t != data.time:
                 raise AssertionError(f"the compiled loop's clock {t!r} differs from MuJoCo's {data.time!r}")
             if not (math.isfinite(est[EST_POS]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
@@ -536,7 +553,10 @@ class _Flight:
                 if log is not None:
                     self._log_gps(t, delivered, taken=False)
             if have_imu:
-                if self._nav_due(t) and self._nav_tick(t):
+                if reason == TICKED:
+                    if self._after_tick(t):
+                        return
+                elif self._nav_due(t) and self._nav_tick(t):
                     return
                 if mission.armed and not self.was_armed:
                     flags[FLAG_RESET_CONTROLLER] = 1
@@ -561,7 +581,6 @@ class _Flight:
         rounding: a step handed to the Python side with nothing due is handled all the
         same."""
         t = min(
-            self.next_nav - _DUE_TOLERANCE * self.nav_period if not self.kernel_nav else math.inf,
             self.next_rec - _DUE_TOLERANCE * self.rec_period if self.log is not None and not self.kernel_rec
             else math.inf,
             self.sensors.gps.next_due_s(), self.motor_next_s,
@@ -584,7 +603,11 @@ class _Flight:
     def finish(self, wall: float) -> FlightSummary:
         """The final record and the summary."""
         self.sync()  # what the compiled loop changed since its last return (an interrupt)
-        sim, plan, mission, metrics, data = self.sim, self.plan, self.mission, self.metrics, self.data
+        sim, plan, mission, data = self.sim, self.plan, self.mission, self.data
+        m = mission.record[0]
+
+        def rms(sum_sq: float) -> float:
+            return math.sqrt(sum_sq / m.n_metric) if m.n_metric else 0.0
         t = float(data.time)
         if self.log is not None:
             self._log_events()
@@ -607,18 +630,18 @@ class _Flight:
             route_length_m=float(plan.route.length),
             climb_m=mission.climb_m,
             descent_m=mission.descent_m,
-            flown_length_m=metrics.flown_m,
+            flown_length_m=float(m.flown_m),
             mission_time_s=mission_time,
             estimated_mission_time_s=mission.estimated_duration_s,
             sim_time_s=t,
             wall_time_s=wall,
             real_time_factor=t / wall if wall > 0.0 else math.inf,
-            max_cross_track_m=metrics.cross_track_max_m,
-            rms_cross_track_m=metrics.rms(metrics.cross_track_sq),
-            energy_j=metrics.energy_j,
-            mean_power_w=metrics.energy_j / mission_time if mission_time > 0.0 else 0.0,
-            nav_error_max_h_m=metrics.nav_error_max_h_m,
-            nav_error_rms_h_m=metrics.rms(metrics.nav_error_sq),
+            max_cross_track_m=float(m.cross_track_max_m),
+            rms_cross_track_m=rms(float(m.cross_track_sq_m2)),
+            energy_j=float(m.energy_j),
+            mean_power_w=float(m.energy_j) / mission_time if mission_time > 0.0 else 0.0,
+            nav_error_max_h_m=float(m.nav_error_max_h_m),
+            nav_error_rms_h_m=rms(float(m.nav_error_sq_m2)),
             touchdown_speed_m_s=mission.touchdown_speed_m_s,
             visits=tuple(mission.visits),
             missed=tuple(mission.missed),
@@ -632,54 +655,6 @@ class _Flight:
         if self.log is not None:
             self.log.end(summary)
         return summary
-
-
-class _Metrics:
-    """Flown length, cross-track and navigation errors and energy, at the navigator's rate.
-
-    Args:
-        air_density_kg_m3, disk_area_m2: for the induced power (:mod:`sim.energy`).
-        period_s: the navigator's period, s (the energy's integration step).
-    """
-
-    def __init__(self, air_density_kg_m3: float, disk_area_m2: float, period_s: float) -> None:
-        self._rho, self._area, self._dt = air_density_kg_m3, disk_area_m2, period_s
-        self._prev: NDArray | None = None
-        self.flown_m = 0.0
-        self.cross_track_m = 0.0
-        self.cross_track_max_m = 0.0
-        self.cross_track_sq = 0.0
-        self.nav_error_max_h_m = 0.0
-        self.nav_error_sq = 0.0
-        self.energy_j = 0.0
-        self.n = 0
-
-    def move_to(self, pos_enu_m: NDArray) -> None:
-        """Add the way from the last armed tick to here to the flown length."""
-        if self._prev is not None:
-            x, y, z = pos_enu_m.tolist()
-            x0, y0, z0 = self._prev.tolist()
-            dx, dy, dz = x - x0, y - y0, z - z0
-            self.flown_m += math.sqrt(dx * dx + dy * dy + dz * dz)
-            self._prev = pos_enu_m
-
-    def armed_tick(self, pos_enu_m: NDArray, est_pos_enu_m: NDArray, cross_track_m: float,
-                   thrust_n: NDArray) -> None:
-        """Metrics of one tick while armed (the first starts the flown length)."""
-        if self._prev is None:
-            self._prev = pos_enu_m
-        self.cross_track_m = cross_track_m
-        self.cross_track_max_m = max(self.cross_track_max_m, cross_track_m)
-        self.cross_track_sq += cross_track_m * cross_track_m
-        e = est_pos_enu_m - pos_enu_m
-        nav_h = math.hypot(e[0], e[1])
-        self.nav_error_max_h_m = max(self.nav_error_max_h_m, nav_h)
-        self.nav_error_sq += nav_h * nav_h
-        self.energy_j += induced_power_w(thrust_n, self._rho, self._area) * self._dt
-        self.n += 1
-
-    def rms(self, sum_sq: float) -> float:
-        return math.sqrt(sum_sq / self.n) if self.n else 0.0
 
 
 def exit_code(status: Status) -> int:

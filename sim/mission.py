@@ -26,6 +26,13 @@ airborne outside the landing (crashed), a touchdown faster than
 ``MAX_TOUCHDOWN_SPEED_M_S`` (crashed), a true position more than ``max_deviation_m``
 from the setpoint, a non-finite state or a tilt beyond ``MAX_TILT_DEG`` (diverged), the
 time limit (timeout). No MuJoCo here: the caller passes the true values in.
+
+One implementation: the machine is a set of numba functions over named records (the
+mission :data:`MISSION_DTYPE`, its targets, segments and event queue), which the flight's
+compiled loop calls at every navigator tick (:func:`navigator_tick`) and :class:`Mission`
+wraps for Python: it holds the records and turns the queued events into
+:class:`MissionEvent` with their messages. With ``NUMBA_DISABLE_JIT=1`` the same
+functions run in the interpreter.
 """
 
 from __future__ import annotations
@@ -33,14 +40,23 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
+import sim.energy as energy_module
+import sim.trajectory as trajectory_module
+from core import pymath
+from core.jit import njit_cached
+from core.pymath import hypot2, py_max, py_min
+from sim.energy import induced_power_sum
+from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
 from sim.plan import FlightPlan
 from sim.scenario import MissionConfig
-from sim.trajectory import Reference, TrapezoidalLeg
+from sim.trajectory import (LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, Reference, TrapezoidalLeg, leg_copy, leg_init,
+                            leg_sample, reference_hold)
+
+_kernel = njit_cached(pymath, trajectory_module, energy_module)
 
 # Continuous ground contact in the final descent that confirms a landing, s.
 LAND_CONFIRM_S = 0.5
@@ -57,6 +73,14 @@ LIFTOFF_HEIGHT_M = 0.3
 # endurance of a small quadrotor's battery. Longer (targets hundreds of km apart) is
 # refused before the flight (:func:`refusal`), not simulated for hours.
 MAX_MISSION_TIME_S = 3600.0
+# Slack on the ends of legs, dwells and the land confirmation, s (the clock is a sum of
+# float timesteps).
+_EPS_DONE_S = 1e-9
+# A leg shorter than this horizontally keeps the heading, m.
+_MIN_HEADING_LEG_M = 1e-6
+# Mission events one tick can raise at most is a handful; the queue is drained after
+# every tick that raised one.
+EVENT_CAPACITY = 32
 
 
 class MissionRefused(Exception):
@@ -114,6 +138,109 @@ class EventKind(enum.StrEnum):
     END = "end"
 
 
+# The enums' codes in the records: their index in declaration order.
+PHASES, STATUSES, KINDS = tuple(Phase), tuple(Status), tuple(EventKind)
+PREFLIGHT, TAKEOFF, LEG, DWELL, DESCENT, FINAL, LANDED = range(7)
+RUNNING, COMPLETED, INCOMPLETE, CRASHED, DIVERGED, TIMEOUT, INTERRUPTED = range(7)
+(EV_ARMED, EV_LIFTOFF, EV_CRUISE_ALTITUDE, EV_REACHED, EV_DWELL_DONE, EV_MISSED, EV_HOME, EV_LANDING, EV_TOUCHDOWN,
+ EV_LANDED, EV_SENSOR, EV_FAULT, EV_END) = range(13)
+# Why an END event ended the mission (EVENT_DTYPE.reason), for its message.
+(END_NOT_FINITE, END_TIME_LIMIT, END_TILT, END_DEVIATION, END_GROUND_CONTACT, END_HARD_TOUCHDOWN, END_LANDED,
+ END_OUTSIDE) = range(8)
+
+# The constant part of a mission and its state: one record (np.recarray of one element).
+MISSION_DTYPE = np.dtype([
+    # -- configuration (MissionConfig), m, s, m/s, m/s^2 --
+    ("acceptance_radius_m", "f8"),
+    ("dwell_s", "f8"),
+    ("reach_timeout_s", "f8"),
+    ("max_deviation_m", "f8"),
+    ("speed_m_s", "f8"),
+    ("accel_m_s2", "f8"),
+    ("descent_rate_m_s", "f8"),
+    ("land_speed_m_s", "f8"),
+    ("fixed_heading", "b1"),  # MissionConfig.heading_deg is set: the yaw never follows the legs
+    ("time_limit_s", "f8"),
+    ("landed_z_m", "f8"),  # height of the body origin when landed, ENU z, m
+    ("top_enu_m", "f8", (3,)),  # the top of the climb
+    ("land_point_enu_m", "f8", (3,)),  # where the vehicle lands (on the ground)
+    ("descent_end_enu_m", "f8", (3,)),  # land_height_m above it: the final descent starts here
+    ("planned_total_m", "f8"),
+    ("period_s", "f8"),  # the navigator's tick period (the metrics' integration step), s
+    ("air_density_kg_m3", "f8"),  # for the induced power
+    ("disk_area_m2", "f8"),
+    # -- the machine --
+    ("phase", "i8"),  # PHASES index
+    ("status", "i8"),  # STATUSES index
+    ("end_time_s", "f8"),  # NaN while running
+    ("armed_s", "f8"),  # NaN: not yet
+    ("touchdown_s", "f8"),
+    ("landed_s", "f8"),
+    ("touchdown_speed_m_s", "f8"),
+    ("airborne", "b1"),
+    ("k", "i8"),  # index into the targets of the current leg or dwell
+    ("seg", "i8"),  # index into the segments of the piece flown
+    ("takeoff", LEG_DTYPE),
+    ("leg", LEG_DTYPE),  # the current leg
+    ("t0_s", "f8"),  # start of the leg, the dwell or the final descent
+    ("reached_s", "f8"),  # NaN: the target of the leg not reached yet
+    ("arrived_s", "f8"),  # NaN: the leg's setpoint not arrived yet
+    ("miss_m", "f8"),  # closest approach since the target was reached
+    ("contact_since_s", "f8"),  # NaN: no ground contact being timed
+    ("yaw_rad", "f8"),
+    ("final_z0_m", "f8"),  # height the final descent starts from
+    ("has_guidance", "b1"),
+    ("guidance", "f8", (3, 3)),  # the latest reference (rows REF_POS, REF_VEL, REF_ACC), ENU
+    ("setpoint_shown_enu_m", "f8", (3,)),  # what the recording shows: NaN until the first guidance
+    ("n_visits", "i8"),
+    ("n_missed", "i8"),
+    ("n_events", "i8"),  # events queued, not yet drained
+    # -- the tick's grid --
+    ("next_tick_s", "f8"),
+    # -- metrics, at the tick rate from arming to the end --
+    ("has_prev", "b1"),
+    ("prev_enu_m", "f8", (3,)),  # the last armed tick's true position
+    ("flown_m", "f8"),
+    ("cross_track_m", "f8"),
+    ("cross_track_max_m", "f8"),
+    ("cross_track_sq_m2", "f8"),
+    ("nav_error_max_h_m", "f8"),
+    ("nav_error_sq_m2", "f8"),
+    ("energy_j", "f8"),
+    ("n_metric", "i8"),
+], align=True)
+
+# One target (waypoint) of the mission; the way back over home is a target without a name.
+TARGET_DTYPE = np.dtype([
+    ("pos_enu_m", "f8", (3,)),
+    ("named", "b1"),
+    ("visited", "b1"),  # dwell done
+    ("missed", "b1"),
+    ("reached_s", "f8"),
+    ("miss_m", "f8"),
+], align=True)
+
+# A straight piece of the planned path: start, end, its length and the length before it.
+SEGMENT_DTYPE = np.dtype([
+    ("start_enu_m", "f8", (3,)),
+    ("end_enu_m", "f8", (3,)),
+    ("offset_m", "f8"),
+    ("length_m", "f8"),
+], align=True)
+
+# A queued event, turned into a MissionEvent (with its message) by Mission.
+EVENT_DTYPE = np.dtype([
+    ("time_s", "f8"),
+    ("kind", "i8"),  # KINDS index
+    ("target", "i8"),  # index into the targets, -1 for none
+    ("value", "f8"),  # the number of the message (a distance, a speed)
+    ("count", "i8"),  # REACHED: targets done, this one included
+    ("status", "i8"),  # END: the status
+    ("reason", "i8"),  # END: END_*
+    ("phase", "i8"),  # the phase when it happened
+], align=True)
+
+
 @dataclass(frozen=True)
 class MissionEvent:
     """Something that happened, at a simulated time.
@@ -162,37 +289,355 @@ class Guidance:
     yaw_rad: float
 
 
-@dataclass(frozen=True)
-class _Segment:
-    """A straight piece of the planned path: start, end, and the length before it."""
-
-    start_enu_m: NDArray
-    end_enu_m: NDArray
-    offset_m: float
-
-    @cached_property
-    def length_m(self) -> float:
-        return float(np.linalg.norm(self.end_enu_m - self.start_enu_m))
+# -- the one implementation (numba; plain Python with NUMBA_DISABLE_JIT=1) ----------------
 
 
-def distance_to_segment(p: NDArray, a: NDArray, b: NDArray) -> float:
-    """Distance from a point to the segment ``[a, b]``, m (all ``(3,)`` in m)."""
-    # On Python floats: the navigator calls this 50 times a second, where numpy's calls
-    # on 3-vectors cost several times the arithmetic.
-    px, py, pz = p.tolist()
-    ax, ay, az = a.tolist()
-    bx, by, bz = b.tolist()
-    abx, aby, abz = bx - ax, by - ay, bz - az
+@_kernel
+def distance(px, py, pz, b):
+    """Distance from ``(px, py, pz)`` to the point ``b`` (3,), m."""
+    dx, dy, dz = px - b[0], py - b[1], pz - b[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@_kernel
+def distance_to_segment(px, py, pz, a, b):
+    """Distance from ``(px, py, pz)`` to the segment ``[a, b]`` (3,), m."""
+    ax, ay, az = a[0], a[1], a[2]
+    abx, aby, abz = b[0] - ax, b[1] - ay, b[2] - az
     denom = abx * abx + aby * aby + abz * abz
     u = 0.0
     if denom != 0.0:
-        u = min(max(((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / denom, 0.0), 1.0)
+        u = py_min(py_max(((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / denom, 0.0), 1.0)
     dx, dy, dz = px - (ax + u * abx), py - (ay + u * aby), pz - (az + u * abz)
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+@_kernel
+def is_armed(m):
+    """Whether the motors run (``m``: a mission record)."""
+    return m.status == RUNNING and m.phase != PREFLIGHT and m.phase != LANDED
+
+
+@_kernel
+def _event(m, events, time_s, kind, target, value):
+    n = m.n_events
+    if n >= events.shape[0]:
+        raise RuntimeError("mission event queue full: drain it after every tick")
+    e = events[n]
+    e.time_s, e.kind, e.target, e.value = time_s, kind, target, value
+    e.count, e.status, e.reason, e.phase = 0, m.status, 0, m.phase
+    m.n_events = n + 1
+    return e
+
+
+@_kernel
+def end_mission(m, events, time_s, status, reason, value):
+    """End the mission with ``status`` (an END event with its reason and number)."""
+    m.status, m.end_time_s = status, time_s
+    e = _event(m, events, time_s, EV_END, -1, value)
+    e.reason = reason
+    m.has_guidance = False
+
+
+@_kernel
+def _leg_done(m, time_s):
+    return time_s - m.t0_s >= m.leg.duration_s - _EPS_DONE_S
+
+
+@_kernel
+def _start_leg(m, phase, time_s, segment):
+    """The current leg (already planned into ``m.leg``) starts now."""
+    m.phase, m.t0_s, m.seg = phase, time_s, segment
+    leg = m.leg
+    dx, dy = leg.end_enu_m[0] - leg.start_enu_m[0], leg.end_enu_m[1] - leg.start_enu_m[1]
+    if not m.fixed_heading and hypot2(dx, dy) > _MIN_HEADING_LEG_M:
+        m.yaw_rad = math.atan2(dy, dx)
+
+
+@_kernel
+def _next_leg(m, targets, segments, events, time_s):
+    """Start the leg to the next target, the way home, or the descent. True if a leg to a
+    target started (it may be reached at once: the caller flies it)."""
+    end = m.leg.end_enu_m
+    sx, sy, sz = end[0], end[1], end[2]
+    start = np.array([sx, sy, sz])
+    m.k += 1
+    m.reached_s, m.arrived_s, m.miss_m = math.nan, math.nan, math.inf
+    if m.k < targets.shape[0]:
+        leg_init(m.leg, start, targets[m.k].pos_enu_m, m.speed_m_s, m.accel_m_s2)
+        _start_leg(m, LEG, time_s, m.k + 1)
+        return True
+    leg_init(m.leg, start, m.descent_end_enu_m, m.descent_rate_m_s, m.accel_m_s2)
+    _start_leg(m, DESCENT, time_s, segments.shape[0] - 1)
+    _event(m, events, time_s, EV_LANDING, -1, 0.0)
+    return False
+
+
+@_kernel
+def _fly_leg(m, targets, events, time_s, px, py, pz):
+    """The leg to target ``m.k``: reached, arrived, missed. True when the next leg is due."""
+    k = m.k
+    target = targets[k]
+    d = distance(px, py, pz, target.pos_enu_m)
+    if math.isnan(m.reached_s) and d <= m.acceptance_radius_m:
+        m.reached_s = time_s
+        if not target.named:
+            _event(m, events, time_s, EV_HOME, -1, d)
+        else:
+            e = _event(m, events, time_s, EV_REACHED, k, d)
+            e.count = m.n_visits + m.n_missed + 1
+    if not math.isnan(m.reached_s):
+        m.miss_m = py_min(m.miss_m, d)
+    if not _leg_done(m, time_s):
+        return False
+    if math.isnan(m.arrived_s):
+        m.arrived_s = time_s
+    if not math.isnan(m.reached_s):
+        if not target.named:
+            return True
+        m.phase, m.t0_s = DWELL, time_s
+    elif time_s - m.arrived_s >= m.reach_timeout_s:
+        if target.named:
+            target.missed = True
+            m.n_missed += 1
+        _event(m, events, time_s, EV_MISSED, k if target.named else -1, d)
+        return True
+    return False
+
+
+@_kernel
+def _advance(m, targets, segments, events, time_s, px, py, pz):
+    """The next leg, and every leg after it that is over at once (zero-length legs)."""
+    while _next_leg(m, targets, segments, events, time_s) and _fly_leg(m, targets, events, time_s, px, py, pz):
+        pass
+
+
+@_kernel
+def _touchdown(m, events, time_s, vel_up_m_s):
+    m.touchdown_s = time_s
+    m.touchdown_speed_m_s = -vel_up_m_s
+    _event(m, events, time_s, EV_TOUCHDOWN, -1, -vel_up_m_s)
+    if -vel_up_m_s > MAX_TOUCHDOWN_SPEED_M_S:
+        end_mission(m, events, time_s, CRASHED, END_HARD_TOUCHDOWN, -vel_up_m_s)
+        return
+    if m.phase == DESCENT:
+        # Touched down before the final descent began (the estimate's height was high):
+        # go straight to the land detection.
+        m.phase = FINAL
+        m.t0_s = time_s
+        m.final_z0_m = m.guidance[REF_POS, 2] if m.has_guidance else m.landed_z_m
+        m.contact_since_s = time_s
+
+
+@_kernel
+def _land(m, events, time_s):
+    m.phase = LANDED
+    m.landed_s = time_s
+    _event(m, events, time_s, EV_LANDED, -1, 0.0)
+    end_mission(m, events, time_s, INCOMPLETE if m.n_missed > 0 else COMPLETED, END_LANDED, 0.0)
+
+
+@_kernel
+def _guidance(m, time_s):
+    """The reference of the current (armed) phase into ``m.guidance``."""
+    phase = m.phase
+    g = m.guidance
+    if phase == TAKEOFF or phase == LEG or phase == DESCENT:
+        if _leg_done(m, time_s):
+            reference_hold(g, m.leg.end_enu_m)
+        else:
+            leg_sample(m.leg, time_s - m.t0_s, g)
+    elif phase == DWELL:
+        reference_hold(g, m.leg.end_enu_m)
+    else:
+        # FINAL: sink at the land speed, with its velocity as feed-forward, through the
+        # ground until the contact is confirmed.
+        v = m.land_speed_m_s
+        reference_hold(g, m.land_point_enu_m)
+        g[REF_POS, 2] = m.final_z0_m - v * (time_s - m.t0_s)
+        g[REF_VEL, 2] = -v
+    m.has_guidance = True
+
+
+@_kernel
+def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_up_m_s, tilt_cos, in_contact,
+                   aligned):
+    """Advance the mission one tick (:meth:`Mission.update`).
+
+    Args:
+        mission: the mission record (one element of :data:`MISSION_DTYPE`).
+        targets, segments, events: its targets, segments and event queue.
+        time_s: simulated time, s.
+        px, py, pz: the TRUE position of the body origin, ENU, m.
+        vel_up_m_s: true vertical velocity, m/s.
+        tilt_cos: cosine of the true tilt (body z against world up).
+        in_contact: whether the vehicle touches the ground.
+        aligned: whether the estimator can be flown on.
+
+    Returns:
+        Whether there is guidance (``mission.guidance``); False for motors off.
+    """
+    m = mission[0]
+    if m.status != RUNNING:
+        return False
+    if not (math.isfinite(px + py + pz) and math.isfinite(vel_up_m_s) and math.isfinite(tilt_cos)):
+        end_mission(m, events, time_s, DIVERGED, END_NOT_FINITE, 0.0)
+        return False
+    if time_s > m.time_limit_s:
+        end_mission(m, events, time_s, TIMEOUT, END_TIME_LIMIT, 0.0)
+        return False
+    if is_armed(m):
+        if tilt_cos < _COS_MAX_TILT:
+            end_mission(m, events, time_s, DIVERGED, END_TILT, 0.0)
+            return False
+        if m.has_guidance:
+            dev = distance(px, py, pz, m.guidance[REF_POS])
+            if dev > m.max_deviation_m:
+                end_mission(m, events, time_s, DIVERGED, END_DEVIATION, dev)
+                return False
+        if in_contact and m.airborne and m.phase != DESCENT and m.phase != FINAL:
+            end_mission(m, events, time_s, CRASHED, END_GROUND_CONTACT, 0.0)
+            return False
+
+    phase = m.phase
+    if phase == PREFLIGHT:
+        if aligned:
+            m.armed_s = time_s
+            _event(m, events, time_s, EV_ARMED, -1, 0.0)
+            leg_copy(m.leg, m.takeoff)
+            _start_leg(m, TAKEOFF, time_s, 0)
+    elif phase == TAKEOFF:
+        if not m.airborne and not in_contact and pz > m.landed_z_m + LIFTOFF_HEIGHT_M:
+            m.airborne = True
+            _event(m, events, time_s, EV_LIFTOFF, -1, 0.0)
+        if _leg_done(m, time_s) and distance(px, py, pz, m.top_enu_m) <= m.acceptance_radius_m:
+            _event(m, events, time_s, EV_CRUISE_ALTITUDE, -1, 0.0)
+            _advance(m, targets, segments, events, time_s, px, py, pz)
+    elif phase == LEG:
+        if _fly_leg(m, targets, events, time_s, px, py, pz):
+            _advance(m, targets, segments, events, time_s, px, py, pz)
+    elif phase == DWELL:
+        target = targets[m.k]
+        m.miss_m = py_min(m.miss_m, distance(px, py, pz, target.pos_enu_m))
+        if time_s - m.t0_s >= m.dwell_s - _EPS_DONE_S:
+            target.visited, target.reached_s, target.miss_m = True, m.reached_s, m.miss_m
+            m.n_visits += 1
+            _event(m, events, time_s, EV_DWELL_DONE, m.k, m.miss_m)
+            _advance(m, targets, segments, events, time_s, px, py, pz)
+    elif phase == DESCENT:
+        if in_contact:
+            _touchdown(m, events, time_s, vel_up_m_s)
+        if _leg_done(m, time_s) and m.phase == DESCENT:
+            m.phase = FINAL
+            m.t0_s = time_s
+            m.final_z0_m = m.leg.end_enu_m[2]
+    if m.phase == FINAL:
+        if in_contact:
+            if math.isnan(m.touchdown_s):
+                _touchdown(m, events, time_s, vel_up_m_s)
+            if math.isnan(m.contact_since_s):
+                m.contact_since_s = time_s
+            if time_s - m.contact_since_s >= LAND_CONFIRM_S - _EPS_DONE_S:
+                _land(m, events, time_s)
+                return False
+        else:
+            m.contact_since_s = math.nan
+    if not is_armed(m):
+        m.has_guidance = False
+        return False
+    _guidance(m, time_s)
+    return True
+
+
+@_kernel
+def planned_so_far_m(mission, segments):
+    """Length of the planned path behind the setpoint, m (climb, cruise, descent)."""
+    m = mission[0]
+    if m.phase == LANDED:
+        return m.planned_total_m
+    if m.phase == PREFLIGHT or not m.has_guidance:
+        return 0.0
+    s = segments[m.seg]
+    g = m.guidance[REF_POS]
+    return s.offset_m + py_min(distance(g[0], g[1], g[2], s.start_enu_m), s.length_m)
+
+
+@_kernel
+def tick_due(mission, time_s, due_tolerance):
+    """Whether the navigator's tick is due at ``time_s`` (within ``due_tolerance`` periods)."""
+    m = mission[0]
+    return time_s >= m.next_tick_s - due_tolerance * m.period_s
+
+
+@_kernel
+def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_pos, thrust_n, in_contact, aligned,
+                   setpoint):
+    """The navigator's tick: its grid, the mission on the TRUE state (``qpos``, ``qvel``:
+    MuJoCo's free joint, ENU position and w x y z attitude, velocity), the metrics, and the
+    controller's setpoint.
+
+    Args:
+        est_pos: the estimated position, ENU, m (the navigation error).
+        thrust_n: the rotors' thrusts, N (the induced power).
+        setpoint: the controller's setpoint (``controllers`` SP_* layout): written when
+            the mission guides.
+
+    Returns:
+        Whether the mission guides (the setpoint was written).
+    """
+    m = mission[0]
+    # The grid; restarted from now if ticks were skipped.
+    nxt = m.next_tick_s + m.period_s
+    m.next_tick_s = nxt if nxt > time_s else time_s + m.period_s
+    px, py, pz = qpos[0], qpos[1], qpos[2]
+    qx, qy = qpos[4], qpos[5]
+    if m.has_prev:  # the way from the last armed tick
+        prev = m.prev_enu_m
+        dx, dy, dz = px - prev[0], py - prev[1], pz - prev[2]
+        m.flown_m += math.sqrt(dx * dx + dy * dy + dz * dz)
+        prev[0], prev[1], prev[2] = px, py, pz
+    guided = mission_update(mission, targets, segments, events, time_s, px, py, pz, qvel[2],
+                            1.0 - 2.0 * (qx * qx + qy * qy), in_contact, aligned)
+    if is_armed(m):
+        if not m.has_prev:
+            m.prev_enu_m[0], m.prev_enu_m[1], m.prev_enu_m[2] = px, py, pz
+            m.has_prev = True
+        s = segments[m.seg]
+        ct = distance_to_segment(px, py, pz, s.start_enu_m, s.end_enu_m)
+        m.cross_track_m = ct
+        m.cross_track_max_m = py_max(m.cross_track_max_m, ct)
+        m.cross_track_sq_m2 += ct * ct
+        nav_h = hypot2(est_pos[0] - px, est_pos[1] - py)
+        m.nav_error_max_h_m = py_max(m.nav_error_max_h_m, nav_h)
+        m.nav_error_sq_m2 += nav_h * nav_h
+        m.energy_j += induced_power_sum(thrust_n, m.air_density_kg_m3, m.disk_area_m2) * m.period_s
+        m.n_metric += 1
+    if guided:
+        g = m.guidance
+        for i in range(3):
+            setpoint[SP_POS + i] = g[REF_POS, i]
+            setpoint[SP_VEL_FF + i] = g[REF_VEL, i]
+            setpoint[SP_ACC_FF + i] = g[REF_ACC, i]
+            m.setpoint_shown_enu_m[i] = g[REF_POS, i]
+        setpoint[SP_YAW] = m.yaw_rad
+    return guided
+
+
+# -- the readable API ----------------------------------------------------------------------
+
+
+def _record(dtype: np.dtype, n: int | None = None) -> np.recarray:
+    """A zeroed record array: ``n`` elements, or one for ``None``."""
+    return np.zeros(1 if n is None else n, dtype).view(np.recarray)
+
+
 class Mission:
     """The mission: call :meth:`update` at the navigator's rate with the true state.
+
+    It holds the mission's records (:attr:`record`, :attr:`targets`, :attr:`segments` and
+    the event queue :attr:`queue`), which the flight's compiled loop advances with the
+    same functions (:func:`navigator_tick`), and turns the queued events into
+    :class:`MissionEvent` with their messages (:meth:`drain`).
 
     Args:
         plan: what to fly.
@@ -201,6 +646,8 @@ class Mission:
         time_limit_s: simulated-time limit, s; None for ``config.time_limit_s`` or, if
             that is None too, 1.5 x :attr:`estimated_duration_s` + 60 s.
         align_time_s: expected duration of the preflight alignment, s (for the estimate).
+        period_s: the navigator's tick period, s (the metrics' step).
+        air_density_kg_m3, disk_area_m2: for the induced power of the energy figure.
     """
 
     def __init__(
@@ -211,114 +658,143 @@ class Mission:
         *,
         time_limit_s: float | None = None,
         align_time_s: float = 1.0,
+        period_s: float = 0.02,
+        air_density_kg_m3: float = 1.225,
+        disk_area_m2: float = 0.05,
     ) -> None:
-        self.plan = plan
-        self.config = config
+        self.plan, self.config = plan, config
         c = config
-        home = plan.home_enu_m
-        self._ground = np.array([home[0], home[1], home[2] + landed_height_m])
-        self._landed_z = float(home[2] + landed_height_m)
-        # The legs, in order: the climb, one per waypoint, back over home.
-        top = plan.top_of_climb_enu_m
-        self._takeoff = TrapezoidalLeg(self._ground, top, c.climb_rate_m_s, c.accel_m_s2)
-        self._targets: list[tuple[str | None, NDArray]] = [(n, w) for n, w in zip(plan.names, plan.waypoints_enu_m)]
-        if plan.return_home:
-            self._targets.append((None, top))
-        last = self._targets[-1][1] if self._targets else top
-        self._land_point = np.array([last[0], last[1], self._landed_z])
-        self._descent_end = self._land_point + np.array([0.0, 0.0, c.land_height_m])
+        home = np.asarray(plan.home_enu_m, dtype=float)
+        landed_z = float(home[2] + landed_height_m)
+        ground = np.array([home[0], home[1], landed_z])
+        top = np.asarray(plan.top_of_climb_enu_m, dtype=float)
+        # The targets, in order, then (with return_home) the way back over home.
+        self._names: list[str | None] = list(plan.names) + ([None] if plan.return_home else [])
+        points = [np.asarray(w, dtype=float) for w in plan.waypoints_enu_m] + ([top] if plan.return_home else [])
+        self.targets = _record(TARGET_DTYPE, len(points))
+        for t, name, w in zip(self.targets, self._names, points):
+            t.pos_enu_m, t.named, t.reached_s, t.miss_m = w, name is not None, math.nan, math.nan
+        last = points[-1] if points else top
+        land_point = np.array([last[0], last[1], landed_z])
+        descent_end = land_point + np.array([0.0, 0.0, c.land_height_m])
         # Planned path pieces (cross-track and planned-so-far): climb, legs, descent.
-        pieces = [(self._ground, top)]
-        prev = top
-        for _, w in self._targets:
-            pieces.append((prev, w))
-            prev = w
-        pieces.append((prev, self._land_point))
-        self._segments: list[_Segment] = []
+        ends = [ground, top, *points, land_point]
+        self.segments = _record(SEGMENT_DTYPE, len(ends) - 1)
         offset = 0.0
-        for a, b in pieces:
-            seg = _Segment(np.asarray(a, dtype=float), np.asarray(b, dtype=float), offset)
-            self._segments.append(seg)
-            offset += seg.length_m
-        self.planned_total_m = offset
+        for s, a, b in zip(self.segments, ends[:-1], ends[1:]):
+            s.start_enu_m, s.end_enu_m, s.offset_m = a, b, offset
+            s.length_m = distance(b[0], b[1], b[2], a)
+            offset += s.length_m
+
+        self.record = r = _record(MISSION_DTYPE)
+        m = r[0]
+        m.acceptance_radius_m, m.dwell_s, m.reach_timeout_s = c.acceptance_radius_m, c.dwell_s, c.reach_timeout_s
+        m.max_deviation_m, m.speed_m_s, m.accel_m_s2 = c.max_deviation_m, c.speed_m_s, c.accel_m_s2
+        m.descent_rate_m_s, m.land_speed_m_s = c.descent_rate_m_s, c.land_speed_m_s
+        m.fixed_heading = c.heading_deg is not None
+        m.yaw_rad = 0.0 if c.heading_deg is None else math.radians(c.heading_deg)
+        m.landed_z_m, m.top_enu_m, m.land_point_enu_m, m.descent_end_enu_m = landed_z, top, land_point, descent_end
+        m.planned_total_m = offset
+        m.period_s, m.air_density_kg_m3, m.disk_area_m2 = period_s, air_density_kg_m3, disk_area_m2
+        leg_init(m.takeoff, ground, top, c.climb_rate_m_s, c.accel_m_s2)
+        leg_copy(m.leg, m.takeoff)
+        m.phase, m.status, m.k = PREFLIGHT, RUNNING, -1
+        for name in ("end_time_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s",
+                     "arrived_s", "contact_since_s"):
+            setattr(m, name, math.nan)
+        m.miss_m = math.inf
+        m.setpoint_shown_enu_m = math.nan
+        self.queue = _record(EVENT_DTYPE, EVENT_CAPACITY)
 
         self.estimated_duration_s = self._estimate(align_time_s)
         if time_limit_s is None:
             time_limit_s = c.time_limit_s if c.time_limit_s is not None else 1.5 * self.estimated_duration_s + 60.0
-        self.time_limit_s = float(time_limit_s)
-
-        self.phase = Phase.PREFLIGHT
-        self.status = Status.RUNNING
+        self.time_limit_s = m.time_limit_s = float(time_limit_s)
         self.message = ""
-        self.end_time_s: float | None = None
         self.events: list[MissionEvent] = []
-        self.visits: list[Visit] = []
-        self.missed: list[str] = []
-        self.armed_s: float | None = None
-        self.touchdown_s: float | None = None
-        self.landed_s: float | None = None
-        self.touchdown_speed_m_s: float | None = None
-        self._airborne = False
-        self._k = -1  # index into self._targets of the current leg / dwell
-        self._seg = 0  # index into self._segments
-        self._leg: TrapezoidalLeg = self._takeoff
-        self._t0 = 0.0
-        self._reached_s: float | None = None
-        self._arrived_s: float | None = None
-        self._miss = math.inf
-        self._contact_since: float | None = None
-        self._yaw = 0.0 if c.heading_deg is None else math.radians(c.heading_deg)
-        self._hold: Guidance | None = None
-        self._final_z0 = 0.0
-        self._guidance: Guidance | None = None
 
     # -- what the flight reads -------------------------------------------------------
 
     @property
+    def phase(self) -> Phase:
+        return PHASES[self.record[0].phase]
+
+    @property
+    def status(self) -> Status:
+        return STATUSES[self.record[0].status]
+
+    @property
     def finished(self) -> bool:
-        return self.status is not Status.RUNNING
+        return self.record[0].status != RUNNING
 
     @property
     def armed(self) -> bool:
         """Whether the motors run."""
-        return self.phase not in (Phase.PREFLIGHT, Phase.LANDED) and not self.finished
+        return bool(is_armed(self.record[0]))
+
+    @property
+    def leg_index(self) -> int:
+        """Index (visiting order) of the target of the current leg or dwell; -1 before the first."""
+        return int(self.record[0].k)
 
     @property
     def guidance(self) -> Guidance | None:
         """The latest guidance (None while disarmed)."""
-        return self._guidance
+        m = self.record[0]
+        return Guidance(Reference.of_rows(m.guidance), float(m.yaw_rad)) if m.has_guidance else None
+
+    @property
+    def visits(self) -> list[Visit]:
+        """The targets whose dwell is done, in visiting order."""
+        return [Visit(name, float(t.reached_s), float(t.miss_m)) for name, t in zip(self._names, self.targets)
+                if t.visited]
+
+    @property
+    def missed(self) -> list[str]:
+        """The targets given up, in visiting order."""
+        return [name for name, t in zip(self._names, self.targets) if t.missed]
+
+    def _time(self, field: str) -> float | None:
+        value = float(self.record[0][field])
+        return None if math.isnan(value) else value
+
+    armed_s = property(lambda self: self._time("armed_s"), doc="arming (take-off) time, s, or None")
+    touchdown_s = property(lambda self: self._time("touchdown_s"), doc="first touchdown, s, or None")
+    landed_s = property(lambda self: self._time("landed_s"), doc="landing confirmed, s, or None")
+    end_time_s = property(lambda self: self._time("end_time_s"), doc="end of the mission, s, or None")
+    touchdown_speed_m_s = property(lambda self: self._time("touchdown_speed_m_s"), doc="sink rate at touchdown, m/s")
 
     @property
     def mission_time_s(self) -> float:
         """From arming (take-off) to the end: landing confirmed or failure, s."""
-        if self.armed_s is None:
+        armed = self.armed_s
+        if armed is None:
             return 0.0
         end = self.landed_s if self.landed_s is not None else self.end_time_s
-        return (end if end is not None else self.armed_s) - self.armed_s
+        return (end if end is not None else armed) - armed
+
+    @property
+    def planned_total_m(self) -> float:
+        return float(self.record[0].planned_total_m)
 
     @property
     def climb_m(self) -> float:
         """Planned climb of the body origin, landed height to cruise altitude, m."""
-        return self._segments[0].length_m
+        return float(self.segments[0].length_m)
 
     @property
     def descent_m(self) -> float:
         """Planned descent of the body origin, cruise altitude to landed height, m."""
-        return self._segments[-1].length_m
+        return float(self.segments[-1].length_m)
 
     def cross_track_m(self, pos_enu_m: NDArray) -> float:
         """Distance of a position from the planned segment now flown, m."""
-        s = self._segments[self._seg]
-        return distance_to_segment(pos_enu_m, s.start_enu_m, s.end_enu_m)
+        s = self.segments[self.record[0].seg]
+        return float(distance_to_segment(*(float(x) for x in pos_enu_m), s.start_enu_m, s.end_enu_m))
 
     def planned_so_far_m(self) -> float:
         """Length of the planned path behind the setpoint, m (climb, cruise, descent)."""
-        if self.phase is Phase.LANDED:
-            return self.planned_total_m
-        if self.phase is Phase.PREFLIGHT or self._guidance is None:
-            return 0.0
-        s = self._segments[self._seg]
-        return s.offset_m + min(_dist(self._guidance.reference.pos_enu_m, s.start_enu_m), s.length_m)
+        return float(planned_so_far_m(self.record, self.segments))
 
     # -- the machine -----------------------------------------------------------------
 
@@ -331,7 +807,7 @@ class Mission:
         in_contact: bool,
         aligned: bool,
     ) -> Guidance | None:
-        """Advance the mission.
+        """Advance the mission (:func:`mission_update`).
 
         Args:
             time_s: simulated time, s.
@@ -344,221 +820,104 @@ class Mission:
         Returns:
             The guidance, or None for motors off.
         """
-        if self.finished:
-            return None
-        if not (math.isfinite(sum(pos_enu_m.tolist())) and math.isfinite(vel_up_m_s) and math.isfinite(tilt_cos)):
-            return self._end(time_s, Status.DIVERGED, "the simulated state is not finite")
-        if time_s > self.time_limit_s:
-            short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
-                     if self.time_limit_s < self.estimated_duration_s else "")
-            return self._end(time_s, Status.TIMEOUT,
-                             f"time limit of {self.time_limit_s:.1f} s reached in phase {self.phase}{short}")
-        if self.armed:
-            if tilt_cos < _COS_MAX_TILT:
-                return self._end(time_s, Status.DIVERGED, f"attitude lost: tilt above {MAX_TILT_DEG:g} deg")
-            if self._guidance is not None:
-                dev = _dist(pos_enu_m, self._guidance.reference.pos_enu_m)
-                if dev > self.config.max_deviation_m:
-                    return self._end(
-                        time_s, Status.DIVERGED,
-                        f"{dev:.1f} m from the setpoint (limit {self.config.max_deviation_m:g} m)",
-                    )
-            if in_contact and self._airborne and self.phase not in (Phase.DESCENT, Phase.FINAL):
-                return self._end(time_s, Status.CRASHED, f"ground contact in phase {self.phase}")
-
-        phase = self.phase
-        if phase is Phase.PREFLIGHT:
-            if aligned:
-                self.armed_s = time_s
-                self._event(time_s, EventKind.ARMED, "armed: take-off")
-                self._start_leg(Phase.TAKEOFF, self._takeoff, time_s, segment=0)
-        elif phase is Phase.TAKEOFF:
-            if not self._airborne and not in_contact and pos_enu_m[2] > self._landed_z + LIFTOFF_HEIGHT_M:
-                self._airborne = True
-                self._event(time_s, EventKind.LIFTOFF, "lift-off")
-            top = self._takeoff.end_enu_m
-            if self._leg_done(time_s) and _dist(pos_enu_m, top) <= self.config.acceptance_radius_m:
-                self._event(time_s, EventKind.CRUISE_ALTITUDE, f"cruise altitude {self.plan.cruise_altitude_m:g} m")
-                self._next_leg(time_s, pos_enu_m)
-        elif phase is Phase.LEG:
-            self._fly_leg(time_s, pos_enu_m)
-        elif phase is Phase.DWELL:
-            self._miss = min(self._miss, _dist(pos_enu_m, self._targets[self._k][1]))
-            if time_s - self._t0 >= self.config.dwell_s - 1e-9:
-                name = self._targets[self._k][0]
-                self.visits.append(Visit(name, self._reached_s, self._miss))
-                self._event(time_s, EventKind.DWELL_DONE, f"{name}: dwell done, closest {self._miss:.2f} m", target=name)
-                self._next_leg(time_s, pos_enu_m)
-        elif phase is Phase.DESCENT:
-            if in_contact:
-                self._touchdown(time_s, vel_up_m_s)
-            if self._leg_done(time_s) and self.phase is Phase.DESCENT:
-                self.phase = Phase.FINAL
-                self._t0 = time_s
-                self._final_z0 = float(self._leg.end_enu_m[2])
-        if self.phase is Phase.FINAL:
-            if in_contact:
-                if self.touchdown_s is None:
-                    self._touchdown(time_s, vel_up_m_s)
-                if self._contact_since is None:
-                    self._contact_since = time_s
-                if time_s - self._contact_since >= LAND_CONFIRM_S - 1e-9:
-                    return self._land(time_s)
-            else:
-                self._contact_since = None
-        if self.finished or not self.armed:
-            self._guidance = None
-            return None
-        self._guidance = self._compute_guidance(time_s)
-        return self._guidance
+        px, py, pz = (float(x) for x in pos_enu_m)
+        guided = mission_update(self.record, self.targets, self.segments, self.queue, float(time_s), px, py, pz,
+                                float(vel_up_m_s), float(tilt_cos), bool(in_contact), bool(aligned))
+        self.drain()
+        return self.guidance if guided else None
 
     def interrupt(self, time_s: float, reason: str) -> None:
         """End the mission now because the run was stopped."""
-        if not self.finished:
-            self._end(time_s, Status.INTERRUPTED, reason)
+        self._end_outside(time_s, INTERRUPTED, reason)
 
     def diverge(self, time_s: float, reason: str) -> None:
         """End the mission as diverged (the caller found the state unusable)."""
-        if not self.finished:
-            self._end(time_s, Status.DIVERGED, reason)
+        self._end_outside(time_s, DIVERGED, reason)
 
     def note(self, time_s: float, kind: EventKind, message: str, level: str = "info") -> None:
         """Add an event from outside the mission (a sensor's, for instance)."""
-        self._event(time_s, kind, message, level)
+        self.drain()
+        self.events.append(MissionEvent(time_s, kind, message, level))
+
+    def drain(self) -> int:
+        """Turn the queued events into :attr:`events`, with their messages. Returns how many."""
+        m = self.record[0]
+        n = int(m.n_events)
+        for e in self.queue[:n]:
+            self.events.append(self._describe(e))
+        m.n_events = 0
+        return n
 
     # -- internals -------------------------------------------------------------------
 
+    def _end_outside(self, time_s: float, status: int, reason: str) -> None:
+        if self.finished:
+            return
+        self.drain()
+        m = self.record[0]
+        m.status, m.end_time_s, m.has_guidance = status, time_s, False
+        self.events.append(self._ended(time_s, STATUSES[status], reason))
+
+    def _ended(self, time_s: float, status: Status, message: str) -> MissionEvent:
+        self.message = message
+        level = "info" if status.succeeded else ("warn" if status is Status.INCOMPLETE else "error")
+        return MissionEvent(time_s, EventKind.END, f"{status}: {message}", level)
+
+    def _describe(self, e) -> MissionEvent:
+        """The :class:`MissionEvent` of a queued event (an :data:`EVENT_DTYPE` record)."""
+        kind, t, value = KINDS[e.kind], float(e.time_s), float(e.value)
+        name = self._names[e.target] if e.target >= 0 else None
+        c = self.config
+        if kind is EventKind.END:
+            return self._ended(t, STATUSES[e.status], self._end_message(e))
+        text, level = {
+            EventKind.ARMED: lambda: "armed: take-off",
+            EventKind.LIFTOFF: lambda: "lift-off",
+            EventKind.CRUISE_ALTITUDE: lambda: f"cruise altitude {self.plan.cruise_altitude_m:g} m",
+            EventKind.HOME: lambda: "over home",
+            EventKind.REACHED: lambda: f"reached {name} ({e.count}/{self.plan.n_visits}), {value:.2f} m",
+            EventKind.DWELL_DONE: lambda: f"{name}: dwell done, closest {value:.2f} m",
+            EventKind.MISSED: lambda: (f"missed {name if name is not None else 'home'}: {value:.2f} m away after "
+                                       f"{c.reach_timeout_s:g} s", "warn"),
+            EventKind.LANDING: lambda: "landing",
+            EventKind.TOUCHDOWN: lambda: f"touchdown at {value:.2f} m/s",
+            EventKind.LANDED: lambda: "landed: motors off",
+        }[kind](), "info"
+        if isinstance(text, tuple):
+            text, level = text
+        return MissionEvent(t, kind, text, level, name)
+
+    def _end_message(self, e) -> str:
+        reason, value, phase = int(e.reason), float(e.value), PHASES[e.phase]
+        if reason == END_NOT_FINITE:
+            return "the simulated state is not finite"
+        if reason == END_TIME_LIMIT:
+            short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
+                     if self.time_limit_s < self.estimated_duration_s else "")
+            return f"time limit of {self.time_limit_s:.1f} s reached in phase {phase}{short}"
+        if reason == END_TILT:
+            return f"attitude lost: tilt above {MAX_TILT_DEG:g} deg"
+        if reason == END_DEVIATION:
+            return f"{value:.1f} m from the setpoint (limit {self.config.max_deviation_m:g} m)"
+        if reason == END_GROUND_CONTACT:
+            return f"ground contact in phase {phase}"
+        if reason == END_HARD_TOUCHDOWN:
+            return f"hard touchdown at {value:.2f} m/s (limit {MAX_TOUCHDOWN_SPEED_M_S:g} m/s)"
+        if STATUSES[e.status] is Status.INCOMPLETE:
+            return f"landed; missed {', '.join(self.missed)}"
+        return f"all {len({v.name for v in self.visits})} targets reached, landed"
+
     def _estimate(self, align_time_s: float) -> float:
         c = self.config
-        t = align_time_s + self._takeoff.duration_s
-        prev = self._takeoff.end_enu_m
-        for name, w in self._targets:
-            t += TrapezoidalLeg(prev, w, c.speed_m_s, c.accel_m_s2).duration_s
+        m = self.record[0]
+        t = align_time_s + float(m.takeoff.duration_s)
+        prev = m.takeoff.end_enu_m.copy()
+        for name, target in zip(self._names, self.targets):
+            t += TrapezoidalLeg(prev, target.pos_enu_m, c.speed_m_s, c.accel_m_s2).duration_s
             t += c.dwell_s if name is not None else 0.0
-            prev = w
-        t += TrapezoidalLeg(prev, self._descent_end, c.descent_rate_m_s, c.accel_m_s2).duration_s
+            prev = target.pos_enu_m.copy()
+        t += TrapezoidalLeg(prev, m.descent_end_enu_m, c.descent_rate_m_s, c.accel_m_s2).duration_s
         return t + c.land_height_m / c.land_speed_m_s + LAND_CONFIRM_S
-
-    def _event(self, time_s: float, kind: EventKind, message: str, level: str = "info",
-               target: str | None = None) -> None:
-        self.events.append(MissionEvent(time_s, kind, message, level, target))
-
-    def _end(self, time_s: float, status: Status, message: str) -> None:
-        self.status, self.message, self.end_time_s = status, message, time_s
-        level = "info" if status.succeeded else ("warn" if status is Status.INCOMPLETE else "error")
-        self._event(time_s, EventKind.END, f"{status}: {message}", level)
-        self._guidance = None
-        return None
-
-    def _leg_done(self, time_s: float) -> bool:
-        return time_s - self._t0 >= self._leg.duration_s - 1e-9
-
-    def _start_leg(self, phase: Phase, leg: TrapezoidalLeg, time_s: float, segment: int) -> None:
-        self.phase, self._leg, self._t0, self._seg = phase, leg, time_s, segment
-        self._hold = None
-        d = leg.end_enu_m - leg.start_enu_m
-        if self.config.heading_deg is None and math.hypot(d[0], d[1]) > 1e-6:
-            self._yaw = math.atan2(d[1], d[0])
-
-    def _next_leg(self, time_s: float, pos_enu_m: NDArray) -> None:
-        """Start the leg to the next target, the way home, or the descent."""
-        start = self._leg.end_enu_m
-        self._k += 1
-        self._reached_s, self._arrived_s, self._miss = None, None, math.inf
-        if self._k < len(self._targets):
-            name, w = self._targets[self._k]
-            leg = TrapezoidalLeg(start, w, self.config.speed_m_s, self.config.accel_m_s2)
-            self._start_leg(Phase.LEG, leg, time_s, segment=self._k + 1)
-            self._fly_leg(time_s, pos_enu_m)  # a zero-length leg may be reached at once
-            return
-        leg = TrapezoidalLeg(start, self._descent_end, self.config.descent_rate_m_s, self.config.accel_m_s2)
-        self._start_leg(Phase.DESCENT, leg, time_s, segment=len(self._segments) - 1)
-        self._event(time_s, EventKind.LANDING, "landing")
-
-    def _fly_leg(self, time_s: float, pos_enu_m: NDArray) -> None:
-        name, w = self._targets[self._k]
-        d = _dist(pos_enu_m, w)
-        if self._reached_s is None and d <= self.config.acceptance_radius_m:
-            self._reached_s = time_s
-            if name is None:
-                self._event(time_s, EventKind.HOME, "over home")
-            else:
-                n_done = len(self.visits) + len(self.missed) + 1
-                self._event(time_s, EventKind.REACHED, f"reached {name} ({n_done}/{self.plan.n_visits}), {d:.2f} m",
-                            target=name)
-        if self._reached_s is not None:
-            self._miss = min(self._miss, d)
-        if not self._leg_done(time_s):
-            return
-        if self._arrived_s is None:
-            self._arrived_s = time_s
-        if self._reached_s is not None:
-            if name is None:
-                self._next_leg(time_s, pos_enu_m)
-            else:
-                self.phase, self._t0 = Phase.DWELL, time_s
-        elif time_s - self._arrived_s >= self.config.reach_timeout_s:
-            label = name if name is not None else "home"
-            if name is not None:
-                self.missed.append(name)
-            self._event(time_s, EventKind.MISSED, f"missed {label}: {d:.2f} m away after {self.config.reach_timeout_s:g} s",
-                        "warn", target=name)
-            self._next_leg(time_s, pos_enu_m)
-
-    def _touchdown(self, time_s: float, vel_up_m_s: float) -> None:
-        self.touchdown_s = time_s
-        self.touchdown_speed_m_s = -vel_up_m_s
-        self._event(time_s, EventKind.TOUCHDOWN, f"touchdown at {-vel_up_m_s:.2f} m/s")
-        if -vel_up_m_s > MAX_TOUCHDOWN_SPEED_M_S:
-            self._end(time_s, Status.CRASHED,
-                      f"hard touchdown at {-vel_up_m_s:.2f} m/s (limit {MAX_TOUCHDOWN_SPEED_M_S:g} m/s)")
-            return
-        if self.phase is Phase.DESCENT:
-            # Touched down before the final descent began (the estimate's height was
-            # high): go straight to the land detection.
-            self.phase = Phase.FINAL
-            self._t0 = time_s
-            self._final_z0 = float(self._guidance.reference.pos_enu_m[2]) if self._guidance else self._landed_z
-            self._contact_since = time_s
-
-    def _land(self, time_s: float) -> None:
-        self.phase = Phase.LANDED
-        self.landed_s = time_s
-        self._event(time_s, EventKind.LANDED, "landed: motors off")
-        if self.missed:
-            return self._end(time_s, Status.INCOMPLETE, f"landed; missed {', '.join(self.missed)}")
-        n = len({v.name for v in self.visits})
-        return self._end(time_s, Status.COMPLETED, f"all {n} targets reached, landed")
-
-    def _compute_guidance(self, time_s: float) -> Guidance:
-        """The setpoint of the current (armed) phase."""
-        phase = self.phase
-        if phase in (Phase.TAKEOFF, Phase.LEG, Phase.DESCENT):
-            if self._leg_done(time_s):
-                if self._hold is None:
-                    self._hold = Guidance(Reference.hold(self._leg.end_enu_m), self._yaw)
-                return self._hold
-            return Guidance(self._leg.sample(time_s - self._t0), self._yaw)
-        if phase is Phase.DWELL:
-            if self._hold is None:
-                self._hold = Guidance(Reference.hold(self._leg.end_enu_m), self._yaw)
-            return self._hold
-        # FINAL: sink at the land speed, with its velocity as feed-forward, through the
-        # ground until the contact is confirmed.
-        v = self.config.land_speed_m_s
-        z = self._final_z0 - v * (time_s - self._t0)
-        p = np.array([self._land_point[0], self._land_point[1], z])
-        return Guidance(Reference(p, np.array([0.0, 0.0, -v]), np.zeros(3)), self._yaw)
-
-
-def _dist(a: NDArray, b: NDArray) -> float:
-    """Distance between two points, m (both ``(3,)`` in m)."""
-    # On Python floats, as distance_to_segment: a BLAS dot on a 3-vector, called between
-    # stretches of the compiled loop, costs microseconds with its code out of the caches.
-    ax, ay, az = a.tolist()
-    bx, by, bz = b.tolist()
-    dx, dy, dz = ax - bx, ay - by, az - bz
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def refusal(mission: Mission) -> str | None:
@@ -567,7 +926,7 @@ def refusal(mission: Mission) -> str | None:
     is flown: the flight ends as TIMEOUT at the limit (with the estimate in the message)."""
     est = mission.estimated_duration_s
     if not math.isfinite(est) or est > MAX_MISSION_TIME_S:
-        longest = max((seg.length_m for seg in mission._segments), default=0.0)
+        longest = float(mission.segments.length_m.max(initial=0.0))
         return (f"mission cannot be flown: estimated mission time {est:.0f} s exceeds the "
                 f"{MAX_MISSION_TIME_S:.0f} s limit (planned {mission.planned_total_m / 1000:.1f} km, "
                 f"longest leg {longest / 1000:.1f} km at {mission.config.speed_m_s:g} m/s)")

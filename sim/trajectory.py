@@ -5,16 +5,108 @@ decelerates to rest at ``b``; a short leg never reaches ``speed_max`` (a triangu
 profile). Position, velocity and acceleration are continuous in position and velocity,
 piecewise constant in acceleration: what a cascaded position controller can follow with
 velocity and acceleration feed-forward.
+
+The leg is a record (:data:`LEG_DTYPE`) and two numba functions, :func:`leg_init` and
+:func:`leg_sample`: the mission's compiled tick plans and samples its legs with them, and
+:class:`TrapezoidalLeg` is their readable wrapper.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from core.jit import njit_cached
+from core import pymath
+from core.pymath import py_max, py_min
+
+_kernel = njit_cached(pymath)
+
+LEG_DTYPE = np.dtype([
+    ("start_enu_m", "f8", (3,)),
+    ("end_enu_m", "f8", (3,)),
+    ("dir_enu", "f8", (3,)),  # unit vector from start to end (zero for a zero-length leg)
+    ("speed_max_m_s", "f8"),
+    ("accel_max_m_s2", "f8"),
+    ("length_m", "f8"),
+    ("t_accel_s", "f8"),  # acceleration (and braking) time, s
+    ("t_cruise_s", "f8"),  # time at the peak speed, s
+    ("v_peak_m_s", "f8"),
+    ("duration_s", "f8"),
+], align=True)
+
+# A reference: position, velocity feed-forward, acceleration feed-forward, ENU (rows).
+REF_POS, REF_VEL, REF_ACC = 0, 1, 2
+
+
+@_kernel
+def leg_init(leg, start, end, speed_max_m_s, accel_max_m_s2):
+    """Plan a leg (a :data:`LEG_DTYPE` record) from ``start`` to ``end`` (ENU, m, (3,))."""
+    dx, dy, dz = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    v, a = speed_max_m_s, accel_max_m_s2
+    for i in range(3):
+        leg.start_enu_m[i] = start[i]
+        leg.end_enu_m[i] = end[i]
+    leg.speed_max_m_s, leg.accel_max_m_s2, leg.length_m = v, a, length
+    if length * a < v * v:  # triangular: never reaches the speed limit
+        t_acc = math.sqrt(length / a)
+        leg.t_accel_s, leg.t_cruise_s, leg.v_peak_m_s = t_acc, 0.0, a * t_acc
+    else:
+        leg.t_accel_s, leg.t_cruise_s, leg.v_peak_m_s = v / a, (length - v * v / a) / v, v
+    leg.duration_s = 2.0 * leg.t_accel_s + leg.t_cruise_s
+    if length == 0.0:
+        leg.dir_enu[0] = leg.dir_enu[1] = leg.dir_enu[2] = 0.0
+    else:
+        leg.dir_enu[0], leg.dir_enu[1], leg.dir_enu[2] = dx / length, dy / length, dz / length
+
+
+@_kernel
+def leg_copy(dst, src):
+    """Copy the leg ``src`` into ``dst`` (both :data:`LEG_DTYPE` records)."""
+    for i in range(3):
+        dst.start_enu_m[i], dst.end_enu_m[i], dst.dir_enu[i] = src.start_enu_m[i], src.end_enu_m[i], src.dir_enu[i]
+    dst.speed_max_m_s, dst.accel_max_m_s2, dst.length_m = src.speed_max_m_s, src.accel_max_m_s2, src.length_m
+    dst.t_accel_s, dst.t_cruise_s, dst.v_peak_m_s, dst.duration_s = (src.t_accel_s, src.t_cruise_s, src.v_peak_m_s,
+                                                                     src.duration_s)
+
+
+@_kernel
+def reference_hold(ref, pos):
+    """A hover at ``pos`` into ``ref`` (float64[3, 3], rows ``REF_*``)."""
+    for i in range(3):
+        ref[REF_POS, i] = pos[i]
+        ref[REF_VEL, i] = 0.0
+        ref[REF_ACC, i] = 0.0
+
+
+@_kernel
+def leg_sample(leg, t_s, ref):
+    """The reference ``t_s`` seconds after the leg began (held at the ends outside) into
+    ``ref`` (float64[3, 3]: position m, velocity m/s, acceleration m/s^2, ENU)."""
+    length = leg.length_m
+    if length == 0.0:
+        reference_hold(ref, leg.end_enu_m)
+        return
+    t_acc, t_cruise, v_peak, a = leg.t_accel_s, leg.t_cruise_s, leg.v_peak_m_s, leg.accel_max_m_s2
+    t = py_min(py_max(t_s, 0.0), 2.0 * t_acc + t_cruise)
+    if t < t_acc:
+        s, ds, dds = 0.5 * a * t * t, a * t, a
+    elif t < t_acc + t_cruise:
+        s, ds, dds = 0.5 * a * (t_acc * t_acc) + v_peak * (t - t_acc), v_peak, 0.0
+    else:
+        r = 2.0 * t_acc + t_cruise - t  # time left
+        s, ds, dds = length - 0.5 * a * r * r, a * r, -a
+        if r == 0.0:
+            dds = 0.0
+    u = leg.dir_enu
+    for i in range(3):
+        ref[REF_POS, i] = leg.start_enu_m[i] + s * u[i]
+        ref[REF_VEL, i] = ds * u[i]
+        ref[REF_ACC, i] = dds * u[i]
 
 
 @dataclass(frozen=True)
@@ -36,69 +128,38 @@ class Reference:
         """Hover at a point: zero velocity and acceleration."""
         return cls(np.array(pos_enu_m, dtype=float), np.zeros(3), np.zeros(3))
 
+    @classmethod
+    def of_rows(cls, ref: NDArray) -> Reference:
+        """A copy of a reference held as rows ``REF_*`` of a float64[3, 3]."""
+        return cls(ref[REF_POS].copy(), ref[REF_VEL].copy(), ref[REF_ACC].copy())
 
-@dataclass(frozen=True)
+
 class TrapezoidalLeg:
     """A straight leg from ``start`` to ``end`` with speed and acceleration limits.
 
-    Attributes:
+    Args:
         start_enu_m, end_enu_m: ``(3,)`` end points, m.
         speed_max_m_s: cruise speed limit, m/s (> 0).
         accel_max_m_s2: acceleration limit, m/s^2 (> 0).
     """
 
-    start_enu_m: NDArray
-    end_enu_m: NDArray
-    speed_max_m_s: float
-    accel_max_m_s2: float
-
-    def __post_init__(self) -> None:
-        if not (self.speed_max_m_s > 0 and self.accel_max_m_s2 > 0):
+    def __init__(self, start_enu_m: ArrayLike, end_enu_m: ArrayLike, speed_max_m_s: float,
+                 accel_max_m_s2: float) -> None:
+        if not (speed_max_m_s > 0 and accel_max_m_s2 > 0):
             raise ValueError("speed and acceleration limits must be positive")
-        object.__setattr__(self, "start_enu_m", np.array(self.start_enu_m, dtype=float))
-        object.__setattr__(self, "end_enu_m", np.array(self.end_enu_m, dtype=float))
+        self.record = np.zeros(1, LEG_DTYPE).view(np.recarray)
+        leg_init(self.record[0], np.array(start_enu_m, dtype=float), np.array(end_enu_m, dtype=float),
+                 float(speed_max_m_s), float(accel_max_m_s2))
 
-    # The leg is immutable: its length, profile and direction are computed once (the
-    # navigator samples the leg 50 times a second).
-    @cached_property
-    def length_m(self) -> float:
-        return float(np.linalg.norm(self.end_enu_m - self.start_enu_m))
-
-    @cached_property
-    def _profile(self) -> tuple[float, float, float]:
-        """``(t_accel_s, t_cruise_s, v_peak_m_s)`` of the speed profile."""
-        length, v, a = self.length_m, self.speed_max_m_s, self.accel_max_m_s2
-        if length * a < v * v:  # triangular: never reaches the speed limit
-            t_acc = math.sqrt(length / a)
-            return t_acc, 0.0, a * t_acc
-        return v / a, (length - v * v / a) / v, v
-
-    @property
-    def duration_s(self) -> float:
-        t_acc, t_cruise, _ = self._profile
-        return 2.0 * t_acc + t_cruise
+    start_enu_m = property(lambda self: self.record[0].start_enu_m.copy(), doc="(3,) start, m")
+    end_enu_m = property(lambda self: self.record[0].end_enu_m.copy(), doc="(3,) end, m")
+    speed_max_m_s = property(lambda self: float(self.record[0].speed_max_m_s), doc="m/s")
+    accel_max_m_s2 = property(lambda self: float(self.record[0].accel_max_m_s2), doc="m/s^2")
+    length_m = property(lambda self: float(self.record[0].length_m), doc="m")
+    duration_s = property(lambda self: float(self.record[0].duration_s), doc="s")
 
     def sample(self, t_s: float) -> Reference:
         """The reference ``t_s`` seconds after the leg began (held at the ends outside)."""
-        length = self.length_m
-        if length == 0.0:
-            return Reference.hold(self.end_enu_m)
-        t_acc, t_cruise, v_peak = self._profile
-        a = self.accel_max_m_s2
-        t = min(max(t_s, 0.0), 2.0 * t_acc + t_cruise)
-        if t < t_acc:
-            s, ds, dds = 0.5 * a * t * t, a * t, a
-        elif t < t_acc + t_cruise:
-            s, ds, dds = 0.5 * a * (t_acc * t_acc) + v_peak * (t - t_acc), v_peak, 0.0
-        else:
-            r = 2.0 * t_acc + t_cruise - t  # time left
-            s, ds, dds = length - 0.5 * a * r * r, a * r, -a
-            if r == 0.0:
-                dds = 0.0
-        u = self._direction
-        return Reference(self.start_enu_m + s * u, ds * u, dds * u)
-
-    @cached_property
-    def _direction(self) -> NDArray:
-        """Unit vector from start to end (the leg has a length)."""
-        return (self.end_enu_m - self.start_enu_m) / self.length_m
+        ref = np.zeros((3, 3))
+        leg_sample(self.record[0], float(t_s), ref)
+        return Reference.of_rows(ref)

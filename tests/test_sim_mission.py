@@ -102,7 +102,7 @@ def test_return_home_flies_back_over_home_and_lands_there():
 def test_a_target_out_of_reach_is_missed_after_the_timeout_and_the_mission_ends_incomplete():
     # 3 m east of the setpoint over target b only: outside the 1 m acceptance radius.
     def offset(t, phase):
-        return np.array([3.0, 0.0, 0.0]) if (phase is Phase.LEG and m._k == 1) else np.zeros(3)
+        return np.array([3.0, 0.0, 0.0]) if (phase is Phase.LEG and m.leg_index == 1) else np.zeros(3)
 
     m = Mission(two_target_plan(), CONFIG, LANDED_M)
     run(m, offset)
@@ -184,7 +184,7 @@ def test_heading_follows_the_leg_or_stays_fixed():
         pos = g.reference.pos_enu_m if g is not None else np.array([0.0, 0.0, LANDED_M])
         m.update(t, pos, 0.0, 1.0, pos[2] <= LANDED_M, t >= 1.0)
         if m.guidance is not None:
-            yaws.append((str(m.phase), m._k, m.guidance.yaw_rad))
+            yaws.append((str(m.phase), m.leg_index, m.guidance.yaw_rad))
         t = round(t + DT, 10)
     legs = {k: y for phase, k, y in yaws if phase == "leg"}
     assert legs[0] == pytest.approx(0.0) and legs[1] == pytest.approx(math.pi / 2)  # east, then north
@@ -199,5 +199,5 @@ def test_heading_follows_the_leg_or_stays_fixed():
 )
 def test_distance_to_a_segment(p, expected):
     a, b = np.zeros(3), np.array([10.0, 0.0, 0.0])
-    assert distance_to_segment(np.array(p), a, b) == pytest.approx(expected)
-    assert distance_to_segment(np.array(p), a, a) == pytest.approx(np.linalg.norm(p))
+    assert distance_to_segment(*p, a, b) == pytest.approx(expected)
+    assert distance_to_segment(*p, a, a) == pytest.approx(np.linalg.norm(p))

@@ -42,11 +42,12 @@ from numba import njit
 
 import controllers.compiled as compiled_controller
 import sim.compiled.estimator as compiled_estimator
-import sim.compiled.navigator as compiled_navigator
+import sim.mission as mission_module
 import sim.compiled.sensors as compiled_sensors
 from controllers.compiled import cascade_reset, cascade_update_thrust
 from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
-from sim.compiled.navigator import V_WIND, nav_and_record
+from sim.compiled.estimator import EST_POS, EST_QUAT
+from sim.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
 from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
                                   mag_sample, schedule_is_due)
 from core import jit
@@ -77,7 +78,25 @@ FLAG_RESET_CONTROLLER = 4  # reset the controller before its next run (cleared t
 N_FLAGS = 5
 # Where a step stands (run's phase), and why run returned.
 SENSE, ACT = 0, 1
-STOP, NEED_NOISE, NEED_WIND = 0, 1, 2
+STOP, NEED_NOISE, NEED_WIND, TICKED = 0, 1, 2, 3
+
+# What the loop keeps between its calls beside the components' records: when the Python
+# side wants the navigator's ticks back, and the recorder's schedule and buffer rows.
+LOOP_DTYPE = np.dtype([
+    ("py_from_s", "f8"),  # from this time on every navigator tick is followed by the Python side's work (notes, progress)
+    ("clear_z_m", "f8"),  # above this height of the body origin no geom can touch the ground, m
+    ("due_tolerance", "f8"),  # ticks are due within this fraction of their period
+    ("record", "b1"),  # the loop writes the recorder's rows
+    ("rec_next_s", "f8"),  # the recorder's next sample, s
+    ("rec_period_s", "f8"),
+    ("rec_rows", "i8"),  # rows of the recorder's buffer filled
+    ("wind_enu_m_s", "f8", (3,)),  # the wind of the last physics step
+], align=True)
+# Columns of the recorder's buffer (FlightRecorder.sample_buffer's starts).
+(C_T, C_POS, C_QUAT, C_VEL, C_EST_POS, C_EST_QUAT, C_SP, C_THRUST, C_WIND, C_CT, C_PLANNED,
+ C_FLOWN) = range(12)
+# Slots of the truth sensors' starts in MjData.sensordata (truth_adr).
+T_POS, T_QUAT, T_VEL = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -194,7 +213,83 @@ def noise_short(time_s, sensors):
             or (not has_noise(baro) and schedule_is_due(baro[0], time_s)))
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_navigator, compiled_sensors, jit)
+@njit_cached(mission_module, compiled_estimator)
+def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust, buf, cols):
+    """The recorder's sample, when due, into its buffer ``buf`` (``FlightRecorder.sample_arrays``' row).
+
+    Returns:
+        False, having changed nothing, if a sample is due and the buffer is full (the
+        Python side records it, flushing the buffer first).
+    """
+    period = lp.rec_period_s
+    if time_s < lp.rec_next_s - lp.due_tolerance * period:
+        return True
+    n = lp.rec_rows
+    if n >= buf.shape[0]:
+        return False
+    nxt = lp.rec_next_s + period
+    lp.rec_next_s = nxt if nxt > time_s else time_s + period
+    m = mission[0]
+    row = buf[n]
+    row[cols[C_T]] = time_s
+    p, q, v = truth_adr[T_POS], truth_adr[T_QUAT], truth_adr[T_VEL]
+    for i in range(3):
+        row[cols[C_POS] + i] = sensordata[p + i]
+        row[cols[C_VEL] + i] = sensordata[v + i]
+        row[cols[C_EST_POS] + i] = est[EST_POS + i]
+        row[cols[C_SP] + i] = m.setpoint_shown_enu_m[i]
+        row[cols[C_WIND] + i] = lp.wind_enu_m_s[i]
+    for i in range(4):
+        row[cols[C_QUAT] + i] = sensordata[q + i]
+        row[cols[C_EST_QUAT] + i] = est[EST_QUAT + i]
+    for i in range(thrust.shape[0]):
+        row[cols[C_THRUST] + i] = thrust[i]
+    row[cols[C_CT]] = m.cross_track_m
+    row[cols[C_PLANNED]] = planned_so_far_m(mission, segments)
+    row[cols[C_FLOWN]] = m.flown_m
+    lp.rec_rows = n + 1
+    return True
+
+
+@njit_cached(mission_module, compiled_estimator, compiled_controller)
+def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
+    """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
+    due) of one step, after its sensing.
+
+    The tick is the mission's own (:func:`sim.mission.navigator_tick`); it is left to the
+    Python side only where an input is Python's: the ground contact (asked of MuJoCo when
+    the body origin is low enough for a geom to touch the ground) and a lost estimate
+    (which stops the flight there).
+
+    Args:
+        nav: the mission's records, the loop's record, MuJoCo's state arrays, the
+            recorder's buffer (see ``sim.flight``).
+
+    Returns:
+        ``STOP`` if the Python side must take the step's tick or sample, ``TICKED`` if it
+        must follow the tick taken here (events, notes, progress), -1 if not.
+    """
+    mission, targets, segments, events, loop, qpos, qvel, act, act_adr, thrust, truth_adr, buf, cols = nav
+    lp = loop[0]
+    ticked = False
+    if have_imu and tick_due(mission, time_s, lp.due_tolerance):
+        if qpos[2] <= lp.clear_z_m or not math.isfinite(est[EST_POS]):
+            return STOP
+        for i in range(act_adr.shape[0]):
+            thrust[i] = act[act_adr[i]]
+        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est[EST_POS:EST_POS + 3], thrust,
+                       False, True, sp)
+        m = mission[0]
+        ticked = m.n_events > 0 or m.status != RUNNING or time_s >= lp.py_from_s
+    if lp.record:
+        for i in range(act_adr.shape[0]):
+            thrust[i] = act[act_adr[i]]
+        if not record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust, buf, cols):
+            return TICKED if ticked else STOP
+    return TICKED if ticked else -1
+
+
+@njit_cached(compiled_controller, compiled_estimator, mission_module, compiled_sensors, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
         imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.
@@ -204,9 +299,11 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     with the wind sample ``wind[wind_pos]``). The loop returns, with the reason:
 
     * ``STOP``: at the first step at or after ``until_s``, or at a step whose navigator
-      tick or recorder sample is the Python side's (:func:`sim.compiled.navigator.nav_and_record`),
-      its sensing done: the Python side's work of that step (navigator, recorder, GPS fix,
-      faults) comes next, then this function again with ``phase=ACT``;
+      tick or recorder sample is the Python side's (:func:`nav_and_record`), its sensing
+      done: the Python side's work of that step (navigator, recorder, GPS fix, faults)
+      comes next, then this function again with ``phase=ACT``;
+    * ``TICKED``: as ``STOP``, but the navigator's tick was taken here and the Python
+      side follows it (its events, notes, progress report);
     * ``NEED_NOISE``: a sensor due has no noise left (the Python side draws the next
       block), before the step's sensing;
     * ``NEED_WIND``: no wind sample left, before the step's acting.
@@ -219,8 +316,8 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         phys: :attr:`PhysicsArrays.kernel`.
         sensors: the compiled IMU's, magnetometer's, barometer's and GPS queue's kernels.
         estimator, controller: the compiled estimator's and controller's kernels.
-        navigator: :attr:`sim.compiled.navigator.NavigatorKernel.kernel` (the quiet
-            navigator ticks and the recorder's samples; its wind row is written).
+        navigator: the navigator's and recorder's arrays (:func:`nav_and_record`; the
+            wind of each step is written into its loop record).
         setpoint: the controller's setpoint (``controllers.compiled`` layout).
         est: the published estimate (written), float64[14].
         thrust: the rotor commands held between IMU samples (written), N.
@@ -242,7 +339,10 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
                 return time_s, SENSE, have_imu, wind_pos, NEED_NOISE
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out)
             phase = ACT
-            if time_s >= until_s or not nav_and_record(time_s, have_imu, navigator, phys[6], est, setpoint):
+            handoff = nav_and_record(time_s, have_imu, navigator, phys[6], est, setpoint)
+            if handoff >= 0:
+                return time_s, ACT, have_imu, wind_pos, handoff
+            if time_s >= until_s:
                 return time_s, ACT, have_imu, wind_pos, STOP
         if use_wind and wind_pos >= wind.shape[0]:
             return time_s, ACT, have_imu, wind_pos, NEED_WIND
@@ -256,7 +356,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
                 thrust[:] = 0.0
         physics_step(phys, thrust, motor_scale, flags, wind[wind_pos] if use_wind else wind[0])
         if use_wind:
-            wind_now = navigator[2][V_WIND]
+            wind_now = navigator[4][0].wind_enu_m_s
             for i in range(3):
                 wind_now[i] = wind[wind_pos, i]
             wind_pos += 1
