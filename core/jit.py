@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import inspect
 import os
@@ -104,8 +105,13 @@ def cached_on_disk(dispatcher) -> bool:
         return False
 
 
+def _call_c2_interpreted(address: int, a: int, b: int) -> None:
+    """:func:`call_c2` in the interpreter (``NUMBA_DISABLE_JIT=1``): through ctypes."""
+    ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(int(address))(int(a), int(b))
+
+
 @intrinsic
-def call_c2(typingctx, address, a, b):
+def _call_c2_compiled(typingctx, address, a, b):
     """``((void (*)(void *, void *)) address)(a, b)``: all three are int64 (addresses)."""
     sig = types.void(types.int64, types.int64, types.int64)
 
@@ -118,3 +124,7 @@ def call_c2(typingctx, address, a, b):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+# An intrinsic exists only in compiled code: with the JIT disabled the same call goes through ctypes.
+call_c2 = _call_c2_interpreted if numba.config.DISABLE_JIT else _call_c2_compiled

@@ -13,12 +13,13 @@ The loop, per physics step (500 Hz by default)::
 
 Two engines step this loop (:class:`FlightOptions`): ``python`` runs the readable classes
 at every physics step; ``compiled`` (the default) runs the first second (the estimator's
-alignment on the ground) the same way, then hands the sensors, estimator, controller and
-physics to :mod:`sim.compiled`, and with them the navigator's quiet ticks (setpoint and
-metrics, when nothing can happen in the mission) and the recorder's samples
-(:mod:`sim.compiled.navigator`). It keeps in Python, through the same methods, the rest:
-every tick where the mission might change (events, phases, failures), the GPS receiver,
-the faults. Both fly the same mission to rounding (``tests/test_compiled_flight.py``).
+alignment on the ground) the same way, then hands the sensors, estimator, controller,
+physics and the navigator's ticks (:func:`sim.mission.navigator_tick`, the mission's one
+implementation, which the Python engine calls too) to :mod:`sim.compiled`, with the
+recorder's samples. It keeps in Python the ticks near the ground (where MuJoCo's contacts
+are asked), what follows a tick that raised events (their messages, the log, notes,
+progress), the GPS receiver and the faults. Both fly the same mission to the last bit
+(``tests/test_compiled_flight.py``).
 
 The controller and the navigator share one time grid from arming, so that each run of the
 position loop sees a fresh setpoint. The metrics (flown length, cross-track error,
@@ -209,11 +210,9 @@ class _Flight:
 
     :meth:`run_python` steps the readable classes at every physics step;
     :meth:`run_compiled` hands the per-step work (IMU, estimator propagation, controller,
-    physics) to :mod:`sim.compiled`, with the navigator's quiet ticks and the recorder's
-    samples (:mod:`sim.compiled.navigator`, twins of :meth:`_nav_tick` and :meth:`_record`),
-    and keeps in Python the navigator's other ticks, the GPS receiver and the faults,
-    through the same methods (:meth:`_nav_tick`, :meth:`_record`, :meth:`_log_gps`), so
-    that both engines fly the same mission logic.
+    physics, the navigator's ticks and the recorder's samples) to :mod:`sim.compiled`,
+    and keeps in Python the ticks near the ground, what follows a tick with events
+    (:meth:`_after_tick`), the GPS receiver and the faults, through the same methods.
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,

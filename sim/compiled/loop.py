@@ -3,15 +3,15 @@ barometer, the estimator and the cascade controller, step after step, without re
 to Python.
 
 :func:`run` advances the simulation until a step at which the Python side has work (a GPS
-fix to take, 5 times a second by default; a motor fault; a navigator tick in which the
-mission may change, :mod:`sim.compiled.navigator`), or until the noise or wind drawn ahead
-runs out. Per step:
+fix to take, 5 times a second by default; a motor fault; a navigator tick that raised
+mission events, or one near the ground), or until the noise or wind drawn ahead runs out.
+Per step:
 
 * sensing (:func:`sense_step`): :func:`sim.compiled.sensors.imu_sample`,
   ``mag_sample``, ``baro_sample`` (:mod:`sim.sensors`), the GPS fix arriving, and
   :mod:`sim.compiled.estimator` fed in ``NavigationEstimator.update``'s order;
-* the navigator's quiet tick and the recorder's sample when due
-  (:func:`sim.compiled.navigator.nav_and_record`);
+* the navigator's tick (:func:`sim.mission.navigator_tick`) and the recorder's sample
+  when due (:func:`nav_and_record`);
 * acting: :func:`controllers.compiled.cascade_update_thrust` at each IMU sample
   (``CascadeController.update_thrust``), then :func:`physics_step`
   (:meth:`sim.vehicle.Vehicle.step`: the rotor commands with the motor faults' scale,
