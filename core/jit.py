@@ -10,6 +10,7 @@
   dispatch, for the flight loop's call from Python (60 times a second of simulated time).
 * :func:`cached_on_disk`: whether the first compilation is still to come (the CLIs say
   so, it takes 30-40 s).
+* :class:`CompileProgress`: one line that says what numba is compiling, while it does.
 * :func:`call_c2`: a call to a C function ``void f(void *, void *)`` at an address held in
   a variable, such as MuJoCo's ``mj_step1(m, d)``. A ctypes function in a compiled
   function would be a dynamic global, which numba refuses to cache; an address passed in
@@ -22,12 +23,16 @@ import ctypes
 import hashlib
 import inspect
 import os
+import sys
+import time
 from collections.abc import Callable
+from typing import TextIO
 from types import ModuleType
 
 import numba
 from llvmlite import ir
 from numba import types
+from numba.core import event
 from numba.extending import intrinsic
 
 
@@ -103,6 +108,62 @@ def cached_on_disk(dispatcher) -> bool:
         return os.path.exists(dispatcher._cache._cache_file._index_path)
     except AttributeError:
         return False
+
+
+class CompileProgress(event.Listener):
+    """Say, on one line, what numba compiles while the ``with`` block runs: the function
+    being compiled, how many so far, the time taken against the time expected.
+
+    On a terminal the line is rewritten in place; elsewhere (a log, CI) it is printed
+    once at the start and completed at the end, so that it stays one line.
+
+    Args:
+        what: what is being built, for the line (``"the flight engine"``).
+        expected_s: about how long it takes, s (said on the line).
+        prefix: the program's name, first on the line.
+        stream: where the line goes (standard error by default).
+    """
+
+    def __init__(self, what: str, expected_s: float, prefix: str, stream: TextIO | None = None) -> None:
+        self.what, self.expected_s, self.prefix = what, expected_s, prefix
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.count = 0
+        self._t0 = 0.0
+
+    def _head(self) -> str:
+        return (f"{self.prefix}: compiling {self.what} with numba (once after installing, "
+                f"about {self.expected_s:.0f} s)")
+
+    def on_start(self, ev) -> None:
+        self.count += 1
+        if self.tty:
+            dispatcher = ev.data.get("dispatcher") if isinstance(ev.data, dict) else None
+            name = getattr(getattr(dispatcher, "py_func", None), "__qualname__", "")
+            module = getattr(getattr(dispatcher, "py_func", None), "__module__", "")
+            line = f"{self._head()}: {time.perf_counter() - self._t0:4.0f} s, {self.count:3d} functions, {module}.{name}"
+            self.stream.write("\r" + line[:150].ljust(150))
+            self.stream.flush()
+
+    def on_end(self, ev) -> None:
+        pass
+
+    def __enter__(self) -> CompileProgress:
+        self._t0 = time.perf_counter()
+        if not self.tty:
+            self.stream.write(self._head() + ": ")
+            self.stream.flush()
+        event.register("numba:compile", self)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        event.unregister("numba:compile", self)
+        done = f"{self.count} functions in {time.perf_counter() - self._t0:.1f} s"
+        if self.tty:
+            self.stream.write("\r" + f"{self._head()}: {done}".ljust(150) + "\n")
+        else:
+            self.stream.write(done + "\n")
+        self.stream.flush()
 
 
 def _call_c2_interpreted(address: int, a: int, b: int) -> None:
