@@ -24,24 +24,34 @@ in a GPS outage the filter falls back to the gated accelerometer alone.
 The magnetometer correction is projected on the world vertical, so a disturbed or
 inclined field cannot tilt the estimate.
 
-The per-sample vector algebra (rotations, norms, the quaternion product) is written out
-on Python floats (:func:`rotation_rows`, :func:`rotate`, :func:`rotate_back`,
-:func:`norm3`): no BLAS call, whose summation order and fused multiply-adds are the
-library's choice, so that the compiled twin (:mod:`sim.compiled.estimator`) can repeat
-each operation and get the same bits; and numpy's per-call cost (~1 us on a 3-vector) is
-many times this arithmetic's. Pure numpy: no MuJoCo.
+One implementation. The per-sample steps (:func:`mahony_update`, :func:`tilt_add_imu`,
+:func:`tilt_add_fix`, :func:`tilt_rate`) are functions that numba compiles, over named
+records (:data:`MAHONY_DTYPE`, :data:`TILT_DTYPE` and the impulses' ring of
+:data:`IMPULSE_DTYPE`); the classes hold the records and call them, and the compiled
+flight loop calls them from its own compiled code. The vector algebra is written out on
+floats (:func:`rotation_rows`, :func:`rotate`, :func:`rotate_back`, :func:`norm3`): no
+BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
+``math.hypot`` (:func:`core.pymath.hypot2` is CPython's), so that the functions give the
+same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``). Divisions
+follow IEEE (``error_model="numpy"``). Pure numpy and numba: no MuJoCo.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic, overload
 from numpy.typing import ArrayLike, NDArray
 
-from sim.rotations import cross3, rotmat_to_quat
+from core import pymath
+from core.jit import njit_cached
+from core.pymath import hypot2
+from sim.position_filter import CAPACITY_MARGIN, BufferOverflowError
 
 
 @dataclass(frozen=True)
@@ -98,35 +108,102 @@ class AttitudeFilterConfig:
                 raise ValueError(f"AttitudeFilterConfig.{name} must be > 0, got {getattr(self, name)}")
 
 
-def accel_weight(specific_force_norm_m_s2: float, gravity_m_s2: float, gate_g: float) -> float:
-    """Weight in [0, 1] of the accelerometer's tilt correction (1 at |f| = g)."""
-    return max(0.0, 1.0 - abs(specific_force_norm_m_s2 - gravity_m_s2) / (gate_g * gravity_m_s2))
+# -- the records -------------------------------------------------------------------------
+
+MAHONY_CONFIG_DTYPE = np.dtype([
+    ("kp_accel_rad_s", "f8"),
+    ("ki_accel_rad_s2", "f8"),
+    ("kp_accel_aided_rad_s", "f8"),
+    ("ki_gps_rad_s2", "f8"),
+    ("kp_mag_rad_s", "f8"),
+    ("ki_mag_rad_s2", "f8"),
+    ("accel_gate_g", "f8"),
+    ("gyro_bias_limit_rad_s", "f8"),
+    ("gravity_m_s2", "f8"),
+    ("mag_ref_enu_tesla", "f8", (3,)),  # the Earth's field at the site, ENU, T
+    ("mag_ref_h_enu", "f8", (2,)),  # its horizontal direction, east and north (unit)
+], align=True)
+
+MAHONY_DTYPE = np.dtype([
+    ("config", MAHONY_CONFIG_DTYPE),
+    ("quat_wxyz", "f8", (4,)),  # attitude, world (ENU) <- body (FLU)
+    ("gyro_bias_rad_s", "f8", (3,)),
+    ("last_accel_weight", "f8"),  # the accelerometer's tilt weight at the last sample
+], align=True)
+
+# One IMU sample's specific-force impulse R_est f dt, ENU, m/s.
+IMPULSE_DTYPE = np.dtype([("time_s", "f8"), ("dv_enu_m_s", "f8", (3,))], align=True)
+
+TILT_CONFIG_DTYPE = np.dtype([
+    ("gps_tilt_gain", "f8"),
+    ("gps_tilt_window_s", "f8"),
+    ("gps_tilt_latency_s", "f8"),
+    ("g_up_m_s2", "f8", (3,)),  # (0, 0, g)
+    ("sin_max_error", "f8"),  # sin(GpsTiltAiding.MAX_ERROR_RAD)
+], align=True)
+
+TILT_DTYPE = np.dtype([
+    ("config", TILT_CONFIG_DTYPE),
+    ("has_window", "b1"),  # a window is open (there was a fix)
+    ("window_start_s", "f8"),  # its start: a fix's time of validity, s
+    ("window_vel_enu_m_s", "f8", (3,)),  # and that fix's velocity, m/s
+    ("rate_world_rad_s", "f8", (3,)),  # the correction rate, world axes
+    ("rate_until_s", "f8"),  # applied until then, s (-inf: never)
+    ("last_error_world_rad", "f8", (3,)),  # the last accepted window's tilt error
+    ("accepted", "i8"),  # windows that set a correction rate (diagnostic)
+    ("rejected", "i8"),  # windows beyond MAX_ERROR_RAD (diagnostic)
+    # The impulses' ring (its entries in their own array): oldest at head, count entries.
+    ("capacity", "i8"),
+    ("head", "i8"),
+    ("count", "i8"),
+], align=True)
 
 
-def triad_attitude(accel_body: ArrayLike, mag_body: ArrayLike, mag_ref_enu: ArrayLike) -> NDArray:
-    """Attitude (w x y z, world <- body) from one gravity and one magnetic observation.
-
-    TRIAD with gravity as the primary vector: roll and pitch come from the accelerometer
-    alone, yaw from the horizontal part of the field.
-
-    Args:
-        accel_body: specific force at rest (points up), body axes, any units, (3,).
-        mag_body: measured magnetic field, body axes, (3,).
-        mag_ref_enu: the Earth's field in ENU at the site, same units as ``mag_body``, (3,).
-
-    Returns:
-        Unit quaternion, (4,).
-    """
-    b1 = _unit(accel_body)
-    b2 = _unit(cross3(b1, mag_body))
-    w1 = np.array([0.0, 0.0, 1.0])
-    w2 = _unit(cross3(w1, mag_ref_enu))
-    B = np.column_stack([b1, b2, cross3(b1, b2)])
-    W = np.column_stack([w1, w2, cross3(w1, w2)])
-    return rotmat_to_quat(W @ B.T)
+def impulse_capacity(window_s: float, latency_s: float, max_rate_hz: float) -> int:
+    """Impulses the tilt aiding can hold: ``2 window + latency`` (what
+    :func:`tilt_add_imu` keeps) of IMU samples at most ``max_rate_hz``, with margin."""
+    return math.ceil((2.0 * window_s + latency_s) * max_rate_hz * CAPACITY_MARGIN) + 2
 
 
-def rotation_rows(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
+# -- float helpers -----------------------------------------------------------------------
+
+
+def fma(a: float, b: float, c: float) -> float:
+    """``a b + c`` rounded once (IEEE 754 fusedMultiplyAdd): exactly, in Python; the
+    processor's (LLVM's) instruction in compiled code, which rounds the same."""
+    a, b, c = float(a), float(b), float(c)
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        return a * b + c
+    exact = Fraction(a) * Fraction(b) + Fraction(c)
+    if exact == 0:
+        return a * b + c  # the sign of an exact zero, as IEEE's
+    try:
+        return float(exact)  # int / int: correctly rounded
+    except OverflowError:
+        return math.inf if exact > 0 else -math.inf
+
+
+@intrinsic
+def _llvm_fma(typingctx, a, b, c):
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        return builder.call(builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d])), args)
+
+    return sig, codegen
+
+
+@overload(fma)
+def _fma_compiled(a, b, c):
+    def impl(a, b, c):
+        return _llvm_fma(float(a), float(b), float(c))
+
+    return impl
+
+
+@njit(cache=True, error_model="numpy")
+def rotation_rows(qw, qx, qy, qz):
     """The rotation matrix ``R`` (world <- body) of a unit quaternion, row by row: nine
     floats ``(R00, R01, R02, R10, ..., R22)``, the elements of
     :func:`sim.rotations.quat_to_rotmat` by the same operations."""
@@ -137,36 +214,384 @@ def rotation_rows(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ..
     )
 
 
-def rotate(R: tuple[float, ...], x: float, y: float, z: float) -> tuple[float, float, float]:
+@njit(cache=True, error_model="numpy")
+def rotate(R, x, y, z):
     """``R v`` for ``R`` from :func:`rotation_rows` (body to world): each row's three
     products summed left to right."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     return r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
 
 
-def rotate_back(R: tuple[float, ...], x: float, y: float, z: float) -> tuple[float, float, float]:
+@njit(cache=True, error_model="numpy")
+def rotate_back(R, x, y, z):
     """``R' v`` for ``R`` from :func:`rotation_rows` (world to body): each column's three
     products summed top to bottom."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     return r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z
 
 
-def norm3(x: float, y: float, z: float) -> float:
+@njit(cache=True, error_model="numpy")
+def norm3(x, y, z):
     """Euclidean norm of ``(x, y, z)``: the squares summed left to right, then the
     (correctly rounded) square root."""
     return math.sqrt(x * x + y * y + z * z)
 
 
-def _unit(v: ArrayLike) -> NDArray:
-    v = np.asarray(v, dtype=float)
-    n = float(np.linalg.norm(v))
+@njit(cache=True, error_model="numpy")
+def cross3(ax, ay, az, bx, by, bz):
+    """``a x b`` of two 3-vectors (:func:`sim.rotations.cross3`'s operations)."""
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+# The alignment's attitude (TRIAD) was computed with numpy: np.linalg.norm (BLAS ddot)
+# and a 3x3 matrix product (dgemm), whose OpenBLAS kernels sum the products with fused
+# multiply-adds. Written out here with fma, in those kernels' order, the attitude keeps
+# its bits (and is now the same on every machine).
+
+
+@njit(cache=True, error_model="numpy")
+def _unit3(x, y, z):
+    """``v / |v|``, the norm as ``np.linalg.norm``'s (fma: x x, then + y y, then + z z)."""
+    n = math.sqrt(fma(z, z, fma(y, y, x * x)))
     if n == 0.0 or not math.isfinite(n):
-        raise ValueError(f"cannot normalise {v}")
-    return v / n
+        raise ValueError("triad_quat: cannot normalise a zero or non-finite vector")
+    return x / n, y / n, z / n
+
+
+@njit(cache=True, error_model="numpy")
+def _unit4(w, x, y, z):
+    """``q / |q|``, the norm as ``np.linalg.norm``'s."""
+    n = math.sqrt(fma(z, z, fma(y, y, fma(x, x, w * w))))
+    return w / n, x / n, y / n, z / n
+
+
+@njit(cache=True, error_model="numpy")
+def _dot3_fma(a0, a1, a2, b0, b1, b2):
+    """One element of a 3x3 matrix product as dgemm's kernel sums it."""
+    return fma(a2, b2, fma(a1, b1, a0 * b0))
+
+
+@njit(cache=True, error_model="numpy")
+def triad_quat(ax, ay, az, mx, my, mz, rx, ry, rz):
+    """Attitude (w x y z, world <- body) from one gravity and one magnetic observation.
+
+    TRIAD with gravity as the primary vector: roll and pitch come from the accelerometer
+    alone, yaw from the horizontal part of the field. The matrix ``W B'`` (the world
+    triad's columns against the body triad's) is turned into a quaternion by Shepperd's
+    method (:func:`sim.rotations.rotmat_to_quat`: the largest of ``w, x, y, z`` as the
+    pivot), normalised, ``w >= 0``.
+
+    Args:
+        ax, ay, az: specific force at rest (points up), body axes, any units.
+        mx, my, mz: measured magnetic field, body axes.
+        rx, ry, rz: the Earth's field in ENU at the site, same units as ``m``.
+
+    Returns:
+        Unit quaternion, four floats.
+    """
+    b1x, b1y, b1z = _unit3(ax, ay, az)
+    b2x, b2y, b2z = _unit3(*cross3(b1x, b1y, b1z, mx, my, mz))
+    b3x, b3y, b3z = cross3(b1x, b1y, b1z, b2x, b2y, b2z)
+    w2x, w2y, w2z = _unit3(*cross3(0.0, 0.0, 1.0, rx, ry, rz))
+    w3x, w3y, w3z = cross3(0.0, 0.0, 1.0, w2x, w2y, w2z)
+    # M = W B': M[i, j] = sum_k W[i, k] B[j, k], the columns of W being (e_z, w2, w3)
+    # and those of B (b1, b2, b3).
+    W0, W1, W2 = (0.0, w2x, w3x), (0.0, w2y, w3y), (1.0, w2z, w3z)
+    B0, B1, B2 = (b1x, b2x, b3x), (b1y, b2y, b3y), (b1z, b2z, b3z)
+    m00, m01, m02 = _dot3_fma(*W0, *B0), _dot3_fma(*W0, *B1), _dot3_fma(*W0, *B2)
+    m10, m11, m12 = _dot3_fma(*W1, *B0), _dot3_fma(*W1, *B1), _dot3_fma(*W1, *B2)
+    m20, m21, m22 = _dot3_fma(*W2, *B0), _dot3_fma(*W2, *B1), _dot3_fma(*W2, *B2)
+    tr = m00 + m11 + m22
+    # The largest of (w, x, y, z) as the pivot, so the square root stays well away from
+    # zero: no loss of precision near 180 deg.
+    if tr > pymath.py_max(pymath.py_max(m00, m11), m22):
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
+    qw, qx, qy, qz = _unit4(q[0], q[1], q[2], q[3])
+    if qw >= 0.0:
+        return qw, qx, qy, qz
+    return -qw, -qx, -qy, -qz
+
+
+# -- Mahony ------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def mahony_initialise(att, qw, qx, qy, qz, bx, by, bz):
+    """Set the attitude (normalised, as ``np.linalg.norm`` does it) and the gyro bias
+    (rad/s), for instance after a stationary alignment."""
+    q = att.quat_wxyz
+    q[0], q[1], q[2], q[3] = _unit4(qw, qx, qy, qz)
+    b = att.gyro_bias_rad_s
+    b[0], b[1], b[2] = bx, by, bz
+
+
+@njit_cached(pymath, error_model="numpy")  # compiles in core.pymath.hypot2
+def mahony_update(att, wx, wy, wz, ax, ay, az, has_mag, mx, my, mz, aided, rx, ry, rz, dt_s):
+    """Advance the attitude by one IMU sample: writes ``att.quat_wxyz``,
+    ``att.gyro_bias_rad_s`` and ``att.last_accel_weight``.
+
+    Args:
+        att: the filter's record (:data:`MAHONY_DTYPE`).
+        wx, wy, wz: measured angular rate, rad/s.
+        ax, ay, az: measured specific force, m/s^2.
+        has_mag: whether a magnetometer sample is held; mx, my, mz: it, T.
+        aided: whether the GPS tilt aiding runs (:func:`tilt_rate`); rx, ry, rz: its
+            correction as a rate in world axes, rad/s (zeros between windows). When not
+            aided, the accelerometer gain is the unaided one.
+        dt_s: time since the previous sample, s.
+    """
+    c = att.config
+    q = att.quat_wxyz
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    R = rotation_rows(qw, qx, qy, qz)
+    # R[2, :] = R^T e_z: the estimated world vertical in body axes.
+    ux, uy, uz = R[6], R[7], R[8]
+    tx = ty = tz = 0.0  # tilt error (accelerometer), body axes
+    yx = yy = yz = 0.0  # yaw error (magnetometer), body axes
+    gx = gy = gz = 0.0  # tilt error (GPS), body axes
+    kp_accel = c.kp_accel_aided_rad_s if aided else c.kp_accel_rad_s
+    ki_accel = c.ki_accel_rad_s2 * kp_accel / c.kp_accel_rad_s if c.kp_accel_rad_s > 0.0 else 0.0
+
+    f_norm = norm3(ax, ay, az)
+    w = 0.0
+    if f_norm > 0.0:  # the gate: max(0, 1 - | |f| - g | / (gate g))
+        g = c.gravity_m_s2
+        w = pymath.py_max(0.0, 1.0 - abs(f_norm - g) / (c.accel_gate_g * g))
+    att.last_accel_weight = w
+    if w > 0.0:
+        ax, ay, az = ax / f_norm, ay / f_norm, az / f_norm
+        # w (a x v_hat) rotates the estimate so that its vertical moves towards the measured one.
+        tx, ty, tz = w * (ay * uz - az * uy), w * (az * ux - ax * uz), w * (ax * uy - ay * ux)
+
+    if has_mag:
+        m0, m1, _ = rotate(R, mx, my, mz)
+        h = hypot2(m0, m1)
+        if h > 0.0:
+            # Horizontal field direction: estimated vs reference, error about the world
+            # vertical only, then into body axes.
+            ez_err = (m0 * c.mag_ref_h_enu[1] - m1 * c.mag_ref_h_enu[0]) / h
+            yx, yy, yz = ez_err * ux, ez_err * uy, ez_err * uz
+
+    if aided:
+        gx, gy, gz = rotate_back(R, rx, ry, rz)
+
+    ki_mag, ki_gps, lim = c.ki_mag_rad_s2, c.ki_gps_rad_s2, c.gyro_bias_limit_rad_s
+    b = att.gyro_bias_rad_s
+    bx = pymath.py_min(pymath.py_max(b[0] + -(ki_accel * tx + ki_mag * yx + ki_gps * gx) * dt_s, -lim), lim)
+    by = pymath.py_min(pymath.py_max(b[1] + -(ki_accel * ty + ki_mag * yy + ki_gps * gy) * dt_s, -lim), lim)
+    bz = pymath.py_min(pymath.py_max(b[2] + -(ki_accel * tz + ki_mag * yz + ki_gps * gz) * dt_s, -lim), lim)
+    b[0], b[1], b[2] = bx, by, bz
+    kp_mag = c.kp_mag_rad_s
+    vx = (wx - bx + kp_accel * tx + kp_mag * yx + gx) * dt_s
+    vy = (wy - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
+    vz = (wz - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
+    # q (x) quat_from_rotvec(omega dt), written out.
+    angle = norm3(vx, vy, vz)
+    if angle < 1e-12:
+        dw, dx, dy, dz = 1.0 - angle * angle / 8.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
+    else:
+        sa = math.sin(0.5 * angle) / angle
+        dw, dx, dy, dz = math.cos(0.5 * angle), sa * vx, sa * vy, sa * vz
+    nw = qw * dw - qx * dx - qy * dy - qz * dz
+    nx = qw * dx + qx * dw + qy * dz - qz * dy
+    ny = qw * dy - qx * dz + qy * dw + qz * dx
+    nz = qw * dz + qx * dy - qy * dx + qz * dw
+    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    q[0], q[1], q[2], q[3] = nw / n, nx / n, ny / n, nz / n
+
+
+# -- GPS tilt aiding ---------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def tilt_add_imu(tilt, impulses, time_s, fx, fy, fz, dt_s):
+    """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s), and
+    forget those older than two windows plus the GPS latency.
+
+    Args:
+        tilt: the aiding's record (:data:`TILT_DTYPE`); impulses: its ring.
+        time_s: the sample's time, s.
+        fx, fy, fz: the specific force in the estimated world frame, m/s^2.
+        dt_s: the IMU period, s.
+    """
+    cap = tilt.capacity
+    n = tilt.count
+    if n == cap:
+        raise BufferOverflowError("the tilt aiding's impulse buffer is full (max_rate_hz too low for the IMU rate)")
+    head = tilt.head
+    imp = impulses[(head + n) % cap]
+    imp.time_s = time_s
+    dv = imp.dv_enu_m_s
+    dv[0], dv[1], dv[2] = fx * dt_s, fy * dt_s, fz * dt_s
+    n += 1
+    horizon = time_s - 2.0 * tilt.config.gps_tilt_window_s - tilt.config.gps_tilt_latency_s
+    while n > 0 and impulses[head].time_s < horizon:
+        head = (head + 1) % cap
+        n -= 1
+    tilt.head = head
+    tilt.count = n
+
+
+@njit(cache=True, error_model="numpy")
+def _start_window(tilt, time_s, vx, vy, vz):
+    tilt.has_window = True
+    tilt.window_start_s = time_s
+    v = tilt.window_vel_enu_m_s
+    v[0], v[1], v[2] = vx, vy, vz
+
+
+@njit(cache=True, error_model="numpy")
+def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
+    """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at
+    ``now_s`` (s): close the window that it ends, if about ``gps_tilt_window_s`` long.
+
+    Over the window ``(t0, time_s]``, ``S = sum R_est f dt`` must equal
+    ``T = v - v0 + g_up (time_s - t0)``; the horizontal part of ``S x T / (|S| |T|)`` is
+    the tilt error, corrected at ``gain error / window`` for the next window. A window
+    whose error is beyond ``MAX_ERROR_RAD`` (or NaN) is rejected and keeps its start:
+    most likely this fix's velocity glitched, and the next fix closes a longer window
+    without it (beyond two windows a new one starts), rather than starting from it.
+    """
+    c = tilt.config
+    window = c.gps_tilt_window_s
+    t0 = tilt.window_start_s
+    if not tilt.has_window or time_s - t0 > 2.0 * window or time_s <= t0:
+        # First fix, or after an outage: start a new window.
+        _start_window(tilt, time_s, vx, vy, vz)
+        return
+    if time_s - t0 + 1e-9 < window:
+        return
+    # S: the specific force integrated over (t0, time_s], in the order it was recorded.
+    s0 = s1 = s2 = 0.0
+    cap = tilt.capacity
+    head = tilt.head
+    for i in range(tilt.count):
+        imp = impulses[(head + i) % cap]
+        t = imp.time_s
+        if t0 < t <= time_s + 1e-9:
+            dv = imp.dv_enu_m_s
+            s0 += dv[0]
+            s1 += dv[1]
+            s2 += dv[2]
+    dtw = time_s - t0
+    # T: the velocity change minus gravity's over the window.
+    v0, g_up = tilt.window_vel_enu_m_s, c.g_up_m_s2
+    T0 = vx - v0[0] + g_up[0] * dtw
+    T1 = vy - v0[1] + g_up[1] * dtw
+    T2 = vz - v0[2] + g_up[2] * dtw
+    den = norm3(s0, s1, s2) * norm3(T0, T1, T2)
+    if not den > 0.0:
+        # No IMU sample in the window (or no velocity change): nothing to compare.
+        _start_window(tilt, time_s, vx, vy, vz)
+        return
+    a0 = (s1 * T2 - s2 * T1) / den
+    a1 = (s2 * T0 - s0 * T2) / den
+    # The third component of S x T is replaced by 0: tilt only, yaw is the magnetometer's.
+    if not norm3(a0, a1, 0.0) <= c.sin_max_error:  # NaN rejected too
+        tilt.rejected += 1
+        return
+    _start_window(tilt, time_s, vx, vy, vz)
+    e = tilt.last_error_world_rad
+    e[0], e[1], e[2] = a0, a1, 0.0
+    # Spread over the window's own length (the fixes' times apart).
+    gain = c.gps_tilt_gain
+    r = tilt.rate_world_rad_s
+    r[0] = gain * a0 / dtw
+    r[1] = gain * a1 / dtw
+    r[2] = gain * 0.0 / dtw
+    tilt.rate_until_s = now_s + dtw
+    tilt.accepted += 1
+
+
+@njit(cache=True, error_model="numpy")
+def tilt_rate(tilt, time_s):
+    """The tilt correction to apply at ``time_s`` (s): ``(aided, rx, ry, rz)``, the rate in
+    world axes, rad/s. Not aided when no window closed within the last window's length
+    after the correction's end (no GPS: the filter runs unaided); zeros between the end
+    of a correction and then."""
+    until = tilt.rate_until_s
+    if time_s > until + tilt.config.gps_tilt_window_s:
+        return False, 0.0, 0.0, 0.0
+    if time_s > until:
+        return True, 0.0, 0.0, 0.0
+    r = tilt.rate_world_rad_s
+    return True, r[0], r[1], r[2]
+
+
+# -- the readable API --------------------------------------------------------------------
+
+
+def _vec3(v: ArrayLike) -> tuple[float, float, float]:
+    a = np.asarray(v, dtype=float)
+    return float(a[0]), float(a[1]), float(a[2])
+
+
+def triad_attitude(accel_body: ArrayLike, mag_body: ArrayLike, mag_ref_enu: ArrayLike) -> NDArray:
+    """Attitude (w x y z, world <- body) from one gravity and one magnetic observation
+    (:func:`triad_quat`).
+
+    Args:
+        accel_body: specific force at rest (points up), body axes, any units, (3,).
+        mag_body: measured magnetic field, body axes, (3,).
+        mag_ref_enu: the Earth's field in ENU at the site, same units as ``mag_body``, (3,).
+
+    Returns:
+        Unit quaternion, (4,).
+    """
+    return np.array(triad_quat(*_vec3(accel_body), *_vec3(mag_body), *_vec3(mag_ref_enu)))
+
+
+def new_mahony(config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike) -> np.recarray:
+    """A Mahony filter's record (1-element recarray of :data:`MAHONY_DTYPE`): the gains,
+    the identity attitude, no bias."""
+    ref = np.asarray(mag_ref_enu_tesla, dtype=float)
+    h = math.hypot(ref[0], ref[1])
+    if h == 0.0:
+        raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
+    rec = np.zeros(1, MAHONY_DTYPE).view(np.recarray)
+    p = rec[0].config
+    for name in ("kp_accel_rad_s", "ki_accel_rad_s2", "kp_accel_aided_rad_s", "ki_gps_rad_s2", "kp_mag_rad_s",
+                 "ki_mag_rad_s2", "accel_gate_g", "gyro_bias_limit_rad_s"):
+        setattr(p, name, getattr(config, name))
+    p.gravity_m_s2 = float(gravity_m_s2)
+    p.mag_ref_enu_tesla[:] = ref
+    p.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
+    rec[0].quat_wxyz[0] = 1.0
+    return rec
+
+
+def new_tilt_aiding(config: AttitudeFilterConfig, gravity_m_s2: float,
+                    max_rate_hz: float) -> tuple[np.recarray, np.recarray]:
+    """A GPS tilt aiding's record (1-element recarray of :data:`TILT_DTYPE`) and impulse
+    ring (recarray of :data:`IMPULSE_DTYPE`, :func:`impulse_capacity` long)."""
+    if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
+        raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
+    rec = np.zeros(1, TILT_DTYPE).view(np.recarray)
+    r = rec[0]
+    p = r.config
+    p.gps_tilt_gain = config.gps_tilt_gain
+    p.gps_tilt_window_s = config.gps_tilt_window_s
+    p.gps_tilt_latency_s = config.gps_tilt_latency_s
+    p.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
+    p.sin_max_error = math.sin(GpsTiltAiding.MAX_ERROR_RAD)
+    r.rate_until_s = -math.inf
+    r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
+    return rec, np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
 
 
 class MahonyFilter:
-    """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains.
+    """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains, in
+    :attr:`record` (1-element recarray of :data:`MAHONY_DTYPE`).
 
     Args:
         config: gains.
@@ -178,23 +603,45 @@ class MahonyFilter:
         self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike
     ) -> None:
         self.config = config
-        self.gravity_m_s2 = float(gravity_m_s2)
-        ref = np.asarray(mag_ref_enu_tesla, dtype=float)
-        h = math.hypot(ref[0], ref[1])
-        if h == 0.0:
-            raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
-        self._mag_ref_h = np.array([ref[0] / h, ref[1] / h, 0.0])
-        self._mag_ref_h0, self._mag_ref_h1 = float(self._mag_ref_h[0]), float(self._mag_ref_h[1])
-        self.mag_ref_enu_tesla = ref
-        self.quat_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
-        self.gyro_bias_rad_s = np.zeros(3)
-        self.last_accel_weight = 0.0
+        self.record = new_mahony(config, gravity_m_s2, mag_ref_enu_tesla)
+        self._r = self.record[0]
+
+    @classmethod
+    def _over(cls, config: AttitudeFilterConfig, record: np.recarray) -> MahonyFilter:
+        """A view of a filter whose record lives elsewhere (inside the estimator's)."""
+        self = cls.__new__(cls)
+        self.config, self.record, self._r = config, record, record[0]
+        return self
+
+    @property
+    def gravity_m_s2(self) -> float:
+        """Magnitude of gravity, m/s^2."""
+        return float(self._r.config.gravity_m_s2)
+
+    @property
+    def mag_ref_enu_tesla(self) -> NDArray:
+        """The Earth's magnetic field at the site in ENU, T, (3,)."""
+        return self._r.config.mag_ref_enu_tesla.copy()
+
+    @property
+    def quat_wxyz(self) -> NDArray:
+        """Attitude, world <- body, w x y z, (4,) (a copy)."""
+        return self._r.quat_wxyz.copy()
+
+    @property
+    def gyro_bias_rad_s(self) -> NDArray:
+        """Learnt gyro bias, rad/s, (3,) (a copy)."""
+        return self._r.gyro_bias_rad_s.copy()
+
+    @property
+    def last_accel_weight(self) -> float:
+        """The accelerometer's tilt weight at the last sample, in [0, 1]."""
+        return float(self._r.last_accel_weight)
 
     def initialise(self, quat_wxyz: ArrayLike, gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Set the attitude and the gyro bias (for instance after a stationary alignment)."""
         q = np.asarray(quat_wxyz, dtype=float)
-        self.quat_wxyz = q / np.linalg.norm(q)
-        self.gyro_bias_rad_s = np.array(gyro_bias_rad_s, dtype=float)
+        mahony_initialise(self._r, q[0], q[1], q[2], q[3], *_vec3(gyro_bias_rad_s))
 
     def update(
         self,
@@ -204,7 +651,7 @@ class MahonyFilter:
         dt_s: float,
         gps_tilt_rate_world_rad_s: NDArray | None = None,
     ) -> NDArray:
-        """Advance the attitude by one IMU sample.
+        """Advance the attitude by one IMU sample (:func:`mahony_update`).
 
         Args:
             gyro_body_rad_s: measured angular rate, rad/s, (3,).
@@ -219,64 +666,11 @@ class MahonyFilter:
         Returns:
             The new attitude, w x y z, (4,).
         """
-        # This runs at the IMU rate: the vector algebra is written out on Python floats
-        # (see the module's docstring), in the order the compiled twin repeats.
-        c = self.config
-        qw, qx, qy, qz = self.quat_wxyz.tolist()
-        R = rotation_rows(qw, qx, qy, qz)
-        # R[2, :] = R^T e_z: the estimated world vertical in body axes.
-        ux, uy, uz = R[6], R[7], R[8]
-        tx = ty = tz = 0.0  # tilt error (accelerometer), body axes
-        yx = yy = yz = 0.0  # yaw error (magnetometer), body axes
-        gx = gy = gz = 0.0  # tilt error (GPS), body axes
-        kp_accel = c.kp_accel_rad_s if gps_tilt_rate_world_rad_s is None else c.kp_accel_aided_rad_s
-        ki_accel = c.ki_accel_rad_s2 * kp_accel / c.kp_accel_rad_s if c.kp_accel_rad_s > 0.0 else 0.0
-
-        ax, ay, az = accel_body_m_s2.tolist()
-        f_norm = norm3(ax, ay, az)
-        w = accel_weight(f_norm, self.gravity_m_s2, c.accel_gate_g) if f_norm > 0.0 else 0.0
-        self.last_accel_weight = w
-        if w > 0.0:
-            ax, ay, az = ax / f_norm, ay / f_norm, az / f_norm
-            # w (a x v_hat) rotates the estimate so that its vertical moves towards the measured one.
-            tx, ty, tz = w * (ay * uz - az * uy), w * (az * ux - ax * uz), w * (ax * uy - ay * ux)
-
-        if mag_body_tesla is not None:
-            m0, m1, _ = rotate(R, *mag_body_tesla.tolist())
-            h = math.hypot(m0, m1)
-            if h > 0.0:
-                # Horizontal field direction: estimated vs reference, error about the world
-                # vertical only, then into body axes.
-                ez_err = (m0 * self._mag_ref_h1 - m1 * self._mag_ref_h0) / h
-                yx, yy, yz = ez_err * ux, ez_err * uy, ez_err * uz
-
-        if gps_tilt_rate_world_rad_s is not None:
-            gx, gy, gz = rotate_back(R, *gps_tilt_rate_world_rad_s.tolist())
-
-        ki_mag, ki_gps, lim = c.ki_mag_rad_s2, c.ki_gps_rad_s2, c.gyro_bias_limit_rad_s
-        bx, by, bz = self.gyro_bias_rad_s.tolist()
-        bx = min(max(bx + -(ki_accel * tx + ki_mag * yx + ki_gps * gx) * dt_s, -lim), lim)
-        by = min(max(by + -(ki_accel * ty + ki_mag * yy + ki_gps * gy) * dt_s, -lim), lim)
-        bz = min(max(bz + -(ki_accel * tz + ki_mag * yz + ki_gps * gz) * dt_s, -lim), lim)
-        self.gyro_bias_rad_s = np.array([bx, by, bz])
-        kp_mag = c.kp_mag_rad_s
-        wx, wy, wz = gyro_body_rad_s.tolist()
-        vx = (wx - bx + kp_accel * tx + kp_mag * yx + gx) * dt_s
-        vy = (wy - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
-        vz = (wz - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
-        # q (x) quat_from_rotvec(omega dt), written out.
-        angle = norm3(vx, vy, vz)
-        if angle < 1e-12:
-            dw, dx, dy, dz = 1.0 - angle * angle / 8.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
-        else:
-            sa = math.sin(0.5 * angle) / angle
-            dw, dx, dy, dz = math.cos(0.5 * angle), sa * vx, sa * vy, sa * vz
-        nw = qw * dw - qx * dx - qy * dy - qz * dz
-        nx = qw * dx + qx * dw + qy * dz - qz * dy
-        ny = qw * dy - qx * dz + qy * dw + qz * dx
-        nz = qw * dz + qx * dy - qy * dx + qz * dw
-        n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-        self.quat_wxyz = np.array([nw / n, nx / n, ny / n, nz / n])
+        has_mag = mag_body_tesla is not None
+        aided = gps_tilt_rate_world_rad_s is not None
+        mahony_update(self._r, *_vec3(gyro_body_rad_s), *_vec3(accel_body_m_s2), has_mag,
+                      *(_vec3(mag_body_tesla) if has_mag else (0.0, 0.0, 0.0)), aided,
+                      *(_vec3(gps_tilt_rate_world_rad_s) if aided else (0.0, 0.0, 0.0)), float(dt_s))
         return self.quat_wxyz
 
 
@@ -291,71 +685,58 @@ class GpsTiltAiding:
     :attr:`MAX_ERROR_RAD` is rejected and its start kept: the next fix closes a longer
     window that leaves the suspect velocity out.
 
+    Holds :attr:`record` (1-element recarray of :data:`TILT_DTYPE`) and :attr:`impulses`
+    (the ring of :data:`IMPULSE_DTYPE`).
+
     Args:
-        config: the attitude filter's configuration (window, gain).
+        config: the attitude filter's configuration (window, gain, latency).
         gravity_m_s2: magnitude of gravity, m/s^2.
+        max_rate_hz: the highest IMU rate, Hz (the physics rate; 500 Hz is the project's
+            default): sizes the impulses' ring, which raises :class:`BufferOverflowError`
+            rather than overflow.
     """
 
     # Beyond this the window is not trusted (a GPS glitch, or a filter far off): 10 deg.
     MAX_ERROR_RAD = math.radians(10.0)
 
-    def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float) -> None:
+    def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
         self.config = config
-        self._g_up = np.array([0.0, 0.0, float(gravity_m_s2)])
-        self._impulses: deque[tuple[float, NDArray]] = deque()
-        self._window_start: tuple[float, NDArray] | None = None
-        self._rate_world = np.zeros(3)
-        self._rate_until_s = -math.inf
-        self.last_error_world_rad = np.zeros(3)
+        self.record, self.impulses = new_tilt_aiding(config, gravity_m_s2, max_rate_hz)
+        self._r = self.record[0]
+
+    @classmethod
+    def _over(cls, config: AttitudeFilterConfig, record: np.recarray, impulses: np.recarray) -> GpsTiltAiding:
+        """A view of an aiding whose record lives elsewhere (inside the estimator's)."""
+        self = cls.__new__(cls)
+        self.config, self.record, self.impulses, self._r = config, record, impulses, record[0]
+        return self
+
+    @property
+    def last_error_world_rad(self) -> NDArray:
+        """The last accepted window's tilt error, world axes, rad (sin of), (3,)."""
+        return self._r.last_error_world_rad.copy()
+
+    @property
+    def window_start_s(self) -> float | None:
+        """The open window's start (a fix's time of validity), s; None before any fix."""
+        return float(self._r.window_start_s) if self._r.has_window else None
+
+    @property
+    def impulse_times_s(self) -> NDArray:
+        """The times of the impulses held, oldest first, s."""
+        r = self._r
+        return self.impulses.time_s[(r.head + np.arange(r.count)) % r.capacity].copy()
 
     def add_imu(self, time_s: float, specific_force_world_m_s2: NDArray, dt_s: float) -> None:
         """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s)."""
-        impulses = self._impulses
-        impulses.append((time_s, specific_force_world_m_s2 * dt_s))
-        # Keep two windows plus the GPS latency (a deque: one drop per sample, at 250 Hz).
-        horizon = time_s - 2.0 * self.config.gps_tilt_window_s - self.config.gps_tilt_latency_s
-        while impulses and impulses[0][0] < horizon:
-            impulses.popleft()
+        tilt_add_imu(self._r, self.impulses, float(time_s), *_vec3(specific_force_world_m_s2), float(dt_s))
 
     def add_fix(self, time_s: float, vel_enu_m_s: NDArray, now_s: float) -> None:
         """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at ``now_s``."""
-        c = self.config
-        start = self._window_start
-        if start is None or time_s - start[0] > 2.0 * c.gps_tilt_window_s or time_s <= start[0]:
-            # First fix, or after an outage: start a new window.
-            self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
-            return
-        if time_s - start[0] + 1e-9 < c.gps_tilt_window_s:
-            return
-        t0, v0 = start
-        S = np.zeros(3)
-        for t, impulse in self._impulses:
-            if t0 < t <= time_s + 1e-9:
-                S += impulse
-        T = vel_enu_m_s - v0 + self._g_up * (time_s - t0)
-        den = norm3(*S.tolist()) * norm3(*T.tolist())
-        if not den > 0.0:
-            # No IMU sample in the window (or no velocity change): nothing to compare.
-            self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
-            return
-        axis = cross3(S, T) / den
-        axis[2] = 0.0  # tilt only: yaw is the magnetometer's
-        if not norm3(*axis.tolist()) <= math.sin(self.MAX_ERROR_RAD):  # NaN rejected too
-            # Not trusted: most likely this fix's velocity glitched. The window keeps its
-            # start, so that the next fix closes a longer one without this velocity
-            # (beyond two windows a new one starts), rather than starting from it.
-            return
-        self._window_start = (time_s, np.array(vel_enu_m_s, dtype=float))
-        self.last_error_world_rad = axis
-        window = time_s - t0
-        self._rate_world = c.gps_tilt_gain * axis / window
-        self._rate_until_s = now_s + window
+        tilt_add_fix(self._r, self.impulses, float(time_s), *_vec3(vel_enu_m_s), float(now_s))
 
     def correction_rate_world_rad_s(self, time_s: float) -> NDArray | None:
         """The tilt correction rate to apply at ``time_s`` (world axes, rad/s), or None
         when no recent window exists (no GPS: the filter runs unaided)."""
-        if time_s > self._rate_until_s + self.config.gps_tilt_window_s:
-            return None
-        if time_s > self._rate_until_s:
-            return np.zeros(3)
-        return self._rate_world
+        aided, rx, ry, rz = tilt_rate(self._r, float(time_s))
+        return np.array([rx, ry, rz]) if aided else None

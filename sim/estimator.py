@@ -11,12 +11,25 @@
 2. Then, per IMU sample: attitude update, then a position prediction with the specific
    force rotated into ENU; barometer and GPS fixes as they arrive. A GPS fix is
    converted from longitude/latitude/height to ENU through the same
-   :class:`planner.geodesy.LocalENU` the planner uses, the antenna's lever arm removed,
-   and placed at its time of validity (latency handled by replay in the position filter).
+   :class:`planner.geodesy.LocalENU` the planner uses (by the caller of the compiled
+   steps: pyproj stays in Python), the antenna's lever arm removed, and placed at its
+   time of validity (latency handled by replay in the position filter).
 
-The aligned path is plain float64 arithmetic, elementwise or on Python floats, without
-BLAS or LAPACK: :mod:`sim.compiled.estimator` repeats it operation for operation, for
-the compiled flight loop, and must give the same bits.
+One implementation. Both phases are functions that numba compiles (``est_*``), over the
+estimator's state :class:`EstimatorState`: one record of :data:`ESTIMATOR_DTYPE` (the
+two filters' records, the alignment's accumulators, the inputs held) and the filters'
+two ring buffers. :class:`NavigationEstimator` holds it and calls them; the compiled
+flight loop (:mod:`sim.compiled.loop`) calls the same functions on the same state from
+its own compiled code, from any instant (alignment included):
+
+* :func:`est_set_mag`: hold the latest magnetometer sample;
+* :func:`est_propagate`: one IMU sample (an alignment step until aligned);
+* :func:`est_baro`: one barometric altitude;
+* :func:`est_gps`: one GPS fix, the antenna's ENU position given;
+* :func:`est_publish`: the estimate into a float64[14] array, laid out as ``EST_*``.
+
+They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
+float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
 
 :class:`TruthEstimator` has the same interface and returns the ground truth: the switch
 for flying on truth, named as such. Both return :class:`sim.state.VehicleState`, the
@@ -26,21 +39,42 @@ type the controller consumes.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Protocol
+from typing import TYPE_CHECKING, Callable, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import sim.attitude_filter as attitude_filter
+import sim.position_filter as position_filter
+from core import pymath
+from core.jit import njit_cached
 from planner.geodesy import LocalENU
-from sim.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, rotate, rotation_rows,
-                                 triad_attitude)
-from sim.position_filter import PositionFilter, PositionFilterConfig
-from sim.sensors import GpsFix, SensorReadings
+from sim.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
+                                 mahony_initialise, mahony_update, new_mahony, new_tilt_aiding, rotate,
+                                 rotation_rows, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
+from sim.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
+                                 kf_predict, kf_update_baro, kf_update_gps, new_position_filter)
+from sim.sensors import SensorReadings
 from sim.state import VehicleState
 
 if TYPE_CHECKING:  # sim.vehicle imports MuJoCo; the estimator itself must not need it
     from sim.vehicle import VehicleParams
+
+# The source files the est_* functions compile in: a compiled function that calls them
+# keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)).
+KERNEL_SOURCES = (attitude_filter, position_filter, pymath, sys.modules[__name__])
+_kernel = njit_cached(attitude_filter, position_filter, pymath, error_model="numpy")
+
+# -- the published estimate ------------------------------------------------------------
+
+EST_T = 0  # time of the last IMU sample, s
+EST_POS = 1  # position of the body origin, ENU, m (3)
+EST_VEL = 4  # its velocity, ENU, m/s (3)
+EST_QUAT = 7  # attitude world <- body, w x y z (4)
+EST_OMEGA = 11  # body rates, gyro minus bias, rad/s (3)
+EST_SIZE = 14
 
 
 @dataclass(frozen=True)
@@ -70,6 +104,212 @@ class EstimatorConfig:
             )
 
 
+ESTIMATOR_DTYPE = np.dtype([
+    ("att", MAHONY_DTYPE),
+    ("tilt", TILT_DTYPE),
+    ("kf", POSITION_FILTER_DTYPE),
+    # Constants.
+    ("lever_body_m", "f8", (3,)),  # GPS antenna in body axes, m
+    ("g_vec_enu_m_s2", "f8", (3,)),  # gravity, (0, 0, -g)
+    ("align_time_s", "f8"),
+    ("initial_pos_enu_m", "f8", (3,)),  # published until aligned
+    # Inputs held.
+    ("has_mag", "b1"),
+    ("mag_body_tesla", "f8", (3,)),  # the latest magnetometer sample
+    ("has_fix", "b1"),
+    ("fix_antenna_enu_m", "f8", (3,)),  # the latest GPS fix's antenna position (for the alignment)
+    ("has_baro", "b1"),
+    ("baro_alt_m", "f8"),  # the latest barometric altitude (for the alignment)
+    ("imu_time_s", "f8"),  # time of the last IMU sample, s (0 before any)
+    ("omega_body_rad_s", "f8", (3,)),  # gyro minus bias at the last sample, rad/s
+    # The stationary alignment.
+    ("aligned", "b1"),
+    ("align_t0_s", "f8"),  # its first IMU sample's time, s (NaN: none yet)
+    ("align_n", "i8"),  # IMU samples summed
+    ("align_mag_n", "i8"),  # of which with a magnetometer sample held
+    ("align_gyro_sum", "f8", (3,)),  # rad/s
+    ("align_accel_sum", "f8", (3,)),  # m/s^2
+    ("align_mag_sum", "f8", (3,)),  # T
+], align=True)
+
+
+class EstimatorState(NamedTuple):
+    """All constants and state of a navigation estimator: the one argument of the
+    ``est_*`` functions (the rings are arrays of their own, sized at construction, so
+    that the record's type does not depend on the rates and horizons)."""
+
+    nav: np.recarray  # 1 record of ESTIMATOR_DTYPE
+    history: np.recarray  # the position filter's history ring (sim.position_filter.ENTRY_DTYPE)
+    impulses: np.recarray  # the tilt aiding's impulses ring (sim.attitude_filter.IMPULSE_DTYPE)
+
+
+# -- the steps ---------------------------------------------------------------------------
+
+
+@_kernel
+def _lever(r):
+    """The antenna's lever arm and its velocity, ENU (m, m/s), with the current attitude
+    and body rates: ``R l`` and ``R (omega x l)``."""
+    q, om, lv = r.att.quat_wxyz, r.omega_body_rad_s, r.lever_body_m
+    R = rotation_rows(q[0], q[1], q[2], q[3])
+    lx, ly, lz = rotate(R, lv[0], lv[1], lv[2])
+    wx, wy, wz = om[0], om[1], om[2]
+    vx, vy, vz = rotate(R, wy * lv[2] - wz * lv[1], wz * lv[0] - wx * lv[2], wx * lv[1] - wy * lv[0])
+    return lx, ly, lz, vx, vy, vz
+
+
+@_kernel
+def _align(r, history, time_s, wx, wy, wz, ax, ay, az):
+    """One IMU sample of the stationary alignment: the sums; the mean gyro as the bias
+    and the body rate's estimate; once a field is held, the attitude by TRIAD of the
+    summed specific force and field; after ``align_time_s`` the position filter started
+    at the latest fix (body origin) with the barometer's height, and ``aligned`` set."""
+    if math.isnan(r.align_t0_s):
+        r.align_t0_s = time_s
+    g, a = r.align_gyro_sum, r.align_accel_sum
+    g[0] += wx
+    g[1] += wy
+    g[2] += wz
+    a[0] += ax
+    a[1] += ay
+    a[2] += az
+    r.align_n += 1
+    if r.has_mag:
+        m, s = r.mag_body_tesla, r.align_mag_sum
+        s[0] += m[0]
+        s[1] += m[1]
+        s[2] += m[2]
+        r.align_mag_n += 1
+    r.imu_time_s = time_s
+    n = r.align_n
+    bx, by, bz = g[0] / n, g[1] / n, g[2] / n
+    om = r.omega_body_rad_s
+    om[0], om[1], om[2] = wx - bx, wy - by, wz - bz
+    if r.align_mag_n == 0:
+        return
+    m, ref = r.align_mag_sum, r.att.config.mag_ref_enu_tesla
+    qw, qx, qy, qz = triad_quat(a[0], a[1], a[2], m[0], m[1], m[2], ref[0], ref[1], ref[2])
+    mahony_initialise(r.att, qw, qx, qy, qz, bx, by, bz)
+    if time_s - r.align_t0_s + 1e-9 < r.align_time_s:
+        return
+    p = r.initial_pos_enu_m
+    px, py, pz = p[0], p[1], p[2]
+    if r.has_fix:
+        # The fix moved from the antenna to the body origin, with the attitude just found.
+        ant = r.fix_antenna_enu_m
+        lx, ly, lz, _, _, _ = _lever(r)
+        px, py, pz = ant[0] - lx, ant[1] - ly, ant[2] - lz
+    if r.has_baro:
+        pz = r.baro_alt_m
+    kf_initialise(r.kf, history, time_s, px, py, pz, 0.0, 0.0, 0.0)
+    r.aligned = True
+
+
+@_kernel
+def est_set_mag(k, mag_body_tesla):
+    """Hold the latest magnetometer sample (body axes, T, (3,)) for the attitude filter."""
+    r = k.nav[0]
+    m = r.mag_body_tesla
+    m[0], m[1], m[2] = mag_body_tesla[0], mag_body_tesla[1], mag_body_tesla[2]
+    r.has_mag = True
+
+
+@_kernel
+def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
+    """One IMU sample: an alignment step until aligned; then the attitude update (with
+    the GPS tilt correction due now), the specific force rotated into ENU with the new
+    attitude, its impulse for the tilt aiding, and the position prediction.
+
+    Args:
+        k: the estimator's state (:class:`EstimatorState`).
+        time_s: sample time, s.
+        gyro_body_rad_s: measured angular rate, rad/s, (3,).
+        accel_body_m_s2: measured specific force, m/s^2, (3,).
+    """
+    r = k.nav[0]
+    wx, wy, wz = gyro_body_rad_s[0], gyro_body_rad_s[1], gyro_body_rad_s[2]
+    ax, ay, az = accel_body_m_s2[0], accel_body_m_s2[1], accel_body_m_s2[2]
+    if not r.aligned:
+        _align(r, k.history, time_s, wx, wy, wz, ax, ay, az)
+        return
+    dt = time_s - r.imu_time_s
+    r.imu_time_s = time_s
+    aided, rx, ry, rz = tilt_rate(r.tilt, time_s)
+    mag, att = r.mag_body_tesla, r.att
+    mahony_update(att, wx, wy, wz, ax, ay, az, r.has_mag, mag[0], mag[1], mag[2], aided, rx, ry, rz, dt)
+    b, om, q = att.gyro_bias_rad_s, r.omega_body_rad_s, att.quat_wxyz
+    om[0], om[1], om[2] = wx - b[0], wy - b[1], wz - b[2]
+    fx, fy, fz = rotate(rotation_rows(q[0], q[1], q[2], q[3]), ax, ay, az)
+    tilt_add_imu(r.tilt, k.impulses, time_s, fx, fy, fz, dt)
+    g = r.g_vec_enu_m_s2
+    kf_predict(r.kf, k.history, time_s, fx + g[0], fy + g[1], fz + g[2])
+
+
+@_kernel
+def est_baro(k, time_s, alt_m):
+    """One barometric altitude above the home point, m, taken at ``time_s`` (s): held for
+    the alignment, fused once aligned."""
+    r = k.nav[0]
+    r.has_baro = True
+    r.baro_alt_m = alt_m
+    if r.aligned:
+        kf_update_baro(r.kf, k.history, time_s, alt_m)
+
+
+@_kernel
+def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
+    """One GPS fix: held for the alignment; once aligned, the lever arm removed (the
+    current attitude stands for the one at the fix's time: over the 0.1 s of latency the
+    lever arm's direction changes by well under a centimetre), the fix fused at its time
+    of validity (rewind, insert, replay; a fix older than the history is dropped and
+    counted), then the tilt aiding.
+
+    Args:
+        k: the estimator's state.
+        time_valid_s: the fix's time of validity, s (in the past: it is replayed).
+        antenna_enu_m: the antenna's position, ENU, m, (3,) (``LocalENU.to_enu`` of the
+            fix's longitude, latitude and height, done by the caller).
+        vel_enu_m_s: the antenna's velocity, ENU, m/s, (3,).
+        now_s: the time it is delivered, s (``SensorReadings.time_s``).
+    """
+    r = k.nav[0]
+    ant = r.fix_antenna_enu_m
+    ant[0], ant[1], ant[2] = antenna_enu_m[0], antenna_enu_m[1], antenna_enu_m[2]
+    r.has_fix = True
+    if not r.aligned:
+        return
+    lx, ly, lz, lvx, lvy, lvz = _lever(r)
+    vx, vy, vz = vel_enu_m_s[0] - lvx, vel_enu_m_s[1] - lvy, vel_enu_m_s[2] - lvz
+    kf_update_gps(r.kf, k.history, time_valid_s, ant[0] - lx, ant[1] - ly, ant[2] - lz, vx, vy, vz)
+    tilt_add_fix(r.tilt, k.impulses, time_valid_s, vx, vy, vz, now_s)
+
+
+@_kernel
+def est_publish(k, est_out):
+    """The estimate into ``est_out``, float64[EST_SIZE]: time of the last IMU sample,
+    position and velocity (the Kalman state; until aligned the initial position and no
+    velocity), attitude, body rates (gyro minus bias)."""
+    r = k.nav[0]
+    x, om, q, p0 = r.kf.x, r.omega_body_rad_s, r.att.quat_wxyz, r.initial_pos_enu_m
+    est_out[EST_T] = r.imu_time_s
+    aligned = r.aligned
+    for i in range(3):
+        est_out[EST_POS + i] = x[i] if aligned else p0[i]
+        est_out[EST_VEL + i] = x[3 + i] if aligned else 0.0
+        est_out[EST_OMEGA + i] = om[i]
+    for i in range(4):
+        est_out[EST_QUAT + i] = q[i]
+
+
+def state_of(est: NDArray) -> VehicleState:
+    """The estimate in a published array (``EST_*`` layout) as a :class:`sim.state.VehicleState`."""
+    return VehicleState.trusted(float(est[EST_T]), est[EST_POS:EST_POS + 3].copy(), est[EST_VEL:EST_VEL + 3].copy(),
+                                est[EST_QUAT:EST_QUAT + 4].copy(), est[EST_OMEGA:EST_OMEGA + 3].copy())
+
+
+# -- the readable API --------------------------------------------------------------------
+
+
 class StateEstimator(Protocol):
     """What the flight loop needs of an estimator."""
 
@@ -89,6 +329,10 @@ class NavigationEstimator:
     """Attitude (Mahony) and position/velocity (Kalman) estimation from IMU, magnetometer,
     barometer and GPS.
 
+    Holds :attr:`kernel` (:class:`EstimatorState`), which the compiled flight loop steps
+    itself; :attr:`attitude`, :attr:`tilt_aiding` and :attr:`position` are views of the
+    filters inside it.
+
     Args:
         config: filter configuration.
         enu: the world's local frame, for converting GPS fixes to ENU.
@@ -96,6 +340,10 @@ class NavigationEstimator:
         mag_ref_enu_tesla: the Earth's field at the site in ENU, T, (3,) (a real autopilot
             takes the declination and inclination from a world magnetic model).
         gps_antenna_body_m: GPS antenna position in the body frame, m, (3,).
+        max_rate_hz: the highest rate at which readings arrive, Hz (the physics rate: at
+            most one IMU sample, one barometer sample and one fix per physics step;
+            500 Hz is the project's default): sizes the filters' ring buffers, which
+            raise :class:`sim.position_filter.BufferOverflowError` rather than overflow.
     """
 
     def __init__(
@@ -105,152 +353,84 @@ class NavigationEstimator:
         gravity_m_s2: float,
         mag_ref_enu_tesla: ArrayLike,
         gps_antenna_body_m: ArrayLike = (0.0, 0.0, 0.0),
+        max_rate_hz: float = 500.0,
     ) -> None:
         self.config = config
         self.enu = enu
         self.gravity_m_s2 = float(gravity_m_s2)
-        self._g_vec = np.array([0.0, 0.0, -self.gravity_m_s2])
-        self._lever_body_m = np.asarray(gps_antenna_body_m, dtype=float)
-        self.attitude = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
-        self.position = PositionFilter(config.position, gravity_m_s2)
-        self.tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2)
-        self._mag: NDArray | None = None
-        self._last_fix: GpsFix | None = None
-        self._last_baro_m: float | None = None
-        self._align_t0: float | None = None
-        self._align_sum = np.zeros(9)  # gyro, accel, mag
-        self._align_n = 0
-        self._align_mag_n = 0
-        self._aligned = False
-        self._last_imu_s: float | None = None
-        self._omega_body_rad_s = np.zeros(3)
-        self._state = VehicleState(
-            time_s=0.0,
-            pos_enu_m=np.asarray(config.initial_pos_enu_m, dtype=float),
-            vel_enu_m_s=np.zeros(3),
-            quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
-            omega_body_rad_s=np.zeros(3),
-        )
+        nav = np.zeros(1, ESTIMATOR_DTYPE).view(np.recarray)
+        nav["att"] = new_mahony(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
+        tilt, impulses = new_tilt_aiding(config.attitude, gravity_m_s2, max_rate_hz)
+        nav["tilt"] = tilt
+        kf, history = new_position_filter(config.position, max_rate_hz)
+        nav["kf"] = kf
+        r = nav[0]
+        r.lever_body_m[:] = np.asarray(gps_antenna_body_m, dtype=float)
+        r.g_vec_enu_m_s2[:] = 0.0, 0.0, -self.gravity_m_s2
+        r.align_time_s = config.align_time_s
+        r.initial_pos_enu_m[:] = np.asarray(config.initial_pos_enu_m, dtype=float)
+        r.align_t0_s = math.nan
+        self.kernel = EstimatorState(nav, history, impulses)
+        self._r = r
+        self.attitude = MahonyFilter._over(config.attitude, nav.att)
+        self.tilt_aiding = GpsTiltAiding._over(config.attitude, nav.tilt, impulses)
+        self.position = PositionFilter._over(config.position, gravity_m_s2, nav.kf, history)
+        self._est = np.zeros(EST_SIZE)
+        # Writable contiguous inputs: one compiled signature whatever the readings hold.
+        self._in_a = np.zeros(3)
+        self._in_b = np.zeros(3)
 
     @classmethod
     def for_vehicle(
         cls, params: VehicleParams, enu: LocalENU, config: EstimatorConfig | None = None
     ) -> NavigationEstimator:
-        """An estimator for a :class:`sim.vehicle.VehicleParams` (gravity, field, antenna)."""
+        """An estimator for a :class:`sim.vehicle.VehicleParams` (gravity, field, antenna;
+        its ring buffers sized for the physics rate)."""
         return cls(
             config if config is not None else EstimatorConfig(),
             enu,
             params.gravity_m_s2,
             params.mag_field_enu_tesla,
             params.gps_pos_body_m,
+            max_rate_hz=1.0 / params.timestep_s,
         )
 
     @property
     def aligned(self) -> bool:
         """Whether the stationary alignment is over and the estimate can be flown on."""
-        return self._aligned
+        return bool(self._r.aligned)
 
     @property
     def state(self) -> VehicleState:
-        """The latest estimate."""
-        return self._state
+        """The latest estimate (:func:`est_publish` of the state now)."""
+        est_publish(self.kernel, self._est)
+        return state_of(self._est)
 
     @property
     def gyro_bias_rad_s(self) -> NDArray:
         """Current gyro bias estimate, rad/s, (3,)."""
-        return self.attitude.gyro_bias_rad_s.copy()
+        return self._r.att.gyro_bias_rad_s.copy()
 
     def update(self, readings: SensorReadings) -> VehicleState:
         """Fuse one physics step's readings: the magnetometer (held for the attitude
         filter), then the IMU, the barometer and the GPS fix."""
+        k, a, b = self.kernel, self._in_a, self._in_b
         if readings.mag is not None:
-            self._mag = readings.mag.mag_body_tesla
+            a[:] = readings.mag.mag_body_tesla
+            est_set_mag(k, a)
         if readings.imu is not None:
-            if self._aligned:
-                imu = readings.imu
-                self._propagate(imu.time_s, imu.gyro_body_rad_s, imu.accel_body_m_s2)
-            else:
-                self._align(readings)
+            imu = readings.imu
+            a[:] = imu.gyro_body_rad_s
+            b[:] = imu.accel_body_m_s2
+            est_propagate(k, float(imu.time_s), a, b)
         if readings.baro is not None:
-            self._last_baro_m = readings.baro.alt_m
-            if self._aligned:
-                self.position.update_baro(readings.baro.time_s, readings.baro.alt_m)
+            est_baro(k, float(readings.baro.time_s), float(readings.baro.alt_m))
         if readings.gps is not None:
-            self._last_fix = readings.gps
-            if self._aligned:
-                pos, vel = self._gps_body_origin(readings.gps)
-                self.position.update_gps(readings.gps.time_s, pos, vel)
-                self.tilt_aiding.add_fix(readings.gps.time_s, vel, readings.time_s)
-        if readings.imu is not None or (
-            self._aligned and (readings.gps is not None or readings.baro is not None)
-        ):
-            self._publish()
-        return self._state
-
-    # -- internals -------------------------------------------------------------------
-
-    def _align(self, readings: SensorReadings) -> None:
-        imu = readings.imu
-        if self._align_t0 is None:
-            self._align_t0 = imu.time_s
-        self._align_sum[0:3] += imu.gyro_body_rad_s
-        self._align_sum[3:6] += imu.accel_body_m_s2
-        self._align_n += 1
-        if self._mag is not None:
-            self._align_sum[6:9] += self._mag
-            self._align_mag_n += 1
-        self._last_imu_s = imu.time_s
-        gyro_mean = self._align_sum[0:3] / self._align_n
-        self._omega_body_rad_s = imu.gyro_body_rad_s - gyro_mean
-        if self._align_mag_n == 0:
-            return
-        quat = triad_attitude(self._align_sum[3:6], self._align_sum[6:9], self.attitude.mag_ref_enu_tesla)
-        self.attitude.initialise(quat, gyro_mean)
-        if imu.time_s - self._align_t0 + 1e-9 < self.config.align_time_s:
-            return
-        pos = np.array(self.config.initial_pos_enu_m, dtype=float)
-        if self._last_fix is not None:
-            pos, _ = self._gps_body_origin(self._last_fix)
-        if self._last_baro_m is not None:
-            pos[2] = self._last_baro_m
-        self.position.initialise(imu.time_s, pos)
-        self._aligned = True
-
-    def _propagate(self, time_s: float, gyro: NDArray, accel: NDArray) -> None:
-        dt = time_s - self._last_imu_s
-        self._last_imu_s = time_s
-        gps_tilt_rate = self.tilt_aiding.correction_rate_world_rad_s(time_s)
-        q = self.attitude.update(gyro, accel, self._mag, dt, gps_tilt_rate)
-        self._omega_body_rad_s = gyro - self.attitude.gyro_bias_rad_s
-        # R f on Python floats (no BLAS: the compiled twin repeats the same operations).
-        f_world = np.array(rotate(rotation_rows(*q.tolist()), *accel.tolist()))
-        self.tilt_aiding.add_imu(time_s, f_world, dt)
-        self.position.predict(time_s, f_world + self._g_vec)
-
-    def _gps_body_origin(self, fix: GpsFix) -> tuple[NDArray, NDArray]:
-        """The fix moved from the antenna to the body origin, ENU position and velocity."""
-        ant = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
-        # The current attitude stands for the one at the fix's time: over the 0.1 s of
-        # latency the lever arm's direction changes by well under a centimetre.
-        R = rotation_rows(*self.attitude.quat_wxyz.tolist())
-        lx, ly, lz = self._lever_body_m.tolist()
-        lever = np.array(rotate(R, lx, ly, lz))
-        wx, wy, wz = self._omega_body_rad_s.tolist()
-        # omega x lever (sim.rotations.cross3's operations), rotated into ENU.
-        lever_vel = rotate(R, wy * lz - wz * ly, wz * lx - wx * lz, wx * ly - wy * lx)
-        vel = fix.vel_enu_m_s - np.array(lever_vel)
-        return ant - lever, vel
-
-    def _publish(self) -> None:
-        t = self._last_imu_s if self._last_imu_s is not None else 0.0
-        if self._aligned:
-            x = self.position.x
-            pos, vel = x[0:3].copy(), x[3:6].copy()
-        else:
-            pos, vel = self._state.pos_enu_m, np.zeros(3)
-        # Fresh arrays the filters do not write to again (they assign new ones): no checks
-        # of shapes, no copies (VehicleState.trusted), at every IMU sample.
-        self._state = VehicleState.trusted(t, pos, vel, self.attitude.quat_wxyz.copy(), self._omega_body_rad_s)
+            fix = readings.gps
+            a[:] = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
+            b[:] = fix.vel_enu_m_s
+            est_gps(k, float(fix.time_s), a, b, float(readings.time_s))
+        return self.state
 
 
 class TruthEstimator:

@@ -421,8 +421,7 @@ class _Flight:
         # engine needs none of it.
         from controllers.compiled import (SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW, CompiledCascade,
                                           pack_setpoint)
-        from sim.compiled.estimator import (EST_POS, EST_QUAT, EST_SIZE, CompiledEstimator, est_gps, est_publish,
-                                            state_of)
+        from sim.estimator import EST_POS, EST_QUAT, EST_SIZE, est_gps, est_publish, state_of
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
         from core.jit import without_dispatch
@@ -437,7 +436,7 @@ class _Flight:
         for fix in gps.pending:  # taken before the hand-over, still to be delivered
             queue.push(fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s)
         sensors_k = tuple(c.kernel for c in compiled_sensors) + (queue.kernel,)
-        est_k = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt).kernel
+        est_k = self.estimator.kernel
         ctl_k = CompiledCascade.from_controller(self.controller).kernel
         physics = physics_arrays(vehicle)  # (self.vehicle keeps the model and data alive, too)
         phys = physics.kernel

@@ -18,9 +18,9 @@ for a delayed measurement, to within one IMU period of timestamp resolution. A f
 than the history is dropped (and counted). During a GPS outage the filter simply keeps
 predicting, its covariance growing.
 
-Arithmetic. Every step is elementwise float64 arithmetic, without BLAS or LAPACK, so
-that the compiled twin (:mod:`sim.compiled.estimator`) can repeat it operation for
-operation and get the same bits:
+Arithmetic. Every step is elementwise float64 arithmetic, without BLAS or LAPACK, in
+functions that numba compiles (``kf_*``) and that run unchanged, and to the same bits,
+uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``):
 
 * prediction ``P <- F P F' + Q``: ``F`` is the identity plus ``dt`` from velocity to
   position, ``-dt^2/2`` and ``-dt`` from ``b_acc_up`` to the vertical position and
@@ -35,25 +35,47 @@ operation and get the same bits:
   covariance this equals the batch update exactly in exact arithmetic, and needs no
   matrix inverse.
 
-Pure numpy: no MuJoCo.
+State. :data:`POSITION_FILTER_DTYPE` (constants in ``config``, then the state, the
+transition cache and the history ring's head and count) and the history itself, a ring
+of :data:`ENTRY_DTYPE` records sized at construction (:func:`history_capacity`): a ring
+that would overflow raises :class:`BufferOverflowError`, never drops silently. The ring
+is an array of its own, not a field of the record, so that the record's type (and the
+compiled code) does not depend on the rates and horizons. :class:`PositionFilter` holds
+both and calls the functions. Pure numpy and numba: no MuJoCo.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 N_STATES = 8
-_P, _V, _BA, _BB = slice(0, 3), slice(3, 6), 6, 7
 N_GPS = 6  # the GPS measures position and velocity: the first six states
-# Flat indices (row-major) of the covariance's strict lower triangle, and of the upper
-# elements mirrored onto them: P.flat[_LOWER] = P.flat[_UPPER] makes P symmetric.
-_LOWER = np.array([i * N_STATES + j for i in range(N_STATES) for j in range(i)])
-_UPPER = np.array([j * N_STATES + i for i in range(N_STATES) for j in range(i)])
+
+# History entry kinds.
+KIND_INIT = 0  # only ever a rewind point
+KIND_PREDICT = 1  # payload: dt (s), accel_world (m/s^2, 3)
+KIND_BARO = 2  # payload: altitude (m)
+KIND_GPS = 3  # payload: z = position (m, 3), velocity (m/s, 3)
+PAYLOAD_SIZE = 6
+
+# The transition cache holds at most this many transitions, keyed on round(dt, 9); the
+# record has one slot more, for a transition built once the cache is full.
+TRANSITION_CACHE_SIZE = 64
+UNCACHED = TRANSITION_CACHE_SIZE
+
+# History entries per physics step at most: a prediction, a barometer update, a fix.
+ENTRIES_PER_STEP = 3
+# Margin on the steps a horizon spans (clock rounding, uneven sensor periods).
+CAPACITY_MARGIN = 1.25
+
+
+class BufferOverflowError(RuntimeError):
+    """A filter's ring buffer is full (its ``max_rate_hz`` was too low for the sensor rates)."""
 
 
 @dataclass(frozen=True)
@@ -97,150 +119,466 @@ class PositionFilterConfig:
                 raise ValueError(f"PositionFilterConfig.{name} must be a finite number > 0, got {value!r}")
 
 
-class Transition(NamedTuple):
-    """The state transition of a prediction over ``dt``: ``F``'s non-zero off-diagonal
-    elements (F is the identity otherwise) and the process noise ``Q``.
+# -- the records -------------------------------------------------------------------------
 
-    Attributes:
-        pos_vel: ``F[i, 3 + i]`` for i < 3 (position from velocity): ``dt``, s.
-        pos_acc: ``F[2, 6]`` (vertical position from ``b_acc_up``): ``-dt^2 / 2``, s^2.
-        vel_acc: ``F[5, 6]`` (vertical velocity from ``b_acc_up``): ``-dt``, s.
-        Q: process noise covariance, (8, 8), read-only.
-    """
+POSITION_FILTER_CONFIG_DTYPE = np.dtype([
+    ("history_s", "f8"),  # PositionFilterConfig.history_s, s
+    ("accel_psd_m2_s3", "f8"),
+    # The random walks' variances per second: accel_bias_rw_m_s2_rts^2, (m/s^2)^2/s, and
+    # baro_bias_rw_m_rts^2, m^2/s (squared in Python, as the process noise always was).
+    ("accel_bias_var_rate", "f8"),
+    ("baro_bias_var_rate", "f8"),
+    # Noise variances of the GPS' components (position E, N, U, m^2; velocity E, N, U,
+    # (m/s)^2) and of the barometer (m^2): the measurement noise covariances are
+    # diagonal, which is what lets the components be fused one at a time.
+    ("gps_var", "f8", (N_GPS,)),
+    ("baro_var_m2", "f8"),
+    ("init_var", "f8", (N_STATES,)),  # the initial covariance's diagonal
+], align=True)
 
-    pos_vel: float
-    pos_acc: float
-    vel_acc: float
-    Q: NDArray
+# A prediction's transition over dt: F's non-zero off-diagonal elements (F is the
+# identity otherwise) and the process noise Q.
+TRANSITION_DTYPE = np.dtype([
+    ("key_s", "f8"),  # round(dt, 9), s
+    ("pos_vel_s", "f8"),  # F[i, 3 + i], i < 3 (position from velocity): dt
+    ("pos_acc_s2", "f8"),  # F[2, 6] (vertical position from b_acc_up): -dt^2 / 2
+    ("vel_acc_s", "f8"),  # F[5, 6] (vertical velocity from b_acc_up): -dt
+    ("Q", "f8", (N_STATES, N_STATES)),
+], align=True)
+
+# One step of the history: what was done at time_s, and the posterior it produced.
+ENTRY_DTYPE = np.dtype([
+    ("time_s", "f8"),
+    ("kind", "i8"),  # KIND_*
+    ("payload", "f8", (PAYLOAD_SIZE,)),
+    ("x", "f8", (N_STATES,)),
+    ("P", "f8", (N_STATES, N_STATES)),
+], align=True)
+
+POSITION_FILTER_DTYPE = np.dtype([
+    ("config", POSITION_FILTER_CONFIG_DTYPE),
+    ("time_s", "f8"),  # time of the last prediction (or initialisation), s
+    ("x", "f8", (N_STATES,)),
+    ("P", "f8", (N_STATES, N_STATES)),
+    ("dropped_fixes", "i8"),  # fixes older than the history
+    ("replayed_fixes", "i8"),  # delayed fixes inserted into the history and replayed (diagnostic)
+    # The transition cache: slots [0, n_cached) by key, slot UNCACHED for one built past it.
+    ("n_cached", "i8"),
+    ("current", "i8"),  # slot of the last transition used (-1: none yet)
+    ("last_dt_s", "f8"),  # its dt (NaN: none)
+    ("transitions", TRANSITION_DTYPE, (TRANSITION_CACHE_SIZE + 1,)),
+    # The history ring (its entries in their own array): oldest at head, count entries.
+    ("capacity", "i8"),
+    ("head", "i8"),
+    ("count", "i8"),
+    # Scratch of the scalar updates: P h and the gain.
+    ("ph", "f8", (N_STATES,)),
+    ("gain", "f8", (N_STATES,)),
+], align=True)
 
 
-def predict_covariance(P: NDArray, tr: Transition) -> NDArray:
-    """``F P F' + Q`` for the transition ``tr``, as a new array; exactly symmetric.
-
-    ``F P`` adds ``dt`` times the velocity rows 3, 4, 5 to the position rows 0, 1, 2, then
-    ``-dt^2/2`` and ``-dt`` times the ``b_acc_up`` row 6 to rows 2 and 5; ``(F P) F'``
-    does the same to the columns. Each update is one multiply and one add per element,
-    in this order (which the compiled twin's loops follow). Then ``Q`` is added and the
-    upper triangle copied onto the lower one: the two halves would otherwise differ by
-    rounding, and an exactly symmetric ``P`` stays so through the updates
-    (:func:`fuse_scalar`).
-    """
-    f_pv, f_pa, f_va, Q = tr
-    P = P.copy()
-    # F P: rows (row 5 is read by the first update before its own).
-    P[0:3] += f_pv * P[3:6]
-    P[2] += f_pa * P[6]
-    P[5] += f_va * P[6]
-    # (F P) F': the same on the columns.
-    P[:, 0:3] += f_pv * P[:, 3:6]
-    P[:, 2] += f_pa * P[:, 6]
-    P[:, 5] += f_va * P[:, 6]
-    P += Q
-    flat = P.reshape(-1)  # a view
-    flat[_LOWER] = flat[_UPPER]
-    return P
+def history_capacity(history_s: float, max_rate_hz: float) -> int:
+    """Entries the position filter's history can hold: the horizon's physics steps (with
+    margin) times the entries per step, plus the rewind point and a delayed insertion."""
+    steps = math.ceil(history_s * max_rate_hz * CAPACITY_MARGIN) + 2
+    return ENTRIES_PER_STEP * steps + 2
 
 
-def fuse_scalar(x: NDArray, P: NDArray, c: NDArray, s: float, innovation: float) -> tuple[NDArray, NDArray]:
-    """One scalar measurement update, as new arrays: state and covariance.
+def new_position_filter(config: PositionFilterConfig, max_rate_hz: float) -> tuple[np.recarray, np.recarray]:
+    """A position filter's record (1-element recarray of :data:`POSITION_FILTER_DTYPE`)
+    and history ring (recarray of :data:`ENTRY_DTYPE`), before :func:`kf_initialise`.
 
     Args:
-        x: prior state, (8,).
-        P: prior covariance, (8, 8), symmetric.
-        c: ``P h`` for the measurement's row ``h``, (8,).
-        s: the innovation variance ``h'P h + r`` (``r``: the measurement's noise variance).
-        innovation: ``z - h'x``.
-
-    Returns:
-        ``x + K innovation`` with the gain ``K = c / s``, and the Joseph form
-        ``(I - K h') P (I - K h')' + r K K'``. With ``h'P = c'`` and ``h'c + r = s`` it
-        expands to ``P - K c' - c K' + s K K'``, computed elementwise as
-        ``(P[a, b] - (K[a] c[b] + K[b] c[a])) + (K[a] K[b]) s``: symmetric in ``a, b``
-        operand by operand, so a symmetric ``P`` stays exactly symmetric. (The Joseph
-        form rather than the shorter ``P - K c'``: for any gain it is a congruence of
-        ``P`` plus a positive term, so the rounding error of ``K`` enters only at second
-        order, and ``P`` stays positive definite over long runs.)
+        config: noise model and horizon.
+        max_rate_hz: the highest rate of the filter's steps, Hz (the physics rate: at
+            most one prediction, one barometer sample and one fix per physics step);
+            sizes the history.
     """
-    K = c / s
-    Kc = np.multiply.outer(K, c)
-    return x + K * innovation, (P - (Kc + Kc.T)) + np.multiply.outer(K, K) * s
+    if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
+        raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
+    c = config
+    rec = np.zeros(1, POSITION_FILTER_DTYPE).view(np.recarray)
+    r = rec[0]
+    p = r.config
+    p.history_s = c.history_s
+    p.accel_psd_m2_s3 = c.accel_psd_m2_s3
+    p.accel_bias_var_rate = c.accel_bias_rw_m_s2_rts**2
+    p.baro_bias_var_rate = c.baro_bias_rw_m_rts**2
+    p.gps_var[:] = [c.gps_pos_std_h_m**2] * 2 + [c.gps_pos_std_v_m**2] + [c.gps_vel_std_h_m_s**2] * 2 + [
+        c.gps_vel_std_v_m_s**2]
+    p.baro_var_m2 = c.baro_std_m**2
+    p.init_var[:] = [c.init_pos_std_h_m**2] * 2 + [c.init_pos_std_v_m**2] + [c.init_vel_std_m_s**2] * 3 + [
+        c.init_accel_bias_std_m_s2**2, c.init_baro_bias_std_m**2]
+    r.P[:] = np.eye(N_STATES)
+    r.current = -1
+    r.last_dt_s = math.nan
+    r.capacity = history_capacity(c.history_s, max_rate_hz)
+    history = np.zeros(r.capacity, ENTRY_DTYPE).view(np.recarray)
+    return rec, history
 
 
-@dataclass(slots=True)
-class _Entry:
-    """One step of the filter's history: what was done at ``time_s`` and its posterior."""
+# -- the steps ---------------------------------------------------------------------------
 
-    time_s: float
-    kind: str  # "predict" | "baro" | "gps"
-    payload: tuple
-    x: NDArray
-    P: NDArray
+
+@njit(cache=True, error_model="numpy")
+def _transition(kf, dt):
+    """Select the transition for ``dt`` (a ``dt`` other than the last one: the callers test
+    ``dt != kf.last_dt_s`` first, the IMU period's shortcut) in ``kf.current``: found in
+    the cache by ``round(dt, 9)`` or built there (in slot UNCACHED once the cache is full).
+
+    ``Q``: ``q dt^3/3`` on the positions, ``q dt^2/2`` between position and velocity,
+    ``q dt`` on the velocities (white acceleration noise ``q``), and the bias random walks.
+    """
+    kf.last_dt_s = dt
+    key = round(dt, 9)
+    n = kf.n_cached
+    for i in range(n):
+        if kf.transitions[i].key_s == key:
+            kf.current = i
+            return
+    slot = n if n < TRANSITION_CACHE_SIZE else UNCACHED
+    tr = kf.transitions[slot]
+    tr.key_s = key
+    tr.pos_vel_s = dt
+    tr.pos_acc_s2 = -0.5 * dt * dt
+    tr.vel_acc_s = -dt
+    q = kf.config.accel_psd_m2_s3
+    Q = tr.Q
+    for i in range(N_STATES):
+        for j in range(N_STATES):
+            Q[i, j] = 0.0
+    for i in range(3):
+        Q[i, i] = q * dt ** 3.0 / 3.0  # dt**3: C pow, as CPython's float power
+        Q[i, 3 + i] = Q[3 + i, i] = q * (dt * dt) / 2.0  # (numba makes dt**2 a product: the same)
+        Q[3 + i, 3 + i] = q * dt
+    Q[6, 6] = kf.config.accel_bias_var_rate * dt
+    Q[7, 7] = kf.config.baro_bias_var_rate * dt
+    if n < TRANSITION_CACHE_SIZE:
+        kf.n_cached = n + 1
+    kf.current = slot
+
+
+@njit(cache=True, error_model="numpy")
+def _predict(kf, dt, ax, ay, az):
+    """Propagate by ``dt`` (s) with the acceleration ``R f + g_vec`` (ENU, m/s^2).
+
+    The state: ``p += v dt + (a - e_z b_acc_up) dt^2/2``, ``v += (a - e_z b_acc_up) dt``.
+    Then ``P <- F P F' + Q``: ``F P`` adds ``dt`` times the velocity rows 3, 4, 5 to the
+    position rows 0, 1, 2, then ``-dt^2/2`` and ``-dt`` times the ``b_acc_up`` row 6 to
+    rows 2 and 5; ``(F P) F'`` does the same to the columns, each update one multiply
+    and one add per element. Then ``Q`` is added and the upper triangle copied onto the
+    lower one: the two halves would otherwise differ by rounding, and an exactly
+    symmetric ``P`` stays so through the updates (:func:`_fuse_scalar`).
+    """
+    if dt == 0.0:
+        return
+    if dt != kf.last_dt_s:
+        _transition(kf, dt)
+    x, P = kf.x, kf.P
+    px, py, pz, vx, vy, vz = x[0], x[1], x[2], x[3], x[4], x[5]
+    az -= x[6]
+    x[0] = px + (vx * dt + 0.5 * ax * dt * dt)
+    x[1] = py + (vy * dt + 0.5 * ay * dt * dt)
+    x[2] = pz + (vz * dt + 0.5 * az * dt * dt)
+    x[3] = vx + ax * dt
+    x[4] = vy + ay * dt
+    x[5] = vz + az * dt
+    tr = kf.transitions[kf.current]
+    f_pv, f_pa, f_va, Q = tr.pos_vel_s, tr.pos_acc_s2, tr.vel_acc_s, tr.Q
+    # F P: P[0:3] += f_pv P[3:6]; P[2] += f_pa P[6]; P[5] += f_va P[6].
+    for i in range(3):
+        for j in range(N_STATES):
+            P[i, j] = P[i, j] + f_pv * P[3 + i, j]
+    for j in range(N_STATES):
+        P[2, j] = P[2, j] + f_pa * P[6, j]
+    for j in range(N_STATES):
+        P[5, j] = P[5, j] + f_va * P[6, j]
+    # (F P) F': the same on the columns.
+    for i in range(N_STATES):
+        for j in range(3):
+            P[i, j] = P[i, j] + f_pv * P[i, 3 + j]
+        P[i, 2] = P[i, 2] + f_pa * P[i, 6]
+        P[i, 5] = P[i, 5] + f_va * P[i, 6]
+    # + Q, then the upper triangle onto the lower one.
+    for i in range(N_STATES):
+        for j in range(N_STATES):
+            P[i, j] = P[i, j] + Q[i, j]
+    for i in range(1, N_STATES):
+        for j in range(i):
+            P[i, j] = P[j, i]
+
+
+@njit(cache=True, error_model="numpy")
+def _fuse_scalar(kf, s, innovation):
+    """One scalar measurement update in place, ``kf.ph`` holding ``c = P h`` for the
+    measurement's row ``h`` and ``s`` the innovation variance ``h'P h + r``.
+
+    The gain ``K = c / s`` (into ``kf.gain``), ``x += K innovation``, and the Joseph form
+    ``(I - K h') P (I - K h')' + r K K'``. With ``h'P = c'`` and ``h'c + r = s`` it expands
+    to ``P - K c' - c K' + s K K'``, computed elementwise as
+    ``(P[a, b] - (K[a] c[b] + K[b] c[a])) + (K[a] K[b]) s``: symmetric in ``a, b`` operand
+    by operand, so a symmetric ``P`` stays exactly symmetric. (The Joseph form rather
+    than the shorter ``P - K c'``: for any gain it is a congruence of ``P`` plus a
+    positive term, so the rounding error of ``K`` enters only at second order, and ``P``
+    stays positive definite over long runs.)
+    """
+    x, P, c, K = kf.x, kf.P, kf.ph, kf.gain
+    for a in range(N_STATES):
+        K[a] = c[a] / s
+    for a in range(N_STATES):
+        x[a] = x[a] + K[a] * innovation
+    for a in range(N_STATES):
+        for b in range(N_STATES):
+            P[a, b] = (P[a, b] - (K[a] * c[b] + K[b] * c[a])) + K[a] * K[b] * s
+
+
+@njit(cache=True, error_model="numpy")
+def _fuse_baro(kf, alt_m):
+    """Fuse ``z = p_up + b_baro`` (m): the row ``h = e_2 + e_7``."""
+    c, P, x = kf.ph, kf.P, kf.x
+    for a in range(N_STATES):
+        c[a] = P[a, 2] + P[a, 7]  # P h
+    _fuse_scalar(kf, c[2] + c[7] + kf.config.baro_var_m2, alt_m - (x[2] + x[7]))
+
+
+@njit(cache=True, error_model="numpy")
+def _fuse_gps(kf, z0, z1, z2, z3, z4, z5):
+    """Fuse a fix ``z = [p, v]`` (ENU, m and m/s) component by component: the rows
+    ``h = e_i``, i < 6 (``P e_i`` is the column i; ``e_i'P e_i + r`` its diagonal element
+    plus the noise)."""
+    z = (z0, z1, z2, z3, z4, z5)
+    c, P, x, var = kf.ph, kf.P, kf.x, kf.config.gps_var
+    for i in range(N_GPS):
+        for a in range(N_STATES):
+            c[a] = P[a, i]
+        _fuse_scalar(kf, P[i, i] + var[i], z[i] - x[i])
+
+
+@njit(cache=True, error_model="numpy")
+def _record(kf, history, time_s, kind, p0, p1, p2, p3, p4, p5):
+    """Append an entry (``time_s``, ``kind``, payload ``p0..p5``, the posterior ``kf.x``,
+    ``kf.P``), then keep one entry at or before ``time_s - history_s`` as the rewind point."""
+    cap = kf.capacity
+    n = kf.count
+    if n == cap:
+        raise BufferOverflowError("the position filter's history is full (max_rate_hz too low for the sensor rates)")
+    head = kf.head
+    e = history[(head + n) % cap]
+    e.time_s = time_s
+    e.kind = kind
+    pl = e.payload
+    pl[0], pl[1], pl[2], pl[3], pl[4], pl[5] = p0, p1, p2, p3, p4, p5
+    x, P, ex, eP = kf.x, kf.P, e.x, e.P
+    for a in range(N_STATES):
+        ex[a] = x[a]
+        for b in range(N_STATES):
+            eP[a, b] = P[a, b]
+    n += 1
+    horizon = time_s - kf.config.history_s
+    drop = 0
+    while drop + 1 < n and history[(head + drop + 1) % cap].time_s <= horizon:
+        drop += 1
+    kf.head = (head + drop) % cap
+    kf.count = n - drop
+
+
+@njit(cache=True, error_model="numpy")
+def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
+    """Start from a position (ENU, m) and velocity (m/s) with the configured initial
+    uncertainty at ``time_s`` (s); the history restarts with this as its rewind point."""
+    kf.time_s = time_s
+    x, P = kf.x, kf.P
+    x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7] = px, py, pz, vx, vy, vz, 0.0, 0.0
+    for a in range(N_STATES):
+        for b in range(N_STATES):
+            P[a, b] = 0.0
+        P[a, a] = kf.config.init_var[a]
+    kf.head = 0
+    kf.count = 0
+    _record(kf, history, time_s, KIND_INIT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def kf_predict(kf, history, time_s, ax, ay, az):
+    """Propagate to ``time_s`` (s, at or after the filter's) with the rotated specific
+    force plus gravity, ``R f + g_vec``: the measured acceleration in ENU, m/s^2."""
+    dt = time_s - kf.time_s
+    if dt < 0.0:
+        raise ValueError("PositionFilter.predict: time goes back")
+    _predict(kf, dt, ax, ay, az)
+    kf.time_s = time_s
+    _record(kf, history, time_s, KIND_PREDICT, dt, ax, ay, az, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def kf_update_baro(kf, history, time_s, alt_m):
+    """Fuse a barometric altitude (m) taken at ``time_s`` (s, now)."""
+    _fuse_baro(kf, alt_m)
+    _record(kf, history, time_s, KIND_BARO, alt_m, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def kf_update_gps(kf, history, time_s, z0, z1, z2, z3, z4, z5):
+    """Fuse a GPS position (ENU, m) and velocity (m/s) of the body origin valid at
+    ``time_s`` (s, maybe past): at its place in the history (rewind to the posterior
+    before it, insert, replay the later entries); a fix older than the history is
+    dropped and counted (``kf.dropped_fixes``)."""
+    cap = kf.capacity
+    head = kf.head
+    n = kf.count
+    if n == 0 or time_s >= history[(head + n - 1) % cap].time_s:
+        _fuse_gps(kf, z0, z1, z2, z3, z4, z5)
+        _record(kf, history, time_s, KIND_GPS, z0, z1, z2, z3, z4, z5)
+        return
+    i = n - 1
+    while i >= 0 and history[(head + i) % cap].time_s > time_s:
+        i -= 1
+    if i < 0:
+        kf.dropped_fixes += 1
+        return
+    if n == cap:
+        raise BufferOverflowError("the position filter's history is full (max_rate_hz too low for the sensor rates)")
+    # Rewind to the posterior at the fix's time, insert the fix, replay to now.
+    x, P = kf.x, kf.P
+    e = history[(head + i) % cap]
+    for a in range(N_STATES):
+        x[a] = e.x[a]
+        for b in range(N_STATES):
+            P[a, b] = e.P[a, b]
+    _fuse_gps(kf, z0, z1, z2, z3, z4, z5)
+    # Make room at i + 1: move the later entries one slot on (their posteriors are
+    # rewritten by the replay).
+    for m in range(n - 1, i, -1):
+        src = history[(head + m) % cap]
+        dst = history[(head + m + 1) % cap]
+        dst.time_s = src.time_s
+        dst.kind = src.kind
+        for a in range(PAYLOAD_SIZE):
+            dst.payload[a] = src.payload[a]
+    e = history[(head + i + 1) % cap]
+    e.time_s = time_s
+    e.kind = KIND_GPS
+    pl = e.payload
+    pl[0], pl[1], pl[2], pl[3], pl[4], pl[5] = z0, z1, z2, z3, z4, z5
+    kf.count = n + 1
+    for m in range(i + 1, n + 1):
+        e = history[(head + m) % cap]
+        if m > i + 1:  # replay the later entries
+            pl = e.payload
+            kind = e.kind
+            if kind == KIND_PREDICT:
+                _predict(kf, pl[0], pl[1], pl[2], pl[3])
+            elif kind == KIND_BARO:
+                _fuse_baro(kf, pl[0])
+            elif kind == KIND_GPS:
+                _fuse_gps(kf, pl[0], pl[1], pl[2], pl[3], pl[4], pl[5])
+            else:  # an "init" entry is only ever a rewind point
+                raise AssertionError("an 'init' history entry cannot be replayed")
+        ex, eP = e.x, e.P
+        for a in range(N_STATES):
+            ex[a] = x[a]
+            for b in range(N_STATES):
+                eP[a, b] = P[a, b]
+    kf.replayed_fixes += 1
+
+
+# -- the readable API --------------------------------------------------------------------
 
 
 class PositionFilter:
     """Kalman filter for position, velocity, vertical accelerometer bias and baro drift.
 
+    Holds :attr:`record` (1-element recarray of :data:`POSITION_FILTER_DTYPE`) and
+    :attr:`history` (the ring of :data:`ENTRY_DTYPE`), and steps them with the ``kf_*``
+    functions.
+
     Args:
         config: noise model.
-        gravity_m_s2: magnitude of gravity, m/s^2.
+        gravity_m_s2: magnitude of gravity, m/s^2 (the caller adds ``g_vec`` to the
+            rotated specific force; kept for the interface).
+        max_rate_hz: the highest rate of the filter's steps, Hz (the physics rate; 500 Hz
+            is the project's default): sizes the history, which raises
+            :class:`BufferOverflowError` rather than overflow.
     """
 
-    def __init__(self, config: PositionFilterConfig, gravity_m_s2: float) -> None:
+    def __init__(self, config: PositionFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
         self.config = config
-        self._g_vec = np.array([0.0, 0.0, -float(gravity_m_s2)])
-        self.x = np.zeros(N_STATES)
-        self.P = np.eye(N_STATES)
-        self.time_s = 0.0
-        self._history: list[_Entry] = []
-        self._fq_cache: dict[float, Transition] = {}
-        self._last_dt = math.nan  # the dt of the last transition looked up, and it
-        self._last_fq: Transition | None = None
-        c = config
-        # Noise variances of the GPS' components (position E, N, U, velocity E, N, U),
-        # m^2 and (m/s)^2, and of the barometer, m^2: the measurement noise covariances
-        # are diagonal, which is what lets the components be fused one at a time.
-        self._r_gps = (
-            [c.gps_pos_std_h_m**2] * 2
-            + [c.gps_pos_std_v_m**2]
-            + [c.gps_vel_std_h_m_s**2] * 2
-            + [c.gps_vel_std_v_m_s**2]
-        )
-        self._r_baro = c.baro_std_m**2
-        self.dropped_fixes = 0
+        self.gravity_m_s2 = float(gravity_m_s2)
+        self.record, self.history = new_position_filter(config, max_rate_hz)
+        self._r = self.record[0]
+
+    @classmethod
+    def _over(cls, config: PositionFilterConfig, gravity_m_s2: float, record: np.recarray,
+              history: np.recarray) -> PositionFilter:
+        """A view of a filter whose record lives elsewhere (inside the estimator's)."""
+        self = cls.__new__(cls)
+        self.config, self.gravity_m_s2, self.record, self.history = config, float(gravity_m_s2), record, history
+        self._r = record[0]
+        return self
 
     # -- state -----------------------------------------------------------------------
 
     def initialise(self, time_s: float, pos_enu_m: ArrayLike, vel_enu_m_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Start from a position and velocity with the configured initial uncertainty."""
-        c = self.config
-        self.time_s = float(time_s)
-        self.x = np.zeros(N_STATES)
-        self.x[_P] = pos_enu_m
-        self.x[_V] = vel_enu_m_s
-        self.P = np.diag(
-            [c.init_pos_std_h_m**2] * 2
-            + [c.init_pos_std_v_m**2]
-            + [c.init_vel_std_m_s**2] * 3
-            + [c.init_accel_bias_std_m_s2**2, c.init_baro_bias_std_m**2]
-        )
-        self._history = [_Entry(self.time_s, "init", (), self.x.copy(), self.P.copy())]
+        p = np.asarray(pos_enu_m, dtype=float)
+        v = np.asarray(vel_enu_m_s, dtype=float)
+        kf_initialise(self._r, self.history, float(time_s), p[0], p[1], p[2], v[0], v[1], v[2])
+
+    @property
+    def x(self) -> NDArray:
+        """The state ``[p_enu (3), v_enu (3), b_acc_up, b_baro]``, (8,) (a copy)."""
+        return self._r.x.copy()
+
+    @x.setter
+    def x(self, value: ArrayLike) -> None:
+        self._r.x[:] = value
+
+    @property
+    def P(self) -> NDArray:
+        """The state's covariance, (8, 8) (a copy)."""
+        return self._r.P.copy()
+
+    @P.setter
+    def P(self, value: ArrayLike) -> None:
+        self._r.P[:] = value
+
+    @property
+    def time_s(self) -> float:
+        """Time of the last prediction (or of the initialisation), s."""
+        return float(self._r.time_s)
+
+    @property
+    def dropped_fixes(self) -> int:
+        """GPS fixes older than the history, dropped."""
+        return int(self._r.dropped_fixes)
+
+    @property
+    def replayed_fixes(self) -> int:
+        """Delayed GPS fixes inserted into the history and replayed."""
+        return int(self._r.replayed_fixes)
+
+    @property
+    def history_times_s(self) -> NDArray:
+        """The history's entry times, oldest first, s."""
+        r = self._r
+        return self.history.time_s[(r.head + np.arange(r.count)) % r.capacity].copy()
 
     @property
     def pos_enu_m(self) -> NDArray:
         """Estimated position, ENU, m, (3,)."""
-        return self.x[_P].copy()
+        return self._r.x[0:3].copy()
 
     @property
     def vel_enu_m_s(self) -> NDArray:
         """Estimated velocity, ENU, m/s, (3,)."""
-        return self.x[_V].copy()
+        return self._r.x[3:6].copy()
 
     @property
     def pos_std_m(self) -> NDArray:
         """1-sigma position uncertainty per ENU axis, m, (3,)."""
-        return np.sqrt(np.diag(self.P)[_P])
+        return np.sqrt(np.diag(self._r.P)[0:3])
 
-    # -- public steps (recorded in the history) ---------------------------------------
+    # -- steps (recorded in the history) -------------------------------------------------
 
     def predict(self, time_s: float, accel_world_m_s2: NDArray) -> None:
         """Propagate to ``time_s`` with the rotated specific force plus gravity.
@@ -249,121 +587,18 @@ class PositionFilter:
             time_s: new time, s (at or after the filter's).
             accel_world_m_s2: ``R f + g_vec``: the measured acceleration in ENU, m/s^2, (3,).
         """
-        dt = time_s - self.time_s
-        if dt < 0.0:
-            raise ValueError(f"PositionFilter.predict: time goes back from {self.time_s} to {time_s}")
-        payload = (dt, np.array(accel_world_m_s2, dtype=float))
-        self._predict(*payload)  # what _do("predict", payload) dispatches to
-        self.time_s = float(time_s)
-        self._record(time_s, "predict", payload)
+        a = np.asarray(accel_world_m_s2, dtype=float)
+        kf_predict(self._r, self.history, float(time_s), a[0], a[1], a[2])
 
     def update_baro(self, time_s: float, alt_m: float) -> None:
         """Fuse a barometric altitude (taken now)."""
-        payload = (float(alt_m),)
-        self._do("baro", payload)
-        self._record(time_s, "baro", payload)
+        kf_update_baro(self._r, self.history, float(time_s), float(alt_m))
 
     def update_gps(self, time_s: float, pos_enu_m: NDArray, vel_enu_m_s: NDArray) -> None:
         """Fuse a GPS position and velocity of the body origin valid at ``time_s`` (maybe past).
 
         Returns nothing; a fix older than the history is dropped (``dropped_fixes``).
         """
-        payload = (np.concatenate([pos_enu_m, vel_enu_m_s]),)
-        h = self._history
-        if time_s >= h[-1].time_s:
-            self._do("gps", payload)
-            self._record(time_s, "gps", payload)
-            return
-        k = len(h) - 1
-        while k >= 0 and h[k].time_s > time_s:
-            k -= 1
-        if k < 0:
-            self.dropped_fixes += 1
-            return
-        # Rewind to the posterior at the fix's time, insert the fix, replay to now.
-        self.x, self.P = h[k].x.copy(), h[k].P.copy()
-        self._do("gps", payload)
-        h.insert(k + 1, _Entry(time_s, "gps", payload, self.x, self.P))
-        for e in h[k + 2 :]:
-            self._do(e.kind, e.payload)
-            e.x, e.P = self.x, self.P
-
-    # -- internals -------------------------------------------------------------------
-
-    def _record(self, time_s: float, kind: str, payload: tuple) -> None:
-        h = self._history
-        # No copies: x and P are never written in place after a step (every step assigns
-        # new arrays), so the history can share them.
-        h.append(_Entry(float(time_s), kind, payload, self.x, self.P))
-        horizon = time_s - self.config.history_s
-        # Keep one entry at or before the horizon as the rewind point.
-        drop = 0
-        while drop + 1 < len(h) and h[drop + 1].time_s <= horizon:
-            drop += 1
-        if drop:
-            del h[:drop]
-
-    def _do(self, kind: str, payload: tuple) -> None:
-        if kind == "predict":
-            self._predict(*payload)
-        elif kind == "baro":
-            self._update_baro(payload[0])
-        elif kind == "gps":
-            self._update_gps(payload[0])
-        else:  # "init" is only ever a rewind point
-            raise AssertionError(kind)
-
-    def _transition(self, dt: float) -> Transition:
-        if dt == self._last_dt:
-            # The IMU period, nearly always: skip the rounding and the dictionary.
-            return self._last_fq
-        key = round(dt, 9)
-        cached = self._fq_cache.get(key)
-        if cached is not None:
-            self._last_dt, self._last_fq = dt, cached
-            return cached
-        c = self.config
-        q = c.accel_psd_m2_s3
-        Q = np.zeros((N_STATES, N_STATES))
-        for i in range(3):
-            Q[i, i] = q * dt**3 / 3.0
-            Q[i, 3 + i] = Q[3 + i, i] = q * dt**2 / 2.0
-            Q[3 + i, 3 + i] = q * dt
-        Q[_BA, _BA] = c.accel_bias_rw_m_s2_rts**2 * dt
-        Q[_BB, _BB] = c.baro_bias_rw_m_rts**2 * dt
-        Q.flags.writeable = False
-        tr = Transition(dt, -0.5 * dt * dt, -dt, Q)
-        if len(self._fq_cache) < 64:
-            self._fq_cache[key] = tr
-        self._last_dt, self._last_fq = dt, tr
-        return tr
-
-    def _predict(self, dt: float, accel_world_m_s2: NDArray) -> None:
-        if dt == 0.0:
-            return
-        # x[_P] += x[_V] dt + a dt^2 / 2; x[_V] += a dt, on Python floats (numpy costs
-        # ~1 us per call on these 3-vectors; the operations, and so the bits, are the same).
-        px, py, pz, vx, vy, vz, ba, bb = self.x.tolist()
-        ax, ay, az = accel_world_m_s2.tolist()
-        az -= ba
-        self.x = np.array([
-            px + (vx * dt + 0.5 * ax * dt * dt), py + (vy * dt + 0.5 * ay * dt * dt),
-            pz + (vz * dt + 0.5 * az * dt * dt), vx + ax * dt, vy + ay * dt, vz + az * dt, ba, bb,
-        ])
-        self.P = predict_covariance(self.P, self._transition(dt))
-
-    def _update_baro(self, alt_m: float) -> None:
-        """Fuse ``z = p_up + b_baro``: the row ``h = e_2 + e_7``."""
-        P, x = self.P, self.x
-        c = P[:, 2] + P[:, _BB]  # P h
-        s = float(c[2] + c[_BB]) + self._r_baro  # h'P h + r
-        self.x, self.P = fuse_scalar(x, P, c, s, alt_m - float(x[2] + x[_BB]))
-
-    def _update_gps(self, z: NDArray) -> None:
-        """Fuse a fix ``z = [p, v]`` component by component: the rows ``h = e_i``, i < 6."""
-        x, P = self.x, self.P
-        for i in range(N_GPS):
-            # P e_i is the column i; e_i'P e_i + r its diagonal element plus the noise.
-            x, P = fuse_scalar(x, P, P[:, i], float(P[i, i]) + self._r_gps[i], float(z[i] - x[i]))
-        self.x, self.P = x, P
-
+        p = np.asarray(pos_enu_m, dtype=float)
+        v = np.asarray(vel_enu_m_s, dtype=float)
+        kf_update_gps(self._r, self.history, float(time_s), p[0], p[1], p[2], v[0], v[1], v[2])

@@ -41,11 +41,11 @@ import numpy as np
 from numba import njit
 
 import controllers.compiled as compiled_controller
-import sim.compiled.estimator as compiled_estimator
 import sim.compiled.navigator as compiled_navigator
 import sim.compiled.sensors as compiled_sensors
 from controllers.compiled import cascade_reset, cascade_update_thrust
-from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
+from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
+from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.compiled.navigator import V_WIND, nav_and_record
 from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
                                   mag_sample, schedule_is_due)
@@ -150,7 +150,7 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_sensors, jit)
+@njit_cached(compiled_controller, *ESTIMATOR_SOURCES, compiled_sensors, jit)
 def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
     """The sensing half of a step: the sensors due (IMU, magnetometer, barometer, the GPS
     fix arriving), then the estimator fed in the reference's order (magnetometer held,
@@ -194,7 +194,7 @@ def noise_short(time_s, sensors):
             or (not has_noise(baro) and schedule_is_due(baro[0], time_s)))
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_navigator, compiled_sensors, jit)
+@njit_cached(compiled_controller, *ESTIMATOR_SOURCES, compiled_navigator, compiled_sensors, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
         imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.

@@ -37,10 +37,10 @@ import math
 import numpy as np
 
 import controllers.compiled as compiled_controller
-import sim.compiled.estimator as compiled_estimator
+import sim.estimator as estimator_module
 import sim.mission as mission_module
 from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW, _py_max, _py_min, hypot2
-from sim.compiled.estimator import EST_POS, EST_QUAT
+from sim.estimator import EST_POS, EST_QUAT
 from core.jit import njit_cached
 from sim.mission import _COS_MAX_TILT, Guidance, Phase
 from sim.trajectory import Reference
@@ -48,7 +48,7 @@ from sim.trajectory import Reference
 # Every kernel here compiles in what it imports: controllers.compiled's helpers and
 # slots, the estimate's slots, the mission's tilt limit. numba's disk cache would key a
 # kernel on this file alone and keep it stale after a change there.
-_kernel = njit_cached(compiled_controller, compiled_estimator, mission_module)
+_kernel = njit_cached(compiled_controller, estimator_module, mission_module)
 
 # Phases (Mission.phase) as codes.
 PHASES = (Phase.PREFLIGHT, Phase.TAKEOFF, Phase.LEG, Phase.DWELL, Phase.DESCENT, Phase.FINAL, Phase.LANDED)
