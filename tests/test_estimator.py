@@ -252,10 +252,10 @@ def test_a_glitched_fix_is_left_out_of_the_tilt_windows() -> None:
     aiding.add_fix(1.0, np.zeros(3), 1.11)  # accepted: zero error
     hover_until(1.0, 2.0)
     aiding.add_fix(2.0, np.array([3.0, 0.0, 0.0]), 2.11)  # the glitch: rejected
-    assert aiding._window_start[0] == 1.0
+    assert aiding.window_start_s == 1.0
     hover_until(2.0, 2.2)
     aiding.add_fix(2.2, np.zeros(3), 2.31)  # the window (1.0, 2.2]: accepted
-    assert aiding._window_start[0] == 2.2
+    assert aiding.window_start_s == 2.2
     assert np.allclose(aiding.last_error_world_rad, 0.0, atol=1e-12)
     rate = aiding.correction_rate_world_rad_s(2.4)
     assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
@@ -280,23 +280,33 @@ def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
     n = int(round((2.0 * cfg.gps_tilt_window_s + 0.8) / dt))
     for k in range(n + 1):
         aiding.add_imu(k * dt, np.array([0.0, 0.0, 9.81]), dt)
-    assert aiding._impulses[0][0] == 0.0  # 2.8 s old, still there
+    assert aiding.impulse_times_s[0] == 0.0  # 2.8 s old, still there
 
 
 # -- the position filter's arithmetic (sim/position_filter.py) ------------------------
 
 class _BatchPositionFilter:
-    """The textbook forms the position filter's arithmetic replaces, for comparison:
-    ``F P F' + Q`` as matrix products, and a measurement update with the gain from a
-    linear solve, ``K = P H' (H P H' + R)^-1``, and the Joseph form
-    ``(I - K H) P (I - K H)' + K R K'``."""
+    """The textbook forms the position filter's arithmetic replaces, for comparison,
+    built here from the model of sim/position_filter.py's docstring: ``F P F' + Q`` as
+    matrix products (``F``: identity, ``dt`` from velocity to position, ``-dt^2/2`` and
+    ``-dt`` from the vertical accelerometer bias to the vertical position and velocity;
+    ``Q``: white acceleration noise and the two bias random walks), and a measurement
+    update with the gain from a linear solve, ``K = P H' (H P H' + R)^-1``, and the Joseph
+    form ``(I - K H) P (I - K H)' + K R K'``."""
 
     @staticmethod
-    def predict_covariance(P, tr):
+    def predict_covariance(P, dt, c):
         F = np.eye(8)
-        F[0:3, 3:6] = tr.pos_vel * np.eye(3)
-        F[2, 6], F[5, 6] = tr.pos_acc, tr.vel_acc
-        return F @ P @ F.T + tr.Q
+        F[0:3, 3:6] = dt * np.eye(3)
+        F[2, 6], F[5, 6] = -0.5 * dt * dt, -dt
+        q = c.accel_psd_m2_s3
+        Q = np.zeros((8, 8))
+        Q[0:3, 0:3] = q * dt**3 / 3.0 * np.eye(3)
+        Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2.0 * np.eye(3)
+        Q[3:6, 3:6] = q * dt * np.eye(3)
+        Q[6, 6] = c.accel_bias_rw_m_s2_rts**2 * dt
+        Q[7, 7] = c.baro_bias_rw_m_rts**2 * dt
+        return F @ P @ F.T + Q
 
     @staticmethod
     def update(x, P, z, H, R):
@@ -313,10 +323,15 @@ def _position_filter():
 
 
 def _gps_and_baro_models(pf):
+    """``H`` and ``R`` of a GPS fix (position and velocity, ENU) and of the barometer
+    (``p_up + b_baro``), from the filter's configuration."""
+    c = pf.config
     H_gps = np.hstack([np.eye(6), np.zeros((6, 2))])
+    R_gps = np.diag(np.array([c.gps_pos_std_h_m, c.gps_pos_std_h_m, c.gps_pos_std_v_m,
+                              c.gps_vel_std_h_m_s, c.gps_vel_std_h_m_s, c.gps_vel_std_v_m_s]) ** 2)
     H_baro = np.zeros((1, 8))
     H_baro[0, 2] = H_baro[0, 7] = 1.0
-    return (H_gps, np.diag(pf._r_gps)), (H_baro, np.array([[pf._r_baro]]))
+    return (H_gps, R_gps), (H_baro, np.array([[c.baro_std_m**2]]))
 
 
 def _random_covariance(rng):
@@ -334,6 +349,7 @@ def test_sequential_scalar_updates_equal_the_batch_update():
     update give the batch update's state and covariance, to 1e-12 relative, on random
     SPD covariances (in exact arithmetic they are equal)."""
     pf = _position_filter()
+    pf.initialise(0.0, np.zeros(3))
     (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
     worst_x = worst_P = 0.0
     for seed in range(100):
@@ -341,9 +357,11 @@ def test_sequential_scalar_updates_equal_the_batch_update():
         P = _random_covariance(rng)
         x = 30.0 * rng.standard_normal(8)
         z = x[:6] + 3.0 * rng.standard_normal(6)
-        for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: pf._update_gps(z)),
-                                    (z[2:3], H_baro, R_baro, lambda: pf._update_baro(float(z[2])))):
-            pf.x, pf.P = x.copy(), P.copy()
+        # Fused now (at the filter's time): no replay.
+        for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: pf.update_gps(0.0, z[:3], z[3:])),
+                                    (z[2:3], H_baro, R_baro, lambda: pf.update_baro(0.0, float(z[2])))):
+            pf.initialise(0.0, np.zeros(3))
+            pf.x, pf.P = x, P
             fuse()
             x_b, P_b = _BatchPositionFilter.update(x, P, z_batch, H, R)
             worst_x = max(worst_x, np.max(np.abs(pf.x - x_b)) / np.max(np.abs(x_b)))
@@ -353,16 +371,16 @@ def test_sequential_scalar_updates_equal_the_batch_update():
 
 
 def test_structured_prediction_equals_the_matrix_product():
-    """``predict_covariance`` (row and column updates) is ``F P F' + Q`` to rounding, and
-    exactly symmetric."""
-    from sim.position_filter import predict_covariance
-
+    """The prediction's covariance (row and column updates) is ``F P F' + Q`` to rounding,
+    and exactly symmetric."""
     pf = _position_filter()
     for seed, dt in enumerate((0.004, 0.002, 0.0037, 0.1)):
         P = _random_covariance(np.random.default_rng(seed))
-        tr = pf._transition(dt)
-        got = predict_covariance(P, tr)
-        want = _BatchPositionFilter.predict_covariance(P, tr)
+        pf.initialise(0.0, np.zeros(3))
+        pf.P = P
+        pf.predict(dt, np.zeros(3))
+        got = pf.P
+        want = _BatchPositionFilter.predict_covariance(P, dt, pf.config)
         np.testing.assert_array_equal(got, got.T)
         assert np.max(np.abs(got - want)) <= 1e-14 * np.max(np.abs(want))
 
@@ -397,8 +415,9 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
         P_prior = seq.P
         pf.predict(t, a_world)
         seq.predict(t, a_world)
-        worst["predict"] = max(worst["predict"],
-                               rel(seq.P, _BatchPositionFilter.predict_covariance(P_prior, seq._last_fq)))
+        # (The filter reuses the transition of the first 0.004 s period for the later
+        # ones, which differ from it by rounding of n dt.)
+        worst["predict"] = max(worst["predict"], rel(seq.P, _BatchPositionFilter.predict_covariance(P_prior, dt, seq.config)))
         xb, Pb = seq.x, seq.P
         if n % 5 == 0:
             alt = home[2] + 0.1 * rng.standard_normal()

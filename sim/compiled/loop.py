@@ -9,7 +9,7 @@ runs out. Per step:
 
 * sensing (:func:`sense_step`): :func:`sim.compiled.sensors.imu_sample`,
   ``mag_sample``, ``baro_sample`` (:mod:`sim.sensors`), the GPS fix arriving, and
-  :mod:`sim.compiled.estimator` fed in ``NavigationEstimator.update``'s order;
+  :mod:`sim.estimator` fed in ``NavigationEstimator.update``'s order;
 * the navigator's quiet tick and the recorder's sample when due
   (:func:`sim.compiled.navigator.nav_and_record`);
 * acting: :func:`controllers.compiled.cascade_update_thrust` at each IMU sample
