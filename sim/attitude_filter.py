@@ -536,59 +536,6 @@ def _vec3(v: ArrayLike) -> tuple[float, float, float]:
     return float(a[0]), float(a[1]), float(a[2])
 
 
-def triad_attitude(accel_body: ArrayLike, mag_body: ArrayLike, mag_ref_enu: ArrayLike) -> NDArray:
-    """Attitude (w x y z, world <- body) from one gravity and one magnetic observation
-    (:func:`triad_quat`).
-
-    Args:
-        accel_body: specific force at rest (points up), body axes, any units, (3,).
-        mag_body: measured magnetic field, body axes, (3,).
-        mag_ref_enu: the Earth's field in ENU at the site, same units as ``mag_body``, (3,).
-
-    Returns:
-        Unit quaternion, (4,).
-    """
-    return np.array(triad_quat(*_vec3(accel_body), *_vec3(mag_body), *_vec3(mag_ref_enu)))
-
-
-def new_mahony(config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike) -> np.recarray:
-    """A Mahony filter's record (1-element recarray of :data:`MAHONY_DTYPE`): the gains,
-    the identity attitude, no bias."""
-    ref = np.asarray(mag_ref_enu_tesla, dtype=float)
-    h = math.hypot(ref[0], ref[1])
-    if h == 0.0:
-        raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
-    rec = np.zeros(1, MAHONY_DTYPE).view(np.recarray)
-    p = rec[0].config
-    for name in ("kp_accel_rad_s", "ki_accel_rad_s2", "kp_accel_aided_rad_s", "ki_gps_rad_s2", "kp_mag_rad_s",
-                 "ki_mag_rad_s2", "accel_gate_g", "gyro_bias_limit_rad_s"):
-        setattr(p, name, getattr(config, name))
-    p.gravity_m_s2 = float(gravity_m_s2)
-    p.mag_ref_enu_tesla[:] = ref
-    p.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
-    rec[0].quat_wxyz[0] = 1.0
-    return rec
-
-
-def new_tilt_aiding(config: AttitudeFilterConfig, gravity_m_s2: float,
-                    max_rate_hz: float) -> tuple[np.recarray, np.recarray]:
-    """A GPS tilt aiding's record (1-element recarray of :data:`TILT_DTYPE`) and impulse
-    ring (recarray of :data:`IMPULSE_DTYPE`, :func:`impulse_capacity` long)."""
-    if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
-        raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
-    rec = np.zeros(1, TILT_DTYPE).view(np.recarray)
-    r = rec[0]
-    p = r.config
-    p.gps_tilt_gain = config.gps_tilt_gain
-    p.gps_tilt_window_s = config.gps_tilt_window_s
-    p.gps_tilt_latency_s = config.gps_tilt_latency_s
-    p.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
-    p.sin_max_error = math.sin(GpsTiltAiding.MAX_ERROR_RAD)
-    r.rate_until_s = -math.inf
-    r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
-    return rec, np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
-
-
 class MahonyFilter:
     """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains, in
     :attr:`record` (1-element recarray of :data:`MAHONY_DTYPE`).
@@ -602,16 +549,24 @@ class MahonyFilter:
     def __init__(
         self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike
     ) -> None:
+        ref = np.asarray(mag_ref_enu_tesla, dtype=float)
+        h = math.hypot(ref[0], ref[1])
+        if h == 0.0:
+            raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
         self.config = config
-        self.record = new_mahony(config, gravity_m_s2, mag_ref_enu_tesla)
-        self._r = self.record[0]
+        self.record = np.zeros(1, MAHONY_DTYPE).view(np.recarray)
+        self._r = r = self.record[0]
+        for name in MAHONY_CONFIG_DTYPE.names[:8]:  # the gains, named as in AttitudeFilterConfig
+            setattr(r.config, name, getattr(config, name))
+        r.config.gravity_m_s2 = float(gravity_m_s2)
+        r.config.mag_ref_enu_tesla[:] = ref
+        r.config.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
+        r.quat_wxyz[0] = 1.0
 
-    @classmethod
-    def _over(cls, config: AttitudeFilterConfig, record: np.recarray) -> MahonyFilter:
-        """A view of a filter whose record lives elsewhere (inside the estimator's)."""
-        self = cls.__new__(cls)
-        self.config, self.record, self._r = config, record, record[0]
-        return self
+    def _adopt(self, record: np.recarray) -> None:
+        """Move the state into ``record`` (a view inside an estimator's record)."""
+        record[:] = self.record
+        self.record, self._r = record, record[0]
 
     @property
     def gravity_m_s2(self) -> float:
@@ -700,16 +655,24 @@ class GpsTiltAiding:
     MAX_ERROR_RAD = math.radians(10.0)
 
     def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
+        if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
+            raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
         self.config = config
-        self.record, self.impulses = new_tilt_aiding(config, gravity_m_s2, max_rate_hz)
-        self._r = self.record[0]
+        self.record = np.zeros(1, TILT_DTYPE).view(np.recarray)
+        self._r = r = self.record[0]
+        r.config.gps_tilt_gain = config.gps_tilt_gain
+        r.config.gps_tilt_window_s = config.gps_tilt_window_s
+        r.config.gps_tilt_latency_s = config.gps_tilt_latency_s
+        r.config.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
+        r.config.sin_max_error = math.sin(self.MAX_ERROR_RAD)
+        r.rate_until_s = -math.inf
+        r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
+        self.impulses = np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
 
-    @classmethod
-    def _over(cls, config: AttitudeFilterConfig, record: np.recarray, impulses: np.recarray) -> GpsTiltAiding:
-        """A view of an aiding whose record lives elsewhere (inside the estimator's)."""
-        self = cls.__new__(cls)
-        self.config, self.record, self.impulses, self._r = config, record, impulses, record[0]
-        return self
+    def _adopt(self, record: np.recarray) -> None:
+        """Move the state into ``record`` (a view inside an estimator's record)."""
+        record[:] = self.record
+        self.record, self._r = record, record[0]
 
     @property
     def last_error_world_rad(self) -> NDArray:

@@ -52,10 +52,10 @@ from core import pymath
 from core.jit import njit_cached
 from planner.geodesy import LocalENU
 from sim.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
-                                 mahony_initialise, mahony_update, new_mahony, new_tilt_aiding, rotate,
-                                 rotation_rows, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
+                                 mahony_initialise, mahony_update, rotate, rotation_rows, tilt_add_fix, tilt_add_imu,
+                                 tilt_rate, triad_quat)
 from sim.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
-                                 kf_predict, kf_update_baro, kf_update_gps, new_position_filter)
+                                 kf_predict, kf_update_baro, kf_update_gps)
 from sim.sensors import SensorReadings
 from sim.state import VehicleState
 
@@ -358,23 +358,20 @@ class NavigationEstimator:
         self.config = config
         self.enu = enu
         self.gravity_m_s2 = float(gravity_m_s2)
+        self.attitude = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
+        self.tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2, max_rate_hz)
+        self.position = PositionFilter(config.position, gravity_m_s2, max_rate_hz)
         nav = np.zeros(1, ESTIMATOR_DTYPE).view(np.recarray)
-        nav["att"] = new_mahony(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
-        tilt, impulses = new_tilt_aiding(config.attitude, gravity_m_s2, max_rate_hz)
-        nav["tilt"] = tilt
-        kf, history = new_position_filter(config.position, max_rate_hz)
-        nav["kf"] = kf
-        r = nav[0]
+        self.attitude._adopt(nav.att)
+        self.tilt_aiding._adopt(nav.tilt)
+        self.position._adopt(nav.kf)
+        self.kernel = EstimatorState(nav, self.position.history, self.tilt_aiding.impulses)
+        self._r = r = nav[0]
         r.lever_body_m[:] = np.asarray(gps_antenna_body_m, dtype=float)
         r.g_vec_enu_m_s2[:] = 0.0, 0.0, -self.gravity_m_s2
         r.align_time_s = config.align_time_s
         r.initial_pos_enu_m[:] = np.asarray(config.initial_pos_enu_m, dtype=float)
         r.align_t0_s = math.nan
-        self.kernel = EstimatorState(nav, history, impulses)
-        self._r = r
-        self.attitude = MahonyFilter._over(config.attitude, nav.att)
-        self.tilt_aiding = GpsTiltAiding._over(config.attitude, nav.tilt, impulses)
-        self.position = PositionFilter._over(config.position, gravity_m_s2, nav.kf, history)
         self._est = np.zeros(EST_SIZE)
         # Writable contiguous inputs: one compiled signature whatever the readings hold.
         self._in_a = np.zeros(3)

@@ -184,39 +184,6 @@ def history_capacity(history_s: float, max_rate_hz: float) -> int:
     return ENTRIES_PER_STEP * steps + 2
 
 
-def new_position_filter(config: PositionFilterConfig, max_rate_hz: float) -> tuple[np.recarray, np.recarray]:
-    """A position filter's record (1-element recarray of :data:`POSITION_FILTER_DTYPE`)
-    and history ring (recarray of :data:`ENTRY_DTYPE`), before :func:`kf_initialise`.
-
-    Args:
-        config: noise model and horizon.
-        max_rate_hz: the highest rate of the filter's steps, Hz (the physics rate: at
-            most one prediction, one barometer sample and one fix per physics step);
-            sizes the history.
-    """
-    if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
-        raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
-    c = config
-    rec = np.zeros(1, POSITION_FILTER_DTYPE).view(np.recarray)
-    r = rec[0]
-    p = r.config
-    p.history_s = c.history_s
-    p.accel_psd_m2_s3 = c.accel_psd_m2_s3
-    p.accel_bias_var_rate = c.accel_bias_rw_m_s2_rts**2
-    p.baro_bias_var_rate = c.baro_bias_rw_m_rts**2
-    p.gps_var[:] = [c.gps_pos_std_h_m**2] * 2 + [c.gps_pos_std_v_m**2] + [c.gps_vel_std_h_m_s**2] * 2 + [
-        c.gps_vel_std_v_m_s**2]
-    p.baro_var_m2 = c.baro_std_m**2
-    p.init_var[:] = [c.init_pos_std_h_m**2] * 2 + [c.init_pos_std_v_m**2] + [c.init_vel_std_m_s**2] * 3 + [
-        c.init_accel_bias_std_m_s2**2, c.init_baro_bias_std_m**2]
-    r.P[:] = np.eye(N_STATES)
-    r.current = -1
-    r.last_dt_s = math.nan
-    r.capacity = history_capacity(c.history_s, max_rate_hz)
-    history = np.zeros(r.capacity, ENTRY_DTYPE).view(np.recarray)
-    return rec, history
-
-
 # -- the steps ---------------------------------------------------------------------------
 
 
@@ -502,19 +469,32 @@ class PositionFilter:
     """
 
     def __init__(self, config: PositionFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
-        self.config = config
+        if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
+            raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
+        c = self.config = config
         self.gravity_m_s2 = float(gravity_m_s2)
-        self.record, self.history = new_position_filter(config, max_rate_hz)
-        self._r = self.record[0]
+        self.record = np.zeros(1, POSITION_FILTER_DTYPE).view(np.recarray)
+        self._r = r = self.record[0]
+        p = r.config
+        p.history_s = c.history_s
+        p.accel_psd_m2_s3 = c.accel_psd_m2_s3
+        p.accel_bias_var_rate = c.accel_bias_rw_m_s2_rts**2
+        p.baro_bias_var_rate = c.baro_bias_rw_m_rts**2
+        p.gps_var[:] = [c.gps_pos_std_h_m**2] * 2 + [c.gps_pos_std_v_m**2] + [c.gps_vel_std_h_m_s**2] * 2 + [
+            c.gps_vel_std_v_m_s**2]
+        p.baro_var_m2 = c.baro_std_m**2
+        p.init_var[:] = [c.init_pos_std_h_m**2] * 2 + [c.init_pos_std_v_m**2] + [c.init_vel_std_m_s**2] * 3 + [
+            c.init_accel_bias_std_m_s2**2, c.init_baro_bias_std_m**2]
+        r.P[:] = np.eye(N_STATES)
+        r.current = -1
+        r.last_dt_s = math.nan
+        r.capacity = history_capacity(c.history_s, max_rate_hz)
+        self.history = np.zeros(r.capacity, ENTRY_DTYPE).view(np.recarray)
 
-    @classmethod
-    def _over(cls, config: PositionFilterConfig, gravity_m_s2: float, record: np.recarray,
-              history: np.recarray) -> PositionFilter:
-        """A view of a filter whose record lives elsewhere (inside the estimator's)."""
-        self = cls.__new__(cls)
-        self.config, self.gravity_m_s2, self.record, self.history = config, float(gravity_m_s2), record, history
-        self._r = record[0]
-        return self
+    def _adopt(self, record: np.recarray) -> None:
+        """Move the state into ``record`` (a view inside an estimator's record)."""
+        record[:] = self.record
+        self.record, self._r = record, record[0]
 
     # -- state -----------------------------------------------------------------------
 

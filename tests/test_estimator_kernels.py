@@ -36,7 +36,7 @@ from numba import njit
 
 from planner.geodesy import LocalENU
 from sim.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity, rotate,
-                                 rotation_rows, triad_attitude)
+                                 rotation_rows, triad_quat)
 from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
     est_publish
 from sim.flight import estimator_config
@@ -194,8 +194,8 @@ def _drive_attitude():
         biases.append(att.gyro_bias_rad_s)
         weights.append(att.last_accel_weight)
         rates.append(np.full(3, np.nan) if rate is None else rate)
-    triads = [triad_attitude(9.81 * 250 * np.array([0.0, 0.0, 1.0]) + 50.0 * rng.standard_normal(3),
-                             250 * ref + 2e-6 * rng.standard_normal(3), ref) for _ in range(200)]
+    triads = [triad_quat(*(9.81 * 250 * np.array([0.0, 0.0, 1.0]) + 50.0 * rng.standard_normal(3)),
+                         *(250 * ref + 2e-6 * rng.standard_normal(3)), *ref) for _ in range(200)]
     return dict(quat=np.array(quats), bias=np.array(biases), weight=np.array(weights), rate=np.array(rates),
                 triad=np.array(triads), accepted=np.array(aid.record.accepted[0]),
                 rejected=np.array(aid.record.rejected[0]), state=_bytes(att.record, aid.record, aid.impulses))
