@@ -2,7 +2,7 @@
 
 * :func:`njit_cached`: numba's on-disk cache keyed on several source files. numba
   checks only the file a cached function is written in, but the fused loop compiles the
-  kernels of other files into itself: changing ``sim/compiled/estimator.py`` alone
+  kernels of other files into itself: changing ``sim/estimator.py`` alone
   would leave a stale loop in the cache. Here the cache's source stamp is the hash of
   every file listed. It relies on numba's cache classes (``numba.core.caching``); should
   they move, the function is compiled in every process instead (correct, only slower).
@@ -23,6 +23,7 @@ import ctypes
 import hashlib
 import inspect
 import os
+import pickle
 import sys
 import time
 from collections.abc import Callable
@@ -66,6 +67,22 @@ def _cache_for(py_func: Callable, files: tuple[str, ...]):
 
     class Cache(caching.FunctionCache):
         _impl_class = Impl
+
+        def __init__(self, py_func):
+            super().__init__(py_func)
+            # An index written by other sources may not even unpickle (its types name a
+            # module that has gone), and numba reads it before it compares the stamps:
+            # such an index counts as stale, as one with another stamp does.
+            cache_file = self._cache_file
+            load_index = cache_file._load_index
+
+            def load_index_or_nothing():
+                try:
+                    return load_index()
+                except (ImportError, AttributeError, EOFError, pickle.UnpicklingError):
+                    return {}
+
+            cache_file._load_index = load_index_or_nothing
 
     return Cache(py_func)
 

@@ -9,7 +9,7 @@ Per step:
 
 * sensing (:func:`sense_step`): :func:`sim.compiled.sensors.imu_sample`,
   ``mag_sample``, ``baro_sample`` (:mod:`sim.sensors`), the GPS fix arriving, and
-  :mod:`sim.compiled.estimator` fed in ``NavigationEstimator.update``'s order;
+  :mod:`sim.estimator` fed in ``NavigationEstimator.update``'s order;
 * the navigator's tick (:func:`sim.mission.navigator_tick`) and the recorder's sample
   when due (:func:`nav_and_record`);
 * acting: :func:`controllers.compiled.cascade_update_thrust` at each IMU sample
@@ -41,12 +41,12 @@ import numpy as np
 from numba import njit
 
 import controllers.compiled as compiled_controller
-import sim.compiled.estimator as compiled_estimator
 import sim.mission as mission_module
 import sim.compiled.sensors as compiled_sensors
 from controllers.compiled import cascade_reset, cascade_update_thrust
-from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
-from sim.compiled.estimator import EST_POS, EST_QUAT
+from sim.estimator import EST_POS, EST_QUAT
+from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
+from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
 from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
                                   mag_sample, schedule_is_due)
@@ -169,7 +169,7 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_sensors, jit)
+@njit_cached(compiled_controller, *ESTIMATOR_SOURCES, compiled_sensors, jit)
 def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
     """The sensing half of a step: the sensors due (IMU, magnetometer, barometer, the GPS
     fix arriving), then the estimator fed in the reference's order (magnetometer held,
@@ -213,7 +213,7 @@ def noise_short(time_s, sensors):
             or (not has_noise(baro) and schedule_is_due(baro[0], time_s)))
 
 
-@njit_cached(mission_module, compiled_estimator)
+@njit_cached(mission_module, *ESTIMATOR_SOURCES)
 def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust, buf, cols):
     """The recorder's sample, when due, into its buffer ``buf`` (``FlightRecorder.sample_arrays``' row).
 
@@ -251,7 +251,7 @@ def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust
     return True
 
 
-@njit_cached(mission_module, compiled_estimator, compiled_controller)
+@njit_cached(mission_module, *ESTIMATOR_SOURCES, compiled_controller)
 def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
@@ -289,7 +289,7 @@ def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
     return TICKED if ticked else -1
 
 
-@njit_cached(compiled_controller, compiled_estimator, mission_module, compiled_sensors, jit)
+@njit_cached(compiled_controller, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
         imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.
