@@ -51,7 +51,7 @@ from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status
 from sim.plan import FlightPlan
 from sim.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
-from sim.sensors import GpsFix, SensorConfig, SensorSuite
+from sim.sensors import SAMPLE_SLACK_S, GpsFix, SensorConfig, SensorSuite
 from sim.state import VehicleState
 from sim.summary import FlightSummary
 from sim.vehicle import Vehicle, VehicleParams, load_model
@@ -427,16 +427,10 @@ class _Flight:
                                        FLAG_WIND, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, physics_arrays, run)
         from core.jit import without_dispatch
         from sim.compiled.navigator import NI_REC, NavigatorKernel
-        from sim.compiled.sensors import CompiledBarometer, CompiledImu, CompiledMagnetometer, GpsQueue
 
         vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
         gps = self.sensors.gps
-        compiled_sensors = (CompiledImu(self.sensors.imu), CompiledMagnetometer(self.sensors.mag),
-                            CompiledBarometer(self.sensors.baro))
-        queue = GpsQueue(gps)
-        for fix in gps.pending:  # taken before the hand-over, still to be delivered
-            queue.push(fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s)
-        sensors_k = tuple(c.kernel for c in compiled_sensors) + (queue.kernel,)
+        sensors_k = self.sensors.records
         est_k = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt).kernel
         ctl_k = CompiledCascade.from_controller(self.controller).kernel
         physics = physics_arrays(vehicle)  # (self.vehicle keeps the model and data alive, too)
@@ -491,8 +485,7 @@ class _Flight:
         wind_pos = wind_buf.shape[0]
         log = self.log
         qpos, qvel = data.qpos, data.qvel
-        to_enu = self.enu.to_enu
-        eps = gps._EPS_S
+        eps = SAMPLE_SLACK_S
         t = data.time
         phase, have_imu = SENSE, False
         step = None  # run, after its first call without numba's type dispatch (the same types each time)
@@ -506,8 +499,7 @@ class _Flight:
                 t, phase, have_imu, wind_pos, reason = step(*args)
             navk.store()
             if reason == NEED_NOISE:
-                for sensor in compiled_sensors:
-                    sensor.draw_noise()
+                self.sensors.draw_noise()
                 continue
             if reason == NEED_WIND:
                 self._draw_wind(t, wind_buf)
@@ -522,15 +514,14 @@ class _Flight:
                 m = vehicle.measurands()
                 fix = gps.take(m)
                 if fix is not None:
-                    antenna = to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
+                    antenna = gps.queued_antenna_enu_m()
                     if log is not None:
                         self.gps_truth.append((t, m.gps_pos_enu_m, antenna))
                     if fix.arrival_s <= t + eps:
-                        # No latency: delivered at once, after the step's other sensors.
+                        # No latency: delivered at once, after the step's other sensors
+                        # (gps.deliver below takes it off the queue).
                         est_gps(est_k, fix.time_s, antenna, fix.vel_enu_m_s, t)
                         est_publish(est_k, est)
-                    else:
-                        queue.push(fix.arrival_s, fix.time_s, antenna, fix.vel_enu_m_s)
             # The fixes the compiled loop delivered up to now, for the recording.
             while (delivered := gps.deliver(t)) is not None:
                 if log is not None:

@@ -4,7 +4,14 @@ Each sensor turns the true values of one physics step (:class:`sim.state.Measura
 into a sample at its own rate, or ``None`` between samples. :class:`SensorSuite` runs all
 four from one seeded ``numpy.random.Generator`` (each sensor gets a child generator
 spawned from it, so switching one sensor off or to ideal does not change another's noise).
-No MuJoCo here: the models are plain numpy and can be tested on their own.
+No MuJoCo here: the models are plain numpy and numba and can be tested on their own.
+
+The per-sample models (IMU, magnetometer, barometer, the sampling schedule and the GPS
+delivery queue) are written once, as numba-compiled functions over named records
+(``IMU_DTYPE`` etc.); the classes hold the records and call those functions, and the
+compiled flight loop (:mod:`sim.compiled.loop`) calls the same functions on the same
+records. The GPS receiver's error model and its pyproj conversion stay in Python (5
+fixes a second).
 
 Error models (per axis, independent):
 
@@ -29,13 +36,15 @@ time) are marked as assumptions.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from planner.geodesy import LocalENU
-from sim.faults import FaultConfig, bias_steps_due, gps_offset_enu_m
+from sim.faults import FaultConfig, GpsJump, ImuBiasStep, gps_offset_enu_m
 from sim.state import Measurands
 
 # Unit conversions, exact by definition.
@@ -378,7 +387,265 @@ class SensorReadings:
     baro: BaroSample | None = None
 
 
-# -- noise processes -----------------------------------------------------------------
+# -- the one implementation: named records and the compiled functions over them -----
+#
+# Each sensor's state is one record (a structured numpy dtype, held as a 1-element
+# np.recarray): its schedule, its parameters, its state and its block of noise. The
+# functions below are compiled by numba and called both by the classes further down (in
+# a plain Python loop) and by the compiled flight loop (sim.compiled.loop), on the same
+# records; each also runs uncompiled (``fn.py_func``, NUMBA_DISABLE_JIT=1) to the same bits.
+#
+# The noise comes from the sensor's numpy Generator, drawn from Python in blocks of
+# several samples (a Generator passed to compiled code costs ~8 us per call): the same
+# stream, in the same order, as one draw per sample. A compiled caller checks
+# has_noise() before a sample is due and lets the Python side call draw_noise().
+
+SAMPLE_SLACK_S = 1e-9  # float slack so that 0.004 s steps land on 0.004 s sample times
+
+# Sampling at a fixed rate on the physics clock, starting at the first call.
+SCHEDULE_DTYPE = np.dtype([
+    ("period_s", "f8"),  # 1 / rate, s
+    ("t0_s", "f8"),  # time of the first sample, s (NaN before it)
+    ("count", "i8"),  # samples taken; the next is due at t0 + count * period
+    ("last_s", "f8"),  # time of the last sample, s (NaN before it)
+], align=True)
+
+# Normal draws per sample, in this order. IMU: accelerometer noise (3), gyro noise (3),
+# gyro bias walk (3), accelerometer bias walk (3); magnetometer: noise (3); barometer:
+# drift walk, noise.
+IMU_DRAWS, MAG_DRAWS, BARO_DRAWS = 12, 3, 2
+# Samples drawn ahead per block (about 4 s at the default rates).
+IMU_BLOCK, MAG_BLOCK, BARO_BLOCK = 1024, 256, 256
+# Injected IMU bias steps (sim.faults) an IMU holds at most.
+MAX_IMU_BIAS_STEPS = 16
+
+BIAS_STEP_DTYPE = np.dtype([
+    ("start_s", "f8"),
+    ("accel_m_s2", "f8", (3,)),  # body axes
+    ("gyro_rad_s", "f8", (3,)),
+], align=True)
+
+IMU_DTYPE = np.dtype([
+    ("schedule", SCHEDULE_DTYPE),
+    # parameters
+    ("gyro_noise_std_rad_s", "f8"),  # per sample
+    ("accel_noise_std_m_s2", "f8"),
+    ("gyro_bias_rw_rad_s_rts", "f8"),  # rad/s/sqrt(s)
+    ("accel_bias_rw_m_s2_rts", "f8"),  # m/s^2/sqrt(s)
+    ("bias_steps", BIAS_STEP_DTYPE, (MAX_IMU_BIAS_STEPS,)),  # sorted by start
+    ("n_bias_steps", "i8"),
+    # state
+    ("gyro_bias_rad_s", "f8", (3,)),  # the true biases now
+    ("accel_bias_m_s2", "f8", (3,)),
+    ("next_bias_step", "i8"),  # the first bias step not yet applied
+    ("noise_next", "i8"),  # row of the noise block the next sample uses
+    ("noise", "f8", (IMU_BLOCK, IMU_DRAWS)),
+], align=True)
+
+MAG_DTYPE = np.dtype([
+    ("schedule", SCHEDULE_DTYPE),
+    ("noise_std_tesla", "f8"),
+    ("noise_next", "i8"),
+    ("noise", "f8", (MAG_BLOCK, MAG_DRAWS)),
+], align=True)
+
+BARO_DTYPE = np.dtype([
+    ("schedule", SCHEDULE_DTYPE),
+    ("drift_rw_m_rts", "f8"),
+    ("noise_std_m", "f8"),
+    ("drift_m", "f8"),  # state: the drift now
+    ("noise_next", "i8"),
+    ("noise", "f8", (BARO_BLOCK, BARO_DRAWS)),
+], align=True)
+
+# A GPS fix taken and waiting for its delivery.
+FIX_DTYPE = np.dtype([
+    ("arrival_s", "f8"),  # delivery time, s
+    ("valid_s", "f8"),  # time of validity, s
+    ("antenna_enu_m", "f8", (3,)),  # the fix in ENU (through pyproj, as the estimator converts it)
+    ("vel_enu_m_s", "f8", (3,)),
+    ("lon_deg", "f8"),
+    ("lat_deg", "f8"),
+    ("h_m", "f8"),
+], align=True)
+GPS_QUEUE_CAPACITY = 64  # fixes in flight at once (one at the default rate and latency)
+
+# The receiver's schedule and its queue of fixes (a ring: row = count % capacity). The
+# receiver's error model stays in Python (Gps, 5 times a second, through pyproj).
+GPS_DTYPE = np.dtype([
+    ("schedule", SCHEDULE_DTYPE),
+    ("fixes", FIX_DTYPE, (GPS_QUEUE_CAPACITY,)),
+    ("tail", "i8"),  # fixes queued
+    ("head", "i8"),  # fixes delivered (gps_next)
+    ("handed_on", "i8"),  # fixes Gps.deliver has returned to Python callers (<= head)
+], align=True)
+
+
+@njit(cache=True)
+def schedule_is_due(sensor, time_s):
+    """Whether a sample is due at ``time_s`` (changes nothing).
+
+    Args:
+        sensor: any sensor's record array (a ``schedule`` field).
+        time_s: the physics time, s.
+    """
+    s = sensor[0].schedule
+    return math.isnan(s.t0_s) or time_s + SAMPLE_SLACK_S >= s.t0_s + s.count * s.period_s
+
+
+@njit(cache=True)
+def schedule_next_due_s(sensor):
+    """The time from which the next sample is due (:func:`schedule_is_due` within its
+    slack), s; -inf before the first sample."""
+    s = sensor[0].schedule
+    if math.isnan(s.t0_s):
+        return -math.inf
+    return s.t0_s + s.count * s.period_s - SAMPLE_SLACK_S
+
+
+@njit(cache=True)
+def schedule_take(sensor, time_s):
+    """Take a sample at ``time_s`` if one is due: dt since the previous sample, s (0 for
+    the first), or -1 if none is due."""
+    s = sensor[0].schedule
+    if math.isnan(s.t0_s):
+        s.t0_s = time_s
+    t0, period = s.t0_s, s.period_s
+    # From the count, not a running sum: no drift over long runs.
+    if time_s + SAMPLE_SLACK_S < t0 + s.count * period:
+        return -1.0
+    dt = 0.0 if math.isnan(s.last_s) else time_s - s.last_s
+    s.last_s = time_s
+    # Catch up on the grid when the physics step does not divide the period.
+    s.count = max(s.count + 1, int(math.floor((time_s + SAMPLE_SLACK_S - t0) / period)) + 1)
+    return dt
+
+
+@njit(cache=True)
+def has_noise(sensor):
+    """Whether a sensor's noise block holds another sample's draws."""
+    r = sensor[0]
+    return r.noise_next < r.noise.shape[0]
+
+
+@njit(cache=True)
+def _noise_row(r):
+    row = r.noise_next
+    if row >= r.noise.shape[0]:
+        raise RuntimeError("the sensor's noise block is used up (draw_noise)")
+    r.noise_next = row + 1
+    return r.noise[row]
+
+
+@njit(cache=True)
+def imu_sample(imu, time_s, specific_force, omega, accel_out, gyro_out):
+    """One IMU sample if due: ``y = x + b + n``, the biases walked and stepped first.
+
+    Args:
+        imu: the IMU's record array (``IMU_DTYPE``).
+        time_s: the physics time, s.
+        specific_force, omega: the true specific force (m/s^2) and angular rate (rad/s),
+            body axes, (3,).
+        accel_out, gyro_out: the sample, written if one is due, (3,).
+
+    Returns:
+        Whether a sample was taken.
+    """
+    dt = schedule_take(imu, time_s)
+    if dt < 0.0:
+        return False
+    r = imu[0]
+    w = _noise_row(r)
+    gb, ab = r.gyro_bias_rad_s, r.accel_bias_m_s2
+    if dt > 0.0:
+        sq = math.sqrt(dt)
+        kg = r.gyro_bias_rw_rad_s_rts * sq
+        ka = r.accel_bias_rw_m_s2_rts * sq
+        gb[0] += kg * w[6]
+        gb[1] += kg * w[7]
+        gb[2] += kg * w[8]
+        ab[0] += ka * w[9]
+        ab[1] += ka * w[10]
+        ab[2] += ka * w[11]
+    # The bias steps due now, summed, then added to the biases.
+    i = r.next_bias_step
+    if i < r.n_bias_steps and r.bias_steps[i].start_s <= time_s:
+        da = np.zeros(3)
+        dg = np.zeros(3)
+        while i < r.n_bias_steps and r.bias_steps[i].start_s <= time_s:
+            step = r.bias_steps[i]
+            for j in range(3):
+                da[j] += step.accel_m_s2[j]
+                dg[j] += step.gyro_rad_s[j]
+            i += 1
+        r.next_bias_step = i
+        for j in range(3):
+            ab[j] += da[j]
+            gb[j] += dg[j]
+    sa, sg = r.accel_noise_std_m_s2, r.gyro_noise_std_rad_s
+    accel_out[0] = (specific_force[0] + ab[0]) + sa * w[0]
+    accel_out[1] = (specific_force[1] + ab[1]) + sa * w[1]
+    accel_out[2] = (specific_force[2] + ab[2]) + sa * w[2]
+    gyro_out[0] = (omega[0] + gb[0]) + sg * w[3]
+    gyro_out[1] = (omega[1] + gb[1]) + sg * w[4]
+    gyro_out[2] = (omega[2] + gb[2]) + sg * w[5]
+    return True
+
+
+@njit(cache=True)
+def mag_sample(mag, time_s, mag_true, out):
+    """One magnetometer sample if due, ``y = x + n``: True and the sample (T, body axes,
+    (3,)) written to ``out``, else False."""
+    if schedule_take(mag, time_s) < 0.0:
+        return False
+    r = mag[0]
+    w = _noise_row(r)
+    std = r.noise_std_tesla
+    for i in range(3):
+        out[i] = mag_true[i] + std * w[i]
+    return True
+
+
+@njit(cache=True)
+def baro_sample(baro, time_s, height_m):
+    """One barometer sample if due: the height above home plus drift (walked first) and
+    white noise, m; NaN if none is due."""
+    dt = schedule_take(baro, time_s)
+    if dt < 0.0:
+        return math.nan
+    r = baro[0]
+    w = _noise_row(r)
+    r.drift_m += r.drift_rw_m_rts * math.sqrt(dt) * w[0]
+    return height_m + r.drift_m + r.noise_std_m * w[1]
+
+
+@njit(cache=True)
+def gps_pending_due(gps, time_s):
+    """Whether a queued fix is to be delivered at ``time_s`` (changes nothing)."""
+    r = gps[0]
+    return r.head < r.tail and r.fixes[r.head % GPS_QUEUE_CAPACITY].arrival_s <= time_s + SAMPLE_SLACK_S
+
+
+@njit(cache=True)
+def gps_next(gps, time_s):
+    """Deliver the next queued fix if it arrives by ``time_s``: its row in ``fixes``, or -1.
+    At most one per call (per physics step), in order of arrival."""
+    if not gps_pending_due(gps, time_s):
+        return -1
+    r = gps[0]
+    row = r.head % GPS_QUEUE_CAPACITY
+    r.head += 1
+    return row
+
+
+@njit(cache=True)
+def any_due(imu, mag, gps, baro, time_s):
+    """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``."""
+    return (schedule_is_due(imu, time_s) or schedule_is_due(mag, time_s) or schedule_is_due(gps, time_s)
+            or schedule_is_due(baro, time_s) or gps_pending_due(gps, time_s))
+
+
+# -- the classes: the readable API over the records ----------------------------------
 
 
 class GaussMarkov:
@@ -408,126 +675,162 @@ class GaussMarkov:
 
 
 class _Scheduled:
-    """Sampling at a fixed rate on the physics clock, starting at the first call."""
+    """A sensor's record (:attr:`rec`, a 1-element ``np.recarray`` of ``dtype``), sampled
+    at ``rate_hz`` on the physics clock from the first call."""
 
-    _EPS_S = 1e-9  # float slack so that 0.004 s steps land on 0.004 s sample times
+    def __init__(self, dtype: np.dtype, rate_hz: float, rng: np.random.Generator) -> None:
+        self.rec = np.zeros(1, dtype).view(np.recarray)
+        self.rng = rng
+        s = self.rec[0].schedule
+        s.period_s = 1.0 / rate_hz
+        s.t0_s = s.last_s = math.nan
 
-    def __init__(self, rate_hz: float) -> None:
-        self.period_s = 1.0 / rate_hz
-        self._t0_s: float | None = None
-        self._count = 0  # samples taken; the next is due at t0 + count * period
-        self._last_s: float | None = None
+    @property
+    def period_s(self) -> float:
+        """The sample period, s."""
+        return float(self.rec[0].schedule.period_s)
 
     def is_due(self, time_s: float) -> bool:
-        """Whether :meth:`_due` would take a sample at ``time_s`` (changes nothing)."""
-        return self._t0_s is None or time_s + self._EPS_S >= self._t0_s + self._count * self.period_s
+        """Whether a sample is due at ``time_s`` (changes nothing)."""
+        return schedule_is_due(self.rec, time_s)
 
     def next_due_s(self) -> float:
         """The time from which the next sample is due (``is_due`` within its slack), s;
         -inf before the first sample."""
-        if self._t0_s is None:
-            return -math.inf
-        return self._t0_s + self._count * self.period_s - self._EPS_S
-
-    def _due(self, time_s: float) -> float | None:
-        """Return dt since the previous sample (0 for the first) if a sample is due."""
-        if self._t0_s is None:
-            self._t0_s = time_s
-        # From the count, not a running sum: no drift over long runs.
-        if time_s + self._EPS_S < self._t0_s + self._count * self.period_s:
-            return None
-        dt = 0.0 if self._last_s is None else time_s - self._last_s
-        self._last_s = time_s
-        # Catch up on the grid when the physics step does not divide the period.
-        self._count = max(self._count + 1, math.floor((time_s + self._EPS_S - self._t0_s) / self.period_s) + 1)
-        return dt
+        return schedule_next_due_s(self.rec)
 
 
-class Imu(_Scheduled):
-    """Accelerometer and gyro with white noise, turn-on bias and bias random walk."""
+class _Noisy(_Scheduled):
+    """A sensor whose record holds a block of normal draws (``noise``, ``noise_next``)."""
 
-    def __init__(self, config: ImuConfig, rng: np.random.Generator) -> None:
-        super().__init__(config.rate_hz)
-        self.config = config
-        self._rng = rng
-        self.gyro_bias_rad_s = config.gyro_turn_on_bias_rad_s * rng.standard_normal(3)
-        self.accel_bias_m_s2 = config.accel_turn_on_bias_m_s2 * rng.standard_normal(3)
-        self._gyro_std = config.gyro_noise_std_rad_s
-        self._accel_std = config.accel_noise_std_m_s2
-        # Injected bias steps (sim.faults), sorted by start; empty: none.
-        self.bias_steps: list = []
+    def __init__(self, dtype: np.dtype, rate_hz: float, rng: np.random.Generator) -> None:
+        super().__init__(dtype, rate_hz, rng)
+        r = self.rec[0]
+        r.noise_next = r.noise.shape[0]  # empty: drawn before the first sample
+
+    def draw_noise(self) -> None:
+        """Draw the next block of noise from the generator, if the block is used up."""
+        r = self.rec[0]
+        if r.noise_next == r.noise.shape[0]:
+            r.noise[:] = self.rng.standard_normal(r.noise.shape)
+            r.noise_next = 0
+
+
+class Imu(_Noisy):
+    """Accelerometer and gyro with white noise, turn-on bias and bias random walk.
+
+    Args:
+        config: the error model and rate.
+        rng: generator for the draws (the turn-on biases are drawn here).
+        bias_steps: injected bias steps (:mod:`sim.faults`), at most ``MAX_IMU_BIAS_STEPS``.
+    """
+
+    def __init__(self, config: ImuConfig, rng: np.random.Generator, bias_steps: Sequence[ImuBiasStep] = ()) -> None:
+        super().__init__(IMU_DTYPE, config.rate_hz, rng)
+        self.config = c = config
+        if len(bias_steps) > MAX_IMU_BIAS_STEPS:
+            raise ValueError(f"at most {MAX_IMU_BIAS_STEPS} IMU bias steps, got {len(bias_steps)}")
+        r = self.rec[0]
+        r.gyro_bias_rad_s = c.gyro_turn_on_bias_rad_s * rng.standard_normal(3)
+        r.accel_bias_m_s2 = c.accel_turn_on_bias_m_s2 * rng.standard_normal(3)
+        r.gyro_noise_std_rad_s = c.gyro_noise_std_rad_s
+        r.accel_noise_std_m_s2 = c.accel_noise_std_m_s2
+        r.gyro_bias_rw_rad_s_rts = c.gyro_bias_random_walk_rad_s_rts
+        r.accel_bias_rw_m_s2_rts = c.accel_bias_random_walk_m_s2_rts
+        for i, step in enumerate(sorted(bias_steps, key=lambda s: s.start_s)):
+            r.bias_steps[i] = (step.start_s, step.accel_m_s2, step.gyro_rad_s)
+        r.n_bias_steps = len(bias_steps)
+
+    @property
+    def gyro_bias_rad_s(self) -> NDArray:
+        """The true gyro bias now, rad/s, (3,)."""
+        return self.rec[0].gyro_bias_rad_s.copy()
+
+    @property
+    def accel_bias_m_s2(self) -> NDArray:
+        """The true accelerometer bias now, m/s^2, (3,)."""
+        return self.rec[0].accel_bias_m_s2.copy()
+
+    @property
+    def bias_steps_left(self) -> int:
+        """The injected bias steps not yet applied."""
+        r = self.rec[0]
+        return int(r.n_bias_steps - r.next_bias_step)
 
     def sample(self, m: Measurands) -> ImuSample | None:
         """An IMU sample if one is due at ``m.time_s``, else None."""
-        dt = self._due(m.time_s)
-        if dt is None:
+        self.draw_noise()
+        accel, gyro = np.empty(3), np.empty(3)
+        if not imu_sample(self.rec, m.time_s, m.specific_force_body_m_s2, m.omega_body_rad_s, accel, gyro):
             return None
-        c, rng = self.config, self._rng
-        # The same draws and operations as on arrays, on Python floats: at 250 Hz numpy's
-        # per-call cost on 3-vectors would be most of this method's time.
-        a0, a1, a2, g0, g1, g2, wg0, wg1, wg2, wa0, wa1, wa2 = rng.standard_normal(12).tolist()
-        if dt > 0.0:
-            sq = math.sqrt(dt)
-            kg = c.gyro_bias_random_walk_rad_s_rts * sq
-            ka = c.accel_bias_random_walk_m_s2_rts * sq
-            x, y, z = self.gyro_bias_rad_s.tolist()
-            self.gyro_bias_rad_s = np.array([x + kg * wg0, y + kg * wg1, z + kg * wg2])
-            x, y, z = self.accel_bias_m_s2.tolist()
-            self.accel_bias_m_s2 = np.array([x + ka * wa0, y + ka * wa1, z + ka * wa2])
-        if self.bias_steps:
-            step = bias_steps_due(self.bias_steps, m.time_s)
-            if step is not None:
-                self.accel_bias_m_s2 = self.accel_bias_m_s2 + step[0]
-                self.gyro_bias_rad_s = self.gyro_bias_rad_s + step[1]
-        sa, sg = self._accel_std, self._gyro_std
-        f = (m.specific_force_body_m_s2 + self.accel_bias_m_s2).tolist()
-        om = (m.omega_body_rad_s + self.gyro_bias_rad_s).tolist()
-        return ImuSample(
-            m.time_s,
-            np.array([f[0] + sa * a0, f[1] + sa * a1, f[2] + sa * a2]),
-            np.array([om[0] + sg * g0, om[1] + sg * g1, om[2] + sg * g2]),
-        )
+        return ImuSample(m.time_s, accel, gyro)
 
 
-class Magnetometer(_Scheduled):
+class Magnetometer(_Noisy):
     """Three-axis magnetometer with white noise."""
 
     def __init__(self, config: MagConfig, rng: np.random.Generator) -> None:
-        super().__init__(config.rate_hz)
+        super().__init__(MAG_DTYPE, config.rate_hz, rng)
         self.config = config
-        self._rng = rng
+        self.rec[0].noise_std_tesla = config.noise_std_tesla
 
     def sample(self, m: Measurands) -> MagSample | None:
         """A magnetometer sample if one is due, else None."""
-        if self._due(m.time_s) is None:
-            return None
-        return MagSample(m.time_s, m.mag_body_tesla + self.config.noise_std_tesla * self._rng.standard_normal(3))
+        self.draw_noise()
+        out = np.empty(3)
+        return MagSample(m.time_s, out) if mag_sample(self.rec, m.time_s, m.mag_body_tesla, out) else None
+
+
+class Barometer(_Noisy):
+    """Barometric altimeter: height above home + random-walk drift + white noise."""
+
+    def __init__(self, config: BaroConfig, rng: np.random.Generator) -> None:
+        super().__init__(BARO_DTYPE, config.rate_hz, rng)
+        self.config = config
+        r = self.rec[0]
+        r.drift_rw_m_rts = config.drift_rw_m_rts
+        r.noise_std_m = config.noise_std_m
+        # Zero at power-on: an autopilot references the barometer to its boot altitude.
+        r.drift_m = 0.0
+
+    @property
+    def drift_m(self) -> float:
+        """The drift now, m."""
+        return float(self.rec[0].drift_m)
+
+    def sample(self, m: Measurands) -> BaroSample | None:
+        """A barometer sample if one is due, else None."""
+        self.draw_noise()
+        alt = baro_sample(self.rec, m.time_s, m.height_enu_m)
+        return None if math.isnan(alt) else BaroSample(m.time_s, alt)
 
 
 class Gps(_Scheduled):
     """GNSS receiver: Gauss-Markov + white position error, velocity noise, latency, outage.
+
+    The fixes taken wait in the record's queue (``GPS_DTYPE``) for their delivery: by
+    :meth:`deliver` here, or by :func:`gps_next` in the compiled loop on the same record
+    (then :meth:`deliver` returns them afterwards, for the recording).
 
     Args:
         config: error model and timing.
         enu: the local frame of the world (origin at the home point), for the output in
             longitude, latitude and height.
         rng: generator for the draws.
+        jumps: injected jumps (:class:`sim.faults.GpsJump`); empty: none.
     """
 
-    def __init__(self, config: GpsConfig, enu: LocalENU, rng: np.random.Generator) -> None:
-        super().__init__(config.rate_hz)
-        self.config = config
+    def __init__(self, config: GpsConfig, enu: LocalENU, rng: np.random.Generator,
+                 jumps: Sequence[GpsJump] = ()) -> None:
+        super().__init__(GPS_DTYPE, config.rate_hz, rng)
+        self.config = c = config
         self.enu = enu
-        self._rng = rng
-        c = config
         gm_std = np.array([c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m])
         self._gm = GaussMarkov(gm_std, c.pos_gm_tau_s, rng)
         self._white_std = np.array([c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m])
         self._vel_std = np.array([c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s])
-        self._pending: list[tuple[GpsFix, NDArray]] = []
         self.last_error_enu_m = np.zeros(3)
-        # Injected jumps (sim.faults.GpsJump); empty: none.
-        self.jumps: tuple = ()
+        self.jumps = tuple(jumps)
 
     def measure(self, m: Measurands) -> tuple[GpsFix, NDArray] | None:
         """Take a fix now if one is due (before latency and outage), with its ENU error.
@@ -536,14 +839,14 @@ class Gps(_Scheduled):
             ``(fix, pos_error_enu_m)`` or None; the error is what the test of the
             noise statistics and the estimator's evaluation look at.
         """
-        dt = self._due(m.time_s)
-        if dt is None:
+        dt = schedule_take(self.rec, m.time_s)
+        if dt < 0.0:
             return None
         # The error processes run through an outage: the receiver keeps tracking what it
         # can, and its error on reacquisition is not reset.
         slow = self._gm.step(dt) if dt > 0.0 else self._gm.value
-        err = slow + self._white_std * self._rng.standard_normal(3)
-        vel = m.gps_vel_enu_m_s + self._vel_std * self._rng.standard_normal(3)
+        err = slow + self._white_std * self.rng.standard_normal(3)
+        vel = m.gps_vel_enu_m_s + self._vel_std * self.rng.standard_normal(3)
         if self.jumps:
             offset = gps_offset_enu_m(self.jumps, m.time_s)
             if offset is not None:
@@ -562,52 +865,54 @@ class Gps(_Scheduled):
 
     def pending_due(self, time_s: float) -> bool:
         """Whether a fix taken earlier is to be delivered at ``time_s``."""
-        return bool(self._pending) and self._pending[0][0].arrival_s <= time_s + self._EPS_S
+        return gps_pending_due(self.rec, time_s)
+
+    def _fix(self, n: int) -> GpsFix:
+        f = self.rec[0].fixes[n % GPS_QUEUE_CAPACITY]
+        return GpsFix(float(f.valid_s), float(f.arrival_s), float(f.lon_deg), float(f.lat_deg), float(f.h_m),
+                      f.vel_enu_m_s.copy())
 
     @property
     def pending(self) -> tuple[GpsFix, ...]:
         """The fixes taken and not yet delivered, in order of arrival."""
-        return tuple(fix for fix, _ in self._pending)
+        r = self.rec[0]
+        return tuple(self._fix(n) for n in range(r.head, r.tail))
+
+    def queued_antenna_enu_m(self) -> NDArray:
+        """The last fix queued, in ENU (as the estimator converts it), m, (3,)."""
+        r = self.rec[0]
+        return r.fixes[(r.tail - 1) % GPS_QUEUE_CAPACITY].antenna_enu_m.copy()
 
     def take(self, m: Measurands) -> GpsFix | None:
         """Take a fix if one is due and queue it for delivery, unless it falls in the
         outage: the fix queued, else None (the first half of :meth:`sample`)."""
         taken = self.measure(m)
-        if taken is not None and not self.config.in_outage(taken[0].time_s):
-            self._pending.append(taken)
-            return taken[0]
-        return None
+        if taken is None or self.config.in_outage(taken[0].time_s):
+            return None
+        fix = taken[0]
+        r = self.rec[0]
+        if r.tail - r.handed_on == GPS_QUEUE_CAPACITY:
+            raise RuntimeError(f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight")
+        r.fixes[r.tail % GPS_QUEUE_CAPACITY] = (
+            fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s,
+            fix.lon_deg, fix.lat_deg, fix.h_m)
+        r.tail += 1
+        return fix
 
     def deliver(self, time_s: float) -> GpsFix | None:
-        """The queued fix to be delivered at ``time_s``, if any (the second half of :meth:`sample`)."""
-        if self._pending and self._pending[0][0].arrival_s <= time_s + self._EPS_S:
-            return self._pending.pop(0)[0]
-        return None
+        """The next fix delivered by ``time_s``, if any (the second half of :meth:`sample`):
+        first one that :func:`gps_next` delivered from compiled code since the last call,
+        else the next arriving now."""
+        r = self.rec[0]
+        if r.handed_on == r.head and gps_next(self.rec, time_s) < 0:
+            return None
+        r.handed_on += 1
+        return self._fix(r.handed_on - 1)
 
     def sample(self, m: Measurands) -> GpsFix | None:
         """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
         self.take(m)
         return self.deliver(m.time_s)
-
-
-class Barometer(_Scheduled):
-    """Barometric altimeter: height above home + random-walk drift + white noise."""
-
-    def __init__(self, config: BaroConfig, rng: np.random.Generator) -> None:
-        super().__init__(config.rate_hz)
-        self.config = config
-        self._rng = rng
-        # Zero at power-on: an autopilot references the barometer to its boot altitude.
-        self.drift_m = 0.0
-
-    def sample(self, m: Measurands) -> BaroSample | None:
-        """A barometer sample if one is due, else None."""
-        dt = self._due(m.time_s)
-        if dt is None:
-            return None
-        w = self._rng.standard_normal(2)
-        self.drift_m += self.config.drift_rw_m_rts * math.sqrt(dt) * w[0]
-        return BaroSample(m.time_s, m.height_enu_m + self.drift_m + self.config.noise_std_m * w[1])
 
 
 class SensorSuite:
@@ -632,14 +937,23 @@ class SensorSuite:
                     f"sensor rate {name}.rate_hz = {rate} exceeds the physics rate {1.0 / timestep_s:g} Hz"
                 )
         self.config = config
+        faults = faults or FaultConfig()
         rng_imu, rng_mag, rng_gps, rng_baro = rng.spawn(4)
-        self.imu = Imu(config.imu, rng_imu)
+        self.imu = Imu(config.imu, rng_imu, faults.imu_bias_steps)
         self.mag = Magnetometer(config.mag, rng_mag)
-        self.gps = Gps(config.gps, enu, rng_gps)
+        self.gps = Gps(config.gps, enu, rng_gps, faults.gps_jumps)
         self.baro = Barometer(config.baro, rng_baro)
-        if faults is not None:
-            self.gps.jumps = tuple(faults.gps_jumps)
-            self.imu.bias_steps = sorted(faults.imu_bias_steps, key=lambda s: s.start_s)
+
+    @property
+    def records(self) -> tuple[np.recarray, np.recarray, np.recarray, np.recarray]:
+        """The sensors' records, for compiled code: IMU, magnetometer, barometer, GPS."""
+        return self.imu.rec, self.mag.rec, self.baro.rec, self.gps.rec
+
+    def draw_noise(self) -> None:
+        """Draw the next block of noise of each sensor whose block is used up."""
+        self.imu.draw_noise()
+        self.mag.draw_noise()
+        self.baro.draw_noise()
 
     def any_due(self, time_s: float) -> bool:
         """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``.
@@ -647,8 +961,7 @@ class SensorSuite:
         When not, :meth:`update` would return empty readings and change no state: the
         flight loop then skips it, and the measurands (half the physics steps at the
         default rates)."""
-        return (self.imu.is_due(time_s) or self.mag.is_due(time_s) or self.gps.is_due(time_s)
-                or self.baro.is_due(time_s) or self.gps.pending_due(time_s))
+        return any_due(self.imu.rec, self.mag.rec, self.gps.rec, self.baro.rec, time_s)
 
     def update(self, m: Measurands) -> SensorReadings:
         """Sample every sensor that is due at ``m.time_s``."""

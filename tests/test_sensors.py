@@ -7,7 +7,11 @@ import numpy as np
 import pytest
 
 from planner.geodesy import LocalENU
+from sim.faults import ImuBiasStep
 from sim.sensors import (
+    GPS_QUEUE_CAPACITY,
+    IMU_BLOCK,
+    MAX_IMU_BIAS_STEPS,
     Barometer,
     BaroConfig,
     Gps,
@@ -18,6 +22,7 @@ from sim.sensors import (
     Magnetometer,
     SensorConfig,
     SensorSuite,
+    gps_next,
 )
 from sim.state import Measurands
 from sim.vehicle import Vehicle
@@ -160,3 +165,74 @@ def test_noise_free_gps_fix_converted_back_to_enu_equals_the_truth_within_1_mm()
         m = Measurands(k / 5.0, TRUE_F, TRUE_W, TRUE_B, np.array(p), TRUE_VEL, p[2])
         f, _ = gps.measure(m)
         assert np.linalg.norm(ENU.to_enu(f.lon_deg, f.lat_deg, f.h_m) - np.array(p)) < 1e-3
+
+
+def test_imu_samples_follow_the_error_model_on_the_generators_stream():
+    """The IMU's noise is drawn in blocks; the samples are those of the error model with
+    one draw of 12 normals per sample from the same generator (accelerometer noise, gyro
+    noise, gyro and accelerometer bias walks), after the turn-on biases (gyro, then
+    accelerometer). Bias steps (faults) add from their start on, summed when due together."""
+    c = ImuConfig()
+    steps = [ImuBiasStep(0.4, (0.5, 0.0, -0.2)), ImuBiasStep(0.4, (0.1, 0.0, 0.0), (0.0, 0.0, 0.02)),
+             ImuBiasStep(0.2, gyro_rad_s=(0.01, 0.0, 0.0))]
+    imu = Imu(c, np.random.default_rng(9), steps)
+    rng = np.random.default_rng(9)
+    gyro_bias = c.gyro_turn_on_bias_rad_s * rng.standard_normal(3)
+    accel_bias = c.accel_turn_on_bias_m_s2 * rng.standard_normal(3)
+    dt = 1.0 / c.rate_hz
+    n = 3 * IMU_BLOCK  # several blocks
+    for k in range(n):
+        t = k * dt
+        s = imu.sample(_m(t))
+        w = rng.standard_normal(12)
+        if k > 0:
+            gyro_bias = gyro_bias + c.gyro_bias_random_walk_rad_s_rts * math.sqrt(dt) * w[6:9]
+            accel_bias = accel_bias + c.accel_bias_random_walk_m_s2_rts * math.sqrt(dt) * w[9:12]
+        for step in steps:
+            if t - dt < step.start_s <= t:
+                accel_bias = accel_bias + step.accel_m_s2
+                gyro_bias = gyro_bias + step.gyro_rad_s
+        # Tolerance: rounding of the sums' order only (the values are ~10 m/s^2, ~0.2 rad/s).
+        np.testing.assert_allclose(s.accel_body_m_s2, TRUE_F + accel_bias + c.accel_noise_std_m_s2 * w[0:3],
+                                   rtol=0, atol=1e-13)
+        np.testing.assert_allclose(s.gyro_body_rad_s, TRUE_W + gyro_bias + c.gyro_noise_std_rad_s * w[3:6],
+                                   rtol=0, atol=1e-14)
+    np.testing.assert_allclose(imu.accel_bias_m_s2, accel_bias, rtol=0, atol=1e-13)
+    assert imu.bias_steps_left == 0
+    with pytest.raises(ValueError, match="at most"):
+        Imu(c, np.random.default_rng(0), [ImuBiasStep(1.0)] * (MAX_IMU_BIAS_STEPS + 1))
+
+
+def test_gps_fixes_arrive_after_the_latency_in_order_and_none_in_the_outage():
+    """At 10 Hz with a 0.25 s latency (2.5 periods: two or three fixes in flight) and an
+    outage over [1, 1.5) s, on a 500 Hz physics clock: each fix is delivered at the first
+    step at or after time of validity + latency, in order; the ones valid in the outage
+    never; the queue holds them across the hand-over to compiled code (gps_next)."""
+    c = replace(GpsConfig.ideal(rate_hz=10.0, latency_s=0.25), outage_start_s=1.0, outage_end_s=1.5)
+    gps = Gps(c, ENU, np.random.default_rng(0))
+    dt = 0.002
+    delivered = []
+    for k in range(int(3.0 / dt)):
+        t = k * dt
+        gps.take(_m(t))
+        assert len(gps.pending) <= 3
+        if k % 2:  # every other step the compiled loop delivers (gps_next), Python hands on after
+            if gps_next(gps.rec, t) >= 0:
+                assert gps.pending_due(t) is False
+        while (fix := gps.deliver(t)) is not None:
+            delivered.append((t, fix))
+    valid = [round(f.time_s, 9) for _, f in delivered]
+    expected = [round(0.1 * i, 9) for i in range(28) if not 1.0 <= round(0.1 * i, 9) < 1.5]  # taken by 2.75 s
+    assert valid == expected
+    for t, f in delivered:
+        assert f.arrival_s == pytest.approx(f.time_s + 0.25, abs=1e-12)
+        assert f.arrival_s - 1e-9 <= t < f.arrival_s + dt  # the first step at or after the arrival
+        np.testing.assert_allclose(ENU.to_enu(f.lon_deg, f.lat_deg, f.h_m), TRUE_POS, atol=1e-6)
+
+
+def test_the_gps_queue_refuses_more_fixes_in_flight_than_it_holds():
+    gps = Gps(GpsConfig.ideal(rate_hz=10.0, latency_s=100.0), ENU, np.random.default_rng(0))
+    for k in range(GPS_QUEUE_CAPACITY):
+        assert gps.take(_m(0.1 * k)) is not None
+    with pytest.raises(RuntimeError, match="in flight"):
+        gps.take(_m(0.1 * GPS_QUEUE_CAPACITY))

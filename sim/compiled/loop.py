@@ -7,8 +7,8 @@ fix to take, 5 times a second by default; a motor fault; a navigator tick in whi
 mission may change, :mod:`sim.compiled.navigator`), or until the noise or wind drawn ahead
 runs out. Per step:
 
-* sensing (:func:`sense_step`): :func:`sim.compiled.sensors.imu_sample`,
-  ``mag_sample``, ``baro_sample`` (:mod:`sim.sensors`), the GPS fix arriving, and
+* sensing (:func:`sense_step`): :func:`sim.sensors.imu_sample`,
+  ``mag_sample``, ``baro_sample``, the GPS fix arriving (``gps_next``), and
   :mod:`sim.compiled.estimator` fed in ``NavigationEstimator.update``'s order;
 * the navigator's quiet tick and the recorder's sample when due
   (:func:`sim.compiled.navigator.nav_and_record`);
@@ -43,12 +43,11 @@ from numba import njit
 import controllers.compiled as compiled_controller
 import sim.compiled.estimator as compiled_estimator
 import sim.compiled.navigator as compiled_navigator
-import sim.compiled.sensors as compiled_sensors
+import sim.sensors as compiled_sensors
 from controllers.compiled import cascade_reset, cascade_update_thrust
 from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.compiled.navigator import V_WIND, nav_and_record
-from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
-                                  mag_sample, schedule_is_due)
+from sim.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
 from core import jit
 from core.jit import call_c2, njit_cached
 
@@ -177,8 +176,8 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
         fused = True
     row = gps_next(gps, time_s)  # at most one fix per step, as the receiver delivers them
     if row >= 0:
-        fix = gps[0][row]
-        est_gps(estimator, fix[FIX_VALID], fix[FIX_POS:FIX_POS + 3], fix[FIX_VEL:FIX_VEL + 3], time_s)
+        fix = gps[0].fixes[row]
+        est_gps(estimator, fix.valid_s, fix.antenna_enu_m, fix.vel_enu_m_s, time_s)
         fused = True
     if fused:
         est_publish(estimator, est)
@@ -189,9 +188,9 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
 def noise_short(time_s, sensors):
     """Whether a sensor due at ``time_s`` has used up its block of noise."""
     imu, mag, baro, _ = sensors
-    return ((not has_noise(imu) and schedule_is_due(imu[0], time_s))
-            or (not has_noise(mag) and schedule_is_due(mag[0], time_s))
-            or (not has_noise(baro) and schedule_is_due(baro[0], time_s)))
+    return ((not has_noise(imu) and schedule_is_due(imu, time_s))
+            or (not has_noise(mag) and schedule_is_due(mag, time_s))
+            or (not has_noise(baro) and schedule_is_due(baro, time_s)))
 
 
 @njit_cached(compiled_controller, compiled_estimator, compiled_navigator, compiled_sensors, jit)
@@ -217,7 +216,8 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         until_s: the time from which the Python side has work, s.
         time_s: the simulated time (``MjData.time``), s.
         phys: :attr:`PhysicsArrays.kernel`.
-        sensors: the compiled IMU's, magnetometer's, barometer's and GPS queue's kernels.
+        sensors: the IMU's, magnetometer's, barometer's and GPS receiver's records
+            (:attr:`sim.sensors.SensorSuite.records`).
         estimator, controller: the compiled estimator's and controller's kernels.
         navigator: :attr:`sim.compiled.navigator.NavigatorKernel.kernel` (the quiet
             navigator ticks and the recorder's samples; its wind row is written).
