@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -19,8 +20,10 @@ from controllers.attitude import yaw_of_quat
 from controllers.cascade import CascadeController, Setpoint
 from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe
-
-vehicle_module = pytest.importorskip("sim.vehicle", reason="the vehicle (issue 3) is not there yet")
+from planner.geodesy import LocalENU
+from sim.estimator import NavigationEstimator
+from sim.sensors import SensorConfig, SensorSuite
+from sim.vehicle import Vehicle
 
 HOVER_M = np.array([0.0, 0.0, 2.0])
 
@@ -73,7 +76,7 @@ def step_metrics(time_s: np.ndarray, y: np.ndarray, y0: float, y1: float, t0_s: 
 
 
 def new_vehicle():
-    v = vehicle_module.Vehicle()
+    v = Vehicle()
     return v, Airframe.from_params(v.params)
 
 
@@ -129,16 +132,12 @@ def fly_on_estimate(setpoint, duration_s: float, *, seed: int = 7, ideal_sensors
     The controller starts once the estimator has aligned (1 s on the ground); the
     simulated sensors are the defaults of ``sim.sensors`` (or ideal ones).
     """
-    sensors_module = pytest.importorskip("sim.sensors", reason="the sensors (issue 3) are not there yet")
-    estimator_module = pytest.importorskip("sim.estimator", reason="the estimator (issue 3) is not there yet")
-    from planner.geodesy import LocalENU
-
     v, airframe = new_vehicle()
     v.reset()  # landed at the home point, at rest on its feet
     enu = LocalENU(114.3194, 34.8249, 0.0)  # Kaifeng, the paper's home point
-    config = sensors_module.SensorConfig.ideal() if ideal_sensors else sensors_module.SensorConfig()
-    sensors = sensors_module.SensorSuite(config, enu, np.random.default_rng(seed), v.params.timestep_s)
-    estimator = estimator_module.NavigationEstimator.for_vehicle(v.params, enu)
+    config = SensorConfig.ideal() if ideal_sensors else SensorConfig()
+    sensors = SensorSuite(config, enu, np.random.default_rng(seed), v.params.timestep_s)
+    estimator = NavigationEstimator.for_vehicle(v.params, enu)
     controller = CascadeController(airframe)
     n = int(round(duration_s / v.params.timestep_s))
     rec = _Recorder(n)
@@ -183,7 +182,7 @@ def test_hover_30_s_on_truth_within_5_cm():
     f = fly_on_truth(Setpoint(HOVER_M), 38.0, landed=True)
     hover = f.after(8.0)
     error = np.linalg.norm(f.pos_enu_m[hover] - HOVER_M, axis=1)
-    assert error.max() < 0.05  # measured: 2.9 mm
+    assert error.max() < 0.006  # measured: 2.87 mm (the take-off's tail), bound 2x
     assert np.all(f.thrust_n >= 0.0)
 
 
@@ -192,8 +191,9 @@ def test_hover_30_s_on_the_estimate_stays_within_the_gps_error():
     hover = f.after(8.0)
     # The controller holds its estimate on the setpoint ...
     est_error = f.est_pos_enu_m[hover] - HOVER_M
-    assert np.sqrt(np.mean(est_error**2, axis=0)).max() < 0.10  # measured: 2-4 cm per axis
-    assert np.abs(est_error).max() < 0.30  # measured: 10 cm
+    # Seeded noise: measured 3.8, 2.7, 2.2 cm RMS and 10.2 cm at worst; bounds 1.5x.
+    assert np.sqrt(np.mean(est_error**2, axis=0)).max() < 0.06
+    assert np.abs(est_error).max() < 0.15
     # ... so the truth is off by the estimate's error, the GPS error filtered: per axis
     # no larger (RMS) than the receiver's own error over the same 30 s (metres, for a
     # u-blox M8N); vertically the barometer makes it far smaller.
@@ -206,16 +206,27 @@ def test_hover_30_s_on_the_estimate_stays_within_the_gps_error():
 # -- steps ---------------------------------------------------------------------------------------
 
 
+# Measured (overshoot, settling s, largest excursion of the other axes m) of each step, and
+# the bounds: overshoot 0.5 points (the requirement is 10 %), settling 0.3 s above the
+# measured (the requirement is 4 s; the 2 % band's crossing moves in steps of the
+# response's slow tail), the other axes 1.5x.
+STEP_BOUNDS = {
+    "east 5 m": (0.005, 2.5, 0.08),  # measured: 0.10 %, 2.20 s, 5.3 cm of height
+    "climb 2 m": (0.005, 2.65, 1e-6),  # measured: 0.0 %, 2.35 s, 1e-15 m (nothing pushes sideways)
+}
+
+
 @pytest.mark.parametrize("name", list(STEPS))
 def test_step_overshoots_less_than_10_percent_and_settles_within_4_s(name):
     m = metrics_of(name, separation=True)
-    assert m.overshoot < 0.10  # measured: 0.1 % (east 5 m), 0.0 % (climb 2 m)
-    assert m.settling_s < 4.0  # measured: 2.2 s, 2.4 s
+    max_overshoot, max_settling_s, max_others_m = STEP_BOUNDS[name]
+    assert m.overshoot < max_overshoot
+    assert m.settling_s < max_settling_s
     # The other axes stay put: altitude during the horizontal step, position in the climb.
     target, axis = STEPS[name]
     f = step_flight(name, True)
     others = [i for i in range(3) if i != axis]
-    assert np.abs(f.pos_enu_m[:, others] - HOVER_M[others]).max() < 0.10  # measured: 5 cm of height
+    assert np.abs(f.pos_enu_m[:, others] - HOVER_M[others]).max() < max_others_m
 
 
 @pytest.mark.parametrize("name", list(STEPS))
@@ -224,7 +235,8 @@ def test_switching_integral_separation_off_increases_the_overshoot(name):
     # Without separation the position integrator accumulates the whole transit's error
     # (the saturation-aware anti-windup alone does not stop it: nothing saturates
     # downstream for most of the transit).
-    assert off.overshoot > on.overshoot + 0.02  # measured: 3.8 % vs 0.1 %, 3.9 % vs 0.0 %
+    # Measured: 3.84 % vs 0.10 % (east), 3.87 % vs 0.0 % (climb).
+    assert off.overshoot > 0.03 and off.overshoot > on.overshoot + 0.03
     assert off.settling_s > 4.0  # outside the 2 % band at the end of the 7 s record
 
 
@@ -238,16 +250,19 @@ def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
     start = f.pos_enu_m[f.after(8.0)][0]
     for axis, y1 in ((0, 5.0), (2, 4.0)):
         m = step_metrics(f.time_s, f.pos_enu_m[:, axis], start[axis], y1, t0_s=8.0)
-        assert m.overshoot < 0.10 and m.settling_s < 4.0, (axis, m)  # measured: 1.0 %/1.7 s, 0.2 %/2.6 s
+        # Measured: 0.97 % and 1.66 s east, 0.19 % and 2.59 s up; bounds 2 % and 3 s (the
+        # requirement: 10 % and 4 s).
+        assert m.overshoot < 0.02 and m.settling_s < 3.0, (axis, m)
 
 
 def test_a_90_degree_yaw_step_settles_within_3_s():
     f = fly_on_truth(Setpoint(HOVER_M, yaw_rad=math.pi / 2), 5.0)
     yaw = np.array([yaw_of_quat(q) for q in f.quat_wxyz])
     m = step_metrics(f.time_s, yaw, 0.0, math.pi / 2)
-    assert m.settling_s < 3.0  # measured: 1.19 s
-    assert m.overshoot < 0.10  # measured: 0.01 %
-    assert np.abs(f.pos_enu_m - HOVER_M).max() < 0.05  # the position is held meanwhile (< 0.1 mm)
+    assert m.settling_s < 1.4  # measured: 1.192 s (the requirement: 3 s)
+    assert m.overshoot < 0.001  # measured: 0.012 %
+    # The position is held meanwhile: measured 1.3e-11 m (a yaw torque moves no rotor's thrust sum).
+    assert np.abs(f.pos_enu_m - HOVER_M).max() < 1e-6
 
 
 # -- wind ----------------------------------------------------------------------------------------
@@ -257,7 +272,7 @@ def test_constant_wind_the_integrators_remove_the_steady_state_error():
     wind = np.array([5.0, 0.0, 0.0])  # m/s, blowing towards the east
     f = fly_on_truth(Setpoint(HOVER_M), 30.0, wind_enu_m_s=wind)
     last = f.after(25.0)
-    assert np.abs(f.pos_enu_m[last] - HOVER_M).max() < 0.002  # measured: 0.24 mm (peak 4.7 cm at ~1 s)
+    assert np.abs(f.pos_enu_m[last] - HOVER_M).max() < 0.0005  # measured: 0.24 mm (peak 4.7 cm at ~1 s)
 
 
 def test_without_integrators_the_wind_leaves_the_offset_of_the_proportional_loops():
@@ -271,7 +286,7 @@ def test_without_integrators_the_wind_leaves_the_offset_of_the_proportional_loop
     g = load_gains()
     predicted = accel / (g.velocity.xy.kp * g.position.xy.kp)
     offset = f.pos_enu_m[f.after(12.0), 0].mean() - HOVER_M[0]
-    assert offset == pytest.approx(predicted, rel=0.05)  # ~0.106 m downwind
+    assert offset == pytest.approx(predicted, rel=0.01)  # measured 0.0680 m vs 0.0681 m: 0.14 %
 
 
 # -- the linear prediction ---------------------------------------------------------------------
@@ -281,7 +296,6 @@ def test_a_small_climb_agrees_with_python_controls_sampled_data_model():
     """A 0.1 m climb with separation off (so the loops are linear) against the discrete
     closed loop of python-control: the vertical PI-PI cascade at the position rate, the
     plant (first-order motor lag, double integrator) discretised with a zero-order hold."""
-    ct = pytest.importorskip("control")
     gains = load_gains().without_integral_separation()
     step_m = 0.1
     f = fly_on_truth(Setpoint(HOVER_M + [0.0, 0.0, step_m]), 6.0, gains=gains)
@@ -312,4 +326,6 @@ def test_a_small_climb_agrees_with_python_controls_sampled_data_model():
     t = np.arange(n) * Ts
     predicted = ct.forced_response(loop, t, np.full(n, step_m)).outputs
     simulated = f.pos_enu_m[np.round(t / p.timestep_s).astype(int), 2] - HOVER_M[2]
-    assert np.abs(simulated - predicted).max() < 0.01 * step_m  # measured: 0.09 mm
+    # Measured: 0.091 mm (MuJoCo's Euler steps and the 500 Hz physics under the 50 Hz
+    # loops, which the zero-order-hold model leaves out); bound 0.2 mm, 0.2 % of the step.
+    assert np.abs(simulated - predicted).max() < 2e-4

@@ -73,10 +73,13 @@ def _measurands(t: float):
     return replace(Vehicle().measurands(), time_s=t)
 
 
+PHYSICS_DT_S = Vehicle().params.timestep_s  # the model's
+
+
 def test_a_gps_jump_offsets_the_fixes_in_its_window_only():
     faults = FaultConfig(gps_jumps=(GpsJump(1.0, 2.0, (8.0, -6.0, 1.0)),))
-    suite = SensorSuite(SensorConfig.ideal(), LocalENU(114.3194, 34.8249, 0.0), np.random.default_rng(0), 0.002,
-                        faults)
+    suite = SensorSuite(SensorConfig.ideal(), LocalENU(114.3194, 34.8249, 0.0), np.random.default_rng(0),
+                        PHYSICS_DT_S, faults)
     for t, expected in ((0.6, (0, 0, 0)), (1.0, (8, -6, 1)), (1.8, (8, -6, 1)), (2.0, (0, 0, 0))):
         _, err = suite.gps.measure(_measurands(t))
         np.testing.assert_allclose(err, expected, atol=1e-9)
@@ -86,15 +89,17 @@ def test_the_gps_jump_shows_in_the_navigation_error(tmp_path):
     _, jumped = _run(tmp_path, SCENARIOS / "fault_gps_jump.yaml", "jump")
     text = (SCENARIOS / "fault_gps_jump.yaml").read_text()
     _, clean = _run(tmp_path, _write(tmp_path, text.replace("offset_m: [8, 6, 0]", "offset_m: [0, 0, 0]")), "clean")
-    # The estimator follows the jumped fixes: its horizontal error grows towards the 10 m.
-    assert jumped["nav_error_max_h_m"] > clean["nav_error_max_h_m"] + 1.5
-    assert jumped["nav_error_rms_h_m"] > 1.5 * clean["nav_error_rms_h_m"]
+    # The estimator follows the jumped fixes (10 m) part of the way in their 10 s: measured
+    # (seed 1) 5.93 m at worst against 3.65 m without the jump, 4.11 m RMS against 2.31 m;
+    # bounds 80 % of the measured increase and 1.6x (measured 1.78x).
+    assert jumped["nav_error_max_h_m"] > clean["nav_error_max_h_m"] + 1.8
+    assert jumped["nav_error_rms_h_m"] > 1.6 * clean["nav_error_rms_h_m"]
 
 
 def test_an_imu_bias_step_adds_to_the_samples_from_its_start():
     faults = FaultConfig(imu_bias_steps=(ImuBiasStep(0.5, (0.5, 0.0, -0.2), (0.0, 0.0, 0.02)),))
-    suite = SensorSuite(SensorConfig.ideal(), LocalENU(114.3194, 34.8249, 0.0), np.random.default_rng(0), 0.002,
-                        faults)
+    suite = SensorSuite(SensorConfig.ideal(), LocalENU(114.3194, 34.8249, 0.0), np.random.default_rng(0),
+                        PHYSICS_DT_S, faults)
     m0 = _measurands(0.0)
     before = suite.imu.sample(m0)
     assert before is not None
@@ -104,7 +109,7 @@ def test_an_imu_bias_step_adds_to_the_samples_from_its_start():
     np.testing.assert_allclose(f_after - m0.specific_force_body_m_s2, (0.5, 0.0, -0.2), atol=1e-12)
     gyro = after.gyro_body_rad_s
     np.testing.assert_allclose(gyro - m0.omega_body_rad_s, (0.0, 0.0, 0.02), atol=1e-12)
-    later = suite.imu.sample(_measurands(0.504))  # a step, not an impulse: it stays
+    later = suite.imu.sample(_measurands(0.5 + 1.0 / suite.config.imu.rate_hz))  # a step, not an impulse: it stays
     f_later = later.accel_body_m_s2
     np.testing.assert_allclose(f_later - m0.specific_force_body_m_s2, (0.5, 0.0, -0.2), atol=1e-12)
 

@@ -46,20 +46,36 @@ def test_mil_f_8785c_low_altitude_values_at_30_m_for_an_8_m_s_wind():
     assert length_v == pytest.approx(30.0)
 
 
+def _ar1_standard_errors(phi: float, n: int, lag: int) -> tuple[float, float]:
+    """Standard errors of the sample standard deviation (relative) and of the sample
+    autocorrelation at ``lag`` of ``n`` samples of a first-order autoregressive process
+    of coefficient ``phi`` (Bartlett's formulas for AR(1))."""
+    var_of_variance = 2.0 / n * (1.0 + phi * phi) / (1.0 - phi * phi)  # of s^2 / sigma^2
+    p2k = phi ** (2 * lag)
+    var_of_rho = ((1.0 + phi * phi) * (1.0 - p2k) / (1.0 - phi * phi) - 2.0 * lag * p2k) / n
+    return 0.5 * math.sqrt(var_of_variance), math.sqrt(var_of_rho)
+
+
 def test_turbulence_has_the_configured_deviation_and_correlation_time():
+    """Deviation and autocorrelation at one correlation time, within 4 standard errors of
+    their estimates (measured: the deviations 0.15-0.45 % off, 0.4-0.5 standard errors;
+    the autocorrelations 0.0001-0.0055 off exp(-1), at most 1.3 standard errors)."""
     # Exactly discretised, so a coarse step gives the same statistics: 0.5 s steps over
     # 10^5 s (~3,000 correlation times horizontally) keep the test fast.
     dt, n = 0.5, 200_000
+    airspeed = 10.0
     turb = Turbulence(sigma_h_m_s=1.5, sigma_v_m_s=0.8, length_h_m=150.0, length_v_m=30.0)
-    model = WindModel(WindConfig(turbulence=turb, airspeed_ref_m_s=10.0), np.random.default_rng(3), dt)
+    model = WindModel(WindConfig(turbulence=turb, airspeed_ref_m_s=airspeed), np.random.default_rng(3), dt)
     w = np.array([model.sample(k * dt) for k in range(n)])
     std = w.std(axis=0)
-    assert std == pytest.approx([1.5, 1.5, 0.8], rel=0.10)
-    for axis, tau_s in ((0, 15.0), (2, 3.0)):  # tau = L / V
+    for axis, sigma, length in ((0, 1.5, 150.0), (1, 1.5, 150.0), (2, 0.8, 30.0)):
+        tau_s = length / airspeed  # tau = L / V
         lag = int(round(tau_s / dt))
+        se_std, se_rho = _ar1_standard_errors(math.exp(-dt / tau_s), n, lag)
+        assert std[axis] == pytest.approx(sigma, rel=4.0 * se_std)  # se: 0.86 % (h), 0.39 % (v)
         x = w[:, axis] - w[:, axis].mean()
         rho = float(np.mean(x[:-lag] * x[lag:]) / np.var(x))
-        assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
+        assert rho == pytest.approx(math.exp(-1.0), abs=4.0 * se_rho)  # se: 0.0094 (h), 0.0042 (v)
 
 
 def test_the_same_seed_gives_the_same_wind():

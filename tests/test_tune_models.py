@@ -39,12 +39,19 @@ def _simulate(A, B, C, u):
     return np.array(out)
 
 
-def test_the_controller_airframe_and_the_model_give_unit_effectiveness(constants):
+def test_the_controller_airframe_and_the_model_give_unit_effectiveness(vehicle, constants):
     # J^-1 B A J: the controller's inertia scaling and allocation invert the model's
     # geometry exactly (both read from the compiled model).
     for axis in ("roll", "pitch", "yaw", "vertical"):
         assert constants.effectiveness[axis] == pytest.approx(1.0, abs=1e-12)
-    assert constants.motor_tau_s == 0.05 and constants.timestep_s == 0.002
+    # The plant's other constants are MuJoCo's: the actuators' first-order time constant
+    # (dyntype filterexact, dynprm[0]), the timestep, the gravity.
+    m = vehicle.model
+    assert np.all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
+    assert constants.motor_tau_s == pytest.approx(float(m.actuator_dynprm[0, 0]), rel=1e-15)
+    assert np.all(m.actuator_dynprm[:, 0] == m.actuator_dynprm[0, 0])
+    assert constants.timestep_s == m.opt.timestep
+    assert constants.gravity_m_s2 == pytest.approx(-float(m.opt.gravity[2]), rel=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -77,9 +84,9 @@ def test_the_physics_plant_matches_mujocos_finite_difference_linearisation(vehic
     fd = _simulate(A, (B @ b_ctrl)[:, None], np.eye(nx), u)
     for name, index in outputs:
         y, ref = ours[:, plant.outputs.index(name)], fd[:, index]
-        # FD with eps 1e-6 (centred) and the 2.5 mm CoM offset the hand model leaves out:
-        # agreement to 1e-4 of the peak (measured: 2e-9 to 3e-6).
-        assert np.abs(y - ref).max() <= 1e-4 * np.abs(ref).max(), name
+        # FD with eps 1e-6 (centred): measured 4e-9 of the peak, 1.0e-6 for the vertical
+        # position (the FD's error on the integral of gravity's step); bound 3e-6.
+        assert np.abs(y - ref).max() <= 3e-6 * np.abs(ref).max(), (name, np.abs(y - ref).max() / np.abs(ref).max())
 
 
 def test_the_pid_state_space_is_the_controllers_pid_in_its_linear_range():

@@ -19,33 +19,47 @@ def _hold(vehicle, thrust_n, duration_s):
         vehicle.step(thrust_n)
 
 
-def test_hover_thrust_per_rotor_is_a_quarter_of_the_weight(vehicle):
-    """m g / 4 on each rotor (mass from mj_getTotalmass) holds the vehicle: |a_z| < 0.1 % g.
+def test_the_vehicle_parameters_are_the_models():
+    """VehicleParams against MuJoCo's own arrays: the bodies' masses, gravity, the
+    actuators' control range and gear (thrust along body z per unit of control), the
+    motors' time constant (dynprm of the filterexact dynamics) and the timestep."""
+    vehicle = Vehicle()
+    m, p = vehicle.model, vehicle.params
+    assert p.mass_kg == pytest.approx(float(m.body_mass.sum()), rel=1e-14)
+    assert p.gravity_m_s2 == pytest.approx(-float(m.opt.gravity[2]), rel=1e-15)
+    max_thrust_n = m.actuator_ctrlrange[:, 1] * m.actuator_gear[:, 2]
+    assert p.thrust_to_weight == pytest.approx(max_thrust_n.sum() / (p.mass_kg * p.gravity_m_s2), rel=1e-12)
+    assert np.all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
+    assert p.motor_tau_s == float(m.actuator_dynprm[0, 0]) and p.timestep_s == m.opt.timestep
+    # The airframe class the issue asks for (requirements): about 1.5 kg, thrust-to-weight
+    # 2 to 2.5, a motor time constant of 30 to 50 ms.
+    assert 1.4 <= p.mass_kg <= 1.6
+    assert 2.0 <= p.thrust_to_weight <= 2.5
+    assert 0.03 <= p.motor_tau_s <= 0.05
 
-    A thrust error of 0.1 % would accelerate the vehicle at 0.001 g, moving it
-    1/2 (0.001 g) t^2 = 4.9 mm in 1 s; the vehicle must also not rotate (the centre of
-    mass lies on the rotors' thrust centroid).
+
+def test_hover_thrust_per_rotor_is_a_quarter_of_the_weight(vehicle):
+    """m g / 4 on each rotor (mass from mj_getTotalmass) holds the vehicle still.
+
+    Measured after 1 s: no displacement and no rotation at all (the centre of mass lies
+    on the rotors' thrust centroid, the thrust balances the weight to the last bit). The
+    1 um bound detects a thrust error of 2e-7 (1/2 (2e-7 g) t^2 = 1 um in 1 s).
     """
     p = vehicle.params
     hover = p.hover_thrust_per_rotor_n
     assert hover == pytest.approx(p.mass_kg * p.gravity_m_s2 / 4.0, rel=1e-12)
-    # The airframe class the issue asks for: about 1.5 kg, thrust-to-weight 2 to 2.5.
-    assert 1.4 <= p.mass_kg <= 1.6
-    assert 2.0 <= p.thrust_to_weight <= 2.5
 
     vehicle.reset((0.0, 0.0, 10.0), airborne=True)
     np.testing.assert_allclose(vehicle.rotor_thrust_n, hover, rtol=1e-12)
     t = 1.0
     _hold(vehicle, np.full(4, hover), t)
     s = vehicle.true_state()
-    tolerance_m = 0.5 * 1e-3 * p.gravity_m_s2 * t**2
+    tolerance_m = 1e-6
     assert abs(s.pos_enu_m[2] - 10.0) < tolerance_m
     assert np.linalg.norm(s.pos_enu_m[:2]) < tolerance_m
     assert np.linalg.norm(s.omega_body_rad_s) < 1e-9
-    # The IMU reads the thrust as +g of specific force along body z.
-    np.testing.assert_allclose(
-        vehicle.measurands().specific_force_body_m_s2, [0.0, 0.0, p.gravity_m_s2], atol=1e-3 * p.gravity_m_s2
-    )
+    # The IMU reads the thrust as +g of specific force along body z (measured: exactly).
+    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, [0.0, 0.0, p.gravity_m_s2], atol=1e-9)
 
 
 def test_free_fall_matches_half_g_t_squared():
@@ -53,7 +67,8 @@ def test_free_fall_matches_half_g_t_squared():
 
     MuJoCo's semi-implicit Euler gives exactly g dt^2 N (N + 1) / 2 after N steps, a
     relative excess of dt / t (0.2 % at 1 s with dt = 2 ms); velocity is exactly g t.
-    The accelerometer reads zero specific force in free fall.
+    The accelerometer reads zero specific force in free fall. Measured: the sum's formula
+    to 5e-15 and g t to 1e-14 (rounding; bounds 1e-12).
     """
     vehicle = Vehicle(drag_enabled=False)
     p = vehicle.params
@@ -64,8 +79,9 @@ def test_free_fall_matches_half_g_t_squared():
     drop = 50.0 - s.pos_enu_m[2]
     assert s.time_s == pytest.approx(t, abs=1e-9)
     assert abs(drop - 0.5 * g * t**2) <= 0.5 * g * t**2 * (dt / t) + 1e-9
-    assert drop == pytest.approx(0.5 * g * t**2, rel=0.003)
-    assert s.vel_enu_m_s[2] == pytest.approx(-g * t, rel=1e-9)
+    n = int(round(t / dt))
+    assert drop == pytest.approx(g * dt * dt * n * (n + 1) / 2.0, rel=1e-12)
+    assert s.vel_enu_m_s[2] == pytest.approx(-g * t, rel=1e-12)
     np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, 0.0, atol=1e-9)
 
 
@@ -95,31 +111,32 @@ def test_each_rotor_yaw_torque_sign(vehicle, rotor):
 
 
 def test_motor_lag_reaches_63_percent_after_one_time_constant(vehicle):
-    """First-order motor: a thrust step reaches 1 - 1/e = 63.2 % after tau (0.1 % of the step)."""
+    """First-order motor: a thrust step reaches 1 - 1/e = 63.2 % after tau. MuJoCo's
+    filterexact dynamics is the exact discretisation: measured 3e-16 off (bound 1e-12)."""
     p = vehicle.params
-    assert 0.03 <= p.motor_tau_s <= 0.05  # the issue's cited range
     vehicle.reset((0.0, 0.0, 10.0))
     step_n = p.hover_thrust_per_rotor_n
     n = int(round(p.motor_tau_s / p.timestep_s))
     _hold(vehicle, np.full(4, step_n), n * p.timestep_s)
-    np.testing.assert_allclose(vehicle.rotor_thrust_n / step_n, 1.0 - math.exp(-1.0), atol=1e-3)
+    np.testing.assert_allclose(vehicle.rotor_thrust_n / step_n, 1.0 - math.exp(-1.0), atol=1e-12)
 
 
 def test_accelerometer_reads_plus_g_along_body_z_at_rest_on_the_ground(vehicle):
-    """Landed at the home point, motors off: the accelerometer reads (0, 0, +g) within
-    0.1 % g, from the first sample (reset settles the contact) and after 1 s."""
+    """Landed at the home point, motors off: the accelerometer reads (0, 0, +g), from the
+    first sample (reset settles the contact) and after 1 s. Measured: 1.8e-5 m/s^2 off,
+    then 4e-10; bound 1e-4 m/s^2 (1e-5 g)."""
     p = vehicle.params
     up_g = [0.0, 0.0, p.gravity_m_s2]
     vehicle.reset()
     assert vehicle.time_s == 0.0
     assert vehicle.in_contact()
-    # On its feet at the home point; the soft contact sinks by a fraction of a millimetre.
-    np.testing.assert_allclose(vehicle.true_state().pos_enu_m, [0.0, 0.0, p.landed_height_m], atol=1e-3)
-    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-3 * p.gravity_m_s2)
+    # On its feet at the home point; the soft contact sinks by 0.11 mm (bound 0.3 mm).
+    np.testing.assert_allclose(vehicle.true_state().pos_enu_m, [0.0, 0.0, p.landed_height_m], atol=3e-4)
+    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-4)
     _hold(vehicle, np.zeros(4), 1.0)
     assert vehicle.in_contact()
-    assert np.linalg.norm(vehicle.true_state().vel_enu_m_s) < 1e-3
-    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-3 * p.gravity_m_s2)
+    assert np.linalg.norm(vehicle.true_state().vel_enu_m_s) < 1e-9  # measured: 8e-13 m/s
+    np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-4)
 
 
 def test_no_geom_touches_the_ground_above_the_contact_free_height():
