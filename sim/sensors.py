@@ -389,16 +389,13 @@ class SensorReadings:
 
 # -- the one implementation: named records and the compiled functions over them -----
 #
-# Each sensor's state is one record (a structured numpy dtype, held as a 1-element
-# np.recarray): its schedule, its parameters, its state and its block of noise. The
-# functions below are compiled by numba and called both by the classes further down (in
-# a plain Python loop) and by the compiled flight loop (sim.compiled.loop), on the same
-# records; each also runs uncompiled (``fn.py_func``, NUMBA_DISABLE_JIT=1) to the same bits.
-#
-# The noise comes from the sensor's numpy Generator, drawn from Python in blocks of
-# several samples (a Generator passed to compiled code costs ~8 us per call): the same
-# stream, in the same order, as one draw per sample. A compiled caller checks
-# has_noise() before a sample is due and lets the Python side call draw_noise().
+# Each sensor's state is one record (a 1-element np.recarray): schedule, parameters,
+# state, block of noise. The classes below and the compiled flight loop call the same
+# functions on it; each also runs uncompiled (``.py_func``, NUMBA_DISABLE_JIT=1) to the
+# same bits. The noise is drawn from the sensor's Generator in Python, in blocks (a
+# Generator passed to compiled code costs ~8 us per call): the same stream, in the same
+# order, as one draw per sample. Compiled callers check has_noise() before a sample is
+# due and let the Python side call draw_noise().
 
 SAMPLE_SLACK_S = 1e-9  # float slack so that 0.004 s steps land on 0.004 s sample times
 
@@ -685,11 +682,6 @@ class _Scheduled:
         s.period_s = 1.0 / rate_hz
         s.t0_s = s.last_s = math.nan
 
-    @property
-    def period_s(self) -> float:
-        """The sample period, s."""
-        return float(self.rec[0].schedule.period_s)
-
     def is_due(self, time_s: float) -> bool:
         """Whether a sample is due at ``time_s`` (changes nothing)."""
         return schedule_is_due(self.rec, time_s)
@@ -750,12 +742,6 @@ class Imu(_Noisy):
     def accel_bias_m_s2(self) -> NDArray:
         """The true accelerometer bias now, m/s^2, (3,)."""
         return self.rec[0].accel_bias_m_s2.copy()
-
-    @property
-    def bias_steps_left(self) -> int:
-        """The injected bias steps not yet applied."""
-        r = self.rec[0]
-        return int(r.n_bias_steps - r.next_bias_step)
 
     def sample(self, m: Measurands) -> ImuSample | None:
         """An IMU sample if one is due at ``m.time_s``, else None."""

@@ -28,7 +28,10 @@ from sim.state import Measurands
 from sim.vehicle import Vehicle
 
 N = 100_000  # samples per statistic
-REL_TOL = 0.10  # the issue's 10 %
+# 1.5 %: 7 standard errors of a white-noise deviation over 1e5 samples (1 / sqrt(2 N) =
+# 0.22 %), 3 of the GPS position's (Gauss-Markov, correlated from fix to fix: ~0.5 %).
+# Measured: at most 0.54 % (GPS position), 0.47 % otherwise. (The issue asked for 10 %.)
+REL_TOL = 0.015
 ENU = LocalENU(114.3194, 34.8249, 75.0)  # Kaifeng (the paper's target A), 75 m
 
 TRUE_F = np.array([0.3, -0.2, 9.8])
@@ -122,14 +125,15 @@ def _gps_stats():
     # Lag-1 autocovariance of Gauss-Markov + white: exp(-dt / tau) sigma_gm^2.
     lag1 = np.mean((err[1:] - err.mean(0)) * (err[:-1] - err.mean(0)), axis=0)
     expected = math.exp(-1.0 / (rate * tau)) * gm**2
-    np.testing.assert_allclose(lag1, expected, rtol=REL_TOL, err_msg="GPS correlation")
+    # Its standard error is ~1 % (the 1e5 fixes are correlated); measured 1.4 %, bound 4 %.
+    np.testing.assert_allclose(lag1, expected, rtol=0.04, err_msg="GPS correlation")
     vel = np.array([f.vel_enu_m_s for f in fixes]) - TRUE_VEL
     _assert_std(vel, [0.05, 0.05, 0.08], "GPS velocity noise")
 
 
 @pytest.mark.parametrize("sensor", ["imu", "magnetometer", "barometer", "gps"])
 def test_noise_statistics_match_the_configured_values(sensor):
-    """Over 1e5 samples each error's standard deviation is within 10 % of its configuration.
+    """Over 1e5 samples each error's standard deviation is within 1.5 % of its configuration.
 
     IMU: white noise = density x sqrt(rate) from the ICM-20602's figures, bias random walk
     increments = sigma_rw sqrt(dt), turn-on bias over 1e5 draws; magnetometer and
@@ -198,7 +202,7 @@ def test_imu_samples_follow_the_error_model_on_the_generators_stream():
         np.testing.assert_allclose(s.gyro_body_rad_s, TRUE_W + gyro_bias + c.gyro_noise_std_rad_s * w[3:6],
                                    rtol=0, atol=1e-14)
     np.testing.assert_allclose(imu.accel_bias_m_s2, accel_bias, rtol=0, atol=1e-13)
-    assert imu.bias_steps_left == 0
+    assert imu.rec.next_bias_step[0] == imu.rec.n_bias_steps[0] == 3  # every step applied
     with pytest.raises(ValueError, match="at most"):
         Imu(c, np.random.default_rng(0), [ImuBiasStep(1.0)] * (MAX_IMU_BIAS_STEPS + 1))
 
