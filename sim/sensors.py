@@ -684,12 +684,12 @@ class _Scheduled:
 
     def is_due(self, time_s: float) -> bool:
         """Whether a sample is due at ``time_s`` (changes nothing)."""
-        return schedule_is_due(self.rec, time_s)
+        return bool(schedule_is_due(self.rec, time_s))
 
     def next_due_s(self) -> float:
         """The time from which the next sample is due (``is_due`` within its slack), s;
         -inf before the first sample."""
-        return schedule_next_due_s(self.rec)
+        return float(schedule_next_due_s(self.rec))
 
 
 class _Noisy(_Scheduled):
@@ -851,7 +851,7 @@ class Gps(_Scheduled):
 
     def pending_due(self, time_s: float) -> bool:
         """Whether a fix taken earlier is to be delivered at ``time_s``."""
-        return gps_pending_due(self.rec, time_s)
+        return bool(gps_pending_due(self.rec, time_s))
 
     def _fix(self, n: int) -> GpsFix:
         f = self.rec[0].fixes[n % GPS_QUEUE_CAPACITY]
@@ -947,7 +947,7 @@ class SensorSuite:
         When not, :meth:`update` would return empty readings and change no state: the
         flight loop then skips it, and the measurands (half the physics steps at the
         default rates)."""
-        return any_due(self.imu.rec, self.mag.rec, self.gps.rec, self.baro.rec, time_s)
+        return bool(any_due(self.imu.rec, self.mag.rec, self.gps.rec, self.baro.rec, time_s))
 
     def update(self, m: Measurands) -> SensorReadings:
         """Sample every sensor that is due at ``m.time_s``."""
