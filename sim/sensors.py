@@ -389,8 +389,10 @@ class SensorReadings:
 
 # -- the one implementation: named records and the compiled functions over them -----
 #
-# Each sensor's state is one record (a 1-element np.recarray): schedule, parameters,
-# state, block of noise. The classes below and the compiled flight loop call the same
+# Each sensor's state is one record (a 1-element array of one of the dtypes below, its
+# element type np.record: ``rec[0].field`` works in plain Python too; not a recarray,
+# whose Python-level attribute lookup makes each call from Python into compiled code
+# 4x dearer, 2 us instead of 0.5): schedule, parameters, state, block of noise. The classes below and the compiled flight loop call the same
 # functions on it; each also runs uncompiled (``.py_func``, NUMBA_DISABLE_JIT=1) to the
 # same bits. The noise is drawn from the sensor's Generator in Python, in blocks (a
 # Generator passed to compiled code costs ~8 us per call): the same stream, in the same
@@ -636,6 +638,33 @@ def gps_next(gps, time_s):
 
 
 @njit(cache=True)
+def gps_push(gps, arrival_s, valid_s, antenna_enu_m, vel_enu_m_s, lon_deg, lat_deg, h_m):
+    """Queue a fix (in order of arrival); False if the queue is full (fixes in flight or
+    not yet handed on to Python callers)."""
+    r = gps[0]
+    if r.tail - r.handed_on == GPS_QUEUE_CAPACITY:
+        return False
+    f = r.fixes[r.tail % GPS_QUEUE_CAPACITY]
+    f.arrival_s, f.valid_s, f.lon_deg, f.lat_deg, f.h_m = arrival_s, valid_s, lon_deg, lat_deg, h_m
+    for i in range(3):
+        f.antenna_enu_m[i] = antenna_enu_m[i]
+        f.vel_enu_m_s[i] = vel_enu_m_s[i]
+    r.tail += 1
+    return True
+
+
+@njit(cache=True)
+def gps_hand_on(gps, time_s):
+    """The row of the next fix for a Python caller (:meth:`Gps.deliver`), or -1: first one
+    that :func:`gps_next` delivered (from compiled code) since, else the next arriving now."""
+    r = gps[0]
+    if r.handed_on == r.head and gps_next(gps, time_s) < 0:
+        return -1
+    r.handed_on += 1
+    return (r.handed_on - 1) % GPS_QUEUE_CAPACITY
+
+
+@njit(cache=True)
 def any_due(imu, mag, gps, baro, time_s):
     """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``."""
     return (schedule_is_due(imu, time_s) or schedule_is_due(mag, time_s) or schedule_is_due(gps, time_s)
@@ -672,11 +701,11 @@ class GaussMarkov:
 
 
 class _Scheduled:
-    """A sensor's record (:attr:`rec`, a 1-element ``np.recarray`` of ``dtype``), sampled
+    """A sensor's record (:attr:`rec`, a 1-element array of ``dtype`` as np.record), sampled
     at ``rate_hz`` on the physics clock from the first call."""
 
     def __init__(self, dtype: np.dtype, rate_hz: float, rng: np.random.Generator) -> None:
-        self.rec = np.zeros(1, dtype).view(np.recarray)
+        self.rec = np.zeros(1, np.dtype((np.record, dtype)))
         self.rng = rng
         s = self.rec[0].schedule
         s.period_s = 1.0 / rate_hz
@@ -697,15 +726,16 @@ class _Noisy(_Scheduled):
 
     def __init__(self, dtype: np.dtype, rate_hz: float, rng: np.random.Generator) -> None:
         super().__init__(dtype, rate_hz, rng)
-        r = self.rec[0]
-        r.noise_next = r.noise.shape[0]  # empty: drawn before the first sample
+        # Views of the two fields (called at every sample in a Python loop: a record's
+        # attributes cost ~1 us each).
+        self._noise, self._noise_next = self.rec["noise"][0], self.rec["noise_next"]
+        self._noise_next[0] = self._noise.shape[0]  # empty: drawn before the first sample
 
     def draw_noise(self) -> None:
         """Draw the next block of noise from the generator, if the block is used up."""
-        r = self.rec[0]
-        if r.noise_next == r.noise.shape[0]:
-            r.noise[:] = self.rng.standard_normal(r.noise.shape)
-            r.noise_next = 0
+        if self._noise_next[0] == self._noise.shape[0]:
+            self._noise[:] = self.rng.standard_normal(self._noise.shape)
+            self._noise_next[0] = 0
 
 
 class Imu(_Noisy):
@@ -817,6 +847,10 @@ class Gps(_Scheduled):
         self._vel_std = np.array([c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s])
         self.last_error_enu_m = np.zeros(3)
         self.jumps = tuple(jumps)
+        # The queue's columns, as plain arrays (a record's attributes cost ~1 us each).
+        fixes = self.rec["fixes"][0]
+        self._queue = {name: fixes[name] for name in FIX_DTYPE.names}
+        self._tail = self.rec["tail"]
 
     def measure(self, m: Measurands) -> tuple[GpsFix, NDArray] | None:
         """Take a fix now if one is due (before latency and outage), with its ENU error.
@@ -853,21 +887,20 @@ class Gps(_Scheduled):
         """Whether a fix taken earlier is to be delivered at ``time_s``."""
         return bool(gps_pending_due(self.rec, time_s))
 
-    def _fix(self, n: int) -> GpsFix:
-        f = self.rec[0].fixes[n % GPS_QUEUE_CAPACITY]
-        return GpsFix(float(f.valid_s), float(f.arrival_s), float(f.lon_deg), float(f.lat_deg), float(f.h_m),
-                      f.vel_enu_m_s.copy())
+    def _fix(self, row: int) -> GpsFix:
+        q = self._queue
+        return GpsFix(float(q["valid_s"][row]), float(q["arrival_s"][row]), float(q["lon_deg"][row]),
+                      float(q["lat_deg"][row]), float(q["h_m"][row]), q["vel_enu_m_s"][row].copy())
 
     @property
     def pending(self) -> tuple[GpsFix, ...]:
         """The fixes taken and not yet delivered, in order of arrival."""
         r = self.rec[0]
-        return tuple(self._fix(n) for n in range(r.head, r.tail))
+        return tuple(self._fix(n % GPS_QUEUE_CAPACITY) for n in range(r.head, r.tail))
 
     def queued_antenna_enu_m(self) -> NDArray:
         """The last fix queued, in ENU (as the estimator converts it), m, (3,)."""
-        r = self.rec[0]
-        return r.fixes[(r.tail - 1) % GPS_QUEUE_CAPACITY].antenna_enu_m.copy()
+        return self._queue["antenna_enu_m"][(self._tail[0] - 1) % GPS_QUEUE_CAPACITY].copy()
 
     def take(self, m: Measurands) -> GpsFix | None:
         """Take a fix if one is due and queue it for delivery, unless it falls in the
@@ -876,24 +909,17 @@ class Gps(_Scheduled):
         if taken is None or self.config.in_outage(taken[0].time_s):
             return None
         fix = taken[0]
-        r = self.rec[0]
-        if r.tail - r.handed_on == GPS_QUEUE_CAPACITY:
+        if not gps_push(self.rec, fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m),
+                        fix.vel_enu_m_s, fix.lon_deg, fix.lat_deg, fix.h_m):
             raise RuntimeError(f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight")
-        r.fixes[r.tail % GPS_QUEUE_CAPACITY] = (
-            fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s,
-            fix.lon_deg, fix.lat_deg, fix.h_m)
-        r.tail += 1
         return fix
 
     def deliver(self, time_s: float) -> GpsFix | None:
         """The next fix delivered by ``time_s``, if any (the second half of :meth:`sample`):
         first one that :func:`gps_next` delivered from compiled code since the last call,
         else the next arriving now."""
-        r = self.rec[0]
-        if r.handed_on == r.head and gps_next(self.rec, time_s) < 0:
-            return None
-        r.handed_on += 1
-        return self._fix(r.handed_on - 1)
+        row = gps_hand_on(self.rec, time_s)
+        return None if row < 0 else self._fix(row)
 
     def sample(self, m: Measurands) -> GpsFix | None:
         """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
@@ -931,7 +957,7 @@ class SensorSuite:
         self.baro = Barometer(config.baro, rng_baro)
 
     @property
-    def records(self) -> tuple[np.recarray, np.recarray, np.recarray, np.recarray]:
+    def records(self) -> tuple[NDArray, NDArray, NDArray, NDArray]:
         """The sensors' records, for compiled code: IMU, magnetometer, barometer, GPS."""
         return self.imu.rec, self.mag.rec, self.baro.rec, self.gps.rec
 

@@ -41,10 +41,10 @@ def uncompiled():
 
 def _fill_noise(records, rng):
     """The same next block of draws into each record of one sensor (what draw_noise does)."""
-    block = rng.standard_normal(records[0].noise[0].shape)
+    block = rng.standard_normal(records[0][0].noise.shape)
     for rec in records:
-        rec.noise[0] = block
-        rec.noise_next[0] = 0
+        rec[0].noise[:] = block
+        rec[0].noise_next = 0
 
 
 def _bits(x):
@@ -102,7 +102,7 @@ def test_imu_sample_compiled_equals_uncompiled(config):
     rec, out = _run_twice(lambda: Imu(config, np.random.default_rng(7), steps).rec, step, 3000, seed=3)
     taken = sum(o[0] for o in out)
     assert taken == pytest.approx(6.0 * config.rate_hz, abs=1) and taken > sensors.IMU_BLOCK
-    assert rec.next_bias_step[0] == rec.n_bias_steps[0] == 4  # every step applied
+    assert rec[0].next_bias_step == rec[0].n_bias_steps == 4  # every step applied
 
 
 @pytest.mark.parametrize("rate_hz", [50.0, 75.0])
@@ -121,7 +121,7 @@ def test_magnetometer_and_barometer_compiled_equal_uncompiled(rate_hz):
     baro, out = _run_twice(lambda: Barometer(BaroConfig(rate_hz=rate_hz), np.random.default_rng(12)).rec,
                            baro_step, 10000, seed=5)
     assert sum(not math.isnan(a) for a in out) == pytest.approx(20.0 * rate_hz, abs=1)
-    assert baro.drift_m[0] != 0.0
+    assert baro[0].drift_m != 0.0
 
 
 def test_schedule_and_gps_queue_compiled_equal_uncompiled():

@@ -202,7 +202,7 @@ def test_imu_samples_follow_the_error_model_on_the_generators_stream():
         np.testing.assert_allclose(s.gyro_body_rad_s, TRUE_W + gyro_bias + c.gyro_noise_std_rad_s * w[3:6],
                                    rtol=0, atol=1e-14)
     np.testing.assert_allclose(imu.accel_bias_m_s2, accel_bias, rtol=0, atol=1e-13)
-    assert imu.rec.next_bias_step[0] == imu.rec.n_bias_steps[0] == 3  # every step applied
+    assert imu.rec[0].next_bias_step == imu.rec[0].n_bias_steps == 3  # every step applied
     with pytest.raises(ValueError, match="at most"):
         Imu(c, np.random.default_rng(0), [ImuBiasStep(1.0)] * (MAX_IMU_BIAS_STEPS + 1))
 
