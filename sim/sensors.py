@@ -389,15 +389,15 @@ class SensorReadings:
 
 # -- the one implementation: named records and the compiled functions over them -----
 #
-# Each sensor's state is one record (a 1-element array of one of the dtypes below, its
-# element type np.record: ``rec[0].field`` works in plain Python too; not a recarray,
-# whose Python-level attribute lookup makes each call from Python into compiled code
-# 4x dearer, 2 us instead of 0.5): schedule, parameters, state, block of noise. The classes below and the compiled flight loop call the same
-# functions on it; each also runs uncompiled (``.py_func``, NUMBA_DISABLE_JIT=1) to the
-# same bits. The noise is drawn from the sensor's Generator in Python, in blocks (a
-# Generator passed to compiled code costs ~8 us per call): the same stream, in the same
-# order, as one draw per sample. Compiled callers check has_noise() before a sample is
-# due and let the Python side call draw_noise().
+# Each sensor's state is one record: a 1-element array of one of the dtypes below, its
+# elements np.record, so that ``rec[0].field`` works in plain Python too (not a
+# recarray: its Python-level attribute lookup makes a call from Python into compiled
+# code 4x dearer, 2 us instead of 0.5). The classes below and the compiled flight loop
+# call the same functions on it; each also runs uncompiled (``.py_func``,
+# NUMBA_DISABLE_JIT=1) to the same bits. The noise is drawn from the sensor's Generator
+# in Python, in blocks (a Generator passed to compiled code costs ~8 us per call): the
+# same stream, in the same order, as one draw per sample. Compiled callers check
+# has_noise() before a sample is due and let the Python side call draw_noise().
 
 SAMPLE_SLACK_S = 1e-9  # float slack so that 0.004 s steps land on 0.004 s sample times
 
@@ -891,12 +891,6 @@ class Gps(_Scheduled):
         q = self._queue
         return GpsFix(float(q["valid_s"][row]), float(q["arrival_s"][row]), float(q["lon_deg"][row]),
                       float(q["lat_deg"][row]), float(q["h_m"][row]), q["vel_enu_m_s"][row].copy())
-
-    @property
-    def pending(self) -> tuple[GpsFix, ...]:
-        """The fixes taken and not yet delivered, in order of arrival."""
-        r = self.rec[0]
-        return tuple(self._fix(n % GPS_QUEUE_CAPACITY) for n in range(r.head, r.tail))
 
     def queued_antenna_enu_m(self) -> NDArray:
         """The last fix queued, in ENU (as the estimator converts it), m, (3,)."""

@@ -219,7 +219,7 @@ def test_gps_fixes_arrive_after_the_latency_in_order_and_none_in_the_outage():
     for k in range(int(3.0 / dt)):
         t = k * dt
         gps.take(_m(t))
-        assert len(gps.pending) <= 3
+        assert gps.rec[0].tail - gps.rec[0].head <= 3  # in flight
         if k % 2:  # every other step the compiled loop delivers (gps_next), Python hands on after
             if gps_next(gps.rec, t) >= 0:
                 assert gps.pending_due(t) is False
