@@ -13,6 +13,12 @@ body axes, ``e = log(q^-1 (x) q_sp)`` taken the short way round (``w >= 0``). It
 for large errors (a 90 deg yaw step, a 35 deg tilt), has no Euler-angle singularity, and
 reduces to the small-angle roll/pitch/yaw errors near the setpoint, so the per-axis PID
 gains keep their usual meaning.
+
+One implementation: the geometry the cascade computes at every step is numba-compiled
+functions of scalars returning tuples (:func:`quat_from_thrust_yaw`, :func:`attitude_error`,
+:func:`body_z`, ...), which the cascade's compiled update calls and which run uncompiled
+(``.py_func``) to the same bits; the array functions below wrap them. The norms are sums
+of squares left to right, then the square root (a BLAS dot may round differently).
 """
 
 from __future__ import annotations
@@ -22,10 +28,134 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import core.pymath as pymath
+from core.jit import njit_cached
+from core.pymath import py_max
+
+# Below this sine of the half angle the rotation vector is the first-order 2 (x, y, z):
+# exact to rounding there.
+_ROTVEC_SMALL = 1e-9
+
+# -- the one implementation (scalars in, tuples out) ----------------------------------------
+
+
+@njit_cached(pymath)
+def quat_mul(aw, ax, ay, az, bw, bx, by, bz):
+    """Hamilton product ``a (x) b`` of quaternions ``(w, x, y, z)``, as a 4-tuple."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by + ay * bw + az * bx - ax * bz,
+        aw * bz + az * bw + ax * by - ay * bx,
+    )
+
+
+@njit_cached(pymath)
+def rotvec(w, x, y, z):
+    """Rotation vector (axis times angle, rad, angle in [0, pi]) of a unit quaternion, as
+    a 3-tuple."""
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < _ROTVEC_SMALL:
+        # angle ~ 2 s: the first-order term is exact to rounding here.
+        return 2.0 * x, 2.0 * y, 2.0 * z
+    k = 2.0 * math.atan2(s, w) / s
+    return x * k, y * k, z * k
+
+
+@njit_cached(pymath)
+def attitude_error(w, x, y, z, bw, bx, by, bz):
+    """``log(q^-1 (x) q_sp)`` in body axes, rad, as a 3-tuple; ``q = (w, x, y, z)`` the
+    attitude and ``q_sp = (bw, bx, by, bz)`` the setpoint, world <- body, unit."""
+    qw, qx, qy, qz = quat_mul(w, -x, -y, -z, bw, bx, by, bz)
+    return rotvec(qw, qx, qy, qz)
+
+
+@njit_cached(pymath)
+def body_z(w, x, y, z):
+    """The body z axis in world axes (third column of ``R_world_body``) of a unit
+    quaternion, as a 3-tuple."""
+    return 2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit_cached(pymath)
+def quat_from_rows(m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """The unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix given by
+    its elements, as a 4-tuple."""
+    # 4 q_k^2 for k = w, x, y, z from the diagonal; the largest is the best-conditioned
+    # pivot, the other three follow from off-diagonal sums and differences.
+    d0 = 1.0 + m00 + m11 + m22
+    d1 = 1.0 + m00 - m11 - m22
+    d2 = 1.0 - m00 + m11 - m22
+    d3 = 1.0 - m00 - m11 + m22
+    k = 0  # the first largest, as np.argmax
+    dk = d0
+    if d1 > dk:
+        k, dk = 1, d1
+    if d2 > dk:
+        k, dk = 2, d2
+    if d3 > dk:
+        k, dk = 3, d3
+    r = 0.5 * math.sqrt(py_max(dk, 0.0))  # |q_k|
+    s = 0.25 / r
+    sk0, sk1, sk2 = m21 - m12, m02 - m20, m10 - m01  # 4 w (x, y, z)
+    sy0, sy1, sy2 = m01 + m10, m02 + m20, m12 + m21  # 4 (xy, xz, yz)
+    if k == 0:
+        q0, q1, q2, q3 = r, sk0 * s, sk1 * s, sk2 * s
+    elif k == 1:
+        q0, q1, q2, q3 = sk0 * s, r, sy0 * s, sy1 * s
+    elif k == 2:
+        q0, q1, q2, q3 = sk1 * s, sy0 * s, r, sy2 * s
+    else:
+        q0, q1, q2, q3 = sk2 * s, sy1 * s, sy2 * s, r
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+    if not q0 >= 0.0:
+        return -q0, -q1, -q2, -q3
+    return q0, q1, q2, q3
+
+
+@njit_cached(pymath)
+def quat_from_thrust_yaw(t0, t1, t2, yaw_rad):
+    """Attitude whose body z is the thrust direction ``(t0, t1, t2)`` (ENU, any positive
+    length, positive up component) and whose ZYX yaw is ``yaw_rad``, as a 4-tuple ``(w,
+    x, y, z)`` (see :func:`attitude_from_thrust`)."""
+    n3 = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    z0 = t0 / n3
+    z1 = t1 / n3
+    z2 = t2 / n3
+    y0 = -math.sin(yaw_rad)
+    y1 = math.cos(yaw_rad)
+    # b3 has a positive up component (the tilt limit guarantees it), so it is never
+    # parallel to the horizontal y_c and the cross product is well conditioned.
+    # b1 = y_c x b3 (y_c = (y0, y1, 0), the zero terms kept), normalised; b2 = b3 x b1.
+    b0 = y1 * z2 - 0.0 * z1
+    b1 = 0.0 * z0 - y0 * z2
+    b2 = y0 * z1 - y1 * z0
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    x0 = b0 / nb
+    x1 = b1 / nb
+    x2 = b2 / nb
+    w0 = z1 * x2 - z2 * x1
+    w1 = z2 * x0 - z0 * x2
+    w2 = z0 * x1 - z1 * x0
+    return quat_from_rows(x0, w0, z0, x1, w1, z1, x2, w2, z2)
+
+
+# -- the array API -----------------------------------------------------------------------------
+
+
+def _floats(v: ArrayLike, n: int) -> list[float]:
+    out = np.asarray(v, dtype=float).tolist()
+    if len(out) != n:
+        raise ValueError(f"expected {n} numbers, got {v!r}")
+    return out
+
 
 def quat_to_rotmat(quat_wxyz: ArrayLike) -> NDArray:
     """``R_world_body`` (3, 3) of a unit quaternion ``(w, x, y, z)``."""
-    w, x, y, z = (float(c) for c in quat_wxyz)
+    w, x, y, z = _floats(quat_wxyz, 4)
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
@@ -40,79 +170,27 @@ def quat_to_rotmat(quat_wxyz: ArrayLike) -> NDArray:
 
 def body_z_axis(quat_wxyz: ArrayLike) -> NDArray:
     """The body z axis in world axes, the third column of ``R_world_body``, (3,)."""
-    w, x, y, z = _floats4(quat_wxyz)
-    return np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
+    return np.array(body_z(*_floats(quat_wxyz, 4)))
 
 
 def rotmat_to_quat(R: ArrayLike) -> NDArray:
     """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (3, 3)."""
-    return _rows_to_quat(np.asarray(R, dtype=float).tolist())
-
-
-def _rows_to_quat(m: list[list[float]]) -> NDArray:
-    """:func:`rotmat_to_quat` of the rows of a matrix as lists of floats.
-
-    Python floats rather than numpy: the attitude setpoint is built at the position-loop
-    rate, where numpy's per-call cost on a handful of numbers dominates. The norm is the
-    sum of squares left to right, as :mod:`controllers.compiled` computes it (a BLAS dot
-    may round differently).
-    """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    # 4 q_k^2 for k = w, x, y, z from the diagonal; the largest is the best-conditioned
-    # pivot, the other three follow from off-diagonal sums and differences.
-    d = [
-        1.0 + m00 + m11 + m22,
-        1.0 + m00 - m11 - m22,
-        1.0 - m00 + m11 - m22,
-        1.0 - m00 - m11 + m22,
-    ]
-    k = d.index(max(d))  # the first largest, as np.argmax
-    r = 0.5 * math.sqrt(max(d[k], 0.0))  # |q_k|
-    s = 0.25 / r
-    sk = m21 - m12, m02 - m20, m10 - m01  # 4 w (x, y, z)
-    sym = m01 + m10, m02 + m20, m12 + m21  # 4 (xy, xz, yz)
-    if k == 0:
-        q = [r, sk[0] * s, sk[1] * s, sk[2] * s]
-    elif k == 1:
-        q = [sk[0] * s, r, sym[0] * s, sym[1] * s]
-    elif k == 2:
-        q = [sk[1] * s, sym[0] * s, r, sym[2] * s]
-    else:
-        q = [sk[2] * s, sym[1] * s, sym[2] * s, r]
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    q = np.array([c / n for c in q])
-    return q if q[0] >= 0.0 else -q
+    return np.array(quat_from_rows(*_floats(np.asarray(R, dtype=float).reshape(-1), 9)))
 
 
 def quat_multiply(a: ArrayLike, b: ArrayLike) -> NDArray:
     """Hamilton product ``a (x) b`` of quaternions ``(w, x, y, z)``."""
-    aw, ax, ay, az = (float(c) for c in a)
-    bw, bx, by, bz = (float(c) for c in b)
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by + ay * bw + az * bx - ax * bz,
-            aw * bz + az * bw + ax * by - ay * bx,
-        ]
-    )
+    return np.array(quat_mul(*_floats(a, 4), *_floats(b, 4)))
 
 
 def quat_to_rotvec(q: ArrayLike) -> NDArray:
     """Rotation vector (axis times angle, rad, angle in [0, pi]) of a unit quaternion."""
-    w, x, y, z = (float(c) for c in q)
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-9:
-        # angle ~ 2 s: the first-order term is exact to rounding here.
-        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
-    return np.array([x, y, z]) * (2.0 * math.atan2(s, w) / s)
+    return np.array(rotvec(*_floats(q, 4)))
 
 
 def yaw_of_quat(quat_wxyz: ArrayLike) -> float:
     """Heading of the body x axis, rad, counter-clockwise from east (ZYX yaw)."""
-    w, x, y, z = (float(c) for c in quat_wxyz)
+    w, x, y, z = _floats(quat_wxyz, 4)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
@@ -132,18 +210,7 @@ def attitude_from_thrust(thrust_dir_enu: ArrayLike, yaw_rad: float) -> NDArray:
     Returns:
         ``quat_wxyz`` world <- body setpoint, (4,).
     """
-    t0, t1, t2 = np.asarray(thrust_dir_enu, dtype=float).tolist()
-    n3 = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)  # the norms' sums left to right, as the compiled twin's
-    z0, z1, z2 = t0 / n3, t1 / n3, t2 / n3
-    y0, y1 = -math.sin(yaw_rad), math.cos(yaw_rad)
-    # b3 has a positive up component (the tilt limit guarantees it), so it is never
-    # parallel to the horizontal y_c and the cross product is well conditioned.
-    # b1 = y_c x b3 (y_c = (y0, y1, 0)), normalised; b2 = b3 x b1.
-    b0, b1, b2 = y1 * z2 - 0.0 * z1, 0.0 * z0 - y0 * z2, y0 * z1 - y1 * z0
-    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    x0, x1, x2 = b0 / nb, b1 / nb, b2 / nb
-    w0, w1, w2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
-    return _rows_to_quat([[x0, w0, z0], [x1, w1, z1], [x2, w2, z2]])
+    return np.array(quat_from_thrust_yaw(*_floats(thrust_dir_enu, 3), float(yaw_rad)))
 
 
 def attitude_error_body(quat_wxyz: ArrayLike, quat_sp_wxyz: ArrayLike) -> NDArray:
@@ -157,31 +224,4 @@ def attitude_error_body(quat_wxyz: ArrayLike, quat_sp_wxyz: ArrayLike) -> NDArra
         ``log(q^-1 (x) q_sp)``: rotating the body by this vector (in its own axes) reaches
         the setpoint; roll, pitch, yaw errors for small angles.
     """
-    return np.array(attitude_error_body_list(quat_wxyz, quat_sp_wxyz))
-
-
-def attitude_error_body_list(quat_wxyz: ArrayLike, quat_sp_wxyz: ArrayLike) -> list[float]:
-    """:func:`attitude_error_body` as a list of floats, the same operations on scalars: the
-    attitude loop calls it at the IMU rate, where numpy's per-call cost on a quaternion
-    would dominate."""
-    w, x, y, z = _floats4(quat_wxyz)
-    bw, bx, by, bz = _floats4(quat_sp_wxyz)
-    aw, ax, ay, az = w, -x, -y, -z
-    # quat_multiply(a, b), then quat_to_rotvec, inlined.
-    qw = aw * bw - ax * bx - ay * by - az * bz
-    qx = aw * bx + ax * bw + ay * bz - az * by
-    qy = aw * by + ay * bw + az * bx - ax * bz
-    qz = aw * bz + az * bw + ax * by - ay * bx
-    if qw < 0.0:
-        qw, qx, qy, qz = -qw, -qx, -qy, -qz
-    s = math.sqrt(qx * qx + qy * qy + qz * qz)
-    if s < 1e-9:
-        return [2.0 * qx, 2.0 * qy, 2.0 * qz]
-    k = 2.0 * math.atan2(s, qw) / s
-    return [qx * k, qy * k, qz * k]
-
-
-def _floats4(q: ArrayLike) -> list[float]:
-    if isinstance(q, np.ndarray):
-        return q.tolist()
-    return [float(c) for c in q]
+    return np.array(attitude_error(*_floats(quat_wxyz, 4), *_floats(quat_sp_wxyz, 4)))

@@ -34,10 +34,25 @@ position loop runs on the estimator's update and the rate loop on each gyro samp
 Input: any object with the attributes of ``sim.state.VehicleState`` (see
 :class:`VehicleStateLike`); ``controllers/`` does not import ``sim/``, so logged data can
 be replayed through the same code.
+
+One implementation: :func:`cascade_update_thrust` and :func:`cascade_reset`, numba-compiled
+functions over the controller's record (:func:`cascade_dtype`: its parameters, its twelve
+PID elements, the loops' schedules, the held setpoints and limit flags, the mixer), which
+:class:`CascadeController` holds and calls, and which other compiled code (the simulator's
+flight loop) calls on the same record from inside its own. They run uncompiled
+(``.py_func``, ``NUMBA_DISABLE_JIT=1``) to the same bits: the products with the inertia
+and the thrust's projection on the body z axis are explicit left-to-right sums of scalar
+products (no BLAS), and the norm limits use CPython's ``math.hypot``
+(:func:`core.pymath.hypot2`).
+
+The state estimate and the setpoint cross the interface as flat arrays: ``est``,
+float64[:data:`EST_SIZE`] (slots ``EST_*``, :func:`pack_state`) and ``sp``,
+float64[:data:`SP_SIZE`] (slots ``SP_*``, :func:`pack_setpoint`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Protocol
@@ -45,11 +60,17 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.attitude import attitude_error_body_list, attitude_from_thrust, body_z_axis
+import controllers.attitude as attitude_module
+import controllers.mixer as mixer_module
+import controllers.pid as pid_module
+import core.pymath as pymath
+from controllers.attitude import attitude_error, body_z, quat_from_thrust_yaw
 from controllers.errors import ParameterError
 from controllers.gains import CascadeGains, load_gains
-from controllers.mixer import Airframe, Mixer, MixerResult
-from controllers.pid import PIDAxes
+from controllers.mixer import Airframe, Mixer, MixerResult, check_wrench, mixer_allocate, mixer_dtype
+from controllers.pid import PID_DTYPE, PIDAxes, pid_reset, pid_step, pid_step_inline
+from core.jit import njit_cached
+from core.pymath import hypot2, py_max, py_min, sign
 
 # Lowest vertical acceleration (thrust over mass, vertical part) the setpoint may ask
 # for, as a fraction of g: keeps the thrust vector pointing up, so that the attitude
@@ -60,7 +81,74 @@ MIN_VERTICAL_ACC_FRACTION_G = 0.2
 # Loops are due when the time reaches their next tick within this fraction of the
 # period: the caller's clock is a sum of float timesteps.
 _DUE_TOLERANCE = 1e-6
-_ZEROS3 = (0.0, 0.0, 0.0)
+
+# -- the interface arrays ---------------------------------------------------------------------
+# The estimated state, float64[EST_SIZE] (the layout sim.compiled.estimator publishes):
+EST_T = 0  # time, s (informational: the update takes the time as an argument)
+EST_POS = 1  # ENU position, m, 3 slots
+EST_VEL = 4  # ENU velocity, m/s, 3 slots
+EST_QUAT = 7  # attitude world <- body (FLU), w x y z, 4 slots
+EST_OMEGA = 11  # body rates, FLU, rad/s, 3 slots
+EST_SIZE = 14
+# The setpoint, float64[SP_SIZE]:
+SP_POS = 0  # ENU position, m, 3 slots
+SP_YAW = 3  # heading, rad, counter-clockwise from east
+SP_VEL_FF = 4  # ENU velocity feed-forward, m/s, 3 slots
+SP_ACC_FF = 7  # ENU acceleration feed-forward, m/s^2, 3 slots
+SP_SIZE = 10
+
+# -- the record ---------------------------------------------------------------------------------
+# The PID elements are rows pid[loop, axis]: axes ENU x, y, z for the position and velocity
+# loops, body roll, pitch, yaw for the attitude and rate loops.
+LOOPS = ("position", "velocity", "attitude", "rate")
+LOOP_POSITION, LOOP_VELOCITY, LOOP_ATTITUDE, LOOP_RATE = range(4)
+# The schedules: the position and velocity loops share one; the rate loop runs the mixer.
+SCHEDULES = ("position", "attitude", "rate")
+SCHED_POSITION, SCHED_ATTITUDE, SCHED_RATE = range(3)
+
+CASCADE_PARAMS_DTYPE = np.dtype([
+    ("mass_kg", "f8"), ("gravity_m_s2", "f8"), ("weight_n", "f8"),
+    ("inertia_body_kg_m2", "f8", (3, 3)),  # about the centre of mass, body FLU
+    ("tan_max_tilt", "f8"),  # tan of the tilt limit
+    ("min_vertical_acc_m_s2", "f8"),  # lowest vertical thrust acceleration of the setpoint
+    ("pos_xy_limit_m_s", "f8"),  # horizontal speed limit (norm), position.xy.output_limit
+    ("vel_xy_limit_m_s2", "f8"),  # horizontal acceleration limit (norm), velocity.xy.output_limit
+], align=True)
+SCHEDULE_DTYPE = np.dtype([
+    ("period_s", "f8"),
+    ("next_s", "f8"), ("has_next", "b1"),  # the next tick, s (NaN and False before the first run)
+    ("last_s", "f8"), ("has_last", "b1"),  # the last run, s
+    ("ran", "b1"),  # the loop ran at the last call
+], align=True)
+HOLD_DTYPE = np.dtype([  # the loops' outputs, held between their runs
+    ("vel_sp_enu_m_s", "f8", (3,)),  # position loop
+    ("acc_sp_enu_m_s2", "f8", (3,)),  # thrust acceleration incl. gravity, after the tilt limit
+    ("quat_sp_wxyz", "f8", (4,)),  # attitude setpoint world <- body
+    ("rate_sp_body_rad_s", "f8", (3,)),  # attitude loop (or the rate mode's)
+    ("torque_body_nm", "f8", (3,)),  # rate loop, FLU
+], align=True)
+LIMITS_DTYPE = np.dtype([  # the limits met at the last run of the position loop
+    ("speed_sat", "i8", (2,)),  # direction (+1/-1/0) the speed limit cut, per horizontal axis
+    ("acc_sat", "i8", (2,)),  # direction the acceleration/tilt limit cut
+    ("acc_z_sat", "i8"),  # vertical acceleration limit met (+1/-1/0)
+    ("tilt_limited", "b1"),
+], align=True)
+
+
+@functools.cache
+def cascade_dtype(n_rotors: int) -> np.dtype:
+    """The record of a cascade controller of ``n_rotors`` rotors."""
+    return np.dtype([
+        ("params", CASCADE_PARAMS_DTYPE),
+        ("pid", PID_DTYPE, (4, 3)),
+        ("schedule", SCHEDULE_DTYPE, (3,)),
+        ("hold", HOLD_DTYPE),
+        ("limits", LIMITS_DTYPE),
+        ("last_time_s", "f8"), ("has_last_time", "b1"),  # the time of the last call
+        # Rate mode (set_rate_mode): the rate loop flies this body-rate setpoint, rad/s.
+        ("rate_mode", "b1"), ("rate_mode_sp_body_rad_s", "f8", (3,)),
+        ("mixer", mixer_dtype(n_rotors)),
+    ], align=True)
 
 
 class VehicleStateLike(Protocol):
@@ -151,66 +239,314 @@ class ControlCommand:
         return self.mixer.saturation
 
 
-class _Schedule:
-    """When one loop is due, and the time elapsed since it last ran."""
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_s = 1.0 / rate_hz
-        self.reset()
-
-    def reset(self) -> None:
-        self.next_s: float | None = None
-        self.last_s: float | None = None
-
-    def due(self, time_s: float) -> float | None:
-        """The loop's ``dt`` (s) if it is due at ``time_s`` (and mark it run), else None."""
-        period = self.period_s
-        if self.next_s is not None and time_s < self.next_s - _DUE_TOLERANCE * period:
-            return None
-        dt = period if self.last_s is None else time_s - self.last_s
-        self.last_s = time_s
-        self.next_s = period + (time_s if self.next_s is None else self.next_s)
-        if self.next_s <= time_s + _DUE_TOLERANCE * period:
-            # The caller skipped ticks (or calls slower than the loop): restart the grid
-            # from now instead of catching up. Within the due tolerance too, else a tick
-            # landing within rounding of now would make a second call at the same time
-            # due again, with dt = 0.
-            self.next_s = time_s + period
-        return dt
 
 
-def mat3_vec(m: list[list[float]], x: float, y: float, z: float) -> list[float]:
-    """The product of a 3x3 matrix, given as its rows of Python floats, with ``(x, y, z)``.
-
-    Each component is the left-to-right sum ``(m_i0 x + m_i1 y) + m_i2 z``. Scalar
-    arithmetic rather than BLAS: on a 3-vector numpy's call costs several times the nine
-    products, and a BLAS kernel may round differently (fused multiply-adds, an order of
-    summation that depends on the CPU and on the operands' alignment). This order is the
-    one :mod:`controllers.compiled` repeats, so that the two agree bit for bit.
-    """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return [m00 * x + m01 * y + m02 * z, m10 * x + m11 * y + m12 * z, m20 * x + m21 * y + m22 * z]
+# -- the one implementation -------------------------------------------------------------------
+# What the functions compile in from other files (their disk cache watches those too).
+_compiled = njit_cached(pid_module, mixer_module, attitude_module, pymath)
+_compiled_inline = njit_cached(pid_module, mixer_module, attitude_module, pymath, inline="always")
 
 
-def dot3(a: list[float], b: list[float]) -> float:
-    """The dot product of two 3-vectors of Python floats, ``(a0 b0 + a1 b1) + a2 b2`` (the
-    order of :func:`mat3_vec`, for the same reasons)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+@_compiled
+def schedule_due(s, time_s):
+    """Whether the loop of schedule record ``s`` is due at ``time_s`` (then it is marked
+    run), and the time elapsed since it last ran (its period at the first run), s."""
+    period = s.period_s
+    has_next = s.has_next
+    if has_next and time_s < s.next_s - _DUE_TOLERANCE * period:
+        s.ran = False
+        return False, 0.0
+    dt = time_s - s.last_s if s.has_last else period
+    s.last_s = time_s
+    s.has_last = True
+    nxt = period + (s.next_s if has_next else time_s)
+    if nxt <= time_s + _DUE_TOLERANCE * period:
+        # The caller skipped ticks (or calls slower than the loop): restart the grid from
+        # now instead of catching up. Within the due tolerance too, else a tick landing
+        # within rounding of now would make a second call at the same time due again,
+        # with dt = 0.
+        nxt = time_s + period
+    s.next_s = nxt
+    s.has_next = True
+    s.ran = True
+    return True, dt
 
 
-def _limit_norm_xy(v: list[float], limit: float) -> list[int]:
-    """Scale ``v[:2]`` in place to a horizontal norm of at most ``limit``.
+@_compiled
+def mat3_vec(m, x, y, z):
+    """``m (x, y, z)`` of a float64[3, 3], each component the left-to-right sum ``(m_i0 x +
+    m_i1 y) + m_i2 z``, as a 3-tuple."""
+    return (
+        m[0, 0] * x + m[0, 1] * y + m[0, 2] * z,
+        m[1, 0] * x + m[1, 1] * y + m[1, 2] * z,
+        m[2, 0] * x + m[2, 1] * y + m[2, 2] * z,
+    )
+
+
+@_compiled
+def limit_norm_xy(x, y, limit):
+    """Scale ``(x, y)`` to a norm of at most ``limit``.
 
     Returns:
-        Per horizontal axis, the direction (+1/-1) in which it was cut, else 0, [2] int.
+        ``(cut_x, cut_y, x, y)``: per axis the direction (+1/-1) in which it was cut, else
+        0, and the (scaled) components.
     """
-    norm = math.hypot(v[0], v[1])
+    norm = hypot2(x, y)
     if norm <= limit:
-        return [0, 0]
+        return 0, 0, x, y
     k = limit / norm
-    v[0] *= k
-    v[1] *= k
-    return [(x > 0.0) - (x < 0.0) for x in v[:2]]
+    x *= k
+    y *= k
+    return sign(x), sign(y), x, y
+
+
+@_compiled
+def _check_dt(dt):
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError("PID.update: dt must be positive and finite")
+
+
+@_compiled
+def _run_position(r, est, sp, dt):
+    """The position and velocity loops, the limits, the attitude setpoint (into ``r.hold``)."""
+    lim = r.limits
+    # Limits met downstream at the last run freeze the integrators in their direction:
+    # horizontally the speed limit (position loop) and the acceleration and tilt limits
+    # (both loops); vertically the mixer's collective thrust, and for the position loop
+    # also the vertical acceleration limits.
+    thrust_sat = r.mixer.saturation[0]
+    acc_sat_x = lim.acc_sat[0]
+    acc_sat_y = lim.acc_sat[1]
+    z_sat = thrust_sat if thrust_sat != 0 else lim.acc_z_sat
+    pos_sat_x = lim.speed_sat[0] if lim.speed_sat[0] != 0 else acc_sat_x
+    pos_sat_y = lim.speed_sat[1] if lim.speed_sat[1] != 0 else acc_sat_y
+    vx = est[EST_VEL]
+    vy = est[EST_VEL + 1]
+    vz = est[EST_VEL + 2]
+
+    pos = r.pid[LOOP_POSITION]
+    # The derivative term (if any) uses the estimated velocity.
+    v0 = pid_step(pos[0], sp[SP_POS], est[EST_POS], dt, True, vx, sp[SP_VEL_FF], pos_sat_x)
+    v1 = pid_step(pos[1], sp[SP_POS + 1], est[EST_POS + 1], dt, True, vy, sp[SP_VEL_FF + 1], pos_sat_y)
+    v2 = pid_step(pos[2], sp[SP_POS + 2], est[EST_POS + 2], dt, True, vz, sp[SP_VEL_FF + 2], z_sat)
+    cut_x, cut_y, v0, v1 = limit_norm_xy(v0, v1, r.params.pos_xy_limit_m_s)
+    lim.speed_sat[0] = cut_x
+    lim.speed_sat[1] = cut_y
+
+    vel = r.pid[LOOP_VELOCITY]
+    a0 = pid_step(vel[0], v0, vx, dt, False, 0.0, sp[SP_ACC_FF], acc_sat_x)
+    a1 = pid_step(vel[1], v1, vy, dt, False, 0.0, sp[SP_ACC_FF + 1], acc_sat_y)
+    a2 = pid_step(vel[2], v2, vz, dt, False, 0.0, sp[SP_ACC_FF + 2], thrust_sat)
+    min_vertical = r.params.min_vertical_acc_m_s2
+    acc_z = a2 + r.params.gravity_m_s2
+    a2 = py_max(acc_z, min_vertical)
+    lim.acc_z_sat = -1 if acc_z < min_vertical else vel[2].state.output_saturation
+    # Altitude first: the tilt limit scales the horizontal part, never the vertical.
+    max_h = py_min(r.params.vel_xy_limit_m_s2, a2 * r.params.tan_max_tilt)
+    cut_x, cut_y, a0, a1 = limit_norm_xy(a0, a1, max_h)
+    lim.acc_sat[0] = cut_x
+    lim.acc_sat[1] = cut_y
+    lim.tilt_limited = cut_x != 0 or cut_y != 0
+
+    h = r.hold
+    h.vel_sp_enu_m_s[0], h.vel_sp_enu_m_s[1], h.vel_sp_enu_m_s[2] = v0, v1, v2
+    h.acc_sp_enu_m_s2[0], h.acc_sp_enu_m_s2[1], h.acc_sp_enu_m_s2[2] = a0, a1, a2
+    q = h.quat_sp_wxyz
+    q[0], q[1], q[2], q[3] = quat_from_thrust_yaw(a0, a1, a2, sp[SP_YAW])
+
+
+# The attitude and rate loops run at every IMU sample: inlined into cascade_update_thrust
+# with their PID steps, which leaves the mixer as the one compiled call per rate tick.
+
+
+@_compiled_inline
+def _run_attitude(r, est, dt):
+    """The attitude loop: the attitude error to the body-rate setpoint (into ``r.hold``),
+    or the rate mode's setpoint."""
+    rate_sp = r.hold.rate_sp_body_rad_s
+    if r.rate_mode:
+        for i in range(3):
+            rate_sp[i] = r.rate_mode_sp_body_rad_s[i]
+    else:
+        q = r.hold.quat_sp_wxyz
+        ex, ey, ez = attitude_error(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3],
+                                    q[0], q[1], q[2], q[3])
+        att = r.pid[LOOP_ATTITUDE]
+        sat = r.mixer.saturation
+        # The loop's "measurement" is the attitude relative to the setpoint, -error; its
+        # rate is the gyro's, so the derivative term (if any) needs no differencing.
+        r0 = pid_step_inline(att[0], 0.0, -ex, dt, True, est[EST_OMEGA], 0.0, sat[1])
+        r1 = pid_step_inline(att[1], 0.0, -ey, dt, True, est[EST_OMEGA + 1], 0.0, sat[2])
+        r2 = pid_step_inline(att[2], 0.0, -ez, dt, True, est[EST_OMEGA + 2], 0.0, sat[3])
+        rate_sp[0], rate_sp[1], rate_sp[2] = r0, r1, r2
+
+
+@_compiled_inline
+def _run_rate(r, est, dt):
+    """The rate loop up to the mixer: the torque (into ``r.hold``) and the collective thrust.
+
+    Returns:
+        The wrench for the mixer, ``(thrust N, tau_x, tau_y, tau_z N m)``.
+    """
+    wx, wy, wz = est[EST_OMEGA], est[EST_OMEGA + 1], est[EST_OMEGA + 2]
+    h = r.hold
+    rate = r.pid[LOOP_RATE]
+    sat = r.mixer.saturation
+    alpha0 = pid_step_inline(rate[0], h.rate_sp_body_rad_s[0], wx, dt, False, 0.0, 0.0, sat[1])
+    alpha1 = pid_step_inline(rate[1], h.rate_sp_body_rad_s[1], wy, dt, False, 0.0, 0.0, sat[2])
+    alpha2 = pid_step_inline(rate[2], h.rate_sp_body_rad_s[2], wz, dt, False, 0.0, 0.0, sat[3])
+    J = r.params.inertia_body_kg_m2
+    hx, hy, hz = mat3_vec(J, wx, wy, wz)
+    tx, ty, tz = mat3_vec(J, alpha0, alpha1, alpha2)
+    # J alpha + omega x (J omega): the gyroscopic torque the rotating body needs.
+    tx = tx + (wy * hz - wz * hy)
+    ty = ty + (wz * hx - wx * hz)
+    tz = tz + (wx * hy - wy * hx)
+    h.torque_body_nm[0], h.torque_body_nm[1], h.torque_body_nm[2] = tx, ty, tz
+    # Collective thrust: the thrust setpoint on the current body z axis.
+    bx, by, bz = body_z(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3])
+    a = h.acc_sp_enu_m_s2
+    thrust = py_max(r.params.mass_kg * (a[0] * bx + a[1] * by + a[2] * bz), 0.0)
+    return thrust, tx, ty, tz
+
+
+@_compiled
+def cascade_reset(ctl):
+    """Clear every integrator, filter, hold and schedule of the controller record ``ctl``
+    (1-element :func:`cascade_dtype` array): the state of power-on (the derivative filters'
+    cached coefficients and the rate mode are kept); the mixer's result that of the weight
+    alone."""
+    r = ctl[0]
+    for loop in range(4):
+        for axis in range(3):
+            pid_reset(r.pid[loop, axis], 0.0)
+    for i in range(3):
+        s = r.schedule[i]
+        s.next_s = math.nan
+        s.has_next = False
+        s.last_s = math.nan
+        s.has_last = False
+        s.ran = False
+    h = r.hold
+    for i in range(3):
+        h.vel_sp_enu_m_s[i] = 0.0
+        h.acc_sp_enu_m_s2[i] = 0.0
+        h.rate_sp_body_rad_s[i] = 0.0
+        h.torque_body_nm[i] = 0.0
+    h.acc_sp_enu_m_s2[2] = r.params.gravity_m_s2
+    h.quat_sp_wxyz[0] = 1.0
+    for i in range(1, 4):
+        h.quat_sp_wxyz[i] = 0.0
+    lim = r.limits
+    for i in range(2):
+        lim.speed_sat[i] = 0
+        lim.acc_sat[i] = 0
+    lim.acc_z_sat = 0
+    lim.tilt_limited = False
+    r.last_time_s = math.nan
+    r.has_last_time = False
+    mixer_allocate(r.mixer, r.params.weight_n, 0.0, 0.0, 0.0)
+
+
+@_compiled
+def cascade_update_thrust(ctl, est, sp, time_s, thrust_out):
+    """Run the loops of the controller record ``ctl`` due at ``time_s`` and write the rotor
+    thrusts into ``thrust_out`` (:meth:`CascadeController.update_thrust`).
+
+    Args:
+        ctl: the controller's record, a 1-element :func:`cascade_dtype` array, updated.
+        est: the estimated state, float64[EST_SIZE] (``est[EST_T]`` is not read).
+        sp: the setpoint, float64[SP_SIZE].
+        time_s: the time of the state, s; non-decreasing from call to call.
+        thrust_out: float64[n], written: the rotor thrusts, N, actuator order; between runs
+            of the rate loop the last ones.
+
+    Raises:
+        ValueError: time going backwards, wrong array sizes, a non-positive loop step, a
+            non-finite wrench (each before the part it guards changes anything).
+    """
+    r = ctl[0]
+    if est.shape[0] != EST_SIZE or sp.shape[0] != SP_SIZE:
+        raise ValueError("cascade_update_thrust: est and sp must have EST_SIZE and SP_SIZE elements")
+    rotor = r.mixer.rotor
+    n = rotor.shape[0]
+    if thrust_out.shape[0] != n:
+        raise ValueError("cascade_update_thrust: thrust_out must have n_rotors elements")
+    if r.has_last_time and time_s < r.last_time_s:
+        raise ValueError("CascadeController.update: time went backwards")
+    r.last_time_s = time_s
+    r.has_last_time = True
+    due, dt = schedule_due(r.schedule[SCHED_POSITION], time_s)
+    if due:
+        _check_dt(dt)
+        _run_position(r, est, sp, dt)
+    due, dt = schedule_due(r.schedule[SCHED_ATTITUDE], time_s)
+    if due:
+        _check_dt(dt)
+        _run_attitude(r, est, dt)
+    due, dt = schedule_due(r.schedule[SCHED_RATE], time_s)
+    if due:
+        _check_dt(dt)
+        w0, w1, w2, w3 = _run_rate(r, est, dt)
+        check_wrench(w0, w1, w2, w3)
+        mixer_allocate(r.mixer, w0, w1, w2, w3)
+    for i in range(n):
+        thrust_out[i] = rotor[i].thrust_n
+
+
+# -- the readable API ---------------------------------------------------------------------------
+
+
+def pack_state(state_like: VehicleStateLike, out: NDArray | None = None, *, time_s: float | None = None) -> NDArray:
+    """A state estimate as the ``est`` layout, float64[EST_SIZE].
+
+    Args:
+        state_like: an object with ``pos_enu_m``, ``vel_enu_m_s``, ``quat_wxyz``,
+            ``omega_body_rad_s`` (and ``time_s``, as ``sim.state.VehicleState``).
+        out: an array to fill (float64[EST_SIZE]); default a new one.
+        time_s: the time, s; default ``state_like.time_s`` (required where the state
+            has none, as :class:`VehicleStateLike`).
+
+    Raises:
+        ValueError: no time (neither ``time_s`` nor ``state_like.time_s``), a wrong ``out``.
+    """
+    if time_s is None:
+        time_s = getattr(state_like, "time_s", None)
+        if time_s is None:
+            raise ValueError("pack_state: the state has no time_s; pass time_s")
+    if out is None:
+        out = np.empty(EST_SIZE)
+    elif out.shape != (EST_SIZE,) or out.dtype != np.float64:
+        raise ValueError(f"pack_state: out must be float64[{EST_SIZE}], got {out.dtype}{out.shape}")
+    out[EST_T] = time_s
+    out[EST_POS:EST_POS + 3] = state_like.pos_enu_m
+    out[EST_VEL:EST_VEL + 3] = state_like.vel_enu_m_s
+    out[EST_QUAT:EST_QUAT + 4] = state_like.quat_wxyz
+    out[EST_OMEGA:EST_OMEGA + 3] = state_like.omega_body_rad_s
+    return out
+
+
+def pack_setpoint(setpoint: Setpoint, out: NDArray | None = None) -> NDArray:
+    """A :class:`Setpoint` as the ``sp`` layout, float64[SP_SIZE].
+
+    Raises:
+        ValueError: a wrong ``out``.
+    """
+    if out is None:
+        out = np.empty(SP_SIZE)
+    elif out.shape != (SP_SIZE,) or out.dtype != np.float64:
+        raise ValueError(f"pack_setpoint: out must be float64[{SP_SIZE}], got {out.dtype}{out.shape}")
+    out[SP_POS:SP_POS + 3] = setpoint.pos_enu_m
+    out[SP_YAW] = setpoint.yaw_rad
+    out[SP_VEL_FF:SP_VEL_FF + 3] = setpoint.vel_ff_enu_m_s
+    out[SP_ACC_FF:SP_ACC_FF + 3] = setpoint.acc_ff_enu_m_s2
+    return out
+
+
+def _frozen(a: NDArray) -> NDArray:
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
 
 
 class CascadeController:
@@ -221,36 +557,49 @@ class CascadeController:
             :meth:`controllers.mixer.Airframe.from_params`).
         gains: the gains; default :func:`controllers.gains.load_gains` (the defaults for
             ``models/quad.xml``).
+
+    Attributes:
+        record: the controller's complete parameters and state, a 1-element
+            :func:`cascade_dtype` recarray: what :func:`cascade_update_thrust` and
+            :func:`cascade_reset` take, here or from other compiled code.
+        loops: the PID elements of each loop (``"position"``, ``"velocity"``,
+            ``"attitude"``, ``"rate"``), views into ``record``.
+        mixer: the allocation, a view into ``record`` (allocating with it changes the
+            thrusts the controller holds).
     """
 
     def __init__(self, airframe: Airframe, gains: CascadeGains | None = None) -> None:
         self.airframe = airframe
-        self.gains = gains if gains is not None else load_gains()
-        self.mixer = Mixer(airframe)
-        g = self.gains
-        # Horizontal limits act on the norm (below), so that a clamp does not turn the
-        # direction of travel; the per-axis elements are left unclamped.
+        self.gains = g = gains if gains is not None else load_gains()
+        self.record = r = np.zeros(1, cascade_dtype(airframe.n_rotors)).view(np.recarray)
+        self.mixer = Mixer(airframe, record=r.mixer.view(np.recarray))
+        p = r.params
+        p.mass_kg, p.gravity_m_s2, p.weight_n = airframe.mass_kg, airframe.gravity_m_s2, airframe.weight_n
+        p.inertia_body_kg_m2[0] = airframe.inertia_body_kg_m2
+        p.tan_max_tilt = math.tan(g.limits.max_tilt_rad)
+        p.min_vertical_acc_m_s2 = MIN_VERTICAL_ACC_FRACTION_G * airframe.gravity_m_s2
+        # Horizontal limits act on the norm, so that a clamp does not turn the direction of
+        # travel; the per-axis elements are left unclamped.
+        p.pos_xy_limit_m_s = g.position.xy.output_limit
+        p.vel_xy_limit_m_s2 = g.velocity.xy.output_limit
         pos_xy = replace(g.position.xy, output_limit=math.inf)
         vel_xy = replace(g.velocity.xy, output_limit=math.inf)
-        self._position = PIDAxes((pos_xy, pos_xy, g.position.z))
-        self._velocity = PIDAxes((vel_xy, vel_xy, g.velocity.z))
-        self._attitude = PIDAxes((g.attitude.roll_pitch, g.attitude.roll_pitch, g.attitude.yaw))
-        self._rate = PIDAxes((g.rate.roll_pitch, g.rate.roll_pitch, g.rate.yaw))
-        self._pos_schedule = _Schedule(g.rates.position_hz)
-        self._att_schedule = _Schedule(g.rates.attitude_hz)
-        self._rate_schedule = _Schedule(g.rates.rate_hz)
-        self._J = airframe.inertia_body_kg_m2
-        self._J_rows = self._J.tolist()  # for mat3_vec, on Python floats
-        self._tan_max_tilt = math.tan(g.limits.max_tilt_rad)
-        self._min_vertical_acc = MIN_VERTICAL_ACC_FRACTION_G * airframe.gravity_m_s2
-        self._rate_mode: NDArray | None = None
+        loop_gains = ((pos_xy, pos_xy, g.position.z), (vel_xy, vel_xy, g.velocity.z),
+                      (g.attitude.roll_pitch, g.attitude.roll_pitch, g.attitude.yaw),
+                      (g.rate.roll_pitch, g.rate.roll_pitch, g.rate.yaw))
+        self.loops = {name: PIDAxes(lg, record=r.pid[0, i].view(np.recarray))
+                      for i, (name, lg) in enumerate(zip(LOOPS, loop_gains, strict=True))}
+        r.schedule.period_s[0] = [1.0 / g.rates.position_hz, 1.0 / g.rates.attitude_hz, 1.0 / g.rates.rate_hz]
+        self._est = np.zeros(EST_SIZE)
+        self._sp = np.zeros(SP_SIZE)
+        self._thrust = np.zeros(airframe.n_rotors)
         self.reset()
 
     @property
     def rate_mode(self) -> NDArray | None:
         """The body-rate setpoint flown instead of the attitude loop's (rad/s, FLU, (3,)),
         or None: attitude control (see :meth:`set_rate_mode`)."""
-        return None if self._rate_mode is None else self._rate_mode.copy()
+        return self.record.rate_mode_sp_body_rad_s[0].copy() if self.record.rate_mode[0] else None
 
     def set_rate_mode(self, rate_sp_body_rad_s: ArrayLike | None) -> None:
         """Fly the rate loop on a fixed body-rate setpoint instead of the attitude loop's
@@ -258,27 +607,17 @@ class CascadeController:
         own); None returns to attitude control. Everything else (schedules, the rate PID
         and its anti-windup, the gyroscopic term, the mixer, the loops above feeding the
         collective thrust) runs as usual; the attitude loop does not run meanwhile."""
-        self._rate_mode = (None if rate_sp_body_rad_s is None
-                           else _vector(rate_sp_body_rad_s, "rate_sp_body_rad_s", "CascadeController.set_rate_mode"))
+        if rate_sp_body_rad_s is None:
+            self.record.rate_mode = False
+            return
+        rate = _vector(rate_sp_body_rad_s, "rate_sp_body_rad_s", "CascadeController.set_rate_mode")
+        self.record.rate_mode_sp_body_rad_s[0] = rate
+        self.record.rate_mode = True
 
     def reset(self) -> None:
-        """Clear every integrator, filter, hold and schedule: the state of power-on."""
-        for loop in (self._position, self._velocity, self._attitude, self._rate):
-            loop.reset()
-        for schedule in (self._pos_schedule, self._att_schedule, self._rate_schedule):
-            schedule.reset()
-        gravity = self.airframe.gravity_m_s2
-        self._vel_sp = np.zeros(3)
-        self._acc_sp = np.array([0.0, 0.0, gravity])
-        self._quat_sp = np.array([1.0, 0.0, 0.0, 0.0])
-        self._rate_sp = np.zeros(3)
-        self._torque = np.zeros(3)
-        self._speed_sat = [0, 0]
-        self._acc_sat = [0, 0]
-        self._acc_z_sat = 0
-        self._tilt_limited = False
-        self._set_mixer_result(self.mixer.allocate(np.array([self.airframe.weight_n, 0.0, 0.0, 0.0])))
-        self._last_time_s: float | None = None
+        """Clear every integrator, filter, hold and schedule: the state of power-on
+        (:func:`cascade_reset`)."""
+        cascade_reset(self.record)
 
     def update(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> ControlCommand:
         """Run the loops that are due at ``time_s`` and return the rotor thrusts.
@@ -289,125 +628,38 @@ class CascadeController:
             time_s: the time of the state, s; non-decreasing from call to call.
 
         Returns:
-            The command; between runs of the rate loop it repeats the last thrusts.
+            The command (copies, read-only); between runs of the rate loop it repeats the
+            last thrusts.
 
         Raises:
             ValueError: time going backwards.
         """
-        ran = self._run_due(state, setpoint, time_s)
-        m = self._mixer_result
-        # The command shares the held setpoints (new arrays at every run of a loop):
-        # read-only, so that a caller's change cannot reach the controller's state.
-        for held in (self._torque, self._vel_sp, self._acc_sp, self._quat_sp, self._rate_sp, m.thrust_n):
-            held.flags.writeable = False
+        self.update_thrust(state, setpoint, time_s)
+        r = self.record
+        h = r.hold[0]
+        m = self.mixer.result()
+        for a in (m.thrust_n, m.wrench_cmd, m.wrench_achieved, m.saturation):
+            a.flags.writeable = False
         return ControlCommand(
             time_s=time_s,
             thrust_n=m.thrust_n,
             collective_thrust_n=float(m.wrench_cmd[0]),
-            torque_body_nm=self._torque,
-            vel_setpoint_enu_m_s=self._vel_sp,
-            acc_setpoint_enu_m_s2=self._acc_sp,
-            attitude_setpoint_quat_wxyz=self._quat_sp,
-            rate_setpoint_body_rad_s=self._rate_sp,
+            torque_body_nm=_frozen(h.torque_body_nm),
+            vel_setpoint_enu_m_s=_frozen(h.vel_sp_enu_m_s),
+            acc_setpoint_enu_m_s2=_frozen(h.acc_sp_enu_m_s2),
+            attitude_setpoint_quat_wxyz=_frozen(h.quat_sp_wxyz),
+            rate_setpoint_body_rad_s=_frozen(h.rate_sp_body_rad_s),
             mixer=m,
-            tilt_limited=self._tilt_limited,
-            loops_run=tuple(ran),
+            tilt_limited=bool(r.limits.tilt_limited[0]),
+            loops_run=tuple(name for name, ran in zip(SCHEDULES, r.schedule.ran[0].tolist(), strict=True) if ran),
         )
 
     def update_thrust(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> NDArray:
-        """:meth:`update` returning only the rotor thrusts, N, (n,), read-only.
-
-        The flight loop's path: it reads nothing else of the command, and building the
-        :class:`ControlCommand` at every IMU sample would cost about as much as the
-        rate loop itself.
-        """
-        self._run_due(state, setpoint, time_s)
-        thrust = self._mixer_result.thrust_n
+        """:meth:`update` returning only the rotor thrusts, N, (n,), a new read-only array
+        (:func:`cascade_update_thrust`)."""
+        pack_state(state, self._est, time_s=time_s)
+        pack_setpoint(setpoint, self._sp)
+        cascade_update_thrust(self.record, self._est, self._sp, float(time_s), self._thrust)
+        thrust = self._thrust.copy()
         thrust.flags.writeable = False
         return thrust
-
-    def _run_due(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> list[str]:
-        """Run the loops due at ``time_s``; return their names, fastest last."""
-        if self._last_time_s is not None and time_s < self._last_time_s:
-            raise ValueError(f"CascadeController.update: time went backwards ({time_s} < {self._last_time_s})")
-        self._last_time_s = time_s
-        ran = []
-        dt = self._pos_schedule.due(time_s)
-        if dt is not None:
-            self._run_position(state, setpoint, dt)
-            ran.append("position")
-        dt = self._att_schedule.due(time_s)
-        if dt is not None:
-            self._run_attitude(state, dt)
-            ran.append("attitude")
-        dt = self._rate_schedule.due(time_s)
-        if dt is not None:
-            self._run_rate(state, dt)
-            ran.append("rate")
-        return ran
-
-    # -- the loops ---------------------------------------------------------------------
-
-    def _run_position(self, state: VehicleStateLike, sp: Setpoint, dt: float) -> None:
-        vel = np.asarray(state.vel_enu_m_s, dtype=float).tolist()
-        # Limits met downstream at the last run freeze the integrators in their direction:
-        # horizontally the speed limit (position loop) and the acceleration and tilt limits
-        # (both loops); vertically the mixer's collective thrust, and for the position
-        # loop also the vertical acceleration limits.
-        thrust_sat = self._mixer_sat[0]
-        vel_sat = [*self._acc_sat, thrust_sat]
-        z_sat = thrust_sat or self._acc_z_sat
-        pos_sat = [s if s != 0 else a for s, a in zip(self._speed_sat, self._acc_sat)] + [z_sat]
-        vel_sp = self._position.update_list(
-            sp.pos_enu_m, state.pos_enu_m, dt,
-            measurement_rate=vel, feedforward=sp.vel_ff_enu_m_s, saturation=pos_sat,
-        )
-        self._speed_sat = _limit_norm_xy(vel_sp, self.gains.position.xy.output_limit)
-
-        acc = self._velocity.update_list(vel_sp, vel, dt, feedforward=sp.acc_ff_enu_m_s2, saturation=vel_sat)
-        acc_z = acc[2] + self.airframe.gravity_m_s2
-        acc[2] = max(acc_z, self._min_vertical_acc)
-        self._acc_z_sat = -1 if acc_z < self._min_vertical_acc else self._velocity.axes[2].state.output_saturation
-        # Altitude first: the tilt limit scales the horizontal part, never the vertical.
-        max_h = min(self.gains.velocity.xy.output_limit, acc[2] * self._tan_max_tilt)
-        self._acc_sat = _limit_norm_xy(acc, max_h)
-        self._tilt_limited = any(self._acc_sat)
-        self._vel_sp = np.array(vel_sp)
-        self._acc_sp = np.array(acc)
-        self._quat_sp = attitude_from_thrust(self._acc_sp, sp.yaw_rad)
-
-    # The attitude and rate loops run at the IMU rate (250 Hz): they work on Python floats
-    # (numpy costs ~1 us per call on a 3-vector, several times the arithmetic), the
-    # products with the inertia and the thrust's projection included (mat3_vec, dot3).
-
-    def _run_attitude(self, state: VehicleStateLike, dt: float) -> None:
-        if self._rate_mode is not None:
-            # A fresh array each run: update() marks the held setpoints read-only.
-            self._rate_sp = self._rate_mode.copy()
-            return
-        ex, ey, ez = attitude_error_body_list(state.quat_wxyz, self._quat_sp)
-        # The loop's "measurement" is the attitude relative to the setpoint, -error; its
-        # rate is the gyro's, so the derivative term (if any) needs no differencing.
-        self._rate_sp = np.array(self._attitude.update_list(
-            _ZEROS3, [-ex, -ey, -ez], dt,
-            measurement_rate=state.omega_body_rad_s, saturation=self._mixer_sat[1:],
-        ))
-
-    def _run_rate(self, state: VehicleStateLike, dt: float) -> None:
-        wx, wy, wz = np.asarray(state.omega_body_rad_s, dtype=float).tolist()
-        alpha = self._rate.update_list(self._rate_sp, [wx, wy, wz], dt, saturation=self._mixer_sat[1:])
-        J = self._J_rows
-        hx, hy, hz = mat3_vec(J, wx, wy, wz)
-        # J alpha + omega x (J omega): the gyroscopic torque the rotating body needs.
-        tx, ty, tz = mat3_vec(J, *alpha)
-        torque = [tx + (wy * hz - wz * hy), ty + (wz * hx - wx * hz), tz + (wx * hy - wy * hx)]
-        self._torque = np.array(torque)
-        # Collective thrust: the thrust setpoint on the current body z axis.
-        body_z = body_z_axis(state.quat_wxyz).tolist()
-        thrust = max(self.airframe.mass_kg * dot3(self._acc_sp.tolist(), body_z), 0.0)
-        self._set_mixer_result(self.mixer.allocate(np.array([thrust, *torque])))
-
-    def _set_mixer_result(self, result: MixerResult) -> None:
-        self._mixer_result = result
-        # The saturation flags as Python ints, for the anti-windup of the loops above.
-        self._mixer_sat = result.saturation.tolist()

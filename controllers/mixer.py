@@ -20,10 +20,20 @@ that fits), and only if no shift fits are roll and pitch scaled down together. E
 is an exact one-dimensional feasibility bound, no iteration. The result reports, per
 wrench axis, the direction in which the command could not be met, for the integrators
 upstream.
+
+One implementation: :func:`mixer_allocate`, a numba-compiled function over the mixer's
+record (:func:`mixer_dtype`: per rotor its row of ``A``, its column of ``B``, its limits,
+its last thrust; the last allocation's result), which the cascade's compiled update calls
+and which runs uncompiled (``.py_func``) to the same bits. :class:`Mixer` holds a record
+and calls it. The matrix products are explicit left-to-right sums of scalar products
+(``((r_0 v_0 + r_1 v_1) + r_2 v_2) + ...``): a BLAS kernel may round differently (fused
+multiply-adds, an order of summation that depends on the CPU and on the operands'
+alignment).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,7 +41,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import core.pymath as pymath
 from controllers.errors import ParameterError
+from core.jit import njit_cached
+from core.pymath import np_clip, py_max, py_min
 
 STANDARD_GRAVITY_M_S2 = 9.80665  # m/s^2, CGPM 1901 (the value of models/quad.xml)
 
@@ -42,9 +55,13 @@ WRENCH_AXES = ("thrust", "roll", "pitch", "yaw")
 # (relative to the command's size, plus 1e-9 absolute): rounding of the 4x4 solve is
 # ~1e-15, so anything larger is a real limit.
 _SATURATION_RTOL = 1e-7
+_SATURATION_ATOL = 1e-9
 # Slack on the rotor limits in the feasibility tests, N: far above rounding (~1e-15 N),
 # far below anything a motor resolves.
 _FEASIBILITY_SLACK_N = 1e-9
+# Pairs of rotors whose roll/pitch shares differ by less than this (in units of the
+# collective's) do not bound the roll/pitch scale.
+_PAIR_DB_MIN = 1e-12
 
 
 def _readonly(a: ArrayLike) -> NDArray:
@@ -206,18 +223,198 @@ class MixerResult:
         return bool(np.any(self.saturation != 0))
 
 
+# -- the record ----------------------------------------------------------------------------
+ROTOR_WORK_DTYPE = np.dtype([  # scratch of one allocation, N (no meaning between calls)
+    ("f", "f8"),  # A w
+    ("f_thrust", "f8"), ("f_att", "f8"), ("f_yaw", "f8"),  # A w's collective, roll/pitch, yaw parts
+    ("before_yaw", "f8"),  # the thrusts before the yaw fraction is added
+    ("g", "f8"), ("h", "f8"), ("ratio", "f8"),  # limits and roll/pitch part in units of A[:, 0]
+], align=True)
+ROTOR_DTYPE = np.dtype([
+    ("alloc", "f8", (4,)),  # row i of A = pinv(B): wrench -> this rotor's thrust, N per [N, N m]
+    ("effect", "f8", (4,)),  # column i of B: this rotor's thrust -> wrench, [N, N m] per N
+    ("thrust_min_n", "f8"), ("thrust_max_n", "f8"),
+    ("lo_slack_n", "f8"), ("hi_slack_n", "f8"),  # the limits widened by the feasibility slack
+    ("thrust_n", "f8"),  # state: the thrust of the last allocation
+    ("work", ROTOR_WORK_DTYPE),
+], align=True)
+
+
+@functools.cache
+def mixer_dtype(n_rotors: int) -> np.dtype:
+    """The record of a mixer of ``n_rotors`` rotors: the rotors, then the last allocation's
+    result (the fields of :class:`MixerResult` but the thrusts, which are the rotors')."""
+    return np.dtype([
+        ("rotor", ROTOR_DTYPE, (n_rotors,)),
+        ("wrench_cmd", "f8", (4,)),  # [thrust_z N, tau_x, tau_y, tau_z N m] requested
+        ("wrench_achieved", "f8", (4,)),  # B thrust
+        ("saturation", "i8", (4,)),  # per wrench axis (thrust, roll, pitch, yaw): +1, -1, 0
+        ("yaw_fraction", "f8"), ("attitude_fraction", "f8"),
+    ], align=True)
+
+
+# -- the one implementation ----------------------------------------------------------------
+
+
+@njit_cached(pymath)
+def _fraction_interval(m):
+    """The interval of ``s`` with ``lo <= base + s f_yaw <= hi`` for every rotor (limits
+    widened by the slack), ``(s_lo, s_hi)``; empty: ``s_lo > s_hi``."""
+    s_lo = -math.inf
+    s_hi = math.inf
+    for i in range(m.rotor.shape[0]):
+        r = m.rotor[i]
+        b_i = r.work.before_yaw
+        d_i = r.work.f_yaw
+        l_i = r.lo_slack_n
+        h_i = r.hi_slack_n
+        if d_i > 0.0:
+            s_lo = py_max(s_lo, (l_i - b_i) / d_i)
+            s_hi = py_min(s_hi, (h_i - b_i) / d_i)
+        elif d_i < 0.0:
+            s_lo = py_max(s_lo, (h_i - b_i) / d_i)
+            s_hi = py_min(s_hi, (l_i - b_i) / d_i)
+        elif not (l_i <= b_i and b_i <= h_i):
+            return 1.0, 0.0
+    return s_lo, s_hi
+
+
+@njit_cached(pymath)
+def mixer_allocate(m, w0, w1, w2, w3):
+    """Allocate the wrench ``(w0, w1, w2, w3)`` = ``[thrust_z N, tau_x, tau_y, tau_z N m]``
+    (body FLU, about the centre of mass; finite, checked by the caller): rotor thrusts
+    within the limits, yaw given up first, then a collective shift, then roll/pitch scaled.
+
+    Args:
+        m: the mixer's record (:func:`mixer_dtype`): the allocation and limits, read; the
+            thrusts, the result and the scratch, written.
+    """
+    n = m.rotor.shape[0]
+    m.wrench_cmd[0] = w0
+    m.wrench_cmd[1] = w1
+    m.wrench_cmd[2] = w2
+    m.wrench_cmd[3] = w3
+    # Rotor limits widened by rounding slack, so that exactly feasible commands (a rotor
+    # at 0 N) are not sent down the saturation path by a -1e-17.
+    feasible = True
+    for i in range(n):
+        r = m.rotor[i]
+        a = r.alloc
+        f = a[0] * w0 + a[1] * w1 + a[2] * w2 + a[3] * w3  # A w
+        r.work.f = f
+        if not (r.lo_slack_n <= f and f <= r.hi_slack_n):
+            feasible = False
+    if feasible:
+        for i in range(n):
+            r = m.rotor[i]
+            r.thrust_n = py_min(py_max(r.work.f, r.thrust_min_n), r.thrust_max_n)
+        for a in range(4):
+            m.wrench_achieved[a] = m.wrench_cmd[a]
+            m.saturation[a] = 0
+        m.yaw_fraction = 1.0
+        m.attitude_fraction = 1.0
+        return
+
+    for i in range(n):
+        r = m.rotor[i]
+        a = r.alloc
+        f_thrust = a[0] * w0  # u = A[:, 0], > 0 for every rotor (checked by Mixer)
+        f_att = a[1] * w1 + a[2] * w2
+        r.work.f_thrust = f_thrust
+        r.work.f_att = f_att
+        r.work.f_yaw = a[3] * w3
+        r.work.before_yaw = f_thrust + f_att
+
+    # 1. Thrust, roll and pitch exactly, with as much of the yaw as fits.
+    kappa = 1.0
+    lam_lo, lam_hi = _fraction_interval(m)
+    if not (lam_lo <= lam_hi and lam_hi >= 0.0 and lam_lo <= 1.0):
+        # 2. Not even with yaw given up: roll/pitch with a collective shift t,
+        # lo <= f_thrust + t u + kappa f_att <= hi. In units of u: g_i <= t + kappa b_i
+        # <= h_i for every rotor. A t exists iff g_i - kappa b_i <= h_j - kappa b_j for
+        # all pairs: each pair with b_j > b_i bounds kappa by (h_j - g_i) / (b_j - b_i).
+        for i in range(n):
+            r = m.rotor[i]
+            u_i = r.alloc[0]
+            f_thrust = r.work.f_thrust
+            r.work.g = (r.thrust_min_n - f_thrust) / u_i
+            r.work.h = (r.thrust_max_n - f_thrust) / u_i
+            r.work.ratio = r.work.f_att / u_i
+        bound = math.inf  # the smallest bound of the pairs (NaN wins, as numpy's min)
+        for i in range(n):
+            for j in range(n):
+                db = m.rotor[j].work.ratio - m.rotor[i].work.ratio
+                if db > _PAIR_DB_MIN:
+                    b = (m.rotor[j].work.h - m.rotor[i].work.g) / db
+                    if b < bound or math.isnan(b):
+                        bound = b
+        kappa = np_clip(bound, 0.0, 1.0)
+        t_low = -math.inf  # max(g - kappa b)
+        t_high = math.inf  # min(h - kappa b)
+        for i in range(n):
+            wk = m.rotor[i].work
+            lo_i = wk.g - kappa * wk.ratio
+            hi_i = wk.h - kappa * wk.ratio
+            if lo_i > t_low or math.isnan(lo_i):
+                t_low = lo_i
+            if hi_i < t_high or math.isnan(hi_i):
+                t_high = hi_i
+        # The smallest change of collective thrust that fits (0 if none is needed).
+        if t_low <= t_high:
+            t = py_min(py_max(0.0, t_low), t_high)
+        else:
+            t = 0.5 * (t_low + t_high)
+        for i in range(n):
+            r = m.rotor[i]
+            r.work.before_yaw = r.work.f_thrust + t * r.alloc[0] + kappa * r.work.f_att
+        lam_lo, lam_hi = _fraction_interval(m)
+    # 3. The largest yaw fraction in [0, 1] that fits (the yaw never reverses).
+    lam = py_min(py_max(lam_hi, 0.0), 1.0) if lam_lo <= lam_hi else 0.0
+
+    for i in range(n):
+        r = m.rotor[i]
+        r.thrust_n = np_clip(r.work.before_yaw + lam * r.work.f_yaw, r.thrust_min_n, r.thrust_max_n)
+    for a in range(4):
+        achieved = m.rotor[0].effect[a] * m.rotor[0].thrust_n  # B thrust, left to right
+        for i in range(1, n):
+            achieved = achieved + m.rotor[i].effect[a] * m.rotor[i].thrust_n
+        m.wrench_achieved[a] = achieved
+        w_a = m.wrench_cmd[a]
+        diff = w_a - achieved
+        tol = _SATURATION_RTOL * abs(w_a) + _SATURATION_ATOL
+        m.saturation[a] = 1 if diff > tol else (-1 if diff < -tol else 0)
+    m.yaw_fraction = lam
+    m.attitude_fraction = kappa
+
+
+@njit_cached(pymath)
+def check_wrench(w0, w1, w2, w3):
+    """Raise unless the wrench is finite (what :meth:`Mixer.allocate` refuses)."""
+    if not (math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2) and math.isfinite(w3)):
+        raise ValueError("Mixer.allocate: expected a finite wrench of shape (4,)")
+
+
+# -- the readable API ------------------------------------------------------------------------
+
+
 class Mixer:
     """Allocate a body wrench to the rotors of an airframe, yaw given up first.
 
     Args:
         airframe: geometry and limits of the vehicle.
+        record: the record to hold the mixer in, a 1-element :func:`mixer_dtype` recarray
+            (a view into a larger record, as :class:`controllers.cascade.CascadeController`
+            passes); default a new one.
+
+    Attributes:
+        record: the mixer's record: the allocation, the limits and the last result.
 
     Raises:
         ValueError: the geometry cannot produce independent thrust, roll, pitch and yaw
             (rank of ``B`` below 4), or collective thrust does not raise every rotor.
     """
 
-    def __init__(self, airframe: Airframe) -> None:
+    def __init__(self, airframe: Airframe, *, record: np.recarray | None = None) -> None:
         self.airframe = airframe
         B = effectiveness_matrix(airframe)
         if np.linalg.matrix_rank(B) < 4:
@@ -225,17 +422,18 @@ class Mixer:
         self._B = _readonly(B)
         self._A = _readonly(np.linalg.pinv(B))
         # Per unit of collective thrust, every rotor must push more: the thrust shift of
-        # the desaturation below relies on it.
-        self._u = self._A[:, 0]
-        if np.any(self._u <= 0.0):
+        # the desaturation relies on it.
+        if np.any(self._A[:, 0] <= 0.0):
             raise ValueError("Mixer: collective thrust does not raise every rotor; unsupported geometry")
-        self._lo = airframe.thrust_min_n
-        self._hi = airframe.thrust_max_n
-        self._lo_slack = self._lo - _FEASIBILITY_SLACK_N
-        self._hi_slack = self._hi + _FEASIBILITY_SLACK_N
-        self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()
-        self._A_rows, self._B_rows = self._A.tolist(), self._B.tolist()  # for the products in allocate
-        self._lo_slack_list, self._hi_slack_list = self._lo_slack.tolist(), self._hi_slack.tolist()
+        n = airframe.n_rotors
+        self.record = np.zeros(1, mixer_dtype(n)).view(np.recarray) if record is None else record
+        rotor = self.record.rotor[0]
+        rotor.alloc = self._A
+        rotor.effect = self._B.T
+        rotor.thrust_min_n = airframe.thrust_min_n
+        rotor.thrust_max_n = airframe.thrust_max_n
+        rotor.lo_slack_n = airframe.thrust_min_n - _FEASIBILITY_SLACK_N
+        rotor.hi_slack_n = airframe.thrust_max_n + _FEASIBILITY_SLACK_N
 
     @property
     def effectiveness(self) -> NDArray:
@@ -252,7 +450,8 @@ class Mixer:
         return self._B @ np.asarray(thrust_n, dtype=float)
 
     def allocate(self, wrench_cmd: ArrayLike) -> MixerResult:
-        """Rotor thrusts for a wrench, within the rotor limits, yaw given up first.
+        """Rotor thrusts for a wrench, within the rotor limits, yaw given up first
+        (:func:`mixer_allocate`).
 
         Args:
             wrench_cmd: ``[thrust_z N, tau_x N m, tau_y N m, tau_z N m]`` about the centre
@@ -262,89 +461,13 @@ class Mixer:
             The thrusts, the wrench achieved, and the per-axis saturation.
         """
         w = np.asarray(wrench_cmd, dtype=float)
-        # Called at the IMU rate: the checks and the feasible case (nearly every call) run
-        # on Python floats, where numpy would cost ~1 us per call on these 4-vectors.
-        wl = w.tolist()
-        if w.shape != (4,) or not all(map(math.isfinite, wl)):
+        if w.shape != (4,) or not np.all(np.isfinite(w)):
             raise ValueError(f"Mixer.allocate: expected a finite wrench of shape (4,), got {w}")
-        A, lo, hi, u = self._A, self._lo, self._hi, self._u
-        # f = A w, each rotor's sum left to right (see _mat_vec).
-        w0, w1, w2, w3 = wl
-        fl = [a0 * w0 + a1 * w1 + a2 * w2 + a3 * w3 for a0, a1, a2, a3 in self._A_rows]
-        # Rotor limits widened by rounding slack, so that exactly feasible commands (a
-        # rotor at 0 N) are not sent down the saturation path by a -1e-17.
-        lo_s, hi_s = self._lo_slack, self._hi_slack
-        for lo_i, f_i, hi_i in zip(self._lo_slack_list, fl, self._hi_slack_list):
-            if not lo_i <= f_i <= hi_i:
-                break
-        else:
-            # Feasible: np.clip(f, lo, hi), element by element.
-            clipped = np.array([min(max(f_i, lo_i), hi_i) for lo_i, f_i, hi_i in zip(self._lo_list, fl, self._hi_list)])
-            return MixerResult(clipped, w, w.copy(), np.zeros(4, dtype=int), 1.0, 1.0)
+        mixer_allocate(self.record[0], *w.tolist())
+        return self.result()
 
-        f_thrust = u * w[0]
-        f_att = A[:, 1] * w[1] + A[:, 2] * w[2]
-        f_yaw = A[:, 3] * w[3]
-
-        # 1. Thrust, roll and pitch exactly, with as much of the yaw as fits.
-        kappa = 1.0
-        base = f_thrust + f_att
-        lam_lo, lam_hi = _fraction_interval(base, f_yaw, lo_s, hi_s)
-        if not (lam_lo <= lam_hi and lam_hi >= 0.0 and lam_lo <= 1.0):
-            # 2. Not even with yaw given up: roll/pitch with a collective shift t,
-            # lo <= f_thrust + t u + kappa f_att <= hi. In units of u: g_i <= t + kappa b_i
-            # <= h_i for every rotor. A t exists iff g_i - kappa b_i <= h_j - kappa b_j for
-            # all pairs: each pair with b_j > b_i bounds kappa by (h_j - g_i) / (b_j - b_i).
-            g = (lo - f_thrust) / u
-            h = (hi - f_thrust) / u
-            b = f_att / u
-            db = b[None, :] - b[:, None]  # db[i, j] = b_j - b_i
-            slack = h[None, :] - g[:, None]  # h_j - g_i
-            pairs = db > 1e-12
-            kappa = float(np.clip(np.min(slack[pairs] / db[pairs], initial=np.inf), 0.0, 1.0))
-            t_low = float(np.max(g - kappa * b))
-            t_high = float(np.min(h - kappa * b))
-            # The smallest change of collective thrust that fits (0 if none is needed).
-            t = min(max(0.0, t_low), t_high) if t_low <= t_high else 0.5 * (t_low + t_high)
-            base = f_thrust + t * u + kappa * f_att
-            lam_lo, lam_hi = _fraction_interval(base, f_yaw, lo_s, hi_s)
-        # 3. The largest yaw fraction in [0, 1] that fits (the yaw never reverses).
-        lam = min(max(lam_hi, 0.0), 1.0) if lam_lo <= lam_hi else 0.0
-
-        f = np.clip(base + lam * f_yaw, lo, hi)
-        achieved = np.array(_mat_vec(self._B_rows, f.tolist()))
-        diff = w - achieved
-        tol = _SATURATION_RTOL * np.abs(w) + 1e-9
-        saturation = np.where(diff > tol, 1, np.where(diff < -tol, -1, 0)).astype(int)
-        return MixerResult(f, w, achieved, saturation, lam, kappa)
-
-
-def _mat_vec(rows: list[list[float]], v: list[float]) -> list[float]:
-    """The product of a matrix, given as its rows of Python floats, with the vector ``v``.
-
-    Each component is the left-to-right sum ``((r_0 v_0 + r_1 v_1) + r_2 v_2) + ...``.
-    Scalar arithmetic rather than BLAS: on these few numbers numpy's call costs more than
-    the products, and a BLAS kernel may round differently (fused multiply-adds, an order
-    of summation that depends on the CPU and on the operands' alignment). This order is
-    the one :mod:`controllers.compiled` repeats, so that the two agree bit for bit.
-    """
-    out = []
-    for row in rows:
-        acc = row[0] * v[0]
-        for r_i, v_i in zip(row[1:], v[1:]):
-            acc = acc + r_i * v_i
-        out.append(acc)
-    return out
-
-
-def _fraction_interval(base: NDArray, direction: NDArray, lo: NDArray, hi: NDArray) -> tuple[float, float]:
-    """The interval of ``s`` with ``lo <= base + s direction <= hi`` for every rotor (empty: lo > hi)."""
-    s_lo, s_hi = -np.inf, np.inf
-    for b_i, d_i, l_i, h_i in zip(base.tolist(), direction.tolist(), lo.tolist(), hi.tolist()):
-        if d_i > 0.0:
-            s_lo, s_hi = max(s_lo, (l_i - b_i) / d_i), min(s_hi, (h_i - b_i) / d_i)
-        elif d_i < 0.0:
-            s_lo, s_hi = max(s_lo, (h_i - b_i) / d_i), min(s_hi, (l_i - b_i) / d_i)
-        elif not l_i <= b_i <= h_i:
-            return 1.0, 0.0
-    return s_lo, s_hi
+    def result(self) -> MixerResult:
+        """The last allocation's result, copied out of the record."""
+        m = self.record
+        return MixerResult(m.rotor.thrust_n[0].copy(), m.wrench_cmd[0].copy(), m.wrench_achieved[0].copy(),
+                           m.saturation[0].astype(int), float(m.yaw_fraction[0]), float(m.attitude_fraction[0]))

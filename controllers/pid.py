@@ -24,9 +24,13 @@ engineered the way an autopilot needs it:
 * **Output limits** ``|u| <= output_limit``, a **feed-forward** term inside the limit,
   ``reset()``, and a discrete update with an explicit ``dt``.
 
-:class:`PIDGains` is a frozen, self-validating dataclass; the mutable state lives in
-:class:`PIDState`, apart from the gains. :class:`PIDAxes` runs one element per axis on
-arrays (three position axes, three body axes).
+One implementation: :func:`pid_step` and :func:`pid_reset`, numba-compiled functions over
+one element's record (:data:`PID_DTYPE`: its gains, its state, its derivative filter's
+cache), which the cascade's compiled update calls as they are and which run uncompiled
+(``.py_func``, ``NUMBA_DISABLE_JIT=1``) to the same bits. :class:`PIDGains` is a frozen,
+self-validating dataclass; :class:`PID` holds one record and calls the functions,
+:class:`PIDState` is a readable copy of the state. :class:`PIDAxes` runs one element per
+axis on arrays (three position axes, three body axes).
 """
 
 from __future__ import annotations
@@ -38,7 +42,10 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import core.pymath as pymath
 from controllers.errors import ParameterError
+from core.jit import njit_cached
+from core.pymath import py_max, py_min
 
 
 @dataclass(frozen=True)
@@ -97,9 +104,158 @@ class PIDGains:
         return replace(self, epsilon=None)
 
 
+# -- the record ----------------------------------------------------------------------------
+# Units are those of the loop (see PIDGains): [E] the error's, [U] the output's.
+PID_GAINS_DTYPE = np.dtype([
+    ("kp", "f8"), ("ki", "f8"), ("kd", "f8"),
+    ("epsilon", "f8"),  # NaN: None (no integral separation)
+    ("integrator_limit", "f8"), ("output_limit", "f8"),
+    ("d_cutoff_hz", "f8"),  # NaN: None (no derivative filter)
+], align=True)
+PID_STATE_DTYPE = np.dtype([
+    ("integral", "f8"),  # the integrator's contribution to the output, [U]
+    ("prev_measurement", "f8"), ("has_prev", "b1"),  # the last measurement, [E]; NaN and False before one
+    ("derivative", "f8"),  # filtered derivative of the measurement, [E]/s
+    ("output", "f8"),  # the last output, [U]
+    ("output_saturation", "i8"),  # +1/-1: the last output was clamped at its upper/lower limit, else 0
+    ("integrating", "b1"),  # the last step accumulated the integrator
+    ("separated", "b1"),  # the last step's |error| exceeded epsilon (integral separation acted)
+], align=True)
+# The derivative filter's coefficient 1 - exp(-2 pi fc dt), cached with the dt (s) and the
+# cutoff (Hz) it is for (NaN: none yet); reset() keeps it.
+PID_FILTER_DTYPE = np.dtype([("alpha_dt_s", "f8"), ("alpha_fc_hz", "f8"), ("alpha", "f8")], align=True)
+PID_DTYPE = np.dtype([("gains", PID_GAINS_DTYPE), ("state", PID_STATE_DTYPE), ("filter", PID_FILTER_DTYPE)],
+                     align=True)
+
+
+def new_pid_records(n: int) -> np.recarray:
+    """``n`` PID records, zero gains, the state of a fresh element, (n,) recarray."""
+    rec = np.zeros(n, PID_DTYPE).view(np.recarray)
+    rec.state.prev_measurement = math.nan
+    rec.filter.alpha_dt_s = math.nan
+    rec.filter.alpha_fc_hz = math.nan
+    return rec
+
+
+def write_gains(p: np.record, gains: PIDGains) -> None:
+    """Store ``gains`` in the record ``p`` (None as NaN)."""
+    g = p.gains
+    g.kp, g.ki, g.kd = gains.kp, gains.ki, gains.kd
+    g.epsilon = math.nan if gains.epsilon is None else gains.epsilon
+    g.integrator_limit, g.output_limit = gains.integrator_limit, gains.output_limit
+    g.d_cutoff_hz = math.nan if gains.d_cutoff_hz is None else gains.d_cutoff_hz
+
+
+# -- the one implementation ----------------------------------------------------------------
+
+
+@njit_cached(pymath)
+def pid_step(p, setpoint, measurement, dt, has_rate, measurement_rate, feedforward, saturation):
+    """Advance the element of record ``p`` one step (:meth:`PID.update` without the checks).
+
+    Args:
+        p: the element's record (:data:`PID_DTYPE`), updated in place.
+        setpoint, measurement: [E].
+        dt: time step, s, positive and finite (checked by the caller).
+        has_rate: whether ``measurement_rate`` ([E]/s) replaces differencing.
+        feedforward: [U], inside the output limit.
+        saturation: +1/-1/0, the direction in which the actuator downstream is saturated.
+
+    Returns:
+        The output, [U].
+    """
+    g = p.gains
+    s = p.state
+    error = setpoint - measurement
+
+    has_prev = s.has_prev
+    if has_rate:
+        raw_rate = measurement_rate
+    elif not has_prev:
+        # No history: a zero derivative rather than a kick from an unknown past.
+        raw_rate = 0.0
+    else:
+        raw_rate = (measurement - s.prev_measurement) / dt
+    fc = g.d_cutoff_hz
+    if math.isnan(fc) or not has_prev:  # no filter (d_cutoff_hz None), or no history
+        derivative = raw_rate
+    else:
+        f = p.filter
+        if dt != f.alpha_dt_s or fc != f.alpha_fc_hz:
+            # The loops run on a fixed grid: exp() only when dt (or the gain) changes.
+            f.alpha_dt_s = dt
+            f.alpha_fc_hz = fc
+            f.alpha = 1.0 - math.exp(-2.0 * math.pi * fc * dt)
+        d_prev = s.derivative
+        derivative = d_prev + f.alpha * (raw_rate - d_prev)
+    s.derivative = derivative
+    s.prev_measurement = measurement
+    s.has_prev = True
+
+    p_term = g.kp * error
+    d_term = -g.kd * derivative
+    lim = g.output_limit
+    integral = s.integral
+    # The element's own saturation is judged on the output before this step's
+    # increment: integrating further into a clamped output only winds it up.
+    unclamped = p_term + integral + d_term + feedforward
+    own = 1 if unclamped > lim else (-1 if unclamped < -lim else 0)
+
+    eps = g.epsilon
+    separated = not math.isnan(eps) and abs(error) > eps  # epsilon None: never
+    s.separated = separated
+    # ki >= 0, so a positive error pushes the output up: blocked when the output, or
+    # the actuator downstream, is saturated upwards (and vice versa).
+    blocked = (own * error > 0.0) or (saturation * error > 0.0)
+    ki = g.ki
+    integrating = ki > 0.0 and not separated and not blocked
+    s.integrating = integrating
+    if integrating:
+        ilim = g.integrator_limit
+        integral = py_min(py_max(integral + ki * error * dt, -ilim), ilim)
+        s.integral = integral
+
+    u = p_term + integral + d_term + feedforward
+    if u > lim:
+        u = lim
+        s.output_saturation = 1
+    elif u < -lim:
+        u = -lim
+        s.output_saturation = -1
+    else:
+        s.output_saturation = 0
+    s.output = u
+    return u
+
+
+# The same step, inlined by numba where the cascade calls it at every IMU sample (the
+# attitude and rate loops: no call); the position loop (50 Hz) calls pid_step, which keeps
+# the compile time down (each inlined copy is compiled anew).
+pid_step_inline = njit_cached(pymath, inline="always")(pid_step.py_func)
+
+
+@njit_cached(pymath)
+def pid_reset(p, integral):
+    """Forget the history of the element of record ``p`` (the filter's cache is kept);
+    preload the integrator with ``integral`` ([U]) within its clamp."""
+    s = p.state
+    lim = p.gains.integrator_limit
+    s.integral = py_min(py_max(integral, -lim), lim)
+    s.prev_measurement = math.nan
+    s.has_prev = False
+    s.derivative = 0.0
+    s.output = 0.0
+    s.output_saturation = 0
+    s.integrating = False
+    s.separated = False
+
+
+# -- the readable API ------------------------------------------------------------------------
+
+
 @dataclass
 class PIDState:
-    """Mutable state of one PID element (apart from its gains).
+    """The state of one PID element (apart from its gains), a copy of its record's.
 
     Attributes:
         integral: integrator contribution to the output, output units.
@@ -124,19 +280,48 @@ class PID:
 
     Args:
         gains: the element's gains and limits.
+        record: the record to hold the element in, a 1-element :data:`PID_DTYPE` recarray
+            (a view into a larger record, as :class:`controllers.cascade.CascadeController`
+            passes); default a new one. Its gains are written and its state reset.
+
+    Attributes:
+        record: the element's record (gains, state, filter cache), what :func:`pid_step`
+            updates.
     """
 
-    def __init__(self, gains: PIDGains) -> None:
+    def __init__(self, gains: PIDGains, *, record: np.recarray | None = None) -> None:
+        self.record = new_pid_records(1) if record is None else record
         self.gains = gains
-        self.state = PIDState()
-        # The derivative filter's coefficient, cached with the dt and cutoff it is for.
-        self._alpha_dt = self._alpha_fc = math.nan
-        self._alpha = 0.0
+        self.record.filter.alpha_dt_s = self.record.filter.alpha_fc_hz = math.nan
+        self.record.filter.alpha = 0.0
+        self.reset()
+
+    @property
+    def gains(self) -> PIDGains:
+        """The element's gains and limits."""
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: PIDGains) -> None:
+        self._gains = gains
+        write_gains(self.record[0], gains)
+
+    @property
+    def state(self) -> PIDState:
+        """A copy of the element's state."""
+        s = self.record[0].state
+        return PIDState(
+            integral=float(s.integral),
+            prev_measurement=float(s.prev_measurement) if s.has_prev else None,
+            derivative=float(s.derivative),
+            output=float(s.output),
+            output_saturation=int(s.output_saturation),
+            integrating=bool(s.integrating),
+        )
 
     def reset(self, integral: float = 0.0) -> None:
         """Forget the history; optionally preload the integrator (output units)."""
-        lim = self.gains.integrator_limit
-        self.state = PIDState(integral=min(max(float(integral), -lim), lim))
+        pid_reset(self.record[0], float(integral))
 
     def update(
         self,
@@ -148,7 +333,7 @@ class PID:
         feedforward: float = 0.0,
         saturation: int = 0,
     ) -> float:
-        """Advance one step and return the output.
+        """Advance one step and return the output (:func:`pid_step`).
 
         Args:
             setpoint: desired value, [E].
@@ -167,73 +352,15 @@ class PID:
         Raises:
             ValueError: ``dt`` not positive and finite.
         """
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ValueError(f"PID.update: dt must be positive and finite, got {dt}")
-        return self._step(
-            setpoint, measurement, dt,
-            None if measurement_rate is None else float(measurement_rate), feedforward, saturation,
-        )
+        _check_dt(dt)
+        has_rate = measurement_rate is not None
+        return pid_step(self.record[0], float(setpoint), float(measurement), float(dt), has_rate,
+                        float(measurement_rate) if has_rate else 0.0, float(feedforward), int(saturation))
 
-    def _step(
-        self, setpoint: float, measurement: float, dt: float, measurement_rate: float | None,
-        feedforward: float, saturation: int,
-    ) -> float:
-        """:meth:`update` without the argument checks, positional: the hot path of
-        :class:`PIDAxes`, called three times per loop at the IMU rate, where keyword
-        parsing and re-validation would cost more than the arithmetic (``dt`` is checked
-        by the caller)."""
-        g, s = self.gains, self.state
-        error = setpoint - measurement
 
-        prev = s.prev_measurement
-        if measurement_rate is not None:
-            raw_rate = measurement_rate
-        elif prev is None:
-            # No history: a zero derivative rather than a kick from an unknown past.
-            raw_rate = 0.0
-        else:
-            raw_rate = (measurement - prev) / dt
-        fc = g.d_cutoff_hz
-        if fc is None or prev is None:
-            derivative = raw_rate
-        else:
-            if dt != self._alpha_dt or fc != self._alpha_fc:
-                # The loops run on a fixed grid: exp() only when dt (or the gain) changes.
-                self._alpha_dt, self._alpha_fc = dt, fc
-                self._alpha = 1.0 - math.exp(-2.0 * math.pi * fc * dt)
-            derivative = s.derivative + self._alpha * (raw_rate - s.derivative)
-        s.derivative = derivative
-        s.prev_measurement = measurement
-
-        p_term = g.kp * error
-        d_term = -g.kd * derivative
-        lim = g.output_limit
-        integral = s.integral
-        # The element's own saturation is judged on the output before this step's
-        # increment: integrating further into a clamped output only winds it up.
-        unclamped = p_term + integral + d_term + feedforward
-        own = 1 if unclamped > lim else (-1 if unclamped < -lim else 0)
-
-        eps = g.epsilon
-        separated = eps is not None and abs(error) > eps
-        # ki >= 0, so a positive error pushes the output up: blocked when the output, or
-        # the actuator downstream, is saturated upwards (and vice versa).
-        blocked = (own * error > 0.0) or (saturation * error > 0.0)
-        ki = g.ki
-        s.integrating = integrating = ki > 0.0 and not separated and not blocked
-        if integrating:
-            ilim = g.integrator_limit
-            s.integral = integral = min(max(integral + ki * error * dt, -ilim), ilim)
-
-        u = p_term + integral + d_term + feedforward
-        if u > lim:
-            u, s.output_saturation = lim, 1
-        elif u < -lim:
-            u, s.output_saturation = -lim, -1
-        else:
-            s.output_saturation = 0
-        s.output = u
-        return u
+def _check_dt(dt: float) -> None:
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError(f"PID.update: dt must be positive and finite, got {dt}")
 
 
 class PIDAxes:
@@ -241,10 +368,17 @@ class PIDAxes:
 
     Args:
         gains: one :class:`PIDGains` per axis (for example ``(xy, xy, z)``).
+        record: the records to hold them in, an (n,) :data:`PID_DTYPE` recarray (a view
+            into a larger record); default new ones.
+
+    Attributes:
+        record: the elements' records, (n,).
+        axes: one :class:`PID` per axis, each over its row of ``record``.
     """
 
-    def __init__(self, gains: Sequence[PIDGains]) -> None:
-        self.axes = tuple(PID(g) for g in gains)
+    def __init__(self, gains: Sequence[PIDGains], *, record: np.recarray | None = None) -> None:
+        self.record = new_pid_records(len(gains)) if record is None else record
+        self.axes = tuple(PID(g, record=self.record[i:i + 1]) for i, g in enumerate(gains))
 
     def __len__(self) -> int:
         return len(self.axes)
@@ -281,36 +415,27 @@ class PIDAxes:
         feedforward: ArrayLike | None = None,
         saturation: ArrayLike | None = None,
     ) -> list[float]:
-        """:meth:`update` returning a list of floats: the cascade's hot path, which works on
-        Python floats (numpy costs ~1 us per call on a 3-vector, the arithmetic of one
-        PID element a fraction of that)."""
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ValueError(f"PID.update: dt must be positive and finite, got {dt}")
+        """:meth:`update` returning a list of floats."""
+        _check_dt(dt)
         n = len(self.axes)
+        sp, meas = _floats(setpoint), _floats(measurement)
         rate = (None,) * n if measurement_rate is None else _floats(measurement_rate)
         ff = (0.0,) * n if feedforward is None else _floats(feedforward)
-        if saturation is None:
-            sat = (0,) * n
-        elif isinstance(saturation, (list, tuple)):
-            sat = saturation
-        else:
-            sat = [int(x) for x in np.asarray(saturation).tolist()]
-        return [
-            pid._step(s, m, dt, r, f, u)
-            for pid, s, m, r, f, u in zip(
-                self.axes, _floats(setpoint), _floats(measurement), rate, ff, sat, strict=True
-            )
-        ]
+        sat = (0,) * n if saturation is None else [int(x) for x in np.asarray(saturation).tolist()]
+        if not len(sp) == len(meas) == len(rate) == len(ff) == len(sat) == n:
+            raise ValueError(f"PIDAxes.update: expected {n} values per argument")
+        return [pid_step(self.record[i], float(sp[i]), float(meas[i]), float(dt), rate[i] is not None,
+                         0.0 if rate[i] is None else float(rate[i]), float(ff[i]), sat[i]) for i in range(n)]
 
     @property
     def integral(self) -> NDArray:
         """Integrator contributions, output units, (n,)."""
-        return np.array([pid.state.integral for pid in self.axes])
+        return self.record.state.integral.copy()
 
     @property
     def output_saturation(self) -> NDArray:
         """Per-axis output clamp direction of the last update (+1, -1, 0), (n,)."""
-        return np.array([pid.state.output_saturation for pid in self.axes], dtype=int)
+        return self.record.state.output_saturation.astype(int)
 
 
 def _floats(values: ArrayLike) -> list | tuple:

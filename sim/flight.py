@@ -419,8 +419,7 @@ class _Flight:
         their acting half, in the Python engine's order."""
         # Imported here: numba loads (or compiles) the kernels on first use, and the Python
         # engine needs none of it.
-        from controllers.compiled import (SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW, CompiledCascade,
-                                          pack_setpoint)
+        from controllers.cascade import SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW, pack_setpoint
         from sim.compiled.estimator import (EST_POS, EST_QUAT, EST_SIZE, CompiledEstimator, est_gps, est_publish,
                                             state_of)
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
@@ -438,7 +437,7 @@ class _Flight:
             queue.push(fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), fix.vel_enu_m_s)
         sensors_k = tuple(c.kernel for c in compiled_sensors) + (queue.kernel,)
         est_k = CompiledEstimator.from_navigation(self.estimator, max_rate_hz=1.0 / self.dt).kernel
-        ctl_k = CompiledCascade.from_controller(self.controller).kernel
+        ctl_k = self.controller.record  # the controller's own state: the loop updates it in place
         physics = physics_arrays(vehicle)  # (self.vehicle keeps the model and data alive, too)
         phys = physics.kernel
         est = np.zeros(EST_SIZE)  # the published estimate

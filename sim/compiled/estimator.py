@@ -62,8 +62,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-import controllers.compiled as compiled_controller
-from controllers.compiled import hypot2
+import core.pymath as pymath
+from core.pymath import hypot2
 from sim.attitude_filter import GpsTiltAiding
 from core.jit import njit_cached
 from sim.estimator import NavigationEstimator
@@ -344,7 +344,7 @@ def _tilt_add_fix(params, scalars, counts, imp_t, imp_v, window_vel, g_up, tilt_
 # -- attitude: MahonyFilter.update -------------------------------------------------------
 
 
-@njit_cached(compiled_controller, error_model="numpy", inline="always")  # compiles in controllers.compiled.hypot2
+@njit_cached(pymath, error_model="numpy", inline="always")  # compiles in core.pymath.hypot2
 def _mahony_update(params, quat, bias, wx, wy, wz, ax, ay, az, has_mag, mx, my, mz, aided, rx, ry, rz, dt_s):
     """``MahonyFilter.update``: writes ``quat`` (w x y z) and ``bias`` (rad/s), returns the
     accelerometer's weight (``last_accel_weight``).
@@ -573,7 +573,7 @@ def est_set_mag(k, mag_body_tesla):
     k.counts[C_HAS_MAG] = 1
 
 
-@njit_cached(compiled_controller, error_model="numpy")  # through _mahony_update
+@njit_cached(pymath, error_model="numpy")  # through _mahony_update
 def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
     """One IMU sample (``NavigationEstimator._propagate``): the attitude update, then the
     position prediction with the specific force rotated into ENU.

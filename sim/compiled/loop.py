@@ -12,7 +12,7 @@ runs out. Per step:
   :mod:`sim.compiled.estimator` fed in ``NavigationEstimator.update``'s order;
 * the navigator's quiet tick and the recorder's sample when due
   (:func:`sim.compiled.navigator.nav_and_record`);
-* acting: :func:`controllers.compiled.cascade_update_thrust` at each IMU sample
+* acting: :func:`controllers.cascade.cascade_update_thrust` at each IMU sample
   (``CascadeController.update_thrust``), then :func:`physics_step`
   (:meth:`sim.vehicle.Vehicle.step`: the rotor commands with the motor faults' scale,
   the body drag on the air-relative velocity, ``mj_step2`` then ``mj_step1``).
@@ -40,15 +40,19 @@ import mujoco
 import numpy as np
 from numba import njit
 
-import controllers.compiled as compiled_controller
+import controllers.attitude as controller_attitude
+import controllers.cascade as controller_cascade
+import controllers.mixer as controller_mixer
+import controllers.pid as controller_pid
 import sim.compiled.estimator as compiled_estimator
 import sim.compiled.navigator as compiled_navigator
 import sim.compiled.sensors as compiled_sensors
-from controllers.compiled import cascade_reset, cascade_update_thrust
+from controllers.cascade import cascade_reset, cascade_update_thrust
 from sim.compiled.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.compiled.navigator import V_WIND, nav_and_record
 from sim.compiled.sensors import (FIX_POS, FIX_VALID, FIX_VEL, baro_sample, gps_next, has_noise, imu_sample,
                                   mag_sample, schedule_is_due)
+import core.pymath as pymath
 from core import jit
 from core.jit import call_c2, njit_cached
 
@@ -150,7 +154,7 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_sensors, jit)
+@njit_cached(pymath, compiled_estimator, compiled_sensors, jit)
 def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
     """The sensing half of a step: the sensors due (IMU, magnetometer, barometer, the GPS
     fix arriving), then the estimator fed in the reference's order (magnetometer held,
@@ -194,7 +198,8 @@ def noise_short(time_s, sensors):
             or (not has_noise(baro) and schedule_is_due(baro[0], time_s)))
 
 
-@njit_cached(compiled_controller, compiled_estimator, compiled_navigator, compiled_sensors, jit)
+@njit_cached(controller_cascade, controller_pid, controller_mixer, controller_attitude, pymath, compiled_estimator,
+             compiled_navigator, compiled_sensors, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
         imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.
@@ -218,10 +223,11 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         time_s: the simulated time (``MjData.time``), s.
         phys: :attr:`PhysicsArrays.kernel`.
         sensors: the compiled IMU's, magnetometer's, barometer's and GPS queue's kernels.
-        estimator, controller: the compiled estimator's and controller's kernels.
+        estimator: the compiled estimator's kernel.
+        controller: the controller's record (``CascadeController.record``).
         navigator: :attr:`sim.compiled.navigator.NavigatorKernel.kernel` (the quiet
             navigator ticks and the recorder's samples; its wind row is written).
-        setpoint: the controller's setpoint (``controllers.compiled`` layout).
+        setpoint: the controller's setpoint (``controllers.cascade`` ``SP_*`` layout).
         est: the published estimate (written), float64[14].
         thrust: the rotor commands held between IMU samples (written), N.
         imu_out, mag_out: the last IMU sample (specific force, angular rate) and

@@ -36,19 +36,23 @@ import math
 
 import numpy as np
 
-import controllers.compiled as compiled_controller
+import controllers.cascade as controller_cascade
+import core.pymath as pymath
 import sim.compiled.estimator as compiled_estimator
 import sim.mission as mission_module
-from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW, _py_max, _py_min, hypot2
+from controllers.cascade import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
+from core.pymath import hypot2
+from core.pymath import py_max as _py_max
+from core.pymath import py_min as _py_min
 from sim.compiled.estimator import EST_POS, EST_QUAT
 from core.jit import njit_cached
 from sim.mission import _COS_MAX_TILT, Guidance, Phase
 from sim.trajectory import Reference
 
-# Every kernel here compiles in what it imports: controllers.compiled's helpers and
-# slots, the estimate's slots, the mission's tilt limit. numba's disk cache would key a
+# Every kernel here compiles in what it imports: core.pymath's helpers, the setpoint's
+# slots (controllers.cascade), the estimate's slots, the mission's tilt limit. numba's disk cache would key a
 # kernel on this file alone and keep it stale after a change there.
-_kernel = njit_cached(compiled_controller, compiled_estimator, mission_module)
+_kernel = njit_cached(controller_cascade, pymath, compiled_estimator, mission_module)
 
 # Phases (Mission.phase) as codes.
 PHASES = (Phase.PREFLIGHT, Phase.TAKEOFF, Phase.LEG, Phase.DWELL, Phase.DESCENT, Phase.FINAL, Phase.LANDED)
