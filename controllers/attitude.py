@@ -168,11 +168,6 @@ def quat_to_rotmat(quat_wxyz: ArrayLike) -> NDArray:
     )
 
 
-def body_z_axis(quat_wxyz: ArrayLike) -> NDArray:
-    """The body z axis in world axes, the third column of ``R_world_body``, (3,)."""
-    return np.array(body_z(*_floats(quat_wxyz, 4)))
-
-
 def rotmat_to_quat(R: ArrayLike) -> NDArray:
     """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (3, 3)."""
     return np.array(quat_from_rows(*_floats(np.asarray(R, dtype=float).reshape(-1), 9)))
@@ -181,11 +176,6 @@ def rotmat_to_quat(R: ArrayLike) -> NDArray:
 def quat_multiply(a: ArrayLike, b: ArrayLike) -> NDArray:
     """Hamilton product ``a (x) b`` of quaternions ``(w, x, y, z)``."""
     return np.array(quat_mul(*_floats(a, 4), *_floats(b, 4)))
-
-
-def quat_to_rotvec(q: ArrayLike) -> NDArray:
-    """Rotation vector (axis times angle, rad, angle in [0, pi]) of a unit quaternion."""
-    return np.array(rotvec(*_floats(q, 4)))
 
 
 def yaw_of_quat(quat_wxyz: ArrayLike) -> float:

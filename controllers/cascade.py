@@ -559,20 +559,15 @@ class CascadeController:
             ``models/quad.xml``).
 
     Attributes:
-        record: the controller's complete parameters and state, a 1-element
-            :func:`cascade_dtype` recarray: what :func:`cascade_update_thrust` and
-            :func:`cascade_reset` take, here or from other compiled code.
         loops: the PID elements of each loop (``"position"``, ``"velocity"``,
-            ``"attitude"``, ``"rate"``), views into ``record``.
-        mixer: the allocation, a view into ``record`` (allocating with it changes the
-            thrusts the controller holds).
+            ``"attitude"``, ``"rate"``), views into :attr:`record`.
     """
 
     def __init__(self, airframe: Airframe, gains: CascadeGains | None = None) -> None:
         self.airframe = airframe
         self.gains = g = gains if gains is not None else load_gains()
-        self.record = r = np.zeros(1, cascade_dtype(airframe.n_rotors)).view(np.recarray)
-        self.mixer = Mixer(airframe, record=r.mixer.view(np.recarray))
+        self._record = r = np.zeros(1, cascade_dtype(airframe.n_rotors)).view(np.recarray)
+        self._mixer = Mixer(airframe, record=r.mixer.view(np.recarray))
         p = r.params
         p.mass_kg, p.gravity_m_s2, p.weight_n = airframe.mass_kg, airframe.gravity_m_s2, airframe.weight_n
         p.inertia_body_kg_m2[0] = airframe.inertia_body_kg_m2
@@ -593,7 +588,26 @@ class CascadeController:
         self._est = np.zeros(EST_SIZE)
         self._sp = np.zeros(SP_SIZE)
         self._thrust = np.zeros(airframe.n_rotors)
-        self.reset()
+        # cascade_reset at the first use of the record, not here: a process's first call of
+        # a compiled function costs ~0.5 s (numba's start), which a constructor should not.
+        self._reset_pending = True
+
+    @property
+    def record(self) -> np.recarray:
+        """The controller's complete parameters and state, a 1-element :func:`cascade_dtype`
+        recarray: what :func:`cascade_update_thrust` and :func:`cascade_reset` take, here
+        or from other compiled code (which update it in place)."""
+        if self._reset_pending:
+            self.reset()
+        return self._record
+
+    @property
+    def mixer(self) -> Mixer:
+        """The allocation, a view into :attr:`record` (allocating with it changes the
+        thrusts the controller holds)."""
+        if self._reset_pending:  # the state of power-on, the mixer's result included
+            self.reset()
+        return self._mixer
 
     @property
     def rate_mode(self) -> NDArray | None:
@@ -617,7 +631,8 @@ class CascadeController:
     def reset(self) -> None:
         """Clear every integrator, filter, hold and schedule: the state of power-on
         (:func:`cascade_reset`)."""
-        cascade_reset(self.record)
+        self._reset_pending = False
+        cascade_reset(self._record)
 
     def update(self, state: VehicleStateLike, setpoint: Setpoint, time_s: float) -> ControlCommand:
         """Run the loops that are due at ``time_s`` and return the rotor thrusts.

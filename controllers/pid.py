@@ -128,15 +128,6 @@ PID_DTYPE = np.dtype([("gains", PID_GAINS_DTYPE), ("state", PID_STATE_DTYPE), ("
                      align=True)
 
 
-def new_pid_records(n: int) -> np.recarray:
-    """``n`` PID records, zero gains, the state of a fresh element, (n,) recarray."""
-    rec = np.zeros(n, PID_DTYPE).view(np.recarray)
-    rec.state.prev_measurement = math.nan
-    rec.filter.alpha_dt_s = math.nan
-    rec.filter.alpha_fc_hz = math.nan
-    return rec
-
-
 def write_gains(p: np.record, gains: PIDGains) -> None:
     """Store ``gains`` in the record ``p`` (None as NaN)."""
     g = p.gains
@@ -231,7 +222,8 @@ def pid_step(p, setpoint, measurement, dt, has_rate, measurement_rate, feedforwa
 # The same step, inlined by numba where the cascade calls it at every IMU sample (the
 # attitude and rate loops: no call); the position loop (50 Hz) calls pid_step, which keeps
 # the compile time down (each inlined copy is compiled anew).
-pid_step_inline = njit_cached(pymath, inline="always")(pid_step.py_func)
+# (Under NUMBA_DISABLE_JIT pid_step is the function itself.)
+pid_step_inline = njit_cached(pymath, inline="always")(getattr(pid_step, "py_func", pid_step))
 
 
 @njit_cached(pymath)
@@ -290,11 +282,14 @@ class PID:
     """
 
     def __init__(self, gains: PIDGains, *, record: np.recarray | None = None) -> None:
-        self.record = new_pid_records(1) if record is None else record
+        self.record = rec = np.zeros(1, PID_DTYPE).view(np.recarray) if record is None else record
         self.gains = gains
-        self.record.filter.alpha_dt_s = self.record.filter.alpha_fc_hz = math.nan
-        self.record.filter.alpha = 0.0
-        self.reset()
+        # The state of reset(), set here without compiled code (a process's first call of a
+        # compiled function costs ~0.5 s: not in a constructor).
+        rec.state = np.zeros(1, PID_STATE_DTYPE)
+        rec.state.prev_measurement = math.nan
+        rec.filter.alpha_dt_s = rec.filter.alpha_fc_hz = math.nan  # no coefficient cached yet
+        rec.filter.alpha = 0.0
 
     @property
     def gains(self) -> PIDGains:
@@ -377,7 +372,7 @@ class PIDAxes:
     """
 
     def __init__(self, gains: Sequence[PIDGains], *, record: np.recarray | None = None) -> None:
-        self.record = new_pid_records(len(gains)) if record is None else record
+        self.record = np.zeros(len(gains), PID_DTYPE).view(np.recarray) if record is None else record
         self.axes = tuple(PID(g, record=self.record[i:i + 1]) for i, g in enumerate(gains))
 
     def __len__(self) -> int:
@@ -404,28 +399,13 @@ class PIDAxes:
         Returns:
             Outputs, shape (n,).
         """
-        return np.array(self.update_list(setpoint, measurement, dt, measurement_rate, feedforward, saturation))
-
-    def update_list(
-        self,
-        setpoint: ArrayLike,
-        measurement: ArrayLike,
-        dt: float,
-        measurement_rate: ArrayLike | None = None,
-        feedforward: ArrayLike | None = None,
-        saturation: ArrayLike | None = None,
-    ) -> list[float]:
-        """:meth:`update` returning a list of floats."""
-        _check_dt(dt)
         n = len(self.axes)
-        sp, meas = _floats(setpoint), _floats(measurement)
-        rate = (None,) * n if measurement_rate is None else _floats(measurement_rate)
-        ff = (0.0,) * n if feedforward is None else _floats(feedforward)
-        sat = (0,) * n if saturation is None else [int(x) for x in np.asarray(saturation).tolist()]
-        if not len(sp) == len(meas) == len(rate) == len(ff) == len(sat) == n:
-            raise ValueError(f"PIDAxes.update: expected {n} values per argument")
-        return [pid_step(self.record[i], float(sp[i]), float(meas[i]), float(dt), rate[i] is not None,
-                         0.0 if rate[i] is None else float(rate[i]), float(ff[i]), sat[i]) for i in range(n)]
+        rate = [None] * n if measurement_rate is None else np.broadcast_to(measurement_rate, n).tolist()
+        ff = np.zeros(n) if feedforward is None else feedforward
+        sat = np.zeros(n, dtype=int) if saturation is None else saturation
+        sp, meas, ff, sat = (np.broadcast_to(a, n).tolist() for a in (setpoint, measurement, ff, sat))
+        return np.array([pid.update(s, m, dt, measurement_rate=r, feedforward=f, saturation=u)
+                         for pid, s, m, r, f, u in zip(self.axes, sp, meas, rate, ff, sat, strict=True)])
 
     @property
     def integral(self) -> NDArray:
@@ -437,9 +417,3 @@ class PIDAxes:
         """Per-axis output clamp direction of the last update (+1, -1, 0), (n,)."""
         return self.record.state.output_saturation.astype(int)
 
-
-def _floats(values: ArrayLike) -> list | tuple:
-    """``values`` as a sequence of Python numbers (no copy for a list or tuple)."""
-    if isinstance(values, (list, tuple)):
-        return values
-    return np.asarray(values, dtype=float).tolist()

@@ -20,9 +20,11 @@ from controllers.attitude import (
     rotmat_to_quat,
     yaw_of_quat,
 )
-from controllers.cascade import CascadeController, Setpoint, dot3, mat3_vec
+from controllers.cascade import CascadeController, Setpoint, mat3_vec
 from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe
+from sim.state import VehicleState
+from sim.vehicle import VehicleParams, load_model
 
 REPO = Path(__file__).resolve().parents[1]
 ARM_M = 0.225 / math.sqrt(2.0)
@@ -118,7 +120,7 @@ def test_the_tilt_limit_caps_the_attitude_setpoint_and_freezes_horizontal_integr
     assert math.atan2(R[1, 2], R[0, 2]) == pytest.approx(math.atan2(60, -100), abs=1e-9)
     for k in range(1, 200):
         c.update(state(), Setpoint([-100, 60, 2]), k * 0.004)
-    assert np.all(c._velocity.integral[:2] == 0.0)
+    assert np.all(c.loops["velocity"].integral[:2] == 0.0)
 
 
 def test_the_rate_loop_torque_is_inertia_times_angular_acceleration():
@@ -132,21 +134,17 @@ def test_the_rate_loop_torque_is_inertia_times_angular_acceleration():
     assert cmd.torque_body_nm[0] == pytest.approx(-0.0141 * kp_rate * 0.1, rel=1e-12)
 
 
-def test_the_small_products_are_left_to_right_sums_of_python_floats():
-    """mat3_vec and dot3 (the rate loop's products, which the compiled twin repeats in the
-    same order): each component (a0 b0 + a1 b1) + a2 b2, exactly; numpy's to rounding."""
+def test_the_inertia_products_are_left_to_right_sums():
+    """mat3_vec (the rate loop's products with the inertia): each component (m0 x + m1 y)
+    + m2 z, exactly (no BLAS, whose order of summation may differ); numpy's to rounding."""
     rng = np.random.default_rng(3)
     for _ in range(200):
         m = rng.normal(size=(3, 3)) * np.exp(rng.uniform(-5.0, 5.0))
         v = rng.normal(size=3)
         rows, (x, y, z) = m.tolist(), v.tolist()
-        got = mat3_vec(rows, x, y, z)
-        assert all(type(c) is float for c in got)
+        got = list(mat3_vec(m, x, y, z))
         assert got == [(r0 * x + r1 * y) + r2 * z for r0, r1, r2 in rows]
         np.testing.assert_allclose(got, m @ v, rtol=1e-12, atol=1e-12 * np.abs(m).max())
-        a = m[0].tolist()
-        assert dot3(a, [x, y, z]) == (a[0] * x + a[1] * y) + a[2] * z
-        assert dot3(a, [x, y, z]) == pytest.approx(float(np.dot(m[0], v)), rel=1e-12, abs=1e-12 * np.abs(m).max())
 
 
 def test_the_rate_loop_torque_includes_the_gyroscopic_term_for_a_full_inertia():
@@ -168,8 +166,7 @@ def test_the_rate_loop_torque_includes_the_gyroscopic_term_for_a_full_inertia():
 
 
 def test_the_command_accepts_the_sim_state_type():
-    sim_state = pytest.importorskip("sim.state")
-    s = sim_state.VehicleState(0.0, [0, 0, 2], [0, 0, 0], LEVEL, [0, 0, 0])
+    s = VehicleState(0.0, [0, 0, 2], [0, 0, 0], LEVEL, [0, 0, 0])
     cmd = CascadeController(F450).update(s, Setpoint([0, 0, 2]), 0.0)
     assert np.allclose(cmd.thrust_n, F450.weight_n / 4.0)
 
@@ -224,22 +221,16 @@ def test_attitude_from_a_vertical_thrust_is_a_pure_yaw(yaw_deg):
 def test_rate_mode_flies_the_rate_loop_on_a_held_body_rate() -> None:
     """set_rate_mode: the attitude loop stops and the rate loop tracks the given body rates
     (an autopilot's acro mode); None returns to attitude control."""
-    from controllers.cascade import CascadeController, Setpoint
-    from controllers.compiled import CompiledCascade
-    from controllers.mixer import Airframe
-    from sim.state import VehicleState
-    from sim.vehicle import VehicleParams, load_model
-
     controller = CascadeController(Airframe.from_params(VehicleParams.from_model(load_model())))
     level = VehicleState(time_s=0.0, pos_enu_m=np.zeros(3), vel_enu_m_s=np.zeros(3),
                          quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), omega_body_rad_s=np.zeros(3))
     hold = Setpoint(np.zeros(3))
     controller.set_rate_mode([0.5, 0.0, 0.0])
     assert controller.rate_mode.tolist() == [0.5, 0.0, 0.0]
-    with pytest.raises(ValueError, match="rate mode"):
-        CompiledCascade.from_controller(controller)
     cmd = controller.update(level, hold, 0.0)
+    assert cmd.loops_run == ("position", "attitude", "rate")
     assert cmd.rate_setpoint_body_rad_s.tolist() == [0.5, 0.0, 0.0]
+    assert not controller.loops["attitude"].record.state.has_prev.any()  # its PIDs did not step
     assert cmd.torque_body_nm[0] > 0.0  # rolling right-wing-down about +x needs a positive roll torque
     controller.set_rate_mode(None)
     cmd = controller.update(level, hold, 0.004)

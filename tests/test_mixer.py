@@ -8,7 +8,8 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controllers.errors import ParameterError
-from controllers.mixer import _FEASIBILITY_SLACK_N, Airframe, Mixer, _mat_vec, effectiveness_matrix
+from controllers.mixer import _FEASIBILITY_SLACK_N, Airframe, Mixer, effectiveness_matrix
+from sim.vehicle import VehicleParams, load_model
 
 # A 450 mm X quad in PX4's numbering (0 front-right, 1 rear-left, 2 front-left,
 # 3 rear-right; 0 and 1 counter-clockwise), the numbers of models/quad.xml: arms of
@@ -31,8 +32,7 @@ HOVER_N = F450.weight_n / 4.0
 @pytest.fixture(scope="module")
 def model_airframe():
     """The airframe read from the compiled models/quad.xml (needs MuJoCo and sim/)."""
-    vehicle = pytest.importorskip("sim.vehicle")
-    params = vehicle.VehicleParams.from_model(vehicle.load_model())
+    params = VehicleParams.from_model(load_model())
     return params, Airframe.from_params(params)
 
 
@@ -97,25 +97,35 @@ def test_any_feasible_thrusts_round_trip_through_wrench_and_allocation(thrusts):
     assert not r.saturated
 
 
+def _left_to_right(rows: list[list[float]], v: list[float]) -> list[float]:
+    """Each component ``((r_0 v_0 + r_1 v_1) + r_2 v_2) + ...``, on Python floats."""
+    out = []
+    for row in rows:
+        acc = row[0] * v[0]
+        for r_i, v_i in zip(row[1:], v[1:]):
+            acc = acc + r_i * v_i
+        out.append(acc)
+    return out
+
+
 def test_the_products_are_left_to_right_sums():
     """A w (the feasible path) and B f (the achieved wrench): each component a left-to-right
-    sum of products, exactly (the order the compiled twin repeats); numpy's to rounding."""
+    sum of products, exactly (no BLAS, whose order of summation may differ); numpy's to
+    rounding."""
     m = Mixer(F450)
     A, B = m.allocation, m.effectiveness
     rng = np.random.default_rng(8)
+    saturated = 0
     for _ in range(200):
         w = np.array([rng.uniform(0.0, 30.0), *rng.normal(0.0, 0.3, 3)])
-        wl = w.tolist()
-        rows = A.tolist()
-        w0, w1, w2, w3 = wl
-        assert _mat_vec(rows, wl) == [((a0 * w0 + a1 * w1) + a2 * w2) + a3 * w3 for a0, a1, a2, a3 in rows]
-        np.testing.assert_allclose(_mat_vec(rows, wl), A @ w, rtol=1e-12, atol=1e-12)
         r = m.allocate(w)
         if not r.saturated:  # the feasible path: np.clip(A w, lo, hi) of the same sums
-            assert r.thrust_n.tolist() == np.clip(_mat_vec(rows, wl), 0.0, T_MAX_N).tolist()
+            assert r.thrust_n.tolist() == np.clip(_left_to_right(A.tolist(), w.tolist()), 0.0, T_MAX_N).tolist()
         else:
-            assert r.wrench_achieved.tolist() == _mat_vec(B.tolist(), r.thrust_n.tolist())
+            saturated += 1
+            assert r.wrench_achieved.tolist() == _left_to_right(B.tolist(), r.thrust_n.tolist())
         np.testing.assert_allclose(r.wrench_achieved, B @ r.thrust_n, rtol=1e-12, atol=1e-12)
+    assert 0 < saturated < 200  # both paths
 
 
 def test_under_saturation_yaw_is_given_up_first():

@@ -50,8 +50,8 @@ from sim.mission import _COS_MAX_TILT, Guidance, Phase
 from sim.trajectory import Reference
 
 # Every kernel here compiles in what it imports: core.pymath's helpers, the setpoint's
-# slots (controllers.cascade), the estimate's slots, the mission's tilt limit. numba's disk cache would key a
-# kernel on this file alone and keep it stale after a change there.
+# slots (controllers.cascade), the estimate's slots, the mission's tilt limit. numba's
+# disk cache would key a kernel on this file alone and keep it stale after a change there.
 _kernel = njit_cached(controller_cascade, pymath, compiled_estimator, mission_module)
 
 # Phases (Mission.phase) as codes.
