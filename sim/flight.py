@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.cascade import CascadeController, Setpoint
-from controllers.compiled import SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW
+from controllers.cascade import SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW
 from controllers.mixer import Airframe
 from sim.attitude_filter import AttitudeFilterConfig
 from sim.energy import rotor_disk_area_m2
@@ -419,7 +419,6 @@ class _Flight:
         in the Python engine's order."""
         # Imported here: numba loads (or compiles) the kernels on first use, and the Python
         # engine needs none of it.
-        from controllers.compiled import CompiledCascade
         from core.jit import without_dispatch
         from sim.estimator import EST_POS, EST_QUAT, EST_SIZE, est_gps, est_publish, state_of
         from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
@@ -430,7 +429,7 @@ class _Flight:
         gps = self.sensors.gps
         sensors_k = self.sensors.records
         est_k = self.estimator.kernel
-        ctl_k = CompiledCascade.from_controller(self.controller).kernel
+        ctl_k = self.controller.record  # the controller's own state: the loop updates it in place
         physics = physics_arrays(vehicle)  # (self.vehicle keeps the model and data alive, too)
         phys = physics.kernel
         est = np.zeros(EST_SIZE)  # the published estimate

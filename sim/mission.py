@@ -44,19 +44,21 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+import controllers.cascade as cascade_module
 import sim.energy as energy_module
 import sim.trajectory as trajectory_module
+from controllers.cascade import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
 from core import pymath
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min
 from sim.energy import induced_power_sum
-from controllers.compiled import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
 from sim.plan import FlightPlan
 from sim.scenario import MissionConfig
 from sim.trajectory import (LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, Reference, TrapezoidalLeg, leg_copy, leg_init,
                             leg_sample, reference_hold)
 
-_kernel = njit_cached(pymath, trajectory_module, energy_module)
+# The functions compile in the setpoint's layout and the legs', and numba keys its cache on one file.
+_kernel = njit_cached(pymath, trajectory_module, energy_module, cascade_module)
 
 # Continuous ground contact in the final descent that confirms a landing, s.
 LAND_CONFIRM_S = 0.5

@@ -315,7 +315,7 @@ class FlightRecorder:
 
     def sample_buffer(self) -> tuple[NDArray, tuple[int, ...]]:
         """The sample buffer, for a writer that fills its rows itself (the compiled
-        engine, :mod:`sim.compiled.navigator`) and reports them with
+        engine, :func:`sim.compiled.loop.record_row`) and reports them with
         :meth:`samples_written`, and the first column of each field, in the order of
         :meth:`sample_arrays`' arguments: time, position, attitude, velocity, estimated
         position and attitude, setpoint, rotor thrusts, wind, cross-track error, planned

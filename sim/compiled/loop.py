@@ -12,7 +12,7 @@ Per step:
   :mod:`sim.estimator` fed in ``NavigationEstimator.update``'s order;
 * the navigator's tick (:func:`sim.mission.navigator_tick`) and the recorder's sample
   when due (:func:`nav_and_record`);
-* acting: :func:`controllers.compiled.cascade_update_thrust` at each IMU sample
+* acting: :func:`controllers.cascade.cascade_update_thrust` at each IMU sample
   (``CascadeController.update_thrust``), then :func:`physics_step`
   (:meth:`sim.vehicle.Vehicle.step`: the rotor commands with the motor faults' scale,
   the body drag on the air-relative velocity, ``mj_step2`` then ``mj_step1``).
@@ -40,10 +40,14 @@ import mujoco
 import numpy as np
 from numba import njit
 
-import controllers.compiled as compiled_controller
+import controllers.attitude as controller_attitude
+import controllers.cascade as controller_cascade
+import controllers.mixer as controller_mixer
+import controllers.pid as controller_pid
+import core.pymath as pymath
 import sim.mission as mission_module
 import sim.sensors as compiled_sensors
-from controllers.compiled import cascade_reset, cascade_update_thrust
+from controllers.cascade import cascade_reset, cascade_update_thrust
 from sim.estimator import EST_POS, EST_QUAT
 from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
@@ -51,6 +55,9 @@ from sim.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
 from sim.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
 from core import jit
 from core.jit import call_c2, njit_cached
+
+# The modules the controller's kernels are written in (compiled into the loop).
+_CONTROLLER_SOURCES = (controller_cascade, controller_pid, controller_mixer, controller_attitude, pymath)
 
 
 def _mujoco_library() -> ctypes.CDLL:
@@ -168,7 +175,7 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
 
-@njit_cached(compiled_controller, *ESTIMATOR_SOURCES, compiled_sensors, jit)
+@njit_cached(pymath, *ESTIMATOR_SOURCES, compiled_sensors, jit)
 def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
     """The sensing half of a step: the sensors due (IMU, magnetometer, barometer, the GPS
     fix arriving), then the estimator fed in the reference's order (magnetometer held,
@@ -250,7 +257,7 @@ def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust
     return True
 
 
-@njit_cached(mission_module, *ESTIMATOR_SOURCES, compiled_controller)
+@njit_cached(mission_module, *ESTIMATOR_SOURCES, controller_cascade)
 def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
@@ -288,7 +295,7 @@ def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
     return TICKED if ticked else -1
 
 
-@njit_cached(compiled_controller, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, jit)
+@njit_cached(*_CONTROLLER_SOURCES, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
         imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.
@@ -315,10 +322,11 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         phys: :attr:`PhysicsArrays.kernel`.
         sensors: the IMU's, magnetometer's, barometer's and GPS receiver's records
             (:attr:`sim.sensors.SensorSuite.records`).
-        estimator, controller: the compiled estimator's and controller's kernels.
+        estimator: the estimator's records (``NavigationEstimator.kernel``).
+        controller: the controller's record (``CascadeController.record``).
         navigator: the navigator's and recorder's arrays (:func:`nav_and_record`; the
             wind of each step is written into its loop record).
-        setpoint: the controller's setpoint (``controllers.compiled`` layout).
+        setpoint: the controller's setpoint (``controllers.cascade`` ``SP_*`` layout).
         est: the published estimate (written), float64[14].
         thrust: the rotor commands held between IMU samples (written), N.
         imu_out, mag_out: the last IMU sample (specific force, angular rate) and
