@@ -18,11 +18,10 @@ import time
 
 import numpy as np
 
-from planner import Endpoints, best, exact, improved_prim, prim
+from planner import best, exact, improved_prim, prim
 from planner.geodesy import LocalENU
 from planner.local_search import refine
-from planner.problem import as_problem
-from planner.route import make_route
+from planner.route import planner_algorithm
 
 # Approximate city centres, (lon, lat) in degrees: the paper's nine cities.
 CITIES = {
@@ -39,11 +38,10 @@ CITIES = {
 SIZES = range(8, 14)
 
 
-def refined_improved_prim(points):
+@planner_algorithm("ip+local_search")
+def refined_improved_prim(problem, endpoints, start):
     """Improved Prim plus 2-opt/Or-opt with kicks: what ``best`` does above 16 targets."""
-    p = as_problem(points)
-    order = refine(p, improved_prim(p).order, Endpoints.FREE)
-    return make_route(p, order, "ip+local_search", Endpoints.FREE, None)
+    return refine(problem, improved_prim(problem, endpoints, start).order, endpoints, start)
 
 
 HEURISTICS = {"prim": prim, "improved_prim": improved_prim, "ip+local_search": refined_improved_prim, "best": best}

@@ -14,42 +14,31 @@ last vertex.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
 
-from planner.problem import DistanceMatrix, Endpoints, PlannerError, Problem, prepare
-from planner.route import Route, make_route, timed
-
-ALGORITHM = "exact"
+from planner.problem import Endpoints, PlannerError, Problem
+from planner.route import planner_algorithm
 
 # The largest n solved: 2^20 subsets x 20 ends is 168 MB of costs and some seconds.
 # Above it the request is refused rather than left to run for minutes or exhaust memory.
 EXACT_MAX_N = 20
 
 
-@timed
-def exact(
-    problem: ArrayLike | DistanceMatrix | Problem,
-    endpoints: Endpoints | str = Endpoints.FREE,
-    start: int | None = None,
-) -> Route:
-    """The shortest route, by Held-Karp dynamic programming.
+@planner_algorithm("exact")
+def exact(problem: Problem, endpoints: Endpoints, start: int | None) -> list[int]:
+    """The shortest route, by Held-Karp dynamic programming, for ``n <= EXACT_MAX_N``.
 
-    Args:
-        problem: ``(n, d)`` points or a :class:`DistanceMatrix`, ``n <= EXACT_MAX_N``.
-        endpoints: free path, fixed start, or closed tour.
-        start: the start vertex for ``FIXED_START`` and ``CLOSED`` (default 0).
+    Called as every planner (:func:`planner.route.planner_algorithm`):
+    ``exact(problem, endpoints="free", start=None) -> Route``.
 
     Raises:
         PlannerError: ``n > EXACT_MAX_N``.
     """
-    p, endpoints, s = prepare(problem, endpoints, start)
-    if p.n > EXACT_MAX_N:
+    if problem.n > EXACT_MAX_N:
         raise PlannerError(
-            f"exact search is limited to {EXACT_MAX_N} targets (O(2^n n^2)); got {p.n}: "
+            f"exact search is limited to {EXACT_MAX_N} targets (O(2^n n^2)); got {problem.n}: "
             "use 'best' or 'improved_prim'"
         )
-    order = _held_karp(p.matrix(), endpoints, s)
-    return make_route(p, order, ALGORITHM, endpoints, s)
+    return _held_karp(problem.matrix(), endpoints, start)
 
 
 def _held_karp(d: np.ndarray, endpoints: Endpoints, start: int | None) -> list[int]:

@@ -47,9 +47,7 @@ from numpy.typing import ArrayLike
 
 from planner.mst import Edge, PrimTree, edge, lightest_edge, prim_dense
 from planner.problem import DistanceMatrix, Endpoints, Problem, prepare
-from planner.route import Route, make_route, timed
-
-ALGORITHM = "improved_prim"
+from planner.route import planner_algorithm
 
 
 @dataclass(frozen=True)
@@ -77,25 +75,14 @@ class ImprovedPrimTrace:
     order: tuple[int, ...]
 
 
-@timed
-def improved_prim(
-    problem: ArrayLike | DistanceMatrix | Problem,
-    endpoints: Endpoints | str = Endpoints.FREE,
-    start: int | None = None,
-) -> Route:
-    """Plan a route with the paper's improved Prim algorithm.
+@planner_algorithm("improved_prim")
+def improved_prim(problem: Problem, endpoints: Endpoints, start: int | None) -> tuple[int, ...]:
+    """Plan a route with the paper's improved Prim algorithm (free path: the paper).
 
-    Args:
-        problem: ``(n, d)`` points or a :class:`DistanceMatrix`.
-        endpoints: free path (the paper), fixed start, or closed tour.
-        start: the start vertex for ``FIXED_START`` and ``CLOSED`` (default 0).
-
-    Returns:
-        The route, with its length and compute time.
+    Called as every planner (:func:`planner.route.planner_algorithm`):
+    ``improved_prim(problem, endpoints="free", start=None) -> Route``.
     """
-    p, endpoints, s = prepare(problem, endpoints, start)
-    order = trace_improved_prim(p, endpoints, s).order
-    return make_route(p, order, ALGORITHM, endpoints, s)
+    return trace_improved_prim(problem, endpoints, start).order
 
 
 def trace_improved_prim(

@@ -15,40 +15,25 @@ point sets (the same tree: see :mod:`planner.mst`).
 
 from __future__ import annotations
 
-from numpy.typing import ArrayLike
-
 from planner.mst import preorder, prim_dense
-from planner.problem import DistanceMatrix, Endpoints, Problem, prepare
-from planner.route import Route, make_route, timed
-
-ALGORITHM = "prim"
+from planner.problem import Endpoints, Problem
+from planner.route import planner_algorithm
 
 
-@timed
-def prim(
-    problem: ArrayLike | DistanceMatrix | Problem,
-    endpoints: Endpoints | str = Endpoints.FREE,
-    start: int | None = None,
-) -> Route:
+@planner_algorithm("prim")
+def prim(problem: Problem, endpoints: Endpoints, start: int | None) -> list[int]:
     """Plan a route as the preorder walk of Prim's minimum spanning tree.
 
-    Args:
-        problem: ``(n, d)`` points or a :class:`DistanceMatrix`.
-        endpoints: free path, fixed start, or closed tour.
-        start: the start vertex for ``FIXED_START`` and ``CLOSED`` (default 0).
-
-    Returns:
-        The route, with its length and compute time.
+    Called as every planner (:func:`planner.route.planner_algorithm`):
+    ``prim(problem, endpoints="free", start=None) -> Route``.
     """
-    p, endpoints, s = prepare(problem, endpoints, start)
-    root = 0 if s is None else s
-    if p.dense_is_cheap():
-        tree = prim_dense(p, root)
+    root = 0 if start is None else start
+    if problem.dense_is_cheap():
+        tree = prim_dense(problem, root)
     else:
         from planner import sparse
 
-        tree = sparse.euclidean_mst(p)
+        tree = sparse.euclidean_mst(problem)
     weight = dict(zip(tree.edges, tree.weights))
-    order = preorder(p.n, tree.edges, root, lambda u, v: weight[(u, v) if u < v else (v, u)])
     # A free path is reported from its lower-index end; the walk itself starts at root.
-    return make_route(p, order, ALGORITHM, endpoints, s)
+    return preorder(problem.n, tree.edges, root, lambda u, v: weight[(u, v) if u < v else (v, u)])

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import wraps
 
 import numpy as np
 
-from planner.problem import Endpoints, Problem
+from planner.problem import Endpoints, Problem, prepare
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class Route:
 
 
 def make_route(problem: Problem, order, algorithm: str, endpoints: Endpoints, start: int | None) -> Route:
-    """Build a :class:`Route` (``time_s`` 0: :func:`timed` sets it), orienting it: a fixed start first, free paths from the lower end.
+    """Build a :class:`Route` (``time_s`` 0), orienting it: a fixed start first, free paths from the lower end.
 
     A free path and its reverse are the same route; it is reported starting from the
     end with the smaller vertex index, so results are canonical.
@@ -70,13 +70,26 @@ def make_route(problem: Problem, order, algorithm: str, endpoints: Endpoints, st
     return Route(tuple(o), length, algorithm, 0.0, endpoints)
 
 
-def timed(fn: Callable[..., Route]) -> Callable[..., Route]:
-    """Decorator: set the returned route's ``time_s`` to the call's wall time."""
+def planner_algorithm(name: str) -> Callable[[Callable[..., Sequence[int]]], Callable[..., Route]]:
+    """Decorator giving an algorithm ``fn(problem, endpoints, start, **options) -> order`` the
+    public signature every planner shares.
 
-    @wraps(fn)
-    def wrapper(*args, **kwargs) -> Route:
-        t0 = time.perf_counter()
-        route = fn(*args, **kwargs)
-        return Route(route.order, route.length, route.algorithm, time.perf_counter() - t0, route.endpoints)
+    The public function takes ``problem`` (``(n, d)`` points, a :class:`DistanceMatrix` or a
+    :class:`Problem`), ``endpoints`` (free path, fixed start or closed tour; default free)
+    and ``start`` (the start vertex for fixed start and closed; default 0), normalises them
+    through :func:`planner.problem.prepare` (raising :class:`PlannerError` on bad input),
+    calls ``fn`` with the normalised three, and returns the order as a :class:`Route`
+    oriented by :func:`make_route`, its ``time_s`` the wall time of the whole call.
+    """
 
-    return wrapper
+    def decorate(fn: Callable[..., Sequence[int]]) -> Callable[..., Route]:
+        @wraps(fn)
+        def plan(problem, endpoints: Endpoints | str = Endpoints.FREE, start: int | None = None, **options) -> Route:
+            t0 = time.perf_counter()
+            p, mode, s = prepare(problem, endpoints, start)
+            route = make_route(p, fn(p, mode, s, **options), name, mode, s)
+            return replace(route, time_s=time.perf_counter() - t0)
+
+        return plan
+
+    return decorate
