@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Sequence
 
 import numpy as np
 
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
-from planner.cli_support import OneLineParser
+from planner.cli_support import OneLineParser, usage_error
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
 from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError, load_scenario
@@ -54,8 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         endpoints, start = _endpoints(args, scenario)
         routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
     except (ScenarioError, PlannerError) as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
-        return 2
+        return usage_error(PROG, str(err))
     if args.json:
         print(json.dumps(_as_json(scenario, routes, args.geodesy)))
     else:

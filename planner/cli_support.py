@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 EXIT_USAGE = 2
@@ -13,6 +14,12 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):  # noqa: D401 - argparse's signature
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def usage_error(prog: str, message: str) -> int:
+    """Print ``prog: error: message`` on stderr; return ``EXIT_USAGE``."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
 
 
 def writable_problem(path: Path, what: str) -> str | None:

@@ -69,7 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.gains import CascadeGains, RotationGains, TranslationGains
-from planner.cli_support import OneLineParser
+from planner.cli_support import OneLineParser, usage_error, writable_problem
 from planner.problem import PlannerError
 from planner.scenario import ScenarioError
 from sim.compiled import compiled_on_disk
@@ -81,7 +81,6 @@ from sim.sensors import SensorConfig
 from sim.wind import horizontal_wind_enu
 
 PROG = "python -m sim.batch"
-EXIT_USAGE = 2
 EXIT_SIGINT = 130
 
 # What --vary accepts; "seed" is always varied.
@@ -561,11 +560,6 @@ class _Progress:
             self.stream.flush()
 
 
-def _error(message: str) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return EXIT_USAGE
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     args = build_parser().parse_args(argv)
@@ -575,14 +569,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         master_seed = sim.seed if args.seed is None else args.seed
         specs = draw_runs(sim, args.runs, master_seed, args.vary)
     except (ScenarioError, PlannerError, BatchError) as err:
-        return _error(str(err))
+        return usage_error(PROG, str(err))
     out = Path(args.out or f"{sim.name}_batch.csv")
-    if out.is_dir():
-        return _error(f"--out {out}: is a directory")
-    if not out.parent.is_dir():
-        return _error(f"--out {out}: directory {out.parent} does not exist")
+    if problem := writable_problem(out, "--out"):
+        return usage_error(PROG, problem)
     if args.scheduler is not None and args.engine != "dask":
-        return _error("--scheduler needs --engine dask")
+        return usage_error(PROG, "--scheduler needs --engine dask")
     jobs = min(args.jobs or os.cpu_count() or 1, len(specs))
     if not compiled_on_disk():
         # Once, here, rather than in every worker at the same time (they load the cache).
@@ -595,7 +587,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with engine as (executor, workers):
             result = run_batch(sim, specs, executor, workers, args.vary, master_seed, on_done=progress)
     except BatchError as err:
-        return _error(str(err))
+        return usage_error(PROG, str(err))
     except KeyboardInterrupt:
         if progress is not None:
             progress.clear()
@@ -606,7 +598,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         result.write_csv(out)
     except OSError as err:
-        return _error(f"--out {out}: cannot write ({err.strerror or err})")
+        return usage_error(PROG, f"--out {out}: cannot write ({err.strerror or err})")
     print(result.table())
     print(f"per-run results: {out}")
     failed = [r for r in result.runs if not r.succeeded]

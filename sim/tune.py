@@ -40,17 +40,16 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-from planner.cli_support import OneLineParser, writable_problem
+from planner.cli_support import OneLineParser, usage_error, writable_problem
 from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers, read_gains_file
 from planner.scenario import ScenarioError
 from sim.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
 from sim.linear_models import LOOPS, LinearModelError, PlantConstants
-from sim.tuning import TuningReport, evaluate
+from sim.tuning import TuningReport, evaluate, finite_or_none
 from sim.vehicle import VehicleParams, load_model
 
 PROG = "python -m sim.tune"
 EXIT_FAILED = 1
-EXIT_USAGE = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,11 +64,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--out", metavar="FILE.rrd", help="record the linear and simulated responses with rerun")
     return p
-
-
-def _error(message: str) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return EXIT_USAGE
 
 
 def _load(args) -> tuple:
@@ -97,13 +91,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     for path, what in ((args.write, "--write"), (args.out, "--out")):
         problem = writable_problem(Path(path), what) if path is not None else None
         if problem:
-            return _error(problem)
+            return usage_error(PROG, problem)
     if args.out is not None and Path(args.out).suffix != ".rrd":
-        return _error(f"--out {args.out}: expected a .rrd file")
+        return usage_error(PROG, f"--out {args.out}: expected a .rrd file")
     try:
         model, gains, source = _load(args)
     except (ScenarioError, GainsError) as err:
-        return _error(str(err))
+        return usage_error(PROG, str(err))
 
     tuned = None
     try:
@@ -114,10 +108,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = evaluate(gains, args.loop, model=model, gains_source=source)
     except LinearModelError as err:
         if args.gains is not None:
-            return _error(f"{args.gains}: {err}")
+            return usage_error(PROG, f"{args.gains}: {err}")
         if args.scenario is not None:
-            return _error(f"{args.scenario}: controller.{err}")
-        return _error(f"{DEFAULT_GAINS_PATH}: {err}")
+            return usage_error(PROG, f"{args.scenario}: controller.{err}")
+        return usage_error(PROG, f"{DEFAULT_GAINS_PATH}: {err}")
     except AutoTuneError as err:
         print(f"{PROG}: {err}", file=sys.stderr)
         return EXIT_FAILED
@@ -137,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "targets": asdict(tuned.targets),
                 "blocks": {t.key: {"kp": t.gains.kp, "ki": t.gains.ki, "kd": t.gains.kd,
                                    "crossover_rad_s": t.crossover_rad_s,
-                                   "crossover_limit_rad_s": _finite(t.crossover_limit_rad_s)}
+                                   "crossover_limit_rad_s": finite_or_none(t.crossover_limit_rad_s)}
                            for t in tuned.loops},
             }
         print(json.dumps(doc, indent=2, allow_nan=False))
@@ -150,10 +144,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.write is not None:
             print(f"{PROG}: gains written to {args.write}")
     return 0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED
-
-
-def _finite(x: float) -> float | None:
-    return x if x == x and abs(x) != float("inf") else None
 
 
 def _tuned_lines(tuned) -> str:

@@ -21,7 +21,7 @@ from controllers.gains import CascadeGains
 from controllers.mixer import Airframe
 from sim.autotune import separation_ratio
 from sim.linear_models import LOOPS, PlantConstants, loop_model
-from sim.loop_analysis import LoopAnalysis, StepPrediction, analyse
+from sim.loop_analysis import LoopAnalysis, analyse
 from sim.loop_steps import SimulatedStep, StepPlan, plan_step, simulate_step
 from sim.vehicle import Vehicle, VehicleParams
 
@@ -52,11 +52,6 @@ class LoopReport:
         """Unit of the loop's output."""
         return LOOPS[self.name].unit
 
-    @property
-    def prediction(self) -> StepPrediction | None:
-        """The linear unit-step response (None if the loop is unstable)."""
-        return self.analysis.step
-
     def to_json(self) -> dict:
         """The JSON object of ``python -m sim.tune --json`` (non-finite numbers as null)."""
         a, m = self.analysis, self.analysis.margins
@@ -83,10 +78,11 @@ class LoopReport:
             "separation": self.separation,
             "gains_key": self.gains_key,
         }
-        return {k: _finite_or_none(v) for k, v in out.items()}
+        return {k: finite_or_none(v) for k, v in out.items()}
 
 
-def _finite_or_none(v):
+def finite_or_none(v):
+    """JSON has no inf or NaN: a non-finite float becomes None (null), anything else is kept."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
