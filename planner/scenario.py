@@ -192,6 +192,12 @@ class FieldChecks:
                 field = f"{where}.{key}" if where else str(key)
                 raise self.fail(field, f"unknown key; expected one of: {', '.join(allowed)}")
 
+    def require(self, mapping: dict, keys: tuple[str, ...], where: str) -> None:
+        """Raise ``where.key: missing`` for the first of ``keys`` that ``mapping`` lacks."""
+        for key in keys:
+            if key not in mapping:
+                raise self.fail(f"{where}.{key}", "missing")
+
     def string(self, value: Any, field: str) -> str:
         if not isinstance(value, str):
             raise self.fail(field, f"expected a string, got {describe(value)}")
@@ -232,17 +238,13 @@ class FieldChecks:
         if kind is not None and this != kind:
             raise self.fail(field, f"{this} coordinates, but the targets are {kind}: expected one kind")
         if this == "geodetic":
-            for k in ("lon", "lat"):
-                if k not in item:
-                    raise self.fail(f"{field}.{k}", "missing")
+            self.require(item, ("lon", "lat"), field)
             return (
                 self.number(item["lon"], f"{field}.lon", -180.0, 180.0),
                 self.number(item["lat"], f"{field}.lat", -90.0, 90.0),
                 self.number(item.get("h", 0.0), f"{field}.h", -11_000.0, 100_000.0),
             )
-        for k in ("x", "y"):
-            if k not in item:
-                raise self.fail(f"{field}.{k}", "missing")
+        self.require(item, ("x", "y"), field)
         return tuple(self.number(item.get(k, 0.0), f"{field}.{k}") for k in LOCAL_KEYS)
 
     def targets(self, value: Any) -> tuple[list[str], str, NDArray]:

@@ -369,9 +369,7 @@ class _Fields(FieldChecks):
 
     def outage(self, value: Any) -> dict[str, float]:
         d = self.mapping(value, "sensors.gps.outage", ("start_s", "end_s"))
-        for key in ("start_s", "end_s"):
-            if key not in d:
-                raise self.fail(f"sensors.gps.outage.{key}", "missing")
+        self.require(d, ("start_s", "end_s"), "sensors.gps.outage")
         start = self.number(d["start_s"], "sensors.gps.outage.start_s", 0.0)
         end = self.number(d["end_s"], "sensors.gps.outage.end_s", 0.0)
         if end <= start:
@@ -389,13 +387,7 @@ class _Fields(FieldChecks):
                 if not isinstance(name, str) or not name.strip():
                     raise self.fail("controller.gains_file", f"expected a file name, got {describe(name)}")
                 gains_path = Path(name) if Path(name).is_absolute() else self.path.parent / name
-                try:
-                    gains_doc = read_gains_file(gains_path)
-                except GainsError:
-                    raise
-                except (RecursionError, TypeError, ValueError) as err:  # as planner.scenario.read_yaml
-                    problem = "nested too deeply" if isinstance(err, RecursionError) else str(err)
-                    raise ScenarioError(gains_path, "", f"malformed YAML: {problem}") from None
+                gains_doc = read_gains_file(gains_path)  # core.yamlfile's errors, as GainsError
                 _check_gain_leaves(gains_doc, "", lambda key, problem: ScenarioError(gains_path, key, problem))
                 layers.append((str(gains_path), gains_doc))
             for key, prefix in (("gains", "controller.gains"), ("rates", "controller.rates")):
@@ -437,17 +429,13 @@ class _Fields(FieldChecks):
                     kw[key] = self.positive(t[key], field_)
             turbulence = Turbulence(**kw)
         gusts = []
-        raw_gusts = d.get("gusts", [])
-        if raw_gusts is None:
-            raw_gusts = []
+        raw_gusts = [] if d.get("gusts") is None else d["gusts"]
         if not isinstance(raw_gusts, list):
             raise self.fail("wind.gusts", f"expected a list of gusts, got {describe(raw_gusts)}")
         for i, g in enumerate(raw_gusts):
             f = f"wind.gusts[{i}]"
             g = self.mapping(g, f, ("start_s", "duration_s", "speed_m_s", "from_deg", "up_m_s"))
-            for key in ("start_s", "duration_s", "speed_m_s"):
-                if key not in g:
-                    raise self.fail(f"{f}.{key}", "missing")
+            self.require(g, ("start_s", "duration_s", "speed_m_s"), f)
             peak = horizontal_wind_enu(
                 self.number(g["speed_m_s"], f"{f}.speed_m_s", 0.0, 100.0),
                 self.number(g.get("from_deg", from_deg), f"{f}.from_deg", -360.0, 360.0),
@@ -482,13 +470,10 @@ class _Fields(FieldChecks):
                 shown = repr(kind) if isinstance(kind, str) else describe(kind)
                 raise self.fail(f"{f}.type", f"expected one of: {', '.join(FAULT_TYPES)}; got {shown}")
             d = self.mapping(raw, f, keys[kind])
-            if "start_s" not in d:
-                raise self.fail(f"{f}.start_s", "missing")
+            self.require(d, ("start_s",), f)
             start = self.number(d["start_s"], f"{f}.start_s", 0.0)
             if kind == "gps_jump":
-                for key in ("end_s", "offset_m"):
-                    if key not in d:
-                        raise self.fail(f"{f}.{key}", "missing")
+                self.require(d, ("end_s", "offset_m"), f)
                 end = self.number(d["end_s"], f"{f}.end_s", 0.0)
                 if end <= start:
                     raise self.fail(f"{f}.end_s", f"must be after start_s ({start:g} s), got {end:g}")
@@ -500,8 +485,7 @@ class _Fields(FieldChecks):
                 gyro = self.vector(d.get("gyro_rad_s", [0, 0, 0]), f"{f}.gyro_rad_s", 10.0)
                 steps.append(ImuBiasStep(start, accel, gyro))
             else:
-                if "rotor" not in d:
-                    raise self.fail(f"{f}.rotor", "missing")
+                self.require(d, ("rotor",), f)
                 rotor = self.integer(d["rotor"], f"{f}.rotor", 0, 3)
                 fraction = self.number(d.get("thrust_fraction", 0.7), f"{f}.thrust_fraction", 0.0, 1.0)
                 losses.append(MotorLoss(start, rotor, fraction))
