@@ -73,6 +73,8 @@ MAX_RATE_STEP_ANGLE_RAD = 0.2
 DURATION_FACTOR = 1.5
 DURATION_PAD_S = 1.0
 DURATION_BOUNDS_S = (2.0, 30.0)
+# The rate loops, in the order of the body axes.
+_RATE_LOOPS = ("rate_roll", "rate_pitch", "rate_yaw")
 
 
 @dataclass(frozen=True)
@@ -200,7 +202,7 @@ def _setpoint(loop: str, amplitude: float, gravity_m_s2: float) -> Setpoint:
 def _measure(loop: str, vehicle: Vehicle) -> float:
     s = vehicle.true_state()
     if loop.startswith("rate_"):
-        return float(s.omega_body_rad_s[("rate_roll", "rate_pitch", "rate_yaw").index(loop)])
+        return float(s.omega_body_rad_s[_RATE_LOOPS.index(loop)])
     if loop in ("roll", "pitch"):
         # The attitude loop's own error measure (a rotation vector), at zero heading.
         return float(quat_to_rotvec(s.quat_wxyz)[0 if loop == "roll" else 1])
@@ -243,14 +245,11 @@ def simulate_step(
     v = vehicle if vehicle is not None else Vehicle()
     v.reset(np.array(HOVER_M), airborne=True)
     airframe = Airframe.from_params(v.params)
-    flown = isolated_gains(gains, loop)
+    controller = CascadeController(airframe, isolated_gains(gains, loop))
     if loop.startswith("rate_"):
         rate_sp = np.zeros(3)
-        rate_sp[("rate_roll", "rate_pitch", "rate_yaw").index(loop)] = amplitude
-        controller = CascadeController(airframe, flown)
+        rate_sp[_RATE_LOOPS.index(loop)] = amplitude
         controller.set_rate_mode(rate_sp)
-    else:
-        controller = CascadeController(airframe, flown)
     setpoint = _setpoint(loop, amplitude, airframe.gravity_m_s2)
     n = int(round(duration_s / v.params.timestep_s)) + 1
     t = np.empty(n)

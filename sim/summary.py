@@ -89,7 +89,7 @@ class FlightSummary:
 
     def to_json(self) -> dict:
         """The ``--summary`` JSON object: the keys of issue 5 first, then the extras."""
-        out = {
+        return {
             "status": str(self.status),
             "targets_total": self.targets_total,
             "targets_reached": self.targets_reached,
@@ -126,7 +126,6 @@ class FlightSummary:
             "rates_hz": {"physics": self.physics_rate_hz, "imu": self.imu_rate_hz,
                          "navigator": self.navigator_rate_hz},
         }
-        return out
 
     def table(self) -> str:
         """The end-of-run table, one quantity per line."""

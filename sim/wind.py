@@ -174,11 +174,6 @@ class WindConfig:
         )
         return not (np.any(self.mean_enu_m_s != 0.0) or turbulent or self.gusts)
 
-    @property
-    def mean_speed_m_s(self) -> float:
-        """Speed of the mean wind, m/s."""
-        return float(np.linalg.norm(self.mean_enu_m_s))
-
 
 class WindModel:
     """The wind along the simulated time, one sample per physics step.
