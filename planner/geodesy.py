@@ -55,6 +55,14 @@ def _geodetic_ecef_transformer() -> pyproj.Transformer:
     )
 
 
+def _transform(transformer: pyproj.Transformer, a: ArrayLike, b: ArrayLike, c: ArrayLike,
+               inverse: bool = False) -> NDArray:
+    """``transformer`` over the broadcast inputs; its three outputs stacked on a last axis."""
+    a, b, c = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, b, c)))
+    direction = pyproj.enums.TransformDirection.INVERSE if inverse else pyproj.enums.TransformDirection.FORWARD
+    return np.stack(np.broadcast_arrays(*transformer.transform(a, b, c, direction=direction)), axis=-1)
+
+
 def geodetic_to_ecef(lon_deg: ArrayLike, lat_deg: ArrayLike, h_m: ArrayLike = 0.0) -> NDArray:
     """CGCS2000 longitude, latitude, height to ECEF, through pyproj.
 
@@ -65,9 +73,7 @@ def geodetic_to_ecef(lon_deg: ArrayLike, lat_deg: ArrayLike, h_m: ArrayLike = 0.
     Returns:
         Array of shape ``broadcast_shape + (3,)``: X, Y, Z in metres.
     """
-    lon, lat, h = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (lon_deg, lat_deg, h_m)))
-    x, y, z = _geodetic_ecef_transformer().transform(lon, lat, h)
-    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+    return _transform(_geodetic_ecef_transformer(), lon_deg, lat_deg, h_m)
 
 
 def ecef_to_geodetic(ecef_m: ArrayLike) -> NDArray:
@@ -77,10 +83,7 @@ def ecef_to_geodetic(ecef_m: ArrayLike) -> NDArray:
         Array of the input's shape: longitude, latitude, height along the last axis.
     """
     p = np.asarray(ecef_m, dtype=float)
-    lon, lat, h = _geodetic_ecef_transformer().transform(
-        p[..., 0], p[..., 1], p[..., 2], direction=pyproj.enums.TransformDirection.INVERSE
-    )
-    return np.stack(np.broadcast_arrays(lon, lat, h), axis=-1)
+    return _transform(_geodetic_ecef_transformer(), p[..., 0], p[..., 1], p[..., 2], inverse=True)
 
 
 def geodetic_to_ecef_closed_form(
@@ -194,17 +197,12 @@ class LocalENU:
 
     def to_enu(self, lon_deg: ArrayLike, lat_deg: ArrayLike, h_m: ArrayLike = 0.0) -> NDArray:
         """Geodetic (deg, deg, m) to ENU metres, shape ``broadcast_shape + (3,)``."""
-        lon, lat, h = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (lon_deg, lat_deg, h_m)))
-        e, n, u = self._transformer.transform(lon, lat, h)
-        return np.stack(np.broadcast_arrays(e, n, u), axis=-1)
+        return _transform(self._transformer, lon_deg, lat_deg, h_m)
 
     def to_geodetic(self, enu_m: ArrayLike) -> NDArray:
         """ENU metres (last axis 3) to geodetic lon (deg), lat (deg), h (m) on the last axis."""
         p = np.asarray(enu_m, dtype=float)
-        lon, lat, h = self._transformer.transform(
-            p[..., 0], p[..., 1], p[..., 2], direction=pyproj.enums.TransformDirection.INVERSE
-        )
-        return np.stack(np.broadcast_arrays(lon, lat, h), axis=-1)
+        return _transform(self._transformer, p[..., 0], p[..., 1], p[..., 2], inverse=True)
 
     def ecef_to_enu(self, ecef_m: ArrayLike) -> NDArray:
         """ECEF points (metres, last axis 3) to ENU metres: a rotation about the origin."""
