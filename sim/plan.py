@@ -93,7 +93,7 @@ class FlightPlan:
     @property
     def planned_length_m(self) -> float:
         """Length of the cruise path, m (take-off climb and landing descent excluded)."""
-        return _path_length(self.cruise_path_enu_m)
+        return float(np.sum(np.linalg.norm(np.diff(self.cruise_path_enu_m, axis=0), axis=1)))
 
     @property
     def climb_m(self) -> float:
@@ -104,12 +104,6 @@ class FlightPlan:
     def descent_m(self) -> float:
         """Height of the landing descent, m."""
         return float(self.cruise_path_enu_m[-1, 2] - self.home_enu_m[2])
-
-
-def _path_length(points: NDArray) -> float:
-    if len(points) < 2:
-        return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
 
 
 def plan_flight(sim: SimScenario, algorithm: str | None = None) -> FlightPlan:
