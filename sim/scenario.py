@@ -296,27 +296,18 @@ class _Fields(FieldChecks):
 
     def mission(self, value: Any) -> MissionConfig:
         d = self.mapping(value, "mission", _dataclass_keys(MissionConfig))
-        f = "mission."
-        kw: dict[str, Any] = {}
-        for key in ("speed_m_s", "accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s",
-                    "acceptance_radius_m", "reach_timeout_s", "max_deviation_m"):
-            if key in d:
-                kw[key] = self.positive(d[key], f + key)
-        if "cruise_altitude_m" in d:
-            kw["cruise_altitude_m"] = self.number(d["cruise_altitude_m"], f + "cruise_altitude_m", 1.0, 10_000.0)
-        if "land_height_m" in d:
-            kw["land_height_m"] = self.number(d["land_height_m"], f + "land_height_m", 0.0)
-        if "dwell_s" in d:
-            kw["dwell_s"] = self.number(d["dwell_s"], f + "dwell_s", 0.0)
-        if "return_home" in d:
-            kw["return_home"] = self.boolean(d["return_home"], f + "return_home")
-        if "heading_deg" in d:
-            kw["heading_deg"] = self.optional(d["heading_deg"], f + "heading_deg", self.number)
-        if "time_limit_s" in d:
-            kw["time_limit_s"] = self.optional(d["time_limit_s"], f + "time_limit_s", self.positive)
-        m = MissionConfig(**kw)
+        # Checked in this fixed order, not the file's: of several bad keys, the first here is reported.
+        checks = dict.fromkeys(("speed_m_s", "accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s",
+                                "acceptance_radius_m", "reach_timeout_s", "max_deviation_m"), self.positive)
+        checks.update(cruise_altitude_m=lambda v, f: self.number(v, f, 1.0, 10_000.0),
+                      land_height_m=lambda v, f: self.number(v, f, 0.0),
+                      dwell_s=lambda v, f: self.number(v, f, 0.0),
+                      return_home=self.boolean,
+                      heading_deg=lambda v, f: self.optional(v, f, self.number),
+                      time_limit_s=lambda v, f: self.optional(v, f, self.positive))
+        m = MissionConfig(**{key: check(d[key], f"mission.{key}") for key, check in checks.items() if key in d})
         if m.land_height_m >= m.cruise_altitude_m:
-            raise self.fail(f + "land_height_m", f"must be below cruise_altitude_m ({m.cruise_altitude_m:g} m)")
+            raise self.fail("mission.land_height_m", f"must be below cruise_altitude_m ({m.cruise_altitude_m:g} m)")
         return m
 
     def physics(self, value: Any, model_rate_hz: float) -> PhysicsConfig:
