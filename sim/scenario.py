@@ -296,27 +296,18 @@ class _Fields(FieldChecks):
 
     def mission(self, value: Any) -> MissionConfig:
         d = self.mapping(value, "mission", _dataclass_keys(MissionConfig))
-        f = "mission."
-        kw: dict[str, Any] = {}
-        for key in ("speed_m_s", "accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s",
-                    "acceptance_radius_m", "reach_timeout_s", "max_deviation_m"):
-            if key in d:
-                kw[key] = self.positive(d[key], f + key)
-        if "cruise_altitude_m" in d:
-            kw["cruise_altitude_m"] = self.number(d["cruise_altitude_m"], f + "cruise_altitude_m", 1.0, 10_000.0)
-        if "land_height_m" in d:
-            kw["land_height_m"] = self.number(d["land_height_m"], f + "land_height_m", 0.0)
-        if "dwell_s" in d:
-            kw["dwell_s"] = self.number(d["dwell_s"], f + "dwell_s", 0.0)
-        if "return_home" in d:
-            kw["return_home"] = self.boolean(d["return_home"], f + "return_home")
-        if "heading_deg" in d:
-            kw["heading_deg"] = self.optional(d["heading_deg"], f + "heading_deg", self.number)
-        if "time_limit_s" in d:
-            kw["time_limit_s"] = self.optional(d["time_limit_s"], f + "time_limit_s", self.positive)
-        m = MissionConfig(**kw)
+        # Checked in this fixed order, not the file's: of several bad keys, the first here is reported.
+        checks = dict.fromkeys(("speed_m_s", "accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s",
+                                "acceptance_radius_m", "reach_timeout_s", "max_deviation_m"), self.positive)
+        checks.update(cruise_altitude_m=lambda v, f: self.number(v, f, 1.0, 10_000.0),
+                      land_height_m=lambda v, f: self.number(v, f, 0.0),
+                      dwell_s=lambda v, f: self.number(v, f, 0.0),
+                      return_home=self.boolean,
+                      heading_deg=lambda v, f: self.optional(v, f, self.number),
+                      time_limit_s=lambda v, f: self.optional(v, f, self.positive))
+        m = MissionConfig(**{key: check(d[key], f"mission.{key}") for key, check in checks.items() if key in d})
         if m.land_height_m >= m.cruise_altitude_m:
-            raise self.fail(f + "land_height_m", f"must be below cruise_altitude_m ({m.cruise_altitude_m:g} m)")
+            raise self.fail("mission.land_height_m", f"must be below cruise_altitude_m ({m.cruise_altitude_m:g} m)")
         return m
 
     def physics(self, value: Any, model_rate_hz: float) -> PhysicsConfig:
@@ -369,9 +360,7 @@ class _Fields(FieldChecks):
 
     def outage(self, value: Any) -> dict[str, float]:
         d = self.mapping(value, "sensors.gps.outage", ("start_s", "end_s"))
-        for key in ("start_s", "end_s"):
-            if key not in d:
-                raise self.fail(f"sensors.gps.outage.{key}", "missing")
+        self.require(d, ("start_s", "end_s"), "sensors.gps.outage")
         start = self.number(d["start_s"], "sensors.gps.outage.start_s", 0.0)
         end = self.number(d["end_s"], "sensors.gps.outage.end_s", 0.0)
         if end <= start:
@@ -389,13 +378,7 @@ class _Fields(FieldChecks):
                 if not isinstance(name, str) or not name.strip():
                     raise self.fail("controller.gains_file", f"expected a file name, got {describe(name)}")
                 gains_path = Path(name) if Path(name).is_absolute() else self.path.parent / name
-                try:
-                    gains_doc = read_gains_file(gains_path)
-                except GainsError:
-                    raise
-                except (RecursionError, TypeError, ValueError) as err:  # as planner.scenario.read_yaml
-                    problem = "nested too deeply" if isinstance(err, RecursionError) else str(err)
-                    raise ScenarioError(gains_path, "", f"malformed YAML: {problem}") from None
+                gains_doc = read_gains_file(gains_path)  # core.yamlfile's errors, as GainsError
                 _check_gain_leaves(gains_doc, "", lambda key, problem: ScenarioError(gains_path, key, problem))
                 layers.append((str(gains_path), gains_doc))
             for key, prefix in (("gains", "controller.gains"), ("rates", "controller.rates")):
@@ -437,17 +420,13 @@ class _Fields(FieldChecks):
                     kw[key] = self.positive(t[key], field_)
             turbulence = Turbulence(**kw)
         gusts = []
-        raw_gusts = d.get("gusts", [])
-        if raw_gusts is None:
-            raw_gusts = []
+        raw_gusts = [] if d.get("gusts") is None else d["gusts"]
         if not isinstance(raw_gusts, list):
             raise self.fail("wind.gusts", f"expected a list of gusts, got {describe(raw_gusts)}")
         for i, g in enumerate(raw_gusts):
             f = f"wind.gusts[{i}]"
             g = self.mapping(g, f, ("start_s", "duration_s", "speed_m_s", "from_deg", "up_m_s"))
-            for key in ("start_s", "duration_s", "speed_m_s"):
-                if key not in g:
-                    raise self.fail(f"{f}.{key}", "missing")
+            self.require(g, ("start_s", "duration_s", "speed_m_s"), f)
             peak = horizontal_wind_enu(
                 self.number(g["speed_m_s"], f"{f}.speed_m_s", 0.0, 100.0),
                 self.number(g.get("from_deg", from_deg), f"{f}.from_deg", -360.0, 360.0),
@@ -482,13 +461,10 @@ class _Fields(FieldChecks):
                 shown = repr(kind) if isinstance(kind, str) else describe(kind)
                 raise self.fail(f"{f}.type", f"expected one of: {', '.join(FAULT_TYPES)}; got {shown}")
             d = self.mapping(raw, f, keys[kind])
-            if "start_s" not in d:
-                raise self.fail(f"{f}.start_s", "missing")
+            self.require(d, ("start_s",), f)
             start = self.number(d["start_s"], f"{f}.start_s", 0.0)
             if kind == "gps_jump":
-                for key in ("end_s", "offset_m"):
-                    if key not in d:
-                        raise self.fail(f"{f}.{key}", "missing")
+                self.require(d, ("end_s", "offset_m"), f)
                 end = self.number(d["end_s"], f"{f}.end_s", 0.0)
                 if end <= start:
                     raise self.fail(f"{f}.end_s", f"must be after start_s ({start:g} s), got {end:g}")
@@ -500,8 +476,7 @@ class _Fields(FieldChecks):
                 gyro = self.vector(d.get("gyro_rad_s", [0, 0, 0]), f"{f}.gyro_rad_s", 10.0)
                 steps.append(ImuBiasStep(start, accel, gyro))
             else:
-                if "rotor" not in d:
-                    raise self.fail(f"{f}.rotor", "missing")
+                self.require(d, ("rotor",), f)
                 rotor = self.integer(d["rotor"], f"{f}.rotor", 0, 3)
                 fraction = self.number(d.get("thrust_fraction", 0.7), f"{f}.thrust_fraction", 0.0, 1.0)
                 losses.append(MotorLoss(start, rotor, fraction))
