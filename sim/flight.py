@@ -3,7 +3,7 @@
 The loop, per physics step (500 Hz by default)::
 
     sensors sample the true measurands        (IMU 250 Hz, mag, baro 50 Hz, GPS 5 Hz)
-    the estimator fuses what arrived
+    the estimator fuses what arrived          (or, flying on truth, the true state is taken)
     on each IMU sample:
         the navigator (the mission) runs when due, at the position-loop rate (50 Hz), on
         the TRUE state: reached, landed, crashed, metrics
@@ -11,15 +11,15 @@ The loop, per physics step (500 Hz by default)::
     the recorder takes a sample when due (50 Hz by default)
     the vehicle is stepped with the rotor commands and the wind
 
-Two engines step this loop (:class:`FlightOptions`): ``python`` runs the readable classes
-at every physics step; ``compiled`` (the default) runs the first second (the estimator's
-alignment on the ground) the same way, then hands the sensors, estimator, controller,
-physics and the navigator's ticks (:func:`sim.mission.navigator_tick`, the mission's one
-implementation, which the Python engine calls too) to :mod:`sim.compiled`, with the
-recorder's samples. It keeps in Python the ticks near the ground (where MuJoCo's contacts
-are asked), what follows a tick that raised events (their messages, the log, notes,
-progress), the GPS receiver and the faults. Both fly the same mission to the last bit
-(``tests/test_compiled_flight.py``).
+One loop steps it (:func:`sim.compiled.loop.run`), from the first step to the last: every
+component is a set of numba functions over its own records, which the readable classes
+(``sim.sensors``, ``sim.estimator``, ``controllers``, ``sim.mission``) hold, so the loop
+steps the very state those objects show. It returns to this module at the steps where
+the Python side has work: a GPS fix to take (the receiver uses pyproj, 5 times a second),
+a motor fault, a navigator tick near the ground (where MuJoCo's contacts are asked) or
+one that raised mission events (their messages, the log, notes, progress), and to draw
+noise and wind ahead. With ``NUMBA_DISABLE_JIT=1`` the same functions run in the
+interpreter, for debugging (the same flight to the last bit, far slower).
 
 The controller and the navigator share one time grid from arming, so that each run of the
 position loop sees a fresh setpoint. The metrics (flown length, cross-track error,
@@ -42,14 +42,19 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.cascade import CascadeController, Setpoint
-from controllers.cascade import SP_ACC_FF, SP_POS, SP_SIZE, SP_VEL_FF, SP_YAW
+from controllers.cascade import SP_SIZE, CascadeController
 from controllers.mixer import Airframe
+from core.jit import without_dispatch
 from sim.attitude_filter import AttitudeFilterConfig
+from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER, FLAG_TRUTH,
+                               FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED, physics_arrays,
+                               truth_addresses)
+from sim.compiled.loop import run as loop_run
 from sim.energy import rotor_disk_area_m2
-from sim.estimator import EstimatorConfig, NavigationEstimator, TruthEstimator
+from sim.estimator import EST_POS, EST_QUAT, EST_SIZE, EstimatorConfig, NavigationEstimator, est_gps, est_publish, \
+    state_of
 from sim.faults import MotorFaults, fault_notes
-from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal, tick_due
+from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
 from sim.plan import FlightPlan
 from sim.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
@@ -69,27 +74,23 @@ PROGRESS_PERIOD_S = 0.5
 # Scheduling slack: ticks are due within this fraction of their period (the clock is a
 # sum of float timesteps).
 _DUE_TOLERANCE = 1e-6
-# The engines (FlightOptions.engine).
-ENGINES = ("compiled", "python")
-# The compiled loop hands over to the Python side this long before its next event is due,
+# The loop hands over to the Python side this long before its next event is due,
 # s: far above the rounding of the clocks (1e-13 s after hours), far below a timestep.
 _HANDOFF_MARGIN_S = 1e-9
-# Wind samples drawn ahead for the compiled loop, physics steps.
+# Wind samples drawn ahead for the loop, physics steps.
 _WIND_AHEAD_STEPS = 256
-_STOPPED = np.zeros(4)
-_STOPPED.flags.writeable = False
 
 
 class FlightLog(Protocol):
     """Where a flight's samples go (``sim.recorder.FlightRecorder`` writes them to rerun).
 
     A log may also have ``sample_arrays`` (as ``FlightRecorder.sample_arrays``: the same
-    sample from the arrays themselves, copied at once): the compiled engine then uses it
-    instead of :meth:`sample`, to build no state objects per sample. And it may lend its
-    sample buffer (``sample_buffer``, ``buffered_samples`` and ``samples_written``, as
-    ``FlightRecorder``'s): the compiled loop then writes most samples' rows into it
-    itself, and the Python side's samples (``sample_arrays`` or :meth:`sample`) come
-    after the rows reported written.
+    sample from the arrays themselves, copied at once): the flight then uses it instead
+    of :meth:`sample`, to build no state objects per sample. And it may lend its sample
+    buffer (``sample_buffer``, ``buffered_samples`` and ``samples_written``, as
+    ``FlightRecorder``'s): the loop then writes most samples' rows into it itself, and
+    the Python side's samples (``sample_arrays`` or :meth:`sample`) come after the rows
+    reported written.
     """
 
     def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:
@@ -124,18 +125,14 @@ class FlightOptions:
     """Switches of a flight.
 
     Attributes:
-        truth: fly the controller on the ground truth (``TruthEstimator``) instead of
-            the navigation estimate: named as such in the summary.
+        truth: fly the controller on the ground truth (the model's frame sensors, at
+            the IMU's samples) instead of the navigation estimate: named as such in the
+            summary.
         time_limit_s: overrides the scenario's time limit, s.
-        engine: ``"compiled"`` (default): after the estimator's alignment, the per-step
-            work runs in :mod:`sim.compiled`; ``"python"``: the readable classes at every
-            step, the reference the compiled engine is tested against. Flying on truth
-            always uses the Python engine.
     """
 
     truth: bool = False
     time_limit_s: float | None = None
-    engine: str = "compiled"
 
 
 def estimator_config(sensors: SensorConfig) -> EstimatorConfig:
@@ -170,7 +167,7 @@ def fly(
     Args:
         sim: the scenario.
         plan: its flight plan (:func:`sim.plan.plan_flight`).
-        options: truth / time-limit / engine switches.
+        options: truth / time-limit switches.
         log: where the samples go (a recorder), or None.
         progress: called with ``(sim_time_s, estimated_total_s)`` every
             ``PROGRESS_PERIOD_S`` of simulated time.
@@ -187,16 +184,12 @@ def fly(
     qpos, qvel = data.qpos, data.qvel
     wall0 = time.perf_counter()
     try:
-        if options.engine == "python" or options.truth:
-            flight.run_python()
-        elif flight.run_python(until_aligned=True):
-            # Aligned (the first second, on the ground): the rest in compiled code.
-            flight.run_compiled()
+        flight.run()
     except (KeyboardInterrupt, SystemExit) as err:
         reason = "Ctrl-C (SIGINT)" if isinstance(err, KeyboardInterrupt) else (str(err) or "SystemExit")
         flight.mission.interrupt(float(data.time), f"interrupted by {reason}")
     except ValueError:
-        # A non-finite state trips the checks of VehicleState and the filters before the
+        # A non-finite state trips the checks of the loop and the filters before the
         # navigator sees it: that is a divergence, anything else a bug.
         if np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)):
             raise
@@ -206,19 +199,17 @@ def fly(
 
 
 class _Flight:
-    """One flight's objects and bookkeeping, stepped by either engine.
+    """One flight's objects and bookkeeping, and the Python side of its loop.
 
-    :meth:`run_python` steps the readable classes at every physics step;
-    :meth:`run_compiled` hands the per-step work (IMU, estimator propagation, controller,
-    physics, the navigator's ticks and the recorder's samples) to :mod:`sim.compiled`,
-    and keeps in Python the ticks near the ground, what follows a tick with events
-    (:meth:`_after_tick`), the GPS receiver and the faults, through the same methods.
+    :meth:`run` steps :func:`sim.compiled.loop.run` over the components' own records and
+    does, at the steps it hands back, what only Python does: the GPS receiver, the
+    navigator's ticks near the ground (:meth:`_nav_tick`), what follows a tick with events
+    (:meth:`_after_tick`), the motor faults, the recorder's samples the loop could not
+    buffer.
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
                  progress: Callable[[float, float], None] | None) -> None:
-        if options.engine not in ENGINES:
-            raise ValueError(f"FlightOptions.engine must be one of {ENGINES}, got {options.engine!r}")
         self.sim, self.plan, self.options, self.log, self.progress = sim, plan, options, log, progress
         model = load_model()
         model.opt.timestep = sim.physics.timestep_s
@@ -230,15 +221,11 @@ class _Flight:
         self.sensors = SensorSuite(sim.sensors, self.enu, rng_sensors, self.dt,
                                    sim.faults if sim.faults.any else None)
         est_cfg = estimator_config(sim.sensors)
-        if options.truth:
-            self.estimator = TruthEstimator(vehicle.true_state)
-            align_s = 0.0
-        else:
-            self.estimator = NavigationEstimator.for_vehicle(params, self.enu, est_cfg)
-            align_s = est_cfg.align_time_s
-        # The estimate as the Python side reads it (the compiled engine replaces both).
-        self.estimate: Callable[[], VehicleState] = lambda: self.estimator.state
-        self.estimate_pos: Callable[[], NDArray] = lambda: self.estimator.state.pos_enu_m
+        # Flying on truth, the estimator is not stepped (the loop publishes the true state),
+        # but it is there all the same: the loop's types, and so its compiled code, are one.
+        self.estimator = NavigationEstimator.for_vehicle(params, self.enu, est_cfg)
+        self.truth = options.truth
+        align_s = 0.0 if options.truth else est_cfg.align_time_s
         self.controller = CascadeController(Airframe.from_params(params), sim.gains)
         self.wind = WindModel(sim.wind, rng_wind, self.dt)
         self.nav_period = 1.0 / sim.gains.rates.position_hz
@@ -258,76 +245,75 @@ class _Flight:
         self.motors = MotorFaults(sim.faults.motor_losses)
         self.motor_next_s = self.motors.next_s
         self.notes = fault_notes(sim.faults)
-        self.rec_period = 1.0 / sim.recording.rate_hz
         self.outage = (sim.sensors.gps.outage_start_s, sim.sensors.gps.outage_end_s)
         self.outage_noted = [self.outage[0] is None, self.outage[0] is None]
         if log is not None:
             log.begin(sim, plan, params)
 
         self.data = vehicle.data
-        self.thrust = _STOPPED
         self.sp = np.zeros(SP_SIZE)  # the controller's setpoint, as the mission's tick writes it
-        self.setpoint: Setpoint | None = None  # the same, for the Python engine's controller
         # What the recording shows of the setpoint, ENU, m (NaN until the first guidance).
         self.setpoint_pos = mission.record[0].setpoint_shown_enu_m
+        self.est = np.zeros(EST_SIZE)  # the published estimate (EST_* layout)
+        est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
-        self.next_rec = self.next_progress = 0.0
+        self.next_progress = 0.0
         self.n_logged = 0  # mission events passed to the log
         self.n_samples = 0
-        self.last_gps_err = self.sensors.gps.last_error_enu_m
-        # (time of validity, true antenna position, the fix in ENU if already converted)
-        self.gps_truth: list[tuple[float, NDArray, NDArray | None]] = []
-        self.wind_now = np.zeros(3)
-        # The compiled engine's: whether its loop takes the recorder's samples, and what
-        # reports the rows it wrote to the log.
-        self.kernel_rec = False
-        self.sync: Callable[[], None] = lambda: None
+        # (time of validity, true antenna position, the fix in ENU)
+        self.gps_truth: list[tuple[float, NDArray, NDArray]] = []
+        # The loop's own record: when the Python side wants the navigator's ticks back, the
+        # recorder's schedule and the rows it buffered, the wind of the last step.
+        self.loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
+        lp = self.loop[0]
+        lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
+        lp.rec_next_s, lp.rec_period_s = 0.0, 1.0 / sim.recording.rate_hz
+        # The loop writes the recorder's rows into its buffer itself where the log lends it.
+        self.kernel_rec = log is not None and hasattr(log, "sample_buffer")
+        lp.record = self.kernel_rec
 
-    # -- shared by both engines ------------------------------------------------------
+    # -- the Python side's work ------------------------------------------------------
 
     def _record(self, t_s: float) -> None:
-        m = self.mission.record[0]
-        self.log.sample(t_s, self.vehicle.true_state(), self.estimate(), self.setpoint_pos,
-                        self.vehicle.rotor_thrust_n, self.wind_now, float(m.cross_track_m),
-                        self.mission.planned_so_far_m(), float(m.flown_m))
+        """A recorder's sample taken here (the loop's buffer is full, or the log has none)."""
+        m, lp, log, vehicle, est = self.mission.record[0], self.loop[0], self.log, self.vehicle, self.est
+        if hasattr(log, "sample_arrays"):  # the arrays themselves: no VehicleState to build
+            log.sample_arrays(t_s, vehicle.sensor("truth_pos"), vehicle.sensor("truth_quat"),
+                              vehicle.sensor("truth_linvel"), est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4],
+                              self.setpoint_pos, vehicle.rotor_thrust_n, lp.wind_enu_m_s, float(m.cross_track_m),
+                              self.mission.planned_so_far_m(), float(m.flown_m))
+        else:
+            log.sample(t_s, vehicle.true_state(), state_of(est), self.setpoint_pos, vehicle.rotor_thrust_n,
+                       lp.wind_enu_m_s.copy(), float(m.cross_track_m), self.mission.planned_so_far_m(),
+                       float(m.flown_m))
         self.n_samples += 1
 
     def _record_due(self, t: float) -> None:
-        if self.log is not None and t >= self.next_rec - _DUE_TOLERANCE * self.rec_period:
-            self.next_rec = self.next_rec + self.rec_period if self.next_rec + self.rec_period > t else t + self.rec_period
+        lp = self.loop[0]
+        period = lp.rec_period_s
+        if self.log is not None and t >= lp.rec_next_s - _DUE_TOLERANCE * period:
+            nxt = lp.rec_next_s + period
+            lp.rec_next_s = nxt if nxt > t else t + period
             self._record(t)
 
-    def _log_gps(self, t: float, fix: GpsFix | None, taken: bool = True) -> None:
-        """Keep the true antenna position of each fix taken now (unless ``taken`` is False:
-        the caller keeps it), and log a fix delivered."""
-        gps = self.sensors.gps
-        if taken and gps.last_error_enu_m is not self.last_gps_err:
-            # A fix was taken now (delivered after the latency, or never in an outage):
-            # keep the true antenna position for the recording.
-            self.last_gps_err = gps.last_error_enu_m
-            self.gps_truth.append((t, self.vehicle.measurands().gps_pos_enu_m, None))
-        if fix is not None:
-            gps_truth = self.gps_truth
-            while gps_truth and gps_truth[0][0] < fix.time_s:
-                gps_truth.pop(0)
-            if gps_truth and gps_truth[0][0] == fix.time_s:
-                _, truth, fix_enu = gps_truth.pop(0)
-                if fix_enu is None:
-                    fix_enu = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
-                self.log.gps_fix(fix.time_s, fix_enu, truth)
-
-    def _nav_due(self, t: float) -> bool:
-        return bool(tick_due(self.mission.record, t, _DUE_TOLERANCE))
+    def _log_gps(self, fix: GpsFix) -> None:
+        """Log a fix delivered, with the true antenna position kept when it was taken."""
+        gps_truth = self.gps_truth
+        while gps_truth and gps_truth[0][0] < fix.time_s:
+            gps_truth.pop(0)
+        if gps_truth and gps_truth[0][0] == fix.time_s:
+            _, truth, fix_enu = gps_truth.pop(0)
+            self.log.gps_fix(fix.time_s, fix_enu, truth)
 
     def _nav_tick(self, t: float) -> bool:
         """The navigator's tick (the mission on the TRUE state, the metrics, the setpoint:
-        :func:`sim.mission.navigator_tick`, what the compiled loop runs), then its events.
-        True when the mission has finished."""
+        :func:`sim.mission.navigator_tick`, what the loop runs itself away from the
+        ground), with MuJoCo's contacts, then its events. True when the mission has
+        finished."""
         mission, data = self.mission, self.data
-        if navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, data.qpos, data.qvel,
-                          self.estimate_pos(), self.vehicle.rotor_thrust_n, self.vehicle.in_contact(),
-                          self.estimator.aligned, self.sp):
-            self.steer()
+        navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, data.qpos, data.qvel,
+                       self.est[EST_POS:EST_POS + 3], self.vehicle.rotor_thrust_n, self.vehicle.in_contact(),
+                       self.truth or self.estimator.aligned, self.sp)
         return self._after_tick(t)
 
     def _after_tick(self, t: float) -> bool:
@@ -353,13 +339,6 @@ class _Flight:
             self.progress(t, mission.estimated_duration_s)
         return False
 
-    def steer(self) -> None:
-        """The Python engine's controller takes the setpoint the tick wrote (the compiled
-        engine's reads the array itself)."""
-        sp = self.sp
-        self.setpoint = Setpoint(sp[SP_POS:SP_POS + 3], float(sp[SP_YAW]), sp[SP_VEL_FF:SP_VEL_FF + 3],
-                                 sp[SP_ACC_FF:SP_ACC_FF + 3])
-
     def _log_events(self) -> None:
         self.mission.drain()
         if self.log is not None:
@@ -367,136 +346,44 @@ class _Flight:
                 self.log.event(ev)
         self.n_logged = len(self.mission.events)
 
-    # -- the engines -----------------------------------------------------------------
+    def _sync_rows(self) -> None:
+        """Count the rows the loop wrote into the recorder's buffer (after each return)."""
+        if self.kernel_rec:
+            lp, log = self.loop[0], self.log
+            added = int(lp.rec_rows) - log.buffered_samples
+            if added:
+                self.n_samples += added
+                log.samples_written(added)
 
-    def run_python(self, until_aligned: bool = False) -> bool:
-        """Step the readable classes at every physics step until the mission finishes
-        (False) or, with ``until_aligned``, until the estimator has aligned (True)."""
-        sensors, estimator, controller, vehicle = self.sensors, self.estimator, self.controller, self.vehicle
-        mission, wind, motors, data, log = self.mission, self.wind, self.motors, self.data, self.log
-        truth = self.options.truth
-        while True:
-            t = data.time
-            # Between IMU samples nothing is sampled (any_due is false): nothing to fuse
-            # or control, only the physics to step.
-            if sensors.any_due(t):
-                readings = sensors.update(vehicle.measurands())
-                if log is not None:
-                    self._log_gps(t, readings.gps)
-                imu = readings.imu
-                if imu is not None:
-                    estimator.update(readings)
-                elif not truth and (readings.gps is not None or readings.baro is not None
-                                    or readings.mag is not None):
-                    estimator.update(readings)
-                if imu is not None:
-                    if self._nav_due(t) and self._nav_tick(t):
-                        return False
-                    if mission.armed:
-                        if not self.was_armed:
-                            controller.reset()
-                            self.was_armed = True
-                        self.thrust = controller.update_thrust(estimator.state, self.setpoint, t)
-                    else:
-                        self.thrust = _STOPPED
-            self._record_due(t)
-            w = wind.sample(t)
-            if w is not None:
-                self.wind_now = w
-            if t >= self.motor_next_s:
-                motors.advance(t)
-                self.motor_next_s = motors.next_s
-            vehicle.step(motors.apply(self.thrust) if motors.active else self.thrust, w)
-            if until_aligned and estimator.aligned:
-                return True
+    # -- the loop --------------------------------------------------------------------
 
-    def run_compiled(self) -> None:
-        """Step the compiled loop (:mod:`sim.compiled`) from an aligned estimator until the
-        mission finishes. The loop takes the navigator's ticks (the mission's own
-        functions) and the recorder's samples; the Python side runs at the steps where it
-        has work (a tick's events, notes or progress, a tick near the ground, a GPS fix
-        to take, motor faults), after their sensing half and before their acting half,
-        in the Python engine's order."""
-        # Imported here: numba loads (or compiles) the kernels on first use, and the Python
-        # engine needs none of it.
-        from core.jit import without_dispatch
-        from sim.estimator import EST_POS, EST_QUAT, EST_SIZE, est_gps, est_publish, state_of
-        from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER,
-                                       FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED,
-                                       physics_arrays, run)
-
-        vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
-        gps = self.sensors.gps
-        sensors_k = self.sensors.records
+    def run(self) -> None:
+        """Step the loop until the mission finishes. The Python side runs at the steps the
+        loop hands back, after their sensing half and before their acting half."""
+        vehicle, mission, motors, data, log = self.vehicle, self.mission, self.motors, self.data, self.log
+        gps, est, lp = self.sensors.gps, self.est, self.loop[0]
         est_k = self.estimator.kernel
-        ctl_k = self.controller.record  # the controller's own state: the loop updates it in place
-        physics = physics_arrays(vehicle)  # (self.vehicle keeps the model and data alive, too)
-        phys = physics.kernel
-        est = np.zeros(EST_SIZE)  # the published estimate
-        est_publish(est_k, est)
-        self.estimate = lambda: state_of(est)
-        self.estimate_pos = lambda: est[EST_POS:EST_POS + 3].copy()
-        sp = self.sp
-
-        # The loop's own record: the recorder's schedule (the Python side's until now) and
-        # the wind of the last step.
-        loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
-        lp = loop[0]
-        lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
-        lp.rec_next_s, lp.rec_period_s = self.next_rec, self.rec_period
-        lp.wind_enu_m_s = self.wind_now
-        self.wind_now = lp.wind_enu_m_s  # a view: the Python side's records read the loop's wind
-        s = vehicle._s
-        truth_adr = np.array([s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start], dtype=np.int64)
-        truth_pos, truth_quat, truth_vel = (vehicle.sensor(n) for n in ("truth_pos", "truth_quat", "truth_linvel"))
-        est_pos, est_quat = est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4]
-        log = self.log
-        if log is not None and hasattr(log, "sample_buffer"):
-            # The loop writes the recorder's rows into its buffer itself.
+        phys = physics_arrays(vehicle).kernel  # (self.vehicle keeps the model and data alive)
+        if self.kernel_rec:
             buffer, cols = log.sample_buffer()
             cols = np.asarray(cols, dtype=np.int64)
-            lp.record = self.kernel_rec = True
         else:  # placeholders of the same types (the loop never writes them)
             buffer, cols = np.zeros((1, 1)), np.zeros(12, dtype=np.int64)
-
-        def sync() -> None:
-            # The recorder's schedule and the rows the loop wrote, back to the Python side.
-            self.next_rec = float(lp.rec_next_s)
-            if self.kernel_rec:
-                added = int(lp.rec_rows) - log.buffered_samples
-                if added:
-                    self.n_samples += added
-                    log.samples_written(added)
-
-        def record(t_s: float) -> None:
-            m = mission.record[0]
-            if hasattr(log, "sample_arrays"):  # the arrays themselves: no VehicleState to build
-                log.sample_arrays(t_s, truth_pos, truth_quat, truth_vel, est_pos, est_quat, self.setpoint_pos,
-                                  vehicle.rotor_thrust_n, self.wind_now, float(m.cross_track_m),
-                                  mission.planned_so_far_m(), float(m.flown_m))
-            else:
-                log.sample(t_s, vehicle.true_state(), state_of(est), self.setpoint_pos, vehicle.rotor_thrust_n,
-                           self.wind_now, float(m.cross_track_m), mission.planned_so_far_m(), float(m.flown_m))
-            self.n_samples += 1
-            lp.rec_next_s = self.next_rec
-
-        self._record = record
-        self.sync = sync
-        nav = (mission.record, mission.targets, mission.segments, mission.queue, loop, data.qpos, data.qvel, data.act,
-               vehicle._act_adr.astype(np.int64), np.zeros(len(vehicle._act_adr)), truth_adr, buffer, cols)
-        thrust = np.array(self.thrust, dtype=float)
+        nav = (mission.record, mission.targets, mission.segments, mission.queue, self.loop, data.qpos, data.qvel,
+               data.act, vehicle._act_adr.astype(np.int64), np.zeros(len(vehicle._act_adr)), truth_addresses(vehicle),
+               buffer, cols)
+        thrust = np.zeros(len(vehicle._act_adr))
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
-        flags[FLAG_ARMED] = mission.armed
         flags[FLAG_DRAG] = vehicle.drag_enabled
         still = self.wind.still
         flags[FLAG_WIND] = not still
         flags[FLAG_MOTOR_FAULTS] = motors.active
+        flags[FLAG_TRUTH] = self.truth
         # The wind of the coming steps, drawn ahead (it does not depend on the vehicle).
         wind_buf = np.zeros((1 if still else _WIND_AHEAD_STEPS, 3))
         wind_pos = wind_buf.shape[0]
         qpos, qvel = data.qpos, data.qvel
-        eps = SAMPLE_SLACK_S
         t = data.time
         phase, have_imu = SENSE, False
         step = None  # run, after its first call without numba's type dispatch (the same types each time)
@@ -504,24 +391,25 @@ class _Flight:
             lp.py_from_s = self._python_nav_from()
             if self.kernel_rec:
                 lp.rec_rows = log.buffered_samples  # the Python side may have added rows, or flushed them
-            args = (phase, have_imu, self._next_python_time(), t, phys, sensors_k, est_k, ctl_k, nav, sp, est,
-                    thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
+            args = (phase, have_imu, self._next_python_time(), t, phys, self.sensors.records, est_k,
+                    self.controller.record, nav, self.sp, est, thrust, imu_out, mag_out, flags, motors.scale,
+                    wind_buf, wind_pos)
             if step is None:
-                (t, phase, have_imu, wind_pos, reason), step = without_dispatch(run, *args)
+                (t, phase, have_imu, wind_pos, reason), step = without_dispatch(loop_run, *args)
             else:
                 t, phase, have_imu, wind_pos, reason = step(*args)
-            sync()
+            self._sync_rows()
             if reason == NEED_NOISE:
                 self.sensors.draw_noise()
                 continue
             if reason == NEED_WIND:
-                self._draw_wind(t, wind_buf)
+                self.wind.fill(t, self.dt, wind_buf)
                 wind_pos = 0
                 continue
             # A step in the Python side's hands, its sensing done (STOP, or TICKED: the
             # navigator's tick done too).
             if t != data.time:
-                raise AssertionError(f"the compiled loop's clock {t!r} differs from MuJoCo's {data.time!r}")
+                raise AssertionError(f"the loop's clock {t!r} differs from MuJoCo's {data.time!r}")
             if not (math.isfinite(est[EST_POS]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
                 raise ValueError("the simulated or estimated state is not finite")
             if gps.is_due(t):
@@ -531,20 +419,20 @@ class _Flight:
                     antenna = gps.queued_antenna_enu_m()
                     if log is not None:
                         self.gps_truth.append((t, m.gps_pos_enu_m, antenna))
-                    if fix.arrival_s <= t + eps:
+                    if fix.arrival_s <= t + SAMPLE_SLACK_S and not self.truth:
                         # No latency: delivered at once, after the step's other sensors
                         # (gps.deliver below takes it off the queue).
                         est_gps(est_k, fix.time_s, antenna, fix.vel_enu_m_s, t)
                         est_publish(est_k, est)
-            # The fixes the compiled loop delivered up to now, for the recording.
+            # The fixes delivered up to now, for the recording.
             while (delivered := gps.deliver(t)) is not None:
                 if log is not None:
-                    self._log_gps(t, delivered, taken=False)
+                    self._log_gps(delivered)
             if have_imu:
                 if reason == TICKED:
                     if self._after_tick(t):
                         return
-                elif self._nav_due(t) and self._nav_tick(t):
+                elif mission.due(t, _DUE_TOLERANCE) and self._nav_tick(t):
                     return
                 if mission.armed and not self.was_armed:
                     flags[FLAG_RESET_CONTROLLER] = 1
@@ -557,27 +445,22 @@ class _Flight:
                 flags[FLAG_MOTOR_FAULTS] = motors.active
             phase = ACT
 
-    def _draw_wind(self, t: float, out: NDArray) -> None:
-        """The wind of the physics steps from ``t`` on, one row per step (what
-        ``WindModel.sample`` gives at each step's time)."""
-        self.wind.fill(t, self.dt, out)
-
     def _next_python_time(self) -> float:
-        """A time before which the Python side has no work in the compiled engine (a GPS
-        fix to take, motor faults; the navigator and the recorder where the compiled
-        loop does not take their ticks). Early by a margin far above the clocks'
-        rounding: a step handed to the Python side with nothing due is handled all the
-        same."""
+        """A time before which the Python side has no work (a GPS fix to take, motor faults;
+        the recorder where the loop does not buffer its samples). Early by a margin far
+        above the clocks' rounding: a step handed to the Python side with nothing due is
+        handled all the same."""
+        lp = self.loop[0]
         t = min(
-            self.next_rec - _DUE_TOLERANCE * self.rec_period if self.log is not None and not self.kernel_rec
+            lp.rec_next_s - _DUE_TOLERANCE * lp.rec_period_s if self.log is not None and not self.kernel_rec
             else math.inf,
             self.sensors.gps.next_due_s(), self.motor_next_s,
         )
         return t - _HANDOFF_MARGIN_S
 
     def _python_nav_from(self) -> float:
-        """The time from which the navigator's ticks are the Python side's again, whatever
-        the mission does: a note due (GPS outage, fault) or a progress report, s."""
+        """The time from which the navigator's ticks are followed by the Python side's work,
+        whatever the mission does: a note due (GPS outage, fault) or a progress report, s."""
         t = self.next_progress if self.progress is not None else math.inf
         for start, noted in zip(self.outage, self.outage_noted):
             if not noted:
@@ -590,12 +473,13 @@ class _Flight:
 
     def finish(self, wall: float) -> FlightSummary:
         """The final record and the summary."""
-        self.sync()  # what the compiled loop changed since its last return (an interrupt)
+        self._sync_rows()  # what the loop wrote since its last return (an interrupt)
         sim, plan, mission, data = self.sim, self.plan, self.mission, self.data
         m = mission.record[0]
 
         def rms(sum_sq: float) -> float:
             return math.sqrt(sum_sq / m.n_metric) if m.n_metric else 0.0
+
         t = float(data.time)
         if self.log is not None:
             self._log_events()
@@ -651,9 +535,9 @@ def exit_code(status: Status) -> int:
 
 
 def prepare_engine(sim: SimScenario, plan: FlightPlan) -> float:
-    """Load the compiled engine's kernels, compiling them first if numba's disk cache has
-    none (30-40 s, once per installation): a flight of the scenario cut short just
-    after the hand-over to compiled code. Returns the wall time it took, s."""
+    """Load the loop's compiled code, compiling it first if numba's disk cache has none
+    (once per installation): a flight of the scenario cut short just after the
+    alignment. Returns the wall time it took, s."""
     wall0 = time.perf_counter()
     cut = estimator_config(sim.sensors).align_time_s + 0.5
     try:

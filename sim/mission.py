@@ -734,6 +734,10 @@ class Mission:
         """Whether the motors run."""
         return bool(is_armed(self.record[0]))
 
+    def due(self, time_s: float, due_tolerance: float) -> bool:
+        """Whether the navigator's tick is due at ``time_s`` (within ``due_tolerance`` periods)."""
+        return bool(tick_due(self.record, time_s, due_tolerance))
+
     @property
     def leg_index(self) -> int:
         """Index (visiting order) of the target of the current leg or dwell; -1 before the first."""

@@ -3,20 +3,16 @@
 Usage::
 
     python -m sim.run SCENARIO.yaml [--out FILE.rrd] [--summary FILE.json] [--seed N]
-                      [--planner NAME] [--truth] [--engine compiled|python] [--spawn]
+                      [--planner NAME] [--truth] [--spawn]
 
 Prints one line about the flight, a progress bar on stderr while flying (when stderr is
 a terminal), then the summary table. The recording goes to ``--out``, else the
 scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current directory;
-``--summary`` writes the summary as JSON. ``--engine python`` steps the readable classes
-at every physics step (the reference of the default compiled engine, several times
-slower; ``--truth`` always flies on it).
+``--summary`` writes the summary as JSON.
 
-The compiled engine is built by numba the first time (30-40 s, then cached on disk).
-Without ``--engine``, a run that finds it unbuilt starts the build in the background
-(``python -m sim.compiled``) and flies on the Python engine meanwhile: the same flight
-to the last bit, several times slower, and the next runs find the engine built.
-``--engine compiled`` builds it first, in the foreground.
+The first flight after installing compiles the flight loop with numba (about 40 s here,
+then cached on disk) and says so on one line, with what it is compiling and how far it
+has come; ``python -m sim.compiled`` does it up front.
 
 Exit codes: 0 mission completed; 1 mission failed (crashed, diverged, timeout, a target
 missed); 2 bad input or usage, or a mission that cannot be flown (estimated mission time
@@ -31,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -42,8 +37,9 @@ from pathlib import Path
 from planner.cli_support import OneLineParser, writable_problem
 from planner.problem import PlannerError
 from planner.scenario import ALGORITHM_NAMES, ScenarioError
-from sim.compiled import compiled_on_disk
-from sim.flight import ENGINES, FlightOptions, check_flyable, exit_code, fly, prepare_engine
+from core.jit import CompileProgress
+from sim.compiled import BUILD_TIME_S, compiled_on_disk
+from sim.flight import FlightOptions, check_flyable, exit_code, fly, prepare_engine
 from sim.mission import Status
 from sim.plan import plan_flight
 from sim.recorder import FlightRecorder
@@ -88,9 +84,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--planner", choices=ALGORITHM_NAMES, help="planner algorithm (default: the scenario's)")
     parser.add_argument("--truth", action="store_true",
                         help="fly the controller on the ground truth instead of the navigation estimate")
-    parser.add_argument("--engine", choices=ENGINES,
-                        help="compiled (the default once built; built first if not) or python: the readable "
-                        "reference, step by step")
     parser.add_argument("--spawn", action="store_true", help="also stream to a rerun viewer (where one can run)")
     return parser
 
@@ -121,17 +114,6 @@ class _Progress:
         if self._drawn:
             self.stream.write("\r" + " " * (_BAR_WIDTH + 60) + "\r")
             self.stream.flush()
-
-
-def start_background_build() -> bool:
-    """Start ``python -m sim.compiled --quiet`` in its own session, detached (it outlives
-    this run if need be): whether it started."""
-    try:
-        subprocess.Popen([sys.executable, "-m", "sim.compiled", "--quiet"], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    except OSError:
-        return False
-    return True
 
 
 def _error(message: str) -> int:
@@ -184,22 +166,14 @@ def _run(args: argparse.Namespace) -> int:
             return _error(f"--out {out}: cannot write ({err})")
         if recorder.spawn_error:
             print(f"{PROG}: warning: no viewer ({recorder.spawn_error}); recording to {out} only", file=sys.stderr)
-        engine = args.engine
-        if engine != "python" and not args.truth and not compiled_on_disk():
-            if engine == "compiled" or not start_background_build():
-                print(f"{PROG}: compiling the flight loop with numba (the first flight after installing: "
-                      "30-40 s; cached on disk after)", file=sys.stderr, flush=True)
+        if not compiled_on_disk():
+            with CompileProgress("the flight loop", BUILD_TIME_S, PROG):
                 prepare_engine(sim, plan)
-            else:
-                engine = "python"
-                print(f"{PROG}: the compiled engine is not built yet: numba builds it in the background "
-                      "(30-40 s, once); this flight runs on the python engine (the same flight, several times "
-                      "slower)", file=sys.stderr, flush=True)
         mode = "on ground truth" if args.truth else "on the navigation estimate"
         print(f"{PROG}: {sim.name}: {len(sim.scenario.targets)} targets, {plan.algorithm} "
               f"({plan.endpoints}{' from home' if plan.from_home else ''}), planned {plan.planned_length_m:.0f} m, "
               f"flying {mode}, seed {sim.seed}; recording to {out}", flush=True)
-        summary = fly(sim, plan, FlightOptions(truth=args.truth, engine=engine or ENGINES[0]), log=recorder,
+        summary = fly(sim, plan, FlightOptions(truth=args.truth), log=recorder,
                       progress=progress)
     finally:
         if progress is not None:

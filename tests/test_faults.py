@@ -114,37 +114,27 @@ def test_an_imu_bias_step_adds_to_the_samples_from_its_start():
     np.testing.assert_allclose(f_later - m0.specific_force_body_m_s2, (0.5, 0.0, -0.2), atol=1e-12)
 
 
-def test_a_motor_loss_drives_the_rotor_at_70_percent_of_the_controllers_command(monkeypatch):
-    # On the Python engine, whose per-step calls can be intercepted; the compiled engine
-    # flies the same scenario to rounding (tests/test_compiled_flight.py).
+def _flown_until(sim, time_limit_s: float):
+    """The flight's objects after flying ``sim`` until its time limit cuts it short."""
+    f = flight._Flight(sim, plan_flight(sim), FlightOptions(time_limit_s=time_limit_s), None, None)
+    f.run()
+    assert f.mission.status.value == "timeout"  # the limit cut it short, as asked
+    return f
+
+
+def test_a_motor_loss_drives_the_rotor_at_70_percent_of_the_controllers_command():
+    """What drives the rotors (MuJoCo's controls) against the controller's last command
+    (its mixer's thrusts), before and after motor 0 loses 30 % at 6 s."""
     sim = load_sim_scenario(SCENARIOS / "fault_motor_loss.yaml")
     sim = replace(sim, faults=FaultConfig(motor_losses=(MotorLoss(6.0, 0, 0.7),)))
-    commands: list[np.ndarray] = []
-    driven: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, last command, what drives the rotors)
-    real_update = flight.CascadeController.update_thrust
-    real_step = flight.Vehicle.step
-
-    def update_thrust(self, *args, **kwargs):
-        out = real_update(self, *args, **kwargs)
-        commands.append(np.array(out))
-        return out
-
-    def step(self, thrust_cmd_n, wind_enu_m_s=None):
-        if commands:
-            driven.append((float(self.data.time), commands[-1], np.array(thrust_cmd_n)))
-        real_step(self, thrust_cmd_n, wind_enu_m_s)
-
-    monkeypatch.setattr(flight.CascadeController, "update_thrust", update_thrust)
-    monkeypatch.setattr(flight.Vehicle, "step", step)
-    summary = fly(sim, plan_flight(sim), FlightOptions(time_limit_s=9.0, engine="python"))
-    assert summary.status.value == "timeout"  # the limit cut it short, as asked
-    assert any(e.kind == "fault" and "motor 0 loses 30 %" in e.message for e in summary.events)
-    before = [(c, d) for t, c, d in driven if t < 6.0]
-    after = [(c, d) for t, c, d in driven if t >= 6.0]
-    assert before and after
-    assert all(np.array_equal(c, d) for c, d in before)
-    assert all(d[0] == pytest.approx(0.7 * c[0], rel=1e-12) and np.array_equal(c[1:], d[1:]) for c, d in after)
-    assert max(c[0] for c, _ in after) > 1.0  # flying, not idling
+    for cut_s, scale in ((5.9, 1.0), (9.0, 0.7)):
+        f = _flown_until(sim, cut_s)
+        command = np.array(f.controller.mixer.result().thrust_n)
+        driven = f.data.ctrl[f.vehicle._act_ids]
+        assert driven[0] == pytest.approx(scale * command[0], rel=1e-12)
+        np.testing.assert_array_equal(driven[1:], command[1:])
+        assert command[0] > 1.0  # flying, not idling
+    assert any(e.kind == "fault" and "motor 0 loses 30 %" in e.message for e in f.mission.events)
 
 
 def test_targets_300_km_apart_are_refused_up_front_with_one_line(tmp_path, capsys):

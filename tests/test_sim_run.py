@@ -178,34 +178,23 @@ def test_the_summary_json_has_the_keys_of_issue_5(tmp_path, capsys):
     assert out.startswith("python -m sim.run: short: 2 targets") and "targets reached    2 / 2" in out
 
 
-def test_an_unbuilt_engine_is_built_in_the_background_and_the_flight_is_the_same(tmp_path, capsys, monkeypatch):
-    """No compiled engine on disk (the first run after installing): the build starts in
-    the background and the flight runs on the python engine, bit for bit the compiled
-    engine's flight."""
+def test_an_unbuilt_loop_is_compiled_first_and_says_so_on_one_line(tmp_path, capsys, monkeypatch):
+    """No compiled loop on disk (the first run after installing): it is compiled before the
+    flight, and one line on stderr says what and about how long; the flight is the same."""
     import sim.run
 
     _, compiled = run_main(tmp_path, SHORT, tag="compiled")
-    started = []
-    monkeypatch.setattr(sim.run, "compiled_on_disk", lambda: False)
-    monkeypatch.setattr(sim.run, "start_background_build", lambda: started.append(1) or True)
-    monkeypatch.setattr(sim.run, "prepare_engine", lambda *a: pytest.fail("built in the foreground"))
-    capsys.readouterr()
-    code, first = run_main(tmp_path, SHORT, tag="first")
-    assert code == 0 and started == [1]
-    assert "builds it in the background" in capsys.readouterr().err
-    assert comparable(first) == comparable(compiled)
-
-
-def test_engine_compiled_builds_an_unbuilt_engine_first(tmp_path, capsys, monkeypatch):
-    import sim.run
-
     built = []
     monkeypatch.setattr(sim.run, "compiled_on_disk", lambda: False)
-    monkeypatch.setattr(sim.run, "start_background_build", lambda: pytest.fail("built in the background"))
     monkeypatch.setattr(sim.run, "prepare_engine", lambda *a: built.append(1))
-    code, _ = run_main(tmp_path, SHORT, "--engine", "compiled")
+    capsys.readouterr()
+    code, first = run_main(tmp_path, SHORT, tag="first")
     assert code == 0 and built == [1]
-    assert "compiling the flight loop" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "compiling" in line]
+    assert len(lines) == 1 and "compiling the flight loop with numba" in lines[0] and "about 40 s" in lines[0]
+    assert lines[0].rstrip().endswith("s") and "functions in" in lines[0]
+    assert comparable(first) == comparable(compiled)
 
 
 def test_python_m_sim_compiled_says_the_engine_is_built():
@@ -213,7 +202,7 @@ def test_python_m_sim_compiled_says_the_engine_is_built():
     done = subprocess.run([sys.executable, "-m", "sim.compiled"], cwd=REPO, env=_env(), capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert "built" in done.stdout
+    assert "compiled" in done.stdout
 
 
 def test_flying_on_truth_is_named_and_follows_the_route_closely(tmp_path):

@@ -1,14 +1,18 @@
-"""The flight loop's per-step work, compiled with numba.
+"""The flight loop, compiled with numba (:mod:`sim.compiled.loop`).
 
-The readable Python classes (``sim.sensors``, ``sim.estimator``, ``controllers``) are the
-model; this package runs the same computations at the IMU and physics rates without the
-interpreter's per-operation cost, and its tests hold it to those classes.
+Every component's per-step algorithm is written once, as numba functions in its own
+module (``sim.sensors``, ``sim.estimator``, ``controllers``, ``sim.mission``); the loop
+here steps them together, with MuJoCo, without returning to the interpreter.
 """
+
+# About how long numba takes to compile the loop the first time after installing, s (a
+# shared 2-core machine; said on the line that reports the compilation).
+BUILD_TIME_S = 40.0
 
 
 def compiled_on_disk() -> bool:
-    """Whether the compiled flight loop is in numba's disk cache (else the next compiled
-    flight compiles it first: 30-40 s, once per installation; ``python -m sim.compiled`` builds it)."""
+    """Whether the compiled flight loop is in numba's disk cache (else the next flight
+    compiles it first, once per installation; ``python -m sim.compiled`` builds it)."""
     from core.jit import cached_on_disk
     from sim.compiled.loop import run
 

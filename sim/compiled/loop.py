@@ -48,7 +48,8 @@ import core.pymath as pymath
 import sim.mission as mission_module
 import sim.sensors as compiled_sensors
 from controllers.cascade import cascade_reset, cascade_update_thrust
-from sim.estimator import EST_POS, EST_QUAT
+from sim.attitude_filter import rotate_back, rotation_rows
+from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_T, EST_VEL
 from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
@@ -81,7 +82,8 @@ FLAG_MOTOR_FAULTS = 1  # the rotor commands are scaled by the motor faults' thru
 FLAG_WIND = 2  # the wind samples are used (else still air: drag on the ground velocity)
 FLAG_DRAG = 3  # body drag is applied
 FLAG_RESET_CONTROLLER = 4  # reset the controller before its next run (cleared then)
-N_FLAGS = 5
+FLAG_TRUTH = 5  # fly on the truth: the estimate is the true state at each IMU sample, nothing is fused
+N_FLAGS = 6
 # Where a step stands (run's phase), and why run returned.
 SENSE, ACT = 0, 1
 STOP, NEED_NOISE, NEED_WIND, TICKED = 0, 1, 2, 3
@@ -101,8 +103,14 @@ LOOP_DTYPE = np.dtype([
 # Columns of the recorder's buffer (FlightRecorder.sample_buffer's starts).
 (C_T, C_POS, C_QUAT, C_VEL, C_EST_POS, C_EST_QUAT, C_SP, C_THRUST, C_WIND, C_CT, C_PLANNED,
  C_FLOWN) = range(12)
-# Slots of the truth sensors' starts in MjData.sensordata (truth_adr).
+# Slots of the truth sensors' starts in MjData.sensordata (truth_addresses).
 T_POS, T_QUAT, T_VEL = 0, 1, 2
+
+
+def truth_addresses(vehicle) -> np.ndarray:
+    """Where the recorder's truth (position, attitude, velocity) starts in ``MjData.sensordata``."""
+    s = vehicle._s
+    return np.array([s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start], dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -125,7 +133,8 @@ def physics_arrays(vehicle) -> PhysicsArrays:
     s = vehicle._s
     # The bindings' addresses of the C structs (what MuJoCo's own C functions receive).
     addresses = np.array([m._address, d._address, _MJ_STEP1_ADDRESS, _MJ_STEP2_ADDRESS], dtype=np.int64)
-    sensors = np.array([s["imu_accel"].start, s["imu_gyro"].start, s["imu_mag"].start, s["truth_pos"].start + 2],
+    sensors = np.array([s["imu_accel"].start, s["imu_gyro"].start, s["imu_mag"].start, s["truth_pos"].start + 2,
+                        s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start, s["truth_angvel"].start],
                        dtype=np.int64)
     params = np.array([*vehicle.params.drag_cda_body_m2, vehicle.params.air_density_kg_m3, m.opt.timestep])
     kernel = (addresses, vehicle._act_ids.astype(np.int64), d.ctrl, d.qvel, d.xmat[body], d.xfrc_applied[body],
@@ -133,8 +142,10 @@ def physics_arrays(vehicle) -> PhysicsArrays:
     return PhysicsArrays(kernel, vehicle)
 
 
-# Slots of the sensor addresses in MjData.sensordata (int64): the measurands of sim.state.Measurands.
-_SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT = 0, 1, 2, 3
+# Slots of the sensor addresses in MjData.sensordata (int64): the measurands of
+# sim.state.Measurands, then the truth (the body frame's position, attitude, velocity and
+# angular velocity in world axes).
+_SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT, _SD_POS, _SD_QUAT, _SD_VEL, _SD_ANGVEL = range(8)
 # Slots of the addresses (int64): the model, the data, mj_step1, mj_step2.
 _MODEL, _DATA, _STEP1, _STEP2 = 0, 1, 2, 3
 # Slots of the physics parameters (float64).
@@ -175,13 +186,29 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
 
+@njit_cached(pymath, *ESTIMATOR_SOURCES)
+def publish_truth(time_s, sensordata, adr, est):
+    """The true state into the published estimate ``est`` (``EST_*`` layout): the body
+    frame's position, velocity and attitude, and its angular velocity in body axes."""
+    p, q, v, w = adr[_SD_POS], adr[_SD_QUAT], adr[_SD_VEL], adr[_SD_ANGVEL]
+    est[EST_T] = time_s
+    for i in range(3):
+        est[EST_POS + i] = sensordata[p + i]
+        est[EST_VEL + i] = sensordata[v + i]
+    for i in range(4):
+        est[EST_QUAT + i] = sensordata[q + i]
+    R = rotation_rows(sensordata[q], sensordata[q + 1], sensordata[q + 2], sensordata[q + 3])
+    est[EST_OMEGA], est[EST_OMEGA + 1], est[EST_OMEGA + 2] = rotate_back(R, sensordata[w], sensordata[w + 1],
+                                                                         sensordata[w + 2])
+
+
 @njit_cached(pymath, *ESTIMATOR_SOURCES, compiled_sensors, jit)
-def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
+def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth):
     """The sensing half of a step: the sensors due (IMU, magnetometer, barometer, the GPS
     fix arriving), then the estimator fed in the reference's order (magnetometer held,
     IMU propagation, barometer, GPS fix) and the estimate published if anything was fused
-    (``NavigationEstimator.update``). Their noise blocks must hold what is due
-    (:func:`noise_short`).
+    (``NavigationEstimator.update``); or, flying on ``truth``, the true state published at
+    the IMU's samples. The sensors' noise blocks must hold what is due (:func:`noise_short`).
 
     Returns:
         Whether an IMU sample was taken (the controller then runs).
@@ -191,6 +218,15 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out):
     a, g, m, h = adr[_SD_ACCEL], adr[_SD_GYRO], adr[_SD_MAG], adr[_SD_HEIGHT]
     accel, gyro = imu_out[0:3], imu_out[3:6]
     have_imu = imu_sample(imu, time_s, sensordata[a:a + 3], sensordata[g:g + 3], accel, gyro)
+    if truth:
+        # The sensors sample all the same (their noise streams stay those of the flight
+        # on the estimate); the fixes arriving are taken off the receiver's queue.
+        mag_sample(mag, time_s, sensordata[m:m + 3], mag_out)
+        baro_sample(baro, time_s, sensordata[h])
+        gps_next(gps, time_s)
+        if have_imu:
+            publish_truth(time_s, sensordata, adr, est)
+        return have_imu
     if mag_sample(mag, time_s, sensordata[m:m + 3], mag_out):
         est_set_mag(estimator, mag_out)
     fused = have_imu
@@ -258,7 +294,7 @@ def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES, controller_cascade)
-def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
+def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
 
@@ -284,9 +320,11 @@ def nav_and_record(time_s, have_imu, nav, sensordata, est, sp):
         for i in range(act_adr.shape[0]):
             thrust[i] = act[act_adr[i]]
         navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est[EST_POS:EST_POS + 3], thrust,
-                       False, True, sp)
+                       False, aligned, sp)
         m = mission[0]
-        ticked = m.n_events > 0 or m.status != RUNNING or time_s >= lp.py_from_s
+        if m.status != RUNNING:
+            return TICKED  # the flight ends at this step: no sample after the tick that ended it
+        ticked = m.n_events > 0 or time_s >= lp.py_from_s
     if lp.record:
         for i in range(act_adr.shape[0]):
             thrust[i] = act[act_adr[i]]
@@ -341,13 +379,15 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     """
     dt = phys[8][_DT]
     use_wind = flags[FLAG_WIND] != 0
+    truth = flags[FLAG_TRUTH] != 0
     while True:
         if phase == SENSE:
             if noise_short(time_s, sensors):
                 return time_s, SENSE, have_imu, wind_pos, NEED_NOISE
-            have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out)
+            have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth)
             phase = ACT
-            handoff = nav_and_record(time_s, have_imu, navigator, phys[6], est, setpoint)
+            handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], est,
+                                     setpoint)
             if handoff >= 0:
                 return time_s, ACT, have_imu, wind_pos, handoff
             if time_s >= until_s:

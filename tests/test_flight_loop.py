@@ -1,16 +1,20 @@
-"""The compiled flight engine against the Python engine (sim.flight.fly, FlightOptions.engine).
+"""The flight loop (sim.flight.fly on sim.compiled.loop): compiled and interpreted alike.
 
-The compiled engine hands the per-step work to sim.compiled after the estimator's
-alignment, with the navigator's quiet ticks and the recorder's samples; the rest stays in
-the same Python code. Every kernel repeats its reference's floating-point operations in
-the same order (no BLAS or LAPACK on either side; libm's functions are the same), so the
-two engines fly the same flight to the last bit: the summaries, the events and every
-recorded value are compared for equality. A difference means that a kernel and its
-reference have drifted apart (as the tilt aiding's window length once did).
+Every component's per-step algorithm is written once, as numba functions; the loop runs
+them compiled, and with ``NUMBA_DISABLE_JIT=1`` the very same functions run in the
+interpreter (for debugging). Both must fly the same flight to the last bit: the
+summaries, the events and every recorded value are compared for equality, on short
+flights that pass through the alignment, the take-off, wind drawn ahead, a GPS outage,
+a jump, a bias step, a motor loss and flying on truth. The interpreted flights run in a
+subprocess (the switch is read when numba is imported): this file, run as a script.
 """
 
 from __future__ import annotations
 
+import os
+import pickle
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -124,12 +128,53 @@ class _BufferLog(_ArrayLog):
         self._take()
 
 
-def _both(sim, log=_BufferLog, **options):
-    plan = plan_flight(sim)
-    logs = {"python": _Log(), "compiled": log()}
-    summaries = {engine: fly(sim, plan, FlightOptions(engine=engine, **options), log=logs[engine])
-                 for engine in logs}
-    return summaries["python"], summaries["compiled"], logs["python"], logs["compiled"]
+def _mixed_hop():
+    """short_hop with turbulence and a gust (wind drawn ahead in blocks), a GPS outage (no
+    fixes, the tilt aiding restarting), a jump, a bias step and a motor loss, all within
+    the first seconds."""
+    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
+    wind = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
+                      turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
+                      gusts=(Gust(start_s=2.0, duration_s=1.0, peak_enu_m_s=np.array([-4.0, 0.0, 1.0])),))
+    faults = FaultConfig(gps_jumps=(GpsJump(3.0, 4.0, (3.0, -2.0, 0.0)),),
+                         imu_bias_steps=(ImuBiasStep(2.5, (0.05, 0.0, 0.02), (0.0, 0.002, 0.0)),),
+                         motor_losses=(MotorLoss(3.5, 2, 0.8),))
+    return replace(sim, wind=wind, faults=faults, sensors=sim.sensors.with_gps_outage(1.5, 2.5))
+
+
+# The flights compared, short (the interpreter flies about one simulated second per wall
+# second): (name, scenario, options, log).
+CASES = {
+    "buffer": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}, _BufferLog),
+    "arrays": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}, _ArrayLog),
+    "mixed": (_mixed_hop, {"time_limit_s": 4.5}, _BufferLog),
+    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 3.0, "truth": True},
+              _BufferLog),
+}
+
+
+def _fly_case(name: str):
+    make, options, log_class = CASES[name]
+    sim = make()
+    log = log_class()
+    summary = fly(sim, plan_flight(sim), FlightOptions(**options), log=log)
+    return summary, log
+
+
+def _interpreted(tmp_path) -> dict:
+    """Every case flown with NUMBA_DISABLE_JIT=1, in a subprocess."""
+    out = tmp_path / "interpreted.pickle"
+    # The repository first on the path: the same sources as this process, installed or not.
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1",
+               PYTHONPATH=os.pathsep.join([str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    subprocess.run([sys.executable, __file__, str(out)], cwd=REPO, env=env, check=True, timeout=600)
+    with open(out, "rb") as f:
+        return pickle.load(f)
+
+
+def _as_plain(summary, log) -> tuple:
+    """What the comparison reads, picklable."""
+    return summary, log.samples, log.fixes, [(e.kind, e.time_s, e.message) for e in log.events]
 
 
 def _assert_same_flight(a, b) -> None:
@@ -154,63 +199,58 @@ def _assert_same_log(a: _Log, b: _Log) -> None:
         np.testing.assert_array_equal(y[2], x[2])
 
 
-@pytest.mark.parametrize("log", [_BufferLog, _ArrayLog])
-def test_short_hop_flies_the_same_on_both_engines(log) -> None:
-    """With a log that lends its buffer, the compiled loop records; with one that takes
-    arrays, the Python side does (and the compiled loop only takes navigator ticks)."""
-    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
-    a, b, la, lb = _both(sim, log)
-    assert a.status.succeeded
+def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_path) -> None:
+    interpreted = _interpreted(tmp_path)
+    for name in CASES:
+        a, samples, fixes, events = interpreted[name]
+        b, log = _fly_case(name)
+        assert a.sim_time_s >= CASES[name][1]["time_limit_s"], name
+        _assert_same_flight(a, b)
+        plain = _Log()
+        plain.samples, plain.fixes = samples, fixes
+        _assert_same_log(plain, log)
+        assert [(e.kind, e.time_s, e.message) for e in log.events] == events
+    kinds = {e.kind for e in interpreted["mixed"][0].events}
+    assert kinds >= {"fault", "sensor", "armed", "liftoff"}, kinds
+
+
+def test_the_buffered_rows_and_the_python_sides_samples_are_the_same() -> None:
+    """The loop's rows (record_row, into the lent buffer) and the Python side's samples
+    (sample_arrays) of the same flight are equal, and the loop took most of them."""
+    (a, la), (b, lb) = _fly_case("arrays"), _fly_case("buffer")
     _assert_same_flight(a, b)
     _assert_same_log(la, lb)
     n = len(lb.samples)
-    if log is _BufferLog:
-        # Mostly by the loop: not the alignment (the first second, on the Python engine),
-        # the steps of the GPS fixes (1 in 10), lift-off and landing (near the ground).
-        assert lb.by_buffer >= 0.6 * n and lb.by_buffer + lb.by_arrays >= n - int(1.5 * sim.recording.rate_hz)
-    else:
-        assert lb.by_arrays >= n - int(1.5 * sim.recording.rate_hz)
+    # Not by the loop: the steps of the GPS fixes (1 in 10 at 5 Hz against 50 Hz) and the
+    # ticks near the ground (the first 4 s are mostly alignment and lift-off).
+    assert lb.by_buffer >= 0.2 * n and lb.by_buffer + lb.by_arrays == n
+    assert la.by_arrays == len(la.samples) == n
 
 
 @pytest.mark.parametrize("name", ["fault_gps_jump", "fault_imu_bias", "fault_motor_loss", "fault_gust"])
-def test_fault_scenarios_fly_the_same_on_both_engines(name: str) -> None:
+def test_fault_scenarios_fly_to_their_end(name: str) -> None:
+    """Each fault scenario flies until its mission ends (what each fault does to the
+    flight is tests/test_faults.py's): landed, or failed, never cut short by the clock."""
     sim = load_sim_scenario(SCENARIOS / f"{name}.yaml")
-    a, b, _, _ = _both(sim)
-    _assert_same_flight(a, b)
+    summary = fly(sim, plan_flight(sim))
+    assert summary.status.value in ("completed", "incomplete", "crashed", "diverged"), summary.message
+    assert summary.sim_time_s > 10.0
 
 
-def test_turbulence_outage_and_every_fault_together_fly_the_same() -> None:
-    """Wind drawn ahead in blocks, a GPS outage (no fixes, the tilt aiding restarting),
-    a jump, a bias step and a motor loss in one short flight."""
-    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
-    wind = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
-                      turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
-                      gusts=(Gust(start_s=6.0, duration_s=2.0, peak_enu_m_s=np.array([-4.0, 0.0, 1.0])),))
-    faults = FaultConfig(gps_jumps=(GpsJump(9.0, 10.5, (3.0, -2.0, 0.0)),),
-                         imu_bias_steps=(ImuBiasStep(4.0, (0.05, 0.0, 0.02), (0.0, 0.002, 0.0)),),
-                         motor_losses=(MotorLoss(7.0, 2, 0.8),))
-    sim = replace(sim, wind=wind, faults=faults, sensors=sim.sensors.with_gps_outage(3.0, 6.5))
-    a, b, la, lb = _both(sim)
-    _assert_same_flight(a, b)
-    _assert_same_log(la, lb)
-    assert {e.kind for e in a.events} >= {"fault", "sensor"}
-
-
-def test_the_compiled_engine_repeats_itself_and_truth_flies_on_python() -> None:
+def test_the_same_seed_flies_the_same_flight_and_truth_flies_the_loop() -> None:
     sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
     plan = plan_flight(sim)
     first, second = (fly(sim, plan, FlightOptions()) for _ in range(2))
     assert first.to_json() | {"wall_time_s": 0, "real_time_factor": 0} == \
         second.to_json() | {"wall_time_s": 0, "real_time_factor": 0}
-    truth = fly(sim, plan, FlightOptions(truth=True))  # the Python engine (no estimator to compile)
+    truth = fly(sim, plan, FlightOptions(truth=True))
     assert truth.status.succeeded and truth.truth
-    with pytest.raises(ValueError, match="engine"):
-        fly(sim, plan, FlightOptions(engine="fortran"))
+    assert truth.nav_error_max_h_m == 0.0  # the estimate is the truth
 
 
-def test_return_home_fixed_heading_and_a_progress_report_fly_the_same(tmp_path) -> None:
+def test_return_home_fixed_heading_and_a_progress_report(tmp_path) -> None:
     """The way home (a leg with no target name), a fixed heading, and the progress
-    callback's ticks (the Python side's, every PROGRESS_PERIOD_S) on both engines."""
+    callback (the Python side's, every PROGRESS_PERIOD_S of simulated time)."""
     path = tmp_path / "home.yaml"
     path.write_text((SCENARIOS / "short_hop.yaml").read_text().replace(
         "mission: {cruise_altitude_m: 5, dwell_s: 0.5}",
@@ -218,24 +258,26 @@ def test_return_home_fixed_heading_and_a_progress_report_fly_the_same(tmp_path) 
     sim = load_sim_scenario(path)
     plan = plan_flight(sim)
     assert plan.return_home
-    reports = {"python": [], "compiled": []}
-    logs = {"python": _Log(), "compiled": _BufferLog()}
-    a, b = (fly(sim, plan, FlightOptions(engine=e), log=logs[e], progress=lambda t, est, e=e: reports[e].append(t))
-            for e in ("python", "compiled"))
-    assert a.status.succeeded and {e.kind for e in a.events} >= {"home"}
-    _assert_same_flight(a, b)
-    _assert_same_log(logs["python"], logs["compiled"])
-    assert reports["compiled"] == reports["python"] and len(reports["python"]) >= 2 * a.sim_time_s - 2
+    reports = []
+    summary = fly(sim, plan, log=_BufferLog(), progress=lambda t, est: reports.append(t))
+    assert summary.status.succeeded and {e.kind for e in summary.events} >= {"home"}
+    # Every 0.5 s of simulated time, at the navigator's ticks: 2 a second, none missed.
+    assert len(reports) == pytest.approx(2 * summary.sim_time_s, abs=2)
+    assert np.all(np.diff(reports) >= 0.5 - 1e-9)
 
 
-def test_a_late_receiver_flies_the_same(tmp_path) -> None:
-    """A GPS 0.8 s late: longer history and tilt-impulse horizons (sim.flight.estimator_config),
-    the same on both engines."""
+def test_a_late_receiver_flies(tmp_path) -> None:
+    """A GPS 0.8 s late: longer history and tilt-impulse horizons (sim.flight.estimator_config)."""
     path = tmp_path / "late.yaml"
     path.write_text((SCENARIOS / "short_hop.yaml").read_text() + "sensors: {gps: {latency_s: 0.8}}\n")
     sim = load_sim_scenario(path)
     assert sim.sensors.gps.latency_s == 0.8
-    a, b, la, lb = _both(sim)
-    assert a.status.succeeded
-    _assert_same_flight(a, b)
-    _assert_same_log(la, lb)
+    summary = fly(sim, plan_flight(sim))
+    assert summary.status.succeeded
+
+
+if __name__ == "__main__":
+    # Run by the test above with NUMBA_DISABLE_JIT=1: fly every case, pickle what is compared.
+    results = {name: _as_plain(*_fly_case(name)) for name in CASES}
+    with open(sys.argv[1], "wb") as f:
+        pickle.dump(results, f)
