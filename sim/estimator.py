@@ -46,8 +46,10 @@ from typing import TYPE_CHECKING, Callable, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import controllers.cascade as cascade_module
 import sim.attitude_filter as attitude_filter
 import sim.position_filter as position_filter
+from controllers.cascade import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL
 from core import pymath
 from core.jit import njit_cached
 from planner.geodesy import LocalENU
@@ -63,18 +65,10 @@ if TYPE_CHECKING:  # sim.vehicle imports MuJoCo; the estimator itself must not n
     from sim.vehicle import VehicleParams
 
 # The source files the est_* functions compile in: a compiled function that calls them
-# keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)).
-KERNEL_SOURCES = (attitude_filter, position_filter, pymath, sys.modules[__name__])
-_kernel = njit_cached(attitude_filter, position_filter, pymath, error_model="numpy")
-
-# -- the published estimate ------------------------------------------------------------
-
-EST_T = 0  # time of the last IMU sample, s
-EST_POS = 1  # position of the body origin, ENU, m (3)
-EST_VEL = 4  # its velocity, ENU, m/s (3)
-EST_QUAT = 7  # attitude world <- body, w x y z (4)
-EST_OMEGA = 11  # body rates, gyro minus bias, rad/s (3)
-EST_SIZE = 14
+# keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
+# estimate's layout (EST_*) is the controller's input, defined there.
+KERNEL_SOURCES = (attitude_filter, position_filter, pymath, cascade_module, sys.modules[__name__])
+_kernel = njit_cached(attitude_filter, position_filter, pymath, cascade_module, error_model="numpy")
 
 
 @dataclass(frozen=True)

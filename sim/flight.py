@@ -265,7 +265,7 @@ class _Flight:
         # The loop's own record: when the Python side wants the navigator's ticks back, the
         # recorder's schedule and the rows it buffered, the wind of the last step.
         self.loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
-        lp = self.loop[0]
+        self._lp = lp = self.loop[0]  # a view of the one element
         lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
         lp.rec_next_s, lp.rec_period_s = 0.0, 1.0 / sim.recording.rate_hz
         # The loop writes the recorder's rows into its buffer itself where the log lends it.
@@ -276,7 +276,7 @@ class _Flight:
 
     def _record(self, t_s: float) -> None:
         """A recorder's sample taken here (the loop's buffer is full, or the log has none)."""
-        m, lp, log, vehicle, est = self.mission.record[0], self.loop[0], self.log, self.vehicle, self.est
+        m, lp, log, vehicle, est = self.mission.record[0], self._lp, self.log, self.vehicle, self.est
         if hasattr(log, "sample_arrays"):  # the arrays themselves: no VehicleState to build
             log.sample_arrays(t_s, vehicle.sensor("truth_pos"), vehicle.sensor("truth_quat"),
                               vehicle.sensor("truth_linvel"), est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4],
@@ -289,7 +289,7 @@ class _Flight:
         self.n_samples += 1
 
     def _record_due(self, t: float) -> None:
-        lp = self.loop[0]
+        lp = self._lp
         period = lp.rec_period_s
         if self.log is not None and t >= lp.rec_next_s - _DUE_TOLERANCE * period:
             nxt = lp.rec_next_s + period
@@ -349,7 +349,7 @@ class _Flight:
     def _sync_rows(self) -> None:
         """Count the rows the loop wrote into the recorder's buffer (after each return)."""
         if self.kernel_rec:
-            lp, log = self.loop[0], self.log
+            lp, log = self._lp, self.log
             added = int(lp.rec_rows) - log.buffered_samples
             if added:
                 self.n_samples += added
@@ -361,7 +361,7 @@ class _Flight:
         """Step the loop until the mission finishes. The Python side runs at the steps the
         loop hands back, after their sensing half and before their acting half."""
         vehicle, mission, motors, data, log = self.vehicle, self.mission, self.motors, self.data, self.log
-        gps, est, lp = self.sensors.gps, self.est, self.loop[0]
+        gps, est, lp = self.sensors.gps, self.est, self._lp
         est_k = self.estimator.kernel
         phys = physics_arrays(vehicle).kernel  # (self.vehicle keeps the model and data alive)
         if self.kernel_rec:
@@ -450,7 +450,7 @@ class _Flight:
         the recorder where the loop does not buffer its samples). Early by a margin far
         above the clocks' rounding: a step handed to the Python side with nothing due is
         handled all the same."""
-        lp = self.loop[0]
+        lp = self._lp
         t = min(
             lp.rec_next_s - _DUE_TOLERANCE * lp.rec_period_s if self.log is not None and not self.kernel_rec
             else math.inf,

@@ -628,6 +628,11 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
 # -- the readable API ----------------------------------------------------------------------
 
 
+def _interpreted(function):
+    """A compiled function's Python source (itself with NUMBA_DISABLE_JIT=1)."""
+    return getattr(function, "py_func", function)
+
+
 def _record(dtype: np.dtype, n: int | None = None) -> np.recarray:
     """A zeroed record array: ``n`` elements, or one for ``None``."""
     return np.zeros(1 if n is None else n, dtype).view(np.recarray)
@@ -689,7 +694,7 @@ class Mission:
             offset += s.length_m
 
         self.record = r = _record(MISSION_DTYPE)
-        m = r[0]
+        self._m = m = r[0]  # a view of the one element
         m.acceptance_radius_m, m.dwell_s, m.reach_timeout_s = c.acceptance_radius_m, c.dwell_s, c.reach_timeout_s
         m.max_deviation_m, m.speed_m_s, m.accel_m_s2 = c.max_deviation_m, c.speed_m_s, c.accel_m_s2
         m.descent_rate_m_s, m.land_speed_m_s = c.descent_rate_m_s, c.land_speed_m_s
@@ -719,24 +724,27 @@ class Mission:
 
     @property
     def phase(self) -> Phase:
-        return PHASES[self.record[0].phase]
+        return PHASES[self._m.phase]
 
     @property
     def status(self) -> Status:
-        return STATUSES[self.record[0].status]
+        return STATUSES[self._m.status]
 
     @property
     def finished(self) -> bool:
-        return self.record[0].status != RUNNING
+        return self._m.status != RUNNING
+
+    # The flight asks these at every step it handles: the same functions, run by the
+    # interpreter (a compiled call would cost more in its dispatch than their arithmetic).
 
     @property
     def armed(self) -> bool:
         """Whether the motors run."""
-        return bool(is_armed(self.record[0]))
+        return bool(_interpreted(is_armed)(self._m))
 
     def due(self, time_s: float, due_tolerance: float) -> bool:
         """Whether the navigator's tick is due at ``time_s`` (within ``due_tolerance`` periods)."""
-        return bool(tick_due(self.record, time_s, due_tolerance))
+        return bool(_interpreted(tick_due)(self.record, time_s, due_tolerance))
 
     @property
     def leg_index(self) -> int:

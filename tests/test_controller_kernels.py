@@ -435,11 +435,11 @@ def test_pack_state_and_setpoint_follow_the_documented_layout():
     assert sp.shape == (cascade.SP_SIZE,) == (10,)
     np.testing.assert_array_equal(sp, [1.0, 2.0, 3.0, 0.5, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
     assert (cascade.SP_POS, cascade.SP_YAW, cascade.SP_VEL_FF, cascade.SP_ACC_FF) == (0, 3, 4, 7)
-    # The estimate's layout is the one the compiled estimator publishes.
-    from sim.compiled import estimator
+    # The estimator publishes this very layout (one definition, the controller's).
+    import sim.estimator
 
     for name in ("EST_T", "EST_POS", "EST_VEL", "EST_QUAT", "EST_OMEGA", "EST_SIZE"):
-        assert getattr(cascade, name) == getattr(estimator, name), name
+        assert getattr(sim.estimator, name) is getattr(cascade, name), name
 
 
 def test_the_cascade_helpers_agree_uncompiled():
