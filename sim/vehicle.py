@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sim.rotations import quat_from_yaw, quat_to_rotmat
+from sim.drag import drag_force_enu
 from sim.state import Measurands, VehicleState
 
 BODY_NAME = "quad"
@@ -246,36 +247,6 @@ def _landed_height_m(model: mujoco.MjModel, body: int) -> float:
     return float(-lowest)
 
 
-def drag_force_enu_n(
-    vel_air_enu_m_s: NDArray, R_world_body: NDArray, cda_body_m2: NDArray, rho_kg_m3: float
-) -> NDArray:
-    """Quadratic body drag on the air-relative velocity, in the world frame.
-
-    ``F_body_i = -1/2 rho CdA_i |v_air| v_air_body_i``: per-axis areas, a common speed.
-
-    Args:
-        vel_air_enu_m_s: velocity of the body relative to the air (ground velocity minus
-            wind), ENU, m/s, shape (3,).
-        R_world_body: attitude, 3x3.
-        cda_body_m2: drag areas along body x, y, z, m^2, shape (3,).
-        rho_kg_m3: air density, kg/m^3.
-
-    Returns:
-        Drag force in ENU, N, shape (3,).
-    """
-    # Called at every physics step: on Python floats (numpy costs ~1 us per call on a
-    # 3-vector), each sum left to right, as sim.compiled.loop.drag_force_enu computes it.
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_world_body, dtype=float).tolist()
-    vx, vy, vz = np.asarray(vel_air_enu_m_s, dtype=float).tolist()
-    bx = r00 * vx + r10 * vy + r20 * vz  # v_body = R^T v_air
-    by = r01 * vx + r11 * vy + r21 * vz
-    bz = r02 * vx + r12 * vy + r22 * vz
-    k = -0.5 * rho_kg_m3 * math.sqrt(bx * bx + by * by + bz * bz)
-    cx, cy, cz = cda_body_m2.tolist() if isinstance(cda_body_m2, np.ndarray) else cda_body_m2
-    fx, fy, fz = k * cx * bx, k * cy * by, k * cz * bz
-    return np.array([r00 * fx + r01 * fy + r02 * fz, r10 * fx + r11 * fy + r12 * fz, r20 * fx + r21 * fy + r22 * fz])
-
-
 class Vehicle:
     """The quadrotor in MuJoCo: reset it, step it with rotor thrusts, read truth and measurands.
 
@@ -308,7 +279,7 @@ class Vehicle:
         adr = self._act_adr.tolist()
         self._act_view = d.act[adr[0]:adr[-1] + 1] if adr == list(range(adr[0], adr[0] + len(adr))) else None
         self._qvel_lin = d.qvel[0:3]
-        self._xmat_body = d.xmat[self._body].reshape(3, 3)
+        self._xmat_rows = d.xmat[self._body]  # the same, row by row (9,)
         self._xfrc_force = d.xfrc_applied[self._body, 0:3]
         self._cda = self.params.drag_cda_body_m2.tolist()
         self.reset()
@@ -378,15 +349,13 @@ class Vehicle:
             d.ctrl[self._act_ids] = thrust_cmd_n
         if wind_enu_m_s is None:
             self._wind_enu_m_s = _ZERO3
-            v_air = self._qvel_lin  # v - 0 is v, to the bit
         else:
             self._wind_enu_m_s = np.asarray(wind_enu_m_s, dtype=float)
-            v_air = self._qvel_lin - self._wind_enu_m_s
         if self.drag_enabled:
             # xfrc_applied acts at the body's centre of mass, in world axes.
-            self._xfrc_force[:] = drag_force_enu_n(
-                v_air, self._xmat_body, self._cda, self.params.air_density_kg_m3
-            )
+            v, w, (cx, cy, cz) = self._qvel_lin, self._wind_enu_m_s, self._cda
+            drag_force_enu(v[0] - w[0], v[1] - w[1], v[2] - w[2], self._xmat_rows, cx, cy, cz,
+                           self.params.air_density_kg_m3, self._xfrc_force)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
 

@@ -38,17 +38,18 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from numba import njit
 
 import controllers.attitude as controller_attitude
 import controllers.cascade as controller_cascade
 import controllers.mixer as controller_mixer
 import controllers.pid as controller_pid
 import core.pymath as pymath
+import sim.drag as drag_module
 import sim.mission as mission_module
 import sim.sensors as compiled_sensors
 from controllers.cascade import cascade_reset, cascade_update_thrust
 from sim.attitude_filter import rotate_back, rotation_rows
+from sim.drag import drag_force_enu
 from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_T, EST_VEL
 from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
@@ -154,23 +155,7 @@ _RHO = 3  # air density, kg/m^3
 _DT = 4  # physics timestep, s
 
 
-@njit(cache=True)
-def drag_force_enu(vx, vy, vz, xmat, params, out):
-    """:func:`sim.vehicle.drag_force_enu_n` of the air velocity ``(vx, vy, vz)`` (ENU,
-    m/s) into ``out``: quadratic body drag, ENU, N, with the same operations."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (xmat[0], xmat[1], xmat[2], xmat[3], xmat[4], xmat[5], xmat[6],
-                                                    xmat[7], xmat[8])
-    bx = r00 * vx + r10 * vy + r20 * vz  # v_body = R^T v_air
-    by = r01 * vx + r11 * vy + r21 * vz
-    bz = r02 * vx + r12 * vy + r22 * vz
-    k = -0.5 * params[_RHO] * math.sqrt(bx * bx + by * by + bz * bz)
-    fx, fy, fz = k * params[_CDA] * bx, k * params[_CDA + 1] * by, k * params[_CDA + 2] * bz
-    out[0] = r00 * fx + r01 * fy + r02 * fz
-    out[1] = r10 * fx + r11 * fy + r12 * fz
-    out[2] = r20 * fx + r21 * fy + r22 * fz
-
-
-@njit_cached(jit)
+@njit_cached(jit, drag_module)
 def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     """:meth:`sim.vehicle.Vehicle.step` with the motor faults applied: one timestep."""
     addresses, act_ids, ctrl, qvel, xmat, xfrc, _, _, params = phys
@@ -178,10 +163,11 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
     for i in range(act_ids.shape[0]):
         ctrl[act_ids[i]] = thrust_cmd[i] * motor_scale[i] if scaled else thrust_cmd[i]
     if flags[FLAG_DRAG] != 0:
+        cx, cy, cz, rho = params[_CDA], params[_CDA + 1], params[_CDA + 2], params[_RHO]
         if flags[FLAG_WIND] != 0:
-            drag_force_enu(qvel[0] - wind[0], qvel[1] - wind[1], qvel[2] - wind[2], xmat, params, xfrc)
+            drag_force_enu(qvel[0] - wind[0], qvel[1] - wind[1], qvel[2] - wind[2], xmat, cx, cy, cz, rho, xfrc)
         else:
-            drag_force_enu(qvel[0], qvel[1], qvel[2], xmat, params, xfrc)
+            drag_force_enu(qvel[0], qvel[1], qvel[2], xmat, cx, cy, cz, rho, xfrc)
     call_c2(addresses[_STEP2], addresses[_MODEL], addresses[_DATA])
     call_c2(addresses[_STEP1], addresses[_MODEL], addresses[_DATA])
 
@@ -333,7 +319,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     return TICKED if ticked else -1
 
 
-@njit_cached(*_CONTROLLER_SOURCES, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, jit)
+@njit_cached(*_CONTROLLER_SOURCES, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, drag_module, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
         imu_out, mag_out, flags, motor_scale, wind, wind_pos):
     """Step the closed loop until the Python side is needed.
