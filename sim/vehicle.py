@@ -279,7 +279,7 @@ class Vehicle:
         adr = self._act_adr.tolist()
         self._act_view = d.act[adr[0]:adr[-1] + 1] if adr == list(range(adr[0], adr[0] + len(adr))) else None
         self._qvel_lin = d.qvel[0:3]
-        self._xmat_rows = d.xmat[self._body]  # the same, row by row (9,)
+        self._xmat_rows = d.xmat[self._body]  # R_world_body row by row, (9,)
         self._xfrc_force = d.xfrc_applied[self._body, 0:3]
         self._cda = self.params.drag_cda_body_m2.tolist()
         self.reset()
