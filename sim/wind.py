@@ -211,30 +211,19 @@ class WindModel:
         """
         if self.still:
             return None
-        w = self._mean
-        if self._turbulent:
-            if self._k == len(self._block):
-                self._block = self._rng.standard_normal((_BLOCK_STEPS, 3))
-                self._k = 0
-            self._gust_state = self._phi * self._gust_state + self._drive * self._block[self._k]
-            self._k += 1
-            w = w + self._gust_state
-        for gust in self._gusts:
-            g = gust.velocity(time_s)
-            if g is not None:
-                w = w + g
-        self.last_enu_m_s = w
-        return w
+        out = np.empty((1, 3))
+        self.fill(time_s, 0.0, out)
+        return out[0]
 
     def fill(self, time_s: float, timestep_s: float, out: NDArray) -> None:
-        """What :meth:`sample` would return at each of the ``len(out)`` steps from
-        ``time_s`` (the clock advanced by ``timestep_s`` per step, as MuJoCo advances it),
-        into the rows of ``out`` (ENU, m/s, (n, 3); zeros in still air); the model
-        advances as if sampled at each of them. The same numbers as :meth:`sample`: the
-        same draws in the same order, and the turbulence's recursion
-        ``x_k = phi x_(k-1) + drive w_k`` run per axis by ``scipy.signal.lfilter``, whose
-        direct form computes exactly that sum; the compiled flight loop draws the wind
-        ahead this way, a block of steps per call."""
+        """The air velocity during each of the ``len(out)`` physics steps from ``time_s``
+        (the clock advanced by ``timestep_s`` per step, as MuJoCo advances it), into the
+        rows of ``out`` (ENU, m/s, (n, 3); zeros in still air): the mean wind, the
+        turbulence's recursion ``x_k = phi x_(k-1) + drive w_k`` run per axis by
+        ``scipy.signal.lfilter`` (whose direct form computes exactly that sum) on draws
+        taken in blocks from the generator, and the gusts. The flight loop draws the
+        wind ahead this way, a block of steps per call; blocks of any size give the same
+        numbers as steps one by one (:meth:`sample`)."""
         n = out.shape[0]
         if self.still:
             out[:] = 0.0

@@ -86,9 +86,10 @@ def test_the_same_seed_gives_the_same_wind():
 
 
 def test_fill_draws_ahead_what_sample_would_give_step_by_step() -> None:
-    """The compiled flight loop draws the wind ahead in blocks (WindModel.fill): the same
-    numbers, bit for bit, as one sample per step, across block boundaries of the draws
-    (4096 steps) and through two overlapping gusts."""
+    """The flight loop draws the wind ahead in blocks (WindModel.fill): blocks of any size
+    give the same numbers, bit for bit, as one step at a time (sample), across block
+    boundaries of the draws (4096 steps) and through two overlapping gusts: the
+    turbulence's state and the generator's carry over from call to call."""
     config = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
                         turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
                         gusts=(Gust(0.3, 0.5, np.array([-4.0, 0.0, 1.0])), Gust(0.5, 0.2, np.array([1.0, 2.0, 0.0]))))
