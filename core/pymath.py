@@ -1,4 +1,4 @@
-"""Python's semantics of scalar arithmetic, for compiled code.
+"""Python's semantics of scalar arithmetic, for compiled code; and an exact fused multiply-add.
 
 numba compiles ``max``, ``min``, ``numpy.clip`` and ``math.hypot`` to the C library's or
 LLVM's versions, which differ from CPython's in the corner cases (signed zeros and NaN
@@ -6,14 +6,22 @@ for ``max``/``min``, the last bit for ``hypot`` in about 0.5 % of the arguments)
 functions here give CPython's results in both worlds, so that a kernel run compiled and
 the same function run by the interpreter (``NUMBA_DISABLE_JIT=1`` or ``.py_func``) agree
 bit for bit.
+
+:func:`fma` is ``a b + c`` rounded once, in both worlds: the processor's instruction in
+compiled code, exact rational arithmetic in the interpreter. It reproduces, operation by
+operation, what OpenBLAS's kernels compute with fused multiply-adds (``np.linalg.norm``,
+a 3x3 ``dgemm``), without calling them.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from fractions import Fraction
 
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic, overload
 
 _DBL_MIN = 2.2250738585072014e-308
 # Veltkamp's splitting constant for float64, 2^27 + 1 (exact products without an FMA).
@@ -129,3 +137,37 @@ def hypot2(x, y):
             frac += (old - csum) + v
         return mx * math.sqrt(csum - 1.0 + frac)
     return _vector_norm2(x, y, mx)
+
+
+def fma(a: float, b: float, c: float) -> float:
+    """``a b + c`` rounded once (IEEE 754 fusedMultiplyAdd): exactly, in Python; the
+    processor's (LLVM's) instruction in compiled code, which rounds the same."""
+    a, b, c = float(a), float(b), float(c)
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        return a * b + c
+    exact = Fraction(a) * Fraction(b) + Fraction(c)
+    if exact == 0:
+        return a * b + c  # the sign of an exact zero, as IEEE's
+    try:
+        return float(exact)  # int / int: correctly rounded
+    except OverflowError:
+        return math.inf if exact > 0 else -math.inf
+
+
+@intrinsic
+def _llvm_fma(typingctx, a, b, c):
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        return builder.call(builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d])), args)
+
+    return sig, codegen
+
+
+@overload(fma)
+def _fma_compiled(a, b, c):
+    def impl(a, b, c):
+        return _llvm_fma(float(a), float(b), float(c))
+
+    return impl
