@@ -29,7 +29,7 @@ One implementation. The per-sample steps (:func:`mahony_update`, :func:`tilt_add
 records (:data:`MAHONY_DTYPE`, :data:`TILT_DTYPE` and the impulses' ring of
 :data:`IMPULSE_DTYPE`); the classes hold the records and call them, and the compiled
 flight loop calls them from its own compiled code. The vector algebra is written out on
-floats (:func:`rotation_rows`, :func:`rotate`, :func:`rotate_back`, :func:`norm3`): no
+floats (:mod:`core.rotations`: ``rotation_rows``, ``rotate``, ``rotate_back``, ``norm3``): no
 BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
 ``math.hypot`` (:func:`core.pymath.hypot2` is CPython's), so that the functions give the
 same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``). Divisions
@@ -40,18 +40,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic, overload
 from numpy.typing import ArrayLike, NDArray
 
-from core import pymath
+from core import pymath, rotations
 from core.jit import njit_cached
-from core.pymath import hypot2
+from core.pymath import fma, hypot2
+from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
+                            shepperd, w_nonnegative)
 from sim.position_filter import CAPACITY_MARGIN, BufferOverflowError
+
+# The kernels compile in core.pymath and core.rotations: their disk cache depends on both.
+_kernel = njit_cached(pymath, rotations, error_model="numpy")
 
 
 @dataclass(frozen=True)
@@ -165,83 +166,7 @@ def impulse_capacity(window_s: float, latency_s: float, max_rate_hz: float) -> i
     return math.ceil((2.0 * window_s + latency_s) * max_rate_hz * CAPACITY_MARGIN) + 2
 
 
-# -- float helpers -----------------------------------------------------------------------
-
-
-def fma(a: float, b: float, c: float) -> float:
-    """``a b + c`` rounded once (IEEE 754 fusedMultiplyAdd): exactly, in Python; the
-    processor's (LLVM's) instruction in compiled code, which rounds the same."""
-    a, b, c = float(a), float(b), float(c)
-    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
-        return a * b + c
-    exact = Fraction(a) * Fraction(b) + Fraction(c)
-    if exact == 0:
-        return a * b + c  # the sign of an exact zero, as IEEE's
-    try:
-        return float(exact)  # int / int: correctly rounded
-    except OverflowError:
-        return math.inf if exact > 0 else -math.inf
-
-
-@intrinsic
-def _llvm_fma(typingctx, a, b, c):
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        d = ir.DoubleType()
-        return builder.call(builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d])), args)
-
-    return sig, codegen
-
-
-@overload(fma)
-def _fma_compiled(a, b, c):
-    def impl(a, b, c):
-        return _llvm_fma(float(a), float(b), float(c))
-
-    return impl
-
-
-@njit(cache=True, error_model="numpy")
-def rotation_rows(qw, qx, qy, qz):
-    """The rotation matrix ``R`` (world <- body) of a unit quaternion, row by row: nine
-    floats ``(R00, R01, R02, R10, ..., R22)``, the elements of
-    :func:`sim.rotations.quat_to_rotmat` by the same operations."""
-    return (
-        1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
-        2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx),
-        2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy),
-    )
-
-
-@njit(cache=True, error_model="numpy")
-def rotate(R, x, y, z):
-    """``R v`` for ``R`` from :func:`rotation_rows` (body to world): each row's three
-    products summed left to right."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    return r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
-
-
-@njit(cache=True, error_model="numpy")
-def rotate_back(R, x, y, z):
-    """``R' v`` for ``R`` from :func:`rotation_rows` (world to body): each column's three
-    products summed top to bottom."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    return r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z
-
-
-@njit(cache=True, error_model="numpy")
-def norm3(x, y, z):
-    """Euclidean norm of ``(x, y, z)``: the squares summed left to right, then the
-    (correctly rounded) square root."""
-    return math.sqrt(x * x + y * y + z * z)
-
-
-@njit(cache=True, error_model="numpy")
-def cross3(ax, ay, az, bx, by, bz):
-    """``a x b`` of two 3-vectors (:func:`sim.rotations.cross3`'s operations)."""
-    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
+# -- the alignment's attitude (TRIAD) ---------------------------------------------------
 
 # The alignment's attitude (TRIAD) was computed with numpy: np.linalg.norm (BLAS ddot)
 # and a 3x3 matrix product (dgemm), whose OpenBLAS kernels sum the products with fused
@@ -249,7 +174,7 @@ def cross3(ax, ay, az, bx, by, bz):
 # its bits (and is now the same on every machine).
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def _unit3(x, y, z):
     """``v / |v|``, the norm as ``np.linalg.norm``'s (fma: x x, then + y y, then + z z)."""
     n = math.sqrt(fma(z, z, fma(y, y, x * x)))
@@ -258,28 +183,28 @@ def _unit3(x, y, z):
     return x / n, y / n, z / n
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def _unit4(w, x, y, z):
     """``q / |q|``, the norm as ``np.linalg.norm``'s."""
     n = math.sqrt(fma(z, z, fma(y, y, fma(x, x, w * w))))
     return w / n, x / n, y / n, z / n
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def _dot3_fma(a0, a1, a2, b0, b1, b2):
     """One element of a 3x3 matrix product as dgemm's kernel sums it."""
     return fma(a2, b2, fma(a1, b1, a0 * b0))
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def triad_quat(ax, ay, az, mx, my, mz, rx, ry, rz):
     """Attitude (w x y z, world <- body) from one gravity and one magnetic observation.
 
     TRIAD with gravity as the primary vector: roll and pitch come from the accelerometer
     alone, yaw from the horizontal part of the field. The matrix ``W B'`` (the world
     triad's columns against the body triad's) is turned into a quaternion by Shepperd's
-    method (:func:`sim.rotations.rotmat_to_quat`: the largest of ``w, x, y, z`` as the
-    pivot), normalised, ``w >= 0``.
+    method (:func:`core.rotations.shepperd`), normalised as ``np.linalg.norm`` would,
+    ``w >= 0``.
 
     Args:
         ax, ay, az: specific force at rest (points up), body axes, any units.
@@ -301,31 +226,14 @@ def triad_quat(ax, ay, az, mx, my, mz, rx, ry, rz):
     m00, m01, m02 = _dot3_fma(*W0, *B0), _dot3_fma(*W0, *B1), _dot3_fma(*W0, *B2)
     m10, m11, m12 = _dot3_fma(*W1, *B0), _dot3_fma(*W1, *B1), _dot3_fma(*W1, *B2)
     m20, m21, m22 = _dot3_fma(*W2, *B0), _dot3_fma(*W2, *B1), _dot3_fma(*W2, *B2)
-    tr = m00 + m11 + m22
-    # The largest of (w, x, y, z) as the pivot, so the square root stays well away from
-    # zero: no loss of precision near 180 deg.
-    if tr > pymath.py_max(pymath.py_max(m00, m11), m22):
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
-    elif m00 >= m11 and m00 >= m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
-    elif m11 >= m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
-    qw, qx, qy, qz = _unit4(q[0], q[1], q[2], q[3])
-    if qw >= 0.0:
-        return qw, qx, qy, qz
-    return -qw, -qx, -qy, -qz
+    qw, qx, qy, qz = _unit4(*shepperd(m00, m01, m02, m10, m11, m12, m20, m21, m22))
+    return w_nonnegative(qw, qx, qy, qz)
 
 
 # -- Mahony ------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def mahony_initialise(att, qw, qx, qy, qz, bx, by, bz):
     """Set the attitude (normalised, as ``np.linalg.norm`` does it) and the gyro bias
     (rad/s), for instance after a stationary alignment."""
@@ -335,7 +243,7 @@ def mahony_initialise(att, qw, qx, qy, qz, bx, by, bz):
     b[0], b[1], b[2] = bx, by, bz
 
 
-@njit_cached(pymath, error_model="numpy")  # compiles in core.pymath.hypot2
+@_kernel
 def mahony_update(att, wx, wy, wz, ax, ay, az, has_mag, mx, my, mz, aided, rx, ry, rz, dt_s):
     """Advance the attitude by one IMU sample: writes ``att.quat_wxyz``,
     ``att.gyro_bias_rad_s`` and ``att.last_accel_weight``.
@@ -371,7 +279,8 @@ def mahony_update(att, wx, wy, wz, ax, ay, az, has_mag, mx, my, mz, aided, rx, r
     if w > 0.0:
         ax, ay, az = ax / f_norm, ay / f_norm, az / f_norm
         # w (a x v_hat) rotates the estimate so that its vertical moves towards the measured one.
-        tx, ty, tz = w * (ay * uz - az * uy), w * (az * ux - ax * uz), w * (ax * uy - ay * ux)
+        cx, cy, cz = cross3(ax, ay, az, ux, uy, uz)
+        tx, ty, tz = w * cx, w * cy, w * cz
 
     if has_mag:
         m0, m1, _ = rotate(R, mx, my, mz)
@@ -395,25 +304,15 @@ def mahony_update(att, wx, wy, wz, ax, ay, az, has_mag, mx, my, mz, aided, rx, r
     vx = (wx - bx + kp_accel * tx + kp_mag * yx + gx) * dt_s
     vy = (wy - by + kp_accel * ty + kp_mag * yy + gy) * dt_s
     vz = (wz - bz + kp_accel * tz + kp_mag * yz + gz) * dt_s
-    # q (x) quat_from_rotvec(omega dt), written out.
-    angle = norm3(vx, vy, vz)
-    if angle < 1e-12:
-        dw, dx, dy, dz = 1.0 - angle * angle / 8.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
-    else:
-        sa = math.sin(0.5 * angle) / angle
-        dw, dx, dy, dz = math.cos(0.5 * angle), sa * vx, sa * vy, sa * vz
-    nw = qw * dw - qx * dx - qy * dy - qz * dz
-    nx = qw * dx + qx * dw + qy * dz - qz * dy
-    ny = qw * dy - qx * dz + qy * dw + qz * dx
-    nz = qw * dz + qx * dy - qy * dx + qz * dw
-    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    q[0], q[1], q[2], q[3] = nw / n, nx / n, ny / n, nz / n
+    # q (x) exp(omega dt): the rate in body axes.
+    dw, dx, dy, dz = quat_exp(vx, vy, vz)
+    q[0], q[1], q[2], q[3] = quat_normalised(*quat_mul(qw, qx, qy, qz, dw, dx, dy, dz))
 
 
 # -- GPS tilt aiding ---------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def tilt_add_imu(tilt, impulses, time_s, fx, fy, fz, dt_s):
     """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s), and
     forget those older than two windows plus the GPS latency.
@@ -442,7 +341,7 @@ def tilt_add_imu(tilt, impulses, time_s, fx, fy, fz, dt_s):
     tilt.count = n
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def _start_window(tilt, time_s, vx, vy, vz):
     tilt.has_window = True
     tilt.window_start_s = time_s
@@ -450,7 +349,7 @@ def _start_window(tilt, time_s, vx, vy, vz):
     v[0], v[1], v[2] = vx, vy, vz
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
     """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at
     ``now_s`` (s): close the window that it ends, if about ``gps_tilt_window_s`` long.
@@ -494,8 +393,9 @@ def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
         # No IMU sample in the window (or no velocity change): nothing to compare.
         _start_window(tilt, time_s, vx, vy, vz)
         return
-    a0 = (s1 * T2 - s2 * T1) / den
-    a1 = (s2 * T0 - s0 * T2) / den
+    c0, c1, _ = cross3(s0, s1, s2, T0, T1, T2)
+    a0 = c0 / den
+    a1 = c1 / den
     # The third component of S x T is replaced by 0: tilt only, yaw is the magnetometer's.
     if not norm3(a0, a1, 0.0) <= c.sin_max_error:  # NaN rejected too
         tilt.rejected += 1
@@ -513,7 +413,7 @@ def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
     tilt.accepted += 1
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def tilt_rate(tilt, time_s):
     """The tilt correction to apply at ``time_s`` (s): ``(aided, rx, ry, rz)``, the rate in
     world axes, rad/s. Not aided when no window closed within the last window's length

@@ -48,12 +48,12 @@ from numpy.typing import ArrayLike, NDArray
 
 import sim.attitude_filter as attitude_filter
 import sim.position_filter as position_filter
-from core import pymath
+from core import pymath, rotations
 from core.jit import njit_cached
+from core.rotations import cross3, rotate, rotation_rows
 from planner.geodesy import LocalENU
 from sim.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
-                                 mahony_initialise, mahony_update, rotate, rotation_rows, tilt_add_fix, tilt_add_imu,
-                                 tilt_rate, triad_quat)
+                                 mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
 from sim.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
                                  kf_predict, kf_update_baro, kf_update_gps)
 from sim.sensors import SensorReadings
@@ -64,8 +64,8 @@ if TYPE_CHECKING:  # sim.vehicle imports MuJoCo; the estimator itself must not n
 
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)).
-KERNEL_SOURCES = (attitude_filter, position_filter, pymath, sys.modules[__name__])
-_kernel = njit_cached(attitude_filter, position_filter, pymath, error_model="numpy")
+KERNEL_SOURCES = (attitude_filter, position_filter, pymath, rotations, sys.modules[__name__])
+_kernel = njit_cached(attitude_filter, position_filter, pymath, rotations, error_model="numpy")
 
 # -- the published estimate ------------------------------------------------------------
 
@@ -153,8 +153,7 @@ def _lever(r):
     q, om, lv = r.att.quat_wxyz, r.omega_body_rad_s, r.lever_body_m
     R = rotation_rows(q[0], q[1], q[2], q[3])
     lx, ly, lz = rotate(R, lv[0], lv[1], lv[2])
-    wx, wy, wz = om[0], om[1], om[2]
-    vx, vy, vz = rotate(R, wy * lv[2] - wz * lv[1], wz * lv[0] - wx * lv[2], wx * lv[1] - wy * lv[0])
+    vx, vy, vz = rotate(R, *cross3(om[0], om[1], om[2], lv[0], lv[1], lv[2]))
     return lx, ly, lz, vx, vy, vz
 
 

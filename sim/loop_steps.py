@@ -44,9 +44,9 @@ from controllers.cascade import CascadeController, Setpoint
 from controllers.gains import CascadeGains, TranslationGains
 from controllers.mixer import Airframe, Mixer
 from controllers.pid import PIDGains
+from core.rotations import quat_to_rotmat, quat_to_rotvec, yaw_of_quat
 from sim.linear_models import LOOPS, LoopModel
 from sim.loop_analysis import StepMetrics, StepPrediction, step_metrics
-from sim.rotations import quat_to_rotvec, yaw_of_quat
 from sim.vehicle import Vehicle
 
 # Hover point of the step flights, ENU m: high enough that the ground plays no part.
@@ -260,8 +260,7 @@ def simulate_step(
     for k in range(n):
         t[k] = v.time_s
         y[k] = _measure(loop, v) - y0
-        qx, qy = v.data.qpos[4], v.data.qpos[5]
-        tilt = max(tilt, math.acos(min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
+        tilt = max(tilt, math.acos(min(1.0, quat_to_rotmat(v.data.qpos[3:7])[2, 2])))
         cmd = controller.update(v.true_state(), setpoint, t[k])
         v.step(cmd.thrust_n)
     final = amplitude if final is None else final

@@ -48,9 +48,10 @@ import controllers.cascade as cascade_module
 import sim.energy as energy_module
 import sim.trajectory as trajectory_module
 from controllers.cascade import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
-from core import pymath
+from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min
+from core.rotations import rotation_rows
 from sim.energy import induced_power_sum
 from sim.plan import FlightPlan
 from sim.scenario import MissionConfig
@@ -58,7 +59,7 @@ from sim.trajectory import (LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, Reference, Tra
                             leg_sample, reference_hold)
 
 # The functions compile in the setpoint's layout and the legs', and numba keys its cache on one file.
-_kernel = njit_cached(pymath, trajectory_module, energy_module, cascade_module)
+_kernel = njit_cached(pymath, rotations, trajectory_module, energy_module, cascade_module)
 
 # Continuous ground contact in the final descent that confirms a landing, s.
 LAND_CONFIRM_S = 0.5
@@ -592,14 +593,14 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
     nxt = m.next_tick_s + m.period_s
     m.next_tick_s = nxt if nxt > time_s else time_s + m.period_s
     px, py, pz = qpos[0], qpos[1], qpos[2]
-    qx, qy = qpos[4], qpos[5]
+    tilt_cos = rotation_rows(qpos[3], qpos[4], qpos[5], qpos[6])[8]  # R22: body z against world up
     if m.has_prev:  # the way from the last armed tick
         prev = m.prev_enu_m
         dx, dy, dz = px - prev[0], py - prev[1], pz - prev[2]
         m.flown_m += math.sqrt(dx * dx + dy * dy + dz * dz)
         prev[0], prev[1], prev[2] = px, py, pz
     guided = mission_update(mission, targets, segments, events, time_s, px, py, pz, qvel[2],
-                            1.0 - 2.0 * (qx * qx + qy * qy), in_contact, aligned)
+                            tilt_cos, in_contact, aligned)
     if is_armed(m):
         if not m.has_prev:
             m.prev_enu_m[0], m.prev_enu_m[1], m.prev_enu_m[2] = px, py, pz

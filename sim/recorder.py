@@ -47,6 +47,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
+from core.rotations import euler_zyx_rad, wxyz_to_xyzw
 from sim.mission import MissionEvent
 from sim.plan import FlightPlan
 from sim.scenario import SimScenario
@@ -132,16 +133,7 @@ def _port_open(port: int) -> bool:
 
 def euler_zyx_deg(quat_wxyz: NDArray) -> NDArray:
     """Roll, pitch, yaw (ZYX Euler angles) of quaternions world <- body, deg, (n, 3)."""
-    w, x, y, z = quat_wxyz.T
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.degrees(np.column_stack([roll, pitch, yaw]))
-
-
-def wxyz_to_xyzw(quat_wxyz: NDArray) -> NDArray:
-    """MuJoCo's quaternion order to rerun's, (n, 4)."""
-    return quat_wxyz[:, [1, 2, 3, 0]]
+    return np.degrees(euler_zyx_rad(quat_wxyz))
 
 
 class FlightRecorder:

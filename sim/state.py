@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.rotations import quat_to_rotmat, yaw_of_quat
+from core.rotations import quat_to_rotmat, yaw_of_quat
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim.rotations import quat_from_yaw, quat_to_rotmat
+from core.rotations import quat_from_yaw, quat_to_rotmat, rotate_vector_back
 from sim.state import Measurands, VehicleState
 
 BODY_NAME = "quad"
@@ -413,9 +413,9 @@ class Vehicle:
         # truth is read at the IMU rate when flying on it.
         sd, s = self.data.sensordata.copy(), self._s
         quat = sd[s["truth_quat"]]
-        R = quat_to_rotmat(quat)
         return VehicleState.trusted(
-            float(self.data.time), sd[s["truth_pos"]], sd[s["truth_linvel"]], quat, np.dot(R.T, sd[s["truth_angvel"]]),
+            float(self.data.time), sd[s["truth_pos"]], sd[s["truth_linvel"]], quat,
+            rotate_vector_back(quat, sd[s["truth_angvel"]]),
         )
 
     def measurands(self) -> Measurands:

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from core.rotations import angle_between_rad, cross
 from planner.geodesy import LocalENU
 from sim.estimator import EstimatorConfig, NavigationEstimator
-from sim.rotations import attitude_error_rad, cross3
 from sim.sensors import SensorConfig, SensorSuite
 from sim.vehicle import Vehicle
 
@@ -48,14 +48,14 @@ class _TruthPD:
         if h > self.tan_max * F[2]:
             F[:2] *= self.tan_max * F[2] / h
         b3 = F / np.linalg.norm(F)
-        b2 = cross3(b3, [math.cos(yaw), math.sin(yaw), 0.0])
+        b2 = cross(b3, [math.cos(yaw), math.sin(yaw), 0.0])
         b2 /= np.linalg.norm(b2)
-        Rd = np.column_stack([cross3(b2, b3), b2, b3])
+        Rd = np.column_stack([cross(b2, b3), b2, b3])
         R = s.R_world_body
         E = 0.5 * (Rd.T @ R - R.T @ Rd)
         w = s.omega_body_rad_s
         J = p.inertia_body_kg_m2
-        tau = J @ (-self.kr * np.array([E[2, 1], E[0, 2], E[1, 0]]) - self.kw * w) + cross3(w, J @ w)
+        tau = J @ (-self.kr * np.array([E[2, 1], E[0, 2], E[1, 0]]) - self.kw * w) + cross(w, J @ w)
         u = self.mix @ np.concatenate([[F @ R[:, 2]], tau])
         return np.clip(u, p.thrust_min_n, p.thrust_max_n)
 
@@ -105,7 +105,7 @@ def _fly(duration_s, reference, *, sensors=None, landed=False, seed=SEED):
                 (
                     truth.time_s,
                     e.pos_enu_m - truth.pos_enu_m,
-                    attitude_error_rad(e.quat_wxyz, truth.quat_wxyz),
+                    angle_between_rad(e.quat_wxyz, truth.quat_wxyz),
                     float(np.linalg.norm(truth.vel_enu_m_s)),
                     est.position.pos_std_m,
                 )

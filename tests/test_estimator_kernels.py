@@ -34,14 +34,13 @@ import numpy as np
 import pytest
 from numba import njit
 
+from core.rotations import cross, quat_from_rotvec, quat_multiply, quat_to_rotmat, rotate, rotation_rows
 from planner.geodesy import LocalENU
-from sim.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity, rotate,
-                                 rotation_rows, triad_quat)
+from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity, triad_quat
 from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
     est_publish
 from sim.flight import estimator_config
 from sim.position_filter import UNCACHED, BufferOverflowError, PositionFilter, PositionFilterConfig, history_capacity
-from sim.rotations import cross3, quat_from_rotvec, quat_multiply, quat_to_rotmat
 from sim.sensors import BaroSample, GpsFix, ImuSample, MagSample, SensorConfig, SensorReadings
 from sim.vehicle import VehicleParams, load_model
 
@@ -103,7 +102,7 @@ def _stream(seed=7, duration_s=DURATION_S):
             baro = BaroSample(t, float(p[2] + 0.1 * rng.standard_normal()))
         if n % GPS_EVERY == 0 and not OUTAGE_S[0] <= t < OUTAGE_S[1]:
             ant = p + R @ lever + 0.5 * rng.standard_normal(3)
-            vel = v + R @ cross3(omega, lever) + 0.05 * rng.standard_normal(3)
+            vel = v + R @ cross(omega, lever) + 0.05 * rng.standard_normal(3)
             if n == round(GLITCH_FIX_S / DT):
                 vel = vel + np.array([3.0, 0.0, 0.0])
             delay = STALE_DELAY_STEPS if n == round(STALE_FIX_S / DT) else GPS_LATENCY_STEPS

@@ -14,10 +14,10 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
+from core.rotations import quat_from_yaw
 from sim.mission import EventKind, MissionEvent
 from sim.plan import plan_flight
-from sim.recorder import CHUNK_ROWS, TIMELINE, FlightRecorder, euler_zyx_deg, wxyz_to_xyzw
-from sim.rotations import quat_from_yaw
+from sim.recorder import CHUNK_ROWS, TIMELINE, FlightRecorder, euler_zyx_deg
 from sim.scenario import load_sim_scenario
 from sim.state import VehicleState
 from sim.vehicle import VehicleParams, load_model
@@ -165,13 +165,12 @@ def test_the_file_is_complete_when_the_writer_fails_half_way(tmp_path):
     assert len(read_rrd(path)["/world/vehicle"].time_s) == 10
 
 
-def test_euler_angles_and_quaternion_order():
+def test_euler_angles():
     q = np.array([quat_from_yaw(math.radians(30.0))])
     assert np.allclose(euler_zyx_deg(q), [[0.0, 0.0, 30.0]])
     # 10 deg about body x (roll) then nothing else: w = cos 5, x = sin 5.
     r = np.array([[math.cos(math.radians(5)), math.sin(math.radians(5)), 0.0, 0.0]])
     assert np.allclose(euler_zyx_deg(r), [[10.0, 0.0, 0.0]])
-    assert np.array_equal(wxyz_to_xyzw(np.array([[1.0, 2.0, 3.0, 4.0]])), [[2.0, 3.0, 4.0, 1.0]])
 
 
 def test_a_writer_can_fill_the_sample_buffer_itself(tmp_path):
