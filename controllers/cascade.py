@@ -64,13 +64,15 @@ import controllers.attitude as attitude_module
 import controllers.mixer as mixer_module
 import controllers.pid as pid_module
 import core.pymath as pymath
-from controllers.attitude import attitude_error, body_z, quat_from_thrust_yaw
+import core.rotations as rotations
+from controllers.attitude import attitude_error, quat_from_thrust_yaw
 from controllers.errors import ParameterError
 from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe, Mixer, MixerResult, check_wrench, mixer_allocate, mixer_dtype
 from controllers.pid import PID_DTYPE, PIDAxes, pid_reset, pid_step, pid_step_inline
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min, sign
+from core.rotations import cross3, rotation_rows
 
 # Lowest vertical acceleration (thrust over mass, vertical part) the setpoint may ask
 # for, as a fraction of g: keeps the thrust vector pointing up, so that the attitude
@@ -243,8 +245,8 @@ class ControlCommand:
 
 # -- the one implementation -------------------------------------------------------------------
 # What the functions compile in from other files (their disk cache watches those too).
-_compiled = njit_cached(pid_module, mixer_module, attitude_module, pymath)
-_compiled_inline = njit_cached(pid_module, mixer_module, attitude_module, pymath, inline="always")
+_compiled = njit_cached(pid_module, mixer_module, attitude_module, rotations, pymath)
+_compiled_inline = njit_cached(pid_module, mixer_module, attitude_module, rotations, pymath, inline="always")
 
 
 @_compiled
@@ -399,12 +401,12 @@ def _run_rate(r, est, dt):
     hx, hy, hz = mat3_vec(J, wx, wy, wz)
     tx, ty, tz = mat3_vec(J, alpha0, alpha1, alpha2)
     # J alpha + omega x (J omega): the gyroscopic torque the rotating body needs.
-    tx = tx + (wy * hz - wz * hy)
-    ty = ty + (wz * hx - wx * hz)
-    tz = tz + (wx * hy - wy * hx)
+    gx, gy, gz = cross3(wx, wy, wz, hx, hy, hz)
+    tx, ty, tz = tx + gx, ty + gy, tz + gz
     h.torque_body_nm[0], h.torque_body_nm[1], h.torque_body_nm[2] = tx, ty, tz
     # Collective thrust: the thrust setpoint on the current body z axis.
-    bx, by, bz = body_z(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3])
+    R = rotation_rows(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3])
+    bx, by, bz = R[2], R[5], R[8]
     a = h.acc_sp_enu_m_s2
     thrust = py_max(r.params.mass_kg * (a[0] * bx + a[1] * by + a[2] * bz), 0.0)
     return thrust, tx, ty, tz

@@ -16,10 +16,10 @@ import control as ct
 import numpy as np
 import pytest
 
-from controllers.attitude import yaw_of_quat
 from controllers.cascade import CascadeController, Setpoint
 from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe
+from core.rotations import yaw_of_quat
 from planner.geodesy import LocalENU
 from sim.estimator import NavigationEstimator
 from sim.sensors import SensorConfig, SensorSuite

@@ -12,17 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.attitude import (
-    attitude_error_body,
-    attitude_from_thrust,
-    quat_multiply,
-    quat_to_rotmat,
-    rotmat_to_quat,
-    yaw_of_quat,
-)
+from controllers.attitude import attitude_error_body, attitude_from_thrust
 from controllers.cascade import CascadeController, Setpoint, mat3_vec
 from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe
+from core.rotations import quat_multiply, quat_to_rotmat, rotmat_to_quat, yaw_of_quat
 from sim.state import VehicleState
 from sim.vehicle import VehicleParams, load_model
 

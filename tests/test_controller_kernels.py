@@ -435,8 +435,8 @@ def test_pack_state_and_setpoint_follow_the_documented_layout():
     assert sp.shape == (cascade.SP_SIZE,) == (10,)
     np.testing.assert_array_equal(sp, [1.0, 2.0, 3.0, 0.5, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
     assert (cascade.SP_POS, cascade.SP_YAW, cascade.SP_VEL_FF, cascade.SP_ACC_FF) == (0, 3, 4, 7)
-    # The estimate's layout is the one the compiled estimator publishes.
-    from sim.compiled import estimator
+    # The estimate's layout is the one the estimator publishes.
+    from sim import estimator
 
     for name in ("EST_T", "EST_POS", "EST_VEL", "EST_QUAT", "EST_OMEGA", "EST_SIZE"):
         assert getattr(cascade, name) == getattr(estimator, name), name
@@ -544,24 +544,17 @@ def test_the_mixer_agrees_uncompiled(airframe):
 
 
 def test_the_attitude_geometry_agrees_uncompiled():
+    """The cascade's own geometry (core.rotations, which it is built from, has its own test)."""
     rng = np.random.default_rng(9)
-    pivots = set()
     for i in range(5000):
         q = _unit(rng.normal(size=4)).tolist()
-        if i % 10 == 0:  # near the setpoint: the rotation vector's small-angle branch
-            q = _unit(np.array([1.0, *rng.normal(0.0, 1e-11, 3)])).tolist()
         qs = _unit(rng.normal(size=4)).tolist()
-        for fn, args in ((attitude.quat_mul, q + qs), (attitude.rotvec, q), (attitude.attitude_error, q + qs),
-                         (attitude.body_z, q)):
-            assert bits(fn(*args)) == bits(fn.py_func(*args)), (fn, args)
-        m = attitude.quat_to_rotmat(q).reshape(-1).tolist()
-        assert bits(attitude.quat_from_rows(*m)) == bits(attitude.quat_from_rows.py_func(*m))
-        pivots.add(int(np.argmax([1 + m[0] + m[4] + m[8], 1 + m[0] - m[4] - m[8], 1 - m[0] + m[4] - m[8],
-                                  1 - m[0] - m[4] + m[8]])))
+        if i % 10 == 0:  # near the setpoint: the rotation vector's small-angle branch
+            qs = _unit(np.array(q) + rng.normal(0.0, 1e-11, 4)).tolist()
+        assert bits(attitude.attitude_error(*q, *qs)) == bits(attitude.attitude_error.py_func(*q, *qs)), (q, qs)
         t = [*rng.normal(0.0, 5.0, 2), float(rng.uniform(0.5, 20.0))]
         yaw = float(rng.uniform(-4.0, 4.0))
         assert bits(attitude.quat_from_thrust_yaw(*t, yaw)) == bits(attitude.quat_from_thrust_yaw.py_func(*t, yaw))
-    assert pivots == {0, 1, 2, 3}
 
 
 # -- core.pymath, as the controller uses it ------------------------------------------------------
