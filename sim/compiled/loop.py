@@ -48,18 +48,18 @@ import sim.drag as drag_module
 import sim.mission as mission_module
 import sim.sensors as compiled_sensors
 from controllers.cascade import cascade_reset, cascade_update_thrust
-from sim.attitude_filter import rotate_back, rotation_rows
+from core.rotations import rotate_back, rotation_rows
 from sim.drag import drag_force_enu
 from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_T, EST_VEL
 from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
 from sim.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
-from core import jit
+from core import jit, rotations
 from core.jit import call_c2, njit_cached
 
 # The modules the controller's kernels are written in (compiled into the loop).
-_CONTROLLER_SOURCES = (controller_cascade, controller_pid, controller_mixer, controller_attitude, pymath)
+_CONTROLLER_SOURCES = (controller_cascade, controller_pid, controller_mixer, controller_attitude, pymath, rotations)
 
 
 def _mujoco_library() -> ctypes.CDLL:
