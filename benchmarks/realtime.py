@@ -32,10 +32,10 @@ import mujoco
 
 from sim.compiled import compiled_on_disk
 from sim.flight import fly, prepare_engine
-from sim.plan import plan_flight
+from sim.navigation.plan import plan_flight
 from sim.recorder import FlightRecorder
 from sim.scenario import load_sim_scenario
-from sim.vehicle import Vehicle, load_model
+from sim.plant.vehicle import Vehicle, load_model
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENARIO = REPO / "scenarios" / "kaifeng.yaml"

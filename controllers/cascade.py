@@ -31,7 +31,7 @@ physics rate) with the time; each loop runs when it is due (rates in
 and its output is held in between (zero-order hold), as on a flight controller where the
 position loop runs on the estimator's update and the rate loop on each gyro sample.
 
-Input: any object with the attributes of ``sim.state.VehicleState`` (see
+Input: any object with the attributes of ``sim.plant.state.VehicleState`` (see
 :class:`VehicleStateLike`); ``controllers/`` does not import ``sim/``, so logged data can
 be replayed through the same code.
 
@@ -85,7 +85,7 @@ MIN_VERTICAL_ACC_FRACTION_G = 0.2
 _DUE_TOLERANCE = 1e-6
 
 # -- the interface arrays ---------------------------------------------------------------------
-# The estimated state, float64[EST_SIZE] (the layout sim.estimator publishes):
+# The estimated state, float64[EST_SIZE] (the layout sim.estimation.estimator publishes):
 EST_T = 0  # time, s (informational: the update takes the time as an argument)
 EST_POS = 1  # ENU position, m, 3 slots
 EST_VEL = 4  # ENU velocity, m/s, 3 slots
@@ -154,7 +154,7 @@ def cascade_dtype(n_rotors: int) -> np.dtype:
 
 
 class VehicleStateLike(Protocol):
-    """What the controller reads of a state estimate (``sim.state.VehicleState`` has it).
+    """What the controller reads of a state estimate (``sim.plant.state.VehicleState`` has it).
 
     Attributes:
         pos_enu_m: position in the local ENU frame, m, (3,).
@@ -504,7 +504,7 @@ def pack_state(state_like: VehicleStateLike, out: NDArray | None = None, *, time
 
     Args:
         state_like: an object with ``pos_enu_m``, ``vel_enu_m_s``, ``quat_wxyz``,
-            ``omega_body_rad_s`` (and ``time_s``, as ``sim.state.VehicleState``).
+            ``omega_body_rad_s`` (and ``time_s``, as ``sim.plant.state.VehicleState``).
         out: an array to fill (float64[EST_SIZE]); default a new one.
         time_s: the time, s; default ``state_like.time_s`` (required where the state
             has none, as :class:`VehicleStateLike`).

@@ -11,7 +11,7 @@
 # Missing keys of a block default to 0 (gains), null (epsilon, cutoff), .inf (limits).
 
 rates:
-  rate_hz: 250       # the IMU rate of sim/sensors.py (ICM-20602 class, 250 Hz); issue 4: >= 250 Hz
+  rate_hz: 250       # the IMU rate of sim/plant/sensors.py (ICM-20602 class, 250 Hz); issue 4: >= 250 Hz
   attitude_hz: 250   # issue 4: >= 100 Hz
   position_hz: 50    # PX4's position-control rate; issue 4: >= 25 Hz
 

@@ -161,7 +161,7 @@ class Airframe:
     def from_params(cls, params: Any) -> Airframe:
         """Copy the fields of a parameter object that has attributes of the same names.
 
-        ``sim.vehicle.VehicleParams`` (read from the compiled MuJoCo model) has them all;
+        ``sim.plant.vehicle.VehicleParams`` (read from the compiled MuJoCo model) has them all;
         duck typing keeps ``controllers/`` free of any import of ``sim/`` or MuJoCo.
 
         Args:

@@ -2,7 +2,7 @@
 
 * :func:`njit_cached`: numba's on-disk cache keyed on several source files. numba
   checks only the file a cached function is written in, but the fused loop compiles the
-  kernels of other files into itself: changing ``sim/estimator.py`` alone
+  kernels of other files into itself: changing ``sim/estimation/estimator.py`` alone
   would leave a stale loop in the cache. Here the cache's source stamp is the hash of
   every file listed. It relies on numba's cache classes (``numba.core.caching``); should
   they move, the function is compiled in every process instead (correct, only slower).

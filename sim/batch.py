@@ -74,11 +74,11 @@ from planner.problem import PlannerError
 from planner.scenario import ScenarioError
 from sim.compiled import compiled_on_disk
 from sim.flight import FlightOptions, fly, prepare_engine
-from sim.mission import Status
-from sim.plan import FlightPlan, plan_flight
+from sim.navigation.mission import Status
+from sim.navigation.plan import FlightPlan, plan_flight
 from sim.scenario import SimScenario, load_sim_scenario
-from sim.sensors import SensorConfig
-from sim.wind import horizontal_wind_enu
+from sim.plant.sensors import SensorConfig
+from sim.plant.wind import horizontal_wind_enu
 
 PROG = "python -m sim.batch"
 EXIT_SIGINT = 130
@@ -145,7 +145,7 @@ class RunResult:
 
     Attributes:
         spec: what was flown.
-        status: the mission's status (``sim.mission.Status`` as text) or ``"error"``.
+        status: the mission's status (``sim.navigation.mission.Status`` as text) or ``"error"``.
         message: why it ended (the worker's exception for an error).
         targets_reached, targets_total: distinct targets reached, of all.
         mission_time_s: arming to landing (or the failure), s.

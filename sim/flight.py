@@ -13,7 +13,7 @@ The loop, per physics step (500 Hz by default)::
 
 One loop steps it (:func:`sim.compiled.loop.run`), from the first step to the last: every
 component is a set of numba functions over its own records, which the readable classes
-(``sim.sensors``, ``sim.estimator``, ``controllers``, ``sim.mission``) hold, so the loop
+(``sim.plant.sensors``, ``sim.estimation.estimator``, ``controllers``, ``sim.navigation.mission``) hold, so the loop
 steps the very state those objects show. It returns to this module at the steps where
 the Python side has work: a GPS fix to take (the receiver uses pyproj, 5 times a second),
 a motor fault, a navigator tick near the ground (where MuJoCo's contacts are asked) or
@@ -45,24 +45,24 @@ from numpy.typing import NDArray
 from controllers.cascade import SP_SIZE, CascadeController
 from controllers.mixer import Airframe
 from core.jit import without_dispatch
-from sim.attitude_filter import AttitudeFilterConfig
+from sim.estimation.attitude_filter import AttitudeFilterConfig
 from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER, FLAG_TRUTH,
                                FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED, physics_arrays,
                                truth_addresses)
 from sim.compiled.loop import run as loop_run
-from sim.energy import rotor_disk_area_m2
-from sim.estimator import EST_POS, EST_QUAT, EST_SIZE, EstimatorConfig, NavigationEstimator, est_gps, est_publish, \
+from sim.plant.energy import rotor_disk_area_m2
+from sim.estimation.estimator import EST_POS, EST_QUAT, EST_SIZE, EstimatorConfig, NavigationEstimator, est_gps, est_publish, \
     state_of
-from sim.faults import MotorFaults, fault_notes
-from sim.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
-from sim.plan import FlightPlan
-from sim.position_filter import PositionFilterConfig
+from sim.plant.faults import MotorFaults, fault_notes
+from sim.navigation.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
+from sim.navigation.plan import FlightPlan
+from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
-from sim.sensors import SAMPLE_SLACK_S, GpsFix, SensorConfig, SensorSuite
-from sim.state import VehicleState
+from sim.plant.sensors import SAMPLE_SLACK_S, GpsFix, SensorConfig, SensorSuite
+from sim.plant.state import VehicleState
 from sim.summary import FlightSummary
-from sim.vehicle import Vehicle, VehicleParams, load_model
-from sim.wind import WindModel
+from sim.plant.vehicle import Vehicle, VehicleParams, load_model
+from sim.plant.wind import WindModel
 
 # Floors of the measurement noise the position filter is told (ideal sensors have 0,
 # which a Kalman filter cannot take): m, m/s, m.
@@ -166,7 +166,7 @@ def fly(
 
     Args:
         sim: the scenario.
-        plan: its flight plan (:func:`sim.plan.plan_flight`).
+        plan: its flight plan (:func:`sim.navigation.plan.plan_flight`).
         options: truth / time-limit switches.
         log: where the samples go (a recorder), or None.
         progress: called with ``(sim_time_s, estimated_total_s)`` every
@@ -240,7 +240,7 @@ class _Flight:
             mission.note(0.0, EventKind.FAULT, f"time limit of {mission.time_limit_s:.1f} s is shorter than the "
                          f"estimated mission time of {mission.estimated_duration_s:.1f} s: the mission will time out",
                          "warn")
-        # Faults (sim.faults): the motors' thrust scale below the controller, and the events
+        # Faults (sim.plant.faults): the motors' thrust scale below the controller, and the events
         # of the faults' start and end, noted at the navigator's ticks.
         self.motors = MotorFaults(sim.faults.motor_losses)
         self.motor_next_s = self.motors.next_s
@@ -307,7 +307,7 @@ class _Flight:
 
     def _nav_tick(self, t: float) -> bool:
         """The navigator's tick (the mission on the TRUE state, the metrics, the setpoint:
-        :func:`sim.mission.navigator_tick`, what the loop runs itself away from the
+        :func:`sim.navigation.mission.navigator_tick`, what the loop runs itself away from the
         ground), with MuJoCo's contacts, then its events. True when the mission has
         finished."""
         mission, data = self.mission, self.data

@@ -48,12 +48,12 @@ import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from core.rotations import euler_zyx_rad, wxyz_to_xyzw
-from sim.mission import MissionEvent
-from sim.plan import FlightPlan
+from sim.navigation.mission import MissionEvent
+from sim.navigation.plan import FlightPlan
 from sim.scenario import SimScenario
-from sim.state import VehicleState
+from sim.plant.state import VehicleState
 from sim.summary import FlightSummary
-from sim.vehicle import VehicleParams
+from sim.plant.vehicle import VehicleParams
 
 APPLICATION_ID = "prim_uav_testbed"
 TIMELINE = "sim_time"
@@ -288,7 +288,7 @@ class FlightRecorder:
     ) -> None:
         """:meth:`sample` from the arrays themselves (copied now, so they may be views of
         buffers that change later): the compiled engine's path, which has no
-        :class:`sim.state.VehicleState` to build at each sample."""
+        :class:`sim.plant.state.VehicleState` to build at each sample."""
         row = self._buf[self._n]
         row[_T] = time_s
         row[_POS] = pos_enu_m
@@ -430,7 +430,7 @@ class FlightRecorder:
 
 
 # -- python -m sim.tune --out: predicted and flown step responses (issue 6) ----------------
-# Appended for sim/tune.py (sim/tuning.py's TuningReport, read by duck typing so that this
+# Appended for sim/tune.py (sim/tuning/report.py's TuningReport, read by duck typing so that this
 # module imports nothing of the tuning code); nothing above uses it.
 #
 # Layout, on the TUNE_TIMELINE timeline (seconds from the step), in each loop's unit:
@@ -457,7 +457,7 @@ def record_tuning(path: str | Path, report) -> None:
 
     Args:
         path: the file (complete on return).
-        report: a ``sim.tuning.TuningReport``: ``loops`` rows with ``name``, ``unit``,
+        report: a ``sim.tuning.report.TuningReport``: ``loops`` rows with ``name``, ``unit``,
             ``plan.amplitude``, ``analysis.step`` (``time_s``, unit ``response``) and
             ``simulated`` (``time_s``, ``response``), and ``table()``.
     """

@@ -16,7 +16,7 @@ has come; ``python -m sim.compiled`` does it up front.
 
 Exit codes: 0 mission completed; 1 mission failed (crashed, diverged, timeout, a target
 missed); 2 bad input or usage, or a mission that cannot be flown (estimated mission time
-over ``sim.mission.MAX_MISSION_TIME_S``: targets hundreds of km apart), refused before
+over ``sim.navigation.mission.MAX_MISSION_TIME_S``: targets hundreds of km apart), refused before
 the flight (one line on stderr, no traceback, no recording); 130 / 143 interrupted
 by Ctrl-C / SIGTERM (128 + the signal's number, the shell's convention), with the
 recording complete and the summary written.
@@ -40,8 +40,8 @@ from planner.scenario import ALGORITHM_NAMES, ScenarioError
 from core.jit import CompileProgress
 from sim.compiled import BUILD_TIME_S, compiled_on_disk
 from sim.flight import FlightOptions, check_flyable, exit_code, fly, prepare_engine
-from sim.mission import Status
-from sim.plan import plan_flight
+from sim.navigation.mission import Status
+from sim.navigation.plan import plan_flight
 from sim.recorder import FlightRecorder
 from sim.scenario import load_sim_scenario
 

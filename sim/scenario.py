@@ -29,11 +29,11 @@ sections into typed, frozen objects. Every key has a default: a file with only
                                   # {rate_hz: 250, attitude_hz: 250, position_hz: 50}
     physics:
       rate_hz: 500                # default: the model's timestep (models/quad.xml: 2 ms)
-    sensors:                      # every field of sim.sensors' configs, in its units
+    sensors:                      # every field of sim.plant.sensors' configs, in its units
       ideal: false                # start from noise-free sensors (then apply the keys below)
-      imu: {rate_hz: 250, gyro_noise_density_mdps_rthz: 4, ...}   # sim.sensors.ImuConfig
-      mag: {rate_hz: 50, noise_mgauss: 2}                          # sim.sensors.MagConfig
-      gps: {rate_hz: 5, latency_s: 0.11, ...,                      # sim.sensors.GpsConfig
+      imu: {rate_hz: 250, gyro_noise_density_mdps_rthz: 4, ...}   # sim.plant.sensors.ImuConfig
+      mag: {rate_hz: 50, noise_mgauss: 2}                          # sim.plant.sensors.MagConfig
+      gps: {rate_hz: 5, latency_s: 0.11, ...,                      # sim.plant.sensors.GpsConfig
             outage: null}         # e.g. {start_s: 60, end_s: 75}: no fixes valid in [60, 75) s
       baro: {rate_hz: 50, noise_rms_mbar: 0.012, drift_rw_m_rts: 0.02}
     wind:
@@ -47,7 +47,7 @@ sections into typed, frozen objects. Every key has a default: a file with only
     recording:
       path: null                  # null: <scenario name>.rrd in the current directory
       rate_hz: 50                 # samples per second of simulated time
-    faults: []                    # injected faults (sim.faults), each one of:
+    faults: []                    # injected faults (sim.plant.faults), each one of:
       # {type: gps_jump, start_s, end_s, offset_m: [e, n, u]}       fixes valid in [start, end) offset, m
       # {type: imu_bias_step, start_s, accel_m_s2: [0, 0, 0], gyro_rad_s: [0, 0, 0]}   body axes
       # {type: motor_loss, start_s, rotor (0..3), thrust_fraction: 0.7}   from start_s on
@@ -83,10 +83,10 @@ from controllers.gains import (
 )
 from planner.geodesy import LocalENU
 from planner.scenario import FieldChecks, Scenario, ScenarioError, describe, load_scenario, read_yaml
-from sim.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
-from sim.vehicle import load_model
-from sim.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
+from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
+from sim.plant.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
+from sim.plant.vehicle import load_model
+from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
 
 # Local (x/y) scenarios have no geodetic anchor, but the GPS receiver reports longitude
 # and latitude: they are placed at the Kaifeng home point (the paper's target A), whose
@@ -195,7 +195,7 @@ class SimScenario:
         seed: the seed of all randomness.
         endpoints_given: whether the file set ``planner.endpoints`` (else the sim plans
             from the take-off point).
-        faults: injected faults (:mod:`sim.faults`); empty by default.
+        faults: injected faults (:mod:`sim.plant.faults`); empty by default.
     """
 
     scenario: Scenario
@@ -354,7 +354,7 @@ class _Fields(FieldChecks):
                                 f"expected at least 250 Hz (the rate loop runs at the IMU rate), got {kw['rate_hz']:g}")
             try:
                 parts[name] = replace(current, **kw)
-            except ValueError as err:  # a check of sim.sensors beyond the ones above
+            except ValueError as err:  # a check of sim.plant.sensors beyond the ones above
                 raise self.fail(f"sensors.{name}", str(err)) from None
         return SensorConfig(**parts)
 

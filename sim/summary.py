@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.mission import MissionEvent, Status, Visit
+from sim.navigation.mission import MissionEvent, Status, Visit
 
 # Fields that depend on the machine, not on the flight: left out when two runs are
 # compared for determinism.
@@ -38,7 +38,7 @@ class FlightSummary:
             sim_time_s / wall_time_s.
         max_cross_track_m, rms_cross_track_m: distance of the true position from the
             planned segment being flown, while armed, m.
-        energy_j: integral of the rotors' ideal induced power (see :mod:`sim.energy`),
+        energy_j: integral of the rotors' ideal induced power (see :mod:`sim.plant.energy`),
             J; ``mean_power_w`` = energy_j / mission_time_s.
         nav_error_max_h_m, nav_error_rms_h_m: horizontal error of the estimate the
             controller flew on, while armed, m (0 on truth).

@@ -6,7 +6,7 @@ Usage::
                        [--write FILE] [--json] [--out FILE.rrd]
 
 For every loop of the cascade (or those named with ``--loop``; see
-:data:`sim.linear_models.LOOPS`: rate_roll, rate_pitch, rate_yaw, roll, pitch, yaw,
+:data:`sim.tuning.linear_models.LOOPS`: rate_roll, rate_pitch, rate_yaw, roll, pitch, yaw,
 velocity, position, vertical_velocity, altitude) it prints the linear model's crossover,
 phase margin, both gain margins, closed-loop bandwidth, the bandwidth separation from the
 loop inside, and the predicted overshoot and settling time of a small step beside those
@@ -16,12 +16,12 @@ Gains: ``controllers/gains.yaml``, then the scenario's ``controller`` section (i
 file, inline gains and rates; the scenario's ``physics.rate_hz`` sets the timestep), then
 ``--gains FILE``, each merged over the one before key by key.
 
-``--auto`` tunes every block by the method of :mod:`sim.autotune` (loop shaping on the
+``--auto`` tunes every block by the method of :mod:`sim.tuning.autotune` (loop shaping on the
 same models; ``--loop`` then only selects what is reported), reports the tuned gains'
 loops, and ``--write FILE`` writes the gains reported (tuned or not) as a complete gains
 YAML that ``controllers.gains.load_gains`` and a scenario's ``controller.gains_file``
 accept. ``--json`` prints ``{"loops": {NAME: {...}}}`` instead of the table (fields: see
-:meth:`sim.tuning.LoopReport.to_json`; non-finite numbers, such as the lower gain margin
+:meth:`sim.tuning.report.LoopReport.to_json`; non-finite numbers, such as the lower gain margin
 of a loop that has none, are null). ``--out FILE.rrd`` records, per loop, the predicted
 and the flown step response on one timeline so that they overlay in the rerun viewer
 (:func:`sim.recorder.record_tuning`).
@@ -43,10 +43,10 @@ from pathlib import Path
 from planner.cli_support import OneLineParser, usage_error, writable_problem
 from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers, read_gains_file
 from planner.scenario import ScenarioError
-from sim.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
-from sim.linear_models import LOOPS, LinearModelError, PlantConstants
-from sim.tuning import TuningReport, evaluate, finite_or_none
-from sim.vehicle import VehicleParams, load_model
+from sim.tuning.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
+from sim.tuning.linear_models import LOOPS, LinearModelError, PlantConstants
+from sim.tuning.report import TuningReport, evaluate, finite_or_none
+from sim.plant.vehicle import VehicleParams, load_model
 
 PROG = "python -m sim.tune"
 EXIT_FAILED = 1
@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop", nargs="+", action="extend", choices=list(LOOPS), metavar="NAME",
                    help=f"loops to report (default: all): {', '.join(LOOPS)}")
     p.add_argument("--gains", metavar="FILE", help="gains YAML merged over the defaults and the scenario's")
-    p.add_argument("--auto", action="store_true", help="tune every block (sim.autotune) and report the tuned gains")
+    p.add_argument("--auto", action="store_true", help="tune every block (sim.tuning.autotune) and report the tuned gains")
     p.add_argument("--write", metavar="FILE", help="write the reported gains as a complete gains YAML")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--out", metavar="FILE.rrd", help="record the linear and simulated responses with rerun")
@@ -104,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.auto:
             constants = PlantConstants.from_params(VehicleParams.from_model(model))
             tuned = autotune(constants, gains, TuningTargets())
-            gains, source = tuned.gains, f"sim.autotune, starting from {source}"
+            gains, source = tuned.gains, f"sim.tuning.autotune, starting from {source}"
         report = evaluate(gains, args.loop, model=model, gains_source=source)
     except LinearModelError as err:
         if args.gains is not None:
@@ -159,7 +159,7 @@ def _tuned_lines(tuned) -> str:
 
 def _header(report: TuningReport, tuned) -> str:
     lines = ["Gains of the cascade written by python -m sim.tune"
-             + (" --auto (sim.autotune: sequential loop shaping on the sampled-data models)" if tuned else ""),
+             + (" --auto (sim.tuning.autotune: sequential loop shaping on the sampled-data models)" if tuned else ""),
              f"Gains: {report.gains_source}. Loadable with controllers.gains.load_gains(path) or as a",
              "scenario's controller.gains_file. Per loop: crossover rad/s, phase margin deg, gain margin dB,",
              "overshoot % of a small step (linear / MuJoCo):"]

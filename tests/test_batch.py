@@ -31,7 +31,7 @@ from sim.batch import (
 )
 import sim.batch as batch_module
 from sim.scenario import load_sim_scenario
-from sim.wind import horizontal_wind_enu
+from sim.plant.wind import horizontal_wind_enu
 
 REPO = Path(__file__).resolve().parents[1]
 SHORT_HOP = REPO / "scenarios" / "short_hop.yaml"

@@ -21,9 +21,9 @@ from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe
 from core.rotations import yaw_of_quat
 from planner.geodesy import LocalENU
-from sim.estimator import NavigationEstimator
-from sim.sensors import SensorConfig, SensorSuite
-from sim.vehicle import Vehicle
+from sim.estimation.estimator import NavigationEstimator
+from sim.plant.sensors import SensorConfig, SensorSuite
+from sim.plant.vehicle import Vehicle
 
 HOVER_M = np.array([0.0, 0.0, 2.0])
 
@@ -130,7 +130,7 @@ def fly_on_estimate(setpoint, duration_s: float, *, seed: int = 7, ideal_sensors
     """Take off from the home point and fly on the navigation estimator's output.
 
     The controller starts once the estimator has aligned (1 s on the ground); the
-    simulated sensors are the defaults of ``sim.sensors`` (or ideal ones).
+    simulated sensors are the defaults of ``sim.plant.sensors`` (or ideal ones).
     """
     v, airframe = new_vehicle()
     v.reset()  # landed at the home point, at rest on its feet

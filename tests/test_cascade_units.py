@@ -17,8 +17,8 @@ from controllers.cascade import CascadeController, Setpoint, mat3_vec
 from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe
 from core.rotations import quat_multiply, quat_to_rotmat, rotmat_to_quat, yaw_of_quat
-from sim.state import VehicleState
-from sim.vehicle import VehicleParams, load_model
+from sim.plant.state import VehicleState
+from sim.plant.vehicle import VehicleParams, load_model
 
 REPO = Path(__file__).resolve().parents[1]
 ARM_M = 0.225 / math.sqrt(2.0)

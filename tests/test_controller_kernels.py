@@ -43,7 +43,7 @@ from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe, Mixer
 from controllers.pid import PIDGains
 from core.pymath import hypot2
-from sim.vehicle import VehicleParams, load_model
+from sim.plant.vehicle import VehicleParams, load_model
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -411,7 +411,7 @@ def test_the_functions_run_inside_other_compiled_code_on_the_controllers_record(
 
 
 def test_pack_state_and_setpoint_follow_the_documented_layout():
-    from sim.state import VehicleState
+    from sim.plant.state import VehicleState
 
     q = _unit(np.array([0.9, 0.1, -0.2, 0.3]))
     s = VehicleState(1.25, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0], q, [7.0, 8.0, 9.0])
@@ -436,10 +436,10 @@ def test_pack_state_and_setpoint_follow_the_documented_layout():
     np.testing.assert_array_equal(sp, [1.0, 2.0, 3.0, 0.5, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
     assert (cascade.SP_POS, cascade.SP_YAW, cascade.SP_VEL_FF, cascade.SP_ACC_FF) == (0, 3, 4, 7)
     # The estimator publishes this very layout (one definition, the controller's).
-    import sim.estimator
+    import sim.estimation.estimator
 
     for name in ("EST_T", "EST_POS", "EST_VEL", "EST_QUAT", "EST_OMEGA", "EST_SIZE"):
-        assert getattr(sim.estimator, name) is getattr(cascade, name), name
+        assert getattr(sim.estimation.estimator, name) is getattr(cascade, name), name
 
 
 def test_the_cascade_helpers_agree_uncompiled():

@@ -1,4 +1,4 @@
-"""The energy figure (sim/energy.py) against momentum theory, computed here from the model.
+"""The energy figure (sim/plant/energy.py) against momentum theory, computed here from the model.
 
 Actuator-disk momentum theory (Leishman, *Principles of Helicopter Aerodynamics*, ch. 2):
 a rotor of disk area ``A`` in air of density ``rho`` producing thrust ``T`` in hover
@@ -15,11 +15,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.energy import induced_power_w, rotor_disk_area_m2
+from sim.plant.energy import induced_power_w, rotor_disk_area_m2
 from sim.flight import FlightOptions, fly
-from sim.plan import plan_flight
+from sim.navigation.plan import plan_flight
 from sim.scenario import load_sim_scenario
-from sim.vehicle import Vehicle, load_model
+from sim.plant.vehicle import Vehicle, load_model
 
 REPO_SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 INCH_M = 0.0254  # exact by definition

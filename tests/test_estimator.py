@@ -1,4 +1,4 @@
-"""State estimation (sim/estimator.py) in closed-loop flights of the MuJoCo quadrotor.
+"""State estimation (sim/estimation/estimator.py) in closed-loop flights of the MuJoCo quadrotor.
 
 There is no flight controller yet (issue 4): the vehicle is flown by ``_TruthPD``, a
 small geometric PD on the TRUE state defined here as a test fixture, so the flights are
@@ -13,9 +13,9 @@ import pytest
 
 from core.rotations import angle_between_rad, cross
 from planner.geodesy import LocalENU
-from sim.estimator import EstimatorConfig, NavigationEstimator
-from sim.sensors import SensorConfig, SensorSuite
-from sim.vehicle import Vehicle
+from sim.estimation.estimator import EstimatorConfig, NavigationEstimator
+from sim.plant.sensors import SensorConfig, SensorSuite
+from sim.plant.vehicle import Vehicle
 
 ENU = LocalENU(114.3194, 34.8249, 75.0)  # home: Kaifeng (the paper's target A)
 SEED = 1
@@ -217,7 +217,7 @@ def test_position_drift_through_a_5_s_gps_outage_in_hover_is_within_the_bound():
 def test_gps_tilt_aiding_skips_a_window_without_imu_samples() -> None:
     """Two fixes a window apart with no IMU impulse between them (S = 0): nothing to
     compare, so no correction, and no NaN (the rejection test lets none through)."""
-    from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
+    from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
 
     aiding = GpsTiltAiding(AttitudeFilterConfig(), 9.81)
     aiding.add_fix(0.0, np.zeros(3), 0.11)
@@ -238,7 +238,7 @@ def test_a_glitched_fix_is_left_out_of_the_tilt_windows() -> None:
     keeps its start, so that the next fix closes a 1.2 s window from that start, which
     leaves the glitch out and is accepted with the true (zero) error. Starting the next
     window from the glitched velocity would have spoiled it too."""
-    from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
+    from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
 
     dt = 0.004  # 250 Hz
     aiding = GpsTiltAiding(AttitudeFilterConfig(), 9.81)
@@ -267,7 +267,7 @@ def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
     fixed 0.5 s, and such windows lost their oldest samples)."""
     from dataclasses import replace as dc_replace
 
-    from sim.attitude_filter import GpsTiltAiding
+    from sim.estimation.attitude_filter import GpsTiltAiding
     from sim.flight import estimator_config
 
     late = SensorConfig()
@@ -283,11 +283,11 @@ def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
     assert aiding.impulse_times_s[0] == 0.0  # 2.8 s old, still there
 
 
-# -- the position filter's arithmetic (sim/position_filter.py) ------------------------
+# -- the position filter's arithmetic (sim/estimation/position_filter.py) ------------------------
 
 class _BatchPositionFilter:
     """The textbook forms the position filter's arithmetic replaces, for comparison,
-    built here from the model of sim/position_filter.py's docstring: ``F P F' + Q`` as
+    built here from the model of sim/estimation/position_filter.py's docstring: ``F P F' + Q`` as
     matrix products (``F``: identity, ``dt`` from velocity to position, ``-dt^2/2`` and
     ``-dt`` from the vertical accelerometer bias to the vertical position and velocity;
     ``Q``: white acceleration noise and the two bias random walks), and a measurement
@@ -317,7 +317,7 @@ class _BatchPositionFilter:
 
 
 def _position_filter():
-    from sim.position_filter import PositionFilter, PositionFilterConfig
+    from sim.estimation.position_filter import PositionFilter, PositionFilterConfig
 
     return PositionFilter(PositionFilterConfig(), 9.81)
 

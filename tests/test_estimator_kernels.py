@@ -1,7 +1,7 @@
 """The estimator's compiled functions against the same functions uncompiled, bit for bit.
 
-One implementation serves both worlds: sim/attitude_filter.py, sim/position_filter.py and
-sim/estimator.py are numba functions over named records, wrapped by the classes. Here each
+One implementation serves both worlds: sim/estimation/attitude_filter.py, sim/estimation/position_filter.py and
+sim/estimation/estimator.py are numba functions over named records, wrapped by the classes. Here each
 module's functions are driven through their classes on seeded inputs twice: compiled (in
 this process) and uncompiled (``NUMBA_DISABLE_JIT=1``, in a subprocess that runs this file
 as a script); every output and the whole final state (records and ring buffers, byte for
@@ -36,13 +36,13 @@ from numba import njit
 
 from core.rotations import cross, quat_from_rotvec, quat_multiply, quat_to_rotmat, rotate, rotation_rows
 from planner.geodesy import LocalENU
-from sim.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity, triad_quat
-from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
+from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity, triad_quat
+from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
     est_publish
 from sim.flight import estimator_config
-from sim.position_filter import UNCACHED, BufferOverflowError, PositionFilter, PositionFilterConfig, history_capacity
-from sim.sensors import BaroSample, GpsFix, ImuSample, MagSample, SensorConfig, SensorReadings
-from sim.vehicle import VehicleParams, load_model
+from sim.estimation.position_filter import UNCACHED, BufferOverflowError, PositionFilter, PositionFilterConfig, history_capacity
+from sim.plant.sensors import BaroSample, GpsFix, ImuSample, MagSample, SensorConfig, SensorReadings
+from sim.plant.vehicle import VehicleParams, load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 ENU = LocalENU(114.3194, 34.8249, 75.0)  # home: Kaifeng
@@ -134,7 +134,7 @@ def _bytes(*arrays):
 
 
 def _drive_position():
-    """sim.position_filter: predictions (the first 100 IMU periods distinct: the
+    """sim.estimation.position_filter: predictions (the first 100 IMU periods distinct: the
     transition cache fills and is passed), barometer, fixes 0.11 s late (replayed), one
     0.8 s late (dropped), a 4 s outage."""
     rng = np.random.default_rng(11)
@@ -162,7 +162,7 @@ def _drive_position():
 
 
 def _drive_attitude():
-    """sim.attitude_filter: the Mahony filter on random rates and specific forces (|f|
+    """sim.estimation.attitude_filter: the Mahony filter on random rates and specific forces (|f|
     inside and outside the gate, the magnetometer one sample in five), the GPS tilt
     aiding on velocities integrated from a 2 deg tilted specific force (windows accepted),
     one glitched (rejected), an outage (aiding off, then on); TRIAD on random vectors."""
@@ -201,7 +201,7 @@ def _drive_attitude():
 
 
 def _drive_estimator():
-    """sim.estimator: NavigationEstimator on the stream from t = 0 (alignment included)."""
+    """sim.estimation.estimator: NavigationEstimator on the stream from t = 0 (alignment included)."""
     nav = NavigationEstimator.for_vehicle(PARAMS, ENU, estimator_config(SensorConfig()))
     published, weights, aided, aligned = [], [], [], []
     for r in STREAM:

@@ -17,13 +17,13 @@ from rerun.chunk import RrdReader
 
 import sim.flight as flight
 from planner.geodesy import LocalENU
-from sim.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
+from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
 from sim.flight import FlightOptions, fly
-from sim.plan import plan_flight
+from sim.navigation.plan import plan_flight
 from sim.run import main
 from sim.scenario import load_sim_scenario
-from sim.sensors import SensorConfig, SensorSuite
-from sim.vehicle import Vehicle
+from sim.plant.sensors import SensorConfig, SensorSuite
+from sim.plant.vehicle import Vehicle
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"

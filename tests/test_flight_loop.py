@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
+from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
 from sim.flight import FlightOptions, fly
-from sim.plan import plan_flight
+from sim.navigation.plan import plan_flight
 from sim.scenario import load_sim_scenario
-from sim.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu
+from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"

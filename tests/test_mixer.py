@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from controllers.errors import ParameterError
 from controllers.mixer import _FEASIBILITY_SLACK_N, Airframe, Mixer, effectiveness_matrix
-from sim.vehicle import VehicleParams, load_model
+from sim.plant.vehicle import VehicleParams, load_model
 
 # A 450 mm X quad in PX4's numbering (0 front-right, 1 rear-left, 2 front-left,
 # 3 rear-right; 0 and 1 counter-clockwise), the numbers of models/quad.xml: arms of

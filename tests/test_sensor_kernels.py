@@ -1,4 +1,4 @@
-"""The sensors' compiled functions (sim/sensors.py) against themselves uncompiled.
+"""The sensors' compiled functions (sim/plant/sensors.py) against themselves uncompiled.
 
 Every per-sample function runs compiled and as its ``.py_func`` (with the functions it
 calls swapped for theirs too, so that nothing of the second run is compiled) on the
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from numba.core.registry import CPUDispatcher
 
-import sim.sensors as sensors
+import sim.plant.sensors as sensors
 from planner.geodesy import LocalENU
-from sim.faults import ImuBiasStep
-from sim.sensors import BaroConfig, Barometer, Gps, GpsConfig, Imu, ImuConfig, MagConfig, Magnetometer
+from sim.plant.faults import ImuBiasStep
+from sim.plant.sensors import BaroConfig, Barometer, Gps, GpsConfig, Imu, ImuConfig, MagConfig, Magnetometer
 
 PHYSICS_DT_S = 0.002  # 500 Hz: the IMU (250 Hz) is due every other step
 ENU = LocalENU(114.3, 34.8, 75.0)
@@ -27,7 +27,7 @@ ENU = LocalENU(114.3, 34.8, 75.0)
 
 @contextlib.contextmanager
 def uncompiled():
-    """Every compiled function of sim.sensors replaced by its Python function (for calls
+    """Every compiled function of sim.plant.sensors replaced by its Python function (for calls
     made from Python; the compiled ones keep what they compiled in)."""
     saved = {k: v for k, v in vars(sensors).items() if isinstance(v, CPUDispatcher)}
     try:

@@ -1,4 +1,4 @@
-"""Simulated sensors (sim/sensors.py): noise statistics and the GPS's geodetic output."""
+"""Simulated sensors (sim/plant/sensors.py): noise statistics and the GPS's geodetic output."""
 
 import math
 from dataclasses import replace
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from planner.geodesy import LocalENU
-from sim.faults import ImuBiasStep
-from sim.sensors import (
+from sim.plant.faults import ImuBiasStep
+from sim.plant.sensors import (
     GPS_QUEUE_CAPACITY,
     IMU_BLOCK,
     MAX_IMU_BIAS_STEPS,
@@ -24,8 +24,8 @@ from sim.sensors import (
     SensorSuite,
     gps_next,
 )
-from sim.state import Measurands
-from sim.vehicle import Vehicle
+from sim.plant.state import Measurands
+from sim.plant.vehicle import Vehicle
 
 N = 100_000  # samples per statistic
 # 1.5 %: 7 standard errors of a white-noise deviation over 1e5 samples (1 / sqrt(2 N) =

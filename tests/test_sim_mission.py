@@ -1,4 +1,4 @@
-"""The mission state machine (sim/mission.py), driven by a scripted vehicle: no physics.
+"""The mission state machine (sim/navigation/mission.py), driven by a scripted vehicle: no physics.
 
 The scripted vehicle sits exactly on the setpoint (plus an optional offset), on the
 ground when the setpoint is below it, so each test controls what the mission sees.
@@ -12,7 +12,7 @@ import pytest
 
 from planner import Endpoints
 from planner.route import Route
-from sim.mission import (
+from sim.navigation.mission import (
     LAND_CONFIRM_S,
     EventKind,
     Mission,
@@ -20,7 +20,7 @@ from sim.mission import (
     Status,
     distance_to_segment,
 )
-from sim.plan import FlightPlan
+from sim.navigation.plan import FlightPlan
 from sim.scenario import MissionConfig
 
 LANDED_M = 0.19  # body origin above the ground when landed (models/quad.xml: 0.19 m)

@@ -1,4 +1,4 @@
-"""Flight plans (sim/plan.py): planned from the take-off point, or as the scenario says."""
+"""Flight plans (sim/navigation/plan.py): planned from the take-off point, or as the scenario says."""
 
 from pathlib import Path
 
@@ -7,7 +7,7 @@ import pytest
 
 from planner import ALGORITHMS, Endpoints
 from planner.problem import PlannerError
-from sim.plan import plan_flight
+from sim.navigation.plan import plan_flight
 from sim.scenario import load_sim_scenario
 
 REPO = Path(__file__).resolve().parents[1]

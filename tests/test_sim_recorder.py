@@ -15,12 +15,12 @@ import pytest
 from rerun.chunk import RrdReader
 
 from core.rotations import quat_from_yaw
-from sim.mission import EventKind, MissionEvent
-from sim.plan import plan_flight
+from sim.navigation.mission import EventKind, MissionEvent
+from sim.navigation.plan import plan_flight
 from sim.recorder import CHUNK_ROWS, TIMELINE, FlightRecorder, euler_zyx_deg
 from sim.scenario import load_sim_scenario
-from sim.state import VehicleState
-from sim.vehicle import VehicleParams, load_model
+from sim.plant.state import VehicleState
+from sim.plant.vehicle import VehicleParams, load_model
 
 
 @dataclass

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.plan import plan_flight
+from sim.navigation.plan import plan_flight
 from sim.run import EXIT_SIGINT, EXIT_SIGTERM, main
 from sim.scenario import load_sim_scenario
 from sim.summary import WALL_CLOCK_FIELDS

@@ -8,14 +8,14 @@ import pytest
 from controllers.gains import load_gains
 from planner.cli import main as planner_main
 from planner.scenario import SIM_SECTIONS, ScenarioError, load_scenario
-from sim.mission import Status
+from sim.navigation.mission import Status
 from sim.scenario import (
     LOCAL_SCENARIO_ANCHOR,
     MissionConfig,
     load_sim_scenario,
 )
-from sim.sensors import GpsConfig, ImuConfig, SensorConfig
-from sim.wind import mil_f_8785c_low_altitude
+from sim.plant.sensors import GpsConfig, ImuConfig, SensorConfig
+from sim.plant.wind import mil_f_8785c_low_altitude
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"

@@ -1,11 +1,11 @@
-"""Wind (sim/wind.py): direction convention, the 1-cos gust, Dryden-like turbulence statistics."""
+"""Wind (sim/plant/wind.py): direction convention, the 1-cos gust, Dryden-like turbulence statistics."""
 
 import math
 
 import numpy as np
 import pytest
 
-from sim.wind import FT_TO_M, Gust, Turbulence, WindConfig, WindModel, horizontal_wind_enu, mil_f_8785c_low_altitude
+from sim.plant.wind import FT_TO_M, Gust, Turbulence, WindConfig, WindModel, horizontal_wind_enu, mil_f_8785c_low_altitude
 
 
 @pytest.mark.parametrize(

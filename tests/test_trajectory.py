@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.trajectory import Reference, TrapezoidalLeg
+from sim.navigation.trajectory import Reference, TrapezoidalLeg
 
 
 def _samples(leg, dt=1e-3):

@@ -1,4 +1,4 @@
-"""Automatic gains (sim.autotune): they meet the method's targets, load, and fly as predicted."""
+"""Automatic gains (sim.tuning.autotune): they meet the method's targets, load, and fly as predicted."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from dataclasses import replace
 import pytest
 
 from controllers.gains import load_gains
-from sim.autotune import INNER_LOOP, TuningTargets, autotune, gains_yaml, tune_block
-from sim.linear_models import PlantConstants
+from sim.tuning.autotune import INNER_LOOP, TuningTargets, autotune, gains_yaml, tune_block
+from sim.tuning.linear_models import PlantConstants
 from sim.scenario import load_sim_scenario
-from sim.tuning import evaluate
-from sim.vehicle import VehicleParams, load_model
+from sim.tuning.report import evaluate
+from sim.plant.vehicle import VehicleParams, load_model
 
 # The search reads crossovers and margins off a 400-point-per-decade grid, python-control
 # off its own interpolation of the same response: they agree to these (measured ~1e-5).

@@ -1,9 +1,9 @@
 """The shipped default gains, loop by loop: margins, and the linear prediction against MuJoCo.
 
-One evaluation (:func:`sim.tuning.evaluate`: every loop's sampled-data model, its
+One evaluation (:func:`sim.tuning.report.evaluate`: every loop's sampled-data model, its
 margins, and the same small step flown in MuJoCo on the true state with the loop
 isolated) is shared by the tests of this module. The rate and attitude loops' margins are
-also computed here independently of :mod:`sim.linear_models` and :mod:`sim.loop_analysis`:
+also computed here independently of :mod:`sim.tuning.linear_models` and :mod:`sim.tuning.loop_analysis`:
 a continuous-time plant from the MuJoCo model's numbers, discretised by python-control,
 the PID laws written as transfer functions, composed frequency by frequency.
 """
@@ -21,9 +21,9 @@ from scipy.optimize import brentq
 
 from controllers.gains import load_gains
 from controllers.mixer import Airframe
-from sim.linear_models import LOOPS
-from sim.tuning import evaluate
-from sim.vehicle import VehicleParams, load_model
+from sim.tuning.linear_models import LOOPS
+from sim.tuning.report import evaluate
+from sim.plant.vehicle import VehicleParams, load_model
 
 # The Pade approximant of the half physics step by which MuJoCo's semi-implicit Euler
 # lags the angular rate (below); order 3 is exact to 1e-9 rad of phase up to Nyquist.

@@ -12,10 +12,10 @@ import pytest
 from controllers.gains import LoopRates, RotationGains, load_gains
 from controllers.mixer import Airframe, Mixer
 from controllers.pid import PID, PIDGains
-from sim.autotune import _frequency_response, _pid_loop_response
-from sim.linear_models import LOOPS, PlantConstants, hold, loop_model, open_chain, physics_plant, pid_state_space
-from sim.loop_analysis import analyse, frequency_grid, margins
-from sim.vehicle import Vehicle
+from sim.tuning.autotune import _frequency_response, _pid_loop_response
+from sim.tuning.linear_models import LOOPS, PlantConstants, hold, loop_model, open_chain, physics_plant, pid_state_space
+from sim.tuning.loop_analysis import analyse, frequency_grid, margins
+from sim.plant.vehicle import Vehicle
 
 HOVER_M = np.array([0.0, 0.0, 10.0])
 

@@ -1,4 +1,4 @@
-"""The MuJoCo quadrotor (models/quad.xml, sim/vehicle.py): physical checks of the model."""
+"""The MuJoCo quadrotor (models/quad.xml, sim/plant/vehicle.py): physical checks of the model."""
 
 import math
 
@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.vehicle import CONTACT_FREE_MARGIN_M, Vehicle
+from sim.plant.vehicle import CONTACT_FREE_MARGIN_M, Vehicle
 
 
 @pytest.fixture(scope="module")

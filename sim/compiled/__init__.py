@@ -1,7 +1,7 @@
 """The flight loop, compiled with numba (:mod:`sim.compiled.loop`).
 
 Every component's per-step algorithm is written once, as numba functions in its own
-module (``sim.sensors``, ``sim.estimator``, ``controllers``, ``sim.mission``); the loop
+module (``sim.plant.sensors``, ``sim.estimation.estimator``, ``controllers``, ``sim.navigation.mission``); the loop
 here steps them together, with MuJoCo, without returning to the interpreter.
 """
 

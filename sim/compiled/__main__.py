@@ -30,7 +30,7 @@ def build() -> float:
     """Compile the flight loop's kernels (or load them from numba's cache); the wall
     time it took, s."""
     from sim.flight import prepare_engine
-    from sim.plan import plan_flight
+    from sim.navigation.plan import plan_flight
     from sim.scenario import load_sim_scenario
 
     with tempfile.TemporaryDirectory() as tmp:

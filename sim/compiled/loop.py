@@ -7,14 +7,14 @@ fix to take, 5 times a second by default; a motor fault; a navigator tick that r
 mission events, or one near the ground), or until the noise or wind drawn ahead runs out.
 Per step:
 
-* sensing (:func:`sense_step`): :func:`sim.sensors.imu_sample`,
+* sensing (:func:`sense_step`): :func:`sim.plant.sensors.imu_sample`,
   ``mag_sample``, ``baro_sample``, the GPS fix arriving (``gps_next``), and
-  :mod:`sim.estimator` fed in ``NavigationEstimator.update``'s order;
-* the navigator's tick (:func:`sim.mission.navigator_tick`) and the recorder's sample
+  :mod:`sim.estimation.estimator` fed in ``NavigationEstimator.update``'s order;
+* the navigator's tick (:func:`sim.navigation.mission.navigator_tick`) and the recorder's sample
   when due (:func:`nav_and_record`);
 * acting: :func:`controllers.cascade.cascade_update_thrust` at each IMU sample
   (``CascadeController.update_thrust``), then :func:`physics_step`
-  (:meth:`sim.vehicle.Vehicle.step`: the rotor commands with the motor faults' scale,
+  (:meth:`sim.plant.vehicle.Vehicle.step`: the rotor commands with the motor faults' scale,
   the body drag on the air-relative velocity, ``mj_step2`` then ``mj_step1``).
 
 MuJoCo is called from compiled code through its C library (``mj_step1`` and ``mj_step2``
@@ -44,17 +44,17 @@ import controllers.cascade as controller_cascade
 import controllers.mixer as controller_mixer
 import controllers.pid as controller_pid
 import core.pymath as pymath
-import sim.drag as drag_module
-import sim.mission as mission_module
-import sim.sensors as compiled_sensors
+import sim.plant.drag as drag_module
+import sim.navigation.mission as mission_module
+import sim.plant.sensors as compiled_sensors
 from controllers.cascade import cascade_reset, cascade_update_thrust
 from core.rotations import rotate_back, rotation_rows
-from sim.drag import drag_force_enu
-from sim.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_T, EST_VEL
-from sim.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
-from sim.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
-from sim.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
-from sim.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
+from sim.plant.drag import drag_force_enu
+from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_T, EST_VEL
+from sim.estimation.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
+from sim.estimation.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
+from sim.navigation.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
+from sim.plant.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
 from core import jit, rotations
 from core.jit import call_c2, njit_cached
 
@@ -116,7 +116,7 @@ def truth_addresses(vehicle) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PhysicsArrays:
-    """What the compiled physics step needs of a :class:`sim.vehicle.Vehicle`: the model's
+    """What the compiled physics step needs of a :class:`sim.plant.vehicle.Vehicle`: the model's
     and data's addresses and views into the ``MjData`` buffers (shared, not copied).
 
     Build it with :func:`physics_arrays`; pass :attr:`kernel` to the njit functions.
@@ -128,7 +128,7 @@ class PhysicsArrays:
 
 
 def physics_arrays(vehicle) -> PhysicsArrays:
-    """The compiled step's view of a vehicle (``sim.vehicle.Vehicle``)."""
+    """The compiled step's view of a vehicle (``sim.plant.vehicle.Vehicle``)."""
     m, d = vehicle.model, vehicle.data
     body = vehicle._body  # the vehicle's own ids and sensor slices, as Vehicle.step uses them
     s = vehicle._s
@@ -144,7 +144,7 @@ def physics_arrays(vehicle) -> PhysicsArrays:
 
 
 # Slots of the sensor addresses in MjData.sensordata (int64): the measurands of
-# sim.state.Measurands, then the truth (the body frame's position, attitude, velocity and
+# sim.plant.state.Measurands, then the truth (the body frame's position, attitude, velocity and
 # angular velocity in world axes).
 _SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT, _SD_POS, _SD_QUAT, _SD_VEL, _SD_ANGVEL = range(8)
 # Slots of the addresses (int64): the model, the data, mj_step1, mj_step2.
@@ -157,7 +157,7 @@ _DT = 4  # physics timestep, s
 
 @njit_cached(jit, drag_module)
 def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
-    """:meth:`sim.vehicle.Vehicle.step` with the motor faults applied: one timestep."""
+    """:meth:`sim.plant.vehicle.Vehicle.step` with the motor faults applied: one timestep."""
     addresses, act_ids, ctrl, qvel, xmat, xfrc, _, _, params = phys
     scaled = flags[FLAG_MOTOR_FAULTS] != 0
     for i in range(act_ids.shape[0]):
@@ -284,7 +284,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
 
-    The tick is the mission's own (:func:`sim.mission.navigator_tick`); it is left to the
+    The tick is the mission's own (:func:`sim.navigation.mission.navigator_tick`); it is left to the
     Python side only where an input is Python's: the ground contact (asked of MuJoCo when
     the body origin is low enough for a geom to touch the ground) and a lost estimate
     (which stops the flight there).
@@ -345,7 +345,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         time_s: the simulated time (``MjData.time``), s.
         phys: :attr:`PhysicsArrays.kernel`.
         sensors: the IMU's, magnetometer's, barometer's and GPS receiver's records
-            (:attr:`sim.sensors.SensorSuite.records`).
+            (:attr:`sim.plant.sensors.SensorSuite.records`).
         estimator: the estimator's records (``NavigationEstimator.kernel``).
         controller: the controller's record (``CascadeController.record``).
         navigator: the navigator's and recorder's arrays (:func:`nav_and_record`; the

@@ -3,7 +3,7 @@
 The method
 ==========
 The loops are tuned one at a time from the inside out, each on the linear model of
-:mod:`sim.linear_models` with the loops inside it already closed with their *new* gains:
+:mod:`sim.tuning.linear_models` with the loops inside it already closed with their *new* gains:
 
 1. roll/pitch rate -> roll/pitch attitude -> horizontal velocity -> horizontal position;
 2. yaw rate -> yaw attitude;
@@ -42,9 +42,9 @@ derivative stays off (a differenced, unfiltered measurement is noise); where the
 integral (``ki: 0``) it stays off. Limits, integral-separation thresholds, integrator
 clamps, filters and loop rates are the current gains' and are not changed.
 
-The result is checked afterwards by :func:`sim.loop_analysis.analyse` (python-control's
+The result is checked afterwards by :func:`sim.tuning.loop_analysis.analyse` (python-control's
 margins) and, by ``python -m sim.tune --auto``, by the MuJoCo steps of
-:mod:`sim.loop_steps`.
+:mod:`sim.tuning.loop_steps`.
 """
 
 from __future__ import annotations
@@ -57,8 +57,8 @@ from numpy.typing import NDArray
 
 from controllers.gains import CascadeGains
 from controllers.pid import PIDGains
-from sim.linear_models import Discrete, Level, PlantConstants, close_level, loop_model, open_chain
-from sim.loop_analysis import closed_loop_bandwidth, frequency_grid, predict_step
+from sim.tuning.linear_models import Discrete, Level, PlantConstants, close_level, loop_model, open_chain
+from sim.tuning.loop_analysis import closed_loop_bandwidth, frequency_grid, predict_step
 
 # Ratios of the PID's shape to the crossover (see the module docstring).
 INTEGRAL_RATIOS = (4.0, 6.0, 10.0, 16.0)
@@ -188,7 +188,7 @@ def _pid_loop_response(inner_y: NDArray, inner_yd: NDArray | None, level: Level,
 
     With the setpoint at zero the PID's output is ``-(kp + ki dt z/(z-1)) y - kd F(z) raw``
     with ``raw = ydot`` or ``(1 - 1/z) y / dt`` and the filter ``F = alpha z / (z - 1 +
-    alpha)``: the same law as :func:`sim.linear_models.pid_state_space`.
+    alpha)``: the same law as :func:`sim.tuning.linear_models.pid_state_space`.
     """
     z = np.exp(1j * w * dt)
     s = level.output_scale

@@ -1,10 +1,10 @@
 """The tuning workflow: each loop's linear analysis beside the same small step flown in MuJoCo.
 
 :func:`evaluate` builds, for each requested loop, the sampled-data model of
-:mod:`sim.linear_models` from the compiled model and the gains, analyses it
-(:mod:`sim.loop_analysis`: crossover, margins, bandwidth, predicted step), sizes a small
-step (:func:`sim.loop_steps.plan_step`) and flies it with the loop isolated
-(:func:`sim.loop_steps.simulate_step`). The result is a :class:`TuningReport` of frozen
+:mod:`sim.tuning.linear_models` from the compiled model and the gains, analyses it
+(:mod:`sim.tuning.loop_analysis`: crossover, margins, bandwidth, predicted step), sizes a small
+step (:func:`sim.tuning.loop_steps.plan_step`) and flies it with the loop isolated
+(:func:`sim.tuning.loop_steps.simulate_step`). The result is a :class:`TuningReport` of frozen
 :class:`LoopReport` rows, printable as a table or as JSON; ``python -m sim.tune`` is its
 command line.
 """
@@ -19,11 +19,11 @@ import mujoco
 
 from controllers.gains import CascadeGains
 from controllers.mixer import Airframe
-from sim.autotune import separation_ratio
-from sim.linear_models import LOOPS, PlantConstants, loop_model
-from sim.loop_analysis import LoopAnalysis, analyse
-from sim.loop_steps import SimulatedStep, StepPlan, plan_step, simulate_step
-from sim.vehicle import Vehicle, VehicleParams
+from sim.tuning.autotune import separation_ratio
+from sim.tuning.linear_models import LOOPS, PlantConstants, loop_model
+from sim.tuning.loop_analysis import LoopAnalysis, analyse
+from sim.tuning.loop_steps import SimulatedStep, StepPlan, plan_step, simulate_step
+from sim.plant.vehicle import Vehicle, VehicleParams
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class LoopReport:
     """One loop: the linear analysis, the step flown, and how they compare.
 
     Attributes:
-        name: the loop (a key of :data:`sim.linear_models.LOOPS`).
+        name: the loop (a key of :data:`sim.tuning.linear_models.LOOPS`).
         gains_key: the dotted key of the loop's own PID block.
         analysis: margins, bandwidth and the unit-step prediction.
         plan: the step's size and length.
@@ -157,7 +157,7 @@ def evaluate(
 
     Args:
         gains: the cascade's gains.
-        loops: names from :data:`sim.linear_models.LOOPS` (default: all, in that order).
+        loops: names from :data:`sim.tuning.linear_models.LOOPS` (default: all, in that order).
         model: the compiled vehicle model (default ``models/quad.xml``), its timestep the
             physics rate flown.
         simulate: also fly the steps in MuJoCo.
@@ -165,7 +165,7 @@ def evaluate(
 
     Raises:
         KeyError: an unknown loop.
-        sim.linear_models.LinearModelError: rates the model cannot represent.
+        sim.tuning.linear_models.LinearModelError: rates the model cannot represent.
     """
     names = list(LOOPS) if loops is None else list(loops)
     vehicle = Vehicle(model)

@@ -49,7 +49,7 @@ from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.position_filter import CAPACITY_MARGIN, BufferOverflowError
+from sim.estimation.position_filter import CAPACITY_MARGIN, BufferOverflowError
 
 # The kernels compile in core.pymath and core.rotations: their disk cache depends on both.
 _kernel = njit_cached(pymath, rotations, error_model="numpy")

@@ -1,6 +1,6 @@
 """Frequency- and time-domain figures of a loop's linear model (python-control).
 
-For each :class:`sim.linear_models.LoopModel`:
+For each :class:`sim.tuning.linear_models.LoopModel`:
 
 * **Margins** of the loop transfer function ``L`` (broken at the loop's PID output, the
   loops inside closed): ``control.stability_margins(..., returnall=True)`` on the
@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from sim.linear_models import LoopModel
+from sim.tuning.linear_models import LoopModel
 
 # Frequency grid of the margins and the bandwidth: points per decade, and the lowest
 # frequency (rad/s), far below any crossover of this cascade (the slowest, altitude's,

@@ -1,7 +1,7 @@
 """State estimation: what the vehicle believes about itself, from its sensors alone.
 
 :class:`NavigationEstimator` joins the Mahony attitude filter
-(:mod:`sim.attitude_filter`) and the position Kalman filter (:mod:`sim.position_filter`):
+(:mod:`sim.estimation.attitude_filter`) and the position Kalman filter (:mod:`sim.estimation.position_filter`):
 
 1. Stationary alignment (the first ``align_time_s`` of IMU samples, on the ground before
    take-off): the mean gyro is the gyro bias, the mean specific force and field give the
@@ -32,7 +32,7 @@ They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same b
 float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
 
 :class:`TruthEstimator` has the same interface and returns the ground truth: the switch
-for flying on truth, named as such. Both return :class:`sim.state.VehicleState`, the
+for flying on truth, named as such. Both return :class:`sim.plant.state.VehicleState`, the
 type the controller consumes.
 """
 
@@ -47,22 +47,22 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import controllers.cascade as cascade_module
-import sim.attitude_filter as attitude_filter
-import sim.position_filter as position_filter
+import sim.estimation.attitude_filter as attitude_filter
+import sim.estimation.position_filter as position_filter
 from controllers.cascade import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.rotations import cross3, rotate, rotation_rows
 from planner.geodesy import LocalENU
-from sim.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
+from sim.estimation.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
                                  mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
-from sim.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
+from sim.estimation.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
                                  kf_predict, kf_update_baro, kf_update_gps)
-from sim.sensors import SensorReadings
-from sim.state import VehicleState
+from sim.plant.sensors import SensorReadings
+from sim.plant.state import VehicleState
 
-if TYPE_CHECKING:  # sim.vehicle imports MuJoCo; the estimator itself must not need it
-    from sim.vehicle import VehicleParams
+if TYPE_CHECKING:  # sim.plant.vehicle imports MuJoCo; the estimator itself must not need it
+    from sim.plant.vehicle import VehicleParams
 
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
@@ -133,8 +133,8 @@ class EstimatorState(NamedTuple):
     that the record's type does not depend on the rates and horizons)."""
 
     nav: np.recarray  # 1 record of ESTIMATOR_DTYPE
-    history: np.recarray  # the position filter's history ring (sim.position_filter.ENTRY_DTYPE)
-    impulses: np.recarray  # the tilt aiding's impulses ring (sim.attitude_filter.IMPULSE_DTYPE)
+    history: np.recarray  # the position filter's history ring (sim.estimation.position_filter.ENTRY_DTYPE)
+    impulses: np.recarray  # the tilt aiding's impulses ring (sim.estimation.attitude_filter.IMPULSE_DTYPE)
 
 
 # -- the steps ---------------------------------------------------------------------------
@@ -295,7 +295,7 @@ def est_publish(k, est_out):
 
 
 def state_of(est: NDArray) -> VehicleState:
-    """The estimate in a published array (``EST_*`` layout) as a :class:`sim.state.VehicleState`."""
+    """The estimate in a published array (``EST_*`` layout) as a :class:`sim.plant.state.VehicleState`."""
     return VehicleState.trusted(float(est[EST_T]), est[EST_POS:EST_POS + 3].copy(), est[EST_VEL:EST_VEL + 3].copy(),
                                 est[EST_QUAT:EST_QUAT + 4].copy(), est[EST_OMEGA:EST_OMEGA + 3].copy())
 
@@ -336,7 +336,7 @@ class NavigationEstimator:
         max_rate_hz: the highest rate at which readings arrive, Hz (the physics rate: at
             most one IMU sample, one barometer sample and one fix per physics step;
             500 Hz is the project's default): sizes the filters' ring buffers, which
-            raise :class:`sim.position_filter.BufferOverflowError` rather than overflow.
+            raise :class:`sim.estimation.position_filter.BufferOverflowError` rather than overflow.
     """
 
     def __init__(
@@ -374,7 +374,7 @@ class NavigationEstimator:
     def for_vehicle(
         cls, params: VehicleParams, enu: LocalENU, config: EstimatorConfig | None = None
     ) -> NavigationEstimator:
-        """An estimator for a :class:`sim.vehicle.VehicleParams` (gravity, field, antenna;
+        """An estimator for a :class:`sim.plant.vehicle.VehicleParams` (gravity, field, antenna;
         its ring buffers sized for the physics rate)."""
         return cls(
             config if config is not None else EstimatorConfig(),

@@ -1,7 +1,7 @@
 """A small step of one loop of the cascade, flown in MuJoCo with that loop isolated.
 
 The vehicle starts in level hover at ``HOVER_M`` (rotors at hover thrust, at rest: an
-exact equilibrium), the controller flies on the TRUE state (``sim.estimator``'s
+exact equilibrium), the controller flies on the TRUE state (``sim.estimation.estimator``'s
 ``TruthEstimator`` would return the same object; sensors are not simulated, so the
 comparison with the linear model is free of noise and latency), and the step is applied
 at the first call (t = 0, when every loop runs). The real
@@ -45,9 +45,9 @@ from controllers.gains import CascadeGains, TranslationGains
 from controllers.mixer import Airframe, Mixer
 from controllers.pid import PIDGains
 from core.rotations import quat_to_rotmat, quat_to_rotvec, yaw_of_quat
-from sim.linear_models import LOOPS, LoopModel
-from sim.loop_analysis import StepMetrics, StepPrediction, step_metrics
-from sim.vehicle import Vehicle
+from sim.tuning.linear_models import LOOPS, LoopModel
+from sim.tuning.loop_analysis import StepMetrics, StepPrediction, step_metrics
+from sim.plant.vehicle import Vehicle
 
 # Hover point of the step flights, ENU m: high enough that the ground plays no part.
 HOVER_M = (0.0, 0.0, 10.0)
@@ -97,7 +97,7 @@ def plan_step(model: LoopModel, prediction: StepPrediction, airframe: Airframe) 
 
     Args:
         model: the loop's linear model.
-        prediction: its unit-step prediction (:func:`sim.loop_analysis.predict_step`).
+        prediction: its unit-step prediction (:func:`sim.tuning.loop_analysis.predict_step`).
         airframe: the controller's airframe (inertia, mass, rotor limits).
     """
     name = model.spec.name
@@ -229,13 +229,13 @@ def simulate_step(
     """Fly a step of one loop in MuJoCo on the true state.
 
     Args:
-        loop: a key of :data:`sim.linear_models.LOOPS`.
+        loop: a key of :data:`sim.tuning.linear_models.LOOPS`.
         gains: the cascade's gains (the loops outside ``loop`` are opened here).
         amplitude: the step, in the loop's unit (rad/s, rad, m/s, m).
         duration_s: record length after the step, s.
         final: the value the response settles at (default: ``amplitude``, the DC gain
             of every loop of this cascade being 1).
-        vehicle: the vehicle to fly (default: a new :class:`sim.vehicle.Vehicle`).
+        vehicle: the vehicle to fly (default: a new :class:`sim.plant.vehicle.Vehicle`).
 
     Returns:
         The recorded response and its metrics.

@@ -45,17 +45,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 import controllers.cascade as cascade_module
-import sim.energy as energy_module
-import sim.trajectory as trajectory_module
+import sim.plant.energy as energy_module
+import sim.navigation.trajectory as trajectory_module
 from controllers.cascade import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min
 from core.rotations import rotation_rows
-from sim.energy import induced_power_sum
-from sim.plan import FlightPlan
+from sim.plant.energy import induced_power_sum
+from sim.navigation.plan import FlightPlan
 from sim.scenario import MissionConfig
-from sim.trajectory import (LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, Reference, TrapezoidalLeg, leg_copy, leg_init,
+from sim.navigation.trajectory import (LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, Reference, TrapezoidalLeg, leg_copy, leg_init,
                             leg_sample, reference_hold)
 
 # The functions compile in the setpoint's layout and the legs', and numba keys its cache on one file.

@@ -26,8 +26,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from core.rotations import quat_from_yaw, quat_to_rotmat, rotate_vector_back
-from sim.drag import drag_force_enu
-from sim.state import Measurands, VehicleState
+from sim.plant.drag import drag_force_enu
+from sim.plant.state import Measurands, VehicleState
 
 BODY_NAME = "quad"
 ROTOR_ACTUATORS = ("thrust0", "thrust1", "thrust2", "thrust3")
@@ -51,9 +51,9 @@ def model_path() -> Path:
     A wheel install ships ``models/`` as the package ``sim.models`` (see
     ``pyproject.toml``); a source checkout or editable install reads the repository's.
     """
-    here = Path(__file__).resolve().parent
-    installed = here / "models" / "quad.xml"
-    return installed if installed.is_file() else here.parent / "models" / "quad.xml"
+    sim_dir = Path(__file__).resolve().parents[1]
+    installed = sim_dir / "models" / "quad.xml"
+    return installed if installed.is_file() else sim_dir.parent / "models" / "quad.xml"
 
 
 def load_model(path: str | Path | None = None) -> mujoco.MjModel:

@@ -1,7 +1,7 @@
 """The vehicle's state as the controller consumes it, and the true values sensors measure.
 
 One type for the ground truth and for the estimate, so a controller can be switched from
-one to the other (:class:`sim.estimator.TruthEstimator`) without a code change. Pure
+one to the other (:class:`sim.estimation.estimator.TruthEstimator`) without a code change. Pure
 numpy: ``controllers/`` may import it without importing MuJoCo.
 """
 

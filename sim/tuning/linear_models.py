@@ -143,7 +143,7 @@ class PlantConstants:
 
     @classmethod
     def from_params(cls, params, airframe: Airframe | None = None) -> PlantConstants:
-        """The constants of a vehicle (``sim.vehicle.VehicleParams``) flown by a controller.
+        """The constants of a vehicle (``sim.plant.vehicle.VehicleParams``) flown by a controller.
 
         Args:
             params: the model's parameters (``VehicleParams.from_model``).

@@ -1,6 +1,6 @@
 """Simulated sensors: IMU, magnetometer, GPS receiver and barometer, with realistic errors.
 
-Each sensor turns the true values of one physics step (:class:`sim.state.Measurands`)
+Each sensor turns the true values of one physics step (:class:`sim.plant.state.Measurands`)
 into a sample at its own rate, or ``None`` between samples. :class:`SensorSuite` runs all
 four from one seeded ``numpy.random.Generator`` (each sensor gets a child generator
 spawned from it, so switching one sensor off or to ideal does not change another's noise).
@@ -44,8 +44,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from planner.geodesy import LocalENU
-from sim.faults import FaultConfig, GpsJump, ImuBiasStep, gps_offset_enu_m
-from sim.state import Measurands
+from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, gps_offset_enu_m
+from sim.plant.state import Measurands
 
 # Unit conversions, exact by definition.
 DEG_TO_RAD = math.pi / 180.0
@@ -415,7 +415,7 @@ SCHEDULE_DTYPE = np.dtype([
 IMU_DRAWS, MAG_DRAWS, BARO_DRAWS = 12, 3, 2
 # Samples drawn ahead per block (about 4 s at the default rates).
 IMU_BLOCK, MAG_BLOCK, BARO_BLOCK = 1024, 256, 256
-# Injected IMU bias steps (sim.faults) an IMU holds at most.
+# Injected IMU bias steps (sim.plant.faults) an IMU holds at most.
 MAX_IMU_BIAS_STEPS = 16
 
 BIAS_STEP_DTYPE = np.dtype([
@@ -744,7 +744,7 @@ class Imu(_Noisy):
     Args:
         config: the error model and rate.
         rng: generator for the draws (the turn-on biases are drawn here).
-        bias_steps: injected bias steps (:mod:`sim.faults`), at most ``MAX_IMU_BIAS_STEPS``.
+        bias_steps: injected bias steps (:mod:`sim.plant.faults`), at most ``MAX_IMU_BIAS_STEPS``.
     """
 
     def __init__(self, config: ImuConfig, rng: np.random.Generator, bias_steps: Sequence[ImuBiasStep] = ()) -> None:
@@ -833,7 +833,7 @@ class Gps(_Scheduled):
         enu: the local frame of the world (origin at the home point), for the output in
             longitude, latitude and height.
         rng: generator for the draws.
-        jumps: injected jumps (:class:`sim.faults.GpsJump`); empty: none.
+        jumps: injected jumps (:class:`sim.plant.faults.GpsJump`); empty: none.
     """
 
     def __init__(self, config: GpsConfig, enu: LocalENU, rng: np.random.Generator,
@@ -929,7 +929,7 @@ class SensorSuite:
         enu: the world's local frame (origin at the home point on the ground).
         rng: the one seeded generator all noise comes from.
         timestep_s: physics timestep, s; every sensor rate must be at most 1 / timestep_s.
-        faults: injected GPS jumps and IMU bias steps (:mod:`sim.faults`), or None.
+        faults: injected GPS jumps and IMU bias steps (:mod:`sim.plant.faults`), or None.
     """
 
     def __init__(

@@ -11,7 +11,7 @@ Times are simulated time from power-on, s. A GPS jump offsets every fix whose ti
 validity lies in ``[start_s, end_s)`` (the offset shows in the fix's error); an IMU bias
 step adds to the accelerometer's / gyro's bias from the first IMU sample at or after
 ``start_s`` on (body axes, FRD as the IMU reports); a motor loss scales the thrust
-command of ``rotor`` (actuator order, :mod:`sim.vehicle`) by ``thrust_fraction`` from
+command of ``rotor`` (actuator order, :mod:`sim.plant.vehicle`) by ``thrust_fraction`` from
 ``start_s`` on, below the controller, which is not told. The gust and the GPS outage
 have their own keys (``wind.gusts``, ``sensors.gps.outage``).
 

@@ -1,8 +1,8 @@
 """The body's aerodynamic drag: quadratic on the air-relative velocity, per body axis.
 
 ``F_body_i = -1/2 rho CdA_i |v_air| v_air_body_i``: per-axis areas (``CdA`` from the
-model, :attr:`sim.vehicle.VehicleParams.drag_cda_body_m2`), a common speed. One numba
-function, which :meth:`sim.vehicle.Vehicle.step` and the flight loop call alike.
+model, :attr:`sim.plant.vehicle.VehicleParams.drag_cda_body_m2`), a common speed. One numba
+function, which :meth:`sim.plant.vehicle.Vehicle.step` and the flight loop call alike.
 """
 
 from __future__ import annotations

@@ -88,7 +88,7 @@ class PositionFilterConfig:
         accel_bias_rw_m_s2_rts: random walk of ``b_acc_up``, m/s^2/sqrt(s).
         baro_bias_rw_m_rts: random walk of the barometer drift, m/sqrt(s).
         gps_pos_std_h_m, gps_pos_std_v_m: GPS position noise, 1 sigma, m (the total error
-            of the default :class:`sim.sensors.GpsConfig`, treated as white).
+            of the default :class:`sim.plant.sensors.GpsConfig`, treated as white).
         gps_vel_std_h_m_s, gps_vel_std_v_m_s: GPS velocity noise, 1 sigma, m/s (likewise).
         baro_std_m: barometer noise, 1 sigma, m (the MS5611 figure of the default BaroConfig).
         init_pos_std_h_m, init_pos_std_v_m, init_vel_std_m_s, init_accel_bias_std_m_s2,

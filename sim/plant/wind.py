@@ -2,7 +2,7 @@
 
 The wind is a velocity of the air in the world ENU frame, uniform in space (the vehicle
 samples it where it is; no boundary layer: the same wind at 1 m and at 30 m). It enters
-the physics through the body drag of :meth:`sim.vehicle.Vehicle.step`, which acts on the
+the physics through the body drag of :meth:`sim.plant.vehicle.Vehicle.step`, which acts on the
 velocity relative to the air.
 
 * Mean wind: constant, horizontal, given as a speed and the direction it blows FROM in
@@ -195,7 +195,7 @@ class WindModel:
             tau = np.array([t.length_h_m, t.length_h_m, t.length_v_m]) / config.airspeed_ref_m_s
             self._phi = np.exp(-timestep_s / tau)
             self._drive = sigma * np.sqrt(1.0 - self._phi**2)
-            # Stationary from the start, as the GPS error of sim.sensors is.
+            # Stationary from the start, as the GPS error of sim.plant.sensors is.
             self._gust_state = sigma * rng.standard_normal(3)
             self._block = np.empty((0, 3))
             self._k = 0
