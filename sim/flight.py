@@ -161,6 +161,7 @@ def fly(
     options: FlightOptions = FlightOptions(),
     log: FlightLog | None = None,
     progress: Callable[[float, float], None] | None = None,
+    stop: Callable[[], str | None] | None = None,
 ) -> FlightSummary:
     """Fly a planned scenario.
 
@@ -171,6 +172,9 @@ def fly(
         log: where the samples go (a recorder), or None.
         progress: called with ``(sim_time_s, estimated_total_s)`` every
             ``PROGRESS_PERIOD_S`` of simulated time.
+        stop: asked at each step the Python side handles (about 6 times a second of
+            simulated time, at most): a reason ends the flight there as INTERRUPTED
+            (``python -m sim.run`` passes the signals it received), None flies on.
 
     Returns:
         The summary.
@@ -180,6 +184,7 @@ def fly(
             anything is stepped or logged.
     """
     flight = _Flight(sim, plan, options, log, progress)
+    flight.stop = stop
     data = flight.data
     qpos, qvel = data.qpos, data.qvel
     wall0 = time.perf_counter()
@@ -271,6 +276,7 @@ class _Flight:
         # The loop writes the recorder's rows into its buffer itself where the log lends it.
         self.kernel_rec = log is not None and hasattr(log, "sample_buffer")
         lp.record = self.kernel_rec
+        self.stop: Callable[[], str | None] | None = None
 
     # -- the Python side's work ------------------------------------------------------
 
@@ -399,6 +405,9 @@ class _Flight:
             else:
                 t, phase, have_imu, wind_pos, reason = step(*args)
             self._sync_rows()
+            if self.stop is not None and (why := self.stop()) is not None:
+                mission.interrupt(float(data.time), f"interrupted by {why}")
+                return
             if reason == NEED_NOISE:
                 self.sensors.draw_noise()
                 continue

@@ -54,6 +54,14 @@ _PROGRESS_REDRAW_S = 0.2
 _BAR_WIDTH = 30
 
 
+# The signals that stop a flight (noted by a handler, acted on at the flight's next step).
+_STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+def _signal_name(signum: int) -> str:
+    return "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C (SIGINT)"
+
+
 class Terminated(SystemExit):
     """Raised by the SIGTERM handler, so that ``finally`` blocks close the recording."""
 
@@ -154,9 +162,10 @@ def _run(args: argparse.Namespace) -> int:
         received.append(signum)
         raise Terminated()
 
-    previous = None
+    previous = previous_sigint = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, on_sigterm)
+        previous_sigint = signal.getsignal(signal.SIGINT)
     recorder = None
     progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
     try:
@@ -169,24 +178,32 @@ def _run(args: argparse.Namespace) -> int:
         if not compiled_on_disk():
             with CompileProgress("the flight loop", BUILD_TIME_S, PROG):
                 prepare_engine(sim, plan)
+        if previous is not None:
+            # From here on a signal is noted and the flight stops at its next step, so
+            # that no write to the recording is cut short (and the summary counts what
+            # the file holds).
+            for sig in _STOP_SIGNALS:
+                signal.signal(sig, lambda signum, frame: received.append(signum))
         mode = "on ground truth" if args.truth else "on the navigation estimate"
         print(f"{PROG}: {sim.name}: {len(sim.scenario.targets)} targets, {plan.algorithm} "
               f"({plan.endpoints}{' from home' if plan.from_home else ''}), planned {plan.planned_length_m:.0f} m, "
               f"flying {mode}, seed {sim.seed}; recording to {out}", flush=True)
-        summary = fly(sim, plan, FlightOptions(truth=args.truth), log=recorder,
-                      progress=progress)
+        summary = fly(sim, plan, FlightOptions(truth=args.truth), log=recorder, progress=progress,
+                      stop=lambda: _signal_name(received[0]) if received else None)
     finally:
         if progress is not None:
             progress.clear()
         if previous is not None:
-            # A second SIGTERM while the file is being finished is noted, not raised.
-            signal.signal(signal.SIGTERM, lambda signum, frame: received.append(signum))
+            # A second signal while the file is being finished is noted, not raised.
+            for sig in _STOP_SIGNALS:
+                signal.signal(sig, lambda signum, frame: received.append(signum))
         try:
             if recorder is not None:
                 recorder.close()
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
+                signal.signal(signal.SIGINT, previous_sigint)
 
     summary = replace(summary, recording=str(out), pose_samples=recorder.samples)
     print(summary.table())
@@ -194,7 +211,7 @@ def _run(args: argparse.Namespace) -> int:
         summary_path.write_text(json.dumps(summary.to_json(), indent=2) + "\n", encoding="utf-8")
     if summary.status is Status.INTERRUPTED:
         print(f"{PROG}: {summary.message}", file=sys.stderr)
-        return EXIT_SIGTERM if received else EXIT_SIGINT
+        return EXIT_SIGTERM if received and received[0] == signal.SIGTERM else EXIT_SIGINT
     if not summary.status.succeeded:
         print(f"{PROG}: mission failed: {summary.status}: {summary.message}", file=sys.stderr)
     return exit_code(summary.status)
