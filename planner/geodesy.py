@@ -58,8 +58,12 @@ def _geodetic_ecef_transformer() -> pyproj.Transformer:
 def _transform(transformer: pyproj.Transformer, a: ArrayLike, b: ArrayLike, c: ArrayLike,
                inverse: bool = False) -> NDArray:
     """``transformer`` over the broadcast inputs; its three outputs stacked on a last axis."""
-    a, b, c = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, b, c)))
     direction = pyproj.enums.TransformDirection.INVERSE if inverse else pyproj.enums.TransformDirection.FORWARD
+    if np.ndim(a) == np.ndim(b) == np.ndim(c) == 0:
+        # One point (a GPS fix, 5 times a second in a flight): pyproj on floats, without
+        # the broadcasting's cost, which is several times the transformation's.
+        return np.array(transformer.transform(float(a), float(b), float(c), direction=direction))
+    a, b, c = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, b, c)))
     return np.stack(np.broadcast_arrays(*transformer.transform(a, b, c, direction=direction)), axis=-1)
 
 
