@@ -10,7 +10,7 @@ a terminal), then the summary table. The recording goes to ``--out``, else the
 scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current directory;
 ``--summary`` writes the summary as JSON.
 
-The first flight after installing compiles the flight loop with numba (about 40 s here,
+The first flight after installing compiles the flight loop with numba (about 30 s here,
 then cached on disk) and says so on one line, with what it is compiling and how far it
 has come; ``python -m sim.compiled`` does it up front.
 

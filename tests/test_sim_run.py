@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from sim.navigation.plan import plan_flight
+from sim.compiled import BUILD_TIME_S
 from sim.run import EXIT_SIGINT, EXIT_SIGTERM, main
 from sim.scenario import load_sim_scenario
 from sim.summary import WALL_CLOCK_FIELDS
@@ -192,7 +193,7 @@ def test_an_unbuilt_loop_is_compiled_first_and_says_so_on_one_line(tmp_path, cap
     assert code == 0 and built == [1]
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "compiling" in line]
-    assert len(lines) == 1 and "compiling the flight loop with numba" in lines[0] and "about 40 s" in lines[0]
+    assert len(lines) == 1 and "compiling the flight loop with numba" in lines[0] and f"about {BUILD_TIME_S:.0f} s" in lines[0]
     assert lines[0].rstrip().endswith("s") and "functions in" in lines[0]
     assert comparable(first) == comparable(compiled)
 

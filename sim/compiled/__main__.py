@@ -1,5 +1,5 @@
 """``python -m sim.compiled [--quiet]``: compile the flight loop into numba's disk cache
-(about 40 s the first time after installing or changing a kernel; nothing to do after),
+(about 30 s the first time after installing or changing a kernel; nothing to do after),
 so that the next flights start at once.
 
 ``python -m sim.run`` does the same before its first flight. The kernels' types do not
