@@ -171,7 +171,7 @@ MISSION_DTYPE = np.dtype([
     ("planned_total_m", "f8"),
     ("period_s", "f8"),  # the navigator's tick period (the metrics' integration step), s
     ("air_density_kg_m3", "f8"),  # for the induced power
-    ("disk_area_m2", "f8"),
+    ("disk_area_m2", "f8"),  # 0: no energy figure
     # -- the machine --
     ("phase", "i8"),  # PHASES index
     ("status", "i8"),  # STATUSES index
@@ -613,7 +613,8 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
         nav_h = hypot2(est_pos[0] - px, est_pos[1] - py)
         m.nav_error_max_h_m = py_max(m.nav_error_max_h_m, nav_h)
         m.nav_error_sq_m2 += nav_h * nav_h
-        m.energy_j += induced_power_sum(thrust_n, m.air_density_kg_m3, m.disk_area_m2) * m.period_s
+        if m.disk_area_m2 > 0.0:
+            m.energy_j += induced_power_sum(thrust_n, m.air_density_kg_m3, m.disk_area_m2) * m.period_s
         m.n_metric += 1
     if guided:
         g = m.guidance
@@ -654,8 +655,12 @@ class Mission:
         time_limit_s: simulated-time limit, s; None for ``config.time_limit_s`` or, if
             that is None too, 1.5 x :attr:`estimated_duration_s` + 60 s.
         align_time_s: expected duration of the preflight alignment, s (for the estimate).
-        period_s: the navigator's tick period, s (the metrics' step).
-        air_density_kg_m3, disk_area_m2: for the induced power of the energy figure.
+        period_s: the navigator's tick period, s (the metrics' step); by default PX4's
+            position-control rate, 50 Hz, as ``controllers/gains.yaml``'s.
+        air_density_kg_m3: for the induced power of the energy figure, kg/m^3 (by default
+            the ISA sea-level density).
+        disk_area_m2: one rotor's disk area, m^2 (``sim.plant.energy.rotor_disk_area_m2``
+            of the model); None: no energy figure.
     """
 
     def __init__(
@@ -666,9 +671,9 @@ class Mission:
         *,
         time_limit_s: float | None = None,
         align_time_s: float = 1.0,
-        period_s: float = 0.02,
+        period_s: float = 1.0 / 50.0,
         air_density_kg_m3: float = 1.225,
-        disk_area_m2: float = 0.05,
+        disk_area_m2: float | None = None,
     ) -> None:
         self.plan, self.config = plan, config
         c = config
@@ -703,7 +708,8 @@ class Mission:
         m.yaw_rad = 0.0 if c.heading_deg is None else math.radians(c.heading_deg)
         m.landed_z_m, m.top_enu_m, m.land_point_enu_m, m.descent_end_enu_m = landed_z, top, land_point, descent_end
         m.planned_total_m = offset
-        m.period_s, m.air_density_kg_m3, m.disk_area_m2 = period_s, air_density_kg_m3, disk_area_m2
+        m.period_s, m.air_density_kg_m3 = period_s, air_density_kg_m3
+        m.disk_area_m2 = 0.0 if disk_area_m2 is None else disk_area_m2
         leg_init(m.takeoff, ground, top, c.climb_rate_m_s, c.accel_m_s2)
         leg_copy(m.leg, m.takeoff)
         m.phase, m.status, m.k = PREFLIGHT, RUNNING, -1
