@@ -287,7 +287,7 @@ class FlightRecorder:
         flown_so_far_m: float,
     ) -> None:
         """:meth:`sample` from the arrays themselves (copied now, so they may be views of
-        buffers that change later): the compiled engine's path, which has no
+        buffers that change later): the flight loop's path, which has no
         :class:`sim.plant.state.VehicleState` to build at each sample."""
         row = self._buf[self._n]
         row[_T] = time_s

@@ -61,7 +61,7 @@ class _Log:
 
 class _ArrayLog(_Log):
     """A FlightLog with the recorder's array path (FlightRecorder.sample_arrays), which
-    the compiled engine uses instead of sample()."""
+    the flight uses instead of sample()."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -78,7 +78,7 @@ class _ArrayLog(_Log):
 
 class _BufferLog(_ArrayLog):
     """A FlightLog that also lends its sample buffer (FlightRecorder.sample_buffer), which
-    the compiled engine's loop fills itself; a small buffer in its own column order, so
+    the flight loop fills itself; a small buffer in its own column order, so
     that flushes and the layout are exercised."""
 
     ROWS = 64

@@ -174,7 +174,7 @@ def test_euler_angles():
 
 
 def test_a_writer_can_fill_the_sample_buffer_itself(tmp_path):
-    """The compiled engine's path: rows written into sample_buffer() in its column
+    """The flight loop's path: rows written into sample_buffer() in its column
     layout, then reported with samples_written (flushed when full)."""
     with FlightRecorder(tmp_path / "b.rrd") as rec:
         buf, starts = rec.sample_buffer()
