@@ -31,9 +31,9 @@ its own compiled code, from any instant (alignment included):
 They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
 float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
 
-:class:`TruthEstimator` has the same interface and returns the ground truth: the switch
-for flying on truth, named as such. Both return :class:`sim.plant.state.VehicleState`, the
-type the controller consumes.
+:attr:`NavigationEstimator.state` is a :class:`sim.plant.state.VehicleState`, the type
+the controller consumes (flying on truth, the loop publishes the true state in the same
+layout instead).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, NamedTuple, Protocol
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -303,21 +303,6 @@ def state_of(est: NDArray) -> VehicleState:
 # -- the readable API --------------------------------------------------------------------
 
 
-class StateEstimator(Protocol):
-    """What the flight loop needs of an estimator."""
-
-    @property
-    def aligned(self) -> bool:
-        """Whether the estimate can be flown on."""
-
-    @property
-    def state(self) -> VehicleState:
-        """The latest estimate."""
-
-    def update(self, readings: SensorReadings) -> VehicleState:
-        """Fuse one physics step's sensor readings; return the latest estimate."""
-
-
 class NavigationEstimator:
     """Attitude (Mahony) and position/velocity (Kalman) estimation from IMU, magnetometer,
     barometer and GPS.
@@ -421,30 +406,3 @@ class NavigationEstimator:
             b[:] = fix.vel_enu_m_s
             est_gps(k, float(fix.time_s), a, b, float(readings.time_s))
         return self.state
-
-
-class TruthEstimator:
-    """Ground truth behind the estimator interface: fly on truth, knowingly.
-
-    Args:
-        truth: a callable returning the true state now (``Vehicle.true_state``).
-    """
-
-    def __init__(self, truth: Callable[[], VehicleState]) -> None:
-        self._truth = truth
-        self._state = truth()
-
-    @property
-    def aligned(self) -> bool:
-        """Always True: the truth needs no alignment."""
-        return True
-
-    @property
-    def state(self) -> VehicleState:
-        """The true state at the last update."""
-        return self._state
-
-    def update(self, readings: SensorReadings) -> VehicleState:
-        """Ignore the readings and return the true state."""
-        self._state = self._truth()
-        return self._state

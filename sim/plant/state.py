@@ -1,8 +1,8 @@
 """The vehicle's state as the controller consumes it, and the true values sensors measure.
 
 One type for the ground truth and for the estimate, so a controller can be switched from
-one to the other (:class:`sim.estimation.estimator.TruthEstimator`) without a code change. Pure
-numpy: ``controllers/`` may import it without importing MuJoCo.
+one to the other without a code change. Pure numpy: ``controllers/`` may import it
+without importing MuJoCo.
 """
 
 from __future__ import annotations

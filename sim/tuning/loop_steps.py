@@ -1,9 +1,8 @@
 """A small step of one loop of the cascade, flown in MuJoCo with that loop isolated.
 
 The vehicle starts in level hover at ``HOVER_M`` (rotors at hover thrust, at rest: an
-exact equilibrium), the controller flies on the TRUE state (``sim.estimation.estimator``'s
-``TruthEstimator`` would return the same object; sensors are not simulated, so the
-comparison with the linear model is free of noise and latency), and the step is applied
+exact equilibrium), the controller flies on the TRUE state (sensors are not simulated,
+so the comparison with the linear model is free of noise and latency), and the step is applied
 at the first call (t = 0, when every loop runs). The real
 :class:`controllers.cascade.CascadeController` flies, with the loops *outside* the one
 under test opened and its setpoint injected where the outer loop's output would be:
