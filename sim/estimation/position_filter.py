@@ -538,12 +538,6 @@ class PositionFilter:
         return int(self._r.replayed_fixes)
 
     @property
-    def history_times_s(self) -> NDArray:
-        """The history's entry times, oldest first, s."""
-        r = self._r
-        return self.history.time_s[(r.head + np.arange(r.count)) % r.capacity].copy()
-
-    @property
     def pos_enu_m(self) -> NDArray:
         """Estimated position, ENU, m, (3,)."""
         return self._r.x[0:3].copy()

@@ -83,20 +83,6 @@ def gps_offset_enu_m(jumps: tuple[GpsJump, ...], time_s: float) -> NDArray | Non
     return total
 
 
-def bias_steps_due(steps: list[ImuBiasStep], time_s: float) -> tuple[NDArray, NDArray] | None:
-    """Pop (from the front of a list sorted by start) the steps due at ``time_s``; their
-    summed (accel, gyro) steps, or None when none is due."""
-    if not steps or steps[0].start_s > time_s:
-        return None
-    accel = np.zeros(3)
-    gyro = np.zeros(3)
-    while steps and steps[0].start_s <= time_s:
-        s = steps.pop(0)
-        accel += np.array(s.accel_m_s2, dtype=float)
-        gyro += np.array(s.gyro_rad_s, dtype=float)
-    return accel, gyro
-
-
 class MotorFaults:
     """The thrust scale of each rotor over time, precomputed: :meth:`apply` costs one float
     comparison per step until the next change."""
