@@ -20,7 +20,9 @@ import sys
 from fractions import Fraction
 
 from llvmlite import ir
-from numba import njit, types
+from numba import types
+
+from core.jit import njit_cached
 from numba.extending import intrinsic, overload
 
 _DBL_MIN = 2.2250738585072014e-308
@@ -30,19 +32,19 @@ _SPLITTER = 134217729.0
 _HYPOT_RESCALES_SUBNORMALS = sys.version_info >= (3, 12)
 
 
-@njit(cache=True)
+@njit_cached()
 def py_max(a, b):
     """``max(a, b)`` of Python: ``b`` only if ``b > a`` (signed zeros, NaN as Python)."""
     return b if b > a else a
 
 
-@njit(cache=True)
+@njit_cached()
 def py_min(a, b):
     """``min(a, b)`` of Python: ``b`` only if ``b < a``."""
     return b if b < a else a
 
 
-@njit(cache=True)
+@njit_cached()
 def np_clip(x, lo, hi):
     """``np.clip`` of one float: ``min(max(x, lo), hi)`` with numpy's tie rules."""
     if not math.isnan(x):
@@ -52,13 +54,13 @@ def np_clip(x, lo, hi):
     return x
 
 
-@njit(cache=True)
+@njit_cached()
 def sign(x):
     """``(x > 0.0) - (x < 0.0)`` as an int."""
     return (1 if x > 0.0 else 0) - (1 if x < 0.0 else 0)
 
 
-@njit(cache=True)
+@njit_cached()
 def _two_product(a, b):
     """``(p, e)`` with ``p = fl(a b)`` and ``p + e = a b`` exactly (Dekker, Veltkamp split)."""
     p = a * b
@@ -72,7 +74,7 @@ def _two_product(a, b):
     return p, e
 
 
-@njit(cache=True)
+@njit_cached()
 def _vector_norm2(x, y, mx):
     """CPython's ``vector_norm`` (Modules/mathmodule.c, 3.10 on) for two finite
     non-negative coordinates whose maximum ``mx > 0`` is at least 2^-1024."""
@@ -99,7 +101,7 @@ def _vector_norm2(x, y, mx):
     return h / scale
 
 
-@njit(cache=True)
+@njit_cached()
 def hypot2(x, y):
     """``math.hypot(x, y)`` as CPython >= 3.10 computes it (its ``vector_norm``), for the
     compiled controller and estimator alike.

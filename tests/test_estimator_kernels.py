@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from numba import njit
+
+from core.jit import njit_cached
 
 from core.rotations import cross, quat_from_rotvec, quat_multiply, quat_to_rotmat, rotate, rotation_rows
 from planner.geodesy import LocalENU
@@ -276,7 +277,7 @@ def test_navigation_estimator_compiled_and_uncompiled_agree_bit_for_bit(uncompil
     assert aided.any() and not aided[first_off] and aided[first_off:].any()  # on, off in the outage, on again
 
 
-@njit(cache=True)
+@njit_cached()
 def _fly_imu(k, times, gyros, accels, est_out):
     """What the fused flight loop does at each IMU sample, from compiled code."""
     for i in range(times.shape[0]):

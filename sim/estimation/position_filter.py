@@ -50,8 +50,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from core.jit import njit_cached
 
 N_STATES = 8
 N_GPS = 6  # the GPS measures position and velocity: the first six states
@@ -187,7 +188,7 @@ def history_capacity(history_s: float, max_rate_hz: float) -> int:
 # -- the steps ---------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _transition(kf, dt):
     """Select the transition for ``dt`` (a ``dt`` other than the last one: the callers test
     ``dt != kf.last_dt_s`` first, the IMU period's shortcut) in ``kf.current``: found in
@@ -225,7 +226,7 @@ def _transition(kf, dt):
     kf.current = slot
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _predict(kf, dt, ax, ay, az):
     """Propagate by ``dt`` (s) with the acceleration ``R f + g_vec`` (ENU, m/s^2).
 
@@ -275,7 +276,7 @@ def _predict(kf, dt, ax, ay, az):
             P[i, j] = P[j, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _fuse_scalar(kf, s, innovation):
     """One scalar measurement update in place, ``kf.ph`` holding ``c = P h`` for the
     measurement's row ``h`` and ``s`` the innovation variance ``h'P h + r``.
@@ -299,7 +300,7 @@ def _fuse_scalar(kf, s, innovation):
             P[a, b] = (P[a, b] - (K[a] * c[b] + K[b] * c[a])) + K[a] * K[b] * s
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _fuse_baro(kf, alt_m):
     """Fuse ``z = p_up + b_baro`` (m): the row ``h = e_2 + e_7``."""
     c, P, x = kf.ph, kf.P, kf.x
@@ -308,7 +309,7 @@ def _fuse_baro(kf, alt_m):
     _fuse_scalar(kf, c[2] + c[7] + kf.config.baro_var_m2, alt_m - (x[2] + x[7]))
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _fuse_gps(kf, z0, z1, z2, z3, z4, z5):
     """Fuse a fix ``z = [p, v]`` (ENU, m and m/s) component by component: the rows
     ``h = e_i``, i < 6 (``P e_i`` is the column i; ``e_i'P e_i + r`` its diagonal element
@@ -321,7 +322,7 @@ def _fuse_gps(kf, z0, z1, z2, z3, z4, z5):
         _fuse_scalar(kf, P[i, i] + var[i], z[i] - x[i])
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _record(kf, history, time_s, kind, p0, p1, p2, p3, p4, p5):
     """Append an entry (``time_s``, ``kind``, payload ``p0..p5``, the posterior ``kf.x``,
     ``kf.P``), then keep one entry at or before ``time_s - history_s`` as the rewind point."""
@@ -349,7 +350,7 @@ def _record(kf, history, time_s, kind, p0, p1, p2, p3, p4, p5):
     kf.count = n - drop
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
     """Start from a position (ENU, m) and velocity (m/s) with the configured initial
     uncertainty at ``time_s`` (s); the history restarts with this as its rewind point."""
@@ -365,7 +366,7 @@ def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
     _record(kf, history, time_s, KIND_INIT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def kf_predict(kf, history, time_s, ax, ay, az):
     """Propagate to ``time_s`` (s, at or after the filter's) with the rotated specific
     force plus gravity, ``R f + g_vec``: the measured acceleration in ENU, m/s^2."""
@@ -377,14 +378,14 @@ def kf_predict(kf, history, time_s, ax, ay, az):
     _record(kf, history, time_s, KIND_PREDICT, dt, ax, ay, az, 0.0, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def kf_update_baro(kf, history, time_s, alt_m):
     """Fuse a barometric altitude (m) taken at ``time_s`` (s, now)."""
     _fuse_baro(kf, alt_m)
     _record(kf, history, time_s, KIND_BARO, alt_m, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def kf_update_gps(kf, history, time_s, z0, z1, z2, z3, z4, z5):
     """Fuse a GPS position (ENU, m) and velocity (m/s) of the body origin valid at
     ``time_s`` (s, maybe past): at its place in the history (rewind to the posterior

@@ -40,9 +40,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from core.jit import njit_cached
 from planner.geodesy import LocalENU
 from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, gps_offset_enu_m
 from sim.plant.state import Measurands
@@ -480,7 +480,7 @@ GPS_DTYPE = np.dtype([
 ], align=True)
 
 
-@njit(cache=True)
+@njit_cached()
 def schedule_is_due(sensor, time_s):
     """Whether a sample is due at ``time_s`` (changes nothing).
 
@@ -492,7 +492,7 @@ def schedule_is_due(sensor, time_s):
     return math.isnan(s.t0_s) or time_s + SAMPLE_SLACK_S >= s.t0_s + s.count * s.period_s
 
 
-@njit(cache=True)
+@njit_cached()
 def schedule_next_due_s(sensor):
     """The time from which the next sample is due (:func:`schedule_is_due` within its
     slack), s; -inf before the first sample."""
@@ -502,7 +502,7 @@ def schedule_next_due_s(sensor):
     return s.t0_s + s.count * s.period_s - SAMPLE_SLACK_S
 
 
-@njit(cache=True)
+@njit_cached()
 def schedule_take(sensor, time_s):
     """Take a sample at ``time_s`` if one is due: dt since the previous sample, s (0 for
     the first), or -1 if none is due."""
@@ -520,14 +520,14 @@ def schedule_take(sensor, time_s):
     return dt
 
 
-@njit(cache=True)
+@njit_cached()
 def has_noise(sensor):
     """Whether a sensor's noise block holds another sample's draws."""
     r = sensor[0]
     return r.noise_next < r.noise.shape[0]
 
 
-@njit(cache=True)
+@njit_cached()
 def _noise_row(r):
     row = r.noise_next
     if row >= r.noise.shape[0]:
@@ -536,7 +536,7 @@ def _noise_row(r):
     return r.noise[row]
 
 
-@njit(cache=True)
+@njit_cached()
 def imu_sample(imu, time_s, specific_force, omega, accel_out, gyro_out):
     """One IMU sample if due: ``y = x + b + n``, the biases walked and stepped first.
 
@@ -591,7 +591,7 @@ def imu_sample(imu, time_s, specific_force, omega, accel_out, gyro_out):
     return True
 
 
-@njit(cache=True)
+@njit_cached()
 def mag_sample(mag, time_s, mag_true, out):
     """One magnetometer sample if due, ``y = x + n``: True and the sample (T, body axes,
     (3,)) written to ``out``, else False."""
@@ -605,7 +605,7 @@ def mag_sample(mag, time_s, mag_true, out):
     return True
 
 
-@njit(cache=True)
+@njit_cached()
 def baro_sample(baro, time_s, height_m):
     """One barometer sample if due: the height above home plus drift (walked first) and
     white noise, m; NaN if none is due."""
@@ -618,14 +618,14 @@ def baro_sample(baro, time_s, height_m):
     return height_m + r.drift_m + r.noise_std_m * w[1]
 
 
-@njit(cache=True)
+@njit_cached()
 def gps_pending_due(gps, time_s):
     """Whether a queued fix is to be delivered at ``time_s`` (changes nothing)."""
     r = gps[0]
     return r.head < r.tail and r.fixes[r.head % GPS_QUEUE_CAPACITY].arrival_s <= time_s + SAMPLE_SLACK_S
 
 
-@njit(cache=True)
+@njit_cached()
 def gps_next(gps, time_s):
     """Deliver the next queued fix if it arrives by ``time_s``: its row in ``fixes``, or -1.
     At most one per call (per physics step), in order of arrival."""
@@ -637,7 +637,7 @@ def gps_next(gps, time_s):
     return row
 
 
-@njit(cache=True)
+@njit_cached()
 def gps_push(gps, arrival_s, valid_s, antenna_enu_m, vel_enu_m_s, lon_deg, lat_deg, h_m):
     """Queue a fix (in order of arrival); False if the queue is full (fixes in flight or
     not yet handed on to Python callers)."""
@@ -653,7 +653,7 @@ def gps_push(gps, arrival_s, valid_s, antenna_enu_m, vel_enu_m_s, lon_deg, lat_d
     return True
 
 
-@njit(cache=True)
+@njit_cached()
 def gps_hand_on(gps, time_s):
     """The row of the next fix for a Python caller (:meth:`Gps.deliver`), or -1: first one
     that :func:`gps_next` delivered (from compiled code) since, else the next arriving now."""
@@ -664,7 +664,7 @@ def gps_hand_on(gps, time_s):
     return (r.handed_on - 1) % GPS_QUEUE_CAPACITY
 
 
-@njit(cache=True)
+@njit_cached()
 def any_due(imu, mag, gps, baro, time_s):
     """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``."""
     return (schedule_is_due(imu, time_s) or schedule_is_due(mag, time_s) or schedule_is_due(gps, time_s)
