@@ -183,8 +183,7 @@ def fly(
         MissionRefused: a mission that cannot be flown (:func:`check_flyable`), before
             anything is stepped or logged.
     """
-    flight = _Flight(sim, plan, options, log, progress)
-    flight.stop = stop
+    flight = _Flight(sim, plan, options, log, progress, stop)
     data = flight.data
     qpos, qvel = data.qpos, data.qvel
     wall0 = time.perf_counter()
@@ -214,8 +213,10 @@ class _Flight:
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
-                 progress: Callable[[float, float], None] | None) -> None:
+                 progress: Callable[[float, float], None] | None = None,
+                 stop: Callable[[], str | None] | None = None) -> None:
         self.sim, self.plan, self.options, self.log, self.progress = sim, plan, options, log, progress
+        self.stop = stop
         model = load_model()
         model.opt.timestep = sim.physics.timestep_s
         self.vehicle = vehicle = Vehicle(model)
@@ -276,7 +277,6 @@ class _Flight:
         # The loop writes the recorder's rows into its buffer itself where the log lends it.
         self.kernel_rec = log is not None and hasattr(log, "sample_buffer")
         lp.record = self.kernel_rec
-        self.stop: Callable[[], str | None] | None = None
 
     # -- the Python side's work ------------------------------------------------------
 

@@ -78,5 +78,7 @@ print(round(float(np.sum(thrust)), 6))
 """
     done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    # At the setpoint, at rest: the rotors carry the weight, m g = 1.5 kg x 9.81 m/s^2.
+    # At the setpoint, at rest, at t = 0 (no integrator yet): the rotors carry the weight,
+    # m g = 1.5 kg x 9.81 m/s^2, to the rounding of the allocation's sums (~1e-15
+    # relative); 1e-9 leaves room for the printed rounding (6 decimals of 14.715 N).
     assert float(done.stdout.strip()) == pytest.approx(1.5 * 9.81, rel=1e-9)

@@ -300,11 +300,13 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     mission, targets, segments, events, loop, qpos, qvel, act, act_adr, thrust, truth_adr, buf, cols = nav
     lp = loop[0]
     ticked = False
-    if have_imu and tick_due(mission, time_s, lp.due_tolerance):
+    tick = have_imu and tick_due(mission, time_s, lp.due_tolerance)
+    if tick or lp.record:
+        for i in range(act_adr.shape[0]):  # the rotors' thrusts now, for the energy and the recording
+            thrust[i] = act[act_adr[i]]
+    if tick:
         if qpos[2] <= lp.clear_z_m or not math.isfinite(est[EST_POS]):
             return STOP
-        for i in range(act_adr.shape[0]):
-            thrust[i] = act[act_adr[i]]
         navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est[EST_POS:EST_POS + 3], thrust,
                        False, aligned, sp)
         m = mission[0]
@@ -312,8 +314,6 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
         ticked = m.n_events > 0 or time_s >= lp.py_from_s
     if lp.record:
-        for i in range(act_adr.shape[0]):
-            thrust[i] = act[act_adr[i]]
         if not record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust, buf, cols):
             return TICKED if ticked else STOP
     return TICKED if ticked else -1

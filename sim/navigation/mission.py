@@ -891,21 +891,20 @@ class Mission:
         c = self.config
         if kind is EventKind.END:
             return self._ended(t, STATUSES[e.status], self._end_message(e))
-        text, level = {
-            EventKind.ARMED: lambda: "armed: take-off",
-            EventKind.LIFTOFF: lambda: "lift-off",
-            EventKind.CRUISE_ALTITUDE: lambda: f"cruise altitude {self.plan.cruise_altitude_m:g} m",
-            EventKind.HOME: lambda: "over home",
-            EventKind.REACHED: lambda: f"reached {name} ({e.count}/{self.plan.n_visits}), {value:.2f} m",
-            EventKind.DWELL_DONE: lambda: f"{name}: dwell done, closest {value:.2f} m",
-            EventKind.MISSED: lambda: (f"missed {name if name is not None else 'home'}: {value:.2f} m away after "
-                                       f"{c.reach_timeout_s:g} s", "warn"),
-            EventKind.LANDING: lambda: "landing",
-            EventKind.TOUCHDOWN: lambda: f"touchdown at {value:.2f} m/s",
-            EventKind.LANDED: lambda: "landed: motors off",
-        }[kind](), "info"
-        if isinstance(text, tuple):
-            text, level = text
+        label = name if name is not None else "home"
+        text = {
+            EventKind.ARMED: "armed: take-off",
+            EventKind.LIFTOFF: "lift-off",
+            EventKind.CRUISE_ALTITUDE: f"cruise altitude {self.plan.cruise_altitude_m:g} m",
+            EventKind.HOME: "over home",
+            EventKind.REACHED: f"reached {name} ({e.count}/{self.plan.n_visits}), {value:.2f} m",
+            EventKind.DWELL_DONE: f"{name}: dwell done, closest {value:.2f} m",
+            EventKind.MISSED: f"missed {label}: {value:.2f} m away after {c.reach_timeout_s:g} s",
+            EventKind.LANDING: "landing",
+            EventKind.TOUCHDOWN: f"touchdown at {value:.2f} m/s",
+            EventKind.LANDED: "landed: motors off",
+        }[kind]
+        level = "warn" if kind is EventKind.MISSED else "info"
         return MissionEvent(t, kind, text, level, name)
 
     def _end_message(self, e) -> str:
