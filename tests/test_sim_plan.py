@@ -37,8 +37,9 @@ def test_the_default_plans_from_home_with_a_fixed_start(tmp_path):
     assert np.allclose(p.waypoints_enu_m[:, :2], p.targets_enu_m[:, :2])
     assert np.allclose(p.cruise_path_enu_m[0], [0, 0, 30])
     assert p.planned_length_m == pytest.approx(route.length)  # level legs: the planner's length
-    assert (p.climb_m, p.descent_m) == (30.0, 30.0)
-    assert np.allclose(p.full_path_enu_m[[0, -1]], [[0, 0, 0], [*p.targets_enu_m[-1, :2], 0]])
+    # The whole path: up from home on the ground to 30 m, down under the last waypoint.
+    assert np.allclose(p.full_path_enu_m[[0, 1, -2, -1]],
+                       [[0, 0, 0], [0, 0, 30], [*p.targets_enu_m[-1, :2], 30], [*p.targets_enu_m[-1, :2], 0]])
 
 
 def test_return_home_plans_a_closed_tour_through_home(tmp_path):
@@ -46,7 +47,7 @@ def test_return_home_plans_a_closed_tour_through_home(tmp_path):
     assert p.endpoints is Endpoints.CLOSED and p.return_home
     assert np.allclose(p.cruise_path_enu_m[[0, -1]], [[0, 0, 30], [0, 0, 30]])
     assert p.planned_length_m == pytest.approx(p.route.length)  # the tour, closing edge included
-    assert np.allclose(p.landing_point_enu_m, [0, 0, 0])
+    assert np.allclose(p.full_path_enu_m[-1], [0, 0, 0])  # landing at home
 
 
 def test_explicit_free_endpoints_are_flown_from_the_end_nearer_home(tmp_path):
@@ -58,7 +59,7 @@ def test_explicit_free_endpoints_are_flown_from_the_end_nearer_home(tmp_path):
 
 def test_explicit_closed_endpoints_return_to_the_start_target(tmp_path):
     p = plan_of(tmp_path, "planner: {endpoints: closed, start: b}\n" + TARGETS)
-    assert p.names[0] == "b" and p.names[-1] == "b" and p.n_visits == 5
+    assert p.names[0] == "b" and p.names[-1] == "b" and len(p.names) == 5
 
 
 def test_the_algorithm_can_be_overridden(tmp_path):

@@ -55,8 +55,7 @@ from core.rotations import rotation_rows
 from sim.plant.energy import induced_power_sum
 from sim.navigation.plan import FlightPlan
 from sim.scenario import MissionConfig
-from sim.navigation.trajectory import (LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, Reference, TrapezoidalLeg, leg_copy, leg_init,
-                            leg_sample, reference_hold)
+from sim.navigation.trajectory import LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, leg_init, leg_sample, reference_hold
 
 # The functions compile in the setpoint's layout and the legs', and numba keys its cache on one file.
 _kernel = njit_cached(pymath, rotations, trajectory_module, energy_module, cascade_module)
@@ -136,9 +135,10 @@ class EventKind(enum.StrEnum):
     LANDING = "landing"
     TOUCHDOWN = "touchdown"
     LANDED = "landed"
+    END = "end"
+    # Noted from outside the mission (Mission.note), never queued by the machine.
     SENSOR = "sensor"
     FAULT = "fault"
-    END = "end"
 
 
 # The enums' codes in the records: their index in declaration order.
@@ -146,26 +146,24 @@ PHASES, STATUSES, KINDS = tuple(Phase), tuple(Status), tuple(EventKind)
 PREFLIGHT, TAKEOFF, LEG, DWELL, DESCENT, FINAL, LANDED = range(7)
 RUNNING, COMPLETED, INCOMPLETE, CRASHED, DIVERGED, TIMEOUT, INTERRUPTED = range(7)
 (EV_ARMED, EV_LIFTOFF, EV_CRUISE_ALTITUDE, EV_REACHED, EV_DWELL_DONE, EV_MISSED, EV_HOME, EV_LANDING, EV_TOUCHDOWN,
- EV_LANDED, EV_SENSOR, EV_FAULT, EV_END) = range(13)
+ EV_LANDED, EV_END) = range(11)
 # Why an END event ended the mission (EVENT_DTYPE.reason), for its message.
-(END_NOT_FINITE, END_TIME_LIMIT, END_TILT, END_DEVIATION, END_GROUND_CONTACT, END_HARD_TOUCHDOWN, END_LANDED,
- END_OUTSIDE) = range(8)
+END_NOT_FINITE, END_TIME_LIMIT, END_TILT, END_DEVIATION, END_GROUND_CONTACT, END_HARD_TOUCHDOWN, END_LANDED = range(7)
+
+# The MissionConfig fields the machine reads, copied into its record: m, s, m/s, m/s^2.
+_CONFIG_FIELDS = ("acceptance_radius_m", "dwell_s", "reach_timeout_s", "max_deviation_m", "speed_m_s", "accel_m_s2",
+                  "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s")
+# The record's times of what has not happened yet, NaN until it has, s (and the touchdown's speed, m/s).
+_NOT_YET = ("end_time_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s", "arrived_s",
+            "contact_since_s")
 
 # The constant part of a mission and its state: one record (np.recarray of one element).
 MISSION_DTYPE = np.dtype([
-    # -- configuration (MissionConfig), m, s, m/s, m/s^2 --
-    ("acceptance_radius_m", "f8"),
-    ("dwell_s", "f8"),
-    ("reach_timeout_s", "f8"),
-    ("max_deviation_m", "f8"),
-    ("speed_m_s", "f8"),
-    ("accel_m_s2", "f8"),
-    ("descent_rate_m_s", "f8"),
-    ("land_speed_m_s", "f8"),
+    *[(name, "f8") for name in _CONFIG_FIELDS],
     ("fixed_heading", "b1"),  # MissionConfig.heading_deg is set: the yaw never follows the legs
     ("time_limit_s", "f8"),
     ("landed_z_m", "f8"),  # height of the body origin when landed, ENU z, m
-    ("top_enu_m", "f8", (3,)),  # the top of the climb
+    ("top_enu_m", "f8", (3,)),  # the top of the climb over home (the take-off leg starts under it)
     ("land_point_enu_m", "f8", (3,)),  # where the vehicle lands (on the ground)
     ("descent_end_enu_m", "f8", (3,)),  # land_height_m above it: the final descent starts here
     ("planned_total_m", "f8"),
@@ -176,21 +174,20 @@ MISSION_DTYPE = np.dtype([
     ("phase", "i8"),  # PHASES index
     ("status", "i8"),  # STATUSES index
     ("end_time_s", "f8"),  # NaN while running
-    ("armed_s", "f8"),  # NaN: not yet
+    ("armed_s", "f8"),  # NaN: not yet, and so the next three
     ("touchdown_s", "f8"),
     ("landed_s", "f8"),
     ("touchdown_speed_m_s", "f8"),
     ("airborne", "b1"),
     ("k", "i8"),  # index into the targets of the current leg or dwell
     ("seg", "i8"),  # index into the segments of the piece flown
-    ("takeoff", LEG_DTYPE),
     ("leg", LEG_DTYPE),  # the current leg
     ("t0_s", "f8"),  # start of the leg, the dwell or the final descent
     ("reached_s", "f8"),  # NaN: the target of the leg not reached yet
     ("arrived_s", "f8"),  # NaN: the leg's setpoint not arrived yet
     ("miss_m", "f8"),  # closest approach since the target was reached
     ("contact_since_s", "f8"),  # NaN: no ground contact being timed
-    ("yaw_rad", "f8"),
+    ("yaw_rad", "f8"),  # the heading asked for, rad, counter-clockwise from east
     ("final_z0_m", "f8"),  # height the final descent starts from
     ("has_guidance", "b1"),
     ("guidance", "f8", (3, 3)),  # the latest reference (rows REF_POS, REF_VEL, REF_ACC), ENU
@@ -203,13 +200,8 @@ MISSION_DTYPE = np.dtype([
     # -- metrics, at the tick rate from arming to the end --
     ("has_prev", "b1"),
     ("prev_enu_m", "f8", (3,)),  # the last armed tick's true position
-    ("flown_m", "f8"),
-    ("cross_track_m", "f8"),
-    ("cross_track_max_m", "f8"),
-    ("cross_track_sq_m2", "f8"),
-    ("nav_error_max_h_m", "f8"),
-    ("nav_error_sq_m2", "f8"),
-    ("energy_j", "f8"),
+    *[(name, "f8") for name in ("flown_m", "cross_track_m", "cross_track_max_m", "cross_track_sq_m2",
+                                "nav_error_max_h_m", "nav_error_sq_m2", "energy_j")],
     ("n_metric", "i8"),
 ], align=True)
 
@@ -277,19 +269,6 @@ class Visit:
     name: str
     t_s: float
     miss_m: float
-
-
-@dataclass(frozen=True)
-class Guidance:
-    """What the mission asks of the controller: a reference and a heading.
-
-    Attributes:
-        reference: position, velocity and acceleration feed-forward, ENU.
-        yaw_rad: heading, rad, counter-clockwise from east.
-    """
-
-    reference: Reference
-    yaw_rad: float
 
 
 # -- the one implementation (numba; plain Python with NUMBA_DISABLE_JIT=1) ----------------
@@ -465,7 +444,7 @@ def _guidance(m, time_s):
 @_kernel
 def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_up_m_s, tilt_cos, in_contact,
                    aligned):
-    """Advance the mission one tick (:meth:`Mission.update`).
+    """Advance the mission one tick (the machine of :func:`navigator_tick`, on the true state).
 
     Args:
         mission: the mission record (one element of :data:`MISSION_DTYPE`).
@@ -507,7 +486,8 @@ def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_u
         if aligned:
             m.armed_s = time_s
             _event(m, events, time_s, EV_ARMED, -1, 0.0)
-            leg_copy(m.leg, m.takeoff)
+            top = m.top_enu_m
+            leg_init(m.leg, np.array([top[0], top[1], m.landed_z_m]), top, m.climb_rate_m_s, m.accel_m_s2)
             _start_leg(m, TAKEOFF, time_s, 0)
     elif phase == TAKEOFF:
         if not m.airborne and not in_contact and pz > m.landed_z_m + LIFTOFF_HEIGHT_M:
@@ -594,17 +574,15 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
     m.next_tick_s = nxt if nxt > time_s else time_s + m.period_s
     px, py, pz = qpos[0], qpos[1], qpos[2]
     tilt_cos = rotation_rows(qpos[3], qpos[4], qpos[5], qpos[6])[8]  # R22: body z against world up
+    prev = m.prev_enu_m
     if m.has_prev:  # the way from the last armed tick
-        prev = m.prev_enu_m
-        dx, dy, dz = px - prev[0], py - prev[1], pz - prev[2]
-        m.flown_m += math.sqrt(dx * dx + dy * dy + dz * dz)
+        m.flown_m += distance(px, py, pz, prev)
         prev[0], prev[1], prev[2] = px, py, pz
     guided = mission_update(mission, targets, segments, events, time_s, px, py, pz, qvel[2],
                             tilt_cos, in_contact, aligned)
     if is_armed(m):
         if not m.has_prev:
-            m.prev_enu_m[0], m.prev_enu_m[1], m.prev_enu_m[2] = px, py, pz
-            m.has_prev = True
+            prev[0], prev[1], prev[2], m.has_prev = px, py, pz, True
         s = segments[m.seg]
         ct = distance_to_segment(px, py, pz, s.start_enu_m, s.end_enu_m)
         m.cross_track_m = ct
@@ -641,12 +619,9 @@ def _record(dtype: np.dtype, n: int | None = None) -> np.recarray:
 
 
 class Mission:
-    """The mission: call :meth:`update` at the navigator's rate with the true state.
-
-    It holds the mission's records (:attr:`record`, :attr:`targets`, :attr:`segments` and
-    the event queue :attr:`queue`), which the flight's compiled loop advances with the
-    same functions (:func:`navigator_tick`), and turns the queued events into
-    :class:`MissionEvent` with their messages (:meth:`drain`).
+    """The mission's records (:attr:`record`, :attr:`targets`, :attr:`segments`, the event queue
+    :attr:`queue`), which the flight advances with :func:`navigator_tick`, and what Python reads
+    of them: the events with their messages (:meth:`drain`), the figures of the summary.
 
     Args:
         plan: what to fly.
@@ -677,50 +652,56 @@ class Mission:
     ) -> None:
         self.plan, self.config = plan, config
         c = config
-        home = np.asarray(plan.home_enu_m, dtype=float)
+        home = plan.home_enu_m
         landed_z = float(home[2] + landed_height_m)
         ground = np.array([home[0], home[1], landed_z])
-        top = np.asarray(plan.top_of_climb_enu_m, dtype=float)
-        # The targets, in order, then (with return_home) the way back over home.
+        # The top of the climb, the targets in order, then (with return_home) the way back over home.
+        cruise = plan.cruise_path_enu_m
+        top, points = cruise[0], cruise[1:]
         self._names: list[str | None] = list(plan.names) + ([None] if plan.return_home else [])
-        points = [np.asarray(w, dtype=float) for w in plan.waypoints_enu_m] + ([top] if plan.return_home else [])
-        self.targets = _record(TARGET_DTYPE, len(points))
-        for t, name, w in zip(self.targets, self._names, points):
-            t.pos_enu_m, t.named, t.reached_s, t.miss_m = w, name is not None, math.nan, math.nan
-        last = points[-1] if points else top
+        self.targets = tg = _record(TARGET_DTYPE, len(points))
+        tg.pos_enu_m, tg.named = points, [name is not None for name in self._names]
+        tg.reached_s, tg.miss_m = math.nan, math.nan
+        last = cruise[-1]
         land_point = np.array([last[0], last[1], landed_z])
         descent_end = land_point + np.array([0.0, 0.0, c.land_height_m])
         # Planned path pieces (cross-track and planned-so-far): climb, legs, descent.
-        ends = [ground, top, *points, land_point]
-        self.segments = _record(SEGMENT_DTYPE, len(ends) - 1)
-        offset = 0.0
-        for s, a, b in zip(self.segments, ends[:-1], ends[1:]):
-            s.start_enu_m, s.end_enu_m, s.offset_m = a, b, offset
-            s.length_m = distance(b[0], b[1], b[2], a)
-            offset += s.length_m
+        ends = np.array([ground, top, *points, land_point])
+        self.segments = sg = _record(SEGMENT_DTYPE, len(ends) - 1)
+        sg.start_enu_m, sg.end_enu_m = ends[:-1], ends[1:]
+        sg.length_m = [distance(*b, a) for a, b in zip(ends[:-1], ends[1:])]
+        totals = np.cumsum(sg.length_m)  # sequential: the sums of the pieces so far, m
+        sg.offset_m[1:] = totals[:-1]
+        self.planned_total_m = float(totals[-1])
 
         self.record = r = _record(MISSION_DTYPE)
         self._m = m = r[0]  # a view of the one element
-        m.acceptance_radius_m, m.dwell_s, m.reach_timeout_s = c.acceptance_radius_m, c.dwell_s, c.reach_timeout_s
-        m.max_deviation_m, m.speed_m_s, m.accel_m_s2 = c.max_deviation_m, c.speed_m_s, c.accel_m_s2
-        m.descent_rate_m_s, m.land_speed_m_s = c.descent_rate_m_s, c.land_speed_m_s
+        for name in _CONFIG_FIELDS:
+            m[name] = getattr(c, name)
+        for name in _NOT_YET:
+            m[name] = math.nan
         m.fixed_heading = c.heading_deg is not None
         m.yaw_rad = 0.0 if c.heading_deg is None else math.radians(c.heading_deg)
         m.landed_z_m, m.top_enu_m, m.land_point_enu_m, m.descent_end_enu_m = landed_z, top, land_point, descent_end
-        m.planned_total_m = offset
-        m.period_s, m.air_density_kg_m3 = period_s, air_density_kg_m3
+        m.planned_total_m, m.period_s, m.air_density_kg_m3 = self.planned_total_m, period_s, air_density_kg_m3
         m.disk_area_m2 = 0.0 if disk_area_m2 is None else disk_area_m2
-        leg_init(m.takeoff, ground, top, c.climb_rate_m_s, c.accel_m_s2)
-        leg_copy(m.leg, m.takeoff)
         m.phase, m.status, m.k = PREFLIGHT, RUNNING, -1
-        for name in ("end_time_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s",
-                     "arrived_s", "contact_since_s"):
-            setattr(m, name, math.nan)
         m.miss_m = math.inf
         m.setpoint_shown_enu_m = math.nan
         self.queue = _record(EVENT_DTYPE, EVENT_CAPACITY)
 
-        self.estimated_duration_s = self._estimate(align_time_s)
+        # The estimated mission time, s: the alignment, the legs as planned (each one's speed limit,
+        # the acceleration limit), the dwells, the final descent and the land confirmation.
+        legs = [(ground, top, m.climb_rate_m_s, 0.0)]
+        legs += [(a, b, m.speed_m_s, c.dwell_s if name is not None else 0.0)
+                 for a, b, name in zip([top, *points], points, self._names)]
+        legs.append((last, descent_end, m.descent_rate_m_s, 0.0))
+        leg, t = _record(LEG_DTYPE)[0], align_time_s
+        for a, b, speed, dwell_s in legs:
+            leg_init(leg, a, b, speed, m.accel_m_s2)
+            t += float(leg.duration_s)
+            t += dwell_s
+        self.estimated_duration_s = t + c.land_height_m / c.land_speed_m_s + LAND_CONFIRM_S
         if time_limit_s is None:
             time_limit_s = c.time_limit_s if c.time_limit_s is not None else 1.5 * self.estimated_duration_s + 60.0
         self.time_limit_s = m.time_limit_s = float(time_limit_s)
@@ -754,17 +735,6 @@ class Mission:
         return bool(_interpreted(tick_due)(self.record, time_s, due_tolerance))
 
     @property
-    def leg_index(self) -> int:
-        """Index (visiting order) of the target of the current leg or dwell; -1 before the first."""
-        return int(self.record[0].k)
-
-    @property
-    def guidance(self) -> Guidance | None:
-        """The latest guidance (None while disarmed)."""
-        m = self.record[0]
-        return Guidance(Reference.of_rows(m.guidance), float(m.yaw_rad)) if m.has_guidance else None
-
-    @property
     def visits(self) -> list[Visit]:
         """The targets whose dwell is done, in visiting order."""
         return [Visit(name, float(t.reached_s), float(t.miss_m)) for name, t in zip(self._names, self.targets)
@@ -775,28 +745,17 @@ class Mission:
         """The targets given up, in visiting order."""
         return [name for name, t in zip(self._names, self.targets) if t.missed]
 
-    def _time(self, field: str) -> float | None:
-        value = float(self.record[0][field])
-        return None if math.isnan(value) else value
-
-    armed_s = property(lambda self: self._time("armed_s"), doc="arming (take-off) time, s, or None")
-    touchdown_s = property(lambda self: self._time("touchdown_s"), doc="first touchdown, s, or None")
-    landed_s = property(lambda self: self._time("landed_s"), doc="landing confirmed, s, or None")
-    end_time_s = property(lambda self: self._time("end_time_s"), doc="end of the mission, s, or None")
-    touchdown_speed_m_s = property(lambda self: self._time("touchdown_speed_m_s"), doc="sink rate at touchdown, m/s")
+    @property
+    def touchdown_speed_m_s(self) -> float | None:
+        """Sink rate at the first touchdown, m/s, or None (no touchdown)."""
+        speed = float(self._m.touchdown_speed_m_s)
+        return None if math.isnan(speed) else speed
 
     @property
     def mission_time_s(self) -> float:
-        """From arming (take-off) to the end: landing confirmed or failure, s."""
-        armed = self.armed_s
-        if armed is None:
-            return 0.0
-        end = self.landed_s if self.landed_s is not None else self.end_time_s
-        return (end if end is not None else armed) - armed
-
-    @property
-    def planned_total_m(self) -> float:
-        return float(self.record[0].planned_total_m)
+        """From arming (take-off) to the end (landing confirmed or failure) or now, s; 0 before arming."""
+        armed, end = float(self._m.armed_s), float(self._m.end_time_s)
+        return 0.0 if math.isnan(armed) else (armed if math.isnan(end) else end) - armed
 
     @property
     def climb_m(self) -> float:
@@ -808,44 +767,11 @@ class Mission:
         """Planned descent of the body origin, cruise altitude to landed height, m."""
         return float(self.segments[-1].length_m)
 
-    def cross_track_m(self, pos_enu_m: NDArray) -> float:
-        """Distance of a position from the planned segment now flown, m."""
-        s = self.segments[self.record[0].seg]
-        return float(distance_to_segment(*(float(x) for x in pos_enu_m), s.start_enu_m, s.end_enu_m))
-
     def planned_so_far_m(self) -> float:
         """Length of the planned path behind the setpoint, m (climb, cruise, descent)."""
         return float(planned_so_far_m(self.record, self.segments))
 
-    # -- the machine -----------------------------------------------------------------
-
-    def update(
-        self,
-        time_s: float,
-        pos_enu_m: NDArray,
-        vel_up_m_s: float,
-        tilt_cos: float,
-        in_contact: bool,
-        aligned: bool,
-    ) -> Guidance | None:
-        """Advance the mission (:func:`mission_update`).
-
-        Args:
-            time_s: simulated time, s.
-            pos_enu_m: TRUE position of the body origin, ENU, m, (3,).
-            vel_up_m_s: true vertical velocity, m/s.
-            tilt_cos: cosine of the true tilt (body z against world up).
-            in_contact: whether the vehicle touches the ground.
-            aligned: whether the estimator can be flown on.
-
-        Returns:
-            The guidance, or None for motors off.
-        """
-        px, py, pz = (float(x) for x in pos_enu_m)
-        guided = mission_update(self.record, self.targets, self.segments, self.queue, float(time_s), px, py, pz,
-                                float(vel_up_m_s), float(tilt_cos), bool(in_contact), bool(aligned))
-        self.drain()
-        return self.guidance if guided else None
+    # -- the events ------------------------------------------------------------------
 
     def interrupt(self, time_s: float, reason: str) -> None:
         """End the mission now because the run was stopped."""
@@ -860,22 +786,18 @@ class Mission:
         self.drain()
         self.events.append(MissionEvent(time_s, kind, message, level))
 
-    def drain(self) -> int:
-        """Turn the queued events into :attr:`events`, with their messages. Returns how many."""
-        m = self.record[0]
-        n = int(m.n_events)
-        for e in self.queue[:n]:
+    def drain(self) -> None:
+        """Turn the queued events into :attr:`events`, with their messages."""
+        m = self._m
+        for e in self.queue[:m.n_events]:
             self.events.append(self._describe(e))
         m.n_events = 0
-        return n
-
-    # -- internals -------------------------------------------------------------------
 
     def _end_outside(self, time_s: float, status: int, reason: str) -> None:
         if self.finished:
             return
         self.drain()
-        m = self.record[0]
+        m = self._m
         m.status, m.end_time_s, m.has_guidance = status, time_s, False
         self.events.append(self._ended(time_s, STATUSES[status], reason))
 
@@ -888,24 +810,21 @@ class Mission:
         """The :class:`MissionEvent` of a queued event (an :data:`EVENT_DTYPE` record)."""
         kind, t, value = KINDS[e.kind], float(e.time_s), float(e.value)
         name = self._names[e.target] if e.target >= 0 else None
-        c = self.config
         if kind is EventKind.END:
             return self._ended(t, STATUSES[e.status], self._end_message(e))
-        label = name if name is not None else "home"
         text = {
             EventKind.ARMED: "armed: take-off",
             EventKind.LIFTOFF: "lift-off",
             EventKind.CRUISE_ALTITUDE: f"cruise altitude {self.plan.cruise_altitude_m:g} m",
             EventKind.HOME: "over home",
-            EventKind.REACHED: f"reached {name} ({e.count}/{self.plan.n_visits}), {value:.2f} m",
+            EventKind.REACHED: f"reached {name} ({e.count}/{len(self.plan.names)}), {value:.2f} m",
             EventKind.DWELL_DONE: f"{name}: dwell done, closest {value:.2f} m",
-            EventKind.MISSED: f"missed {label}: {value:.2f} m away after {c.reach_timeout_s:g} s",
+            EventKind.MISSED: f"missed {name or 'home'}: {value:.2f} m away after {self.config.reach_timeout_s:g} s",
             EventKind.LANDING: "landing",
             EventKind.TOUCHDOWN: f"touchdown at {value:.2f} m/s",
             EventKind.LANDED: "landed: motors off",
         }[kind]
-        level = "warn" if kind is EventKind.MISSED else "info"
-        return MissionEvent(t, kind, text, level, name)
+        return MissionEvent(t, kind, text, "warn" if kind is EventKind.MISSED else "info", name)
 
     def _end_message(self, e) -> str:
         reason, value, phase = int(e.reason), float(e.value), PHASES[e.phase]
@@ -926,18 +845,6 @@ class Mission:
         if STATUSES[e.status] is Status.INCOMPLETE:
             return f"landed; missed {', '.join(self.missed)}"
         return f"all {len({v.name for v in self.visits})} targets reached, landed"
-
-    def _estimate(self, align_time_s: float) -> float:
-        c = self.config
-        m = self.record[0]
-        t = align_time_s + float(m.takeoff.duration_s)
-        prev = m.takeoff.end_enu_m.copy()
-        for name, target in zip(self._names, self.targets):
-            t += TrapezoidalLeg(prev, target.pos_enu_m, c.speed_m_s, c.accel_m_s2).duration_s
-            t += c.dwell_s if name is not None else 0.0
-            prev = target.pos_enu_m.copy()
-        t += TrapezoidalLeg(prev, m.descent_end_enu_m, c.descent_rate_m_s, c.accel_m_s2).duration_s
-        return t + c.land_height_m / c.land_speed_m_s + LAND_CONFIRM_S
 
 
 def refusal(mission: Mission) -> str | None:

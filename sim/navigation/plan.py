@@ -62,11 +62,6 @@ class FlightPlan:
     cruise_altitude_m: float
 
     @property
-    def n_visits(self) -> int:
-        """Number of target visits (a target of a closed tour flown twice counts twice)."""
-        return len(self.names)
-
-    @property
     def top_of_climb_enu_m(self) -> NDArray:
         """The end of the take-off, over home, m, (3,)."""
         return self.home_enu_m + np.array([0.0, 0.0, self.cruise_altitude_m])
@@ -74,36 +69,20 @@ class FlightPlan:
     @property
     def cruise_path_enu_m(self) -> NDArray:
         """The path at cruise altitude: top of climb, waypoints, (top over home), m, (k, 3)."""
-        pts = [self.top_of_climb_enu_m, *self.waypoints_enu_m]
-        if self.return_home:
-            pts.append(self.top_of_climb_enu_m)
-        return np.array(pts)
-
-    @property
-    def landing_point_enu_m(self) -> NDArray:
-        """Where the vehicle lands (on the ground), m, (3,)."""
-        last = self.cruise_path_enu_m[-1]
-        return np.array([last[0], last[1], self.home_enu_m[2]])
+        top = self.top_of_climb_enu_m
+        return np.array([top, *self.waypoints_enu_m, *([top] if self.return_home else [])])
 
     @property
     def full_path_enu_m(self) -> NDArray:
-        """The whole planned path: home on the ground, the cruise path, the landing point, m, (k + 2, 3)."""
-        return np.vstack([self.home_enu_m, self.cruise_path_enu_m, self.landing_point_enu_m])
+        """The whole planned path: home on the ground, the cruise path, the landing point on the
+        ground under its end, m, (k + 2, 3)."""
+        cruise = self.cruise_path_enu_m
+        return np.vstack([self.home_enu_m, cruise, [cruise[-1, 0], cruise[-1, 1], self.home_enu_m[2]]])
 
     @property
     def planned_length_m(self) -> float:
         """Length of the cruise path, m (take-off climb and landing descent excluded)."""
         return float(np.sum(np.linalg.norm(np.diff(self.cruise_path_enu_m, axis=0), axis=1)))
-
-    @property
-    def climb_m(self) -> float:
-        """Height of the take-off climb, m."""
-        return self.cruise_altitude_m
-
-    @property
-    def descent_m(self) -> float:
-        """Height of the landing descent, m."""
-        return float(self.cruise_path_enu_m[-1, 2] - self.home_enu_m[2])
 
 
 def plan_flight(sim: SimScenario, algorithm: str | None = None) -> FlightPlan:

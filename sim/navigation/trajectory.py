@@ -7,17 +7,16 @@ piecewise constant in acceleration: what a cascaded position controller can foll
 velocity and acceleration feed-forward.
 
 The leg is a record (:data:`LEG_DTYPE`) and two numba functions, :func:`leg_init` and
-:func:`leg_sample`: the mission's compiled tick plans and samples its legs with them, and
-:class:`TrapezoidalLeg` is their readable wrapper.
+:func:`leg_sample`: the mission's compiled tick plans and samples its legs with them. A
+reference is a float64[3, 3] whose rows ``REF_*`` are the position (m), the velocity
+feed-forward (m/s) and the acceleration feed-forward (m/s^2), ENU.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
 from core.jit import njit_cached
 from core import pymath
@@ -38,13 +37,14 @@ LEG_DTYPE = np.dtype([
     ("duration_s", "f8"),
 ], align=True)
 
-# A reference: position, velocity feed-forward, acceleration feed-forward, ENU (rows).
+# The rows of a reference: position, velocity feed-forward, acceleration feed-forward.
 REF_POS, REF_VEL, REF_ACC = 0, 1, 2
 
 
 @_kernel
 def leg_init(leg, start, end, speed_max_m_s, accel_max_m_s2):
-    """Plan a leg (a :data:`LEG_DTYPE` record) from ``start`` to ``end`` (ENU, m, (3,))."""
+    """Plan a leg (a :data:`LEG_DTYPE` record) from ``start`` to ``end`` (ENU, m, (3,)), with a
+    cruise speed limit, m/s, and an acceleration limit, m/s^2 (both > 0: the scenario's check)."""
     dx, dy, dz = end[0] - start[0], end[1] - start[1], end[2] - start[2]
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     v, a = speed_max_m_s, accel_max_m_s2
@@ -65,16 +65,6 @@ def leg_init(leg, start, end, speed_max_m_s, accel_max_m_s2):
 
 
 @_kernel
-def leg_copy(dst, src):
-    """Copy the leg ``src`` into ``dst`` (both :data:`LEG_DTYPE` records)."""
-    for i in range(3):
-        dst.start_enu_m[i], dst.end_enu_m[i], dst.dir_enu[i] = src.start_enu_m[i], src.end_enu_m[i], src.dir_enu[i]
-    dst.speed_max_m_s, dst.accel_max_m_s2, dst.length_m = src.speed_max_m_s, src.accel_max_m_s2, src.length_m
-    dst.t_accel_s, dst.t_cruise_s, dst.v_peak_m_s, dst.duration_s = (src.t_accel_s, src.t_cruise_s, src.v_peak_m_s,
-                                                                     src.duration_s)
-
-
-@_kernel
 def reference_hold(ref, pos):
     """A hover at ``pos`` into ``ref`` (float64[3, 3], rows ``REF_*``)."""
     for i in range(3):
@@ -85,8 +75,7 @@ def reference_hold(ref, pos):
 
 @_kernel
 def leg_sample(leg, t_s, ref):
-    """The reference ``t_s`` seconds after the leg began (held at the ends outside) into
-    ``ref`` (float64[3, 3]: position m, velocity m/s, acceleration m/s^2, ENU)."""
+    """The reference ``t_s`` seconds after the leg began (held at the ends outside) into ``ref``."""
     length = leg.length_m
     if length == 0.0:
         reference_hold(ref, leg.end_enu_m)
@@ -107,59 +96,3 @@ def leg_sample(leg, t_s, ref):
         ref[REF_POS, i] = leg.start_enu_m[i] + s * u[i]
         ref[REF_VEL, i] = ds * u[i]
         ref[REF_ACC, i] = dds * u[i]
-
-
-@dataclass(frozen=True)
-class Reference:
-    """A position setpoint with its feed-forward terms, ENU world frame.
-
-    Attributes:
-        pos_enu_m: ``(3,)`` position, m.
-        vel_enu_m_s: ``(3,)`` velocity feed-forward, m/s.
-        acc_enu_m_s2: ``(3,)`` acceleration feed-forward, m/s^2.
-    """
-
-    pos_enu_m: NDArray
-    vel_enu_m_s: NDArray
-    acc_enu_m_s2: NDArray
-
-    @classmethod
-    def hold(cls, pos_enu_m: ArrayLike) -> Reference:
-        """Hover at a point: zero velocity and acceleration."""
-        return cls(np.array(pos_enu_m, dtype=float), np.zeros(3), np.zeros(3))
-
-    @classmethod
-    def of_rows(cls, ref: NDArray) -> Reference:
-        """A copy of a reference held as rows ``REF_*`` of a float64[3, 3]."""
-        return cls(ref[REF_POS].copy(), ref[REF_VEL].copy(), ref[REF_ACC].copy())
-
-
-class TrapezoidalLeg:
-    """A straight leg from ``start`` to ``end`` with speed and acceleration limits.
-
-    Args:
-        start_enu_m, end_enu_m: ``(3,)`` end points, m.
-        speed_max_m_s: cruise speed limit, m/s (> 0).
-        accel_max_m_s2: acceleration limit, m/s^2 (> 0).
-    """
-
-    def __init__(self, start_enu_m: ArrayLike, end_enu_m: ArrayLike, speed_max_m_s: float,
-                 accel_max_m_s2: float) -> None:
-        if not (speed_max_m_s > 0 and accel_max_m_s2 > 0):
-            raise ValueError("speed and acceleration limits must be positive")
-        self.record = np.zeros(1, LEG_DTYPE).view(np.recarray)
-        leg_init(self.record[0], np.array(start_enu_m, dtype=float), np.array(end_enu_m, dtype=float),
-                 float(speed_max_m_s), float(accel_max_m_s2))
-
-    start_enu_m = property(lambda self: self.record[0].start_enu_m.copy(), doc="(3,) start, m")
-    end_enu_m = property(lambda self: self.record[0].end_enu_m.copy(), doc="(3,) end, m")
-    speed_max_m_s = property(lambda self: float(self.record[0].speed_max_m_s), doc="m/s")
-    accel_max_m_s2 = property(lambda self: float(self.record[0].accel_max_m_s2), doc="m/s^2")
-    length_m = property(lambda self: float(self.record[0].length_m), doc="m")
-    duration_s = property(lambda self: float(self.record[0].duration_s), doc="s")
-
-    def sample(self, t_s: float) -> Reference:
-        """The reference ``t_s`` seconds after the leg began (held at the ends outside)."""
-        ref = np.zeros((3, 3))
-        leg_sample(self.record[0], float(t_s), ref)
-        return Reference.of_rows(ref)
