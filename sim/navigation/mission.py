@@ -174,7 +174,7 @@ MISSION_DTYPE = np.dtype([
     ("phase", "i8"),  # PHASES index
     ("status", "i8"),  # STATUSES index
     ("end_time_s", "f8"),  # NaN while running
-    ("armed_s", "f8"),  # NaN: not yet, and so the next three
+    ("armed_s", "f8"),  # NaN: not yet
     ("touchdown_s", "f8"),
     ("landed_s", "f8"),
     ("touchdown_speed_m_s", "f8"),
@@ -827,24 +827,21 @@ class Mission:
         return MissionEvent(t, kind, text, "warn" if kind is EventKind.MISSED else "info", name)
 
     def _end_message(self, e) -> str:
-        reason, value, phase = int(e.reason), float(e.value), PHASES[e.phase]
-        if reason == END_NOT_FINITE:
-            return "the simulated state is not finite"
-        if reason == END_TIME_LIMIT:
-            short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
-                     if self.time_limit_s < self.estimated_duration_s else "")
-            return f"time limit of {self.time_limit_s:.1f} s reached in phase {phase}{short}"
-        if reason == END_TILT:
-            return f"attitude lost: tilt above {MAX_TILT_DEG:g} deg"
-        if reason == END_DEVIATION:
-            return f"{value:.1f} m from the setpoint (limit {self.config.max_deviation_m:g} m)"
-        if reason == END_GROUND_CONTACT:
-            return f"ground contact in phase {phase}"
-        if reason == END_HARD_TOUCHDOWN:
-            return f"hard touchdown at {value:.2f} m/s (limit {MAX_TOUCHDOWN_SPEED_M_S:g} m/s)"
-        if STATUSES[e.status] is Status.INCOMPLETE:
-            return f"landed; missed {', '.join(self.missed)}"
-        return f"all {len({v.name for v in self.visits})} targets reached, landed"
+        """The message of an END event (why the mission ended: ``e.reason``, END_*)."""
+        value, phase = float(e.value), PHASES[e.phase]
+        short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
+                 if self.time_limit_s < self.estimated_duration_s else "")
+        landed = (f"landed; missed {', '.join(self.missed)}" if STATUSES[e.status] is Status.INCOMPLETE
+                  else f"all {len({v.name for v in self.visits})} targets reached, landed")
+        return {
+            END_NOT_FINITE: "the simulated state is not finite",
+            END_TIME_LIMIT: f"time limit of {self.time_limit_s:.1f} s reached in phase {phase}{short}",
+            END_TILT: f"attitude lost: tilt above {MAX_TILT_DEG:g} deg",
+            END_DEVIATION: f"{value:.1f} m from the setpoint (limit {self.config.max_deviation_m:g} m)",
+            END_GROUND_CONTACT: f"ground contact in phase {phase}",
+            END_HARD_TOUCHDOWN: f"hard touchdown at {value:.2f} m/s (limit {MAX_TOUCHDOWN_SPEED_M_S:g} m/s)",
+            END_LANDED: landed,
+        }[int(e.reason)]
 
 
 def refusal(mission: Mission) -> str | None:
