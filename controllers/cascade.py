@@ -15,7 +15,10 @@ Structure (each arrow one loop, each loop the PID element of :mod:`controllers.p
   ``max_tilt`` (PX4's altitude-first priority).
 * Collective thrust is the thrust setpoint projected on the *current* body z, so a
   vehicle that has not yet tilted does not climb with the horizontal part of the thrust.
-* Attitude error: the body-axis rotation vector of ``q^-1 q_sp`` (see
+* Tilt before yaw: the heading setpoint follows the mission's at most at
+  ``limits.yaw_rate_auto_max_deg_s`` (PX4's ``MPC_YAWRAUTO_MAX``), and the attitude error
+  turns only ``limits.yaw_weight`` of a yaw error with the tilt (``MC_YAW_WEIGHT``).
+* Attitude error: the body-axis rotation vector of ``q^-1 q_sp``, tilt first (see
   :mod:`controllers.attitude`), valid for large errors; its derivative term uses the gyro.
 * The rate loop's output is an angular acceleration; multiplying by the inertia (plus the
   gyroscopic term) makes the gains independent of the airframe's size.
@@ -65,14 +68,14 @@ import controllers.mixer as mixer_module
 import controllers.pid as pid_module
 import core.pymath as pymath
 import core.rotations as rotations
-from controllers.attitude import attitude_error, quat_from_thrust_yaw
+from controllers.attitude import attitude_error_tilt_first, quat_from_thrust_yaw
 from controllers.errors import ParameterError
 from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe, Mixer, MixerResult, check_wrench, mixer_allocate, mixer_dtype
 from controllers.pid import PID_DTYPE, PIDAxes, pid_reset, pid_step, pid_step_inline
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min, sign
-from core.rotations import cross3, rotation_rows
+from core.rotations import cross3, quat_yaw, rotation_rows
 
 # Lowest vertical acceleration (thrust over mass, vertical part) the setpoint may ask
 # for, as a fraction of g: keeps the thrust vector pointing up, so that the attitude
@@ -115,6 +118,8 @@ CASCADE_PARAMS_DTYPE = np.dtype([
     ("min_vertical_acc_m_s2", "f8"),  # lowest vertical thrust acceleration of the setpoint
     ("pos_xy_limit_m_s", "f8"),  # horizontal speed limit (norm), position.xy.output_limit
     ("vel_xy_limit_m_s2", "f8"),  # horizontal acceleration limit (norm), velocity.xy.output_limit
+    ("yaw_rate_auto_max_rad_s", "f8"),  # slew rate of the heading setpoint (inf: none)
+    ("yaw_weight", "f8"),  # share of the yaw error turned with the tilt, (0, 1]
 ], align=True)
 SCHEDULE_DTYPE = np.dtype([
     ("period_s", "f8"),
@@ -128,6 +133,7 @@ HOLD_DTYPE = np.dtype([  # the loops' outputs, held between their runs
     ("quat_sp_wxyz", "f8", (4,)),  # attitude setpoint world <- body
     ("rate_sp_body_rad_s", "f8", (3,)),  # attitude loop (or the rate mode's)
     ("torque_body_nm", "f8", (3,)),  # rate loop, FLU
+    ("yaw_sp_rad", "f8"), ("has_yaw_sp", "b1"),  # the heading setpoint flown, slewed to the mission's
 ], align=True)
 LIMITS_DTYPE = np.dtype([  # the limits met at the last run of the position loop
     ("speed_sat", "i8", (2,)),  # direction (+1/-1/0) the speed limit cut, per horizontal axis
@@ -354,7 +360,27 @@ def _run_position(r, est, sp, dt):
     h.vel_sp_enu_m_s[0], h.vel_sp_enu_m_s[1], h.vel_sp_enu_m_s[2] = v0, v1, v2
     h.acc_sp_enu_m_s2[0], h.acc_sp_enu_m_s2[1], h.acc_sp_enu_m_s2[2] = a0, a1, a2
     q = h.quat_sp_wxyz
-    q[0], q[1], q[2], q[3] = quat_from_thrust_yaw(a0, a1, a2, sp[SP_YAW])
+    q[0], q[1], q[2], q[3] = quat_from_thrust_yaw(a0, a1, a2, _slew_yaw(r, est, sp[SP_YAW], dt))
+
+
+@_compiled
+def _slew_yaw(r, est, yaw_rad, dt):
+    """The heading setpoint flown (into ``r.hold``), rad: the mission's ``yaw_rad``, reached
+    at no more than the auto yaw rate limit the short way round, from the estimated heading
+    at the first run after a reset (PX4's MPC_YAWRAUTO_MAX)."""
+    h = r.hold
+    if not h.has_yaw_sp:
+        h.yaw_sp_rad = quat_yaw(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3])
+        h.has_yaw_sp = True
+    d = yaw_rad - h.yaw_sp_rad
+    d = math.atan2(math.sin(d), math.cos(d))  # to [-pi, pi]
+    step = r.params.yaw_rate_auto_max_rad_s * dt
+    if abs(d) <= step:  # always so without a limit (inf): the mission's yaw, exactly
+        h.yaw_sp_rad = yaw_rad
+    else:
+        y = h.yaw_sp_rad + (step if d > 0.0 else -step)
+        h.yaw_sp_rad = math.atan2(math.sin(y), math.cos(y))
+    return h.yaw_sp_rad
 
 
 # The attitude and rate loops run at every IMU sample: inlined into cascade_update_thrust
@@ -371,8 +397,8 @@ def _run_attitude(r, est, dt):
             rate_sp[i] = r.rate_mode_sp_body_rad_s[i]
     else:
         q = r.hold.quat_sp_wxyz
-        ex, ey, ez = attitude_error(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3],
-                                    q[0], q[1], q[2], q[3])
+        ex, ey, ez = attitude_error_tilt_first(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2],
+                                               est[EST_QUAT + 3], q[0], q[1], q[2], q[3], r.params.yaw_weight)
         att = r.pid[LOOP_ATTITUDE]
         sat = r.mixer.saturation
         # The loop's "measurement" is the attitude relative to the setpoint, -error; its
@@ -436,6 +462,8 @@ def cascade_reset(ctl):
         h.rate_sp_body_rad_s[i] = 0.0
         h.torque_body_nm[i] = 0.0
     h.acc_sp_enu_m_s2[2] = r.params.gravity_m_s2
+    h.yaw_sp_rad = math.nan
+    h.has_yaw_sp = False
     h.quat_sp_wxyz[0] = 1.0
     for i in range(1, 4):
         h.quat_sp_wxyz[i] = 0.0
@@ -579,6 +607,8 @@ class CascadeController:
         # travel; the per-axis elements are left unclamped.
         p.pos_xy_limit_m_s = g.position.xy.output_limit
         p.vel_xy_limit_m_s2 = g.velocity.xy.output_limit
+        p.yaw_rate_auto_max_rad_s = math.radians(g.limits.yaw_rate_auto_max_deg_s)
+        p.yaw_weight = g.limits.yaw_weight
         pos_xy = replace(g.position.xy, output_limit=math.inf)
         vel_xy = replace(g.velocity.xy, output_limit=math.inf)
         loop_gains = ((pos_xy, pos_xy, g.position.z), (vel_xy, vel_xy, g.velocity.z),

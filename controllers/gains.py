@@ -85,17 +85,31 @@ class RotationGains:
 
 @dataclass(frozen=True)
 class Limits:
-    """Limits of the setpoint generation.
+    """Limits and priorities of the setpoint generation (PX4's names beside ours).
 
     Attributes:
-        max_tilt_deg: largest angle between body z and world up, deg, in (0, 80].
+        max_tilt_deg: largest angle between body z and world up, deg, in (0, 80]
+            (``MPC_TILTMAX_AIR``).
+        yaw_rate_auto_max_deg_s: fastest rate at which the heading setpoint follows the
+            mission's, deg/s, > 0; ``.inf`` follows it at once (``MPC_YAWRAUTO_MAX``, PX4's
+            default 45 deg/s).
+        yaw_weight: share of a yaw error the attitude loop turns together with the tilt, in
+            (0, 1]; 1 is the full attitude error (``MC_YAW_WEIGHT``, PX4's default 0.4;
+            see :mod:`controllers.attitude`).
     """
 
     max_tilt_deg: float = 35.0
+    yaw_rate_auto_max_deg_s: float = 45.0
+    yaw_weight: float = 0.4
 
     def __post_init__(self) -> None:
         if not 0.0 < self.max_tilt_deg <= 80.0:
             raise ParameterError("Limits", "max_tilt_deg", f"must be in (0, 80], got {self.max_tilt_deg}")
+        if not self.yaw_rate_auto_max_deg_s > 0.0:
+            raise ParameterError("Limits", "yaw_rate_auto_max_deg_s",
+                                 f"must be > 0 (.inf: no limit), got {self.yaw_rate_auto_max_deg_s}")
+        if not 0.0 < self.yaw_weight <= 1.0:
+            raise ParameterError("Limits", "yaw_weight", f"must be in (0, 1], got {self.yaw_weight}")
 
     @property
     def max_tilt_rad(self) -> float:
@@ -177,7 +191,10 @@ def _check_layer(cls: type, doc: Any, prefix: str, source: str, origin: dict[str
         if is_dataclass(kind):
             _check_layer(kind, value, dotted, source, origin)
             continue
-        if value is None and key in _OPTIONAL_NUMBER_FIELDS:
+        if kind is str:
+            if not isinstance(value, str):
+                raise GainsError(source, dotted, f"expected a string, got {value!r}")
+        elif value is None and key in _OPTIONAL_NUMBER_FIELDS:
             pass
         elif not _is_number(value):
             allowed = "a number or null" if key in _OPTIONAL_NUMBER_FIELDS else "a number"
@@ -208,7 +225,7 @@ def _build(cls: type, doc: Mapping, prefix: str, origin: dict[str, str], default
             kwargs[f.name] = _build(hints[f.name], doc[f.name], dotted, origin, default_source)
         elif f.name in doc:
             value = doc[f.name]
-            kwargs[f.name] = None if value is None else float(value)
+            kwargs[f.name] = value if hints[f.name] is str or value is None else float(value)
     try:
         return cls(**kwargs)
     except ParameterError as err:

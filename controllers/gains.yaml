@@ -7,8 +7,13 @@
 #   kp [U]/[E], ki [U]/([E] s), kd [U] s/[E], epsilon [E] (integral separation: the
 #   integrator runs only while |e| <= epsilon; null = always), integrator_limit [U]
 #   (clamp of the integral's contribution), output_limit [U], d_cutoff_hz Hz (low-pass
-#   filter on the measurement's derivative; null = none).
-# Missing keys of a block default to 0 (gains), null (epsilon, cutoff), .inf (limits).
+#   filter on the measurement's derivative; null = none), separation (the form of the
+#   integral separation: conditional = the frozen integral stays in the output, as
+#   autopilots integrate conditionally; beta = the paper's u = Kp e + beta Ki int(e) +
+#   Kd de/dt, the integral term leaves the output while |e| > epsilon).
+# Missing keys of a block default to 0 (gains), null (epsilon, cutoff), .inf (limits),
+# conditional (separation): the default keeps the output continuous where the error
+# crosses epsilon (see controllers/pid.py).
 
 rates:
   rate_hz: 250       # the IMU rate of sim/plant/sensors.py (ICM-20602 class, 250 Hz); issue 4: >= 250 Hz
@@ -62,5 +67,12 @@ rate:
   roll_pitch: {kp: 20.0, ki: 20.0, kd: 0.3, epsilon: 2.0, integrator_limit: 20.0, output_limit: 200.0, d_cutoff_hz: 30.0}
   yaw:        {kp: 8.0, ki: 5.0, kd: 0.0, epsilon: 1.0, integrator_limit: 5.0, output_limit: 12.0}
 
+# Tilt before yaw: the heading setpoint follows the mission's at most at 45 deg/s (PX4's
+# MPC_YAWRAUTO_MAX default), and the attitude loop turns 0.4 of a yaw error together with
+# the tilt (PX4's MC_YAW_WEIGHT default), the rest after it: a 180 deg heading reversal
+# at a leg start no longer cartwheels the vehicle. yaw_weight 1 and
+# yaw_rate_auto_max_deg_s .inf give the full-attitude controller of before.
 limits:
   max_tilt_deg: 35   # PX4's MPC_TILTMAX_AIR default is 45 deg; 35 deg leaves thrust for attitude
+  yaw_rate_auto_max_deg_s: 45.0
+  yaw_weight: 0.4

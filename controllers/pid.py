@@ -8,7 +8,16 @@ engineered the way an autopilot needs it:
 
 * **Integral separation**: the integrator accumulates only while ``|e| <= epsilon`` and is
   frozen (kept, not reset) while ``|e| > epsilon``, so that a large transient (a 5 m step)
-  does not wind it up. ``epsilon=None`` integrates always (a plain PID).
+  does not wind it up. ``epsilon=None`` integrates always (a plain PID). Two forms
+  (``separation``): ``"conditional"`` (the default) keeps the frozen integrator's value in
+  the output, conditional integration as autopilots do it; ``"beta"`` is the paper's
+  formula to the letter, the integral term leaves the output while ``|e| > epsilon`` and
+  comes back, with the value it was frozen at, when the error re-enters the band. The
+  default is conditional because the beta form steps the output by the whole integral
+  each time the error crosses epsilon (out as it leaves the band, back in as it
+  re-enters): the integral is the trim the loop has learnt (a wind's drag, a CoM offset),
+  and dropping it at the start of a transient is a kick; conditional integration keeps
+  the output continuous.
 * **Saturation-aware anti-windup** (as PX4's rate controller): no integration in a
   direction in which the element's own output is clamped, or in which the caller reports
   that the actuator downstream is saturated (``saturation=+1``: the output cannot go
@@ -48,6 +57,10 @@ from core.jit import njit_cached
 from core.pymath import py_max, py_min
 
 
+# The forms of the integral separation (see PIDGains.separation).
+SEPARATION_FORMS = ("conditional", "beta")
+
+
 @dataclass(frozen=True)
 class PIDGains:
     """Gains and limits of one PID element; units follow the loop it sits in.
@@ -64,10 +77,14 @@ class PIDGains:
         output_limit: clamp of the output, ``|u| <=`` this, [U].
         d_cutoff_hz: cutoff of the low-pass filter on the measurement's derivative, Hz;
             None leaves it unfiltered.
+        separation: the form of the integral separation, ``"conditional"`` (the frozen
+            integral stays in the output) or ``"beta"`` (the paper's: it leaves the output
+            while ``|e| > epsilon``).
 
     Raises:
         ParameterError: a non-number, a negative or non-finite gain, a non-positive
-            threshold, limit or cutoff (the error names the field).
+            threshold, limit or cutoff, an unknown separation form (the error names the
+            field).
     """
 
     kp: float = 0.0
@@ -77,9 +94,15 @@ class PIDGains:
     integrator_limit: float = math.inf
     output_limit: float = math.inf
     d_cutoff_hz: float | None = None
+    separation: str = "conditional"
 
     def __post_init__(self) -> None:
+        if self.separation not in SEPARATION_FORMS:
+            raise ParameterError("PIDGains", "separation",
+                                 f"expected one of {', '.join(SEPARATION_FORMS)}, got {self.separation!r}")
         for f in fields(self):
+            if f.name == "separation":
+                continue
             value = getattr(self, f.name)
             if value is None and f.name in ("epsilon", "d_cutoff_hz"):
                 continue
@@ -111,6 +134,7 @@ PID_GAINS_DTYPE = np.dtype([
     ("epsilon", "f8"),  # NaN: None (no integral separation)
     ("integrator_limit", "f8"), ("output_limit", "f8"),
     ("d_cutoff_hz", "f8"),  # NaN: None (no derivative filter)
+    ("beta_separation", "b1"),  # separation "beta": the integral leaves the output outside epsilon
 ], align=True)
 PID_STATE_DTYPE = np.dtype([
     ("integral", "f8"),  # the integrator's contribution to the output, [U]
@@ -135,6 +159,7 @@ def write_gains(p: np.record, gains: PIDGains) -> None:
     g.epsilon = math.nan if gains.epsilon is None else gains.epsilon
     g.integrator_limit, g.output_limit = gains.integrator_limit, gains.output_limit
     g.d_cutoff_hz = math.nan if gains.d_cutoff_hz is None else gains.d_cutoff_hz
+    g.beta_separation = gains.separation == "beta"
 
 
 # -- the one implementation ----------------------------------------------------------------
@@ -186,15 +211,16 @@ def pid_step(p, setpoint, measurement, dt, has_rate, measurement_rate, feedforwa
     p_term = g.kp * error
     d_term = -g.kd * derivative
     lim = g.output_limit
-    integral = s.integral
+    eps = g.epsilon
+    separated = not math.isnan(eps) and abs(error) > eps  # epsilon None: never
+    s.separated = separated
+    # The paper's beta form: outside epsilon the integral term is not in the output.
+    leave_out = separated and g.beta_separation
+    integral = 0.0 if leave_out else s.integral
     # The element's own saturation is judged on the output before this step's
     # increment: integrating further into a clamped output only winds it up.
     unclamped = p_term + integral + d_term + feedforward
     own = 1 if unclamped > lim else (-1 if unclamped < -lim else 0)
-
-    eps = g.epsilon
-    separated = not math.isnan(eps) and abs(error) > eps  # epsilon None: never
-    s.separated = separated
     # ki >= 0, so a positive error pushes the output up: blocked when the output, or
     # the actuator downstream, is saturated upwards (and vice versa).
     blocked = (own * error > 0.0) or (saturation * error > 0.0)

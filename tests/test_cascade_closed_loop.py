@@ -14,12 +14,13 @@ from functools import lru_cache
 
 import control as ct
 import numpy as np
+from numpy.typing import NDArray
 import pytest
 
 from controllers.cascade import CascadeController, Setpoint
 from controllers.gains import CascadeGains, load_gains
 from controllers.mixer import Airframe
-from core.rotations import yaw_of_quat
+from core.rotations import quat_to_rotmat, yaw_of_quat
 from planner.geodesy import LocalENU
 from sim.estimation.estimator import NavigationEstimator
 from sim.plant.sensors import SensorConfig, SensorSuite
@@ -256,13 +257,57 @@ def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
 
 
 def test_a_90_degree_yaw_step_settles_within_3_s():
+    """The heading setpoint slews at the auto yaw rate limit (45 deg/s): it alone needs
+    (90 - 1.8) / 45 = 1.96 s to enter the 2 % band, a lower bound of the settling time."""
     f = fly_on_truth(Setpoint(HOVER_M, yaw_rad=math.pi / 2), 5.0)
+    yaw = np.array([yaw_of_quat(q) for q in f.quat_wxyz])
+    m = step_metrics(f.time_s, yaw, 0.0, math.pi / 2)
+    rate = math.radians(load_gains().limits.yaw_rate_auto_max_deg_s)
+    assert 0.98 * math.pi / 2 / rate < m.settling_s < 2.6  # measured: 2.28 s (the requirement: 3 s)
+    assert m.overshoot < 0.002  # measured: 0.075 %
+    # The heading turns at about the limit: measured peak 47.2 deg/s, 4.8 % above the
+    # 45 deg/s ramp (the yaw and rate loops' second-order catch-up); bound 10 %.
+    yaw_rate = np.diff(np.unwrap(yaw)) / np.diff(f.time_s)
+    assert yaw_rate.max() < 1.10 * rate
+    # The position is held meanwhile (a yaw torque moves no rotor's thrust sum): 3.7e-16 m.
+    assert np.abs(f.pos_enu_m - HOVER_M).max() < 1e-6
+
+
+def test_a_90_degree_yaw_step_with_the_full_attitude_error_settles_at_the_yaw_loops_pace():
+    """yaw_weight 1 and no heading slew: the full attitude error, the yaw loop alone."""
+    g = load_gains(overrides={"limits": {"yaw_weight": 1.0, "yaw_rate_auto_max_deg_s": math.inf}})
+    f = fly_on_truth(Setpoint(HOVER_M, yaw_rad=math.pi / 2), 5.0, gains=g)
     yaw = np.array([yaw_of_quat(q) for q in f.quat_wxyz])
     m = step_metrics(f.time_s, yaw, 0.0, math.pi / 2)
     assert m.settling_s < 1.4  # measured: 1.192 s (the requirement: 3 s)
     assert m.overshoot < 0.001  # measured: 0.012 %
-    # The position is held meanwhile: measured 1.3e-11 m (a yaw torque moves no rotor's thrust sum).
-    assert np.abs(f.pos_enu_m - HOVER_M).max() < 1e-6
+    assert np.abs(f.pos_enu_m - HOVER_M).max() < 1e-6  # measured: 1.3e-11 m
+
+
+def _tilt_deg(f: Flight) -> NDArray:
+    """The angle between body z and world up at every sample, deg."""
+    return np.degrees(np.arccos(np.clip([quat_to_rotmat(q)[2, 2] for q in f.quat_wxyz], -1.0, 1.0)))
+
+
+@pytest.mark.parametrize("yaw_deg", [180.0, 170.0, 90.0])
+def test_a_heading_reversal_at_a_leg_start_tilts_no_more_than_the_limit(yaw_deg):
+    """A leg start: 20 m behind, the heading turned by up to 180 deg at once. Tilt before
+    yaw keeps the tilt within 3 deg of the 35 deg limit (measured 37.1 deg for each step:
+    the velocity loop's transient above the setpoint's limit) and the height within 0.5 m
+    (measured 7.7 cm below)."""
+    limit = load_gains().limits.max_tilt_deg
+    f = fly_on_truth(Setpoint(HOVER_M + [-20.0, 0.0, 0.0], yaw_rad=math.radians(yaw_deg)), 10.0)
+    assert _tilt_deg(f).max() < limit + 3.0
+    assert (f.pos_enu_m[:, 2] - HOVER_M[2]).min() > -0.5
+
+
+def test_with_the_full_attitude_error_a_heading_reversal_cartwheels():
+    """What tilt before yaw prevents: the full attitude error with the heading stepped by
+    180 deg tilts the vehicle to 75.6 deg and drops it 1.05 m (measured)."""
+    g = load_gains(overrides={"limits": {"yaw_weight": 1.0, "yaw_rate_auto_max_deg_s": math.inf}})
+    f = fly_on_truth(Setpoint(HOVER_M + [-20.0, 0.0, 0.0], yaw_rad=math.pi), 10.0, gains=g)
+    assert _tilt_deg(f).max() > 60.0
+    assert (f.pos_enu_m[:, 2] - HOVER_M[2]).min() < -0.5
 
 
 # -- wind ----------------------------------------------------------------------------------------

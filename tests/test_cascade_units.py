@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.attitude import attitude_error_body, attitude_from_thrust
+from scipy.spatial.transform import Rotation
+
+from controllers.attitude import attitude_error_body, attitude_error_body_tilt_first, attitude_from_thrust
 from controllers.cascade import CascadeController, Setpoint, mat3_vec
 from controllers.gains import LoopRates, load_gains
 from controllers.mixer import Airframe
@@ -204,6 +206,60 @@ def test_the_attitude_error_rotates_the_body_onto_the_setpoint(q, rotvec):
 def test_a_30_degree_roll_error_is_minus_30_degrees_about_body_x():
     e = attitude_error_body(quat_about([1, 0, 0], math.radians(30)), LEVEL)
     assert np.allclose(e, [-math.radians(30), 0, 0], atol=1e-12)
+
+
+def _scipy(q_wxyz) -> Rotation:
+    return Rotation.from_quat(np.roll(q_wxyz, -1))  # SciPy stores x y z w
+
+
+@settings(max_examples=200, deadline=None)
+@given(unit_quats, unit_quats, st.floats(0.05, 1.0))
+def test_the_tilt_first_error_turns_the_thrust_fully_and_the_yaw_by_its_weight(q, q_sp, weight):
+    """Checked with SciPy's rotations: the body rotation ``e`` (its yaw component scaled
+    back by the weight) brings body z exactly onto the setpoint's, and leaves a rotation
+    about that axis of (1 - weight) times the yaw that the tilt alone leaves."""
+    q = np.asarray(q) / np.linalg.norm(q)
+    q_sp = np.asarray(q_sp) / np.linalg.norm(q_sp)
+    R, R_sp = _scipy(q), _scipy(q_sp)
+    z, z_sp = R.apply([0, 0, 1]), R_sp.apply([0, 0, 1])
+    if z @ z_sp < -0.999:
+        return  # near antiparallel: the full error is used (tested below)
+    e = attitude_error_body_tilt_first(q, q_sp, weight) * [1.0, 1.0, weight]
+    reached = R * Rotation.from_rotvec(e)
+    np.testing.assert_allclose(reached.apply([0, 0, 1]), z_sp, atol=1e-9)
+    # The reduced attitude: the shortest world rotation of body z onto the setpoint's.
+    axis = np.cross(z, z_sp)
+    angle = math.atan2(np.linalg.norm(axis), z @ z_sp)
+    shortest = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle) if angle > 1e-12 else Rotation.identity()
+    left = (shortest * R).inv() * R_sp  # about body z
+    left_after = reached.inv() * R_sp
+    yaw_left = left.as_rotvec()[2]
+    np.testing.assert_allclose(left_after.as_rotvec(), [0, 0, (1.0 - weight) * yaw_left], atol=1e-8)
+
+
+@settings(max_examples=100, deadline=None)
+@given(unit_quats, unit_quats)
+def test_a_yaw_weight_of_one_is_the_full_error(q, q_sp):
+    q = np.asarray(q) / np.linalg.norm(q)
+    q_sp = np.asarray(q_sp) / np.linalg.norm(q_sp)
+    assert attitude_error_body_tilt_first(q, q_sp, 1.0).tolist() == attitude_error_body(q, q_sp).tolist()
+
+
+def test_near_setpoint_the_tilt_first_error_is_the_small_angle_error():
+    """Small errors: roll, pitch and yaw errors as the full error gives them (the yaw
+    component scaled back by the weight), up to terms of second order, |v|^2 (1.25e-4 rad
+    for the combined error, where 1.4e-5 is measured; single axes agree to 1e-12)."""
+    q_sp = quat_about([0.3, -0.2, 1.0], 0.7)
+    for v in ([0.01, 0, 0], [0, -0.01, 0], [0, 0, 0.01], [0.006, -0.005, 0.008]):
+        v = np.array(v)
+        q = quat_multiply(q_sp, quat_about(v, -np.linalg.norm(v)))
+        np.testing.assert_allclose(attitude_error_body_tilt_first(q, q_sp, 0.4), v, atol=v @ v)
+
+
+def test_upside_down_the_tilt_first_error_is_the_full_error_with_its_yaw_scaled():
+    q = quat_about([1, 0, 0], math.pi - 1e-4)  # body z points down
+    e_full = attitude_error_body(q, LEVEL)
+    np.testing.assert_allclose(attitude_error_body_tilt_first(q, LEVEL, 0.5), e_full * [1, 1, 2], atol=0)
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 90.0, -135.0, 180.0])

@@ -97,7 +97,8 @@ def _gains_without_separation():
 
 def _gains_filtered():
     """A derivative term with a low-pass filter on every loop, a vertical acceleration
-    limit wide enough for the 0.2 g floor to act, and slow loops off the 250 Hz grid."""
+    limit wide enough for the 0.2 g floor to act, slow loops off the 250 Hz grid, and the
+    paper's beta form of the separation in the velocity and rate loops."""
     g = load_gains()
     return replace(
         g,
@@ -107,17 +108,26 @@ def _gains_filtered():
             xy=replace(g.position.xy, kd=0.2, d_cutoff_hz=10.0),
             z=replace(g.position.z, kd=0.1, d_cutoff_hz=8.0),
         ),
-        velocity=replace(g.velocity, z=replace(g.velocity.z, kd=0.05, d_cutoff_hz=15.0, output_limit=12.0)),
+        velocity=replace(g.velocity, xy=replace(g.velocity.xy, separation="beta"),
+                         z=replace(g.velocity.z, kd=0.05, d_cutoff_hz=15.0, output_limit=12.0, separation="beta")),
         attitude=replace(
             g.attitude,
             roll_pitch=replace(g.attitude.roll_pitch, kd=0.05, d_cutoff_hz=40.0),
             yaw=replace(g.attitude.yaw, kd=0.02, d_cutoff_hz=20.0),
         ),
-        rate=replace(g.rate, yaw=replace(g.rate.yaw, kd=0.1, d_cutoff_hz=25.0)),
+        rate=replace(g.rate, roll_pitch=replace(g.rate.roll_pitch, separation="beta"),
+                     yaw=replace(g.rate.yaw, kd=0.1, d_cutoff_hz=25.0, separation="beta")),
     )
 
 
-GAIN_SETS = {"default": _default_gains, "no_separation": _gains_without_separation, "filtered": _gains_filtered}
+def _gains_full_attitude():
+    """Yaw flown with the tilt and the heading setpoint unslewed: the full attitude error."""
+    g = load_gains()
+    return replace(g, limits=replace(g.limits, yaw_weight=1.0, yaw_rate_auto_max_deg_s=math.inf))
+
+
+GAIN_SETS = {"default": _default_gains, "no_separation": _gains_without_separation, "filtered": _gains_filtered,
+             "full_attitude": _gains_full_attitude}
 
 
 def _hexarotor():
@@ -224,7 +234,8 @@ def random_flight(seed: int, n_calls: int):
 # the interpreted cascade costs ~4 ms a call.
 FLIGHTS = {
     "filtered": ("filtered", "model", 12, 800),
-    "default": ("default", "model", 2, 1000),
+    "default": ("default", "model", 12, 1000),
+    "full_attitude": ("full_attitude", "model", 2, 1000),
     "hexa": ("default", "hexa", 12, 600),
 }
 
@@ -284,9 +295,11 @@ def _observe(controller: CascadeController, calls) -> dict:
     stats = {"sat_pos": np.zeros(4, int), "sat_neg": np.zeros(4, int), "yaw_partly": 0, "yaw_none": 0,
              "attitude_scaled": 0, "zero_thrust_cmd": 0, "speed_sat": 0, "tilt_limited": 0, "acc_z_sat": 0,
              "min_vertical": 0, "rate_not_run": 0, "at_integrator_limit": 0,
-             "integrating": np.zeros(4, int), "separated": np.zeros(4, int)}
+             "integrating": np.zeros(4, int), "separated": np.zeros(4, int), "yaw_slewing": 0}
     for t, state, setpoint in calls:
         controller.update_thrust(state, setpoint, t)
+        if r.schedule.ran[0, cascade.SCHED_POSITION]:  # the heading is set where the position loop runs
+            stats["yaw_slewing"] += r.hold.yaw_sp_rad[0] != setpoint.yaw_rad
         m = r.mixer[0]
         stats["sat_pos"] += m.saturation == 1
         stats["sat_neg"] += m.saturation == -1
@@ -326,6 +339,10 @@ def test_the_cascade_sequences_reach_every_branch(name):
     assert stats["at_integrator_limit"] > 0, "an integrator reached its clamp"
     if gain_set == "filtered":
         assert stats["min_vertical"] > 0, "the 0.2 g floor of the vertical acceleration"
+    if gain_set == "full_attitude":
+        assert stats["yaw_slewing"] == 0, "without a yaw rate limit the mission's heading is flown at once"
+    else:
+        assert stats["yaw_slewing"] > 0, "the heading setpoint slewed towards the mission's"
 
 
 def test_without_separation_no_element_separates(airframe):

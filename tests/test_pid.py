@@ -30,6 +30,24 @@ def test_the_integrator_holds_while_the_error_exceeds_epsilon_and_moves_within_i
     assert pid.state.integral == held
 
 
+@pytest.mark.parametrize("form", ["conditional", "beta"])
+def test_the_beta_form_drops_the_integral_term_outside_epsilon(form):
+    """u = Kp e + beta Ki int(e) (Zhou et al., section 7): beta = 0 outside epsilon in the
+    beta form, 1 always in the conditional form (the frozen integral stays in)."""
+    kp, ki, eps = 1.0, 2.0, 0.5
+    pid = PID(PIDGains(kp=kp, ki=ki, epsilon=eps, separation=form))
+    for _ in range(100):
+        pid.update(0.4, 0.0, DT)  # inside: I = 100 ki e dt = 0.8
+    integral = 100 * ki * 0.4 * DT
+    assert pid.state.integral == pytest.approx(integral, rel=1e-12)
+    u_out = pid.update(1.0, 0.0, DT)  # the error leaves the band
+    beta = 0.0 if form == "beta" else 1.0
+    assert u_out == pytest.approx(kp * 1.0 + beta * integral, rel=1e-12)
+    assert pid.state.integral == pytest.approx(integral, rel=1e-12)  # frozen either way, not reset
+    u_in = pid.update(0.4, 0.0, DT)  # back inside: the integral term returns, one step more
+    assert u_in == pytest.approx(kp * 0.4 + integral + ki * 0.4 * DT, rel=1e-12)
+
+
 def test_the_threshold_itself_integrates_and_none_integrates_always():
     at_threshold = PID(PIDGains(ki=1.0, epsilon=0.5))
     at_threshold.update(0.5, 0.0, DT)
@@ -190,6 +208,7 @@ def test_dt_must_be_positive_and_finite(dt):
         ({"d_cutoff_hz": 0.0}, "d_cutoff_hz"),
         ({"kp": "1.0"}, "kp"),
         ({"kp": True}, "kp"),
+        ({"separation": "paper"}, "separation"),
     ],
 )
 def test_invalid_gains_name_their_field(kwargs, field):
