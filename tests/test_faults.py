@@ -81,8 +81,8 @@ def test_a_gps_jump_offsets_the_fixes_in_its_window_only():
     suite = SensorSuite(SensorConfig.ideal(), LocalENU(114.3194, 34.8249, 0.0), np.random.default_rng(0),
                         PHYSICS_DT_S, faults)
     for t, expected in ((0.6, (0, 0, 0)), (1.0, (8, -6, 1)), (1.8, (8, -6, 1)), (2.0, (0, 0, 0))):
-        _, err = suite.gps.measure(_measurands(t))
-        np.testing.assert_allclose(err, expected, atol=1e-9)
+        assert suite.gps.take(_measurands(t)) is not None
+        np.testing.assert_allclose(suite.gps.last_error_enu_m, expected, atol=1e-9)
 
 
 def test_the_gps_jump_shows_in_the_navigation_error(tmp_path):

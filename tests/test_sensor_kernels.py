@@ -125,10 +125,8 @@ def test_magnetometer_and_barometer_compiled_equal_uncompiled(rate_hz):
 
 
 def test_schedule_and_gps_queue_compiled_equal_uncompiled():
-    """The schedule (taken, due, next due) and the queue (due, next, any sensor due) on a
-    receiver whose fixes are queued with random latencies, some zero."""
-    imu, mag, baro = (Imu(ImuConfig(), np.random.default_rng(0)).rec, Magnetometer(MagConfig(), None).rec,
-                      Barometer(BaroConfig(), None).rec)
+    """The schedule (taken, due, next due) and the queue (due, next) on a receiver whose
+    fixes are queued with random latencies, some zero."""
 
     def make():
         gps = Gps(GpsConfig(rate_hz=7.0), ENU, np.random.default_rng(1)).rec
@@ -141,10 +139,8 @@ def test_schedule_and_gps_queue_compiled_equal_uncompiled():
             r = rec[0]
             r.fixes[r.tail % sensors.GPS_QUEUE_CAPACITY].arrival_s = t + float(rng.choice([0.0, rng.uniform(0.0, 0.4)]))
             r.tail += 1
-        pending = sensors.gps_pending_due(rec, t)
-        anything = sensors.any_due(imu, mag, rec, baro, t)
-        return due, next_due, dt, pending, anything, sensors.gps_next(rec, t)
+        return due, next_due, dt, sensors.gps_pending_due(rec, t), sensors.gps_next(rec, t)
 
     rec, out = _run_twice(make, step, 3000, seed=6)
     assert sum(o[2] >= 0.0 for o in out) == pytest.approx(6.0 * 7.0, abs=1)
-    assert sum(o[5] >= 0 for o in out) >= 6.0 * 7.0 - 3  # all but the last few delivered
+    assert sum(o[4] >= 0 for o in out) >= 6.0 * 7.0 - 3  # all but the last few delivered

@@ -23,6 +23,7 @@ from sim.plant.sensors import (
     SensorConfig,
     SensorSuite,
     gps_next,
+    gps_pending_due,
 )
 from sim.plant.state import Measurands
 from sim.plant.vehicle import Vehicle
@@ -61,7 +62,7 @@ def _assert_std(samples, expected, what):
 
 def _imu_stats():
     rate = 250.0
-    c = ImuConfig.ideal(rate)
+    c = ImuConfig.ideal(rate_hz=rate)
     # The ICM-20602 densities only (no bias).
     white = replace(c, gyro_noise_density_mdps_rthz=4.0, accel_noise_density_ug_rthz=100.0)
     s = _run(Imu(white, np.random.default_rng(1)), rate)
@@ -83,8 +84,8 @@ def _imu_stats():
     on = replace(c, gyro_turn_on_bias_dps=1.0, accel_turn_on_bias_mg=5.0)
     rng = np.random.default_rng(3)
     biases = [Imu(on, rng) for _ in range(N // 3 + 1)]
-    b_acc = np.concatenate([b.accel_bias_m_s2 for b in biases])[:N]
-    b_gyr = np.concatenate([b.gyro_bias_rad_s for b in biases])[:N]
+    b_acc = np.concatenate([b.rec[0].accel_bias_m_s2 for b in biases])[:N]
+    b_gyr = np.concatenate([b.rec[0].gyro_bias_rad_s for b in biases])[:N]
     _assert_std(b_acc, 5e-3 * 9.80665, "accelerometer turn-on bias")
     _assert_std(b_gyr, math.radians(1.0), "gyro turn-on bias")
 
@@ -107,6 +108,7 @@ def _gps_stats():
     rate, tau = 5.0, 1.0  # a short correlation time: 1e5 fixes span 20,000 tau
     c = GpsConfig(
         rate_hz=rate,
+        latency_s=0.0,  # each fix delivered when taken
         pos_gm_std_h_m=2.0,
         pos_gm_std_v_m=3.2,
         pos_gm_tau_s=tau,
@@ -116,7 +118,7 @@ def _gps_stats():
         vel_std_v_m_s=0.08,
     )
     gps = Gps(c, ENU, np.random.default_rng(7))
-    fixes = [gps.measure(_m(k / rate))[0] for k in range(N)]
+    fixes = _run(gps, rate)
     # End to end: the fix's longitude, latitude, height back to ENU, minus the truth.
     err = ENU.to_enu([f.lon_deg for f in fixes], [f.lat_deg for f in fixes], [f.h_m for f in fixes]) - TRUE_POS
     gm = np.array([2.0, 2.0, 3.2])
@@ -167,7 +169,7 @@ def test_noise_free_gps_fix_converted_back_to_enu_equals_the_truth_within_1_mm()
     gps = Gps(GpsConfig.ideal(), ENU, np.random.default_rng(0))
     for k, p in enumerate([(0.0, 0.0, 0.2), (5_000.0, -3_000.0, 120.0), (-20_000.0, 15_000.0, 1_500.0)]):
         m = Measurands(k / 5.0, TRUE_F, TRUE_W, TRUE_B, np.array(p), TRUE_VEL, p[2])
-        f, _ = gps.measure(m)
+        f = gps.take(m)
         assert np.linalg.norm(ENU.to_enu(f.lon_deg, f.lat_deg, f.h_m) - np.array(p)) < 1e-3
 
 
@@ -201,7 +203,7 @@ def test_imu_samples_follow_the_error_model_on_the_generators_stream():
                                    rtol=0, atol=1e-13)
         np.testing.assert_allclose(s.gyro_body_rad_s, TRUE_W + gyro_bias + c.gyro_noise_std_rad_s * w[3:6],
                                    rtol=0, atol=1e-14)
-    np.testing.assert_allclose(imu.accel_bias_m_s2, accel_bias, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(imu.rec[0].accel_bias_m_s2, accel_bias, rtol=0, atol=1e-13)
     assert imu.rec[0].next_bias_step == imu.rec[0].n_bias_steps == 3  # every step applied
     with pytest.raises(ValueError, match="at most"):
         Imu(c, np.random.default_rng(0), [ImuBiasStep(1.0)] * (MAX_IMU_BIAS_STEPS + 1))
@@ -222,7 +224,7 @@ def test_gps_fixes_arrive_after_the_latency_in_order_and_none_in_the_outage():
         assert gps.rec[0].tail - gps.rec[0].head <= 3  # in flight
         if k % 2:  # every other step the compiled loop delivers (gps_next), Python hands on after
             if gps_next(gps.rec, t) >= 0:
-                assert gps.pending_due(t) is False
+                assert not gps_pending_due(gps.rec, t)
         while (fix := gps.deliver(t)) is not None:
             delivered.append((t, fix))
     valid = [round(f.time_s, 9) for _, f in delivered]

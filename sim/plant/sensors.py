@@ -37,7 +37,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,25 +76,35 @@ _GPS_WHITE_FRACTION = 1.0 / 3.0
 _GPS_GM_FRACTION = math.sqrt(1.0 - _GPS_WHITE_FRACTION**2)
 
 
-def _check_nonnegative(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number >= 0, got {value!r}")
-
-
-def _check_positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}")
-
-
 # -- configuration -------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class ImuConfig:
+class _Config:
+    """A sensor's configuration. Every field typed ``float`` must be a finite number >= 0,
+    and > 0 where named in ``_POSITIVE``; the ideal sensor has all of them zero but the
+    timing (``_TIMING``: rate, latency, correlation time), which is not noise."""
+
+    _POSITIVE = _TIMING = ("rate_hz",)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.type != "float":  # the GPS outage's optional times: GpsConfig checks them
+                continue
+            value, positive = getattr(self, f.name), f.name in self._POSITIVE
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and (value > 0.0 if positive else value >= 0.0)):
+                bound = ">" if positive else ">="
+                raise ValueError(f"{type(self).__name__}.{f.name} must be a finite number {bound} 0, got {value!r}")
+
+    @classmethod
+    def ideal(cls, **timing: float) -> Self:
+        """No noise, bias or drift; the timing as given, else the defaults."""
+        return cls(**{f.name: 0.0 for f in fields(cls) if f.type == "float" and f.name not in cls._TIMING}, **timing)
+
+
+@dataclass(frozen=True)
+class ImuConfig(_Config):
     """Accelerometer and gyro of an ICM-20602 class MEMS IMU.
 
     Datasheet figures: TDK InvenSense ICM-20602 data sheet DS-000176 rev 1.0, tables 1
@@ -126,32 +137,15 @@ class ImuConfig:
     accel_bias_random_walk_m_s2_rts: float = 2e-3
 
     def __post_init__(self) -> None:
-        _check_positive(self, "rate_hz")
+        super().__post_init__()
         if self.rate_hz < MIN_IMU_RATE_HZ:
-            raise ValueError(
-                f"ImuConfig.rate_hz must be at least {MIN_IMU_RATE_HZ:g} Hz (the rate loop runs at "
-                f"the IMU rate), got {self.rate_hz!r}"
-            )
-        _check_nonnegative(
-            self,
-            "gyro_noise_density_mdps_rthz", "gyro_turn_on_bias_dps", "gyro_bias_random_walk_rad_s_rts",
-            "accel_noise_density_ug_rthz", "accel_turn_on_bias_mg", "accel_bias_random_walk_m_s2_rts",
-        )
-
-    @property
-    def gyro_noise_density_rad_s_rthz(self) -> float:
-        """Gyro white-noise density, (rad/s)/sqrt(Hz)."""
-        return self.gyro_noise_density_mdps_rthz * 1e-3 * DEG_TO_RAD
+            raise ValueError(f"ImuConfig.rate_hz must be at least {MIN_IMU_RATE_HZ:g} Hz (the rate loop runs at "
+                             f"the IMU rate), got {self.rate_hz!r}")
 
     @property
     def gyro_turn_on_bias_rad_s(self) -> float:
         """Gyro turn-on bias, 1 sigma, rad/s."""
         return self.gyro_turn_on_bias_dps * DEG_TO_RAD
-
-    @property
-    def accel_noise_density_m_s2_rthz(self) -> float:
-        """Accelerometer white-noise density, (m/s^2)/sqrt(Hz)."""
-        return self.accel_noise_density_ug_rthz * 1e-6 * STANDARD_GRAVITY_M_S2
 
     @property
     def accel_turn_on_bias_m_s2(self) -> float:
@@ -161,21 +155,16 @@ class ImuConfig:
     @property
     def gyro_noise_std_rad_s(self) -> float:
         """Per-sample gyro white-noise standard deviation, density * sqrt(rate), rad/s."""
-        return self.gyro_noise_density_rad_s_rthz * math.sqrt(self.rate_hz)
+        return self.gyro_noise_density_mdps_rthz * 1e-3 * DEG_TO_RAD * math.sqrt(self.rate_hz)
 
     @property
     def accel_noise_std_m_s2(self) -> float:
-        """Per-sample accelerometer white-noise standard deviation, m/s^2."""
-        return self.accel_noise_density_m_s2_rthz * math.sqrt(self.rate_hz)
-
-    @classmethod
-    def ideal(cls, rate_hz: float = 250.0) -> ImuConfig:
-        """No noise and no bias, at the given rate."""
-        return cls(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        """Per-sample accelerometer white-noise standard deviation, density * sqrt(rate), m/s^2."""
+        return self.accel_noise_density_ug_rthz * 1e-6 * STANDARD_GRAVITY_M_S2 * math.sqrt(self.rate_hz)
 
 
 @dataclass(frozen=True)
-class MagConfig:
+class MagConfig(_Config):
     """Three-axis magnetometer of the HMC5883L class (on the GPS mast of such airframes).
 
     Attributes:
@@ -187,23 +176,14 @@ class MagConfig:
     rate_hz: float = 50.0
     noise_mgauss: float = 2.0
 
-    def __post_init__(self) -> None:
-        _check_positive(self, "rate_hz")
-        _check_nonnegative(self, "noise_mgauss")
-
     @property
     def noise_std_tesla(self) -> float:
         """White-noise standard deviation, T."""
         return self.noise_mgauss * 1e-3 * GAUSS_TO_TESLA
 
-    @classmethod
-    def ideal(cls, rate_hz: float = 50.0) -> MagConfig:
-        """No noise."""
-        return cls(rate_hz, 0.0)
-
 
 @dataclass(frozen=True)
-class GpsConfig:
+class GpsConfig(_Config):
     """A u-blox M8 class GNSS receiver.
 
     The default horizontal error, 2.12 m per axis (2.5 m CEP, NEO-M8N data sheet), is
@@ -238,12 +218,11 @@ class GpsConfig:
     outage_start_s: float | None = None
     outage_end_s: float | None = None
 
+    _POSITIVE = ("rate_hz", "pos_gm_tau_s")
+    _TIMING = ("rate_hz", "latency_s", "pos_gm_tau_s")
+
     def __post_init__(self) -> None:
-        _check_positive(self, "rate_hz", "pos_gm_tau_s")
-        _check_nonnegative(
-            self, "latency_s", "pos_gm_std_h_m", "pos_gm_std_v_m", "pos_white_std_h_m",
-            "pos_white_std_v_m", "vel_std_h_m_s", "vel_std_v_m_s",
-        )
+        super().__post_init__()
         if (self.outage_start_s is None) != (self.outage_end_s is None):
             raise ValueError("GpsConfig: give both outage_start_s and outage_end_s, or neither")
         if self.outage_start_s is not None and not self.outage_end_s >= self.outage_start_s:
@@ -266,14 +245,9 @@ class GpsConfig:
         """Whether a fix valid at ``time_s`` falls in the configured outage."""
         return self.outage_start_s is not None and self.outage_start_s <= time_s < self.outage_end_s
 
-    @classmethod
-    def ideal(cls, rate_hz: float = 5.0, latency_s: float = 0.11) -> GpsConfig:
-        """No position or velocity error; rate and latency kept (they are not noise)."""
-        return cls(rate_hz, latency_s, 0.0, 0.0, 60.0, 0.0, 0.0, 0.0, 0.0)
-
 
 @dataclass(frozen=True)
-class BaroConfig:
+class BaroConfig(_Config):
     """A barometric altimeter of the MS5611 class.
 
     Attributes:
@@ -288,19 +262,10 @@ class BaroConfig:
     noise_rms_mbar: float = 0.012
     drift_rw_m_rts: float = 0.02
 
-    def __post_init__(self) -> None:
-        _check_positive(self, "rate_hz")
-        _check_nonnegative(self, "noise_rms_mbar", "drift_rw_m_rts")
-
     @property
     def noise_std_m(self) -> float:
         """Altitude white-noise standard deviation, m (dh = dp / (rho0 g0))."""
         return self.noise_rms_mbar * MBAR_TO_PA / (ISA_RHO0_KG_M3 * STANDARD_GRAVITY_M_S2)
-
-    @classmethod
-    def ideal(cls, rate_hz: float = 50.0) -> BaroConfig:
-        """No noise and no drift."""
-        return cls(rate_hz, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -327,13 +292,8 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class ImuSample:
-    """One IMU output: specific force (+g up at rest) and angular rate, body axes.
-
-    Attributes:
-        time_s: sample time, s.
-        accel_body_m_s2: measured specific force, m/s^2, (3,).
-        gyro_body_rad_s: measured angular rate, rad/s, (3,).
-    """
+    """One IMU output at ``time_s`` (s), body axes: the specific force (+g up at rest), m/s^2,
+    (3,), and the angular rate, rad/s, (3,)."""
 
     time_s: float
     accel_body_m_s2: NDArray
@@ -350,18 +310,11 @@ class MagSample:
 
 @dataclass(frozen=True)
 class GpsFix:
-    """One GPS fix of the antenna, as a receiver reports it.
+    """One GPS fix of the antenna, as a receiver reports it: CGCS2000 longitude and latitude
+    (degrees), ellipsoidal height (m), velocity in ENU (m/s, (3,))."""
 
-    Attributes:
-        time_s: time of validity (the receiver's timestamp), s.
-        arrival_s: time it is delivered to the autopilot, s (time_s + latency).
-        lon_deg, lat_deg: CGCS2000 longitude and latitude, degrees.
-        h_m: ellipsoidal height, m.
-        vel_enu_m_s: velocity in ENU, m/s, (3,).
-    """
-
-    time_s: float
-    arrival_s: float
+    time_s: float  # time of validity (the receiver's timestamp), s
+    arrival_s: float  # time it is delivered to the autopilot, s (time_s + latency)
     lon_deg: float
     lat_deg: float
     h_m: float
@@ -560,12 +513,9 @@ def imu_sample(imu, time_s, specific_force, omega, accel_out, gyro_out):
         sq = math.sqrt(dt)
         kg = r.gyro_bias_rw_rad_s_rts * sq
         ka = r.accel_bias_rw_m_s2_rts * sq
-        gb[0] += kg * w[6]
-        gb[1] += kg * w[7]
-        gb[2] += kg * w[8]
-        ab[0] += ka * w[9]
-        ab[1] += ka * w[10]
-        ab[2] += ka * w[11]
+        for j in range(3):
+            gb[j] += kg * w[6 + j]
+            ab[j] += ka * w[9 + j]
     # The bias steps due now, summed, then added to the biases.
     i = r.next_bias_step
     if i < r.n_bias_steps and r.bias_steps[i].start_s <= time_s:
@@ -582,12 +532,9 @@ def imu_sample(imu, time_s, specific_force, omega, accel_out, gyro_out):
             ab[j] += da[j]
             gb[j] += dg[j]
     sa, sg = r.accel_noise_std_m_s2, r.gyro_noise_std_rad_s
-    accel_out[0] = (specific_force[0] + ab[0]) + sa * w[0]
-    accel_out[1] = (specific_force[1] + ab[1]) + sa * w[1]
-    accel_out[2] = (specific_force[2] + ab[2]) + sa * w[2]
-    gyro_out[0] = (omega[0] + gb[0]) + sg * w[3]
-    gyro_out[1] = (omega[1] + gb[1]) + sg * w[4]
-    gyro_out[2] = (omega[2] + gb[2]) + sg * w[5]
+    for j in range(3):
+        accel_out[j] = (specific_force[j] + ab[j]) + sa * w[j]
+        gyro_out[j] = (omega[j] + gb[j]) + sg * w[3 + j]
     return True
 
 
@@ -664,51 +611,19 @@ def gps_hand_on(gps, time_s):
     return (r.handed_on - 1) % GPS_QUEUE_CAPACITY
 
 
-@njit_cached()
-def any_due(imu, mag, gps, baro, time_s):
-    """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``."""
-    return (schedule_is_due(imu, time_s) or schedule_is_due(mag, time_s) or schedule_is_due(gps, time_s)
-            or schedule_is_due(baro, time_s) or gps_pending_due(gps, time_s))
-
-
 # -- the classes: the readable API over the records ----------------------------------
-
-
-class GaussMarkov:
-    """First-order Gauss-Markov process, exactly discretised, stationary from the start.
-
-    ``x_{k+1} = phi x_k + sigma sqrt(1 - phi^2) w_k``, ``phi = exp(-dt / tau)``.
-
-    Args:
-        std: stationary standard deviation per component, shape (n,).
-        tau_s: correlation time, s.
-        rng: generator for the draws.
-    """
-
-    def __init__(self, std: NDArray, tau_s: float, rng: np.random.Generator) -> None:
-        self.std = np.asarray(std, dtype=float)
-        self.tau_s = float(tau_s)
-        self._rng = rng
-        self.value = self.std * rng.standard_normal(self.std.shape)
-
-    def step(self, dt_s: float) -> NDArray:
-        """Advance by ``dt_s`` seconds and return the new value."""
-        phi = math.exp(-dt_s / self.tau_s)
-        self.value = phi * self.value + self.std * math.sqrt(1.0 - phi * phi) * self._rng.standard_normal(
-            self.std.shape
-        )
-        return self.value
 
 
 class _Scheduled:
     """A sensor's record (:attr:`rec`, a 1-element array of ``dtype`` as np.record), sampled
-    at ``rate_hz`` on the physics clock from the first call."""
+    at ``config.rate_hz`` on the physics clock from the first call."""
 
-    def __init__(self, dtype: np.dtype, rate_hz: float, rng: np.random.Generator) -> None:
+    def __init__(self, dtype: np.dtype, config: _Config, rng: np.random.Generator) -> None:
+        self.config = config
         self.rec = np.zeros(1, np.dtype((np.record, dtype)))
         self.rng = rng
         s = self.rec[0].schedule
-        s.period_s = 1.0 / rate_hz
+        s.period_s = 1.0 / config.rate_hz
         s.t0_s = s.last_s = math.nan
 
     def is_due(self, time_s: float) -> bool:
@@ -722,10 +637,14 @@ class _Scheduled:
 
 
 class _Noisy(_Scheduled):
-    """A sensor whose record holds a block of normal draws (``noise``, ``noise_next``)."""
+    """A sensor whose record holds a block of normal draws (``noise``, ``noise_next``) and
+    the parameters ``params`` (record fields, set in their order)."""
 
-    def __init__(self, dtype: np.dtype, rate_hz: float, rng: np.random.Generator) -> None:
-        super().__init__(dtype, rate_hz, rng)
+    def __init__(self, dtype: np.dtype, config: _Config, rng: np.random.Generator, **params: float | NDArray) -> None:
+        super().__init__(dtype, config, rng)
+        r = self.rec[0]
+        for name, value in params.items():
+            setattr(r, name, value)
         # Views of the two fields (called at every sample in a Python loop: a record's
         # attributes cost ~1 us each).
         self._noise, self._noise_next = self.rec["noise"][0], self.rec["noise_next"]
@@ -739,39 +658,26 @@ class _Noisy(_Scheduled):
 
 
 class Imu(_Noisy):
-    """Accelerometer and gyro with white noise, turn-on bias and bias random walk.
+    """Accelerometer and gyro with white noise, turn-on bias and bias random walk; the true
+    biases now are the record's ``gyro_bias_rad_s`` and ``accel_bias_m_s2``.
 
     Args:
         config: the error model and rate.
-        rng: generator for the draws (the turn-on biases are drawn here).
+        rng: generator for the draws (the turn-on biases are drawn here, gyro first).
         bias_steps: injected bias steps (:mod:`sim.plant.faults`), at most ``MAX_IMU_BIAS_STEPS``.
     """
 
     def __init__(self, config: ImuConfig, rng: np.random.Generator, bias_steps: Sequence[ImuBiasStep] = ()) -> None:
-        super().__init__(IMU_DTYPE, config.rate_hz, rng)
-        self.config = c = config
         if len(bias_steps) > MAX_IMU_BIAS_STEPS:
             raise ValueError(f"at most {MAX_IMU_BIAS_STEPS} IMU bias steps, got {len(bias_steps)}")
-        r = self.rec[0]
-        r.gyro_bias_rad_s = c.gyro_turn_on_bias_rad_s * rng.standard_normal(3)
-        r.accel_bias_m_s2 = c.accel_turn_on_bias_m_s2 * rng.standard_normal(3)
-        r.gyro_noise_std_rad_s = c.gyro_noise_std_rad_s
-        r.accel_noise_std_m_s2 = c.accel_noise_std_m_s2
-        r.gyro_bias_rw_rad_s_rts = c.gyro_bias_random_walk_rad_s_rts
-        r.accel_bias_rw_m_s2_rts = c.accel_bias_random_walk_m_s2_rts
+        c = config
+        super().__init__(IMU_DTYPE, c, rng, gyro_bias_rad_s=c.gyro_turn_on_bias_rad_s * rng.standard_normal(3),
+                         accel_bias_m_s2=c.accel_turn_on_bias_m_s2 * rng.standard_normal(3),
+                         gyro_noise_std_rad_s=c.gyro_noise_std_rad_s, accel_noise_std_m_s2=c.accel_noise_std_m_s2,
+                         gyro_bias_rw_rad_s_rts=c.gyro_bias_random_walk_rad_s_rts,
+                         accel_bias_rw_m_s2_rts=c.accel_bias_random_walk_m_s2_rts, n_bias_steps=len(bias_steps))
         for i, step in enumerate(sorted(bias_steps, key=lambda s: s.start_s)):
-            r.bias_steps[i] = (step.start_s, step.accel_m_s2, step.gyro_rad_s)
-        r.n_bias_steps = len(bias_steps)
-
-    @property
-    def gyro_bias_rad_s(self) -> NDArray:
-        """The true gyro bias now, rad/s, (3,)."""
-        return self.rec[0].gyro_bias_rad_s.copy()
-
-    @property
-    def accel_bias_m_s2(self) -> NDArray:
-        """The true accelerometer bias now, m/s^2, (3,)."""
-        return self.rec[0].accel_bias_m_s2.copy()
+            self.rec[0].bias_steps[i] = (step.start_s, step.accel_m_s2, step.gyro_rad_s)
 
     def sample(self, m: Measurands) -> ImuSample | None:
         """An IMU sample if one is due at ``m.time_s``, else None."""
@@ -786,9 +692,7 @@ class Magnetometer(_Noisy):
     """Three-axis magnetometer with white noise."""
 
     def __init__(self, config: MagConfig, rng: np.random.Generator) -> None:
-        super().__init__(MAG_DTYPE, config.rate_hz, rng)
-        self.config = config
-        self.rec[0].noise_std_tesla = config.noise_std_tesla
+        super().__init__(MAG_DTYPE, config, rng, noise_std_tesla=config.noise_std_tesla)
 
     def sample(self, m: Measurands) -> MagSample | None:
         """A magnetometer sample if one is due, else None."""
@@ -798,21 +702,12 @@ class Magnetometer(_Noisy):
 
 
 class Barometer(_Noisy):
-    """Barometric altimeter: height above home + random-walk drift + white noise."""
+    """Barometric altimeter: height above home + random-walk drift (the record's
+    ``drift_m``, zero at power-on: an autopilot references the barometer to its boot
+    altitude) + white noise."""
 
     def __init__(self, config: BaroConfig, rng: np.random.Generator) -> None:
-        super().__init__(BARO_DTYPE, config.rate_hz, rng)
-        self.config = config
-        r = self.rec[0]
-        r.drift_rw_m_rts = config.drift_rw_m_rts
-        r.noise_std_m = config.noise_std_m
-        # Zero at power-on: an autopilot references the barometer to its boot altitude.
-        r.drift_m = 0.0
-
-    @property
-    def drift_m(self) -> float:
-        """The drift now, m."""
-        return float(self.rec[0].drift_m)
+        super().__init__(BARO_DTYPE, config, rng, drift_rw_m_rts=config.drift_rw_m_rts, noise_std_m=config.noise_std_m)
 
     def sample(self, m: Measurands) -> BaroSample | None:
         """A barometer sample if one is due, else None."""
@@ -824,9 +719,9 @@ class Barometer(_Noisy):
 class Gps(_Scheduled):
     """GNSS receiver: Gauss-Markov + white position error, velocity noise, latency, outage.
 
-    The fixes taken wait in the record's queue (``GPS_DTYPE``) for their delivery: by
-    :meth:`deliver` here, or by :func:`gps_next` in the compiled loop on the same record
-    (then :meth:`deliver` returns them afterwards, for the recording).
+    The fixes taken (:meth:`take`) wait in the record's queue (``GPS_DTYPE``) for their
+    delivery: by :meth:`deliver` here, or by :func:`gps_next` in the compiled loop on the
+    same record (then :meth:`deliver` returns them afterwards, for the recording).
 
     Args:
         config: error model and timing.
@@ -838,82 +733,61 @@ class Gps(_Scheduled):
 
     def __init__(self, config: GpsConfig, enu: LocalENU, rng: np.random.Generator,
                  jumps: Sequence[GpsJump] = ()) -> None:
-        super().__init__(GPS_DTYPE, config.rate_hz, rng)
-        self.config = c = config
+        super().__init__(GPS_DTYPE, config, rng)
+        c = config
         self.enu = enu
-        gm_std = np.array([c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m])
-        self._gm = GaussMarkov(gm_std, c.pos_gm_tau_s, rng)
+        self.jumps = tuple(jumps)
+        self._gm_std = np.array([c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m])
         self._white_std = np.array([c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m])
         self._vel_std = np.array([c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s])
+        self._gm = self._gm_std * rng.standard_normal(3)  # stationary from the start
+        # The position error of the last fix taken (in the outage too), ENU, m.
         self.last_error_enu_m = np.zeros(3)
-        self.jumps = tuple(jumps)
         # The queue's columns, as plain arrays (a record's attributes cost ~1 us each).
         fixes = self.rec["fixes"][0]
         self._queue = {name: fixes[name] for name in FIX_DTYPE.names}
         self._tail = self.rec["tail"]
 
-    def measure(self, m: Measurands) -> tuple[GpsFix, NDArray] | None:
-        """Take a fix now if one is due (before latency and outage), with its ENU error.
-
-        Returns:
-            ``(fix, pos_error_enu_m)`` or None; the error is what the test of the
-            noise statistics and the estimator's evaluation look at.
-        """
+    def take(self, m: Measurands) -> GpsFix | None:
+        """Take a fix if one is due and queue it for its delivery ``latency_s`` later: the fix,
+        or None (none due, or its time of validity in the outage)."""
         dt = schedule_take(self.rec, m.time_s)
         if dt < 0.0:
             return None
         # The error processes run through an outage: the receiver keeps tracking what it
-        # can, and its error on reacquisition is not reset.
-        slow = self._gm.step(dt) if dt > 0.0 else self._gm.value
-        err = slow + self._white_std * self.rng.standard_normal(3)
+        # can, and its error on reacquisition is not reset. The slow part is a first-order
+        # Gauss-Markov process, exactly discretised: x_(k+1) = phi x_k + sigma sqrt(1 - phi^2) w_k,
+        # phi = exp(-dt / tau).
+        if dt > 0.0:
+            phi = math.exp(-dt / self.config.pos_gm_tau_s)
+            self._gm = phi * self._gm + self._gm_std * math.sqrt(1.0 - phi * phi) * self.rng.standard_normal(3)
+        err = self._gm + self._white_std * self.rng.standard_normal(3)
         vel = m.gps_vel_enu_m_s + self._vel_std * self.rng.standard_normal(3)
-        if self.jumps:
-            offset = gps_offset_enu_m(self.jumps, m.time_s)
-            if offset is not None:
-                err = err + offset  # multipath: the fix (and its error) steps
-        lon, lat, h = self.enu.to_geodetic(m.gps_pos_enu_m + err)
-        fix = GpsFix(
-            time_s=m.time_s,
-            arrival_s=m.time_s + self.config.latency_s,
-            lon_deg=float(lon),
-            lat_deg=float(lat),
-            h_m=float(h),
-            vel_enu_m_s=vel,
-        )
+        offset = gps_offset_enu_m(self.jumps, m.time_s)
+        if offset is not None:
+            err = err + offset  # multipath: the fix (and its error) steps
         self.last_error_enu_m = err
-        return fix, err
-
-    def pending_due(self, time_s: float) -> bool:
-        """Whether a fix taken earlier is to be delivered at ``time_s``."""
-        return bool(gps_pending_due(self.rec, time_s))
-
-    def _fix(self, row: int) -> GpsFix:
-        q = self._queue
-        return GpsFix(float(q["valid_s"][row]), float(q["arrival_s"][row]), float(q["lon_deg"][row]),
-                      float(q["lat_deg"][row]), float(q["h_m"][row]), q["vel_enu_m_s"][row].copy())
+        if self.config.in_outage(m.time_s):
+            return None
+        lon, lat, h = (float(x) for x in self.enu.to_geodetic(m.gps_pos_enu_m + err))
+        fix = GpsFix(m.time_s, m.time_s + self.config.latency_s, lon, lat, h, vel)
+        if not gps_push(self.rec, fix.arrival_s, fix.time_s, self.enu.to_enu(lon, lat, h), vel, lon, lat, h):
+            raise RuntimeError(f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight")
+        return fix
 
     def queued_antenna_enu_m(self) -> NDArray:
         """The last fix queued, in ENU (as the estimator converts it), m, (3,)."""
         return self._queue["antenna_enu_m"][(self._tail[0] - 1) % GPS_QUEUE_CAPACITY].copy()
 
-    def take(self, m: Measurands) -> GpsFix | None:
-        """Take a fix if one is due and queue it for delivery, unless it falls in the
-        outage: the fix queued, else None (the first half of :meth:`sample`)."""
-        taken = self.measure(m)
-        if taken is None or self.config.in_outage(taken[0].time_s):
-            return None
-        fix = taken[0]
-        if not gps_push(self.rec, fix.arrival_s, fix.time_s, self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m),
-                        fix.vel_enu_m_s, fix.lon_deg, fix.lat_deg, fix.h_m):
-            raise RuntimeError(f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight")
-        return fix
-
     def deliver(self, time_s: float) -> GpsFix | None:
-        """The next fix delivered by ``time_s``, if any (the second half of :meth:`sample`):
-        first one that :func:`gps_next` delivered from compiled code since the last call,
-        else the next arriving now."""
+        """The next fix delivered by ``time_s``, if any: first one that :func:`gps_next`
+        delivered from compiled code since the last call, else the next arriving now."""
         row = gps_hand_on(self.rec, time_s)
-        return None if row < 0 else self._fix(row)
+        if row < 0:
+            return None
+        q = self._queue
+        return GpsFix(float(q["valid_s"][row]), float(q["arrival_s"][row]), float(q["lon_deg"][row]),
+                      float(q["lat_deg"][row]), float(q["h_m"][row]), q["vel_enu_m_s"][row].copy())
 
     def sample(self, m: Measurands) -> GpsFix | None:
         """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
@@ -957,24 +831,9 @@ class SensorSuite:
 
     def draw_noise(self) -> None:
         """Draw the next block of noise of each sensor whose block is used up."""
-        self.imu.draw_noise()
-        self.mag.draw_noise()
-        self.baro.draw_noise()
-
-    def any_due(self, time_s: float) -> bool:
-        """Whether any sensor samples, or a GPS fix is delivered, at ``time_s``.
-
-        When not, :meth:`update` would return empty readings and change no state: the
-        flight loop then skips it, and the measurands (half the physics steps at the
-        default rates)."""
-        return bool(any_due(self.imu.rec, self.mag.rec, self.gps.rec, self.baro.rec, time_s))
+        for sensor in (self.imu, self.mag, self.baro):
+            sensor.draw_noise()
 
     def update(self, m: Measurands) -> SensorReadings:
         """Sample every sensor that is due at ``m.time_s``."""
-        return SensorReadings(
-            time_s=m.time_s,
-            imu=self.imu.sample(m),
-            mag=self.mag.sample(m),
-            gps=self.gps.sample(m),
-            baro=self.baro.sample(m),
-        )
+        return SensorReadings(m.time_s, self.imu.sample(m), self.mag.sample(m), self.gps.sample(m), self.baro.sample(m))
