@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.plant.energy import induced_power_w, rotor_disk_area_m2
+from sim.plant.energy import induced_power_sum, rotor_disk_area_m2
 from sim.flight import FlightOptions, fly
 from sim.navigation.plan import plan_flight
 from sim.scenario import load_sim_scenario
@@ -54,6 +54,11 @@ def test_the_rotor_disk_is_the_models_10_inch_propeller():
     assert rotor_disk_area_m2(model) == pytest.approx(math.pi * radii[0] ** 2, rel=1e-15)  # 0.0507 m^2
 
 
+def _induced_power_w(thrust_n, rho: float, area_m2: float) -> float:
+    """The module's kernel (float64 arrays only) on any sequence of thrusts, N."""
+    return induced_power_sum(np.asarray(thrust_n, dtype=float), rho, area_m2)
+
+
 def test_the_induced_power_is_momentum_theorys():
     model = load_model()
     params = Vehicle(model).params
@@ -62,19 +67,18 @@ def test_the_induced_power_is_momentum_theorys():
     # Hover: each rotor carries a quarter of the weight; 80.1 W for this 1.5 kg vehicle.
     hover = params.mass_kg * params.gravity_m_s2 / 4.0
     v_i = math.sqrt(hover / (2.0 * rho * area))  # 5.44 m/s
-    assert induced_power_w(np.full(4, hover), rho, area) == pytest.approx(4.0 * hover * v_i, rel=1e-14)
-    # Unequal thrusts, one of them negative; a list as well as an array.
+    assert _induced_power_w(np.full(4, hover), rho, area) == pytest.approx(4.0 * hover * v_i, rel=1e-14)
+    # Unequal thrusts, one of them negative.
     rng = np.random.default_rng(5)
     for thrusts in ([3.0, 0.0, -1.0, 7.5], *rng.uniform(-2.0, 8.0, (20, 4))):
         expected = _momentum_theory_power_w(thrusts, rho, area)
-        assert induced_power_w(thrusts, rho, area) == pytest.approx(expected, rel=1e-14)
-        assert induced_power_w(np.asarray(thrusts), rho, area) == pytest.approx(expected, rel=1e-14)
+        assert _induced_power_w(thrusts, rho, area) == pytest.approx(expected, rel=1e-14)
     # The T^1.5 law: doubling every thrust multiplies the power by 2^1.5.
-    assert induced_power_w(np.full(4, 2.0 * hover), rho, area) == pytest.approx(
-        2.0**1.5 * induced_power_w(np.full(4, hover), rho, area), rel=1e-14)
+    assert _induced_power_w(np.full(4, 2.0 * hover), rho, area) == pytest.approx(
+        2.0**1.5 * _induced_power_w(np.full(4, hover), rho, area), rel=1e-14)
     # And the density and the area enter as 1 / sqrt(rho A).
-    assert induced_power_w(np.full(4, hover), 4.0 * rho, area) == pytest.approx(
-        0.5 * induced_power_w(np.full(4, hover), rho, area), rel=1e-14)
+    assert _induced_power_w(np.full(4, hover), 4.0 * rho, area) == pytest.approx(
+        0.5 * _induced_power_w(np.full(4, hover), rho, area), rel=1e-14)
 
 
 def test_a_short_flights_energy_is_about_hover_power_times_its_duration():

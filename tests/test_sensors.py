@@ -71,7 +71,7 @@ def _imu_stats():
     # Per-sample sigma = density * sqrt(rate), from the datasheet's units.
     _assert_std(acc, 100e-6 * 9.80665 * math.sqrt(rate), "accelerometer white noise")
     _assert_std(gyr, 4e-3 * math.pi / 180.0 * math.sqrt(rate), "gyro white noise")
-    assert np.all(np.abs(acc.mean(axis=0)) < 5.0 * white.accel_noise_std_m_s2 / math.sqrt(N))
+    assert np.all(np.abs(acc.mean(axis=0)) < 5.0 * 100e-6 * 9.80665 * math.sqrt(rate) / math.sqrt(N))
 
     walk = replace(c, gyro_bias_random_walk_rad_s_rts=1e-4, accel_bias_random_walk_m_s2_rts=2e-3)
     s = _run(Imu(walk, np.random.default_rng(2)), rate, N + 1)
@@ -183,8 +183,11 @@ def test_imu_samples_follow_the_error_model_on_the_generators_stream():
              ImuBiasStep(0.2, gyro_rad_s=(0.01, 0.0, 0.0))]
     imu = Imu(c, np.random.default_rng(9), steps)
     rng = np.random.default_rng(9)
-    gyro_bias = c.gyro_turn_on_bias_rad_s * rng.standard_normal(3)
-    accel_bias = c.accel_turn_on_bias_m_s2 * rng.standard_normal(3)
+    gyro_bias = math.radians(c.gyro_turn_on_bias_dps) * rng.standard_normal(3)
+    accel_bias = c.accel_turn_on_bias_mg * 1e-3 * 9.80665 * rng.standard_normal(3)
+    # White noise per sample: density * sqrt(rate), from the datasheet's units.
+    accel_std = c.accel_noise_density_ug_rthz * 1e-6 * 9.80665 * math.sqrt(c.rate_hz)
+    gyro_std = math.radians(c.gyro_noise_density_mdps_rthz * 1e-3) * math.sqrt(c.rate_hz)
     dt = 1.0 / c.rate_hz
     n = 3 * IMU_BLOCK  # several blocks
     for k in range(n):
@@ -199,9 +202,9 @@ def test_imu_samples_follow_the_error_model_on_the_generators_stream():
                 accel_bias = accel_bias + step.accel_m_s2
                 gyro_bias = gyro_bias + step.gyro_rad_s
         # Tolerance: rounding of the sums' order only (the values are ~10 m/s^2, ~0.2 rad/s).
-        np.testing.assert_allclose(s.accel_body_m_s2, TRUE_F + accel_bias + c.accel_noise_std_m_s2 * w[0:3],
+        np.testing.assert_allclose(s.accel_body_m_s2, TRUE_F + accel_bias + accel_std * w[0:3],
                                    rtol=0, atol=1e-13)
-        np.testing.assert_allclose(s.gyro_body_rad_s, TRUE_W + gyro_bias + c.gyro_noise_std_rad_s * w[3:6],
+        np.testing.assert_allclose(s.gyro_body_rad_s, TRUE_W + gyro_bias + gyro_std * w[3:6],
                                    rtol=0, atol=1e-14)
     np.testing.assert_allclose(imu.rec[0].accel_bias_m_s2, accel_bias, rtol=0, atol=1e-13)
     assert imu.rec[0].next_bias_step == imu.rec[0].n_bias_steps == 3  # every step applied

@@ -8,6 +8,13 @@ import pytest
 from sim.plant.wind import FT_TO_M, Gust, Turbulence, WindConfig, WindModel, horizontal_wind_enu, mil_f_8785c_low_altitude
 
 
+def _at(model: WindModel, time_s: float) -> np.ndarray:
+    """The model's air velocity during the one physics step from ``time_s``, ENU, m/s, (3,)."""
+    out = np.empty((1, 3))
+    model.fill(time_s, 0.0, out)
+    return out[0]
+
+
 @pytest.mark.parametrize(
     "from_deg, expected",
     [(270.0, [8.0, 0.0, 0.0]), (0.0, [0.0, -8.0, 0.0]), (90.0, [-8.0, 0.0, 0.0]), (180.0, [0.0, 8.0, 0.0])],
@@ -24,16 +31,19 @@ def test_the_1_cos_gust_rises_to_its_peak_at_mid_duration_and_back_to_zero():
     assert np.allclose(g.velocity(11.0), [2.0, 0.0, -1.0])  # half way up: 1/2 (1 - cos(pi/2))
 
 
-def test_still_air_is_none_so_the_vehicle_takes_its_fast_path():
+def test_still_air_is_flagged_so_the_vehicle_takes_its_fast_path_and_fills_zeros():
     model = WindModel(WindConfig(), np.random.default_rng(0), 0.002)
-    assert model.sample(0.0) is None and model.sample(5.0) is None
+    block = np.ones((4, 3))
+    model.fill(5.0, 0.002, block)
+    assert model.still and not block.any()
 
 
 def test_mean_wind_plus_gust():
     cfg = WindConfig(mean_enu_m_s=[8.0, 0.0, 0.0], gusts=(Gust(1.0, 2.0, [0.0, 3.0, 0.0]),))
     model = WindModel(cfg, np.random.default_rng(0), 0.002)
-    assert np.allclose(model.sample(0.5), [8.0, 0.0, 0.0])
-    assert np.allclose(model.sample(2.0), [8.0, 3.0, 0.0])
+    assert not model.still
+    assert np.allclose(_at(model, 0.5), [8.0, 0.0, 0.0])
+    assert np.allclose(_at(model, 2.0), [8.0, 3.0, 0.0])
 
 
 def test_mil_f_8785c_low_altitude_values_at_30_m_for_an_8_m_s_wind():
@@ -66,7 +76,8 @@ def test_turbulence_has_the_configured_deviation_and_correlation_time():
     airspeed = 10.0
     turb = Turbulence(sigma_h_m_s=1.5, sigma_v_m_s=0.8, length_h_m=150.0, length_v_m=30.0)
     model = WindModel(WindConfig(turbulence=turb, airspeed_ref_m_s=airspeed), np.random.default_rng(3), dt)
-    w = np.array([model.sample(k * dt) for k in range(n)])
+    w = np.empty((n, 3))
+    model.fill(0.0, dt, w)
     std = w.std(axis=0)
     for axis, sigma, length in ((0, 1.5, 150.0), (1, 1.5, 150.0), (2, 0.8, 30.0)):
         tau_s = length / airspeed  # tau = L / V
@@ -82,14 +93,13 @@ def test_the_same_seed_gives_the_same_wind():
     turb = Turbulence(1.0, 0.5, 100.0, 20.0)
     a = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
     b = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
-    assert all(np.array_equal(a.sample(k * 0.002), b.sample(k * 0.002)) for k in range(5000))
+    assert all(np.array_equal(_at(a, k * 0.002), _at(b, k * 0.002)) for k in range(5000))
 
 
-def test_fill_draws_ahead_what_sample_would_give_step_by_step() -> None:
+def test_fill_draws_ahead_what_one_step_at_a_time_gives() -> None:
     """The flight loop draws the wind ahead in blocks (WindModel.fill): blocks of any size
-    give the same numbers, bit for bit, as one step at a time (sample), across block
-    boundaries of the draws (4096 steps) and through two overlapping gusts: the
-    turbulence's state and the generator's carry over from call to call."""
+    give the same numbers, bit for bit, as one step at a time, through two overlapping
+    gusts: the turbulence's state and the generator's carry over from call to call."""
     config = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
                         turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
                         gusts=(Gust(0.3, 0.5, np.array([-4.0, 0.0, 1.0])), Gust(0.5, 0.2, np.array([1.0, 2.0, 0.0]))))
@@ -97,7 +107,7 @@ def test_fill_draws_ahead_what_sample_would_give_step_by_step() -> None:
     stepped, ahead = (WindModel(config, np.random.default_rng(3), dt) for _ in range(2))
     expected, t = [], 0.0
     for _ in range(10000):
-        expected.append(stepped.sample(t).copy())
+        expected.append(_at(stepped, t))
         t = t + dt
     got, t = [], 0.0
     for n in (1, 255, 256, 3000, 4096, 2392):
@@ -107,8 +117,3 @@ def test_fill_draws_ahead_what_sample_would_give_step_by_step() -> None:
         for _ in range(n):
             t = t + dt
     np.testing.assert_array_equal(np.vstack(got), np.array(expected))
-    np.testing.assert_array_equal(ahead.last_enu_m_s, stepped.last_enu_m_s)
-    still = WindModel(WindConfig(), np.random.default_rng(3), dt)
-    block = np.ones((4, 3))
-    still.fill(0.0, dt, block)
-    assert not block.any()

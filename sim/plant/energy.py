@@ -18,9 +18,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import ArrayLike
-
 from core.jit import njit_cached
 
 PROPELLER_GEOM = "prop0"  # a rotor disk of models/quad.xml; all four are alike
@@ -46,14 +43,3 @@ def induced_power_sum(thrust_n, air_density_kg_m3, disk_area_m2):
         t = t if t > 0.0 else 0.0
         total += t * math.sqrt(t)
     return total / math.sqrt(2.0 * air_density_kg_m3 * disk_area_m2)
-
-
-def induced_power_w(thrust_n: ArrayLike, air_density_kg_m3: float, disk_area_m2: float) -> float:
-    """Ideal induced power of all rotors, W.
-
-    Args:
-        thrust_n: rotor thrusts, N, (n,); negative values count as 0.
-        air_density_kg_m3: air density, kg/m^3.
-        disk_area_m2: disk area of one rotor, m^2.
-    """
-    return float(induced_power_sum(np.asarray(thrust_n, dtype=float), float(air_density_kg_m3), float(disk_area_m2)))

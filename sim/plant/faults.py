@@ -38,9 +38,6 @@ class GpsJump:
     end_s: float
     offset_enu_m: tuple[float, float, float]
 
-    def active(self, time_s: float) -> bool:
-        return self.start_s <= time_s < self.end_s
-
 
 @dataclass(frozen=True)
 class ImuBiasStep:
@@ -77,15 +74,16 @@ def gps_offset_enu_m(jumps: tuple[GpsJump, ...], time_s: float) -> NDArray | Non
     """The summed offset of the jumps active at ``time_s``, or None when none is."""
     total = None
     for j in jumps:
-        if j.active(time_s):
+        if j.start_s <= time_s < j.end_s:
             off = np.array(j.offset_enu_m, dtype=float)
             total = off if total is None else total + off
     return total
 
 
 class MotorFaults:
-    """The thrust scale of each rotor over time, precomputed: :meth:`apply` costs one float
-    comparison per step until the next change."""
+    """The thrust scale of each rotor over time (:attr:`scale`: what multiplies the
+    controller's thrust command while :attr:`active`), switched at the losses' starts
+    (:attr:`next_s`, the next one)."""
 
     def __init__(self, losses: tuple[MotorLoss, ...]) -> None:
         self._changes = sorted(losses, key=lambda m: m.start_s)
@@ -103,10 +101,6 @@ class MotorFaults:
         self.active = True
         self.next_s = self._changes[0].start_s if self._changes else math.inf
         return started
-
-    def apply(self, thrust_cmd_n: NDArray) -> NDArray:
-        """The thrust the rotors are driven with (the controller's command, scaled)."""
-        return thrust_cmd_n * self.scale if self.active else thrust_cmd_n
 
 
 def fault_notes(faults: FaultConfig) -> list[tuple[float, str, str]]:

@@ -142,26 +142,6 @@ class ImuConfig(_Config):
             raise ValueError(f"ImuConfig.rate_hz must be at least {MIN_IMU_RATE_HZ:g} Hz (the rate loop runs at "
                              f"the IMU rate), got {self.rate_hz!r}")
 
-    @property
-    def gyro_turn_on_bias_rad_s(self) -> float:
-        """Gyro turn-on bias, 1 sigma, rad/s."""
-        return self.gyro_turn_on_bias_dps * DEG_TO_RAD
-
-    @property
-    def accel_turn_on_bias_m_s2(self) -> float:
-        """Accelerometer turn-on bias, 1 sigma, m/s^2."""
-        return self.accel_turn_on_bias_mg * 1e-3 * STANDARD_GRAVITY_M_S2
-
-    @property
-    def gyro_noise_std_rad_s(self) -> float:
-        """Per-sample gyro white-noise standard deviation, density * sqrt(rate), rad/s."""
-        return self.gyro_noise_density_mdps_rthz * 1e-3 * DEG_TO_RAD * math.sqrt(self.rate_hz)
-
-    @property
-    def accel_noise_std_m_s2(self) -> float:
-        """Per-sample accelerometer white-noise standard deviation, density * sqrt(rate), m/s^2."""
-        return self.accel_noise_density_ug_rthz * 1e-6 * STANDARD_GRAVITY_M_S2 * math.sqrt(self.rate_hz)
-
 
 @dataclass(frozen=True)
 class MagConfig(_Config):
@@ -175,11 +155,6 @@ class MagConfig(_Config):
 
     rate_hz: float = 50.0
     noise_mgauss: float = 2.0
-
-    @property
-    def noise_std_tesla(self) -> float:
-        """White-noise standard deviation, T."""
-        return self.noise_mgauss * 1e-3 * GAUSS_TO_TESLA
 
 
 @dataclass(frozen=True)
@@ -226,10 +201,8 @@ class GpsConfig(_Config):
         if (self.outage_start_s is None) != (self.outage_end_s is None):
             raise ValueError("GpsConfig: give both outage_start_s and outage_end_s, or neither")
         if self.outage_start_s is not None and not self.outage_end_s >= self.outage_start_s:
-            raise ValueError(
-                f"GpsConfig: outage_end_s ({self.outage_end_s}) must not precede "
-                f"outage_start_s ({self.outage_start_s})"
-            )
+            raise ValueError(f"GpsConfig: outage_end_s ({self.outage_end_s}) must not precede "
+                             f"outage_start_s ({self.outage_start_s})")
 
     @property
     def pos_std_h_m(self) -> float:
@@ -670,12 +643,16 @@ class Imu(_Noisy):
     def __init__(self, config: ImuConfig, rng: np.random.Generator, bias_steps: Sequence[ImuBiasStep] = ()) -> None:
         if len(bias_steps) > MAX_IMU_BIAS_STEPS:
             raise ValueError(f"at most {MAX_IMU_BIAS_STEPS} IMU bias steps, got {len(bias_steps)}")
-        c = config
-        super().__init__(IMU_DTYPE, c, rng, gyro_bias_rad_s=c.gyro_turn_on_bias_rad_s * rng.standard_normal(3),
-                         accel_bias_m_s2=c.accel_turn_on_bias_m_s2 * rng.standard_normal(3),
-                         gyro_noise_std_rad_s=c.gyro_noise_std_rad_s, accel_noise_std_m_s2=c.accel_noise_std_m_s2,
-                         gyro_bias_rw_rad_s_rts=c.gyro_bias_random_walk_rad_s_rts,
-                         accel_bias_rw_m_s2_rts=c.accel_bias_random_walk_m_s2_rts, n_bias_steps=len(bias_steps))
+        c, sqrt_rate = config, math.sqrt(config.rate_hz)
+        # The datasheet's units to SI; the white noise per sample is density * sqrt(rate).
+        super().__init__(
+            IMU_DTYPE, c, rng,
+            gyro_bias_rad_s=c.gyro_turn_on_bias_dps * DEG_TO_RAD * rng.standard_normal(3),
+            accel_bias_m_s2=c.accel_turn_on_bias_mg * 1e-3 * STANDARD_GRAVITY_M_S2 * rng.standard_normal(3),
+            gyro_noise_std_rad_s=c.gyro_noise_density_mdps_rthz * 1e-3 * DEG_TO_RAD * sqrt_rate,
+            accel_noise_std_m_s2=c.accel_noise_density_ug_rthz * 1e-6 * STANDARD_GRAVITY_M_S2 * sqrt_rate,
+            gyro_bias_rw_rad_s_rts=c.gyro_bias_random_walk_rad_s_rts,
+            accel_bias_rw_m_s2_rts=c.accel_bias_random_walk_m_s2_rts, n_bias_steps=len(bias_steps))
         for i, step in enumerate(sorted(bias_steps, key=lambda s: s.start_s)):
             self.rec[0].bias_steps[i] = (step.start_s, step.accel_m_s2, step.gyro_rad_s)
 
@@ -692,7 +669,7 @@ class Magnetometer(_Noisy):
     """Three-axis magnetometer with white noise."""
 
     def __init__(self, config: MagConfig, rng: np.random.Generator) -> None:
-        super().__init__(MAG_DTYPE, config, rng, noise_std_tesla=config.noise_std_tesla)
+        super().__init__(MAG_DTYPE, config, rng, noise_std_tesla=config.noise_mgauss * 1e-3 * GAUSS_TO_TESLA)
 
     def sample(self, m: Measurands) -> MagSample | None:
         """A magnetometer sample if one is due, else None."""
@@ -806,16 +783,12 @@ class SensorSuite:
         faults: injected GPS jumps and IMU bias steps (:mod:`sim.plant.faults`), or None.
     """
 
-    def __init__(
-        self, config: SensorConfig, enu: LocalENU, rng: np.random.Generator, timestep_s: float,
-        faults: FaultConfig | None = None,
-    ) -> None:
+    def __init__(self, config: SensorConfig, enu: LocalENU, rng: np.random.Generator, timestep_s: float,
+                 faults: FaultConfig | None = None) -> None:
         for name in ("imu", "mag", "gps", "baro"):
-            rate = getattr(config, name).rate_hz
-            if rate * timestep_s > 1.0 + 1e-9:
-                raise ValueError(
-                    f"sensor rate {name}.rate_hz = {rate} exceeds the physics rate {1.0 / timestep_s:g} Hz"
-                )
+            if (rate := getattr(config, name).rate_hz) * timestep_s > 1.0 + 1e-9:
+                raise ValueError(f"sensor rate {name}.rate_hz = {rate} exceeds the physics rate "
+                                 f"{1.0 / timestep_s:g} Hz")
         self.config = config
         faults = faults or FaultConfig()
         rng_imu, rng_mag, rng_gps, rng_baro = rng.spawn(4)

@@ -42,8 +42,13 @@ _MIL_A = 0.177
 _MIL_B_PER_FT = 0.000823
 _MIL_SIGMA_W_PER_W20 = 0.1
 _MIL_MIN_H_FT = 10.0
-# Draws are taken in blocks: one generator call per block instead of per physics step.
-_BLOCK_STEPS = 4096
+
+
+def _check(obj: object, name: str, positive: bool) -> None:
+    value = getattr(obj, name)
+    if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
+        bound = ">" if positive else ">="
+        raise ValueError(f"{type(obj).__name__}.{name} must be a finite number {bound} 0, got {value!r}")
 
 
 def _vector3(value: ArrayLike, name: str) -> NDArray:
@@ -104,14 +109,8 @@ class Turbulence:
     length_v_m: float
 
     def __post_init__(self) -> None:
-        for name in ("sigma_h_m_s", "sigma_v_m_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"Turbulence.{name} must be a finite number >= 0, got {v!r}")
-        for name in ("length_h_m", "length_v_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"Turbulence.{name} must be a finite number > 0, got {v!r}")
+        for name in ("sigma_h_m_s", "sigma_v_m_s", "length_h_m", "length_v_m"):
+            _check(self, name, positive=name.startswith("length"))
 
 
 @dataclass(frozen=True)
@@ -129,10 +128,8 @@ class Gust:
     peak_enu_m_s: NDArray
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.start_s) and self.start_s >= 0.0):
-            raise ValueError(f"Gust.start_s must be a finite number >= 0, got {self.start_s!r}")
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
-            raise ValueError(f"Gust.duration_s must be a finite number > 0, got {self.duration_s!r}")
+        _check(self, "start_s", positive=False)
+        _check(self, "duration_s", positive=True)
         object.__setattr__(self, "peak_enu_m_s", _vector3(self.peak_enu_m_s, "Gust.peak_enu_m_s"))
 
     def velocity(self, time_s: float) -> NDArray | None:
@@ -163,20 +160,22 @@ class WindConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "mean_enu_m_s", _vector3(self.mean_enu_m_s, "WindConfig.mean_enu_m_s"))
         object.__setattr__(self, "gusts", tuple(self.gusts))
-        if not (math.isfinite(self.airspeed_ref_m_s) and self.airspeed_ref_m_s > 0.0):
-            raise ValueError(f"WindConfig.airspeed_ref_m_s must be > 0, got {self.airspeed_ref_m_s!r}")
+        _check(self, "airspeed_ref_m_s", positive=True)
+
+    @property
+    def turbulent(self) -> bool:
+        """Whether there is turbulence (of a deviation above 0)."""
+        t = self.turbulence
+        return t is not None and (t.sigma_h_m_s > 0.0 or t.sigma_v_m_s > 0.0)
 
     @property
     def still(self) -> bool:
         """Whether there is no wind at all (the vehicle is then stepped in still air)."""
-        turbulent = self.turbulence is not None and (
-            self.turbulence.sigma_h_m_s > 0.0 or self.turbulence.sigma_v_m_s > 0.0
-        )
-        return not (np.any(self.mean_enu_m_s != 0.0) or turbulent or self.gusts)
+        return not (np.any(self.mean_enu_m_s != 0.0) or self.turbulent or self.gusts)
 
 
 class WindModel:
-    """The wind along the simulated time, one sample per physics step.
+    """The wind along the simulated time, one sample per physics step (:meth:`fill`).
 
     Args:
         config: the wind.
@@ -187,72 +186,45 @@ class WindModel:
     def __init__(self, config: WindConfig, rng: np.random.Generator, timestep_s: float) -> None:
         self.config = config
         self._rng = rng
-        self._mean = config.mean_enu_m_s
-        t = config.turbulence
-        self._turbulent = t is not None and (t.sigma_h_m_s > 0.0 or t.sigma_v_m_s > 0.0)
+        self._turbulent = config.turbulent
         if self._turbulent:
+            t = config.turbulence
             sigma = np.array([t.sigma_h_m_s, t.sigma_h_m_s, t.sigma_v_m_s])
             tau = np.array([t.length_h_m, t.length_h_m, t.length_v_m]) / config.airspeed_ref_m_s
             self._phi = np.exp(-timestep_s / tau)
             self._drive = sigma * np.sqrt(1.0 - self._phi**2)
             # Stationary from the start, as the GPS error of sim.plant.sensors is.
             self._gust_state = sigma * rng.standard_normal(3)
-            self._block = np.empty((0, 3))
-            self._k = 0
-        self._gusts = config.gusts
         self.still = config.still
-        self.last_enu_m_s = self._mean.copy()
-
-    def sample(self, time_s: float) -> NDArray | None:
-        """The air velocity during the physics step starting at ``time_s``.
-
-        Returns:
-            ENU, m/s, (3,); None in still air (the vehicle's fast path).
-        """
-        if self.still:
-            return None
-        out = np.empty((1, 3))
-        self.fill(time_s, 0.0, out)
-        return out[0]
 
     def fill(self, time_s: float, timestep_s: float, out: NDArray) -> None:
         """The air velocity during each of the ``len(out)`` physics steps from ``time_s``
         (the clock advanced by ``timestep_s`` per step, as MuJoCo advances it), into the
         rows of ``out`` (ENU, m/s, (n, 3); zeros in still air): the mean wind, the
         turbulence's recursion ``x_k = phi x_(k-1) + drive w_k`` run per axis by
-        ``scipy.signal.lfilter`` (whose direct form computes exactly that sum) on draws
-        taken in blocks from the generator, and the gusts. The flight loop draws the
-        wind ahead this way, a block of steps per call; blocks of any size give the same
-        numbers as steps one by one (:meth:`sample`)."""
+        ``scipy.signal.lfilter`` (whose direct form computes exactly that sum) on the
+        generator's next ``n x 3`` draws, and the gusts. The flight loop draws the wind
+        ahead this way, a block of steps per call; blocks of any size give the same
+        numbers as steps one by one (the generator's stream does not depend on how it is
+        split)."""
         n = out.shape[0]
         if self.still:
             out[:] = 0.0
             return
-        out[:] = self._mean
+        out[:] = self.config.mean_enu_m_s
         if self._turbulent:
-            draws = np.empty((n, 3))
-            filled = 0
-            while filled < n:
-                if self._k == len(self._block):
-                    self._block = self._rng.standard_normal((_BLOCK_STEPS, 3))
-                    self._k = 0
-                take = min(n - filled, len(self._block) - self._k)
-                draws[filled:filled + take] = self._block[self._k:self._k + take]
-                self._k += take
-                filled += take
-            drive = self._drive * draws
+            drive = self._drive * self._rng.standard_normal((n, 3))
             gust = np.empty((n, 3))
             for axis in range(3):
                 phi = self._phi[axis]
                 gust[:, axis], _ = lfilter([1.0], [1.0, -phi], drive[:, axis], zi=[phi * self._gust_state[axis]])
             self._gust_state = gust[-1].copy()
             out += gust
-        if self._gusts:
+        if self.config.gusts:
             t = time_s
             for k in range(n):
-                for g in self._gusts:
+                for g in self.config.gusts:
                     v = g.velocity(t)
                     if v is not None:
                         out[k] += v
                 t = t + timestep_s
-        self.last_enu_m_s = out[-1].copy()
