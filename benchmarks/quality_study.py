@@ -75,9 +75,7 @@ def run(instances: int, side_m: float, seed: int) -> dict[str, dict[int, np.ndar
 
 
 def table(excess: dict[str, dict[int, np.ndarray]]) -> str:
-    header = f"{'n':>4} " + " ".join(
-        f"{name + ' mean/median/opt%':>36}" for name in HEURISTICS
-    )
+    header = f"{'n':>4} " + " ".join(f"{name + ' mean/median/opt%':>36}" for name in HEURISTICS)
     lines = [header, "-" * len(header)]
 
     def cell(x: np.ndarray) -> str:

@@ -18,8 +18,16 @@ import argparse
 import multiprocessing as mp
 import resource
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+
+import planner
+
+try:  # imported here, so that a child process has it before its baseline reading
+    import elkai
+except ImportError:
+    elkai = None
 
 SPACING_M = 100.0
 # An open-path LKH reference needs an (n+1)^2 matrix: fine up to here.
@@ -36,55 +44,38 @@ def _path_length(p: np.ndarray, order) -> float:
     return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
 
 
-def _measure(algorithm: str, n: int, seed: int, out) -> None:
-    """Child process: run one algorithm, report (length, seconds, peak RSS growth MB)."""
+def _measure(algorithm: str, n: int, seed: int) -> tuple[float, float, float]:
+    """In the child process: run one algorithm; (length, seconds, peak RSS growth MB)."""
     p = points(n, seed)
-    if algorithm == "lkh":
-        import elkai  # noqa: F401  (imported before the baseline reading)
-    else:
-        import planner  # noqa: F401
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.perf_counter()
-    if algorithm == "lkh":
-        length = _lkh(p)
-    else:
-        import planner
-
-        route = getattr(planner, algorithm)(p)
-        length = route.length
+    length = _lkh(p) if algorithm == "lkh" else getattr(planner, algorithm)(p).length
     seconds = time.perf_counter() - t0
-    peak_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024.0
-    out.put((length, seconds, peak_mb))
+    return length, seconds, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024.0
 
 
 def _lkh(p: np.ndarray) -> float:
-    import elkai
-
     n = len(p)
     if n <= LKH_OPEN_MAX_N:
         d = np.zeros((n + 1, n + 1))
         d[:n, :n] = np.linalg.norm(p[:, None] - p[None], axis=-1)
         tour = elkai.DistanceMatrix(d.tolist()).solve_tsp(runs=1)
-        tour = tour[:-1] if tour[0] == tour[-1] else tour
-        k = tour.index(n)
-        path = tour[k + 1 :] + tour[:k]
-        return _path_length(p, path)
-    names = {str(i): (float(x), float(y)) for i, (x, y) in enumerate(p)}
-    tour = [int(c) for c in elkai.Coordinates2D(names).solve_tsp(runs=1)]
+    else:
+        names = {str(i): (float(x), float(y)) for i, (x, y) in enumerate(p)}
+        tour = [int(c) for c in elkai.Coordinates2D(names).solve_tsp(runs=1)]
     tour = tour[:-1] if tour[0] == tour[-1] else tour
+    if n <= LKH_OPEN_MAX_N:
+        k = tour.index(n)  # the dummy city joins the ends
+        return _path_length(p, tour[k + 1 :] + tour[:k])
     q = p[tour + tour[:1]]
     legs = np.linalg.norm(np.diff(q, axis=0), axis=1)
     return float(legs.sum() - legs.max())
 
 
 def measure(algorithm: str, n: int, seed: int) -> tuple[float, float, float]:
-    ctx = mp.get_context("spawn")
-    out = ctx.Queue()
-    child = ctx.Process(target=_measure, args=(algorithm, n, seed, out))
-    child.start()
-    result = out.get()
-    child.join()
-    return result
+    """:func:`_measure` in a fresh process, so that its peak memory is its own."""
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        return pool.submit(_measure, algorithm, n, seed).result()
 
 
 def main(argv=None) -> int:
@@ -94,12 +85,8 @@ def main(argv=None) -> int:
     parser.add_argument("--lkh-max-n", type=int, default=1000, help="largest n given to LKH")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
-    try:
-        import elkai  # noqa: F401
-
-        have_lkh = True
-    except ImportError:
-        have_lkh = False
+    have_lkh = elkai is not None
+    if not have_lkh:
         print("elkai is not installed: no LKH reference (pip install elkai)")
 
     header = (f"{'n':>7} {'algorithm':<14} {'time_s':>9} {'peak_MB':>9} {'length_m':>14} "

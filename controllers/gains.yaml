@@ -27,8 +27,9 @@ position:
   xy: {kp: 1.5, ki: 0.3, kd: 0.0, epsilon: 0.05, integrator_limit: 1.0, output_limit: 10.0}
   z:  {kp: 1.5, ki: 0.2, kd: 0.0, epsilon: 0.05, integrator_limit: 0.5, output_limit: 3.0}
 
-# Velocity loop: error m/s -> acceleration m/s^2 (vertical: about hover). kp 5 1/s (xy),
-# 6 1/s (z): a bandwidth a factor ~2 below the closed attitude loop's. The integrator
+# Velocity loop: error m/s -> acceleration m/s^2 (vertical: about hover). kp 5 1/s (xy):
+# a crossover of 5.1 rad/s, a factor ~3 below the closed attitude loop's bandwidth (16
+# rad/s; `python -m sim.tune`, column sep); 6 1/s (z): 5.8 rad/s. The integrator
 # (2.5 1/s^2 horizontally: its zero at 0.5 rad/s; 1.0 1/s^2 vertically) rejects drag and
 # wind (5 m/s of wind is ~0.5 m/s^2 on this airframe); it is frozen beyond 0.5 (0.3) m/s
 # of error and while the tilt or thrust limit is met. A small derivative on the
@@ -40,7 +41,7 @@ velocity:
   z:  {kp: 6.0, ki: 1.0, kd: 0.0, epsilon: 0.3, integrator_limit: 4.0, output_limit: 5.0}
 
 # Attitude loop: error rad (body rotation vector) -> rate setpoint rad/s. kp 7 1/s: a
-# crossover of 7.7 rad/s with 59 deg of phase margin on the closed rate loop (whose
+# crossover of 7.6 rad/s with 59 deg of phase margin on the closed rate loop (whose
 # bandwidth is ~23 rad/s; python-control, linearised). The paper's integral separation
 # is here too: a small integrator (trim, CoM offset) active only within ~6 deg (0.1 rad)
 # of the setpoint. Rate limits: 220 deg/s roll/pitch (PX4's MC_ROLLRATE_MAX default),

@@ -91,8 +91,8 @@ def test_a_slower_motor_gets_a_slower_rate_loop_with_the_same_margins():
     results = {}
     for tau in (0.05, 0.1):
         constants = replace(PlantConstants.from_params(params), motor_tau_s=tau)
-        results[tau] = tune_block(constants, load_gains(), "rate_pitch", "rate", "roll_pitch", targets)
+        results[tau] = tune_block(constants, load_gains(), "rate_pitch", targets)
     assert results[0.05].crossover_rad_s <= 30.0 + 1e-9 and results[0.1].crossover_rad_s <= 15.0 + 1e-9
     assert results[0.1].crossover_rad_s < 0.6 * results[0.05].crossover_rad_s  # measured: 15.0 vs 28.3 rad/s
     for r in results.values():
-        assert r.phase_margin_deg >= targets.phase_margin_deg
+        assert r.margins.phase_margin_deg >= targets.phase_margin_deg

@@ -149,13 +149,13 @@ def test_the_rate_and_attitude_margins_equal_a_hand_built_model(report, hand_mar
 
 
 def test_the_figures_gains_yaml_quotes_are_the_hand_built_models(hand_margins):
-    """controllers/gains.yaml quotes the attitude loop at "a crossover of 7.7 rad/s with 59
+    """controllers/gains.yaml quotes the attitude loop at "a crossover of 7.6 rad/s with 59
     deg of phase margin" and the rate loop at "58 deg of phase margin at a crossover of 16
     rad/s and a gain margin of 30 dB": each to its last digit (half a unit; the rate
-    loop's gain margin to 1 dB). Measured: 7.647 rad/s (the quote rounds up: 7.6 would be
-    right), 59.46 deg; 16.16 rad/s, 58.19 deg, 30.7 dB."""
+    loop's gain margin to 1 dB). Measured: 7.647 rad/s, 59.46 deg; 16.16 rad/s, 58.19 deg,
+    30.7 dB."""
     wc, pm, _ = hand_margins["roll"]
-    assert wc == pytest.approx(7.7, abs=0.06) and pm == pytest.approx(59.0, abs=0.5)
+    assert wc == pytest.approx(7.6, abs=0.05) and pm == pytest.approx(59.0, abs=0.5)
     wc, pm, gm = hand_margins["rate_roll"]
     assert wc == pytest.approx(16.0, abs=0.5) and pm == pytest.approx(58.0, abs=0.5)
     assert gm == pytest.approx(30.0, abs=1.0)

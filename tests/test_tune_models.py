@@ -146,10 +146,10 @@ def test_the_search_s_frequency_response_is_the_state_space_loop(constants):
     for name in LOOPS:
         inner, level = open_chain(constants, g, name)
         w = frequency_grid(inner.dt)[::50]
-        names = (level.measured,) + ((level.measured_rate,) if level.measured_rate else ())
+        names = tuple(filter(None, (level.measured, level.measured_rate)))
         H = _frequency_response(inner, names, w)
         fast = _pid_loop_response(H[0], H[1] if level.measured_rate else None, level, level.gains, w, inner.dt)
-        ref = np.asarray(loop_model(constants, g, name).loop_tf().frequency_response(w).complex).reshape(-1)
+        ref = np.asarray(loop_model(constants, g, name).loop.to_ss().frequency_response(w).complex).reshape(-1)
         np.testing.assert_allclose(fast, ref, rtol=1e-7, atol=1e-12)
 
 

@@ -50,15 +50,16 @@ margins) and, by ``python -m sim.tune --auto``, by the MuJoCo steps of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+import yaml
 from numpy.typing import NDArray
 
 from controllers.gains import CascadeGains
 from controllers.pid import PIDGains
-from sim.tuning.linear_models import Discrete, Level, PlantConstants, close_level, loop_model, open_chain
-from sim.tuning.loop_analysis import closed_loop_bandwidth, frequency_grid, predict_step
+from sim.tuning.linear_models import LOOPS, Discrete, Level, PlantConstants, close_level, loop_model, open_chain
+from sim.tuning.loop_analysis import Margins, closed_loop_bandwidth, frequency_grid, predict_step
 
 # Ratios of the PID's shape to the crossover (see the module docstring).
 INTEGRAL_RATIOS = (4.0, 6.0, 10.0, 16.0)
@@ -78,22 +79,12 @@ NYQUIST_FRACTION_MAX = 0.1
 MOTOR_CORNER_FACTOR_MAX = 1.5
 SIGNIFICANT_DIGITS = 3
 
-# The order of tuning: (loop whose model tunes the block, gains section, block).
-TUNING_ORDER = (
-    ("rate_pitch", "rate", "roll_pitch"),
-    ("pitch", "attitude", "roll_pitch"),
-    ("velocity", "velocity", "xy"),
-    ("position", "position", "xy"),
-    ("rate_yaw", "rate", "yaw"),
-    ("yaw", "attitude", "yaw"),
-    ("vertical_velocity", "velocity", "z"),
-    ("altitude", "position", "z"),
-)
-# The loop whose closed-loop bandwidth bounds each loop's crossover (separation rule).
-INNER_LOOP = {
-    "pitch": "rate_pitch", "roll": "rate_roll", "velocity": "pitch", "position": "velocity",
-    "yaw": "rate_yaw", "altitude": "vertical_velocity",
-}
+# The order of tuning: the loops whose models tune the blocks (each its own level's block).
+TUNING_ORDER = ("rate_pitch", "pitch", "velocity", "position", "rate_yaw", "yaw", "vertical_velocity", "altitude")
+# The loop whose closed-loop bandwidth bounds each loop's crossover (separation rule): the
+# loop on the same axis with the chain one level shorter.
+INNER_LOOP = {name: inner for name, spec in LOOPS.items() for inner, other in LOOPS.items()
+              if (other.axis, other.levels) == (spec.axis, spec.levels[:-1])}
 
 
 class AutoTuneError(RuntimeError):
@@ -135,8 +126,7 @@ class TunedLoop:
         crossover_limit_rad_s: the separation limit it had to respect (inf: none), rad/s.
         integral_ratio: ``r_i`` (inf: no integral).
         derivative_ratio: ``r_d``.
-        phase_margin_deg, gain_margin_db: the margins on the grid, deg, dB.
-        settling_s: predicted 2 % settling time of a step, s.
+        margins: read off the search's frequency grid (:func:`grid_margins`).
     """
 
     loop: str
@@ -146,9 +136,7 @@ class TunedLoop:
     crossover_limit_rad_s: float
     integral_ratio: float
     derivative_ratio: float
-    phase_margin_deg: float
-    gain_margin_db: float
-    settling_s: float
+    margins: Margins
 
 
 @dataclass(frozen=True)
@@ -166,10 +154,8 @@ class AutoTuneResult:
     targets: TuningTargets
 
 
-def _round(x: float, digits: int = SIGNIFICANT_DIGITS) -> float:
-    if x == 0.0 or not math.isfinite(x):
-        return x
-    return float(f"{x:.{digits}g}")
+def _round(x: float) -> float:
+    return float(f"{x:.{SIGNIFICANT_DIGITS}g}")
 
 
 def _frequency_response(sys: Discrete, names: tuple[str, ...], w: NDArray) -> NDArray:
@@ -200,25 +186,7 @@ def _pid_loop_response(inner_y: NDArray, inner_yd: NDArray | None, level: Level,
     return s * L
 
 
-@dataclass(frozen=True)
-class GridMargins:
-    """Margins read off a sampled frequency response (the search's fast test).
-
-    Attributes:
-        phase_margin_deg: smallest over the gain crossovers (inf: none).
-        gain_margin_db: upper (inf: none). gain_margin_lower_db: lower (-inf: none).
-        stability_margin: smallest |1 + L| on the grid.
-        crossovers_rad_s: the gain crossovers.
-    """
-
-    phase_margin_deg: float
-    gain_margin_db: float
-    gain_margin_lower_db: float
-    stability_margin: float
-    crossovers_rad_s: tuple[float, ...]
-
-
-def grid_margins(w: NDArray, L: NDArray) -> GridMargins:
+def grid_margins(w: NDArray, L: NDArray) -> Margins:
     """Margins of a loop response sampled at ``w`` (crossings interpolated linearly in log w)."""
     mag = np.abs(L)
     lw = np.log(w)
@@ -228,7 +196,7 @@ def grid_margins(w: NDArray, L: NDArray) -> GridMargins:
         Lc = L[k] + f * (L[k + 1] - L[k])
         pms.append(float(np.remainder(np.angle(Lc, deg=True), 360.0) - 180.0))
         wcs.append(float(math.exp(lw[k] + f * (lw[k + 1] - lw[k]))))
-    up, lo = math.inf, -math.inf
+    up, lo, w_up, w_lo = math.inf, -math.inf, math.nan, math.nan
     im = L.imag
     for k in np.nonzero(np.diff(np.sign(im)))[0]:
         f = im[k] / (im[k] - im[k + 1])
@@ -236,17 +204,18 @@ def grid_margins(w: NDArray, L: NDArray) -> GridMargins:
         if Lc.real >= 0.0:
             continue
         gm_db = -20.0 * math.log10(abs(Lc))
-        if gm_db > 0.0:
-            up = min(up, gm_db)
-        else:
-            lo = max(lo, gm_db)
-    return GridMargins(min(pms) if pms else math.inf, up, lo, float(np.abs(1.0 + L).min()), tuple(wcs))
+        w180 = float(math.exp(lw[k] + f * (lw[k + 1] - lw[k])))
+        if gm_db > 0.0 and gm_db < up:
+            up, w_up = gm_db, w180
+        elif gm_db <= 0.0 and gm_db > lo:
+            lo, w_lo = gm_db, w180
+    return Margins(max(wcs) if wcs else math.nan, min(pms) if pms else math.inf, up, lo, w_up, w_lo,
+                   float(np.abs(1.0 + L).min()), tuple(wcs))
 
 
-def _meets(m: GridMargins, targets: TuningTargets, crossover_limit_rad_s: float) -> bool:
+def _meets(m: Margins, targets: TuningTargets, crossover_limit_rad_s: float) -> bool:
     return (
-        bool(m.crossovers_rad_s)
-        and max(m.crossovers_rad_s) <= crossover_limit_rad_s
+        m.crossover_rad_s <= crossover_limit_rad_s  # False where there is no crossover (NaN)
         and m.phase_margin_deg >= targets.phase_margin_deg
         and m.gain_margin_db >= targets.gain_margin_db
         and m.gain_margin_lower_db <= targets.gain_margin_lower_db
@@ -276,43 +245,30 @@ def quick_overshoot_pct(closed: Discrete, output: str, crossover_rad_s: float) -
     return max(0.0, 100.0 * (peak - 1.0))
 
 
-def _with_block(gains: CascadeGains, section: str, block: str, pid: PIDGains) -> CascadeGains:
+def _with_block(gains: CascadeGains, key: str, pid: PIDGains) -> CascadeGains:
+    section, block = key.split(".")
     return replace(gains, **{section: replace(getattr(gains, section), **{block: pid})})
 
 
-def _candidate(base: PIDGains, kp1: float, wc: float, r_i: float, r_d: float) -> PIDGains:
-    kp = _round(kp1)
-    ki = _round(kp * wc / r_i) if math.isfinite(r_i) else 0.0
-    kd = _round(kp * r_d / wc) if r_d > 0.0 else 0.0
-    return replace(base, kp=kp, ki=ki, kd=kd)
-
-
-def tune_block(
-    constants: PlantConstants,
-    gains: CascadeGains,
-    loop: str,
-    section: str,
-    block: str,
-    targets: TuningTargets,
-    crossover_limit_rad_s: float = math.inf,
-) -> TunedLoop:
-    """Tune one PID block on the model of ``loop`` (the loops inside closed with ``gains``).
+def tune_block(constants: PlantConstants, gains: CascadeGains, loop: str, targets: TuningTargets,
+               crossover_limit_rad_s: float = math.inf) -> TunedLoop:
+    """Tune the PID block of ``loop``'s own level on its model (the loops inside closed with ``gains``).
 
     Raises:
         AutoTuneError: no candidate of the family meets the targets.
     """
     inner, level = open_chain(constants, gains, loop)
-    base: PIDGains = getattr(getattr(gains, section), block)
+    base = level.gains
     dt = inner.dt
     w = frequency_grid(dt)
-    names = (level.measured,) + ((level.measured_rate,) if level.measured_rate else ())
+    names = tuple(filter(None, (level.measured, level.measured_rate)))
     H = _frequency_response(inner, names, w)
     Hy, Hyd = H[0], (H[1] if level.measured_rate else None)
 
     top = min(NYQUIST_FRACTION_MAX * math.pi / dt, MOTOR_CORNER_FACTOR_MAX / constants.motor_tau_s,
               crossover_limit_rad_s)
     if top <= LOWEST_CROSSOVER_RAD_S:
-        raise AutoTuneError(f"{section}.{block}: the separation limit {crossover_limit_rad_s:.3g} rad/s is too low")
+        raise AutoTuneError(f"{level.key}: the separation limit {crossover_limit_rad_s:.3g} rad/s is too low")
     n = max(2, int(GRID_POINTS_PER_DECADE * math.log10(top / LOWEST_CROSSOVER_RAD_S)) + 1)
     grid = np.logspace(math.log10(top), math.log10(LOWEST_CROSSOVER_RAD_S), n)  # descending
     step = grid[0] / grid[1]
@@ -320,7 +276,7 @@ def tune_block(
 
     r_is = INTEGRAL_RATIOS if base.ki > 0.0 else (math.inf,)
     r_ds = DERIVATIVE_RATIOS if (base.d_cutoff_hz is not None or base.kd > 0.0) else (0.0,)
-    best: list[tuple[float, float, float, PIDGains, GridMargins]] = []  # (wc, r_i, r_d, pid, margins)
+    best: list[tuple[float, float, float, PIDGains, Margins]] = []  # (wc, r_i, r_d, pid, margins)
     for r_i in r_is:
         for r_d in r_ds:
             for j, wc in enumerate(grid):
@@ -328,7 +284,9 @@ def tune_block(
                 unit = replace(base, kp=1.0, ki=wc / r_i if math.isfinite(r_i) else 0.0, kd=r_d / wc)
                 L1c = _pid_loop_response(Hc[0, j:j + 1], Hc[1, j:j + 1] if Hyd is not None else None,
                                          level, unit, grid[j:j + 1], dt)[0]
-                pid = _candidate(base, 1.0 / abs(L1c), wc, r_i, r_d)
+                kp = _round(1.0 / abs(L1c))
+                pid = replace(base, kp=kp, ki=_round(kp * wc / r_i) if math.isfinite(r_i) else 0.0,
+                              kd=_round(kp * r_d / wc) if r_d > 0.0 else 0.0)
                 m = grid_margins(w, _pid_loop_response(Hy, Hyd, level, pid, w, dt))
                 if not _meets(m, targets, crossover_limit_rad_s):
                     continue
@@ -340,22 +298,26 @@ def tune_block(
                 best.append((float(wc), r_i, r_d, pid, m))
                 break
     if not best:
-        raise AutoTuneError(f"{section}.{block}: no PID of the family meets the targets on the {loop} loop")
+        raise AutoTuneError(f"{level.key}: no PID of the family meets the targets on the {loop} loop")
     top_wc = max(b[0] for b in best)
     contenders = [b for b in best if b[0] >= top_wc / step * (1.0 - 1e-9)]
-    # An inner loop is judged by its closed-loop bandwidth (it bounds the loop around it),
-    # an outermost loop by its settling time.
-    inner_role = loop in INNER_LOOP.values()
-    scored = []
-    for wc, r_i, r_d, pid, m in contenders:
-        model = loop_model(constants, _with_block(gains, section, block, pid), loop)
+
+    def score(candidate) -> tuple[float, float]:
+        # An inner loop is judged by its closed-loop bandwidth (it bounds the loop around
+        # it), an outermost loop by its settling time; ties go to the higher crossover.
+        model = loop_model(constants, _with_block(gains, level.key, candidate[3]), loop)
+        if loop in INNER_LOOP.values():
+            return -closed_loop_bandwidth(model), -candidate[0]
         settle = predict_step(model).metrics.settling_s
-        settle = settle if math.isfinite(settle) else math.inf
-        score = -closed_loop_bandwidth(model) if inner_role else settle
-        scored.append((score, -wc, r_i, r_d, pid, m, wc, settle))
-    _, _, r_i, r_d, pid, m, wc, settle = min(scored, key=lambda s: (s[0], s[1]))
-    return TunedLoop(loop, f"{section}.{block}", pid, wc, crossover_limit_rad_s, r_i, r_d,
-                     m.phase_margin_deg, m.gain_margin_db, settle)
+        return (settle if math.isfinite(settle) else math.inf), -candidate[0]
+
+    wc, r_i, r_d, pid, m = min(contenders, key=score)
+    return TunedLoop(loop, level.key, pid, wc, crossover_limit_rad_s, r_i, r_d, m)
+
+
+def inner_bandwidth(constants: PlantConstants, gains: CascadeGains, loop: str) -> float:
+    """Closed-loop bandwidth of the loop inside ``loop`` (:data:`INNER_LOOP`), rad/s (inf: none inside)."""
+    return closed_loop_bandwidth(loop_model(constants, gains, INNER_LOOP[loop])) if loop in INNER_LOOP else math.inf
 
 
 def autotune(constants: PlantConstants, gains: CascadeGains, targets: TuningTargets = TuningTargets()) -> AutoTuneResult:
@@ -371,52 +333,21 @@ def autotune(constants: PlantConstants, gains: CascadeGains, targets: TuningTarg
     """
     current = gains
     done: list[TunedLoop] = []
-    for loop, section, block in TUNING_ORDER:
-        limit = math.inf
-        if loop in INNER_LOOP:
-            inner_model = loop_model(constants, current, INNER_LOOP[loop])
-            limit = closed_loop_bandwidth(inner_model) / targets.separation
-        tuned = tune_block(constants, current, loop, section, block, targets, limit)
-        current = _with_block(current, section, block, tuned.gains)
+    for loop in TUNING_ORDER:
+        limit = inner_bandwidth(constants, current, loop) / targets.separation
+        tuned = tune_block(constants, current, loop, targets, limit)
+        current = _with_block(current, tuned.key, tuned.gains)
         done.append(tuned)
     return AutoTuneResult(current, tuple(done), targets)
 
 
-def separation_ratio(constants: PlantConstants, gains: CascadeGains, loop: str, crossover_rad_s: float) -> float:
-    """Closed-loop bandwidth of the loop inside ``loop`` over ``loop``'s crossover (inf: innermost)."""
-    if loop not in INNER_LOOP:
-        return math.inf
-    return closed_loop_bandwidth(loop_model(constants, gains, INNER_LOOP[loop])) / crossover_rad_s
-
-
-def _number(x: float | None) -> str:
-    if x is None:
-        return "null"
-    if math.isinf(x):
-        return ".inf" if x > 0 else "-.inf"
-    return f"{x:.6g}"
-
-
-_PID_KEYS = ("kp", "ki", "kd", "epsilon", "integrator_limit", "output_limit", "d_cutoff_hz")
-
-
 def gains_yaml(gains: CascadeGains, header: str = "") -> str:
-    """A complete gains file (every key of ``controllers/gains.yaml``) for ``load_gains``.
+    """A complete gains file (every key of ``controllers/gains.yaml``, each number exact) for ``load_gains``.
 
     Args:
         gains: the gains to write.
         header: comment lines put first (each prefixed with ``# ``).
     """
-    lines = [f"# {line}".rstrip() for line in header.splitlines()]
-    r = gains.rates
-    lines += ["rates:", f"  rate_hz: {_number(r.rate_hz)}", f"  attitude_hz: {_number(r.attitude_hz)}",
-              f"  position_hz: {_number(r.position_hz)}"]
-    for section, blocks in (("position", ("xy", "z")), ("velocity", ("xy", "z")),
-                            ("attitude", ("roll_pitch", "yaw")), ("rate", ("roll_pitch", "yaw"))):
-        lines.append(f"{section}:")
-        for block in blocks:
-            pid = getattr(getattr(gains, section), block)
-            body = ", ".join(f"{k}: {_number(getattr(pid, k))}" for k in _PID_KEYS)
-            lines.append(f"  {block}: {{{body}}}")
-    lines += ["limits:", f"  max_tilt_deg: {_number(gains.limits.max_tilt_deg)}"]
-    return "\n".join(lines) + "\n"
+    lines = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
+    # Block style for the sections, flow style for each PID block (one line each).
+    return lines + yaml.safe_dump(asdict(gains), sort_keys=False, default_flow_style=None, width=1000)

@@ -97,16 +97,8 @@ _RATIO_TOLERANCE = 1e-6
 
 
 class LinearModelError(ValueError):
-    """Gains or rates the linear model cannot represent. ``str(err)``: ``field: problem``.
-
-    Attributes:
-        field: the dotted gains key (``rates.rate_hz``).
-        problem: one line.
-    """
-
-    def __init__(self, field: str, problem: str) -> None:
-        self.field, self.problem = field, problem
-        super().__init__(f"{field}: {problem}")
+    """Gains or rates the linear model cannot represent; ``str(err)`` is one line, ``field: problem``,
+    the field a dotted gains key (``rates.rate_hz``)."""
 
 
 @dataclass(frozen=True)
@@ -177,9 +169,10 @@ class Level:
     """One loop of a chain, as the linear model closes it.
 
     Attributes:
-        name: ``rate``, ``attitude``, ``velocity`` or ``position``.
+        name: ``rate``, ``attitude``, ``velocity`` or ``position`` (its gains section).
         key: the dotted gains key of its PID block (``rate.roll_pitch``).
         gains: the PID block.
+        rate_key: the dotted gains key of its rate (``rates.rate_hz``).
         period_s: the loop's sample period, s.
         measured: the plant output it feeds back (``omega``, ``angle``, ``vel``, ``pos``).
         measured_rate: the output its derivative term reads (None: it differences).
@@ -190,6 +183,7 @@ class Level:
     name: str
     key: str
     gains: PIDGains
+    rate_key: str
     period_s: float
     measured: str
     measured_rate: str | None
@@ -204,50 +198,49 @@ class LoopSpec:
         name: the loop's name (a key of :data:`LOOPS`).
         axis: ``roll``, ``pitch``, ``yaw`` or ``vertical``.
         levels: innermost first; the last is the loop itself.
-        output: the controlled quantity, for display.
-        unit: its unit.
+        unit: the unit of the controlled output.
     """
 
     name: str
     axis: str
     levels: tuple[str, ...]
-    output: str
     unit: str
 
 
 LOOPS: dict[str, LoopSpec] = {
     spec.name: spec
     for spec in (
-        LoopSpec("rate_roll", "roll", ("rate",), "roll rate", "rad/s"),
-        LoopSpec("rate_pitch", "pitch", ("rate",), "pitch rate", "rad/s"),
-        LoopSpec("rate_yaw", "yaw", ("rate",), "yaw rate", "rad/s"),
-        LoopSpec("roll", "roll", ("rate", "attitude"), "roll", "rad"),
-        LoopSpec("pitch", "pitch", ("rate", "attitude"), "pitch", "rad"),
-        LoopSpec("yaw", "yaw", ("rate", "attitude"), "yaw", "rad"),
-        LoopSpec("velocity", "pitch", ("rate", "attitude", "velocity"), "east velocity", "m/s"),
-        LoopSpec("position", "pitch", ("rate", "attitude", "velocity", "position"), "east position", "m"),
-        LoopSpec("vertical_velocity", "vertical", ("velocity",), "up velocity", "m/s"),
-        LoopSpec("altitude", "vertical", ("velocity", "position"), "altitude", "m"),
+        LoopSpec("rate_roll", "roll", ("rate",), "rad/s"),
+        LoopSpec("rate_pitch", "pitch", ("rate",), "rad/s"),
+        LoopSpec("rate_yaw", "yaw", ("rate",), "rad/s"),
+        LoopSpec("roll", "roll", ("rate", "attitude"), "rad"),
+        LoopSpec("pitch", "pitch", ("rate", "attitude"), "rad"),
+        LoopSpec("yaw", "yaw", ("rate", "attitude"), "rad"),
+        LoopSpec("velocity", "pitch", ("rate", "attitude", "velocity"), "m/s"),
+        LoopSpec("position", "pitch", ("rate", "attitude", "velocity", "position"), "m"),
+        LoopSpec("vertical_velocity", "vertical", ("velocity",), "m/s"),
+        LoopSpec("altitude", "vertical", ("velocity", "position"), "m"),
     )
 }
+# Per level: the field of gains.rates that sets its period, the output it feeds back and
+# the one its derivative reads (None: it differences).
+_LEVEL_SIGNALS = {"rate": ("rate_hz", "omega", None), "attitude": ("attitude_hz", "angle", "omega"),
+                  "velocity": ("position_hz", "vel", None), "position": ("position_hz", "pos", "vel")}
 
 
 def levels_of(spec: LoopSpec, gains: CascadeGains, constants: PlantConstants) -> tuple[Level, ...]:
     """The levels of a loop's chain with their gains and periods."""
-    r = gains.rates
-    vertical = spec.axis == "vertical"
-    rot = "yaw" if spec.axis == "yaw" else "roll_pitch"
-    trans = "z" if vertical else "xy"
-    table = {
-        "rate": Level("rate", f"rate.{rot}", getattr(gains.rate, rot), 1.0 / r.rate_hz, "omega", None),
-        "attitude": Level("attitude", f"attitude.{rot}", getattr(gains.attitude, rot), 1.0 / r.attitude_hz,
-                          "angle", "omega"),
-        "velocity": Level("velocity", f"velocity.{trans}", getattr(gains.velocity, trans), 1.0 / r.position_hz,
-                          "vel", None, 1.0 if vertical else 1.0 / constants.gravity_ctrl_m_s2),
-        "position": Level("position", f"position.{trans}", getattr(gains.position, trans), 1.0 / r.position_hz,
-                          "pos", "vel"),
-    }
-    return tuple(table[name] for name in spec.levels)
+    levels = []
+    for name in spec.levels:
+        rate_field, measured, measured_rate = _LEVEL_SIGNALS[name]
+        if name in ("rate", "attitude"):
+            block = "yaw" if spec.axis == "yaw" else "roll_pitch"
+        else:
+            block = "z" if spec.axis == "vertical" else "xy"
+        scale = 1.0 / constants.gravity_ctrl_m_s2 if (name, block) == ("velocity", "xy") else 1.0
+        levels.append(Level(name, f"{name}.{block}", getattr(getattr(gains, name), block), f"rates.{rate_field}",
+                            1.0 / getattr(gains.rates, rate_field), measured, measured_rate, scale))
+    return tuple(levels)
 
 
 # -- discrete systems (single input, named outputs) ---------------------------------------
@@ -364,10 +357,8 @@ def period_ratio(slow_s: float, fast_s: float, field: str) -> int:
     ratio = slow_s / fast_s
     n = int(round(ratio))
     if n < 1 or abs(ratio - n) > _RATIO_TOLERANCE * ratio:
-        raise LinearModelError(
-            field, f"a period of {1e3 * slow_s:g} ms is not a multiple of {1e3 * fast_s:g} ms (the loop inside); "
-            "the sampled-data model needs integer ratios"
-        )
+        raise LinearModelError(f"{field}: a period of {1e3 * slow_s:g} ms is not a multiple of {1e3 * fast_s:g} ms "
+                               "(the loop inside); the sampled-data model needs integer ratios")
     return n
 
 
@@ -433,14 +424,11 @@ def close_level(inner: Discrete, level: Level) -> tuple[Discrete, Discrete]:
         at the PID's output, ``L = -u / w`` with ``w`` injected there, setpoint zero.
     """
     pid = pid_state_space(level.gains, inner.dt, rate_input=level.measured_rate is not None)
-    cy, dy = inner.row(level.measured)
-    if np.any(dy != 0.0):
-        raise ValueError(f"close_level: output {level.measured!r} has a direct feedthrough")
-    cyd = np.zeros_like(cy)
-    if level.measured_rate is not None:
-        cyd, dyd = inner.row(level.measured_rate)
-        if np.any(dyd != 0.0):
-            raise ValueError(f"close_level: output {level.measured_rate!r} has a direct feedthrough")
+    for name in filter(None, (level.measured, level.measured_rate)):
+        if np.any(inner.row(name)[1] != 0.0):
+            raise ValueError(f"close_level: output {name!r} has a direct feedthrough")
+    cy = inner.row(level.measured)[0]
+    cyd = np.zeros_like(cy) if level.measured_rate is None else inner.row(level.measured_rate)[0]
     # The PID's inputs [r, y, ydot] = Er r + Ex x.
     Er = np.array([[1.0], [0.0], [0.0]])
     Ex = np.vstack([np.zeros_like(cy), cy, cyd])
@@ -477,14 +465,12 @@ class LoopModel:
             loops inside closed), at the loop's period.
         closed: the closed loop from the loop's setpoint to every output (the plant's
             quantities, and ``e_*``/``u_*`` of every level of the chain).
-        constants: the plant constants used.
     """
 
     spec: LoopSpec
     levels: tuple[Level, ...]
     loop: Discrete
     closed: Discrete
-    constants: PlantConstants
 
     @property
     def period_s(self) -> float:
@@ -495,18 +481,6 @@ class LoopModel:
     def output(self) -> str:
         """Name of the controlled output of ``closed`` (``omega``, ``angle``, ``vel``, ``pos``)."""
         return self.levels[-1].measured
-
-    def loop_tf(self) -> ct.StateSpace:
-        """``L`` as a python-control system."""
-        return self.loop.to_ss()
-
-    def closed_tf(self, output: str | None = None) -> ct.StateSpace:
-        """The closed loop, setpoint to ``output`` (default: the controlled output)."""
-        return self.closed.to_ss(output or self.output)
-
-
-def _rate_field(level: Level) -> str:
-    return {"rate": "rates.rate_hz", "attitude": "rates.attitude_hz"}.get(level.name, "rates.position_hz")
 
 
 def open_chain(constants: PlantConstants, gains: CascadeGains, name: str) -> tuple[Discrete, Level]:
@@ -526,7 +500,7 @@ def open_chain(constants: PlantConstants, gains: CascadeGains, name: str) -> tup
     sys = physics_plant(constants, spec.axis, levels[-1].measured)
     fast = constants.timestep_s
     for k, level in enumerate(levels):
-        sys = hold(sys, period_ratio(level.period_s, fast, _rate_field(level)))
+        sys = hold(sys, period_ratio(level.period_s, fast, level.rate_key))
         fast = level.period_s
         if k < len(levels) - 1:
             sys, _ = close_level(sys, level)
@@ -542,4 +516,4 @@ def loop_model(constants: PlantConstants, gains: CascadeGains, name: str) -> Loo
     """
     inner, level = open_chain(constants, gains, name)
     closed, loop = close_level(inner, level)
-    return LoopModel(LOOPS[name], levels_of(LOOPS[name], gains, constants), loop, closed, constants)
+    return LoopModel(LOOPS[name], levels_of(LOOPS[name], gains, constants), loop, closed)

@@ -88,13 +88,12 @@ class Margins:
 def margins(model: LoopModel) -> Margins:
     """The margins of ``model.loop`` (see the module docstring)."""
     w = frequency_grid(model.period_s)
-    frd = ct.frd(model.loop_tf(), w)
+    frd = ct.frd(model.loop.to_ss(), w)
     with warnings.catch_warnings():
         # The FRD's spline is evaluated between its points by brentq: quiet about it.
         warnings.simplefilter("ignore")
         gm, pm, sm, w180, wc, _ = ct.stability_margins(frd, returnall=True)
-    gm, pm, w180, wc = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (gm, pm, w180, wc))
-    sm = np.atleast_1d(np.asarray(sm, dtype=float))
+    gm, pm, sm, w180, wc = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (gm, pm, sm, w180, wc))
     gm_db = 20.0 * np.log10(gm) if gm.size else np.array([])
     upper, lower = gm_db > 0.0, gm_db < 0.0
     i_up = int(np.argmin(np.where(upper, gm_db, np.inf))) if upper.any() else None
@@ -111,13 +110,9 @@ def margins(model: LoopModel) -> Margins:
     )
 
 
-def closed_loop_bandwidth(model: LoopModel, output: str | None = None) -> float:
-    """First frequency where the closed loop's gain is 3 dB below its DC gain, rad/s.
-
-    Returns:
-        The bandwidth; inf if the gain stays within 3 dB up to Nyquist.
-    """
-    T = model.closed_tf(output)
+def closed_loop_bandwidth(model: LoopModel) -> float:
+    """First frequency where the closed loop's gain is 3 dB below its DC gain, rad/s (inf: none below Nyquist)."""
+    T = model.closed.to_ss(model.output)
     dc = abs(float(np.real(ct.dcgain(T))))
     w = frequency_grid(model.period_s)
     mag = np.abs(np.asarray(T.frequency_response(w).complex).reshape(-1))
@@ -143,16 +138,10 @@ class StepMetrics:
         overshoot_pct: peak beyond the final value, percent of the final value.
         settling_s: last time outside 2 % of the final value, s after the step; NaN if
             the response has not settled by the end of the record.
-        rise_s: 10 %-90 % rise time, s.
-        peak: the largest |response|, in the loop's unit.
-        final: the final value used, in the loop's unit.
     """
 
     overshoot_pct: float
     settling_s: float
-    rise_s: float
-    peak: float
-    final: float
 
 
 def step_metrics(time_s: NDArray, response: NDArray, final: float) -> StepMetrics:
@@ -165,13 +154,7 @@ def step_metrics(time_s: NDArray, response: NDArray, final: float) -> StepMetric
     """
     info = ct.step_info(np.asarray(response, dtype=float), np.asarray(time_s, dtype=float),
                         yfinal=final, SettlingTimeThreshold=SETTLING_THRESHOLD)
-    return StepMetrics(
-        overshoot_pct=float(info["Overshoot"]),
-        settling_s=float(info["SettlingTime"]),
-        rise_s=float(info["RiseTime"]),
-        peak=float(info["Peak"]),
-        final=float(final),
-    )
+    return StepMetrics(float(info["Overshoot"]), float(info["SettlingTime"]))
 
 
 @dataclass(frozen=True)
@@ -199,13 +182,9 @@ def spectral_radius(model: LoopModel) -> float:
     return float(np.abs(np.linalg.eigvals(model.closed.A)).max())
 
 
-def predict_step(model: LoopModel, horizon_s: float | None = None) -> StepPrediction:
-    """The closed loop's unit-step response and its metrics.
-
-    Args:
-        model: the loop.
-        horizon_s: duration; default ``_HORIZON_TIME_CONSTANTS`` time constants of the
-            slowest closed-loop pole, within ``HORIZON_BOUNDS_S``.
+def predict_step(model: LoopModel) -> StepPrediction:
+    """The closed loop's unit-step response and its metrics, over ``_HORIZON_TIME_CONSTANTS``
+    time constants of the slowest closed-loop pole, within ``HORIZON_BOUNDS_S``.
 
     Raises:
         ValueError: the closed loop is unstable.
@@ -214,16 +193,13 @@ def predict_step(model: LoopModel, horizon_s: float | None = None) -> StepPredic
     if not rho < 1.0:
         raise ValueError(f"loop {model.spec.name}: the closed loop is unstable (|z| = {rho:.4f})")
     T = model.period_s
-    if horizon_s is None:
-        slowest_tau_s = -T / math.log(rho) if rho > 0.0 else T
-        horizon_s = min(max(_HORIZON_TIME_CONSTANTS * slowest_tau_s, HORIZON_BOUNDS_S[0]), HORIZON_BOUNDS_S[1])
+    slowest_tau_s = -T / math.log(rho) if rho > 0.0 else T
+    horizon_s = min(max(_HORIZON_TIME_CONSTANTS * slowest_tau_s, HORIZON_BOUNDS_S[0]), HORIZON_BOUNDS_S[1])
     t = np.arange(int(round(horizon_s / T)) + 1) * T
-    sys = model.closed.to_ss()
-    resp = ct.step_response(sys, T=t)
-    y = np.asarray(resp.outputs).reshape(len(model.closed.outputs), -1)
-    signals = {name: y[i] for i, name in enumerate(model.closed.outputs)}
+    y = np.asarray(ct.step_response(model.closed.to_ss(), T=t).outputs).reshape(len(model.closed.outputs), -1)
+    signals = dict(zip(model.closed.outputs, y))
     main = signals[model.output]
-    dc = float(np.real(ct.dcgain(model.closed_tf())))
+    dc = float(np.real(ct.dcgain(model.closed.to_ss(model.output))))
     return StepPrediction(t, main, signals, dc, step_metrics(t, main, dc))
 
 
@@ -232,15 +208,13 @@ class LoopAnalysis:
     """Everything the linear model says about one loop.
 
     Attributes:
-        name: the loop.
-        period_s: its sample period, s.
+        period_s: the loop's sample period, s.
         margins: of the loop transfer function.
         bandwidth_rad_s: of the closed loop, rad/s.
         step: the unit-step prediction.
         stable: whether the closed loop is stable (else ``step`` is None).
     """
 
-    name: str
     period_s: float
     margins: Margins
     bandwidth_rad_s: float
@@ -252,7 +226,6 @@ def analyse(model: LoopModel) -> LoopAnalysis:
     """Margins, bandwidth and step prediction of one loop."""
     stable = spectral_radius(model) < 1.0
     return LoopAnalysis(
-        name=model.spec.name,
         period_s=model.period_s,
         margins=margins(model),
         bandwidth_rad_s=closed_loop_bandwidth(model) if stable else math.nan,

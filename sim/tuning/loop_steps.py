@@ -72,8 +72,9 @@ MAX_RATE_STEP_ANGLE_RAD = 0.2
 DURATION_FACTOR = 1.5
 DURATION_PAD_S = 1.0
 DURATION_BOUNDS_S = (2.0, 30.0)
-# The rate loops, in the order of the body axes.
+# The rate loops, in the order of the body axes; the translational loops' ENU axes.
 _RATE_LOOPS = ("rate_roll", "rate_pitch", "rate_yaw")
+_ENU_AXIS = {"velocity": 0, "position": 0, "vertical_velocity": 2, "altitude": 2}
 
 
 @dataclass(frozen=True)
@@ -143,8 +144,6 @@ class SimulatedStep:
     """A step flown in MuJoCo.
 
     Attributes:
-        loop: the loop's name.
-        amplitude: the step, in the loop's unit.
         time_s: time from the step, one sample per physics step, s, (n,).
         response: the controlled output minus its value before the step, (n,).
         metrics: overshoot and settling (final value: the amplitude times the linear
@@ -152,8 +151,6 @@ class SimulatedStep:
         max_tilt_rad: the largest tilt from level during the flight, rad.
     """
 
-    loop: str
-    amplitude: float
     time_s: NDArray
     response: NDArray
     metrics: StepMetrics
@@ -187,14 +184,10 @@ def _setpoint(loop: str, amplitude: float, gravity_m_s2: float) -> Setpoint:
         return Setpoint(hover, acc_ff_enu_m_s2=[gravity_m_s2 * math.tan(amplitude), 0.0, 0.0])
     if loop == "yaw":
         return Setpoint(hover, yaw_rad=amplitude)
-    if loop == "velocity":
-        return Setpoint(hover, vel_ff_enu_m_s=[amplitude, 0.0, 0.0])
-    if loop == "vertical_velocity":
-        return Setpoint(hover, vel_ff_enu_m_s=[0.0, 0.0, amplitude])
-    if loop == "position":
-        return Setpoint(hover + [amplitude, 0.0, 0.0])
-    if loop == "altitude":
-        return Setpoint(hover + [0.0, 0.0, amplitude])
+    if loop in _ENU_AXIS:
+        step = np.zeros(3)
+        step[_ENU_AXIS[loop]] = amplitude
+        return Setpoint(hover, vel_ff_enu_m_s=step) if "velocity" in loop else Setpoint(hover + step)
     return Setpoint(hover)  # rate loops: the setpoint only holds altitude
 
 
@@ -207,13 +200,7 @@ def _measure(loop: str, vehicle: Vehicle) -> float:
         return float(quat_to_rotvec(s.quat_wxyz)[0 if loop == "roll" else 1])
     if loop == "yaw":
         return yaw_of_quat(s.quat_wxyz)
-    if loop == "velocity":
-        return float(s.vel_enu_m_s[0])
-    if loop == "vertical_velocity":
-        return float(s.vel_enu_m_s[2])
-    if loop == "position":
-        return float(s.pos_enu_m[0])
-    return float(s.pos_enu_m[2])
+    return float((s.vel_enu_m_s if "velocity" in loop else s.pos_enu_m)[_ENU_AXIS[loop]])
 
 
 def simulate_step(
@@ -251,8 +238,7 @@ def simulate_step(
         controller.set_rate_mode(rate_sp)
     setpoint = _setpoint(loop, amplitude, airframe.gravity_m_s2)
     n = int(round(duration_s / v.params.timestep_s)) + 1
-    t = np.empty(n)
-    y = np.empty(n)
+    t, y = np.empty(n), np.empty(n)
     tilt = 0.0
     y0 = _measure(loop, v)
     for k in range(n):
@@ -262,4 +248,4 @@ def simulate_step(
         cmd = controller.update(v.true_state(), setpoint, t[k])
         v.step(cmd.thrust_n)
     final = amplitude if final is None else final
-    return SimulatedStep(loop, float(amplitude), t, y, step_metrics(t, y, final), tilt)
+    return SimulatedStep(t, y, step_metrics(t, y, final), tilt)

@@ -13,17 +13,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import mujoco
 
 from controllers.gains import CascadeGains
 from controllers.mixer import Airframe
-from sim.tuning.autotune import separation_ratio
+from sim.tuning.autotune import inner_bandwidth
 from sim.tuning.linear_models import LOOPS, PlantConstants, loop_model
 from sim.tuning.loop_analysis import LoopAnalysis, analyse
 from sim.tuning.loop_steps import SimulatedStep, StepPlan, plan_step, simulate_step
-from sim.plant.vehicle import Vehicle, VehicleParams
+from sim.plant.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -54,22 +54,16 @@ class LoopReport:
 
     def to_json(self) -> dict:
         """The JSON object of ``python -m sim.tune --json`` (non-finite numbers as null)."""
-        a, m = self.analysis, self.analysis.margins
+        a = self.analysis
+        out = asdict(a.margins)
+        del out["crossovers_rad_s"]
+        out["bandwidth_rad_s"] = a.bandwidth_rad_s
         lin = a.step.metrics if a.step is not None else None
         sim = self.simulated.metrics if self.simulated is not None else None
-        out = {
-            "crossover_rad_s": m.crossover_rad_s,
-            "phase_margin_deg": m.phase_margin_deg,
-            "gain_margin_db": m.gain_margin_db,
-            "gain_margin_lower_db": m.gain_margin_lower_db,
-            "phase_crossover_rad_s": m.phase_crossover_rad_s,
-            "phase_crossover_lower_rad_s": m.phase_crossover_lower_rad_s,
-            "stability_margin": m.stability_margin,
-            "bandwidth_rad_s": a.bandwidth_rad_s,
-            "overshoot_pct_linear": lin.overshoot_pct if lin else None,
-            "overshoot_pct_sim": sim.overshoot_pct if sim else None,
-            "settling_s_linear": lin.settling_s if lin else None,
-            "settling_s_sim": sim.settling_s if sim else None,
+        for key in ("overshoot_pct", "settling_s"):
+            out[f"{key}_linear"] = getattr(lin, key) if lin else None
+            out[f"{key}_sim"] = getattr(sim, key) if sim else None
+        out |= {
             "step": self.plan.amplitude if self.plan else None,
             "step_unit": self.unit,
             "step_limited_by": self.plan.limited_by if self.plan else None,
@@ -122,19 +116,21 @@ class TuningReport:
         )
         lines = [head]
         for r in self.loops:
-            m = r.analysis.margins
-            lin = r.analysis.step.metrics if r.analysis.step is not None else None
-            sim = r.simulated.metrics if r.simulated is not None else None
+            j = r.to_json()
             step = f"{r.plan.amplitude:.3g} {r.unit}" if r.plan else "-"
-            lines.append(
-                f"{r.name:<18} {_fmt(m.crossover_rad_s, 9, 2)} {_fmt(m.phase_margin_deg, 6, 1)} "
-                f"{_fmt(m.gain_margin_db, 6, 1)} {_fmt(m.gain_margin_lower_db, 7, 1)} "
-                f"{_fmt(r.analysis.bandwidth_rad_s, 7, 2)} {_fmt(r.separation, 5, 1)}  {step:>16}  "
-                f"{_fmt(lin.overshoot_pct if lin else None, 6, 1)} {_fmt(sim.overshoot_pct if sim else None, 6, 1)}  "
-                f"{_fmt(lin.settling_s if lin else None, 6, 2)} {_fmt(sim.settling_s if sim else None, 6, 2)}"
-                + ("" if r.analysis.stable else "  UNSTABLE")
-            )
+            cells = [" ".join(_fmt(j[key], width, digits) for key, width, digits in group) for group in _COLUMNS]
+            lines.append(f"{r.name:<18} {cells[0]}  {step:>16}  {cells[1]}  {cells[2]}"
+                         + ("" if r.analysis.stable else "  UNSTABLE"))
         return "\n".join(lines)
+
+
+# The table's columns after the loop's name, in groups: (JSON key, width, decimals).
+_COLUMNS = (
+    (("crossover_rad_s", 9, 2), ("phase_margin_deg", 6, 1), ("gain_margin_db", 6, 1), ("gain_margin_lower_db", 7, 1),
+     ("bandwidth_rad_s", 7, 2), ("separation", 5, 1)),
+    (("overshoot_pct_linear", 6, 1), ("overshoot_pct_sim", 6, 1)),
+    (("settling_s_linear", 6, 2), ("settling_s_sim", 6, 2)),
+)
 
 
 def _fmt(x: float | None, width: int, digits: int) -> str:
@@ -167,13 +163,11 @@ def evaluate(
         KeyError: an unknown loop.
         sim.tuning.linear_models.LinearModelError: rates the model cannot represent.
     """
-    names = list(LOOPS) if loops is None else list(loops)
     vehicle = Vehicle(model)
-    params: VehicleParams = vehicle.params
-    constants = PlantConstants.from_params(params)
-    airframe = Airframe.from_params(params)
+    constants = PlantConstants.from_params(vehicle.params)
+    airframe = Airframe.from_params(vehicle.params)
     rows = []
-    for name in names:
+    for name in LOOPS if loops is None else loops:
         lm = loop_model(constants, gains, name)
         a = analyse(lm)
         plan = sim = None
@@ -182,6 +176,6 @@ def evaluate(
             if simulate:
                 sim = simulate_step(name, gains, plan.amplitude, plan.duration_s,
                                     final=plan.amplitude * a.step.dc_gain, vehicle=vehicle)
-        sep = separation_ratio(constants, gains, name, a.margins.crossover_rad_s) if a.stable else math.nan
+        sep = inner_bandwidth(constants, gains, name) / a.margins.crossover_rad_s if a.stable else math.nan
         rows.append(LoopReport(name, lm.levels[-1].key, a, plan, sim, sep))
-    return TuningReport(gains, gains_source, 1.0 / params.timestep_s, tuple(rows))
+    return TuningReport(gains, gains_source, 1.0 / vehicle.params.timestep_s, tuple(rows))
