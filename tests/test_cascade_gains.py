@@ -144,4 +144,4 @@ def test_the_default_rate_and_attitude_loops_have_the_documented_margins():
     assert min(pm) > 50.0 and 10.0 < max(wc) < 25.0  # 55 deg at 16 rad/s
     closed_rate = ct.feedback(pi_part * plant, 1 + d_part / pi_part)
     _, pm, _, _, wc, _ = ct.stability_margins(g.attitude.roll_pitch.kp / s * closed_rate, returnall=True)
-    assert min(pm) > 50.0 and 5.0 < max(wc) < 12.0  # 59 deg at 7.7 rad/s
+    assert min(pm) > 50.0 and 5.0 < max(wc) < 12.0  # 59 deg at 7.6 rad/s

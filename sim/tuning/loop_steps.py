@@ -16,7 +16,8 @@ rate_*             the controller's rate mode (``set_rate_mode``: the rate setpo
 roll, pitch        horizontal velocity (and position) gains zeroed; the tilt setpoint is
                    the acceleration feed-forward ``(g tan theta, -g tan phi)``; altitude
                    and heading held
-yaw                the heading setpoint; position held by the full cascade
+yaw                the heading setpoint, not slewed (the auto yaw rate limit off);
+                   position held by the full cascade
 velocity           horizontal position gains zeroed; the velocity feed-forward is the
                    velocity setpoint; altitude held
 position           the position setpoint (east); the full cascade
@@ -172,6 +173,10 @@ def isolated_gains(gains: CascadeGains, loop: str) -> CascadeGains:
         return replace(gains, position=TranslationGains(_open(pos.xy), pos.z))
     if loop == "vertical_velocity":
         return replace(gains, position=TranslationGains(pos.xy, _open(pos.z)))
+    if loop == "yaw":
+        # The heading step goes to the attitude loop itself, not slewed at the auto yaw
+        # rate limit (the setpoint generation outside the loop).
+        return replace(gains, limits=replace(gains.limits, yaw_rate_auto_max_deg_s=math.inf))
     return gains
 
 
