@@ -1,8 +1,11 @@
 """``python -m planner SCENARIO.yaml``: plan a scenario's cruise with every algorithm.
 
 Prints a table (or ``--json``) of each algorithm's order, length in metres, excess over
-the optimum where the optimum is known, and compute time. Exit codes: 0 success,
-2 bad input or usage (one line on stderr, no traceback).
+the optimum where the optimum is known, and compute time. The file is read as
+``python -m sim.run`` reads it (:func:`sim.scenario.load_sim_scenario`, which imports
+neither mujoco nor rerun), so that a file one refuses the other refuses too. Exit codes:
+0 success, 2 bad input or usage (one line on stderr, no traceback), 141 (128 + SIGPIPE)
+when the reader of stdout went away before the output was written.
 """
 
 from __future__ import annotations
@@ -15,10 +18,11 @@ import numpy as np
 
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
-from planner.cli_support import OneLineParser, usage_error
+from planner.cli_support import OneLineParser, Stdout, usage_error
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
-from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError, load_scenario
+from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError
+from sim.scenario import load_sim_scenario  # the one validation of every section
 
 PROG = "python -m planner"
 
@@ -49,16 +53,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_sim_scenario(args.scenario).scenario
         endpoints, start = _endpoints(args, scenario)
         routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
+    stdout = Stdout()
     if args.json:
-        print(json.dumps(_as_json(scenario, routes, args.geodesy)))
+        stdout.print(json.dumps(_as_json(scenario, routes, args.geodesy)))
     else:
-        print(_table(scenario, routes, endpoints, args.geodesy, points))
-    return 0
+        stdout.print(_table(scenario, routes, endpoints, args.geodesy, points))
+    return stdout.status(0)
 
 
 def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:

@@ -21,11 +21,18 @@ A scenario is a YAML mapping. Only ``targets`` is required::
 All targets use one coordinate kind, geodetic (CGCS2000 ``lon``/``lat``/``h``) or local
 (``x``/``y``/``z`` in the ENU frame), and ``home`` uses the same kind. Any error raises
 :class:`ScenarioError` whose message names the file and the field.
+
+The flight's sections (``SIM_SECTIONS``) are validated by :mod:`sim.scenario` with the
+field checks of this module; :func:`load_scenario` accepts them unread, and
+``python -m planner`` reads files through :mod:`sim.scenario`, so that every command
+line accepts the same files.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,8 +47,7 @@ from planner.problem import Endpoints
 ALGORITHM_NAMES = ("improved_prim", "prim", "exact", "best")
 MAX_TARGETS = 100_000
 
-# Top-level keys of the flight simulation (``python -m sim.run``). sim.scenario validates
-# them; the planner accepts them and ignores their content.
+# Top-level keys of the flight simulation (``python -m sim.run``), validated by sim.scenario.
 SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "faults")
 TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets") + SIM_SECTIONS
 PLANNER_KEYS = ("algorithm", "endpoints", "start")
@@ -50,14 +56,37 @@ LOCAL_KEYS = ("x", "y", "z")
 
 
 class ScenarioError(ValueError):
-    """A scenario that cannot be used. ``str(err)`` is one line: ``file: field: problem``."""
+    """A scenario that cannot be used. ``str(err)`` is one line: ``file: field: problem``.
 
-    def __init__(self, path: str | Path, field: str, problem: str) -> None:
+    The field checks below raise it with no file (``path`` None, see :func:`fail`); the
+    loader that runs them names its file with :func:`naming`.
+    """
+
+    def __init__(self, path: str | Path | None, field: str, problem: str) -> None:
         # One line whatever the file holds: a key or a value may contain a line break.
-        field, problem = _one_line(field), _one_line(problem)
-        self.path, self.field, self.problem = str(path), field, problem
-        where = f"{self.path}: {field}" if field else self.path
-        super().__init__(f"{where}: {problem}")
+        self.path = None if path is None else str(path)
+        self.field, self.problem = _one_line(field), _one_line(problem)
+        super().__init__(self.path, self.field, self.problem)
+
+    def __str__(self) -> str:
+        where = f"{self.path}: {self.field}" if self.field else self.path
+        return f"{where}: {self.problem}"
+
+
+def fail(field: str, problem: str) -> ScenarioError:
+    """The error of a field of the file being read (which :func:`naming` names)."""
+    return ScenarioError(None, field, problem)
+
+
+@contextmanager
+def naming(path: str | Path) -> Iterator[None]:
+    """Name ``path`` in the errors raised inside that name no file yet."""
+    try:
+        yield
+    except ScenarioError as err:
+        if err.path is not None:
+            raise
+        raise ScenarioError(path, err.field, err.problem) from None
 
 
 @dataclass(frozen=True)
@@ -141,27 +170,28 @@ def read_yaml(path: str | Path) -> Any:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file.
+    """Load and validate a scenario file (the flight's sections are not read here).
 
     Raises:
         ScenarioError: any problem, with the file and the field named.
     """
     path = Path(path)
-    doc = read_yaml(path)
-    v = FieldChecks(path)
-    if not isinstance(doc, dict):
-        raise ScenarioError(path, "", f"expected a mapping with a 'targets' list, got {describe(doc)}")
-    v.known_keys(doc, TOP_LEVEL_KEYS, "")
-    name = v.string(doc.get("name", path.stem), "name")
-    description = v.string(doc.get("description", ""), "description")
-    if "targets" not in doc:
-        raise ScenarioError(path, "targets", "missing: expected a list of at least 2 targets")
-    names, kind, coords = v.targets(doc["targets"])
+    return scenario_from_doc(path, read_yaml(path))
 
-    if "home" in doc:
-        home = v.point(doc["home"], "home", kind)
-    else:
-        home = coords[0]
+
+def scenario_from_doc(path: Path, doc: Any) -> Scenario:
+    """:func:`load_scenario` of a file already read: ``doc`` is its YAML."""
+    with naming(path):
+        if not isinstance(doc, dict):
+            raise fail("", f"expected a mapping with a 'targets' list, got {describe(doc)}")
+        known_keys(doc, TOP_LEVEL_KEYS, "")
+        name = string(doc.get("name", path.stem), "name")
+        description = string(doc.get("description", ""), "description")
+        if "targets" not in doc:
+            raise fail("targets", "missing: expected a list of at least 2 targets")
+        names, kind, coords = targets(doc["targets"])
+        home = point(doc["home"], "home", kind) if "home" in doc else coords[0]
+        planner = planner_config(doc.get("planner"), names)
     if kind == "geodetic":
         frame = LocalENU(*home)
         enu = frame.to_enu(coords[:, 0], coords[:, 1], coords[:, 2])
@@ -169,142 +199,144 @@ def load_scenario(path: str | Path) -> Scenario:
         geodetic = coords
     else:
         frame, enu, home_enu, geodetic = None, coords, np.asarray(home, dtype=float), None
-    targets = Targets(tuple(names), kind, geodetic, enu)
-    planner = v.planner(doc.get("planner", {}), names)
-    return Scenario(path, name, description, frame, home_enu, planner, targets)
+    return Scenario(path, name, description, frame, home_enu, planner, Targets(tuple(names), kind, geodetic, enu))
 
 
-class FieldChecks:
-    """Field checks that raise :class:`ScenarioError` naming ``path`` and the field.
+# -- field checks: each raises fail(field, problem) ------------------------------------
 
-    The planner's sections are checked here; ``sim.scenario`` extends it for the flight's.
-    """
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+def known_keys(mapping: dict, allowed: tuple[str, ...], where: str) -> None:
+    for key in mapping:
+        if key not in allowed:
+            field = f"{where}.{key}" if where else str(key)
+            raise fail(field, f"unknown key; expected one of: {', '.join(allowed)}")
 
-    def fail(self, field: str, problem: str) -> ScenarioError:
-        return ScenarioError(self.path, field, problem)
 
-    def known_keys(self, mapping: dict, allowed: tuple[str, ...], where: str) -> None:
-        for key in mapping:
-            if key not in allowed:
-                field = f"{where}.{key}" if where else str(key)
-                raise self.fail(field, f"unknown key; expected one of: {', '.join(allowed)}")
+def require(mapping: dict, keys: tuple[str, ...], where: str) -> None:
+    """Raise ``where.key: missing`` for the first of ``keys`` that ``mapping`` lacks."""
+    for key in keys:
+        if key not in mapping:
+            raise fail(f"{where}.{key}", "missing")
 
-    def require(self, mapping: dict, keys: tuple[str, ...], where: str) -> None:
-        """Raise ``where.key: missing`` for the first of ``keys`` that ``mapping`` lacks."""
-        for key in keys:
-            if key not in mapping:
-                raise self.fail(f"{where}.{key}", "missing")
 
-    def string(self, value: Any, field: str) -> str:
-        if not isinstance(value, str):
-            raise self.fail(field, f"expected a string, got {describe(value)}")
-        return value
+def mapping(value: Any, field: str, allowed: tuple[str, ...] | None = None) -> dict:
+    """A mapping (null reads as an empty one), of the ``allowed`` keys only where given."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise fail(field, f"expected a mapping, got {describe(value)}")
+    if allowed is not None:
+        known_keys(value, allowed, field)
+    return value
 
-    def number(self, value: Any, field: str, lo: float = -math.inf, hi: float = math.inf,
-               *, lo_open: bool = False) -> float:
-        """A finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
-        # bool is an int in Python, and YAML turns 'yes' into True: neither is a number.
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(field, f"expected a number, got {describe(value)}")
-        try:
-            x = float(value)
-        except OverflowError:  # an integer of hundreds of digits
-            raise self.fail(field, "expected a finite number, got an integer too large for a float") from None
-        if not math.isfinite(x):
-            raise self.fail(field, f"expected a finite number, got {value}")
-        if (x <= lo if lo_open else x < lo) or x > hi:
-            if hi == math.inf:
-                wanted = f"> {lo:g}" if lo_open else f">= {lo:g}"
-            else:
-                wanted = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
-            raise self.fail(field, f"expected a number {wanted}, got {value}")
-        return x
 
-    def point(self, item: Any, field: str, kind: str | None = None) -> tuple[float, float, float]:
-        """A geodetic or local point mapping (its ``name`` not checked here)."""
-        if not isinstance(item, dict):
-            raise self.fail(field, f"expected a mapping with lon/lat or x/y, got {describe(item)}")
-        self.known_keys(item, ("name",) + GEODETIC_KEYS + LOCAL_KEYS, field)
-        has_geo = any(k in item for k in GEODETIC_KEYS)
-        has_loc = any(k in item for k in LOCAL_KEYS)
-        if has_geo and has_loc:
-            raise self.fail(field, "both lon/lat/h and x/y/z given; expected one coordinate kind")
-        if not has_geo and not has_loc:
-            raise self.fail(field, "no coordinates; expected lon and lat, or x and y")
-        this = "geodetic" if has_geo else "local"
-        if kind is not None and this != kind:
-            raise self.fail(field, f"{this} coordinates, but the targets are {kind}: expected one kind")
-        if this == "geodetic":
-            self.require(item, ("lon", "lat"), field)
-            return (
-                self.number(item["lon"], f"{field}.lon", -180.0, 180.0),
-                self.number(item["lat"], f"{field}.lat", -90.0, 90.0),
-                self.number(item.get("h", 0.0), f"{field}.h", -11_000.0, 100_000.0),
-            )
-        self.require(item, ("x", "y"), field)
-        return tuple(self.number(item.get(k, 0.0), f"{field}.{k}") for k in LOCAL_KEYS)
+def string(value: Any, field: str) -> str:
+    if not isinstance(value, str):
+        raise fail(field, f"expected a string, got {describe(value)}")
+    return value
 
-    def targets(self, value: Any) -> tuple[list[str], str, NDArray]:
-        if not isinstance(value, list):
-            raise self.fail("targets", f"expected a list of targets, got {describe(value)}")
-        if len(value) < 2:
-            raise self.fail("targets", f"expected at least 2 targets, got {len(value)}")
-        if len(value) > MAX_TARGETS:
-            raise self.fail("targets", f"expected at most {MAX_TARGETS} targets, got {len(value)}")
-        names: list[str] = []
-        seen: dict[str, int] = {}
-        kinds: str | None = None
-        coords = []
-        for i, item in enumerate(value):
-            field = f"targets[{i}]"
-            if isinstance(item, dict) and "name" not in item:
-                raise self.fail(f"{field}.name", "missing: every target needs a name")
-            xyz = self.point(item, field, kinds)
-            kinds = kinds or ("geodetic" if "lon" in item or "lat" in item or "h" in item else "local")
-            name = item["name"]
-            if isinstance(name, bool) or not isinstance(name, (str, int)):
-                raise self.fail(f"{field}.name", f"expected a string, got {describe(name)}")
-            name = str(name)
-            if not name.strip():
-                raise self.fail(f"{field}.name", "expected a non-empty name")
-            if name in seen:
-                raise self.fail(f"{field}.name", f"duplicate name {name!r} (also targets[{seen[name]}])")
-            seen[name] = i
-            names.append(name)
-            coords.append(xyz)
-        return names, kinds, np.array(coords, dtype=float)
 
-    def planner(self, value: Any, names: list[str]) -> PlannerConfig:
-        if not isinstance(value, dict):
-            raise self.fail("planner", f"expected a mapping, got {describe(value)}")
-        self.known_keys(value, PLANNER_KEYS, "planner")
-        algorithm = value.get("algorithm", PlannerConfig.algorithm)
-        if not isinstance(algorithm, str) or algorithm not in ALGORITHM_NAMES:
-            raise self.fail("planner.algorithm",
-                            f"expected one of {', '.join(ALGORITHM_NAMES)}, got {_show(algorithm)}")
-        raw = value.get("endpoints", PlannerConfig.endpoints.value)
-        choices = ", ".join(e.value for e in Endpoints)
-        if not isinstance(raw, str):
-            raise self.fail("planner.endpoints", f"expected one of {choices}, got {_show(raw)}")
-        try:
-            endpoints = Endpoints(raw)
-        except ValueError:
-            raise self.fail("planner.endpoints", f"expected one of {choices}, got {raw!r}") from None
-        start = None
-        if "start" in value:
-            if endpoints is Endpoints.FREE:
-                raise self.fail("planner.start", "a start needs endpoints fixed_start or closed")
-            raw_start = value["start"]
-            label = str(raw_start) if isinstance(raw_start, (str, int)) and not isinstance(raw_start, bool) else None
-            if label not in names:
-                raise self.fail("planner.start", f"expected a target name, got {_show(raw_start)}")
-            start = names.index(label)
-        elif endpoints is not Endpoints.FREE:
-            start = 0
-        return PlannerConfig(algorithm, endpoints, start)
+def real(value: Any, field: str) -> float:
+    """A YAML number as a float (infinite and NaN ones too)."""
+    # bool is an int in Python, and YAML turns 'yes' into True: neither is a number.
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise fail(field, f"expected a number, got {describe(value)}")
+    try:
+        return float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        raise fail(field, "expected a finite number, got an integer too large for a float") from None
+
+
+def number(value: Any, field: str, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> float:
+    """A finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    x = real(value, field)
+    if not math.isfinite(x):
+        raise fail(field, f"expected a finite number, got {value}")
+    if (x <= lo if lo_open else x < lo) or x > hi:
+        if hi == math.inf:
+            wanted = f"> {lo:g}" if lo_open else f">= {lo:g}"
+        else:
+            wanted = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise fail(field, f"expected a number {wanted}, got {value}")
+    return x
+
+
+def point(item: Any, field: str, kind: str | None = None) -> tuple[float, float, float]:
+    """A geodetic or local point mapping (its ``name`` not checked here)."""
+    if not isinstance(item, dict):
+        raise fail(field, f"expected a mapping with lon/lat or x/y, got {describe(item)}")
+    known_keys(item, ("name",) + GEODETIC_KEYS + LOCAL_KEYS, field)
+    has_geo = any(k in item for k in GEODETIC_KEYS)
+    has_loc = any(k in item for k in LOCAL_KEYS)
+    if has_geo and has_loc:
+        raise fail(field, "both lon/lat/h and x/y/z given; expected one coordinate kind")
+    if not has_geo and not has_loc:
+        raise fail(field, "no coordinates; expected lon and lat, or x and y")
+    this = "geodetic" if has_geo else "local"
+    if kind is not None and this != kind:
+        raise fail(field, f"{this} coordinates, but the targets are {kind}: expected one kind")
+    if this == "geodetic":
+        require(item, ("lon", "lat"), field)
+        return (
+            number(item["lon"], f"{field}.lon", -180.0, 180.0),
+            number(item["lat"], f"{field}.lat", -90.0, 90.0),
+            number(item.get("h", 0.0), f"{field}.h", -11_000.0, 100_000.0),
+        )
+    require(item, ("x", "y"), field)
+    return tuple(number(item.get(k, 0.0), f"{field}.{k}") for k in LOCAL_KEYS)
+
+
+def targets(value: Any) -> tuple[list[str], str, NDArray]:
+    """The targets' names, coordinate kind and coordinates ``(n, 3)``."""
+    if not isinstance(value, list):
+        raise fail("targets", f"expected a list of targets, got {describe(value)}")
+    if not 2 <= len(value) <= MAX_TARGETS:
+        wanted = "at least 2" if len(value) < 2 else f"at most {MAX_TARGETS}"
+        raise fail("targets", f"expected {wanted} targets, got {len(value)}")
+    seen: dict[str, int] = {}
+    kind: str | None = None
+    coords = []
+    for i, item in enumerate(value):
+        field = f"targets[{i}]"
+        if isinstance(item, dict) and "name" not in item:
+            raise fail(f"{field}.name", "missing: every target needs a name")
+        coords.append(point(item, field, kind))
+        kind = kind or ("geodetic" if any(k in item for k in GEODETIC_KEYS) else "local")
+        name = item["name"]
+        if isinstance(name, bool) or not isinstance(name, (str, int)):
+            raise fail(f"{field}.name", f"expected a string, got {describe(name)}")
+        name = str(name)
+        if not name.strip():
+            raise fail(f"{field}.name", "expected a non-empty name")
+        if name in seen:
+            raise fail(f"{field}.name", f"duplicate name {name!r} (also targets[{seen[name]}])")
+        seen[name] = i
+    return list(seen), kind, np.array(coords, dtype=float)
+
+
+def planner_config(value: Any, names: list[str]) -> PlannerConfig:
+    """The ``planner`` section."""
+    d = mapping(value, "planner", PLANNER_KEYS)
+    algorithm = d.get("algorithm", PlannerConfig.algorithm)
+    if not isinstance(algorithm, str) or algorithm not in ALGORITHM_NAMES:
+        raise fail("planner.algorithm", f"expected one of {', '.join(ALGORITHM_NAMES)}, got {_show(algorithm)}")
+    raw = d.get("endpoints", PlannerConfig.endpoints.value)
+    values = [e.value for e in Endpoints]
+    if not isinstance(raw, str) or raw not in values:
+        raise fail("planner.endpoints", f"expected one of {', '.join(values)}, got {_show(raw)}")
+    endpoints = Endpoints(raw)
+    start = None
+    if "start" in d:
+        if endpoints is Endpoints.FREE:
+            raise fail("planner.start", "a start needs endpoints fixed_start or closed")
+        raw_start = d["start"]
+        label = str(raw_start) if isinstance(raw_start, (str, int)) and not isinstance(raw_start, bool) else None
+        if label not in names:
+            raise fail("planner.start", f"expected a target name, got {_show(raw_start)}")
+        start = names.index(label)
+    elif endpoints is not Endpoints.FREE:
+        start = 0
+    return PlannerConfig(algorithm, endpoints, start)
 
 
 def describe(value: Any) -> str:

@@ -48,7 +48,8 @@ this project.
 
 Exit codes: 0 every run completed its mission; 1 a run failed (any status other than
 completed, or an error in the worker); 2 bad input or usage (one line on stderr, no
-traceback); 130 interrupted by Ctrl-C.
+traceback; ``--out`` is checked before any flight); 130 interrupted by Ctrl-C; 141
+(128 + SIGPIPE) for a success whose reader of stdout went away before the table.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.gains import CascadeGains, RotationGains, TranslationGains
-from planner.cli_support import OneLineParser, usage_error, writable_problem
+from planner.cli_support import EXIT_SIGINT, OneLineParser, ProgressBar, Stdout, integer_in, unwritable, usage_error
 from planner.problem import PlannerError
 from planner.scenario import ScenarioError
 from sim.compiled import compiled_on_disk
@@ -81,7 +82,6 @@ from sim.plant.sensors import SensorConfig
 from sim.plant.wind import horizontal_wind_enu
 
 PROG = "python -m sim.batch"
-EXIT_SIGINT = 130
 
 # What --vary accepts; "seed" is always varied.
 VARY_CHOICES = ("seed", "wind", "noise", "gains")
@@ -107,14 +107,12 @@ DASK_REQUIREMENT = "dask[distributed]>=2024.1"
 DASK_CONNECT_TIMEOUT_S = 10.0
 # Status of a run whose worker raised instead of returning a summary.
 ERROR_STATUS = "error"
-_BAR_WIDTH = 30
-_PROGRESS_REDRAW_S = 0.2
 # Percentiles of the summary table.
 PERCENTILES = (5, 50, 95)
 
 
 class BatchError(ValueError):
-    """A batch that cannot be run (bad runs / jobs / vary)."""
+    """A batch that cannot be run (no Dask, no cluster)."""
 
 
 @dataclass(frozen=True)
@@ -299,15 +297,7 @@ def draw_runs(sim: SimScenario, runs: int, master_seed: int, vary: Sequence[str]
 
     Returns:
         One RunSpec per run, in order.
-
-    Raises:
-        BatchError: runs or vary out of range.
     """
-    unknown = [v for v in vary if v not in VARY_CHOICES]
-    if unknown:
-        raise BatchError(f"--vary: unknown {unknown[0]!r}; expected any of {', '.join(VARY_CHOICES)}")
-    if not 1 <= runs <= MAX_RUNS:
-        raise BatchError(f"--runs: expected 1 to {MAX_RUNS}, got {runs}")
     base_speed, base_from = scenario_wind(sim)
     specs = []
     for index, child in enumerate(np.random.SeedSequence(master_seed).spawn(runs)):
@@ -444,19 +434,6 @@ def run_batch(
 # -- command line ---------------------------------------------------------------------
 
 
-def _count(lo: int, hi: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {text!r}")
-        return value
-
-    return parse
-
-
 def _vary(text: str) -> tuple[str, ...]:
     items = tuple(v.strip() for v in text.split(",") if v.strip())
     for v in items:
@@ -468,13 +445,14 @@ def _vary(text: str) -> tuple[str, ...]:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG, description="Fly a scenario many times (Monte Carlo) on a process pool.")
     parser.add_argument("scenario", help="scenario YAML file")
-    parser.add_argument("--runs", type=_count(1, MAX_RUNS), required=True, help="number of flights")
-    parser.add_argument("--jobs", type=_count(1, 1024), default=None,
+    parser.add_argument("--runs", type=integer_in(1, MAX_RUNS), required=True, help="number of flights")
+    parser.add_argument("--jobs", type=integer_in(1, 1024), default=None,
                         help="worker processes (default: os.cpu_count())")
     parser.add_argument("--vary", type=_vary, default=("seed",),
                         help="what to vary, comma-separated: seed (always), wind, noise, gains")
     parser.add_argument("--out", metavar="FILE.csv", help="per-run results (default: <scenario name>_batch.csv)")
-    parser.add_argument("--seed", type=_count(0, 2**63 - 1), help="master seed of the batch (default: the scenario's)")
+    parser.add_argument("--seed", type=integer_in(0, 2**63 - 1),
+                        help="master seed of the batch (default: the scenario's)")
     parser.add_argument("--engine", choices=ENGINES, default="pool",
                         help="pool: a local process pool (default); dask: a Dask distributed cluster "
                         f"(the optional extra: pip install '{DASK_REQUIREMENT}')")
@@ -532,49 +510,30 @@ def dask_executor(address: str | None, jobs: int) -> Iterator[tuple[Executor, in
             cluster.close()
 
 
-class _Progress:
-    """A one-line progress bar of finished flights on a terminal."""
-
-    def __init__(self, stream) -> None:
-        self.stream = stream
-        self._wall0 = time.perf_counter()
-        self._last = -math.inf
-        self._drawn = False
+class _Progress(ProgressBar):
+    """Finished flights against all (the last is always drawn)."""
 
     def __call__(self, done: int, total: int) -> None:
-        now = time.perf_counter()
-        if now - self._last < _PROGRESS_REDRAW_S and done < total:
-            return
-        self._last = now
-        filled = int(round(_BAR_WIDTH * done / total))
-        elapsed = now - self._wall0
+        elapsed = time.perf_counter() - self.wall0
         eta = elapsed / done * (total - done) if done else math.nan
-        self.stream.write(f"\r[{'#' * filled}{'.' * (_BAR_WIDTH - filled)}] {done}/{total} flights  "
-                          f"{elapsed:.0f} s, ~{eta:.0f} s left ")
-        self.stream.flush()
-        self._drawn = True
-
-    def clear(self) -> None:
-        if self._drawn:
-            self.stream.write("\r" + " " * (_BAR_WIDTH + 50) + "\r")
-            self.stream.flush()
+        self.draw(done / total, f"{done}/{total} flights  {elapsed:.0f} s, ~{eta:.0f} s left", force=done == total)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     args = build_parser().parse_args(argv)
-    try:
-        sim = load_sim_scenario(args.scenario)
-        plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
-        master_seed = sim.seed if args.seed is None else args.seed
-        specs = draw_runs(sim, args.runs, master_seed, args.vary)
-    except (ScenarioError, PlannerError, BatchError) as err:
-        return usage_error(PROG, str(err))
-    out = Path(args.out or f"{sim.name}_batch.csv")
-    if problem := writable_problem(out, "--out"):
-        return usage_error(PROG, problem)
     if args.scheduler is not None and args.engine != "dask":
         return usage_error(PROG, "--scheduler needs --engine dask")
+    try:
+        sim = load_sim_scenario(args.scenario)
+        out = Path(args.out or f"{sim.name}_batch.csv")
+        if problem := unwritable((out, "--out")):
+            return usage_error(PROG, problem)
+        plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
+    except (ScenarioError, PlannerError) as err:
+        return usage_error(PROG, str(err))
+    master_seed = sim.seed if args.seed is None else args.seed
+    specs = draw_runs(sim, args.runs, master_seed, args.vary)
     jobs = min(args.jobs or os.cpu_count() or 1, len(specs))
     if not compiled_on_disk():
         # Once, here, rather than in every worker at the same time (they load the cache).
@@ -599,15 +558,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         result.write_csv(out)
     except OSError as err:
         return usage_error(PROG, f"--out {out}: cannot write ({err.strerror or err})")
-    print(result.table())
-    print(f"per-run results: {out}")
+    stdout = Stdout()
+    stdout.print(result.table())
+    stdout.print(f"per-run results: {out}")
     failed = [r for r in result.runs if not r.succeeded]
     if failed:
         first = failed[0]
         print(f"{PROG}: {len(failed)} of {len(result.runs)} runs failed; first: run {first.spec.index} "
               f"(seed {first.spec.seed}): {first.status}: {first.message}", file=sys.stderr)
-        return 1
-    return 0
+    return stdout.status(1 if failed else 0)
 
 
 if __name__ == "__main__":

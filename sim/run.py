@@ -19,7 +19,11 @@ missed); 2 bad input or usage, or a mission that cannot be flown (estimated miss
 over ``sim.navigation.mission.MAX_MISSION_TIME_S``: targets hundreds of km apart), refused before
 the flight (one line on stderr, no traceback, no recording); 130 / 143 interrupted
 by Ctrl-C / SIGTERM (128 + the signal's number, the shell's convention), with the
-recording complete and the summary written.
+recording complete and the summary written. Every output file is checked to be writable
+before the flight. When the reader of stdout goes away (``| head -1``) the flight goes on
+and writes its recording and summary, silently; a completed mission then exits with 141
+(128 + SIGPIPE, what the shell reports of a writer killed by it), any other outcome with
+its own code.
 """
 
 from __future__ import annotations
@@ -34,10 +38,11 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from planner.cli_support import OneLineParser, writable_problem
+from core.jit import CompileProgress
+from planner.cli_support import (EXIT_SIGINT, EXIT_SIGTERM, OneLineParser, ProgressBar, Stdout, integer_in, unwritable,
+                                  usage_error)
 from planner.problem import PlannerError
 from planner.scenario import ALGORITHM_NAMES, ScenarioError
-from core.jit import CompileProgress
 from sim.compiled import BUILD_TIME_S, compiled_on_disk
 from sim.flight import FlightOptions, check_flyable, exit_code, fly, prepare_engine
 from sim.navigation.mission import Status
@@ -46,49 +51,26 @@ from sim.recorder import FlightRecorder
 from sim.scenario import load_sim_scenario
 
 PROG = "python -m sim.run"
-EXIT_USAGE = 2
-EXIT_SIGINT = 128 + int(signal.SIGINT)
-EXIT_SIGTERM = 128 + int(signal.SIGTERM)
-# The progress bar redraws at most this often, s of wall time.
-_PROGRESS_REDRAW_S = 0.2
-_BAR_WIDTH = 30
-
-
 # The signals that stop a flight (noted by a handler, acted on at the flight's next step).
 _STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
-def _signal_name(signum: int) -> str:
-    return "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C (SIGINT)"
-
-
 class Terminated(SystemExit):
-    """Raised by the SIGTERM handler, so that ``finally`` blocks close the recording."""
+    """Raised by the SIGTERM handler before the flight, so that ``finally`` blocks close the recording."""
 
     def __init__(self) -> None:
         super().__init__(EXIT_SIGTERM)
 
-    def __str__(self) -> str:
-        return "SIGTERM"
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return value
-
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog=PROG, description="Plan a UAV reconnaissance cruise, fly it in MuJoCo, record it with rerun.")
+    parser = OneLineParser(prog=PROG,
+                           description="Plan a UAV reconnaissance cruise, fly it in MuJoCo, record it with rerun.")
     parser.add_argument("scenario", help="scenario YAML file")
     parser.add_argument("--out", metavar="FILE.rrd", help="recording (default: the scenario's recording.path, "
                         "else <scenario name>.rrd in the current directory)")
     parser.add_argument("--summary", metavar="FILE.json", help="write the summary as JSON")
-    parser.add_argument("--seed", type=_seed, help="seed of the sensor noise and turbulence (default: the scenario's)")
+    parser.add_argument("--seed", type=integer_in(0, 2**63 - 1),
+                        help="seed of the sensor noise and turbulence (default: the scenario's)")
     parser.add_argument("--planner", choices=ALGORITHM_NAMES, help="planner algorithm (default: the scenario's)")
     parser.add_argument("--truth", action="store_true",
                         help="fly the controller on the ground truth instead of the navigation estimate")
@@ -96,37 +78,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _Progress:
-    """A one-line progress bar on a terminal: simulated time against the estimate."""
-
-    def __init__(self, stream) -> None:
-        self.stream = stream
-        self._wall0 = time.perf_counter()
-        self._last = -1.0
-        self._drawn = False
+class _Progress(ProgressBar):
+    """Simulated time against the estimate."""
 
     def __call__(self, sim_time_s: float, estimate_s: float) -> None:
-        now = time.perf_counter()
-        if now - self._last < _PROGRESS_REDRAW_S:
-            return
-        self._last = now
         frac = min(sim_time_s / estimate_s, 1.0) if estimate_s > 0 else 0.0
-        filled = int(round(frac * _BAR_WIDTH))
-        rtf = sim_time_s / max(now - self._wall0, 1e-9)
-        self.stream.write(f"\r[{'#' * filled}{'.' * (_BAR_WIDTH - filled)}] {100 * frac:3.0f}%  "
-                          f"{sim_time_s:6.1f} / {estimate_s:.0f} s simulated  x{rtf:.1f} real time ")
-        self.stream.flush()
-        self._drawn = True
-
-    def clear(self) -> None:
-        if self._drawn:
-            self.stream.write("\r" + " " * (_BAR_WIDTH + 60) + "\r")
-            self.stream.flush()
-
-
-def _error(message: str) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return EXIT_USAGE
+        rtf = sim_time_s / max(time.perf_counter() - self.wall0, 1e-9)
+        self.draw(frac, f"{100 * frac:3.0f}%  {sim_time_s:6.1f} / {estimate_s:.0f} s simulated  x{rtf:.1f} real time")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -143,78 +101,77 @@ def _run(args: argparse.Namespace) -> int:
         sim = load_sim_scenario(args.scenario)
         if args.seed is not None:
             sim = sim.with_seed(args.seed)
+        out = Path(args.out or sim.recording.path or f"{sim.name}.rrd")
+        if problem := unwritable((out, "--out"), (args.summary, "--summary")):
+            return usage_error(PROG, problem)
         plan = plan_flight(sim, args.planner)
     except (ScenarioError, PlannerError) as err:
-        return _error(str(err))
-    problem = check_flyable(sim, plan, FlightOptions(truth=args.truth))
-    if problem is not None:
-        return _error(f"{args.scenario}: {problem}")
-    out = Path(args.out or sim.recording.path or f"{sim.name}.rrd")
-    summary_path = Path(args.summary) if args.summary else None
-    for path, what in ((out, "--out"), (summary_path, "--summary")):
-        problem = writable_problem(path, what) if path is not None else None
-        if problem:
-            return _error(problem)
+        return usage_error(PROG, str(err))
+    options = FlightOptions(truth=args.truth)
+    if problem := check_flyable(sim, plan, options):
+        return usage_error(PROG, f"{args.scenario}: {problem}")
 
     received: list[int] = []
 
-    def on_sigterm(signum, frame) -> None:
+    def note(signum, frame) -> None:
         received.append(signum)
+
+    def stop() -> str | None:
+        return ("SIGTERM" if received[0] == signal.SIGTERM else "Ctrl-C (SIGINT)") if received else None
+
+    def terminate(signum, frame) -> None:
+        note(signum, frame)
         raise Terminated()
 
-    previous = previous_sigint = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, on_sigterm)
-        previous_sigint = signal.getsignal(signal.SIGINT)
+    on_main = threading.current_thread() is threading.main_thread()  # only there can signals be handled
+    previous = {sig: signal.getsignal(sig) for sig in _STOP_SIGNALS} if on_main else {}
+
+    def handle(handlers: dict) -> None:
+        for sig, handler in handlers.items() if on_main else ():
+            signal.signal(sig, handler)
+
+    handle({signal.SIGTERM: terminate})
     recorder = None
     progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
+    stdout = Stdout()
     try:
         try:
             recorder = FlightRecorder(out, spawn=args.spawn, recording_name=f"{sim.name} (seed {sim.seed})")
         except (OSError, RuntimeError) as err:
-            return _error(f"--out {out}: cannot write ({err})")
+            return usage_error(PROG, f"--out {out}: cannot write ({err})")
         if recorder.spawn_error:
             print(f"{PROG}: warning: no viewer ({recorder.spawn_error}); recording to {out} only", file=sys.stderr)
         if not compiled_on_disk():
             with CompileProgress("the flight loop", BUILD_TIME_S, PROG):
                 prepare_engine(sim, plan)
-        if previous is not None:
-            # From here on a signal is noted and the flight stops at its next step, so
-            # that no write to the recording is cut short (and the summary counts what
-            # the file holds).
-            for sig in _STOP_SIGNALS:
-                signal.signal(sig, lambda signum, frame: received.append(signum))
+        # From here on a signal is noted and the flight stops at its next step, so that no
+        # write to the recording is cut short (and the summary counts what the file holds).
+        handle(dict.fromkeys(_STOP_SIGNALS, note))
         mode = "on ground truth" if args.truth else "on the navigation estimate"
-        print(f"{PROG}: {sim.name}: {len(sim.scenario.targets)} targets, {plan.algorithm} "
-              f"({plan.endpoints}{' from home' if plan.from_home else ''}), planned {plan.planned_length_m:.0f} m, "
-              f"flying {mode}, seed {sim.seed}; recording to {out}", flush=True)
-        summary = fly(sim, plan, FlightOptions(truth=args.truth), log=recorder, progress=progress,
-                      stop=lambda: _signal_name(received[0]) if received else None)
+        stdout.print(f"{PROG}: {sim.name}: {len(sim.scenario.targets)} targets, {plan.algorithm} "
+                     f"({plan.endpoints}{' from home' if plan.from_home else ''}), planned "
+                     f"{plan.planned_length_m:.0f} m, flying {mode}, seed {sim.seed}; recording to {out}")
+        summary = fly(sim, plan, options, log=recorder, progress=progress, stop=stop)
     finally:
         if progress is not None:
             progress.clear()
-        if previous is not None:
-            # A second signal while the file is being finished is noted, not raised.
-            for sig in _STOP_SIGNALS:
-                signal.signal(sig, lambda signum, frame: received.append(signum))
+        handle(dict.fromkeys(_STOP_SIGNALS, note))  # a second signal while the file is being finished is noted
         try:
             if recorder is not None:
                 recorder.close()
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
-                signal.signal(signal.SIGINT, previous_sigint)
+            handle(previous)
 
     summary = replace(summary, recording=str(out), pose_samples=recorder.samples)
-    print(summary.table())
-    if summary_path is not None:
-        summary_path.write_text(json.dumps(summary.to_json(), indent=2) + "\n", encoding="utf-8")
+    if args.summary is not None:
+        Path(args.summary).write_text(json.dumps(summary.to_json(), indent=2) + "\n", encoding="utf-8")
+    stdout.print(summary.table())
     if summary.status is Status.INTERRUPTED:
         print(f"{PROG}: {summary.message}", file=sys.stderr)
         return EXIT_SIGTERM if received and received[0] == signal.SIGTERM else EXIT_SIGINT
     if not summary.status.succeeded:
         print(f"{PROG}: mission failed: {summary.status}: {summary.message}", file=sys.stderr)
-    return exit_code(summary.status)
+    return stdout.status(exit_code(summary.status))
 
 
 if __name__ == "__main__":

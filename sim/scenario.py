@@ -28,7 +28,7 @@ sections into typed, frozen objects. Every key has a default: a file with only
       rates: {}                   # loop rates, shorthand for gains.rates:
                                   # {rate_hz: 250, attitude_hz: 250, position_hz: 50}
     physics:
-      rate_hz: 500                # default: the model's timestep (models/quad.xml: 2 ms)
+      rate_hz: 500                # models/quad.xml's timestep, 2 ms
     sensors:                      # every field of sim.plant.sensors' configs, in its units
       ideal: false                # start from noise-free sensors (then apply the keys below)
       imu: {rate_hz: 250, gyro_noise_density_mdps_rthz: 4, ...}   # sim.plant.sensors.ImuConfig
@@ -60,32 +60,27 @@ file is used as the planner uses it, over the targets alone; the vehicle then fl
 home to the route's first target.
 
 Errors raise :class:`planner.scenario.ScenarioError` (one line naming the file and the
-field); ``python -m sim.run`` prints it and exits with code 2.
+field); every command line prints it and exits with code 2. This module imports neither
+mujoco nor rerun: ``python -m planner`` validates files with it.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from controllers.gains import (
-    DEFAULT_GAINS_PATH,
-    CascadeGains,
-    GainsError,
-    gains_from_layers,
-    load_gains,
-    read_gains_file,
-)
+from controllers.gains import (DEFAULT_GAINS_PATH, CascadeGains, GainsError, gains_from_layers, load_gains,
+                               read_gains_file)
 from planner.geodesy import LocalENU
-from planner.scenario import FieldChecks, Scenario, ScenarioError, describe, load_scenario, read_yaml
+from planner.scenario import (Scenario, ScenarioError, describe, fail, mapping, naming, number, read_yaml, real,
+                              require, scenario_from_doc)
 from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.plant.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
-from sim.plant.vehicle import load_model
+from sim.plant.sensors import MAX_IMU_BIAS_STEPS, BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
 from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
 
 # Local (x/y) scenarios have no geodetic anchor, but the GPS receiver reports longitude
@@ -93,15 +88,87 @@ from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mi
 # Earth magnetic field models/quad.xml carries. lon deg, lat deg, h m.
 LOCAL_SCENARIO_ANCHOR = (114.3194, 34.8249, 0.0)
 
-# Physics rates accepted, Hz: from the 250 Hz floor of the IMU (issue 3) to 10 kHz.
-PHYSICS_RATE_RANGE_HZ = (250.0, 10_000.0)
+# The lowest IMU rate, Hz: the rate loop runs on each IMU sample, at 250 Hz or more (issue 3).
+MIN_IMU_RATE_HZ = 250.0
+# Physics rates accepted, Hz: from the IMU's floor to 10 kHz.
+PHYSICS_RATE_RANGE_HZ = (MIN_IMU_RATE_HZ, 10_000.0)
 # How far a rate may be from an integer ratio of another and still count as one.
 _RATIO_TOLERANCE = 1e-6
+MAX_FAULTS = 1000
+
+# A check of one key: (value, field) -> the value to use; raises planner.scenario.fail. In
+# a table of checks, None means the section's code reads the key itself.
+Check = Callable[[Any, str], Any]
+
+
+def num(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> Check:
+    """A finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    return lambda value, field_: number(value, field_, lo, hi, lo_open=lo_open)
+
+
+POSITIVE, NON_NEGATIVE, ANGLE_DEG = num(0.0, lo_open=True), num(0.0), num(-360.0, 360.0)
+
+
+def optional(check: Check) -> Check:
+    """``check``, or None (the default) for a null."""
+    return lambda value, field_: None if value is None else check(value, field_)
+
+
+def boolean(value: Any, field_: str) -> bool:
+    if not isinstance(value, bool):
+        raise fail(field_, f"expected true or false, got {describe(value)}")
+    return value
+
+
+def integer(value: Any, field_: str, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise fail(field_, f"expected an integer, got {describe(value)}")
+    if not lo <= value <= hi:
+        raise fail(field_, f"expected an integer in [{lo}, {hi}], got {value}")
+    return value
+
+
+def vector(hi: float) -> Check:
+    """A list of 3 numbers in ``[-hi, hi]``, as a tuple."""
+    def check(value: Any, field_: str) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            raise fail(field_, f"expected a list of 3 numbers, got {describe(value)}")
+        return tuple(number(x, f"{field_}[{i}]", -hi, hi) for i, x in enumerate(value))
+    return check
+
+
+def file_name(value: Any, field_: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise fail(field_, f"expected a file name, got {describe(value)}")
+    return value
+
+
+def section(value: Any, where: str, checks: Mapping[str, Check | None], required: tuple[str, ...] = ()) -> dict:
+    """A mapping of the keys of ``checks`` (null: empty; ``required`` ones given), each checked.
+
+    Checked in the order of ``checks``, not the file's: of several bad keys, the first
+    there is reported. Keys whose check gives None (a null that means the default) are
+    left out, as are keys not given.
+    """
+    d = mapping(value, where, tuple(checks))
+    require(d, required, where)
+    checked = {key: check(d[key], f"{where}.{key}") if check else d[key] for key, check in checks.items() if key in d}
+    return {key: v for key, v in checked.items() if v is not None}
+
+
+def _key(default: Any, check: Check) -> Any:
+    """A dataclass field that is a scenario key: its default and its check."""
+    return field(default=default, metadata={"check": check})
+
+
+def checks_of(cls: type) -> dict[str, Check]:
+    """The checks of a dataclass's fields made with :func:`_key`, in field order."""
+    return {f.name: f.metadata["check"] for f in fields(cls)}
 
 
 @dataclass(frozen=True)
 class MissionConfig:
-    """How to fly the cruise (the scenario's ``mission`` section).
+    """How to fly the cruise (the scenario's ``mission`` section; each key's check beside its default).
 
     Attributes:
         cruise_altitude_m: height of the legs above the home point (ENU up), m. Assumed
@@ -134,20 +201,20 @@ class MissionConfig:
             + 60 s.
     """
 
-    cruise_altitude_m: float = 30.0
-    speed_m_s: float = 5.0
-    accel_m_s2: float = 3.0
-    climb_rate_m_s: float = 3.0
-    descent_rate_m_s: float = 1.5
-    land_speed_m_s: float = 0.7
-    land_height_m: float = 3.0
-    dwell_s: float = 2.0
-    acceptance_radius_m: float = 5.0
-    reach_timeout_s: float = 20.0
-    return_home: bool = False
-    heading_deg: float | None = None
-    max_deviation_m: float = 50.0
-    time_limit_s: float | None = None
+    cruise_altitude_m: float = _key(30.0, num(1.0, 10_000.0))
+    speed_m_s: float = _key(5.0, POSITIVE)
+    accel_m_s2: float = _key(3.0, POSITIVE)
+    climb_rate_m_s: float = _key(3.0, POSITIVE)
+    descent_rate_m_s: float = _key(1.5, POSITIVE)
+    land_speed_m_s: float = _key(0.7, POSITIVE)
+    land_height_m: float = _key(3.0, NON_NEGATIVE)
+    dwell_s: float = _key(2.0, NON_NEGATIVE)
+    acceptance_radius_m: float = _key(5.0, POSITIVE)
+    reach_timeout_s: float = _key(20.0, POSITIVE)
+    return_home: bool = _key(False, boolean)
+    heading_deg: float | None = _key(None, optional(num()))
+    max_deviation_m: float = _key(50.0, POSITIVE)
+    time_limit_s: float | None = _key(None, optional(POSITIVE))
 
 
 @dataclass(frozen=True)
@@ -155,11 +222,11 @@ class PhysicsConfig:
     """Physics stepping (the ``physics`` section).
 
     Attributes:
-        rate_hz: physics rate, Hz (timestep 1 / rate_hz); the loader's default is the
-            model's own timestep (``models/quad.xml``: 2 ms, 500 Hz).
+        rate_hz: physics rate, Hz (timestep 1 / rate_hz); the default is the timestep of
+            ``models/quad.xml``, 2 ms (tests/test_sim_scenario.py keeps the two equal).
     """
 
-    rate_hz: float = 500.0
+    rate_hz: float = _key(500.0, optional(num(*PHYSICS_RATE_RANGE_HZ)))
 
     @property
     def timestep_s(self) -> float:
@@ -176,8 +243,8 @@ class RecordingConfig:
         rate_hz: samples of the flight per second of simulated time, Hz.
     """
 
-    path: str | None = None
-    rate_hz: float = 50.0
+    path: str | None = _key(None, optional(file_name))
+    rate_hz: float = _key(50.0, num(1.0, 10_000.0))
 
 
 @dataclass(frozen=True)
@@ -239,268 +306,102 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
         ScenarioError: any problem, naming the file and the field.
     """
     path = Path(path)
-    scenario = load_scenario(path)  # targets, home, planner; rejects unknown top-level keys
     doc = read_yaml(path)
-    v = _Fields(path)
-    mission = v.mission(doc.get("mission", {}))
-    physics = v.physics(doc.get("physics", {}), 1.0 / load_model().opt.timestep)
-    sensors = v.sensors(doc.get("sensors", {}))
-    gains = v.controller(doc.get("controller", {}))
-    wind = v.wind(doc.get("wind", {}), mission)
-    recording = v.recording(doc.get("recording", {}))
-    seed = v.integer(doc.get("seed", 0), "seed", 0, 2**63 - 1)
-    planner_doc = doc.get("planner", {})
-    endpoints_given = isinstance(planner_doc, dict) and "endpoints" in planner_doc
-    v.rates(physics, sensors, gains, recording)
-    faults = v.faults(doc.get("faults", []))
+    scenario = scenario_from_doc(path, doc)  # targets, home, planner; rejects unknown top-level keys
+    with naming(path):
+        mission = MissionConfig(**section(doc.get("mission"), "mission", checks_of(MissionConfig)))
+        if mission.land_height_m >= mission.cruise_altitude_m:
+            raise fail("mission.land_height_m", f"must be below cruise_altitude_m ({mission.cruise_altitude_m:g} m)")
+        physics = PhysicsConfig(**section(doc.get("physics"), "physics", checks_of(PhysicsConfig)))
+        sensors = _sensors(doc.get("sensors"))
+        gains = _controller(doc.get("controller"), path)
+        wind = _wind(doc.get("wind"), mission)
+        recording = RecordingConfig(**section(doc.get("recording"), "recording", checks_of(RecordingConfig)))
+        seed = integer(doc.get("seed", 0), "seed", 0, 2**63 - 1)
+        _check_rates(physics, sensors, gains, recording)
+        faults = _faults(doc.get("faults"))
+    endpoints_given = "endpoints" in mapping(doc.get("planner"), "planner")
     return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given, faults)
 
 
-# -- validation ----------------------------------------------------------------------
+# -- the sections -----------------------------------------------------------------------
+
+_SENSORS = {"imu": ImuConfig, "mag": MagConfig, "gps": GpsConfig, "baro": BaroConfig}
 
 
-def _dataclass_keys(cls: type, exclude: tuple[str, ...] = ()) -> tuple[str, ...]:
-    return tuple(f.name for f in fields(cls) if f.name not in exclude)
+def _imu_rate(value: Any, field_: str) -> float:
+    rate = POSITIVE(value, field_)
+    if rate < MIN_IMU_RATE_HZ:
+        raise fail(field_, f"expected at least {MIN_IMU_RATE_HZ:g} Hz (the rate loop runs at the IMU rate), "
+                   f"got {rate:g}")
+    return rate
 
 
-class _Fields(FieldChecks):
-    """The flight sections' field checks, on top of the planner's."""
+def _after_start(d: dict, where: str) -> None:
+    if d["end_s"] <= d["start_s"]:
+        raise fail(f"{where}.end_s", f"must be after start_s ({d['start_s']:g} s), got {d['end_s']:g}")
 
-    def mapping(self, value: Any, field_: str, allowed: tuple[str, ...]) -> Mapping:
-        if value is None:
-            return {}
-        if not isinstance(value, dict):
-            raise self.fail(field_, f"expected a mapping, got {describe(value)}")
-        self.known_keys(value, allowed, field_)
-        return value
 
-    def positive(self, value: Any, field_: str, hi: float = math.inf) -> float:
-        return self.number(value, field_, 0.0, hi, lo_open=True)
+def _outage(value: Any, field_: str) -> dict[str, float]:
+    d = section(value, field_, {"start_s": NON_NEGATIVE, "end_s": NON_NEGATIVE}, ("start_s", "end_s"))
+    _after_start(d, field_)
+    return {"outage_start_s": d["start_s"], "outage_end_s": d["end_s"]}
 
-    def optional(self, value: Any, field_: str, check) -> float | None:
-        return None if value is None else check(value, field_)
 
-    def integer(self, value: Any, field_: str, lo: int, hi: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(field_, f"expected an integer, got {describe(value)}")
-        if not lo <= value <= hi:
-            raise self.fail(field_, f"expected an integer in [{lo}, {hi}], got {value}")
-        return value
+def _sensor_checks(cls: type) -> dict[str, Check]:
+    """Every field of a sensor's config: its rate and a correlation time > 0, the rest >= 0."""
+    checks = {f.name: POSITIVE if f.name in ("rate_hz", "pos_gm_tau_s") else NON_NEGATIVE
+              for f in fields(cls) if not f.name.startswith("outage_")}
+    if cls is ImuConfig:
+        checks["rate_hz"] = _imu_rate
+    if cls is GpsConfig:
+        checks["outage"] = _outage  # for outage_start_s and outage_end_s
+    return checks
 
-    def boolean(self, value: Any, field_: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(field_, f"expected true or false, got {describe(value)}")
-        return value
 
-    # -- sections ----------------------------------------------------------------------
-
-    def mission(self, value: Any) -> MissionConfig:
-        d = self.mapping(value, "mission", _dataclass_keys(MissionConfig))
-        # Checked in this fixed order, not the file's: of several bad keys, the first here is reported.
-        checks = dict.fromkeys(("speed_m_s", "accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s",
-                                "acceptance_radius_m", "reach_timeout_s", "max_deviation_m"), self.positive)
-        checks.update(cruise_altitude_m=lambda v, f: self.number(v, f, 1.0, 10_000.0),
-                      land_height_m=lambda v, f: self.number(v, f, 0.0),
-                      dwell_s=lambda v, f: self.number(v, f, 0.0),
-                      return_home=self.boolean,
-                      heading_deg=lambda v, f: self.optional(v, f, self.number),
-                      time_limit_s=lambda v, f: self.optional(v, f, self.positive))
-        m = MissionConfig(**{key: check(d[key], f"mission.{key}") for key, check in checks.items() if key in d})
-        if m.land_height_m >= m.cruise_altitude_m:
-            raise self.fail("mission.land_height_m", f"must be below cruise_altitude_m ({m.cruise_altitude_m:g} m)")
-        return m
-
-    def physics(self, value: Any, model_rate_hz: float) -> PhysicsConfig:
-        d = self.mapping(value, "physics", _dataclass_keys(PhysicsConfig))
-        rate = model_rate_hz
-        if d.get("rate_hz") is not None:
-            rate = self.number(d["rate_hz"], "physics.rate_hz", *PHYSICS_RATE_RANGE_HZ)
-        return PhysicsConfig(rate)
-
-    def recording(self, value: Any) -> RecordingConfig:
-        d = self.mapping(value, "recording", _dataclass_keys(RecordingConfig))
-        kw: dict[str, Any] = {}
-        if d.get("path") is not None:
-            p = d["path"]
-            if not isinstance(p, str) or not p.strip():
-                raise self.fail("recording.path", f"expected a file name, got {describe(p)}")
-            kw["path"] = p
-        if "rate_hz" in d:
-            kw["rate_hz"] = self.number(d["rate_hz"], "recording.rate_hz", 1.0, 10_000.0)
-        return RecordingConfig(**kw)
-
-    def sensors(self, value: Any) -> SensorConfig:
-        d = self.mapping(value, "sensors", ("ideal", "imu", "mag", "gps", "baro"))
-        base = SensorConfig()
-        if "ideal" in d and self.boolean(d["ideal"], "sensors.ideal"):
-            base = SensorConfig.ideal()
-        parts = {}
-        for name, cls in (("imu", ImuConfig), ("mag", MagConfig), ("gps", GpsConfig), ("baro", BaroConfig)):
-            current = getattr(base, name)
-            exclude = ("outage_start_s", "outage_end_s") if cls is GpsConfig else ()
-            keys = _dataclass_keys(cls, exclude) + (("outage",) if cls is GpsConfig else ())
-            section = self.mapping(d.get(name, {}), f"sensors.{name}", keys)
-            kw: dict[str, Any] = {}
-            for key, raw in section.items():
-                field_ = f"sensors.{name}.{key}"
-                if key == "outage":
-                    kw.update(self.outage(raw))
-                elif key.startswith("rate_hz") or key == "pos_gm_tau_s":
-                    kw[key] = self.positive(raw, field_)
-                else:
-                    kw[key] = self.number(raw, field_, 0.0)
-            if name == "imu" and "rate_hz" in kw and kw["rate_hz"] < 250.0:
-                raise self.fail("sensors.imu.rate_hz",
-                                f"expected at least 250 Hz (the rate loop runs at the IMU rate), got {kw['rate_hz']:g}")
-            try:
-                parts[name] = replace(current, **kw)
-            except ValueError as err:  # a check of sim.plant.sensors beyond the ones above
-                raise self.fail(f"sensors.{name}", str(err)) from None
-        return SensorConfig(**parts)
-
-    def outage(self, value: Any) -> dict[str, float]:
-        d = self.mapping(value, "sensors.gps.outage", ("start_s", "end_s"))
-        self.require(d, ("start_s", "end_s"), "sensors.gps.outage")
-        start = self.number(d["start_s"], "sensors.gps.outage.start_s", 0.0)
-        end = self.number(d["end_s"], "sensors.gps.outage.end_s", 0.0)
-        if end <= start:
-            raise self.fail("sensors.gps.outage.end_s", f"must be after start_s ({start:g} s), got {end:g}")
-        return {"outage_start_s": start, "outage_end_s": end}
-
-    def controller(self, value: Any) -> CascadeGains:
-        d = self.mapping(value, "controller", ("gains_file", "gains", "rates"))
-        layers: list[tuple[str, Mapping]] = []
-        sources: dict[str, str] = {}
+def _sensors(value: Any) -> SensorConfig:
+    d = mapping(value, "sensors", ("ideal", *_SENSORS))
+    base = SensorConfig.ideal() if "ideal" in d and boolean(d["ideal"], "sensors.ideal") else SensorConfig()
+    parts = {}
+    for name, cls in _SENSORS.items():
+        kw = section(d.get(name), f"sensors.{name}", _sensor_checks(cls))
+        kw.update(kw.pop("outage", {}))
         try:
-            layers.append((str(DEFAULT_GAINS_PATH), read_gains_file(DEFAULT_GAINS_PATH)))
-            if d.get("gains_file") is not None:
-                name = d["gains_file"]
-                if not isinstance(name, str) or not name.strip():
-                    raise self.fail("controller.gains_file", f"expected a file name, got {describe(name)}")
-                gains_path = Path(name) if Path(name).is_absolute() else self.path.parent / name
-                gains_doc = read_gains_file(gains_path)  # core.yamlfile's errors, as GainsError
-                _check_gain_leaves(gains_doc, "", lambda key, problem: ScenarioError(gains_path, key, problem))
-                layers.append((str(gains_path), gains_doc))
-            for key, prefix in (("gains", "controller.gains"), ("rates", "controller.rates")):
-                if d.get(key) is None:
-                    continue
-                layer = d[key]
-                if not isinstance(layer, dict):
-                    raise self.fail(prefix, f"expected a mapping, got {describe(layer)}")
-                _check_gain_leaves(layer, prefix, self.fail)
-                source = f"{self.path}: {prefix}"
-                sources[source] = prefix
-                layers.append((source, {"rates": layer} if key == "rates" else layer))
-            return gains_from_layers(layers)
-        except GainsError as err:
-            if err.source in sources:
-                key = err.key.removeprefix("rates.") if sources[err.source] == "controller.rates" else err.key
-                raise self.fail(f"{sources[err.source]}.{key}" if key else sources[err.source], err.problem) from None
-            # A gains file's own error: name that file and its key.
-            raise ScenarioError(err.source, err.key, err.problem) from None
-
-    def wind(self, value: Any, mission: MissionConfig) -> WindConfig:
-        d = self.mapping(value, "wind", ("speed_m_s", "from_deg", "turbulence", "gusts"))
-        speed = self.number(d.get("speed_m_s", 0.0), "wind.speed_m_s", 0.0, 100.0)
-        from_deg = self.number(d.get("from_deg", 270.0), "wind.from_deg", -360.0, 360.0)
-        turbulence = None
-        if d.get("turbulence") is not None:
-            keys = _dataclass_keys(Turbulence)
-            t = self.mapping(d["turbulence"], "wind.turbulence", keys)
-            sigma_h, sigma_v, length_h, length_v = mil_f_8785c_low_altitude(mission.cruise_altitude_m, speed)
-            defaults = {"sigma_h_m_s": sigma_h, "sigma_v_m_s": sigma_v, "length_h_m": length_h, "length_v_m": length_v}
-            kw = {}
-            for key in keys:
-                field_ = f"wind.turbulence.{key}"
-                if key not in t:
-                    kw[key] = defaults[key]
-                elif key.startswith("sigma"):
-                    kw[key] = self.number(t[key], field_, 0.0, 50.0)
-                else:
-                    kw[key] = self.positive(t[key], field_)
-            turbulence = Turbulence(**kw)
-        gusts = []
-        raw_gusts = [] if d.get("gusts") is None else d["gusts"]
-        if not isinstance(raw_gusts, list):
-            raise self.fail("wind.gusts", f"expected a list of gusts, got {describe(raw_gusts)}")
-        for i, g in enumerate(raw_gusts):
-            f = f"wind.gusts[{i}]"
-            g = self.mapping(g, f, ("start_s", "duration_s", "speed_m_s", "from_deg", "up_m_s"))
-            self.require(g, ("start_s", "duration_s", "speed_m_s"), f)
-            peak = horizontal_wind_enu(
-                self.number(g["speed_m_s"], f"{f}.speed_m_s", 0.0, 100.0),
-                self.number(g.get("from_deg", from_deg), f"{f}.from_deg", -360.0, 360.0),
-            )
-            peak[2] = self.number(g.get("up_m_s", 0.0), f"{f}.up_m_s", -50.0, 50.0)
-            gusts.append(Gust(self.number(g["start_s"], f"{f}.start_s", 0.0),
-                              self.positive(g["duration_s"], f"{f}.duration_s"), peak))
-        return WindConfig(horizontal_wind_enu(speed, from_deg), turbulence, tuple(gusts), mission.speed_m_s)
-
-    def vector(self, value: Any, field_: str, hi: float) -> tuple[float, float, float]:
-        if not isinstance(value, list) or len(value) != 3:
-            raise self.fail(field_, f"expected a list of 3 numbers, got {describe(value)}")
-        return tuple(self.number(x, f"{field_}[{i}]", -hi, hi) for i, x in enumerate(value))
-
-    def faults(self, value: Any) -> FaultConfig:
-        if value is None:
-            return FaultConfig()
-        if not isinstance(value, list):
-            raise self.fail("faults", f"expected a list of faults, got {describe(value)}")
-        if len(value) > 1000:
-            raise self.fail("faults", f"expected at most 1000 faults, got {len(value)}")
-        jumps, steps, losses = [], [], []
-        keys = {"gps_jump": ("type", "start_s", "end_s", "offset_m"),
-                "imu_bias_step": ("type", "start_s", "accel_m_s2", "gyro_rad_s"),
-                "motor_loss": ("type", "start_s", "rotor", "thrust_fraction")}
-        for i, raw in enumerate(value):
-            f = f"faults[{i}]"
-            if not isinstance(raw, dict):
-                raise self.fail(f, f"expected a mapping, got {describe(raw)}")
-            kind = raw.get("type")
-            if kind not in FAULT_TYPES:
-                shown = repr(kind) if isinstance(kind, str) else describe(kind)
-                raise self.fail(f"{f}.type", f"expected one of: {', '.join(FAULT_TYPES)}; got {shown}")
-            d = self.mapping(raw, f, keys[kind])
-            self.require(d, ("start_s",), f)
-            start = self.number(d["start_s"], f"{f}.start_s", 0.0)
-            if kind == "gps_jump":
-                self.require(d, ("end_s", "offset_m"), f)
-                end = self.number(d["end_s"], f"{f}.end_s", 0.0)
-                if end <= start:
-                    raise self.fail(f"{f}.end_s", f"must be after start_s ({start:g} s), got {end:g}")
-                jumps.append(GpsJump(start, end, self.vector(d["offset_m"], f"{f}.offset_m", 10_000.0)))
-            elif kind == "imu_bias_step":
-                if "accel_m_s2" not in d and "gyro_rad_s" not in d:
-                    raise self.fail(f, "give accel_m_s2 or gyro_rad_s (or both)")
-                accel = self.vector(d.get("accel_m_s2", [0, 0, 0]), f"{f}.accel_m_s2", 100.0)
-                gyro = self.vector(d.get("gyro_rad_s", [0, 0, 0]), f"{f}.gyro_rad_s", 10.0)
-                steps.append(ImuBiasStep(start, accel, gyro))
-            else:
-                self.require(d, ("rotor",), f)
-                rotor = self.integer(d["rotor"], f"{f}.rotor", 0, 3)
-                fraction = self.number(d.get("thrust_fraction", 0.7), f"{f}.thrust_fraction", 0.0, 1.0)
-                losses.append(MotorLoss(start, rotor, fraction))
-        return FaultConfig(tuple(jumps), tuple(steps), tuple(losses))
-
-    def rates(self, physics: PhysicsConfig, sensors: SensorConfig, gains: CascadeGains,
-              recording: RecordingConfig) -> None:
-        """Checks across sections: the loops and sensors against the physics rate."""
-        imu = sensors.imu.rate_hz
-        if gains.rates.rate_hz > imu * (1.0 + _RATIO_TOLERANCE):
-            raise self.fail("controller.rates.rate_hz",
-                            f"must not exceed the IMU rate ({imu:g} Hz): the rate loop runs on each IMU sample")
-        for name in ("imu", "mag", "gps", "baro"):
-            rate = getattr(sensors, name).rate_hz
-            if rate > physics.rate_hz * (1.0 + _RATIO_TOLERANCE):
-                raise self.fail(f"sensors.{name}.rate_hz", f"must not exceed the physics rate ({physics.rate_hz:g} Hz)")
-        ratio = physics.rate_hz / imu
-        if abs(ratio - round(ratio)) > _RATIO_TOLERANCE * ratio:
-            raise self.fail("physics.rate_hz", f"must be an integer multiple of the IMU rate ({imu:g} Hz)")
-        if recording.rate_hz > physics.rate_hz:
-            raise self.fail("recording.rate_hz", f"must not exceed the physics rate ({physics.rate_hz:g} Hz)")
+            parts[name] = replace(getattr(base, name), **kw)
+        except ValueError as err:  # a check of sim.plant.sensors beyond the ones above
+            raise fail(f"sensors.{name}", str(err)) from None
+    return SensorConfig(**parts)
 
 
-def _check_gain_leaves(doc: Mapping, prefix: str, fail) -> None:
+def _controller(value: Any, path: Path) -> CascadeGains:
+    """The gains: controllers/gains.yaml, the gains file, the inline gains, the rates (later wins)."""
+    d = mapping(value, "controller", ("gains_file", "gains", "rates"))
+    sources: dict[str, str] = {}  # source name of an inline layer -> its field
+    try:
+        layers: list[tuple[str, Mapping]] = [(str(DEFAULT_GAINS_PATH), read_gains_file(DEFAULT_GAINS_PATH))]
+        if d.get("gains_file") is not None:
+            # Relative to the scenario's directory (an absolute name stays as it is).
+            gains_path = path.parent / file_name(d["gains_file"], "controller.gains_file")
+            gains_doc = read_gains_file(gains_path)  # core.yamlfile's errors, as GainsError
+            with naming(gains_path):
+                _check_gain_leaves(gains_doc, "")
+            layers.append((str(gains_path), gains_doc))
+        for key in ("gains", "rates"):
+            if d.get(key) is not None:
+                where = f"controller.{key}"
+                _check_gain_leaves(mapping(d[key], where), where)
+                sources[f"{path}: {where}"] = where
+                layers.append((f"{path}: {where}", {"rates": d[key]} if key == "rates" else d[key]))
+        return gains_from_layers(layers)
+    except GainsError as err:
+        if err.source in sources:
+            key = err.key.removeprefix("rates.") if sources[err.source] == "controller.rates" else err.key
+            raise fail(f"{sources[err.source]}.{key}" if key else sources[err.source], err.problem) from None
+        # A gains file's own error: name that file and its key.
+        raise ScenarioError(err.source, err.key, err.problem) from None
+
+
+def _check_gain_leaves(doc: Mapping, where: str) -> None:
     """Refuse gain values that are neither mappings, numbers nor null, before
     controllers.gains quotes them: a YAML alias bomb (a billion-item list) in a gain would
     be spelt out in full, an integer of hundreds of digits overflows a float. Each object
@@ -515,14 +416,90 @@ def _check_gain_leaves(doc: Mapping, prefix: str, fail) -> None:
             dotted = f"{where}.{key}" if where else str(key)
             if isinstance(value, dict):
                 walk(value, dotted)
-            elif value is None:
-                continue
-            elif isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise fail(dotted, f"expected a number, got {describe(value)}")
-            else:
-                try:
-                    float(value)
-                except OverflowError:
-                    raise fail(dotted, "expected a finite number, got an integer too large for a float") from None
+            elif value is not None:
+                real(value, dotted)
 
-    walk(doc, prefix)
+    walk(doc, where)
+
+
+_TURBULENCE = {"sigma_h_m_s": num(0.0, 50.0), "sigma_v_m_s": num(0.0, 50.0), "length_h_m": POSITIVE,
+               "length_v_m": POSITIVE}
+_GUST = {"start_s": NON_NEGATIVE, "duration_s": POSITIVE, "speed_m_s": num(0.0, 100.0), "from_deg": ANGLE_DEG,
+         "up_m_s": num(-50.0, 50.0)}
+
+
+def _wind(value: Any, mission: MissionConfig) -> WindConfig:
+    d = section(value, "wind", {"speed_m_s": num(0.0, 100.0), "from_deg": ANGLE_DEG, "turbulence": None, "gusts": None})
+    speed, from_deg = d.get("speed_m_s", 0.0), d.get("from_deg", 270.0)
+    turbulence = None
+    if "turbulence" in d:
+        # Keys not given: MIL-F-8785C's low-altitude values at the cruise altitude (in _TURBULENCE's order).
+        defaults = dict(zip(_TURBULENCE, mil_f_8785c_low_altitude(mission.cruise_altitude_m, speed)))
+        turbulence = Turbulence(**defaults | section(d["turbulence"], "wind.turbulence", _TURBULENCE))
+    gusts = []
+    for i, g in enumerate(_list(d.get("gusts", []), "wind.gusts", "gusts")):
+        g = section(g, f"wind.gusts[{i}]", _GUST, ("start_s", "duration_s", "speed_m_s"))
+        peak = horizontal_wind_enu(g["speed_m_s"], g.get("from_deg", from_deg))
+        peak[2] = g.get("up_m_s", 0.0)
+        gusts.append(Gust(g["start_s"], g["duration_s"], peak))
+    return WindConfig(horizontal_wind_enu(speed, from_deg), turbulence, tuple(gusts), mission.speed_m_s)
+
+
+def _list(value: Any, field_: str, what: str, most: int = math.inf) -> list:
+    if not isinstance(value, list):
+        raise fail(field_, f"expected a list of {what}, got {describe(value)}")
+    if len(value) > most:
+        raise fail(field_, f"expected at most {most} {what}, got {len(value)}")
+    return value
+
+
+# Each fault type: its class, the checks of its keys (named as the class's fields, but
+# gps_jump's offset_m), the keys it requires.
+_FAULTS = {
+    "gps_jump": (GpsJump, {"start_s": NON_NEGATIVE, "end_s": NON_NEGATIVE, "offset_m": vector(10_000.0)},
+                 ("start_s", "end_s", "offset_m")),
+    "imu_bias_step": (ImuBiasStep, {"start_s": NON_NEGATIVE, "accel_m_s2": vector(100.0),
+                                    "gyro_rad_s": vector(10.0)}, ("start_s",)),
+    "motor_loss": (MotorLoss, {"start_s": NON_NEGATIVE, "rotor": lambda v, f: integer(v, f, 0, 3),
+                               "thrust_fraction": num(0.0, 1.0)}, ("start_s", "rotor")),
+}
+
+
+def _faults(value: Any) -> FaultConfig:
+    found: dict[str, list] = {kind: [] for kind in FAULT_TYPES}
+    for i, raw in enumerate(_list([] if value is None else value, "faults", "faults", MAX_FAULTS)):
+        where = f"faults[{i}]"
+        kind = mapping(raw, where).get("type")
+        if kind not in FAULT_TYPES:
+            shown = repr(kind) if isinstance(kind, str) else describe(kind)
+            raise fail(f"{where}.type", f"expected one of: {', '.join(FAULT_TYPES)}; got {shown}")
+        cls, checks, required = _FAULTS[kind]
+        d = section(raw, where, {"type": None, **checks}, required)
+        del d["type"]
+        if kind == "gps_jump":
+            _after_start(d, where)
+            d["offset_enu_m"] = d.pop("offset_m")
+        elif kind == "imu_bias_step" and not {"accel_m_s2", "gyro_rad_s"} & d.keys():
+            raise fail(where, "give accel_m_s2 or gyro_rad_s (or both)")
+        elif kind == "imu_bias_step" and len(found[kind]) == MAX_IMU_BIAS_STEPS:
+            raise fail(where, f"expected at most {MAX_IMU_BIAS_STEPS} imu_bias_step faults "
+                       "(sim.plant.sensors.MAX_IMU_BIAS_STEPS: the IMU's record holds that many)")
+        found[kind].append(cls(**d))
+    return FaultConfig(tuple(found["gps_jump"]), tuple(found["imu_bias_step"]), tuple(found["motor_loss"]))
+
+
+def _check_rates(physics: PhysicsConfig, sensors: SensorConfig, gains: CascadeGains,
+                 recording: RecordingConfig) -> None:
+    """Checks across sections: the loops and sensors against the physics rate."""
+    imu = sensors.imu.rate_hz
+    if gains.rates.rate_hz > imu * (1.0 + _RATIO_TOLERANCE):
+        raise fail("controller.rates.rate_hz",
+                   f"must not exceed the IMU rate ({imu:g} Hz): the rate loop runs on each IMU sample")
+    for name in _SENSORS:
+        if getattr(sensors, name).rate_hz > physics.rate_hz * (1.0 + _RATIO_TOLERANCE):
+            raise fail(f"sensors.{name}.rate_hz", f"must not exceed the physics rate ({physics.rate_hz:g} Hz)")
+    ratio = physics.rate_hz / imu
+    if abs(ratio - round(ratio)) > _RATIO_TOLERANCE * ratio:
+        raise fail("physics.rate_hz", f"must be an integer multiple of the IMU rate ({imu:g} Hz)")
+    if recording.rate_hz > physics.rate_hz:
+        raise fail("recording.rate_hz", f"must not exceed the physics rate ({physics.rate_hz:g} Hz)")

@@ -28,7 +28,8 @@ and the flown step response on one timeline so that they overlay in the rerun vi
 
 Exit codes: 0 done; 1 a loop's closed loop is unstable, or ``--auto`` found no gains
 meeting its targets; 2 bad input or usage (one line on stderr naming the file and field,
-no traceback).
+no traceback; the output files are checked before any work); 141 (128 + SIGPIPE) for a
+success whose reader of stdout went away before the output was written.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-from planner.cli_support import OneLineParser, usage_error, writable_problem
+from planner.cli_support import OneLineParser, Stdout, unwritable, usage_error
 from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers, read_gains_file
 from planner.scenario import ScenarioError
 from sim.tuning.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
@@ -88,12 +89,10 @@ def _load(args) -> tuple:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 done, 1 unstable or not tunable, 2 bad input)."""
     args = build_parser().parse_args(argv)
-    for path, what in ((args.write, "--write"), (args.out, "--out")):
-        problem = writable_problem(Path(path), what) if path is not None else None
-        if problem:
-            return usage_error(PROG, problem)
     if args.out is not None and Path(args.out).suffix != ".rrd":
         return usage_error(PROG, f"--out {args.out}: expected a .rrd file")
+    if problem := unwritable((args.write, "--write"), (args.out, "--out")):
+        return usage_error(PROG, problem)
     try:
         model, gains, source = _load(args)
     except (ScenarioError, GainsError) as err:
@@ -124,6 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         record_tuning(args.out, report)
 
+    stdout = Stdout()
     if args.json:
         doc = report.to_json()
         if tuned is not None:
@@ -134,16 +134,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    "crossover_limit_rad_s": finite_or_none(t.crossover_limit_rad_s)}
                            for t in tuned.loops},
             }
-        print(json.dumps(doc, indent=2, allow_nan=False))
+        stdout.print(json.dumps(doc, indent=2, allow_nan=False))
     else:
-        print(f"{PROG}: gains {source}; physics {report.physics_rate_hz:g} Hz; "
-              "steps flown on the true state with the loop isolated")
+        stdout.print(f"{PROG}: gains {source}; physics {report.physics_rate_hz:g} Hz; "
+                     "steps flown on the true state with the loop isolated")
         if tuned is not None:
-            print(_tuned_lines(tuned))
-        print(report.table())
+            stdout.print(_tuned_lines(tuned))
+        stdout.print(report.table())
         if args.write is not None:
-            print(f"{PROG}: gains written to {args.write}")
-    return 0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED
+            stdout.print(f"{PROG}: gains written to {args.write}")
+    return stdout.status(0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED)
 
 
 def _tuned_lines(tuned) -> str:

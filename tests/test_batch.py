@@ -39,6 +39,8 @@ SHORT_HOP = REPO / "scenarios" / "short_hop.yaml"
 DOWNBURST = SHORT_HOP.read_text() + "wind: {gusts: [{start_s: 6, duration_s: 3, speed_m_s: 0, up_m_s: -40}]}\n"
 RUNS = 3
 ALL = "wind,noise,gains"
+# short_hop's path from its geometry: a 5 m climb at home (target a), the 20 m leg to b, the 5 m descent.
+NOMINAL_PATH_M = 5.0 + 20.0 + 5.0
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
@@ -68,9 +70,10 @@ def test_batch_flies_every_run_and_writes_one_row_each(batch):
     for r in rows:
         assert r["status"] == "completed", r["message"]
         assert (r["targets_reached"], r["targets_total"]) == ("2", "2")
-        # 20 m east then 20 m north at 5 m (plus the climb and the descent): ~30 m flown,
-        # ~16 s from arming to landing.
-        assert 25.0 < float(r["flown_length_m"]) < 60.0
+        # Flown, measured for these three draws (master seed 7): 30.3-31.3 m, up to 4 % over
+        # the nominal path. Bounds: 3 % under it (the landing point is the estimate's, a GPS
+        # metre or so off) to 10 % over it (2.4 times the largest excess measured).
+        assert 0.97 * NOMINAL_PATH_M <= float(r["flown_length_m"]) <= 1.10 * NOMINAL_PATH_M
         assert 10.0 < float(r["mission_time_s"]) < float(r["sim_time_s"])
         assert 0.0 < float(r["rms_cross_track_m"]) <= float(r["max_cross_track_m"]) < 10.0
         assert float(r["wall_time_s"]) > 0.0 and float(r["cpu_time_s"]) > 0.0
@@ -188,6 +191,7 @@ def test_bad_scenario_or_output_exits_2_before_flying(tmp_path, capsys):
         ([str(tmp_path / "missing.yaml"), "--runs", "2"], "missing.yaml: file not found"),
         ([str(SHORT_HOP), "--runs", "2", "--out", str(tmp_path / "no" / "x.csv")], "does not exist"),
         ([str(SHORT_HOP), "--runs", "2", "--out", str(tmp_path)], "is a directory"),
+        ([str(SHORT_HOP), "--runs", "2", "--out", "/proc/runs.csv"], "--out /proc/runs.csv: cannot write ("),
     ]
     for argv, expected in cases:
         assert main(argv) == 2
@@ -202,6 +206,21 @@ def test_python_m_sim_batch_bad_input_is_one_line_without_traceback(tmp_path):
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and p.stdout == ""
     assert p.stderr == f"python -m sim.batch: error: {tmp_path / 'missing.yaml'}: file not found\n"
+
+
+def test_a_closed_stdout_ends_quietly_with_the_sigpipe_status_and_the_csv_written(tmp_path):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before anything is written (as with "| true")
+    try:
+        p = subprocess.run([sys.executable, "-m", "sim.batch", str(SHORT_HOP), "--runs", "1", "--jobs", "1",
+                            "--out", "runs.csv"], cwd=tmp_path, env=env, stdout=write, stderr=subprocess.PIPE,
+                           text=True, timeout=300)
+    finally:
+        os.close(write)
+    assert p.returncode == 141  # 128 + SIGPIPE
+    assert "Traceback" not in p.stderr and "Error" not in p.stderr  # (a first run's compile line may be there)
+    assert [r["status"] for r in read_csv(tmp_path / "runs.csv")] == ["completed"]
 
 
 def test_progress_bar_counts_finished_flights():

@@ -46,6 +46,10 @@ def _imports(package: str) -> dict[str, set[str]]:
 ])
 def test_a_package_imports_nothing_above_its_layer(package: str, forbidden: set[str]) -> None:
     offending = {f: sorted(names & forbidden) for f, names in _imports(package).items() if names & forbidden}
+    # python -m planner validates its files with sim.scenario, as sim.run does (issue 15, item 3);
+    # tests/test_planner_cli.py checks that this loads neither mujoco, rerun nor the flight's machinery.
+    if package == "planner" and offending.get("planner/cli.py") == ["sim"]:
+        del offending["planner/cli.py"]
     assert not offending, offending
 
 

@@ -5,11 +5,10 @@ error must contain (the field and the problem); ``# expect-file: PATH`` may foll
 the error is in another file the scenario names (a gains file of
 ``tests/malformed/gains_files/``), which the error then names. Every CLI (``python -m planner``,
 ``python -m sim.run``, ``python -m sim.batch``) must answer with exit code 2 and exactly
-one line on stderr naming the file, no traceback, and nothing on stdout. The planner
-accepts the flight sections (mission, controller, physics, sensors, wind, recording,
-seed) without reading them (README, "Scenario keys for flight"): for a file whose only
-fault is in one of those it plans as usual (exit 0); a YAML-level fault (tags, syntax,
-duplicate keys) fails every CLI.
+one line on stderr naming the file, no traceback, and nothing on stdout: the planner too
+refuses a fault in a flight section (mission, controller, physics, sensors, wind,
+recording, seed, faults), as all read files through the one validation of
+``sim.scenario`` (issue 15, item 3).
 """
 
 from __future__ import annotations
@@ -26,7 +25,6 @@ import planner.cli
 import planner.scenario
 import sim.batch
 import sim.run
-from planner.scenario import SIM_SECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
 CORPUS = sorted((REPO / "tests" / "malformed").glob("*.yaml"))
@@ -55,14 +53,9 @@ def expected(path: Path) -> tuple[str, Path | None]:
     return match.group(1), (path.parent / match.group(2) if match.group(2) else None)
 
 
-def planner_ignores(text: str, other: Path | None) -> bool:
-    """Whether the fault is in a flight section (or a gains file), which the planner does not read."""
-    return other is not None or re.split(r"[.\[:]", text, maxsplit=1)[0] in SIM_SECTIONS
-
-
 def test_the_corpus_covers_every_section_nan_ranges_and_tags():
     names = {p.stem for p in CORPUS}
-    for section in ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "planner",
+    for section in ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "faults", "planner",
                     "targets", "home", "name"):
         assert any(n.startswith(section + "_") for n in names), section
     for kind in ("nan", "out_of_range", "yaml_tag", "alias_bomb", "huge_integer", "deep_nesting"):
@@ -75,9 +68,6 @@ def test_malformed_scenario_exits_2_with_one_line_naming_the_file(path, prog, tm
     text, other = expected(path)
     code = CLIS[prog](str(path), tmp_path)
     out, err = capsys.readouterr()
-    if prog == "python -m planner" and planner_ignores(text, other):
-        assert code == 0 and err == ""
-        return
     assert code == 2
     assert err.count("\n") == 1 and err.endswith("\n"), err
     assert err.startswith(f"{prog}: error: {other or path}: "), err

@@ -1,6 +1,7 @@
 """``python -m planner``: in-process through ``main(argv)`` and as a subprocess."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,8 @@ from planner.geodesy import geodetic_to_ecef
 REPO = Path(__file__).resolve().parents[1]
 KAIFENG = str(REPO / "scenarios" / "kaifeng.yaml")
 PAPER = str(REPO / "scenarios" / "paper_example.yaml")
+# Subprocesses import this checkout's planner, not an installed one.
+ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
 
 
 def run_json(capsys, *argv) -> dict:
@@ -89,7 +92,8 @@ def test_bad_usage_is_one_line_and_exit_2(capsys, argv, message):
 
 
 def test_python_dash_m_planner_runs(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "planner", KAIFENG], capture_output=True, text=True, cwd=tmp_path)
+    done = subprocess.run([sys.executable, "-m", "planner", KAIFENG], capture_output=True, text=True, cwd=tmp_path,
+                          env=ENV)
     assert done.returncode == 0, done.stderr
     assert "improved_prim" in done.stdout and "exact" in done.stdout
 
@@ -97,7 +101,53 @@ def test_python_dash_m_planner_runs(tmp_path):
 def test_python_dash_m_planner_bad_input_has_no_traceback(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("targets:\n  - {name: a, lon: 200, lat: 0}\n  - {name: b, lon: 1, lat: 1}\n")
-    done = subprocess.run([sys.executable, "-m", "planner", str(bad)], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "planner", str(bad)], capture_output=True, text=True, env=ENV)
     assert done.returncode == 2
     assert done.stderr.strip() == f"python -m planner: error: {bad}: targets[0].lon: expected a number in [-180, 180], got 200"
     assert "Traceback" not in done.stderr
+
+
+# A file with every flight section, all valid.
+EVERY_SECTION = """
+seed: 3
+mission: {cruise_altitude_m: 10, speed_m_s: 4}
+controller: {gains: {position: {xy: {kp: 1.1}}}, rates: {position_hz: 50}}
+physics: {rate_hz: 500}
+sensors: {imu: {rate_hz: 250}, gps: {outage: {start_s: 10, end_s: 12}}}
+wind: {speed_m_s: 3, turbulence: {}, gusts: [{start_s: 5, duration_s: 2, speed_m_s: 2}]}
+recording: {rate_hz: 25}
+faults: [{type: motor_loss, start_s: 20, rotor: 1}]
+targets:
+  - {name: a, x: 0, y: 0}
+  - {name: b, x: 30, y: 40}
+"""
+# Modules of the flight itself, which validating a scenario must not load.
+FLIGHT_MODULES = ("mujoco", "rerun", "sim.flight", "sim.compiled", "sim.navigation", "sim.estimation", "sim.recorder",
+                  "sim.plant.vehicle")
+
+
+def test_the_planner_validates_every_section_without_mujoco_rerun_or_the_flight(tmp_path):
+    path = tmp_path / "every.yaml"
+    path.write_text(EVERY_SECTION)
+    code = ("import sys; from planner.cli import main; code = main([sys.argv[1]]); "
+            f"print([m for m in sys.modules if m.split('.')[0] in {FLIGHT_MODULES!r} or m.startswith({FLIGHT_MODULES!r})])")
+    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "[]"
+    path.write_text(EVERY_SECTION.replace("rotor: 1", "rotor: one"))
+    assert subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, cwd=REPO).stderr == (
+        f"python -m planner: error: {path}: faults[0].rotor: expected an integer, got a string\n")
+
+
+def test_a_closed_stdout_ends_quietly_with_the_sigpipe_status(tmp_path):
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before anything is written (as with "| true")
+    try:
+        done = subprocess.run([sys.executable, "-m", "planner", KAIFENG], stdout=write, stderr=subprocess.PIPE,
+                              text=True, cwd=tmp_path, env=ENV, timeout=120)
+    finally:
+        os.close(write)
+    assert (done.returncode, done.stderr) == (141, "")  # 128 + SIGPIPE, no traceback
+    shell = subprocess.run(["bash", "-c", f"{sys.executable} -m planner {KAIFENG} | true; echo ${{PIPESTATUS[0]}}"],
+                           capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=120)
+    assert (shell.stdout, shell.stderr) == ("141\n", "")

@@ -49,7 +49,7 @@ def _env() -> dict:
 
 def _cli(*args: str, **kwargs) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "sim.run", *args], cwd=kwargs.pop("cwd", REPO), env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+                            stdout=kwargs.pop("stdout", subprocess.PIPE), stderr=subprocess.PIPE, text=True, **kwargs)
 
 
 class _Background:
@@ -137,6 +137,12 @@ def test_usage_errors_exit_2(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main([path, "--planner", "exact", "--summary", str(tmp_path)]) == 2  # a directory
     assert "is a directory" in capsys.readouterr().err
+    # A directory that exists but takes no files: refused before the flight, nothing recorded.
+    for argv, option in (([path, "--summary", "/proc/s.json"], "--summary /proc/s.json"), ([path], "--out /proc/x.rrd")):
+        argv += ["--out", "/proc/x.rrd"] if option.startswith("--out") else ["--out", str(tmp_path / "x.rrd")]
+        assert main(argv) == 2
+        assert capsys.readouterr().err.startswith(f"python -m sim.run: error: {option}: cannot write (")
+        assert not (tmp_path / "x.rrd").exists()
 
 
 def test_bad_input_as_python_m_sim_run_is_one_line_without_traceback(tmp_path):
@@ -260,6 +266,26 @@ def test_an_interrupted_run_leaves_a_complete_recording_and_a_summary(tmp_path, 
     data = read_rrd(tmp_path / "run.rrd")  # readable: the footer was written
     assert len(data["/world/vehicle"].time_s) == s["pose_samples"] > 10
     assert data["/world/vehicle"].time_s[-1] == pytest.approx(s["sim_time_s"])
+
+
+@pytest.mark.parametrize("reader", ["gone before the first line", "reads one line (| head -1)"])
+def test_a_closed_stdout_does_not_stop_the_flight_nor_its_files(tmp_path, reader):
+    if reader.startswith("gone"):
+        read, write = os.pipe()
+        os.close(read)
+        p = _cli(scenario(tmp_path, SHORT), "--out", "run.rrd", "--summary", "run.json", cwd=tmp_path, stdout=write)
+        os.close(write)
+    else:
+        p = _cli(scenario(tmp_path, SHORT), "--out", "run.rrd", "--summary", "run.json", cwd=tmp_path)
+        assert p.stdout.readline().startswith("python -m sim.run: short:")
+        p.stdout.close()  # long before the flight's end (~15 s simulated) and its table
+    err = p.communicate(timeout=KAIFENG_TIMEOUT_S)[1]
+    assert p.returncode == 141  # 128 + SIGPIPE
+    assert "Traceback" not in err and "Error" not in err  # (a first run's compile line may be there)
+    s = json.loads((tmp_path / "run.json").read_text())
+    assert s["status"] == "completed" and s["targets_reached"] == 2
+    data = read_rrd(tmp_path / "run.rrd")
+    assert len(data["/world/vehicle"].time_s) == s["pose_samples"] > 10
 
 
 def test_the_recording_defaults_to_the_scenario_name_in_the_current_directory(tmp_path, monkeypatch):

@@ -12,9 +12,12 @@ from sim.navigation.mission import Status
 from sim.scenario import (
     LOCAL_SCENARIO_ANCHOR,
     MissionConfig,
+    PhysicsConfig,
     load_sim_scenario,
 )
-from sim.plant.sensors import GpsConfig, ImuConfig, SensorConfig
+from sim.plant.faults import ImuBiasStep
+from sim.plant.sensors import MAX_IMU_BIAS_STEPS, GpsConfig, Imu, ImuConfig, SensorConfig
+from sim.plant.vehicle import load_model
 from sim.plant.wind import mil_f_8785c_low_altitude
 
 REPO = Path(__file__).resolve().parents[1]
@@ -57,14 +60,29 @@ def test_the_world_frame_has_its_origin_at_home(tmp_path):
     assert np.allclose(sim.targets_world_m, [[0, 0, 0], [0, 20, 0]])
 
 
-def test_the_planner_accepts_every_shipped_scenario_and_ignores_the_flight_sections(tmp_path, capsys):
+def test_the_default_physics_rate_is_the_models_timestep():
+    # MuJoCo's own reading of models/quad.xml (2 ms), which the loader does not import.
+    assert PhysicsConfig().timestep_s == load_model().opt.timestep == 0.002
+
+
+def test_both_clis_accept_every_shipped_scenario_and_the_library_reads_the_planner_part(tmp_path, capsys):
     for path in sorted(SCENARIOS.glob("*.yaml")):
         assert planner_main([str(path), "-a", "improved_prim"]) == 0, path
         load_sim_scenario(path)
     capsys.readouterr()
+    # planner.scenario.load_scenario (the library, without sim) leaves the flight sections unread.
     text = TARGETS + "".join(f"{key}: {{}}\n" for key in SIM_SECTIONS if key != "seed") + "seed: 3\n"
     s = load_scenario(write(tmp_path, text))
     assert s.targets.names == ("a", "b")
+
+
+def test_the_imu_bias_steps_stop_at_what_the_imu_holds(tmp_path):
+    step = "  - {type: imu_bias_step, start_s: 1, gyro_rad_s: [0.001, 0, 0]}\n"
+    sim = load_sim_scenario(write(tmp_path, TARGETS + "faults:\n" + step * MAX_IMU_BIAS_STEPS))
+    assert sim.faults.imu_bias_steps == (ImuBiasStep(1.0, gyro_rad_s=(0.001, 0.0, 0.0)),) * MAX_IMU_BIAS_STEPS
+    Imu(sim.sensors.imu, np.random.default_rng(0), sim.faults.imu_bias_steps)  # takes all 16
+    err = error_of(tmp_path, TARGETS + "faults:\n" + step * (MAX_IMU_BIAS_STEPS + 1))
+    assert err.field == f"faults[{MAX_IMU_BIAS_STEPS}]" and f"at most {MAX_IMU_BIAS_STEPS}" in err.problem
 
 
 def test_sections_map_onto_the_typed_configurations(tmp_path):
@@ -154,14 +172,20 @@ def test_the_planner_endpoints_are_noted_when_given(tmp_path):
         ("recording: {rate_hz: 0}", "recording.rate_hz", "[1, 10000]"),
         ("seed: -1", "seed", "integer in"),
         ("seed: 1.5", "seed", "an integer"),
+        ("faults: [{type: motor_loss, start_s: 1, rotor: 4}]", "faults[0].rotor", "integer in [0, 3]"),
+        ("faults: [{type: gps_jump, start_s: 5, end_s: 5, offset_m: [1, 0, 0]}]", "faults[0].end_s", "after start_s"),
+        ("faults: [{type: imu_bias_step, start_s: 1}]", "faults[0]", "accel_m_s2 or gyro_rad_s"),
     ],
 )
-def test_bad_values_name_the_file_and_the_field_in_one_line(tmp_path, text, field, problem):
+def test_bad_values_name_the_file_and_the_field_in_one_line_for_both_clis(tmp_path, capsys, text, field, problem):
     err = error_of(tmp_path, TARGETS + text + "\n")
     assert err.field == field
     assert problem in err.problem
     assert str(err).startswith(f"{tmp_path / 's.yaml'}: {field}: ")
     assert "\n" not in str(err)
+    # python -m planner refuses it with the same line (issue 15: both accept the same files).
+    assert planner_main([str(tmp_path / "s.yaml")]) == 2
+    assert capsys.readouterr().err == f"python -m planner: error: {err}\n"
 
 
 def test_a_bad_gains_file_names_that_file(tmp_path):

@@ -94,6 +94,8 @@ def test_gains_file_over_the_scenario(capsys, tmp_path):
         ({"s.yaml": TARGETS + "controller: {rates: {attitude_hz: 200}}\n"}, ["{tmp}/s.yaml"],
          ["s.yaml", "controller.rates.attitude_hz", "not a multiple"]),
         ({}, ["--write", "{tmp}/no/such/dir/g.yaml"], ["--write", "does not exist"]),
+        ({}, ["--write", "/proc/g.yaml"], ["--write /proc/g.yaml: cannot write"]),  # a directory that takes no files
+        ({}, ["--out", "/proc/x.rrd"], ["--out /proc/x.rrd: cannot write"]),
         ({}, ["--out", "{tmp}/x.txt"], ["--out", ".rrd"]),
         ({}, ["--loop", "wobble"], ["--loop", "wobble"]),
     ],
@@ -125,6 +127,20 @@ def test_python_dash_m_sim_tune(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "sim.tune", "--gains", "nope.yaml"],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope.yaml" in bad.stderr
+
+
+def test_a_closed_stdout_ends_quietly_with_the_sigpipe_status(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before anything is written (as with "| true")
+    try:
+        proc = subprocess.run([sys.executable, "-m", "sim.tune", "--loop", "vertical_velocity", "--write", "g.yaml"],
+                              cwd=tmp_path, env=env, stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert proc.returncode == 141  # 128 + SIGPIPE
+    assert "Traceback" not in proc.stderr and "Error" not in proc.stderr
+    assert load_gains(tmp_path / "g.yaml") == load_gains()  # the file is written all the same
 
 
 def test_an_unstable_loop_is_reported_and_exits_1(capsys, tmp_path):
