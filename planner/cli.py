@@ -14,8 +14,6 @@ import argparse
 import json
 from collections.abc import Sequence
 
-import numpy as np
-
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
 from planner.cli_support import OneLineParser, Stdout, usage_error
@@ -55,14 +53,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         scenario = load_sim_scenario(args.scenario).scenario
         endpoints, start = _endpoints(args, scenario)
-        routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
+        routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
     stdout = Stdout()
     if args.json:
         stdout.print(json.dumps(_as_json(scenario, routes, args.geodesy)))
     else:
-        stdout.print(_table(scenario, routes, endpoints, args.geodesy, points))
+        stdout.print(_table(scenario, routes, endpoints, args.geodesy))
     return stdout.status(0)
 
 
@@ -80,35 +78,22 @@ def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:
     return endpoints, scenario.planner.start if scenario.planner.start is not None else 0
 
 
-def planning_points(scenario: Scenario, geodesy: str = "pyproj") -> np.ndarray:
-    """The Cartesian points the planner works on, metres, ``(n, 3)``.
+def plan_all(scenario: Scenario, algorithms: Sequence[str] | None, endpoints: Endpoints, start: int | None,
+             geodesy: str = "pyproj", seed: int = 0) -> dict[str, Route]:
+    """Run the chosen algorithms (default: all, exact where n allows) on a scenario.
 
-    ENU for pyproj (distances are those of ECEF: the two frames differ by a rotation
-    and a shift); the paper's equation-(1) ECEF when asked for.
+    They plan over ENU metres for pyproj (distances are those of ECEF: the two frames
+    differ by a rotation and a shift), over the paper's equation-(1) ECEF when asked for.
     """
-    if geodesy == "paper-eq1" and scenario.targets.kind == "geodetic":
-        return scenario.targets.ecef_m("paper-eq1")
-    return scenario.targets.enu_m
-
-
-def plan_all(
-    scenario: Scenario,
-    algorithms: Sequence[str] | None,
-    endpoints: Endpoints,
-    start: int | None,
-    geodesy: str = "pyproj",
-    seed: int = 0,
-) -> tuple[dict[str, Route], np.ndarray]:
-    """Run the chosen algorithms (default: all, exact where n allows) on a scenario."""
-    points = planning_points(scenario, geodesy)
-    n = len(points)
+    t = scenario.targets
+    points = t.ecef_m("paper-eq1") if geodesy == "paper-eq1" and t.kind == "geodetic" else t.enu_m
     if algorithms is None:
-        algorithms = [a for a in ALGORITHM_NAMES if a != "exact" or n <= EXACT_MAX_N]
+        algorithms = [a for a in ALGORITHM_NAMES if a != "exact" or len(points) <= EXACT_MAX_N]
     routes: dict[str, Route] = {}
     for name in dict.fromkeys(algorithms):
         kwargs = {"seed": seed} if name == "best" else {}
         routes[name] = ALGORITHMS[name](points, endpoints, start, **kwargs)
-    return routes, points
+    return routes
 
 
 def _optimum(routes: dict[str, Route], n: int) -> float | None:
@@ -119,7 +104,7 @@ def _optimum(routes: dict[str, Route], n: int) -> float | None:
     return None
 
 
-def _table(scenario: Scenario, routes: dict[str, Route], endpoints: Endpoints, geodesy: str, points) -> str:
+def _table(scenario: Scenario, routes: dict[str, Route], endpoints: Endpoints, geodesy: str) -> str:
     t = scenario.targets
     names = t.names
     frame = f"geodetic (CGCS2000, {geodesy})" if t.kind == "geodetic" else "local ENU"

@@ -50,10 +50,7 @@ def unwritable(*outputs: tuple[str | Path | None, str]) -> str | None:
     """The first of ``(path, option)`` (None paths skipped) that cannot be written, as one
     line; None when all can. A file that does not exist yet is created and removed again:
     only that finds a directory that exists but takes no files (``/proc``, a read-only mount)."""
-    for name, what in outputs:
-        path = Path(name) if name is not None else None
-        if path is None:
-            continue
+    for path, what in ((Path(name), what) for name, what in outputs if name is not None):
         if path.is_dir():
             return f"{what} {path}: is a directory"
         if not path.parent.is_dir():

@@ -22,10 +22,8 @@ All targets use one coordinate kind, geodetic (CGCS2000 ``lon``/``lat``/``h``) o
 (``x``/``y``/``z`` in the ENU frame), and ``home`` uses the same kind. Any error raises
 :class:`ScenarioError` whose message names the file and the field.
 
-The flight's sections (``SIM_SECTIONS``) are validated by :mod:`sim.scenario` with the
-field checks of this module; :func:`load_scenario` accepts them unread, and
-``python -m planner`` reads files through :mod:`sim.scenario`, so that every command
-line accepts the same files.
+The flight's sections (``SIM_SECTIONS``) are left unread here: :mod:`sim.scenario`
+validates them with the field checks below, for every command line (``python -m planner`` too).
 """
 
 from __future__ import annotations
@@ -53,6 +51,10 @@ TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets") + SIM_SEC
 PLANNER_KEYS = ("algorithm", "endpoints", "start")
 GEODETIC_KEYS = ("lon", "lat", "h")
 LOCAL_KEYS = ("x", "y", "z")
+# Each coordinate's range: lon, lat in degrees; h in metres, from below the deepest ocean floor
+# (-11 km) to the Karman line (100 km); local metres unbounded.
+_COORDINATES = {"geodetic": {"lon": (-180.0, 180.0), "lat": (-90.0, 90.0), "h": (-11_000.0, 100_000.0)},
+                "local": dict.fromkeys(LOCAL_KEYS, (-math.inf, math.inf))}
 
 
 class ScenarioError(ValueError):
@@ -64,13 +66,8 @@ class ScenarioError(ValueError):
 
     def __init__(self, path: str | Path | None, field: str, problem: str) -> None:
         # One line whatever the file holds: a key or a value may contain a line break.
-        self.path = None if path is None else str(path)
-        self.field, self.problem = _one_line(field), _one_line(problem)
-        super().__init__(self.path, self.field, self.problem)
-
-    def __str__(self) -> str:
-        where = f"{self.path}: {self.field}" if self.field else self.path
-        return f"{where}: {self.problem}"
+        self.path, self.field, self.problem = None if path is None else str(path), _one_line(field), _one_line(problem)
+        super().__init__(f"{self.path}: {self.field}: {self.problem}" if field else f"{self.path}: {self.problem}")
 
 
 def fail(field: str, problem: str) -> ScenarioError:
@@ -275,15 +272,9 @@ def point(item: Any, field: str, kind: str | None = None) -> tuple[float, float,
     this = "geodetic" if has_geo else "local"
     if kind is not None and this != kind:
         raise fail(field, f"{this} coordinates, but the targets are {kind}: expected one kind")
-    if this == "geodetic":
-        require(item, ("lon", "lat"), field)
-        return (
-            number(item["lon"], f"{field}.lon", -180.0, 180.0),
-            number(item["lat"], f"{field}.lat", -90.0, 90.0),
-            number(item.get("h", 0.0), f"{field}.h", -11_000.0, 100_000.0),
-        )
-    require(item, ("x", "y"), field)
-    return tuple(number(item.get(k, 0.0), f"{field}.{k}") for k in LOCAL_KEYS)
+    keys = _COORDINATES[this]
+    require(item, tuple(keys)[:2], field)  # the third (height) defaults to 0
+    return tuple(number(item.get(k, 0.0), f"{field}.{k}", lo, hi) for k, (lo, hi) in keys.items())
 
 
 def targets(value: Any) -> tuple[list[str], str, NDArray]:

@@ -1,10 +1,5 @@
 """``python -m sim.batch SCENARIO.yaml --runs N``: a Monte Carlo batch of flights.
 
-Usage::
-
-    python -m sim.batch SCENARIO.yaml --runs N [--jobs J] [--vary seed,wind,noise,gains]
-                        [--out results.csv] [--seed S] [--engine pool|dask] [--scheduler ADDRESS]
-
 Flies the scenario N times on a process pool of J workers (default: ``os.cpu_count()``),
 without recording, each run with its own seed of the sensor noise and turbulence and,
 with ``--vary``, its own draw of:
@@ -69,11 +64,12 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.gains import CascadeGains, RotationGains, TranslationGains
+from controllers.gains import CascadeGains
+from core.jit import CompileProgress
 from planner.cli_support import EXIT_SIGINT, OneLineParser, ProgressBar, Stdout, integer_in, unwritable, usage_error
 from planner.problem import PlannerError
 from planner.scenario import ScenarioError
-from sim.compiled import compiled_on_disk
+from sim.compiled import BUILD_TIME_S, compiled_on_disk
 from sim.flight import FlightOptions, fly, prepare_engine
 from sim.navigation.mission import Status
 from sim.navigation.plan import FlightPlan, plan_flight
@@ -176,12 +172,11 @@ class RunResult:
         return self.status != ERROR_STATUS
 
 
-CSV_COLUMNS = (
-    "run", "seed", "wind_speed_m_s", "wind_from_deg",
-    *(f"noise_{s}" for s in SENSORS), *(f"gain_{loop}" for loop in LOOPS),
-    "status", "targets_reached", "targets_total", "mission_time_s", "sim_time_s", "flown_length_m",
-    "max_cross_track_m", "rms_cross_track_m", "wall_time_s", "cpu_time_s", "message",
-)
+# What a run measures (RunResult's fields after spec, status and message); all but the
+# last two (the worker's) are the flight summary's fields of the same name.
+MEASURED = tuple(f.name for f in fields(RunResult))[3:]
+CSV_COLUMNS = ("run", "seed", "wind_speed_m_s", "wind_from_deg", *(f"noise_{s}" for s in SENSORS),
+               *(f"gain_{loop}" for loop in LOOPS), "status", *MEASURED, "message")
 # Columns that depend on the machine, not on the flight.
 WALL_CLOCK_COLUMNS = ("wall_time_s", "cpu_time_s")
 
@@ -206,26 +201,6 @@ class BatchResult:
     runs: tuple[RunResult, ...]
     wall_time_s: float
 
-    @property
-    def n_succeeded(self) -> int:
-        return sum(r.succeeded for r in self.runs)
-
-    @property
-    def flights_per_minute(self) -> float:
-        return 60.0 * len(self.runs) / self.wall_time_s if self.wall_time_s > 0 else math.inf
-
-    @property
-    def sim_s_per_wall_s(self) -> float:
-        """Simulated seconds flown per second of the batch's wall time."""
-        total = sum(r.sim_time_s for r in self.runs)
-        return total / self.wall_time_s if self.wall_time_s > 0 else math.inf
-
-    @property
-    def parallel_efficiency(self) -> float:
-        """Estimated: sum of the flights' CPU times / (jobs x batch wall time); see the module docstring."""
-        busy = sum(r.cpu_time_s for r in self.runs)
-        return busy / (self.jobs * self.wall_time_s) if self.wall_time_s > 0 else math.nan
-
     def percentiles(self, name: str) -> tuple[float, ...]:
         """p5, p50, p95 of a RunResult field over the runs that flew (NaN if none did)."""
         values = [getattr(r, name) for r in self.runs if r.flew]
@@ -234,13 +209,16 @@ class BatchResult:
         return tuple(float(v) for v in np.percentile(values, PERCENTILES))
 
     def table(self) -> str:
-        """The summary table."""
-        n = len(self.runs)
+        """The summary table: success rate, percentiles, throughput (flights per minute and
+        simulated s per wall s) and the parallel efficiency (estimated: the sum of the
+        flights' CPU times over jobs x batch wall time; see the module docstring)."""
+        n, succeeded = len(self.runs), sum(r.succeeded for r in self.runs)
+        per_wall_s = 1.0 / self.wall_time_s if self.wall_time_s > 0 else math.inf
         statuses = Counter(r.status for r in self.runs)
         lines = [
             f"{self.scenario}: {n} runs on {self.jobs} worker{'s' if self.jobs != 1 else ''}, "
             f"master seed {self.master_seed}, varying {', '.join(self.vary)}",
-            f"  success rate          {self.n_succeeded}/{n} ({100.0 * self.n_succeeded / n:.1f} %)   "
+            f"  success rate          {succeeded}/{n} ({100.0 * succeeded / n:.1f} %)   "
             + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())),
             f"  {'':22}{'p5':>9}{'p50':>9}{'p95':>9}   (over the {sum(r.flew for r in self.runs)} runs that flew)",
         ]
@@ -248,9 +226,10 @@ class BatchResult:
                             ("max cross-track, m", "max_cross_track_m"), ("RMS cross-track, m", "rms_cross_track_m")):
             lines.append(f"  {label:22}" + "".join(f"{v:9.2f}" for v in self.percentiles(name)))
         lines += [
-            f"  throughput            {self.flights_per_minute:.1f} flights/min, "
-            f"{self.sim_s_per_wall_s:.1f} simulated s per wall s ({self.wall_time_s:.1f} s wall)",
-            f"  parallel efficiency   {100.0 * self.parallel_efficiency:.0f} % "
+            f"  throughput            {60.0 * n * per_wall_s:.1f} flights/min, "
+            f"{sum(r.sim_time_s for r in self.runs) * per_wall_s:.1f} simulated s per wall s "
+            f"({self.wall_time_s:.1f} s wall)",
+            f"  parallel efficiency   {100.0 * sum(r.cpu_time_s for r in self.runs) * per_wall_s / self.jobs:.0f} % "
             f"(estimated: sum of flight CPU times / ({self.jobs} x batch wall time))",
         ]
         return "\n".join(lines)
@@ -262,11 +241,8 @@ class BatchResult:
             writer.writerow(CSV_COLUMNS)
             for r in self.runs:
                 s = r.spec
-                writer.writerow([
-                    s.index, s.seed, s.wind_speed_m_s, s.wind_from_deg, *s.noise_scale, *s.gain_scale,
-                    r.status, r.targets_reached, r.targets_total, r.mission_time_s, r.sim_time_s,
-                    r.flown_length_m, r.max_cross_track_m, r.rms_cross_track_m, r.wall_time_s, r.cpu_time_s, r.message,
-                ])
+                writer.writerow([s.index, s.seed, s.wind_speed_m_s, s.wind_from_deg, *s.noise_scale, *s.gain_scale,
+                                 r.status, *(getattr(r, name) for name in MEASURED), r.message])
 
 
 # -- drawing the runs ---------------------------------------------------------------
@@ -328,16 +304,14 @@ def _scale_noise(sensors: SensorConfig, scale: Sequence[float]) -> SensorConfig:
 
 
 def _scale_gains(gains: CascadeGains, scale: Sequence[float]) -> CascadeGains:
+    """kp, ki and kd of both PIDs of each loop (xy and z, or roll_pitch and yaw) times its factor."""
     def pid(g, k):
         return replace(g, kp=g.kp * k, ki=g.ki * k, kd=g.kd * k)
 
     loops = {}
     for name, k in zip(LOOPS, scale):
         loop = getattr(gains, name)
-        if isinstance(loop, TranslationGains):
-            loops[name] = TranslationGains(pid(loop.xy, k), pid(loop.z, k))
-        else:
-            loops[name] = RotationGains(pid(loop.roll_pitch, k), pid(loop.yaw, k))
+        loops[name] = replace(loop, **{f.name: pid(getattr(loop, f.name), k) for f in fields(loop)})
     return replace(gains, **loops)
 
 
@@ -354,46 +328,36 @@ def varied_scenario(sim: SimScenario, spec: RunSpec) -> SimScenario:
 
 # Per worker process: the scenario and its plan, loaded once (planning does not depend
 # on anything a run varies).
-_LOADED: dict[tuple[str, str | None], tuple[SimScenario, FlightPlan]] = {}
+_LOADED: dict[str, tuple[SimScenario, FlightPlan]] = {}
 
 
-def _load(path: str, algorithm: str | None) -> tuple[SimScenario, FlightPlan]:
-    key = (path, algorithm)
-    if key not in _LOADED:
+def _load(path: str) -> tuple[SimScenario, FlightPlan]:
+    if path not in _LOADED:
         sim = load_sim_scenario(path)
-        _LOADED[key] = (sim, plan_flight(sim, algorithm))
-    return _LOADED[key]
+        _LOADED[path] = (sim, plan_flight(sim))
+    return _LOADED[path]
 
 
-def fly_run(path: str, spec: RunSpec, algorithm: str | None = None) -> RunResult:
+def fly_run(path: str, spec: RunSpec) -> RunResult:
     """Fly one run of a batch, without recording (the function a worker runs).
 
     An exception is returned as a result with status ``"error"``, so that one bad run
     does not lose the batch.
     """
     try:
-        sim, plan = _load(path, algorithm)
+        sim, plan = _load(path)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         s = fly(varied_scenario(sim, spec), plan, FlightOptions(), log=None)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     except Exception as err:  # noqa: BLE001 - reported in the run's row, the batch goes on
         text = " ".join(str(err).split())
         return RunResult(spec, ERROR_STATUS, f"{type(err).__name__}: {text}")
-    return RunResult(spec, str(s.status), " ".join(s.message.split()), s.targets_reached, s.targets_total,
-                     s.mission_time_s, s.sim_time_s, s.flown_length_m, s.max_cross_track_m,
-                     s.rms_cross_track_m, wall, cpu)
+    return RunResult(spec, str(s.status), " ".join(s.message.split()),
+                     **{name: getattr(s, name) for name in MEASURED[:-2]}, wall_time_s=wall, cpu_time_s=cpu)
 
 
-def run_batch(
-    sim: SimScenario,
-    specs: Sequence[RunSpec],
-    executor: Executor,
-    jobs: int,
-    vary: Sequence[str],
-    master_seed: int,
-    algorithm: str | None = None,
-    on_done: Callable[[int, int], None] | None = None,
-) -> BatchResult:
+def run_batch(sim: SimScenario, specs: Sequence[RunSpec], executor: Executor, jobs: int, vary: Sequence[str],
+              master_seed: int, on_done: Callable[[int, int], None] | None = None) -> BatchResult:
     """Fly the runs on an executor (a process pool, or any ``concurrent.futures.Executor``).
 
     Args:
@@ -401,7 +365,6 @@ def run_batch(
         specs: the runs (:func:`draw_runs`).
         executor: where to fly them; ``jobs`` is its number of workers.
         vary, master_seed: recorded in the result.
-        algorithm: a planner algorithm overriding the scenario's.
         on_done: called with (runs done, runs in all) as runs finish.
 
     Returns:
@@ -410,7 +373,7 @@ def run_batch(
         first submission), a Dask cluster's start is not counted.
     """
     wall0 = time.perf_counter()
-    futures = {executor.submit(fly_run, str(sim.path), spec, algorithm): spec for spec in specs}
+    futures = {executor.submit(fly_run, str(sim.path), spec): spec for spec in specs}
     results: dict[int, RunResult] = {}
     try:
         for future in as_completed(futures):
@@ -529,17 +492,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = Path(args.out or f"{sim.name}_batch.csv")
         if problem := unwritable((out, "--out")):
             return usage_error(PROG, problem)
-        plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
+        plan = plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
     master_seed = sim.seed if args.seed is None else args.seed
     specs = draw_runs(sim, args.runs, master_seed, args.vary)
     jobs = min(args.jobs or os.cpu_count() or 1, len(specs))
-    if not compiled_on_disk():
-        # Once, here, rather than in every worker at the same time (they load the cache).
-        print(f"{PROG}: compiling the flight loop with numba (the first flight after installing: about a "
-              "minute; cached on disk after)", file=sys.stderr, flush=True)
-        prepare_engine(sim, plan_flight(sim))
+    if not compiled_on_disk():  # once, here, rather than in every worker at the same time (they load the cache)
+        with CompileProgress("the flight loop", BUILD_TIME_S, PROG):
+            prepare_engine(sim, plan)
     engine = process_pool(jobs) if args.engine == "pool" else dask_executor(args.scheduler, jobs)
     progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
     try:
@@ -548,12 +509,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BatchError as err:
         return usage_error(PROG, str(err))
     except KeyboardInterrupt:
-        if progress is not None:
-            progress.clear()
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_SIGINT
+        result = None
     if progress is not None:
         progress.clear()
+    if result is None:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
     try:
         result.write_csv(out)
     except OSError as err:

@@ -1,10 +1,5 @@
 """``python -m sim.run SCENARIO.yaml``: plan the cruise, fly it, record it with rerun.
 
-Usage::
-
-    python -m sim.run SCENARIO.yaml [--out FILE.rrd] [--summary FILE.json] [--seed N]
-                      [--planner NAME] [--truth] [--spawn]
-
 Prints one line about the flight, a progress bar on stderr while flying (when stderr is
 a terminal), then the summary table. The recording goes to ``--out``, else the
 scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current directory;
@@ -53,13 +48,6 @@ from sim.scenario import load_sim_scenario
 PROG = "python -m sim.run"
 # The signals that stop a flight (noted by a handler, acted on at the flight's next step).
 _STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
-
-
-class Terminated(SystemExit):
-    """Raised by the SIGTERM handler before the flight, so that ``finally`` blocks close the recording."""
-
-    def __init__(self) -> None:
-        super().__init__(EXIT_SIGTERM)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -119,9 +107,9 @@ def _run(args: argparse.Namespace) -> int:
     def stop() -> str | None:
         return ("SIGTERM" if received[0] == signal.SIGTERM else "Ctrl-C (SIGINT)") if received else None
 
-    def terminate(signum, frame) -> None:
+    def terminate(signum, frame) -> None:  # before the flight: exits, through the finally that closes the recording
         note(signum, frame)
-        raise Terminated()
+        raise SystemExit(EXIT_SIGTERM)
 
     on_main = threading.current_thread() is threading.main_thread()  # only there can signals be handled
     previous = {sig: signal.getsignal(sig) for sig in _STOP_SIGNALS} if on_main else {}

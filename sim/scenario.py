@@ -1,27 +1,12 @@
 """Flight scenarios: the planner's scenario file plus the sections that say how to fly it.
 
-The targets, ``home`` and ``planner`` are read by :func:`planner.scenario.load_scenario`
-(so ``python -m planner`` accepts the same files); this module validates the flight
-sections into typed, frozen objects. Every key has a default: a file with only
-``targets`` flies. All keys, with their defaults::
+The targets, ``home`` and ``planner`` are read by :func:`planner.scenario.scenario_from_doc`;
+this module validates the flight sections into typed, frozen objects. Every key has a
+default: a file with only ``targets`` flies. All keys, with their defaults::
 
     seed: 0                       # one seed for all sensor noise and the turbulence
-    mission:
-      cruise_altitude_m: 30       # height of every leg above the home point, m
-      speed_m_s: 5                # speed limit of the legs, m/s
-      accel_m_s2: 3               # acceleration limit of every leg (take-off and landing too), m/s^2
-      climb_rate_m_s: 3           # take-off climb speed, m/s
-      descent_rate_m_s: 1.5       # descent speed down to land_height_m, m/s
-      land_speed_m_s: 0.7         # final descent speed to touchdown, m/s
-      land_height_m: 3            # height above ground where the final descent begins, m
-      dwell_s: 2                  # hold over each target once it is reached, s
-      acceptance_radius_m: 5      # "reached": TRUE position within this of the waypoint, m
-      reach_timeout_s: 20         # give a target up this long after the setpoint got there, s
-      return_home: false          # after the last target fly home and land there
-      heading_deg: null           # null: face along each leg; a number: fixed heading,
-                                  # deg counter-clockwise from east (ENU yaw)
-      max_deviation_m: 50         # true position this far from the setpoint: diverged, m
-      time_limit_s: null          # null: 1.5 x the estimated mission time + 60 s
+    mission: {cruise_altitude_m: 30, speed_m_s: 5, ...}   # how to fly: MissionConfig's
+                                  # fields, each with its meaning, unit, default, source
     controller:
       gains_file: null            # a gains YAML over controllers/gains.yaml (relative to this file)
       gains: {}                   # inline gains, same shape as controllers/gains.yaml, merged last
@@ -80,7 +65,8 @@ from planner.geodesy import LocalENU
 from planner.scenario import (Scenario, ScenarioError, describe, fail, mapping, naming, number, read_yaml, real,
                               require, scenario_from_doc)
 from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.plant.sensors import MAX_IMU_BIAS_STEPS, BaroConfig, GpsConfig, ImuConfig, MagConfig, SensorConfig
+from sim.plant.sensors import (MAX_IMU_BIAS_STEPS, MIN_IMU_RATE_HZ, BaroConfig, GpsConfig, ImuConfig, MagConfig,
+                               SensorConfig)
 from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
 
 # Local (x/y) scenarios have no geodetic anchor, but the GPS receiver reports longitude
@@ -88,8 +74,6 @@ from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mi
 # Earth magnetic field models/quad.xml carries. lon deg, lat deg, h m.
 LOCAL_SCENARIO_ANCHOR = (114.3194, 34.8249, 0.0)
 
-# The lowest IMU rate, Hz: the rate loop runs on each IMU sample, at 250 Hz or more (issue 3).
-MIN_IMU_RATE_HZ = 250.0
 # Physics rates accepted, Hz: from the IMU's floor to 10 kHz.
 PHYSICS_RATE_RANGE_HZ = (MIN_IMU_RATE_HZ, 10_000.0)
 # How far a rate may be from an integer ratio of another and still count as one.
@@ -376,7 +360,7 @@ def _sensors(value: Any) -> SensorConfig:
 def _controller(value: Any, path: Path) -> CascadeGains:
     """The gains: controllers/gains.yaml, the gains file, the inline gains, the rates (later wins)."""
     d = mapping(value, "controller", ("gains_file", "gains", "rates"))
-    sources: dict[str, str] = {}  # source name of an inline layer -> its field
+    inline = f"{path}: "  # the source names of the inline layers: this file, then the field
     try:
         layers: list[tuple[str, Mapping]] = [(str(DEFAULT_GAINS_PATH), read_gains_file(DEFAULT_GAINS_PATH))]
         if d.get("gains_file") is not None:
@@ -390,13 +374,13 @@ def _controller(value: Any, path: Path) -> CascadeGains:
             if d.get(key) is not None:
                 where = f"controller.{key}"
                 _check_gain_leaves(mapping(d[key], where), where)
-                sources[f"{path}: {where}"] = where
-                layers.append((f"{path}: {where}", {"rates": d[key]} if key == "rates" else d[key]))
+                layers.append((inline + where, {"rates": d[key]} if key == "rates" else d[key]))
         return gains_from_layers(layers)
     except GainsError as err:
-        if err.source in sources:
-            key = err.key.removeprefix("rates.") if sources[err.source] == "controller.rates" else err.key
-            raise fail(f"{sources[err.source]}.{key}" if key else sources[err.source], err.problem) from None
+        if err.source.startswith(inline + "controller."):
+            where = err.source.removeprefix(inline)
+            key = err.key.removeprefix("rates.") if where == "controller.rates" else err.key
+            raise fail(f"{where}.{key}" if key else where, err.problem) from None
         # A gains file's own error: name that file and its key.
         raise ScenarioError(err.source, err.key, err.problem) from None
 

@@ -1,10 +1,5 @@
 """``python -m sim.tune``: each loop's margins and predicted step beside the same step in MuJoCo.
 
-Usage::
-
-    python -m sim.tune [SCENARIO.yaml] [--loop NAME ...] [--gains FILE] [--auto]
-                       [--write FILE] [--json] [--out FILE.rrd]
-
 For every loop of the cascade (or those named with ``--loop``; see
 :data:`sim.tuning.linear_models.LOOPS`: rate_roll, rate_pitch, rate_yaw, roll, pitch, yaw,
 velocity, position, vertical_velocity, altitude) it prints the linear model's crossover,
@@ -48,13 +43,13 @@ from sim.tuning.autotune import AutoTuneError, TuningTargets, autotune, gains_ya
 from sim.tuning.linear_models import LOOPS, LinearModelError, PlantConstants
 from sim.tuning.report import TuningReport, evaluate, finite_or_none
 from sim.plant.vehicle import VehicleParams, load_model
+from sim.scenario import load_sim_scenario
 
 PROG = "python -m sim.tune"
 EXIT_FAILED = 1
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``python -m sim.tune``."""
     p = OneLineParser(prog=PROG, description="Linear loop analysis of the cascade beside MuJoCo steps; automatic gains.")
     p.add_argument("scenario", nargs="?", help="scenario YAML (its controller and physics sections)")
     p.add_argument("--loop", nargs="+", action="extend", choices=list(LOOPS), metavar="NAME",
@@ -73,8 +68,6 @@ def _load(args) -> tuple:
     layers = [(str(DEFAULT_GAINS_PATH), read_gains_file(DEFAULT_GAINS_PATH))]
     source = "controllers/gains.yaml"
     if args.scenario is not None:
-        from sim.scenario import load_sim_scenario  # the flight sections' validation
-
         sim = load_sim_scenario(args.scenario)
         model.opt.timestep = sim.physics.timestep_s
         # The scenario's merged gains, as one layer over the defaults.
@@ -105,12 +98,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             tuned = autotune(constants, gains, TuningTargets())
             gains, source = tuned.gains, f"sim.tuning.autotune, starting from {source}"
         report = evaluate(gains, args.loop, model=model, gains_source=source)
-    except LinearModelError as err:
-        if args.gains is not None:
-            return usage_error(PROG, f"{args.gains}: {err}")
-        if args.scenario is not None:
-            return usage_error(PROG, f"{args.scenario}: controller.{err}")
-        return usage_error(PROG, f"{DEFAULT_GAINS_PATH}: {err}")
+    except LinearModelError as err:  # named in the last layer of gains
+        where = (f"{args.gains}: " if args.gains is not None else f"{args.scenario}: controller."
+                 if args.scenario is not None else f"{DEFAULT_GAINS_PATH}: ")
+        return usage_error(PROG, f"{where}{err}")
     except AutoTuneError as err:
         print(f"{PROG}: {err}", file=sys.stderr)
         return EXIT_FAILED
