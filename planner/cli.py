@@ -73,9 +73,7 @@ def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:
         if args.start not in names:
             raise PlannerError(f"--start: no target named {args.start!r}")
         return endpoints, names.index(args.start)
-    if endpoints is Endpoints.FREE:
-        return endpoints, None
-    return endpoints, scenario.planner.start if scenario.planner.start is not None else 0
+    return endpoints, None if endpoints is Endpoints.FREE else scenario.planner.start or 0
 
 
 def plan_all(scenario: Scenario, algorithms: Sequence[str] | None, endpoints: Endpoints, start: int | None,

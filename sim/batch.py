@@ -201,13 +201,6 @@ class BatchResult:
     runs: tuple[RunResult, ...]
     wall_time_s: float
 
-    def percentiles(self, name: str) -> tuple[float, ...]:
-        """p5, p50, p95 of a RunResult field over the runs that flew (NaN if none did)."""
-        values = [getattr(r, name) for r in self.runs if r.flew]
-        if not values:
-            return tuple(math.nan for _ in PERCENTILES)
-        return tuple(float(v) for v in np.percentile(values, PERCENTILES))
-
     def table(self) -> str:
         """The summary table: success rate, percentiles, throughput (flights per minute and
         simulated s per wall s) and the parallel efficiency (estimated: the sum of the
@@ -224,7 +217,9 @@ class BatchResult:
         ]
         for label, name in (("mission time, s", "mission_time_s"), ("flown length, m", "flown_length_m"),
                             ("max cross-track, m", "max_cross_track_m"), ("RMS cross-track, m", "rms_cross_track_m")):
-            lines.append(f"  {label:22}" + "".join(f"{v:9.2f}" for v in self.percentiles(name)))
+            values = [getattr(r, name) for r in self.runs if r.flew]  # NaN if none flew
+            found = np.percentile(values, PERCENTILES) if values else [math.nan] * len(PERCENTILES)
+            lines.append(f"  {label:22}" + "".join(f"{v:9.2f}" for v in found))
         lines += [
             f"  throughput            {60.0 * n * per_wall_s:.1f} flights/min, "
             f"{sum(r.sim_time_s for r in self.runs) * per_wall_s:.1f} simulated s per wall s "
@@ -263,17 +258,9 @@ def scenario_wind(sim: SimScenario) -> tuple[float, float]:
 
 
 def draw_runs(sim: SimScenario, runs: int, master_seed: int, vary: Sequence[str]) -> tuple[RunSpec, ...]:
-    """Draw the runs of a batch from one master seed.
-
-    Args:
-        sim: the scenario (its wind is kept where wind is not varied).
-        runs: number of runs, >= 1.
-        master_seed: the seed of the whole batch, >= 0.
-        vary: any of ``VARY_CHOICES`` (``seed`` is always varied).
-
-    Returns:
-        One RunSpec per run, in order.
-    """
+    """The ``runs`` (>= 1) runs of a batch, in order, drawn from ``master_seed`` (>= 0); ``vary``
+    holds any of ``VARY_CHOICES`` (``seed`` is always varied), the scenario's wind is kept where
+    wind is not varied."""
     base_speed, base_from = scenario_wind(sim)
     specs = []
     for index, child in enumerate(np.random.SeedSequence(master_seed).spawn(runs)):
@@ -360,17 +347,11 @@ def run_batch(sim: SimScenario, specs: Sequence[RunSpec], executor: Executor, jo
               master_seed: int, on_done: Callable[[int, int], None] | None = None) -> BatchResult:
     """Fly the runs on an executor (a process pool, or any ``concurrent.futures.Executor``).
 
-    Args:
-        sim: the loaded scenario (its path is what the workers load).
-        specs: the runs (:func:`draw_runs`).
-        executor: where to fly them; ``jobs`` is its number of workers.
-        vary, master_seed: recorded in the result.
-        on_done: called with (runs done, runs in all) as runs finish.
-
-    Returns:
-        The batch's result, runs in run order. ``wall_time_s`` runs from this call to
-        the last result: a process pool's workers start within it (they start on the
-        first submission), a Dask cluster's start is not counted.
+    The workers load ``sim``'s file; ``jobs`` is the executor's number of workers; ``vary``
+    and ``master_seed`` are recorded in the result; ``on_done`` is called with (runs done,
+    runs in all) as runs finish. The result holds the runs in run order; its ``wall_time_s``
+    runs from this call to the last result: a process pool's workers start within it (they
+    start on the first submission), a Dask cluster's start is not counted.
     """
     wall0 = time.perf_counter()
     futures = {executor.submit(fly_run, str(sim.path), spec): spec for spec in specs}

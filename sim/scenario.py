@@ -233,21 +233,11 @@ class RecordingConfig:
 
 @dataclass(frozen=True)
 class SimScenario:
-    """A validated flight scenario.
-
-    Attributes:
-        scenario: the planner's part (targets in ENU, home, planner configuration).
-        mission: how to fly.
-        gains: the controller's gains (defaults, gains file, inline gains, rates merged).
-        physics: physics stepping.
-        sensors: the sensors' configuration (GPS outage included).
-        wind: the wind.
-        recording: the recording.
-        seed: the seed of all randomness.
-        endpoints_given: whether the file set ``planner.endpoints`` (else the sim plans
-            from the take-off point).
-        faults: injected faults (:mod:`sim.plant.faults`); empty by default.
-    """
+    """A validated flight scenario: the planner's part (``scenario``: targets in ENU, home,
+    planner configuration) and one typed section each; ``gains`` merges the defaults, the
+    gains file, the inline gains and the rates; ``seed`` seeds all randomness;
+    ``endpoints_given``: whether the file set ``planner.endpoints`` (else the sim plans
+    from the take-off point)."""
 
     scenario: Scenario
     mission: MissionConfig = field(default_factory=MissionConfig)
