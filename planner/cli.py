@@ -1,8 +1,11 @@
 """``python -m planner SCENARIO.yaml``: plan a scenario's cruise with every algorithm.
 
 Prints a table (or ``--json``) of each algorithm's order, length in metres, excess over
-the optimum where the optimum is known, and compute time. Exit codes: 0 success,
-2 bad input or usage (one line on stderr, no traceback).
+the optimum where the optimum is known, and compute time. The file is read as
+``python -m sim.run`` reads it (:func:`sim.scenario.load_sim_scenario`, which imports
+neither mujoco nor rerun), so that a file one refuses the other refuses too. Exit codes:
+0 success, 2 bad input or usage (one line on stderr, no traceback), 141 (128 + SIGPIPE)
+when the reader of stdout went away before the output was written.
 """
 
 from __future__ import annotations
@@ -11,14 +14,13 @@ import argparse
 import json
 from collections.abc import Sequence
 
-import numpy as np
-
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
-from planner.cli_support import OneLineParser, usage_error
+from planner.cli_support import OneLineParser, Stdout, usage_error
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
-from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError, load_scenario
+from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError
+from sim.scenario import load_sim_scenario  # the one validation of every section
 
 PROG = "python -m planner"
 
@@ -49,16 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_sim_scenario(args.scenario).scenario
         endpoints, start = _endpoints(args, scenario)
-        routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
+        routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
+    stdout = Stdout()
     if args.json:
-        print(json.dumps(_as_json(scenario, routes, args.geodesy)))
+        stdout.print(json.dumps(_as_json(scenario, routes, args.geodesy)))
     else:
-        print(_table(scenario, routes, endpoints, args.geodesy, points))
-    return 0
+        stdout.print(_table(scenario, routes, endpoints, args.geodesy))
+    return stdout.status(0)
 
 
 def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:
@@ -70,40 +73,25 @@ def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:
         if args.start not in names:
             raise PlannerError(f"--start: no target named {args.start!r}")
         return endpoints, names.index(args.start)
-    if endpoints is Endpoints.FREE:
-        return endpoints, None
-    return endpoints, scenario.planner.start if scenario.planner.start is not None else 0
+    return endpoints, None if endpoints is Endpoints.FREE else scenario.planner.start or 0
 
 
-def planning_points(scenario: Scenario, geodesy: str = "pyproj") -> np.ndarray:
-    """The Cartesian points the planner works on, metres, ``(n, 3)``.
+def plan_all(scenario: Scenario, algorithms: Sequence[str] | None, endpoints: Endpoints, start: int | None,
+             geodesy: str = "pyproj", seed: int = 0) -> dict[str, Route]:
+    """Run the chosen algorithms (default: all, exact where n allows) on a scenario.
 
-    ENU for pyproj (distances are those of ECEF: the two frames differ by a rotation
-    and a shift); the paper's equation-(1) ECEF when asked for.
+    They plan over ENU metres for pyproj (distances are those of ECEF: the two frames
+    differ by a rotation and a shift), over the paper's equation-(1) ECEF when asked for.
     """
-    if geodesy == "paper-eq1" and scenario.targets.kind == "geodetic":
-        return scenario.targets.ecef_m("paper-eq1")
-    return scenario.targets.enu_m
-
-
-def plan_all(
-    scenario: Scenario,
-    algorithms: Sequence[str] | None,
-    endpoints: Endpoints,
-    start: int | None,
-    geodesy: str = "pyproj",
-    seed: int = 0,
-) -> tuple[dict[str, Route], np.ndarray]:
-    """Run the chosen algorithms (default: all, exact where n allows) on a scenario."""
-    points = planning_points(scenario, geodesy)
-    n = len(points)
+    t = scenario.targets
+    points = t.ecef_m("paper-eq1") if geodesy == "paper-eq1" and t.kind == "geodetic" else t.enu_m
     if algorithms is None:
-        algorithms = [a for a in ALGORITHM_NAMES if a != "exact" or n <= EXACT_MAX_N]
+        algorithms = [a for a in ALGORITHM_NAMES if a != "exact" or len(points) <= EXACT_MAX_N]
     routes: dict[str, Route] = {}
     for name in dict.fromkeys(algorithms):
         kwargs = {"seed": seed} if name == "best" else {}
         routes[name] = ALGORITHMS[name](points, endpoints, start, **kwargs)
-    return routes, points
+    return routes
 
 
 def _optimum(routes: dict[str, Route], n: int) -> float | None:
@@ -114,7 +102,7 @@ def _optimum(routes: dict[str, Route], n: int) -> float | None:
     return None
 
 
-def _table(scenario: Scenario, routes: dict[str, Route], endpoints: Endpoints, geodesy: str, points) -> str:
+def _table(scenario: Scenario, routes: dict[str, Route], endpoints: Endpoints, geodesy: str) -> str:
     t = scenario.targets
     names = t.names
     frame = f"geodetic (CGCS2000, {geodesy})" if t.kind == "geodetic" else "local ENU"

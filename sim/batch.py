@@ -1,10 +1,5 @@
 """``python -m sim.batch SCENARIO.yaml --runs N``: a Monte Carlo batch of flights.
 
-Usage::
-
-    python -m sim.batch SCENARIO.yaml --runs N [--jobs J] [--vary seed,wind,noise,gains]
-                        [--out results.csv] [--seed S] [--engine pool|dask] [--scheduler ADDRESS]
-
 Flies the scenario N times on a process pool of J workers (default: ``os.cpu_count()``),
 without recording, each run with its own seed of the sensor noise and turbulence and,
 with ``--vary``, its own draw of:
@@ -48,7 +43,8 @@ this project.
 
 Exit codes: 0 every run completed its mission; 1 a run failed (any status other than
 completed, or an error in the worker); 2 bad input or usage (one line on stderr, no
-traceback); 130 interrupted by Ctrl-C.
+traceback; ``--out`` is checked before any flight); 130 interrupted by Ctrl-C; 141
+(128 + SIGPIPE) for a success whose reader of stdout went away before the table.
 """
 
 from __future__ import annotations
@@ -68,11 +64,12 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.gains import CascadeGains, RotationGains, TranslationGains
-from planner.cli_support import OneLineParser, usage_error, writable_problem
+from controllers.gains import CascadeGains
+from core.jit import CompileProgress
+from planner.cli_support import EXIT_SIGINT, OneLineParser, ProgressBar, Stdout, integer_in, unwritable, usage_error
 from planner.problem import PlannerError
 from planner.scenario import ScenarioError
-from sim.compiled import compiled_on_disk
+from sim.compiled import BUILD_TIME_S, compiled_on_disk
 from sim.flight import FlightOptions, fly, prepare_engine
 from sim.navigation.mission import Status
 from sim.navigation.plan import FlightPlan, plan_flight
@@ -81,7 +78,6 @@ from sim.plant.sensors import SensorConfig
 from sim.plant.wind import horizontal_wind_enu
 
 PROG = "python -m sim.batch"
-EXIT_SIGINT = 130
 
 # What --vary accepts; "seed" is always varied.
 VARY_CHOICES = ("seed", "wind", "noise", "gains")
@@ -107,14 +103,12 @@ DASK_REQUIREMENT = "dask[distributed]>=2024.1"
 DASK_CONNECT_TIMEOUT_S = 10.0
 # Status of a run whose worker raised instead of returning a summary.
 ERROR_STATUS = "error"
-_BAR_WIDTH = 30
-_PROGRESS_REDRAW_S = 0.2
 # Percentiles of the summary table.
 PERCENTILES = (5, 50, 95)
 
 
 class BatchError(ValueError):
-    """A batch that cannot be run (bad runs / jobs / vary)."""
+    """A batch that cannot be run (no Dask, no cluster)."""
 
 
 @dataclass(frozen=True)
@@ -178,12 +172,11 @@ class RunResult:
         return self.status != ERROR_STATUS
 
 
-CSV_COLUMNS = (
-    "run", "seed", "wind_speed_m_s", "wind_from_deg",
-    *(f"noise_{s}" for s in SENSORS), *(f"gain_{loop}" for loop in LOOPS),
-    "status", "targets_reached", "targets_total", "mission_time_s", "sim_time_s", "flown_length_m",
-    "max_cross_track_m", "rms_cross_track_m", "wall_time_s", "cpu_time_s", "message",
-)
+# What a run measures (RunResult's fields after spec, status and message); all but the
+# last two (the worker's) are the flight summary's fields of the same name.
+MEASURED = tuple(f.name for f in fields(RunResult))[3:]
+CSV_COLUMNS = ("run", "seed", "wind_speed_m_s", "wind_from_deg", *(f"noise_{s}" for s in SENSORS),
+               *(f"gain_{loop}" for loop in LOOPS), "status", *MEASURED, "message")
 # Columns that depend on the machine, not on the flight.
 WALL_CLOCK_COLUMNS = ("wall_time_s", "cpu_time_s")
 
@@ -208,51 +201,30 @@ class BatchResult:
     runs: tuple[RunResult, ...]
     wall_time_s: float
 
-    @property
-    def n_succeeded(self) -> int:
-        return sum(r.succeeded for r in self.runs)
-
-    @property
-    def flights_per_minute(self) -> float:
-        return 60.0 * len(self.runs) / self.wall_time_s if self.wall_time_s > 0 else math.inf
-
-    @property
-    def sim_s_per_wall_s(self) -> float:
-        """Simulated seconds flown per second of the batch's wall time."""
-        total = sum(r.sim_time_s for r in self.runs)
-        return total / self.wall_time_s if self.wall_time_s > 0 else math.inf
-
-    @property
-    def parallel_efficiency(self) -> float:
-        """Estimated: sum of the flights' CPU times / (jobs x batch wall time); see the module docstring."""
-        busy = sum(r.cpu_time_s for r in self.runs)
-        return busy / (self.jobs * self.wall_time_s) if self.wall_time_s > 0 else math.nan
-
-    def percentiles(self, name: str) -> tuple[float, ...]:
-        """p5, p50, p95 of a RunResult field over the runs that flew (NaN if none did)."""
-        values = [getattr(r, name) for r in self.runs if r.flew]
-        if not values:
-            return tuple(math.nan for _ in PERCENTILES)
-        return tuple(float(v) for v in np.percentile(values, PERCENTILES))
-
     def table(self) -> str:
-        """The summary table."""
-        n = len(self.runs)
+        """The summary table: success rate, percentiles, throughput (flights per minute and
+        simulated s per wall s) and the parallel efficiency (estimated: the sum of the
+        flights' CPU times over jobs x batch wall time; see the module docstring)."""
+        n, succeeded = len(self.runs), sum(r.succeeded for r in self.runs)
+        per_wall_s = 1.0 / self.wall_time_s if self.wall_time_s > 0 else math.inf
         statuses = Counter(r.status for r in self.runs)
         lines = [
             f"{self.scenario}: {n} runs on {self.jobs} worker{'s' if self.jobs != 1 else ''}, "
             f"master seed {self.master_seed}, varying {', '.join(self.vary)}",
-            f"  success rate          {self.n_succeeded}/{n} ({100.0 * self.n_succeeded / n:.1f} %)   "
+            f"  success rate          {succeeded}/{n} ({100.0 * succeeded / n:.1f} %)   "
             + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())),
             f"  {'':22}{'p5':>9}{'p50':>9}{'p95':>9}   (over the {sum(r.flew for r in self.runs)} runs that flew)",
         ]
         for label, name in (("mission time, s", "mission_time_s"), ("flown length, m", "flown_length_m"),
                             ("max cross-track, m", "max_cross_track_m"), ("RMS cross-track, m", "rms_cross_track_m")):
-            lines.append(f"  {label:22}" + "".join(f"{v:9.2f}" for v in self.percentiles(name)))
+            values = [getattr(r, name) for r in self.runs if r.flew]  # NaN if none flew
+            found = np.percentile(values, PERCENTILES) if values else [math.nan] * len(PERCENTILES)
+            lines.append(f"  {label:22}" + "".join(f"{v:9.2f}" for v in found))
         lines += [
-            f"  throughput            {self.flights_per_minute:.1f} flights/min, "
-            f"{self.sim_s_per_wall_s:.1f} simulated s per wall s ({self.wall_time_s:.1f} s wall)",
-            f"  parallel efficiency   {100.0 * self.parallel_efficiency:.0f} % "
+            f"  throughput            {60.0 * n * per_wall_s:.1f} flights/min, "
+            f"{sum(r.sim_time_s for r in self.runs) * per_wall_s:.1f} simulated s per wall s "
+            f"({self.wall_time_s:.1f} s wall)",
+            f"  parallel efficiency   {100.0 * sum(r.cpu_time_s for r in self.runs) * per_wall_s / self.jobs:.0f} % "
             f"(estimated: sum of flight CPU times / ({self.jobs} x batch wall time))",
         ]
         return "\n".join(lines)
@@ -264,11 +236,8 @@ class BatchResult:
             writer.writerow(CSV_COLUMNS)
             for r in self.runs:
                 s = r.spec
-                writer.writerow([
-                    s.index, s.seed, s.wind_speed_m_s, s.wind_from_deg, *s.noise_scale, *s.gain_scale,
-                    r.status, r.targets_reached, r.targets_total, r.mission_time_s, r.sim_time_s,
-                    r.flown_length_m, r.max_cross_track_m, r.rms_cross_track_m, r.wall_time_s, r.cpu_time_s, r.message,
-                ])
+                writer.writerow([s.index, s.seed, s.wind_speed_m_s, s.wind_from_deg, *s.noise_scale, *s.gain_scale,
+                                 r.status, *(getattr(r, name) for name in MEASURED), r.message])
 
 
 # -- drawing the runs ---------------------------------------------------------------
@@ -289,25 +258,9 @@ def scenario_wind(sim: SimScenario) -> tuple[float, float]:
 
 
 def draw_runs(sim: SimScenario, runs: int, master_seed: int, vary: Sequence[str]) -> tuple[RunSpec, ...]:
-    """Draw the runs of a batch from one master seed.
-
-    Args:
-        sim: the scenario (its wind is kept where wind is not varied).
-        runs: number of runs, >= 1.
-        master_seed: the seed of the whole batch, >= 0.
-        vary: any of ``VARY_CHOICES`` (``seed`` is always varied).
-
-    Returns:
-        One RunSpec per run, in order.
-
-    Raises:
-        BatchError: runs or vary out of range.
-    """
-    unknown = [v for v in vary if v not in VARY_CHOICES]
-    if unknown:
-        raise BatchError(f"--vary: unknown {unknown[0]!r}; expected any of {', '.join(VARY_CHOICES)}")
-    if not 1 <= runs <= MAX_RUNS:
-        raise BatchError(f"--runs: expected 1 to {MAX_RUNS}, got {runs}")
+    """The ``runs`` (>= 1) runs of a batch, in order, drawn from ``master_seed`` (>= 0); ``vary``
+    holds any of ``VARY_CHOICES`` (``seed`` is always varied), the scenario's wind is kept where
+    wind is not varied."""
     base_speed, base_from = scenario_wind(sim)
     specs = []
     for index, child in enumerate(np.random.SeedSequence(master_seed).spawn(runs)):
@@ -338,16 +291,14 @@ def _scale_noise(sensors: SensorConfig, scale: Sequence[float]) -> SensorConfig:
 
 
 def _scale_gains(gains: CascadeGains, scale: Sequence[float]) -> CascadeGains:
+    """kp, ki and kd of both PIDs of each loop (xy and z, or roll_pitch and yaw) times its factor."""
     def pid(g, k):
         return replace(g, kp=g.kp * k, ki=g.ki * k, kd=g.kd * k)
 
     loops = {}
     for name, k in zip(LOOPS, scale):
         loop = getattr(gains, name)
-        if isinstance(loop, TranslationGains):
-            loops[name] = TranslationGains(pid(loop.xy, k), pid(loop.z, k))
-        else:
-            loops[name] = RotationGains(pid(loop.roll_pitch, k), pid(loop.yaw, k))
+        loops[name] = replace(loop, **{f.name: pid(getattr(loop, f.name), k) for f in fields(loop)})
     return replace(gains, **loops)
 
 
@@ -364,63 +315,46 @@ def varied_scenario(sim: SimScenario, spec: RunSpec) -> SimScenario:
 
 # Per worker process: the scenario and its plan, loaded once (planning does not depend
 # on anything a run varies).
-_LOADED: dict[tuple[str, str | None], tuple[SimScenario, FlightPlan]] = {}
+_LOADED: dict[str, tuple[SimScenario, FlightPlan]] = {}
 
 
-def _load(path: str, algorithm: str | None) -> tuple[SimScenario, FlightPlan]:
-    key = (path, algorithm)
-    if key not in _LOADED:
+def _load(path: str) -> tuple[SimScenario, FlightPlan]:
+    if path not in _LOADED:
         sim = load_sim_scenario(path)
-        _LOADED[key] = (sim, plan_flight(sim, algorithm))
-    return _LOADED[key]
+        _LOADED[path] = (sim, plan_flight(sim))
+    return _LOADED[path]
 
 
-def fly_run(path: str, spec: RunSpec, algorithm: str | None = None) -> RunResult:
+def fly_run(path: str, spec: RunSpec) -> RunResult:
     """Fly one run of a batch, without recording (the function a worker runs).
 
     An exception is returned as a result with status ``"error"``, so that one bad run
     does not lose the batch.
     """
     try:
-        sim, plan = _load(path, algorithm)
+        sim, plan = _load(path)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         s = fly(varied_scenario(sim, spec), plan, FlightOptions(), log=None)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     except Exception as err:  # noqa: BLE001 - reported in the run's row, the batch goes on
         text = " ".join(str(err).split())
         return RunResult(spec, ERROR_STATUS, f"{type(err).__name__}: {text}")
-    return RunResult(spec, str(s.status), " ".join(s.message.split()), s.targets_reached, s.targets_total,
-                     s.mission_time_s, s.sim_time_s, s.flown_length_m, s.max_cross_track_m,
-                     s.rms_cross_track_m, wall, cpu)
+    return RunResult(spec, str(s.status), " ".join(s.message.split()),
+                     **{name: getattr(s, name) for name in MEASURED[:-2]}, wall_time_s=wall, cpu_time_s=cpu)
 
 
-def run_batch(
-    sim: SimScenario,
-    specs: Sequence[RunSpec],
-    executor: Executor,
-    jobs: int,
-    vary: Sequence[str],
-    master_seed: int,
-    algorithm: str | None = None,
-    on_done: Callable[[int, int], None] | None = None,
-) -> BatchResult:
+def run_batch(sim: SimScenario, specs: Sequence[RunSpec], executor: Executor, jobs: int, vary: Sequence[str],
+              master_seed: int, on_done: Callable[[int, int], None] | None = None) -> BatchResult:
     """Fly the runs on an executor (a process pool, or any ``concurrent.futures.Executor``).
 
-    Args:
-        sim: the loaded scenario (its path is what the workers load).
-        specs: the runs (:func:`draw_runs`).
-        executor: where to fly them; ``jobs`` is its number of workers.
-        vary, master_seed: recorded in the result.
-        algorithm: a planner algorithm overriding the scenario's.
-        on_done: called with (runs done, runs in all) as runs finish.
-
-    Returns:
-        The batch's result, runs in run order. ``wall_time_s`` runs from this call to
-        the last result: a process pool's workers start within it (they start on the
-        first submission), a Dask cluster's start is not counted.
+    The workers load ``sim``'s file; ``jobs`` is the executor's number of workers; ``vary``
+    and ``master_seed`` are recorded in the result; ``on_done`` is called with (runs done,
+    runs in all) as runs finish. The result holds the runs in run order; its ``wall_time_s``
+    runs from this call to the last result: a process pool's workers start within it (they
+    start on the first submission), a Dask cluster's start is not counted.
     """
     wall0 = time.perf_counter()
-    futures = {executor.submit(fly_run, str(sim.path), spec, algorithm): spec for spec in specs}
+    futures = {executor.submit(fly_run, str(sim.path), spec): spec for spec in specs}
     results: dict[int, RunResult] = {}
     try:
         for future in as_completed(futures):
@@ -444,19 +378,6 @@ def run_batch(
 # -- command line ---------------------------------------------------------------------
 
 
-def _count(lo: int, hi: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {text!r}")
-        return value
-
-    return parse
-
-
 def _vary(text: str) -> tuple[str, ...]:
     items = tuple(v.strip() for v in text.split(",") if v.strip())
     for v in items:
@@ -468,13 +389,14 @@ def _vary(text: str) -> tuple[str, ...]:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG, description="Fly a scenario many times (Monte Carlo) on a process pool.")
     parser.add_argument("scenario", help="scenario YAML file")
-    parser.add_argument("--runs", type=_count(1, MAX_RUNS), required=True, help="number of flights")
-    parser.add_argument("--jobs", type=_count(1, 1024), default=None,
+    parser.add_argument("--runs", type=integer_in(1, MAX_RUNS), required=True, help="number of flights")
+    parser.add_argument("--jobs", type=integer_in(1, 1024), default=None,
                         help="worker processes (default: os.cpu_count())")
     parser.add_argument("--vary", type=_vary, default=("seed",),
                         help="what to vary, comma-separated: seed (always), wind, noise, gains")
     parser.add_argument("--out", metavar="FILE.csv", help="per-run results (default: <scenario name>_batch.csv)")
-    parser.add_argument("--seed", type=_count(0, 2**63 - 1), help="master seed of the batch (default: the scenario's)")
+    parser.add_argument("--seed", type=integer_in(0, 2**63 - 1),
+                        help="master seed of the batch (default: the scenario's)")
     parser.add_argument("--engine", choices=ENGINES, default="pool",
                         help="pool: a local process pool (default); dask: a Dask distributed cluster "
                         f"(the optional extra: pip install '{DASK_REQUIREMENT}')")
@@ -532,55 +454,34 @@ def dask_executor(address: str | None, jobs: int) -> Iterator[tuple[Executor, in
             cluster.close()
 
 
-class _Progress:
-    """A one-line progress bar of finished flights on a terminal."""
-
-    def __init__(self, stream) -> None:
-        self.stream = stream
-        self._wall0 = time.perf_counter()
-        self._last = -math.inf
-        self._drawn = False
+class _Progress(ProgressBar):
+    """Finished flights against all (the last is always drawn)."""
 
     def __call__(self, done: int, total: int) -> None:
-        now = time.perf_counter()
-        if now - self._last < _PROGRESS_REDRAW_S and done < total:
-            return
-        self._last = now
-        filled = int(round(_BAR_WIDTH * done / total))
-        elapsed = now - self._wall0
+        elapsed = time.perf_counter() - self.wall0
         eta = elapsed / done * (total - done) if done else math.nan
-        self.stream.write(f"\r[{'#' * filled}{'.' * (_BAR_WIDTH - filled)}] {done}/{total} flights  "
-                          f"{elapsed:.0f} s, ~{eta:.0f} s left ")
-        self.stream.flush()
-        self._drawn = True
-
-    def clear(self) -> None:
-        if self._drawn:
-            self.stream.write("\r" + " " * (_BAR_WIDTH + 50) + "\r")
-            self.stream.flush()
+        self.draw(done / total, f"{done}/{total} flights  {elapsed:.0f} s, ~{eta:.0f} s left", force=done == total)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     args = build_parser().parse_args(argv)
-    try:
-        sim = load_sim_scenario(args.scenario)
-        plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
-        master_seed = sim.seed if args.seed is None else args.seed
-        specs = draw_runs(sim, args.runs, master_seed, args.vary)
-    except (ScenarioError, PlannerError, BatchError) as err:
-        return usage_error(PROG, str(err))
-    out = Path(args.out or f"{sim.name}_batch.csv")
-    if problem := writable_problem(out, "--out"):
-        return usage_error(PROG, problem)
     if args.scheduler is not None and args.engine != "dask":
         return usage_error(PROG, "--scheduler needs --engine dask")
+    try:
+        sim = load_sim_scenario(args.scenario)
+        out = Path(args.out or f"{sim.name}_batch.csv")
+        if problem := unwritable((out, "--out")):
+            return usage_error(PROG, problem)
+        plan = plan_flight(sim)  # a scenario the planner refuses is bad input, found before any worker starts
+    except (ScenarioError, PlannerError) as err:
+        return usage_error(PROG, str(err))
+    master_seed = sim.seed if args.seed is None else args.seed
+    specs = draw_runs(sim, args.runs, master_seed, args.vary)
     jobs = min(args.jobs or os.cpu_count() or 1, len(specs))
-    if not compiled_on_disk():
-        # Once, here, rather than in every worker at the same time (they load the cache).
-        print(f"{PROG}: compiling the flight loop with numba (the first flight after installing: about a "
-              "minute; cached on disk after)", file=sys.stderr, flush=True)
-        prepare_engine(sim, plan_flight(sim))
+    if not compiled_on_disk():  # once, here, rather than in every worker at the same time (they load the cache)
+        with CompileProgress("the flight loop", BUILD_TIME_S, PROG):
+            prepare_engine(sim, plan)
     engine = process_pool(jobs) if args.engine == "pool" else dask_executor(args.scheduler, jobs)
     progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
     try:
@@ -589,25 +490,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BatchError as err:
         return usage_error(PROG, str(err))
     except KeyboardInterrupt:
-        if progress is not None:
-            progress.clear()
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_SIGINT
+        result = None
     if progress is not None:
         progress.clear()
+    if result is None:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
     try:
         result.write_csv(out)
     except OSError as err:
         return usage_error(PROG, f"--out {out}: cannot write ({err.strerror or err})")
-    print(result.table())
-    print(f"per-run results: {out}")
+    stdout = Stdout()
+    stdout.print(result.table())
+    stdout.print(f"per-run results: {out}")
     failed = [r for r in result.runs if not r.succeeded]
     if failed:
         first = failed[0]
         print(f"{PROG}: {len(failed)} of {len(result.runs)} runs failed; first: run {first.spec.index} "
               f"(seed {first.spec.seed}): {first.status}: {first.message}", file=sys.stderr)
-        return 1
-    return 0
+    return stdout.status(1 if failed else 0)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,5 @@
 """``python -m sim.tune``: each loop's margins and predicted step beside the same step in MuJoCo.
 
-Usage::
-
-    python -m sim.tune [SCENARIO.yaml] [--loop NAME ...] [--gains FILE] [--auto]
-                       [--write FILE] [--json] [--out FILE.rrd]
-
 For every loop of the cascade (or those named with ``--loop``; see
 :data:`sim.tuning.linear_models.LOOPS`: rate_roll, rate_pitch, rate_yaw, roll, pitch, yaw,
 velocity, position, vertical_velocity, altitude) it prints the linear model's crossover,
@@ -28,7 +23,8 @@ and the flown step response on one timeline so that they overlay in the rerun vi
 
 Exit codes: 0 done; 1 a loop's closed loop is unstable, or ``--auto`` found no gains
 meeting its targets; 2 bad input or usage (one line on stderr naming the file and field,
-no traceback).
+no traceback; the output files are checked before any work); 141 (128 + SIGPIPE) for a
+success whose reader of stdout went away before the output was written.
 """
 
 from __future__ import annotations
@@ -40,20 +36,20 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-from planner.cli_support import OneLineParser, usage_error, writable_problem
+from planner.cli_support import OneLineParser, Stdout, unwritable, usage_error
 from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers, read_gains_file
 from planner.scenario import ScenarioError
 from sim.tuning.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
 from sim.tuning.linear_models import LOOPS, LinearModelError, PlantConstants
 from sim.tuning.report import TuningReport, evaluate, finite_or_none
 from sim.plant.vehicle import VehicleParams, load_model
+from sim.scenario import load_sim_scenario
 
 PROG = "python -m sim.tune"
 EXIT_FAILED = 1
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``python -m sim.tune``."""
     p = OneLineParser(prog=PROG, description="Linear loop analysis of the cascade beside MuJoCo steps; automatic gains.")
     p.add_argument("scenario", nargs="?", help="scenario YAML (its controller and physics sections)")
     p.add_argument("--loop", nargs="+", action="extend", choices=list(LOOPS), metavar="NAME",
@@ -72,8 +68,6 @@ def _load(args) -> tuple:
     layers = [(str(DEFAULT_GAINS_PATH), read_gains_file(DEFAULT_GAINS_PATH))]
     source = "controllers/gains.yaml"
     if args.scenario is not None:
-        from sim.scenario import load_sim_scenario  # the flight sections' validation
-
         sim = load_sim_scenario(args.scenario)
         model.opt.timestep = sim.physics.timestep_s
         # The scenario's merged gains, as one layer over the defaults.
@@ -88,12 +82,10 @@ def _load(args) -> tuple:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 done, 1 unstable or not tunable, 2 bad input)."""
     args = build_parser().parse_args(argv)
-    for path, what in ((args.write, "--write"), (args.out, "--out")):
-        problem = writable_problem(Path(path), what) if path is not None else None
-        if problem:
-            return usage_error(PROG, problem)
     if args.out is not None and Path(args.out).suffix != ".rrd":
         return usage_error(PROG, f"--out {args.out}: expected a .rrd file")
+    if problem := unwritable((args.write, "--write"), (args.out, "--out")):
+        return usage_error(PROG, problem)
     try:
         model, gains, source = _load(args)
     except (ScenarioError, GainsError) as err:
@@ -106,12 +98,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             tuned = autotune(constants, gains, TuningTargets())
             gains, source = tuned.gains, f"sim.tuning.autotune, starting from {source}"
         report = evaluate(gains, args.loop, model=model, gains_source=source)
-    except LinearModelError as err:
-        if args.gains is not None:
-            return usage_error(PROG, f"{args.gains}: {err}")
-        if args.scenario is not None:
-            return usage_error(PROG, f"{args.scenario}: controller.{err}")
-        return usage_error(PROG, f"{DEFAULT_GAINS_PATH}: {err}")
+    except LinearModelError as err:  # named in the last layer of gains
+        where = (f"{args.gains}: " if args.gains is not None else f"{args.scenario}: controller."
+                 if args.scenario is not None else f"{DEFAULT_GAINS_PATH}: ")
+        return usage_error(PROG, f"{where}{err}")
     except AutoTuneError as err:
         print(f"{PROG}: {err}", file=sys.stderr)
         return EXIT_FAILED
@@ -124,6 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         record_tuning(args.out, report)
 
+    stdout = Stdout()
     if args.json:
         doc = report.to_json()
         if tuned is not None:
@@ -134,16 +125,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    "crossover_limit_rad_s": finite_or_none(t.crossover_limit_rad_s)}
                            for t in tuned.loops},
             }
-        print(json.dumps(doc, indent=2, allow_nan=False))
+        stdout.print(json.dumps(doc, indent=2, allow_nan=False))
     else:
-        print(f"{PROG}: gains {source}; physics {report.physics_rate_hz:g} Hz; "
-              "steps flown on the true state with the loop isolated")
+        stdout.print(f"{PROG}: gains {source}; physics {report.physics_rate_hz:g} Hz; "
+                     "steps flown on the true state with the loop isolated")
         if tuned is not None:
-            print(_tuned_lines(tuned))
-        print(report.table())
+            stdout.print(_tuned_lines(tuned))
+        stdout.print(report.table())
         if args.write is not None:
-            print(f"{PROG}: gains written to {args.write}")
-    return 0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED
+            stdout.print(f"{PROG}: gains written to {args.write}")
+    return stdout.status(0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED)
 
 
 def _tuned_lines(tuned) -> str:
