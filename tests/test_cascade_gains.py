@@ -50,6 +50,12 @@ def test_a_file_overrides_and_a_mapping_overrides_the_file(tmp_path):
     assert g.velocity.z.kp == 3.0 and g.velocity.z.epsilon is None
 
 
+def test_the_separation_form_is_a_per_block_key_conditional_by_default():
+    g = load_gains(overrides={"velocity": {"z": {"separation": "beta"}}})
+    assert g.velocity.z.separation == "beta" and g.velocity.xy.separation == "conditional"
+    assert load_gains().rate.roll_pitch.separation == "conditional"
+
+
 def test_without_integral_separation_clears_every_epsilon_and_nothing_else():
     g = load_gains()
     off = g.without_integral_separation()
@@ -72,6 +78,10 @@ def test_without_integral_separation_clears_every_epsilon_and_nothing_else():
         ({"rates": {"rate_hz": 100}}, "rates.rate_hz", ">= 250"),
         ({"rates": {"position_hz": 300}}, "rates.position_hz", "must not exceed"),
         ({"limits": {"max_tilt_deg": 95}}, "limits.max_tilt_deg", "(0, 80]"),
+        ({"limits": {"yaw_weight": 0}}, "limits.yaw_weight", "(0, 1]"),
+        ({"limits": {"yaw_rate_auto_max_deg_s": -5}}, "limits.yaw_rate_auto_max_deg_s", "> 0"),
+        ({"rate": {"yaw": {"separation": 1}}}, "rate.yaw.separation", "expected a string"),
+        ({"rate": {"yaw": {"separation": "paper"}}}, "rate.yaw.separation", "conditional, beta"),
     ],
 )
 def test_bad_overrides_name_the_source_and_the_key(overrides, key, problem):
