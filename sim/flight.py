@@ -48,18 +48,16 @@ from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
 from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER, FLAG_TRUTH,
                                FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED, physics_arrays,
-                               truth_addresses)
+                               record_row)
 from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
-from sim.estimation.estimator import EST_POS, EST_QUAT, EST_SIZE, EstimatorConfig, NavigationEstimator, est_gps, est_publish, \
-    state_of
+from sim.estimation.estimator import EST_POS, EST_SIZE, EstimatorConfig, NavigationEstimator, est_gps, est_publish
 from sim.plant.faults import MotorFaults, fault_notes
 from sim.navigation.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
 from sim.navigation.plan import FlightPlan
 from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import SimScenario
-from sim.plant.sensors import SAMPLE_SLACK_S, GpsFix, SensorConfig, SensorSuite
-from sim.plant.state import VehicleState
+from sim.plant.sensors import SAMPLE_SLACK_S, SensorConfig, SensorSuite
 from sim.summary import FlightSummary
 from sim.plant.vehicle import Vehicle, VehicleParams, load_model
 from sim.plant.wind import WindModel
@@ -81,34 +79,36 @@ _HANDOFF_MARGIN_S = 1e-9
 _WIND_AHEAD_STEPS = 256
 
 
+# One sample of the recording, a row of the buffer a FlightLog lends the flight (written by
+# sim.compiled.loop.record_row). World ENU, m, m/s; quaternions w x y z, world <- body (FLU).
+SAMPLE_DTYPE = np.dtype([
+    ("t", "f8"),  # simulated time, s
+    ("pos", "f8", (3,)), ("quat", "f8", (4,)), ("vel", "f8", (3,)),  # the truth (the body frame's origin)
+    ("est_pos", "f8", (3,)), ("est_quat", "f8", (4,)),  # the estimate the controller flew on
+    ("setpoint", "f8", (3,)),  # position setpoint, m (NaN before the first guidance)
+    ("thrust", "f8", (4,)),  # actual (lagged) rotor thrusts, N
+    ("wind", "f8", (3,)),  # air velocity, m/s
+    ("cross_track", "f8"),  # distance from the planned segment being flown, m
+    ("planned", "f8"), ("flown", "f8"),  # path lengths planned so far (behind the setpoint) and flown so far, m
+])
+
+
 class FlightLog(Protocol):
     """Where a flight's samples go (``sim.recorder.FlightRecorder`` writes them to rerun).
 
-    A log may also have ``sample_arrays`` (as ``FlightRecorder.sample_arrays``: the same
-    sample from the arrays themselves, copied at once): the flight then uses it instead
-    of :meth:`sample`, to build no state objects per sample. And it may lend its sample
-    buffer (``sample_buffer``, ``buffered_samples`` and ``samples_written``, as
-    ``FlightRecorder``'s): the loop then writes most samples' rows into it itself, and
-    the Python side's samples (``sample_arrays`` or :meth:`sample`) come after the rows
-    reported written.
+    The log lends the flight its sample buffer, which the flight fills itself, a row at
+    each sample (at the recording rate, and the final state).
     """
 
     def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:
         """The static scene, before the first sample."""
 
-    def sample(
-        self,
-        time_s: float,
-        truth: VehicleState,
-        estimate: VehicleState,
-        setpoint_enu_m: NDArray,
-        thrust_n: NDArray,
-        wind_enu_m_s: NDArray,
-        cross_track_m: float,
-        planned_so_far_m: float,
-        flown_so_far_m: float,
-    ) -> None:
-        """One sample of the flight (see :meth:`sim.recorder.FlightRecorder.sample`)."""
+    def sample_buffer(self) -> tuple[NDArray, NDArray]:
+        """The buffer (a record array of ``SAMPLE_DTYPE``) and how many of its rows are
+        filled (``rows[0]``, int64 (1,): the flight counts it up as it fills them)."""
+
+    def flush_samples(self) -> None:
+        """Take the rows filled (the flight asks when the buffer is full): ``rows[0]`` is 0 again."""
 
     def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
         """A GPS fix as delivered (back in ENU), at its time of validity, with the true antenna position."""
@@ -207,9 +207,8 @@ class _Flight:
 
     :meth:`run` steps :func:`sim.compiled.loop.run` over the components' own records and
     does, at the steps it hands back, what only Python does: the GPS receiver, the
-    navigator's ticks near the ground (:meth:`_nav_tick`), what follows a tick with events
-    (:meth:`_after_tick`), the motor faults, the recorder's samples the loop could not
-    buffer.
+    navigator's ticks near the ground, what follows a tick with events
+    (:meth:`_after_tick`), the motor faults, emptying the recorder's full buffer.
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
@@ -220,24 +219,22 @@ class _Flight:
         model = load_model()
         model.opt.timestep = sim.physics.timestep_s
         self.vehicle = vehicle = Vehicle(model)
-        self.params = params = vehicle.params
+        params = vehicle.params
         self.dt = params.timestep_s
-        self.enu = sim.enu
         rng_sensors, rng_wind = np.random.default_rng(sim.seed).spawn(2)
-        self.sensors = SensorSuite(sim.sensors, self.enu, rng_sensors, self.dt,
-                                   sim.faults if sim.faults.any else None)
+        self.sensors = SensorSuite(sim.sensors, sim.enu, rng_sensors, self.dt, sim.faults if sim.faults.any else None)
         est_cfg = estimator_config(sim.sensors)
         # Flying on truth, the estimator is not stepped (the loop publishes the true state),
         # but it is there all the same: the loop's types, and so its compiled code, are one.
-        self.estimator = NavigationEstimator.for_vehicle(params, self.enu, est_cfg)
+        self.estimator = NavigationEstimator.for_vehicle(params, sim.enu, est_cfg)
         self.truth = options.truth
         align_s = 0.0 if options.truth else est_cfg.align_time_s
         self.controller = CascadeController(Airframe.from_params(params), sim.gains)
         self.wind = WindModel(sim.wind, rng_wind, self.dt)
-        self.nav_period = 1.0 / sim.gains.rates.position_hz
         self.mission = mission = Mission(plan, sim.mission, params.landed_height_m,
                                          time_limit_s=options.time_limit_s, align_time_s=align_s,
-                                         period_s=self.nav_period, air_density_kg_m3=params.air_density_kg_m3,
+                                         period_s=1.0 / sim.gains.rates.position_hz,
+                                         air_density_kg_m3=params.air_density_kg_m3,
                                          disk_area_m2=rotor_disk_area_m2(model))
         problem = refusal(mission)
         if problem is not None:
@@ -246,97 +243,50 @@ class _Flight:
             mission.note(0.0, EventKind.FAULT, f"time limit of {mission.time_limit_s:.1f} s is shorter than the "
                          f"estimated mission time of {mission.estimated_duration_s:.1f} s: the mission will time out",
                          "warn")
-        # Faults (sim.plant.faults): the motors' thrust scale below the controller, and the events
-        # of the faults' start and end, noted at the navigator's ticks.
+        # Faults (sim.plant.faults): the motors' thrust scale below the controller. The notes
+        # (time, kind, message, level) of the GPS outage's and the faults' start and end,
+        # noted at the navigator's ticks, those due at one tick in this order.
         self.motors = MotorFaults(sim.faults.motor_losses)
         self.motor_next_s = self.motors.next_s
-        self.notes = fault_notes(sim.faults)
-        self.outage = (sim.sensors.gps.outage_start_s, sim.sensors.gps.outage_end_s)
-        self.outage_noted = [self.outage[0] is None, self.outage[0] is None]
+        gps = sim.sensors.gps
+        outage = [] if gps.outage_start_s is None else [
+            (gps.outage_start_s, EventKind.SENSOR, "GPS outage begins", "warn"),
+            (gps.outage_end_s, EventKind.SENSOR, "GPS outage ends", "info")]
+        self.notes = outage + [(t, EventKind.FAULT, text, level) for t, text, level in fault_notes(sim.faults)]
         if log is not None:
             log.begin(sim, plan, params)
 
         self.data = vehicle.data
         self.sp = np.zeros(SP_SIZE)  # the controller's setpoint, as the mission's tick writes it
-        # What the recording shows of the setpoint, ENU, m (NaN until the first guidance).
-        self.setpoint_pos = mission.record[0].setpoint_shown_enu_m
         self.est = np.zeros(EST_SIZE)  # the published estimate (EST_* layout)
         est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
         self.next_progress = 0.0
         self.n_logged = 0  # mission events passed to the log
-        self.n_samples = 0
-        # (time of validity, true antenna position, the fix in ENU)
-        self.gps_truth: list[tuple[float, NDArray, NDArray]] = []
+        # The fixes taken and not yet delivered, by time of validity: (the fix in ENU, the true antenna position).
+        self.gps_truth: dict[float, tuple[NDArray, NDArray]] = {}
         # The loop's own record: when the Python side wants the navigator's ticks back, the
-        # recorder's schedule and the rows it buffered, the wind of the last step.
+        # recorder's schedule, the wind of the last step.
         self.loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
         self._lp = lp = self.loop[0]  # a view of the one element
+        self.phys = physics_arrays(vehicle)  # (self.vehicle keeps the model and data they point into alive)
         lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
         lp.rec_next_s, lp.rec_period_s = 0.0, 1.0 / sim.recording.rate_hz
-        # The loop writes the recorder's rows into its buffer itself where the log lends it.
-        self.kernel_rec = log is not None and hasattr(log, "sample_buffer")
-        lp.record = self.kernel_rec
+        lp.record = log is not None
+        # The log's sample buffer, which the loop fills (without a log, one row never written).
+        self.buffer, self.rows = log.sample_buffer() if log is not None else (
+            np.zeros(1, SAMPLE_DTYPE).view(np.recarray), np.zeros(1, dtype=np.int64))
 
     # -- the Python side's work ------------------------------------------------------
-
-    def _record(self, t_s: float) -> None:
-        """A recorder's sample taken here (the loop's buffer is full, or the log has none)."""
-        m, lp, log, vehicle, est = self.mission.record[0], self._lp, self.log, self.vehicle, self.est
-        if hasattr(log, "sample_arrays"):  # the arrays themselves: no VehicleState to build
-            log.sample_arrays(t_s, vehicle.sensor("truth_pos"), vehicle.sensor("truth_quat"),
-                              vehicle.sensor("truth_linvel"), est[EST_POS:EST_POS + 3], est[EST_QUAT:EST_QUAT + 4],
-                              self.setpoint_pos, vehicle.rotor_thrust_n, lp.wind_enu_m_s, float(m.cross_track_m),
-                              self.mission.planned_so_far_m(), float(m.flown_m))
-        else:
-            log.sample(t_s, vehicle.true_state(), state_of(est), self.setpoint_pos, vehicle.rotor_thrust_n,
-                       lp.wind_enu_m_s.copy(), float(m.cross_track_m), self.mission.planned_so_far_m(),
-                       float(m.flown_m))
-        self.n_samples += 1
-
-    def _record_due(self, t: float) -> None:
-        lp = self._lp
-        period = lp.rec_period_s
-        if self.log is not None and t >= lp.rec_next_s - _DUE_TOLERANCE * period:
-            nxt = lp.rec_next_s + period
-            lp.rec_next_s = nxt if nxt > t else t + period
-            self._record(t)
-
-    def _log_gps(self, fix: GpsFix) -> None:
-        """Log a fix delivered, with the true antenna position kept when it was taken."""
-        gps_truth = self.gps_truth
-        while gps_truth and gps_truth[0][0] < fix.time_s:
-            gps_truth.pop(0)
-        if gps_truth and gps_truth[0][0] == fix.time_s:
-            _, truth, fix_enu = gps_truth.pop(0)
-            self.log.gps_fix(fix.time_s, fix_enu, truth)
-
-    def _nav_tick(self, t: float) -> bool:
-        """The navigator's tick (the mission on the TRUE state, the metrics, the setpoint:
-        :func:`sim.navigation.mission.navigator_tick`, what the loop runs itself away from the
-        ground), with MuJoCo's contacts, then its events. True when the mission has
-        finished."""
-        mission, data = self.mission, self.data
-        navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, data.qpos, data.qvel,
-                       self.est[EST_POS:EST_POS + 3], self.vehicle.rotor_thrust_n, self.vehicle.in_contact(),
-                       self.truth or self.estimator.aligned, self.sp)
-        return self._after_tick(t)
 
     def _after_tick(self, t: float) -> bool:
         """What follows a navigator tick: the notes due (GPS outage, faults), the events to
         the log, the progress report. True when the mission has finished."""
         mission = self.mission
-        outage, outage_noted = self.outage, self.outage_noted
-        if not outage_noted[0] and t >= outage[0]:
-            outage_noted[0] = True
-            mission.note(t, EventKind.SENSOR, "GPS outage begins", "warn")
-        if not outage_noted[1] and t >= outage[1]:
-            outage_noted[1] = True
-            mission.note(t, EventKind.SENSOR, "GPS outage ends")
-        notes = self.notes
-        while notes and t >= notes[0][0]:
-            _, text, level = notes.pop(0)
-            mission.note(t, EventKind.FAULT, text, level)
+        if any(t >= note[0] for note in self.notes):
+            for _, kind, text, level in (n for n in self.notes if t >= n[0]):
+                mission.note(t, kind, text, level)
+            self.notes = [n for n in self.notes if t < n[0]]
         self._log_events()
         if mission.finished:
             return True
@@ -352,14 +302,10 @@ class _Flight:
                 self.log.event(ev)
         self.n_logged = len(self.mission.events)
 
-    def _sync_rows(self) -> None:
-        """Count the rows the loop wrote into the recorder's buffer (after each return)."""
-        if self.kernel_rec:
-            lp, log = self._lp, self.log
-            added = int(lp.rec_rows) - log.buffered_samples
-            if added:
-                self.n_samples += added
-                log.samples_written(added)
+    def _room_for_a_sample(self) -> None:
+        """Empty the log's sample buffer if it is full (the loop waits for it with the sample due)."""
+        if self.rows[0] == len(self.buffer):
+            self.log.flush_samples()
 
     # -- the loop --------------------------------------------------------------------
 
@@ -369,16 +315,10 @@ class _Flight:
         vehicle, mission, motors, data, log = self.vehicle, self.mission, self.motors, self.data, self.log
         gps, est, lp = self.sensors.gps, self.est, self._lp
         est_k = self.estimator.kernel
-        phys = physics_arrays(vehicle).kernel  # (self.vehicle keeps the model and data alive)
-        if self.kernel_rec:
-            buffer, cols = log.sample_buffer()
-            cols = np.asarray(cols, dtype=np.int64)
-        else:  # placeholders of the same types (the loop never writes them)
-            buffer, cols = np.zeros((1, 1)), np.zeros(12, dtype=np.int64)
+        act_adr = vehicle.addresses.activations
         nav = (mission.record, mission.targets, mission.segments, mission.queue, self.loop, data.qpos, data.qvel,
-               data.act, vehicle._act_adr.astype(np.int64), np.zeros(len(vehicle._act_adr)), truth_addresses(vehicle),
-               buffer, cols)
-        thrust = np.zeros(len(vehicle._act_adr))
+               data.act, act_adr, np.zeros(len(act_adr)), self.buffer, self.rows)
+        thrust = np.zeros(len(act_adr))
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
         flags[FLAG_DRAG] = vehicle.drag_enabled
@@ -395,16 +335,16 @@ class _Flight:
         step = None  # run, after its first call without numba's type dispatch (the same types each time)
         while True:
             lp.py_from_s = self._python_nav_from()
-            if self.kernel_rec:
-                lp.rec_rows = log.buffered_samples  # the Python side may have added rows, or flushed them
-            args = (phase, have_imu, self._next_python_time(), t, phys, self.sensors.records, est_k,
-                    self.controller.record, nav, self.sp, est, thrust, imu_out, mag_out, flags, motors.scale,
-                    wind_buf, wind_pos)
+            # A time before which the Python side has no work (a GPS fix to take, motor faults), early by a
+            # margin far above the clocks' rounding: a step handed back with nothing due is handled all the same.
+            until = min(gps.next_due_s(), self.motor_next_s) - _HANDOFF_MARGIN_S
+            args = (phase, have_imu, until, t, self.phys, self.sensors.records, est_k, self.controller.record, nav,
+                    self.sp, est, thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
             if step is None:
                 (t, phase, have_imu, wind_pos, reason), step = without_dispatch(loop_run, *args)
             else:
                 t, phase, have_imu, wind_pos, reason = step(*args)
-            self._sync_rows()
+            self._room_for_a_sample()
             if self.stop is not None and (why := self.stop()) is not None:
                 mission.interrupt(float(data.time), f"interrupted by {why}")
                 return
@@ -426,8 +366,7 @@ class _Flight:
                 fix = gps.take(m)
                 if fix is not None:
                     antenna = gps.queued_antenna_enu_m()
-                    if log is not None:
-                        self.gps_truth.append((t, m.gps_pos_enu_m, antenna))
+                    self.gps_truth[t] = (antenna, m.gps_pos_enu_m)
                     if fix.arrival_s <= t + SAMPLE_SLACK_S and not self.truth:
                         # No latency: delivered at once, after the step's other sensors
                         # (gps.deliver below takes it off the queue).
@@ -435,55 +374,39 @@ class _Flight:
                         est_publish(est_k, est)
             # The fixes delivered up to now, for the recording.
             while (delivered := gps.deliver(t)) is not None:
+                fix_enu, truth = self.gps_truth.pop(delivered.time_s)
                 if log is not None:
-                    self._log_gps(delivered)
+                    log.gps_fix(delivered.time_s, fix_enu, truth)
             if have_imu:
-                if reason == TICKED:
-                    if self._after_tick(t):
-                        return
-                elif mission.due(t, _DUE_TOLERANCE) and self._nav_tick(t):
+                if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
+                    # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
+                    navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, qpos, qvel,
+                                   est[EST_POS:EST_POS + 3], vehicle.rotor_thrust_n, vehicle.in_contact(),
+                                   self.truth or self.estimator.aligned, self.sp)
+                    reason = TICKED
+                if reason == TICKED and self._after_tick(t):
                     return
                 if mission.armed and not self.was_armed:
                     flags[FLAG_RESET_CONTROLLER] = 1
                     self.was_armed = True
                 flags[FLAG_ARMED] = mission.armed
-            self._record_due(t)
             if t >= self.motor_next_s:
                 motors.advance(t)
                 self.motor_next_s = motors.next_s
                 flags[FLAG_MOTOR_FAULTS] = motors.active
             phase = ACT
 
-    def _next_python_time(self) -> float:
-        """A time before which the Python side has no work (a GPS fix to take, motor faults;
-        the recorder where the loop does not buffer its samples). Early by a margin far
-        above the clocks' rounding: a step handed to the Python side with nothing due is
-        handled all the same."""
-        lp = self._lp
-        t = min(
-            lp.rec_next_s - _DUE_TOLERANCE * lp.rec_period_s if self.log is not None and not self.kernel_rec
-            else math.inf,
-            self.sensors.gps.next_due_s(), self.motor_next_s,
-        )
-        return t - _HANDOFF_MARGIN_S
-
     def _python_nav_from(self) -> float:
         """The time from which the navigator's ticks are followed by the Python side's work,
         whatever the mission does: a note due (GPS outage, fault) or a progress report, s."""
-        t = self.next_progress if self.progress is not None else math.inf
-        for start, noted in zip(self.outage, self.outage_noted):
-            if not noted:
-                t = min(t, start)
-        if self.notes:
-            t = min(t, self.notes[0][0])
-        return t
+        t = min((note[0] for note in self.notes), default=math.inf)
+        return min(t, self.next_progress) if self.progress is not None else t
 
     # -- the end ---------------------------------------------------------------------
 
     def finish(self, wall: float) -> FlightSummary:
         """The final record and the summary."""
-        self._sync_rows()  # what the loop wrote since its last return (an interrupt)
-        sim, plan, mission, data = self.sim, self.plan, self.mission, self.data
+        sim, plan, mission, data, lp = self.sim, self.plan, self.mission, self.data, self._lp
         m = mission.record[0]
 
         def rms(sum_sq: float) -> float:
@@ -493,7 +416,13 @@ class _Flight:
         if self.log is not None:
             self._log_events()
             if np.all(np.isfinite(data.qpos)):
-                self._record(t)  # the final state, so that the recording ends where the summary does
+                # The final state, so that the recording ends where the summary does (interpreted:
+                # a compiled call from here would compile another signature, for one row).
+                self._room_for_a_sample()
+                lp.rec_next_s = t  # due now
+                getattr(record_row, "py_func", record_row)(t, self.loop, mission.record, mission.segments,
+                                                           data.sensordata, self.phys[7], self.est,
+                                                           self.vehicle.rotor_thrust_n, self.buffer, self.rows)
         mission_time = mission.mission_time_s
         reached = {v.name for v in mission.visits}
         summary = FlightSummary(
@@ -528,7 +457,7 @@ class _Flight:
             missed=tuple(mission.missed),
             events=tuple(mission.events),
             recording=None,
-            pose_samples=self.n_samples,
+            pose_samples=int(lp.rec_samples),
             physics_rate_hz=1.0 / self.dt,
             imu_rate_hz=sim.sensors.imu.rate_hz,
             navigator_rate_hz=sim.gains.rates.position_hz,

@@ -48,10 +48,10 @@ import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from core.rotations import euler_zyx_rad, wxyz_to_xyzw
+from sim.flight import SAMPLE_DTYPE
 from sim.navigation.mission import MissionEvent
 from sim.navigation.plan import FlightPlan
 from sim.scenario import SimScenario
-from sim.plant.state import VehicleState
 from sim.summary import FlightSummary
 from sim.plant.vehicle import VehicleParams
 
@@ -71,18 +71,6 @@ _LEVELS = {"info": "INFO", "warn": "WARN", "error": "ERROR"}
 _RED, _GREEN, _BLUE, _GREY = [220, 60, 50], [60, 170, 70], [60, 110, 220], [150, 150, 150]
 _ORANGE, _PURPLE = [240, 150, 30], [150, 80, 200]
 
-# Columns of the sample buffer.
-_T = 0
-_POS = slice(1, 4)
-_QUAT = slice(4, 8)  # true attitude, w x y z
-_VEL = slice(8, 11)
-_EST_POS = slice(11, 14)
-_EST_QUAT = slice(14, 18)
-_SP = slice(18, 21)
-_THRUST = slice(21, 25)
-_WIND = slice(25, 28)
-_CT, _PLANNED, _FLOWN = 28, 29, 30
-_N_COLS = 31
 # GPS buffer: time of validity, fix (3), true antenna (3).
 _GPS_COLS = 7
 
@@ -170,8 +158,9 @@ class FlightRecorder:
             self.rec.save(str(self.path), default_blueprint=bp)
         if recording_name:
             self.rec.send_recording_name(recording_name)
-        self._buf = np.empty((CHUNK_ROWS, _N_COLS))
-        self._n = 0
+        # The sample buffer the flight fills (sim.flight.FlightLog), and its rows filled.
+        self._buf = np.zeros(CHUNK_ROWS, SAMPLE_DTYPE).view(np.recarray)
+        self._rows = np.zeros(1, dtype=np.int64)
         self._gps = np.empty((CHUNK_ROWS, _GPS_COLS))
         self._n_gps = 0
         self.samples = 0
@@ -244,92 +233,10 @@ class FlightRecorder:
         rec.log("world/vehicle/body/hub", rr.Boxes3D(half_sizes=[[0.07, 0.07, 0.02]], colors=[[50, 50, 60]],
                                                      fill_mode="solid"), static=True)
 
-    def sample(
-        self,
-        time_s: float,
-        truth: VehicleState,
-        estimate: VehicleState,
-        setpoint_enu_m: NDArray,
-        thrust_n: NDArray,
-        wind_enu_m_s: NDArray,
-        cross_track_m: float,
-        planned_so_far_m: float,
-        flown_so_far_m: float,
-    ) -> None:
-        """Buffer one sample (written when the chunk is full, or at :meth:`close`).
-
-        Args:
-            time_s: simulated time, s.
-            truth, estimate: the true and the estimated state.
-            setpoint_enu_m: position setpoint, m, (3,) (NaN before arming).
-            thrust_n: actual rotor thrusts, N, (4,).
-            wind_enu_m_s: air velocity, m/s, (3,).
-            cross_track_m: distance from the planned segment, m.
-            planned_so_far_m, flown_so_far_m: path lengths, m.
-        """
-        self.sample_arrays(time_s, truth.pos_enu_m, truth.quat_wxyz, truth.vel_enu_m_s, estimate.pos_enu_m,
-                           estimate.quat_wxyz, setpoint_enu_m, thrust_n, wind_enu_m_s, cross_track_m,
-                           planned_so_far_m, flown_so_far_m)
-
-    def sample_arrays(
-        self,
-        time_s: float,
-        pos_enu_m: NDArray,
-        quat_wxyz: NDArray,
-        vel_enu_m_s: NDArray,
-        est_pos_enu_m: NDArray,
-        est_quat_wxyz: NDArray,
-        setpoint_enu_m: NDArray,
-        thrust_n: NDArray,
-        wind_enu_m_s: NDArray,
-        cross_track_m: float,
-        planned_so_far_m: float,
-        flown_so_far_m: float,
-    ) -> None:
-        """:meth:`sample` from the arrays themselves (copied now, so they may be views of
-        buffers that change later): the flight loop's path, which has no
-        :class:`sim.plant.state.VehicleState` to build at each sample."""
-        row = self._buf[self._n]
-        row[_T] = time_s
-        row[_POS] = pos_enu_m
-        row[_QUAT] = quat_wxyz
-        row[_VEL] = vel_enu_m_s
-        row[_EST_POS] = est_pos_enu_m
-        row[_EST_QUAT] = est_quat_wxyz
-        row[_SP] = setpoint_enu_m
-        row[_THRUST] = thrust_n
-        row[_WIND] = wind_enu_m_s
-        row[_CT], row[_PLANNED], row[_FLOWN] = cross_track_m, planned_so_far_m, flown_so_far_m
-        self._n += 1
-        self.samples += 1
-        if self._n == CHUNK_ROWS:
-            self._flush_samples()
-
-    def sample_buffer(self) -> tuple[NDArray, tuple[int, ...]]:
-        """The sample buffer, for a writer that fills its rows itself (the compiled
-        engine, :func:`sim.compiled.loop.record_row`) and reports them with
-        :meth:`samples_written`, and the first column of each field, in the order of
-        :meth:`sample_arrays`' arguments: time, position, attitude, velocity, estimated
-        position and attitude, setpoint, rotor thrusts, wind, cross-track error, planned
-        and flown lengths (the widths are theirs in :meth:`sample_arrays`)."""
-        starts = (_T, _POS.start, _QUAT.start, _VEL.start, _EST_POS.start, _EST_QUAT.start, _SP.start,
-                  _THRUST.start, _WIND.start, _CT, _PLANNED, _FLOWN)
-        return self._buf, starts
-
-    @property
-    def buffered_samples(self) -> int:
-        """Rows of the sample buffer filled and not yet written."""
-        return self._n
-
-    def samples_written(self, n_rows: int) -> None:
-        """``n_rows`` more rows of :meth:`sample_buffer`, after those buffered, were filled
-        by the caller: count them (written when the buffer is full, or at :meth:`close`)."""
-        if not 0 <= n_rows <= CHUNK_ROWS - self._n:
-            raise ValueError(f"samples_written: {n_rows} rows do not fit the {CHUNK_ROWS - self._n} left")
-        self._n += n_rows
-        self.samples += n_rows
-        if self._n == CHUNK_ROWS:
-            self._flush_samples()
+    def sample_buffer(self) -> tuple[NDArray, NDArray]:
+        """The sample buffer and its rows filled (:meth:`sim.flight.FlightLog.sample_buffer`):
+        written when it is full (:meth:`flush_samples`), or at :meth:`close`."""
+        return self._buf, self._rows
 
     def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
         """Buffer one GPS fix (ENU) at its time of validity, with the true antenna position."""
@@ -357,7 +264,7 @@ class FlightRecorder:
 
     def flush(self) -> None:
         """Send every buffered sample and fix."""
-        self._flush_samples()
+        self.flush_samples()
         self._flush_gps()
 
     def close(self) -> None:
@@ -385,35 +292,36 @@ class FlightRecorder:
     def _send(self, entity: str, times: rr.TimeColumn, columns) -> None:
         self.rec.send_columns(entity, indexes=[times], columns=columns)
 
-    def _flush_samples(self) -> None:
-        n = self._n
+    def flush_samples(self) -> None:
+        """Send the samples buffered; the buffer is empty again."""
+        n = int(self._rows[0])
         if n == 0:
             return
         b = self._buf[:n]
-        self._n = 0
-        times = rr.TimeColumn(TIMELINE, duration=b[:, _T])
-        pos, est, sp = b[:, _POS], b[:, _EST_POS], b[:, _SP]
-        self._send("world/vehicle", times,
-                   rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(b[:, _QUAT])))
+        self._rows[0] = 0
+        self.samples += n
+        times = rr.TimeColumn(TIMELINE, duration=b.t)
+        pos, est, sp = b.pos, b.est_pos, b.setpoint
+        self._send("world/vehicle", times, rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(b.quat)))
         self._send("world/trajectory", times, rr.Points3D.columns(positions=pos))
         self._send("world/estimate", times, rr.Points3D.columns(positions=est))
         for i, axis in enumerate(("east", "north", "up")):
             self._send(f"plots/position/{axis}", times,
                        rr.Scalars.columns(scalars=np.column_stack([pos[:, i], sp[:, i], est[:, i]])))
-        true_deg, est_deg = euler_zyx_deg(b[:, _QUAT]), euler_zyx_deg(b[:, _EST_QUAT])
+        true_deg, est_deg = euler_zyx_deg(b.quat), euler_zyx_deg(b.est_quat)
         for i, axis in enumerate(("roll", "pitch", "yaw")):
             self._send(f"plots/attitude/{axis}", times,
                        rr.Scalars.columns(scalars=np.column_stack([true_deg[:, i], est_deg[:, i]])))
-        self._send("plots/rotor_thrust", times, rr.Scalars.columns(scalars=b[:, _THRUST]))
-        self._send("plots/cross_track", times, rr.Scalars.columns(scalars=b[:, _CT]))
-        self._send("plots/path_length", times, rr.Scalars.columns(scalars=b[:, [_PLANNED, _FLOWN]]))
-        vel = b[:, _VEL]
+        self._send("plots/rotor_thrust", times, rr.Scalars.columns(scalars=b.thrust))
+        self._send("plots/cross_track", times, rr.Scalars.columns(scalars=b.cross_track))
+        self._send("plots/path_length", times, rr.Scalars.columns(scalars=np.column_stack([b.planned, b.flown])))
+        vel = b.vel
         self._send("plots/speed", times,
                    rr.Scalars.columns(scalars=np.column_stack([np.hypot(vel[:, 0], vel[:, 1]), vel[:, 2]])))
         err = est - pos
         self._send("plots/nav_error", times,
                    rr.Scalars.columns(scalars=np.column_stack([np.hypot(err[:, 0], err[:, 1]), err[:, 2]])))
-        self._send("plots/wind", times, rr.Scalars.columns(scalars=b[:, _WIND]))
+        self._send("plots/wind", times, rr.Scalars.columns(scalars=b.wind))
 
     def _flush_gps(self) -> None:
         n = self._n_gps

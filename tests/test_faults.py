@@ -130,7 +130,7 @@ def test_a_motor_loss_drives_the_rotor_at_70_percent_of_the_controllers_command(
     for cut_s, scale in ((5.9, 1.0), (9.0, 0.7)):
         f = _flown_until(sim, cut_s)
         command = np.array(f.controller.mixer.result().thrust_n)
-        driven = f.data.ctrl[f.vehicle._act_ids]
+        driven = f.data.ctrl[f.vehicle.addresses.actuators]
         assert driven[0] == pytest.approx(scale * command[0], rel=1e-12)
         np.testing.assert_array_equal(driven[1:], command[1:])
         assert command[0] > 1.0  # flying, not idling

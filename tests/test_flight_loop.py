@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.flight import FlightOptions, fly
+from sim.flight import SAMPLE_DTYPE, FlightOptions, fly
 from sim.navigation.plan import plan_flight
 from sim.scenario import load_sim_scenario
 from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu
@@ -32,22 +32,30 @@ SCENARIOS = REPO / "scenarios"
 
 
 class _Log:
-    """A FlightLog that keeps what it is given (to compare the engines' recordings)."""
+    """A FlightLog that keeps what it is given (to compare the engines' recordings), with
+    a small sample buffer, so that the flight empties it many times."""
+
+    ROWS = 64
 
     def __init__(self) -> None:
+        self.buf = np.full(self.ROWS, np.nan, SAMPLE_DTYPE).view(np.recarray)
+        self.rows = np.zeros(1, dtype=np.int64)
         self.samples: list[tuple] = []
         self.fixes: list[tuple] = []
         self.events: list = []
+        self.flushes = 0
 
     def begin(self, sim, plan, params) -> None:
         pass
 
-    def sample(self, time_s, truth, estimate, setpoint_enu_m, thrust_n, wind_enu_m_s, cross_track_m,
-               planned_so_far_m, flown_so_far_m) -> None:
-        self.samples.append((time_s, truth.pos_enu_m.copy(), truth.quat_wxyz.copy(), truth.vel_enu_m_s.copy(),
-                             estimate.pos_enu_m.copy(), estimate.quat_wxyz.copy(), np.array(setpoint_enu_m),
-                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, planned_so_far_m,
-                             flown_so_far_m))
+    def sample_buffer(self):
+        return self.buf, self.rows
+
+    def flush_samples(self) -> None:
+        self.samples += [tuple(np.array(row[name]) for name in SAMPLE_DTYPE.names) for row in self.buf[:self.rows[0]]]
+        self.buf[:] = np.nan
+        self.rows[0] = 0
+        self.flushes += 1
 
     def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
         self.fixes.append((time_s, np.array(fix_enu_m), np.array(truth_enu_m)))
@@ -56,76 +64,7 @@ class _Log:
         self.events.append(event)
 
     def end(self, summary) -> None:
-        pass
-
-
-class _ArrayLog(_Log):
-    """A FlightLog with the recorder's array path (FlightRecorder.sample_arrays), which
-    the flight uses instead of sample()."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.by_arrays = 0
-
-    def sample_arrays(self, time_s, pos_enu_m, quat_wxyz, vel_enu_m_s, est_pos_enu_m, est_quat_wxyz, setpoint_enu_m,
-                      thrust_n, wind_enu_m_s, cross_track_m, planned_so_far_m, flown_so_far_m) -> None:
-        self.by_arrays += 1
-        self.samples.append((time_s, np.array(pos_enu_m), np.array(quat_wxyz), np.array(vel_enu_m_s),
-                             np.array(est_pos_enu_m), np.array(est_quat_wxyz), np.array(setpoint_enu_m),
-                             np.array(thrust_n), np.array(wind_enu_m_s), cross_track_m, planned_so_far_m,
-                             flown_so_far_m))
-
-
-class _BufferLog(_ArrayLog):
-    """A FlightLog that also lends its sample buffer (FlightRecorder.sample_buffer), which
-    the flight loop fills itself; a small buffer in its own column order, so
-    that flushes and the layout are exercised."""
-
-    ROWS = 64
-    # Column starts of time, position, attitude, velocity, estimated position and
-    # attitude, setpoint, thrusts, wind, cross-track, planned and flown lengths.
-    WIDTHS = (1, 3, 4, 3, 3, 4, 3, 4, 3, 1, 1, 1)
-    ORDER = (11, 0, 5, 1, 9, 2, 10, 3, 6, 4, 7, 8)  # fields as laid out in the buffer
-
-    def __init__(self) -> None:
-        super().__init__()
-        starts, col = [0] * 12, 0
-        for field in self.ORDER:
-            starts[field] = col
-            col += self.WIDTHS[field]
-        self.starts = tuple(starts)
-        self.buf = np.full((self.ROWS, col), np.nan)
-        self.n = 0
-        self.by_buffer = 0
-
-    def sample_arrays(self, *args) -> None:
-        self._take()  # the rows buffered come first
-        super().sample_arrays(*args)
-
-    def sample_buffer(self):
-        return self.buf, self.starts
-
-    @property
-    def buffered_samples(self) -> int:
-        return self.n
-
-    def samples_written(self, n_rows: int) -> None:
-        assert 0 <= n_rows <= self.ROWS - self.n
-        self.n += n_rows
-        self.by_buffer += n_rows
-        if self.n == self.ROWS:
-            self._take()
-
-    def _take(self) -> None:
-        for row in self.buf[:self.n]:
-            f = [row[a:a + w] for a, w in zip(self.starts, self.WIDTHS)]
-            self.samples.append((float(f[0][0]), *(x.copy() for x in f[1:9]), float(f[9][0]), float(f[10][0]),
-                                 float(f[11][0])))
-        self.buf[:] = np.nan
-        self.n = 0
-
-    def end(self, summary) -> None:
-        self._take()
+        self.flush_samples()
 
 
 def _mixed_hop():
@@ -143,20 +82,18 @@ def _mixed_hop():
 
 
 # The flights compared, short (the interpreter flies about one simulated second per wall
-# second): (name, scenario, options, log).
+# second): (name, scenario, options).
 CASES = {
-    "buffer": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}, _BufferLog),
-    "arrays": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}, _ArrayLog),
-    "mixed": (_mixed_hop, {"time_limit_s": 4.5}, _BufferLog),
-    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 3.0, "truth": True},
-              _BufferLog),
+    "plain": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}),
+    "mixed": (_mixed_hop, {"time_limit_s": 4.5}),
+    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 3.0, "truth": True}),
 }
 
 
 def _fly_case(name: str):
-    make, options, log_class = CASES[name]
+    make, options = CASES[name]
     sim = make()
-    log = log_class()
+    log = _Log()
     summary = fly(sim, plan_flight(sim), FlightOptions(**options), log=log)
     return summary, log
 
@@ -214,17 +151,19 @@ def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_pat
     assert kinds >= {"fault", "sensor", "armed", "liftoff"}, kinds
 
 
-def test_the_buffered_rows_and_the_python_sides_samples_are_the_same() -> None:
-    """The loop's rows (record_row, into the lent buffer) and the Python side's samples
-    (sample_arrays) of the same flight are equal, and the loop took most of them."""
-    (a, la), (b, lb) = _fly_case("arrays"), _fly_case("buffer")
-    _assert_same_flight(a, b)
-    _assert_same_log(la, lb)
-    n = len(lb.samples)
-    # Not by the loop: the steps of the GPS fixes (1 in 10 at 5 Hz against 50 Hz) and the
-    # ticks near the ground (the first 4 s are mostly alignment and lift-off).
-    assert lb.by_buffer >= 0.2 * n and lb.by_buffer + lb.by_arrays == n
-    assert la.by_arrays == len(la.samples) == n
+def test_the_samples_come_at_the_recording_rate_through_the_buffers_flushes() -> None:
+    """Every sample is handed over, through many flushes of the log's buffer: one every
+    1 / rate_hz of simulated time (50 Hz: every 10th physics step, the schedule's clock a
+    sum of 0.02 s steps, so equal to 1e-12 s), then the final state."""
+    summary, log = _fly_case("plain")
+    rate_hz = load_sim_scenario(SCENARIOS / "short_hop.yaml").recording.rate_hz
+    times = np.array([s[0] for s in log.samples], dtype=float)
+    assert len(times) == summary.pose_samples and log.flushes > len(times) // _Log.ROWS
+    assert times[0] == 0.0 and times[-1] == summary.sim_time_s
+    np.testing.assert_allclose(np.diff(times[:-1]), 1.0 / rate_hz, atol=1e-12)
+    # The truth recorded is the flight's: a take-off within the first 4 s, the quaternions unit.
+    assert max(s[1][2] for s in log.samples) > 1.0
+    np.testing.assert_allclose([np.linalg.norm(s[2]) for s in log.samples], 1.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["fault_gps_jump", "fault_imu_bias", "fault_motor_loss", "fault_gust"])
@@ -259,7 +198,7 @@ def test_return_home_fixed_heading_and_a_progress_report(tmp_path) -> None:
     plan = plan_flight(sim)
     assert plan.return_home
     reports = []
-    summary = fly(sim, plan, log=_BufferLog(), progress=lambda t, est: reports.append(t))
+    summary = fly(sim, plan, log=_Log(), progress=lambda t, est: reports.append(t))
     assert summary.status.succeeded and {e.kind for e in summary.events} >= {"home"}
     # Every 0.5 s of simulated time, at the navigator's ticks: 2 a second, none missed.
     assert len(reports) == pytest.approx(2 * summary.sim_time_s, abs=2)

@@ -73,6 +73,18 @@ N = CHUNK_ROWS + 234  # across a chunk boundary
 DT = 0.02
 
 
+def _sample(rec: FlightRecorder, t, truth: VehicleState, estimate: VehicleState, setpoint, thrust, wind, cross_track,
+            planned, flown) -> None:
+    """One sample as the flight hands it over: the next row of the lent buffer, the full
+    buffer flushed (sim.flight.FlightLog)."""
+    buf, rows = rec.sample_buffer()
+    if rows[0] == len(buf):
+        rec.flush_samples()
+    buf[rows[0]] = (t, truth.pos_enu_m, truth.quat_wxyz, truth.vel_enu_m_s, estimate.pos_enu_m, estimate.quat_wxyz,
+                    setpoint, thrust, wind, cross_track, planned, flown)
+    rows[0] += 1
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
@@ -88,8 +100,8 @@ def recording(tmp_path_factory):
             yaw = 0.5 * math.pi * k / (N - 1)  # a slow quarter turn
             truth = VehicleState(t, [t, 2.0 * t, 3.0], [1.0, 2.0, 0.5], quat_from_yaw(yaw), [0.0, 0.0, 0.1])
             est = VehicleState(t, [t + 0.5, 2.0 * t, 3.0], [1.0, 2.0, 0.5], quat_from_yaw(yaw), [0.0, 0.0, 0.1])
-            rec.sample(t, truth, est, np.array([t, 2.0 * t, 3.2]), np.full(4, 3.7), np.array([8.0, 0.0, 0.0]),
-                       0.1, 1.5 * t, 2.0 * t)
+            _sample(rec, t, truth, est, np.array([t, 2.0 * t, 3.2]), np.full(4, 3.7), np.array([8.0, 0.0, 0.0]),
+                    0.1, 1.5 * t, 2.0 * t)
             if k % 10 == 0:
                 rec.gps_fix(t, np.array([t + 1.0, 2.0 * t, 3.0]), np.array([t, 2.0 * t, 3.1]))
         for t, kind, text in ((1.0, EventKind.ARMED, "armed: take-off"), (5.0, EventKind.REACHED, "reached a")):
@@ -160,7 +172,7 @@ def test_the_file_is_complete_when_the_writer_fails_half_way(tmp_path):
     with pytest.raises(RuntimeError):
         with FlightRecorder(path) as rec:
             for k in range(10):
-                rec.sample(k * 0.1, state, state, np.zeros(3), np.zeros(4), np.zeros(3), 0.0, 0.0, 0.0)
+                _sample(rec, k * 0.1, state, state, np.zeros(3), np.zeros(4), np.zeros(3), 0.0, 0.0, 0.0)
             raise RuntimeError("the flight broke")
     assert len(read_rrd(path)["/world/vehicle"].time_s) == 10
 
@@ -173,24 +185,25 @@ def test_euler_angles():
     assert np.allclose(euler_zyx_deg(r), [[10.0, 0.0, 0.0]])
 
 
-def test_a_writer_can_fill_the_sample_buffer_itself(tmp_path):
-    """The flight loop's path: rows written into sample_buffer() in its column
-    layout, then reported with samples_written (flushed when full)."""
+def test_the_samples_are_counted_and_flushed_with_the_buffer_full(tmp_path):
+    """The flight's path: rows written into sample_buffer() by field, flush_samples when
+    it is full, the rest at close."""
     with FlightRecorder(tmp_path / "b.rrd") as rec:
-        buf, starts = rec.sample_buffer()
-        t_col, pos_col, quat_col, flown_col = starts[0], starts[1], starts[2], starts[11]
+        buf, rows = rec.sample_buffer()
         n = CHUNK_ROWS + 10
         for k in range(n):
-            row = buf[rec.buffered_samples]
-            row[:] = 0.0
-            row[quat_col] = 1.0  # w of a unit quaternion (w x y z)
-            row[t_col], row[pos_col:pos_col + 3], row[flown_col] = k * DT, (k, 0.0, 1.0), 2.0 * k
-            rec.samples_written(1)
-        assert rec.samples == n and rec.buffered_samples == 10
-        with pytest.raises(ValueError, match="do not fit"):
-            rec.samples_written(CHUNK_ROWS)
+            if rows[0] == len(buf):
+                rec.flush_samples()
+                assert rows[0] == 0 and rec.samples == CHUNK_ROWS
+            row = buf[rows[0]]
+            row.quat = (1.0, 0.0, 0.0, 0.0)  # a unit quaternion (w x y z)
+            row.t, row.pos, row.flown = k * DT, (k, 0.0, 1.0), 2.0 * k
+            rows[0] += 1
+        assert rec.samples == CHUNK_ROWS and rows[0] == 10
+    assert rec.samples == n
     data = read_rrd(tmp_path / "b.rrd")
     pose = data["/world/vehicle"]
     assert len(pose.time_s) == n and np.allclose(pose.time_s, np.arange(n) * DT)
+    assert np.allclose(np.array(pose.column("Transform3D:translation"))[:, 0, 0], np.arange(n))
     flown = np.array(data["/plots/path_length"].column("Scalars:scalars"))[:, 1]
     assert np.allclose(flown, 2.0 * np.arange(n))

@@ -28,13 +28,14 @@ def test_the_vehicle_parameters_are_the_models():
     assert p.mass_kg == pytest.approx(float(m.body_mass.sum()), rel=1e-14)
     assert p.gravity_m_s2 == pytest.approx(-float(m.opt.gravity[2]), rel=1e-15)
     max_thrust_n = m.actuator_ctrlrange[:, 1] * m.actuator_gear[:, 2]
-    assert p.thrust_to_weight == pytest.approx(max_thrust_n.sum() / (p.mass_kg * p.gravity_m_s2), rel=1e-12)
+    np.testing.assert_allclose(p.thrust_max_n, max_thrust_n, rtol=1e-15)
+    thrust_to_weight = max_thrust_n.sum() / (p.mass_kg * p.gravity_m_s2)
     assert np.all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
     assert p.motor_tau_s == float(m.actuator_dynprm[0, 0]) and p.timestep_s == m.opt.timestep
     # The airframe class the issue asks for (requirements): about 1.5 kg, thrust-to-weight
     # 2 to 2.5, a motor time constant of 30 to 50 ms.
     assert 1.4 <= p.mass_kg <= 1.6
-    assert 2.0 <= p.thrust_to_weight <= 2.5
+    assert 2.0 <= thrust_to_weight <= 2.5
     assert 0.03 <= p.motor_tau_s <= 0.05
 
 

@@ -34,7 +34,6 @@ import ctypes
 import glob
 import math
 import os
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -90,57 +89,17 @@ SENSE, ACT = 0, 1
 STOP, NEED_NOISE, NEED_WIND, TICKED = 0, 1, 2, 3
 
 # What the loop keeps between its calls beside the components' records: when the Python
-# side wants the navigator's ticks back, and the recorder's schedule and buffer rows.
+# side wants the navigator's ticks back, and the recorder's schedule.
 LOOP_DTYPE = np.dtype([
     ("py_from_s", "f8"),  # from this time on every navigator tick is followed by the Python side's work (notes, progress)
     ("clear_z_m", "f8"),  # above this height of the body origin no geom can touch the ground, m
     ("due_tolerance", "f8"),  # ticks are due within this fraction of their period
-    ("record", "b1"),  # the loop writes the recorder's rows
+    ("record", "b1"),  # the loop writes the recorder's rows (the flight has a log)
     ("rec_next_s", "f8"),  # the recorder's next sample, s
     ("rec_period_s", "f8"),
-    ("rec_rows", "i8"),  # rows of the recorder's buffer filled
+    ("rec_samples", "i8"),  # samples recorded
     ("wind_enu_m_s", "f8", (3,)),  # the wind of the last physics step
 ], align=True)
-# Columns of the recorder's buffer (FlightRecorder.sample_buffer's starts).
-(C_T, C_POS, C_QUAT, C_VEL, C_EST_POS, C_EST_QUAT, C_SP, C_THRUST, C_WIND, C_CT, C_PLANNED,
- C_FLOWN) = range(12)
-# Slots of the truth sensors' starts in MjData.sensordata (truth_addresses).
-T_POS, T_QUAT, T_VEL = 0, 1, 2
-
-
-def truth_addresses(vehicle) -> np.ndarray:
-    """Where the recorder's truth (position, attitude, velocity) starts in ``MjData.sensordata``."""
-    s = vehicle._s
-    return np.array([s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start], dtype=np.int64)
-
-
-@dataclass(frozen=True)
-class PhysicsArrays:
-    """What the compiled physics step needs of a :class:`sim.plant.vehicle.Vehicle`: the model's
-    and data's addresses and views into the ``MjData`` buffers (shared, not copied).
-
-    Build it with :func:`physics_arrays`; pass :attr:`kernel` to the njit functions.
-    """
-
-    kernel: tuple
-    # The vehicle whose model and data the addresses point into: kept alive with them.
-    owner: object
-
-
-def physics_arrays(vehicle) -> PhysicsArrays:
-    """The compiled step's view of a vehicle (``sim.plant.vehicle.Vehicle``)."""
-    m, d = vehicle.model, vehicle.data
-    body = vehicle._body  # the vehicle's own ids and sensor slices, as Vehicle.step uses them
-    s = vehicle._s
-    # The bindings' addresses of the C structs (what MuJoCo's own C functions receive).
-    addresses = np.array([m._address, d._address, _MJ_STEP1_ADDRESS, _MJ_STEP2_ADDRESS], dtype=np.int64)
-    sensors = np.array([s["imu_accel"].start, s["imu_gyro"].start, s["imu_mag"].start, s["truth_pos"].start + 2,
-                        s["truth_pos"].start, s["truth_quat"].start, s["truth_linvel"].start, s["truth_angvel"].start],
-                       dtype=np.int64)
-    params = np.array([*vehicle.params.drag_cda_body_m2, vehicle.params.air_density_kg_m3, m.opt.timestep])
-    kernel = (addresses, vehicle._act_ids.astype(np.int64), d.ctrl, d.qvel, d.xmat[body], d.xfrc_applied[body],
-              d.sensordata, sensors, params)
-    return PhysicsArrays(kernel, vehicle)
 
 
 # Slots of the sensor addresses in MjData.sensordata (int64): the measurands of
@@ -153,6 +112,21 @@ _MODEL, _DATA, _STEP1, _STEP2 = 0, 1, 2, 3
 _CDA = 0  # drag areas along body x, y, z, m^2
 _RHO = 3  # air density, kg/m^3
 _DT = 4  # physics timestep, s
+
+
+def physics_arrays(vehicle) -> tuple:
+    """The compiled physics' view of a vehicle (``sim.plant.vehicle.Vehicle``): the model's and
+    data's addresses and views into the ``MjData`` buffers (shared, not copied: the caller
+    keeps the vehicle, whose model and data they point into, alive)."""
+    m, d, a = vehicle.model, vehicle.data, vehicle.addresses
+    s = {name: sensor.start for name, sensor in a.sensors.items()}
+    # The bindings' addresses of the C structs (what MuJoCo's own C functions receive).
+    addresses = np.array([m._address, d._address, _MJ_STEP1_ADDRESS, _MJ_STEP2_ADDRESS], dtype=np.int64)
+    sensors = np.array([s["imu_accel"], s["imu_gyro"], s["imu_mag"], s["truth_pos"] + 2, s["truth_pos"],
+                        s["truth_quat"], s["truth_linvel"], s["truth_angvel"]], dtype=np.int64)
+    params = np.array([*vehicle.params.drag_cda_body_m2, vehicle.params.air_density_kg_m3, m.opt.timestep])
+    return (addresses, a.actuators, d.ctrl, d.qvel, d.xmat[a.body], d.xfrc_applied[a.body], d.sensordata, sensors,
+            params)
 
 
 @njit_cached(jit, drag_module)
@@ -242,45 +216,48 @@ def noise_short(time_s, sensors):
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES)
-def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust, buf, cols):
-    """The recorder's sample, when due, into its buffer ``buf`` (``FlightRecorder.sample_arrays``' row).
+def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, buf, rows):
+    """The recorder's sample, when due, as the next row of its buffer ``buf`` (a record
+    array of ``sim.flight.SAMPLE_DTYPE``, its first ``rows[0]`` rows filled); ``thrust``
+    the rotors' thrusts now, N.
 
     Returns:
-        False, having changed nothing, if a sample is due and the buffer is full (the
-        Python side records it, flushing the buffer first).
+        False, having changed nothing, if a sample is due and the buffer is full.
     """
+    lp = loop[0]
     period = lp.rec_period_s
     if time_s < lp.rec_next_s - lp.due_tolerance * period:
         return True
-    n = lp.rec_rows
+    n = rows[0]
     if n >= buf.shape[0]:
         return False
     nxt = lp.rec_next_s + period
     lp.rec_next_s = nxt if nxt > time_s else time_s + period
     m = mission[0]
     row = buf[n]
-    row[cols[C_T]] = time_s
-    p, q, v = truth_adr[T_POS], truth_adr[T_QUAT], truth_adr[T_VEL]
+    row.t = time_s
+    p, q, v = adr[_SD_POS], adr[_SD_QUAT], adr[_SD_VEL]
     for i in range(3):
-        row[cols[C_POS] + i] = sensordata[p + i]
-        row[cols[C_VEL] + i] = sensordata[v + i]
-        row[cols[C_EST_POS] + i] = est[EST_POS + i]
-        row[cols[C_SP] + i] = m.setpoint_shown_enu_m[i]
-        row[cols[C_WIND] + i] = lp.wind_enu_m_s[i]
+        row.pos[i] = sensordata[p + i]
+        row.vel[i] = sensordata[v + i]
+        row.est_pos[i] = est[EST_POS + i]
+        row.setpoint[i] = m.setpoint_shown_enu_m[i]
+        row.wind[i] = lp.wind_enu_m_s[i]
     for i in range(4):
-        row[cols[C_QUAT] + i] = sensordata[q + i]
-        row[cols[C_EST_QUAT] + i] = est[EST_QUAT + i]
+        row.quat[i] = sensordata[q + i]
+        row.est_quat[i] = est[EST_QUAT + i]
     for i in range(thrust.shape[0]):
-        row[cols[C_THRUST] + i] = thrust[i]
-    row[cols[C_CT]] = m.cross_track_m
-    row[cols[C_PLANNED]] = planned_so_far_m(mission, segments)
-    row[cols[C_FLOWN]] = m.flown_m
-    lp.rec_rows = n + 1
+        row.thrust[i] = thrust[i]
+    row.cross_track = m.cross_track_m
+    row.planned = planned_so_far_m(mission, segments)
+    row.flown = m.flown_m
+    rows[0] = n + 1
+    lp.rec_samples += 1
     return True
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES, controller_cascade)
-def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
+def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
 
@@ -290,14 +267,15 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     (which stops the flight there).
 
     Args:
-        nav: the mission's records, the loop's record, MuJoCo's state arrays, the
-            recorder's buffer (see ``sim.flight``).
+        nav: the mission's records, the loop's record, MuJoCo's state arrays, the rotors'
+            thrusts (written), the recorder's buffer and its rows filled (see ``sim.flight``).
 
     Returns:
-        ``STOP`` if the Python side must take the step's tick or sample, ``TICKED`` if it
-        must follow the tick taken here (events, notes, progress), -1 if not.
+        ``STOP`` if the Python side must take the step's tick or empty the recorder's full
+        buffer (the step's sample is then taken when :func:`run` resumes the step),
+        ``TICKED`` if it must follow the tick taken here (events, notes, progress), -1 if not.
     """
-    mission, targets, segments, events, loop, qpos, qvel, act, act_adr, thrust, truth_adr, buf, cols = nav
+    mission, targets, segments, events, loop, qpos, qvel, act, act_adr, thrust, buf, rows = nav
     lp = loop[0]
     ticked = False
     tick = have_imu and tick_due(mission, time_s, lp.due_tolerance)
@@ -313,9 +291,8 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
         if m.status != RUNNING:
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
         ticked = m.n_events > 0 or time_s >= lp.py_from_s
-    if lp.record:
-        if not record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust, buf, cols):
-            return TICKED if ticked else STOP
+    if lp.record and not record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, buf, rows):
+        return TICKED if ticked else STOP
     return TICKED if ticked else -1
 
 
@@ -329,9 +306,10 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     with the wind sample ``wind[wind_pos]``). The loop returns, with the reason:
 
     * ``STOP``: at the first step at or after ``until_s``, or at a step whose navigator
-      tick or recorder sample is the Python side's (:func:`nav_and_record`), its sensing
-      done: the Python side's work of that step (navigator, recorder, GPS fix, faults)
-      comes next, then this function again with ``phase=ACT``;
+      tick is the Python side's or whose sample found the recorder's buffer full
+      (:func:`nav_and_record`), its sensing done: the Python side's work of that step
+      (navigator, GPS fix, faults, emptying the buffer) comes next, then this function
+      again with ``phase=ACT``, which takes the step's sample first if it is still due;
     * ``TICKED``: as ``STOP``, but the navigator's tick was taken here and the Python
       side follows it (its events, notes, progress report);
     * ``NEED_NOISE``: a sensor due has no noise left (the Python side draws the next
@@ -343,7 +321,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         have_imu: with ``phase=ACT``, whether the step's sensing took an IMU sample.
         until_s: the time from which the Python side has work, s.
         time_s: the simulated time (``MjData.time``), s.
-        phys: :attr:`PhysicsArrays.kernel`.
+        phys: :func:`physics_arrays`.
         sensors: the IMU's, magnetometer's, barometer's and GPS receiver's records
             (:attr:`sim.plant.sensors.SensorSuite.records`).
         estimator: the estimator's records (``NavigationEstimator.kernel``).
@@ -366,14 +344,17 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     dt = phys[8][_DT]
     use_wind = flags[FLAG_WIND] != 0
     truth = flags[FLAG_TRUTH] != 0
+    if phase == ACT and navigator[4][0].record:  # the sample of the step resumed, if still due
+        mission, _, segments, _, loop, _, _, _, _, rotors, buf, rows = navigator
+        record_row(time_s, loop, mission, segments, phys[6], phys[7], est, rotors, buf, rows)
     while True:
         if phase == SENSE:
             if noise_short(time_s, sensors):
                 return time_s, SENSE, have_imu, wind_pos, NEED_NOISE
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth)
             phase = ACT
-            handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], est,
-                                     setpoint)
+            handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], phys[7],
+                                     est, setpoint)
             if handoff >= 0:
                 return time_s, ACT, have_imu, wind_pos, handoff
             if time_s >= until_s:

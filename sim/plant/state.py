@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from core.rotations import quat_to_rotmat, yaw_of_quat
+from core.rotations import quat_to_rotmat
 
 
 @dataclass(frozen=True)
@@ -73,11 +73,6 @@ class VehicleState:
     def R_world_body(self) -> NDArray:
         """Rotation matrix world <- body, 3x3."""
         return quat_to_rotmat(self.quat_wxyz)
-
-    @property
-    def yaw_rad(self) -> float:
-        """Heading of the body x axis, rad, counter-clockwise from east."""
-        return yaw_of_quat(self.quat_wxyz)
 
 
 @dataclass(frozen=True)

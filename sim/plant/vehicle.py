@@ -34,11 +34,13 @@ ROTOR_ACTUATORS = ("thrust0", "thrust1", "thrust2", "thrust3")
 IMU_SITE = "imu"
 GPS_SITE = "gps"
 DRAG_NUMERIC = "drag_cda_body_m2"
+# The sensors of models/quad.xml read here: the ideal IMU, the body frame's true motion
+# (world axes) and the GPS antenna's.
+SENSORS = ("imu_accel", "imu_gyro", "imu_mag", "truth_pos", "truth_quat", "truth_linvel", "truth_angvel", "gps_pos",
+           "gps_linvel")
 # Simulated time given to the landed vehicle's contact to settle at reset, s (the
 # contact's time constant is MuJoCo's default 0.02 s).
 _SETTLE_S = 0.3
-_ZERO3 = np.zeros(3)
-_ZERO3.flags.writeable = False
 AIR_DENSITY_NUMERIC = "air_density_kg_m3"
 # Slack on top of the vehicle's reach in :meth:`Vehicle.contact_free_height_m`, m (the
 # height is compared with the contacts of the same instant: the slack is only for safety).
@@ -154,11 +156,6 @@ class VehicleParams:
         """Thrust of each of the four rotors in level hover, m g / 4, N."""
         return self.weight_n / 4.0
 
-    @property
-    def thrust_to_weight(self) -> float:
-        """Total maximum thrust over weight (dimensionless)."""
-        return float(self.thrust_max_n.sum()) / self.weight_n
-
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> VehicleParams:
         """Read the parameters from a compiled quadrotor model.
@@ -247,6 +244,34 @@ def _landed_height_m(model: mujoco.MjModel, body: int) -> float:
     return float(-lowest)
 
 
+@dataclass(frozen=True)
+class ModelAddresses:
+    """Where the vehicle's parts are in its compiled model, for code that indexes ``MjData``'s
+    buffers itself (the compiled flight loop, :mod:`sim.compiled.loop`). Build with :meth:`of`.
+
+    Attributes:
+        body: the quadrotor body's id.
+        actuators: the rotor actuators' ids (into ``MjData.ctrl``), ``ROTOR_ACTUATORS``' order, int64 (4,).
+        activations: their activations' addresses (into ``MjData.act``: the lagged thrusts, N), int64 (4,).
+        sensors: the slice of ``MjData.sensordata`` of each sensor of ``SENSORS``.
+    """
+
+    body: int
+    actuators: NDArray
+    activations: NDArray
+    sensors: dict[str, slice]
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> ModelAddresses:
+        actuators = np.array([_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ROTOR_ACTUATORS], dtype=np.int64)
+        sensors = {}
+        for name in SENSORS:
+            i = _id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            sensors[name] = slice(int(model.sensor_adr[i]), int(model.sensor_adr[i] + model.sensor_dim[i]))
+        return cls(_id(model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME), actuators,
+                   model.actuator_actadr[actuators].astype(np.int64), sensors)
+
+
 class Vehicle:
     """The quadrotor in MuJoCo: reset it, step it with rotor thrusts, read truth and measurands.
 
@@ -257,37 +282,17 @@ class Vehicle:
 
     def __init__(self, model: mujoco.MjModel | None = None, *, drag_enabled: bool = True) -> None:
         self.model = model if model is not None else load_model()
-        self.data = mujoco.MjData(self.model)
+        self.data = d = mujoco.MjData(self.model)
         self.params = VehicleParams.from_model(self.model)
         self.drag_enabled = drag_enabled
-        self._body = _id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
-        self._act_ids = np.array([_id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ROTOR_ACTUATORS])
-        self._act_adr = self.model.actuator_actadr[self._act_ids]
-        self._s = {
-            name: self._sensor_slice(name)
-            for name in (
-                "imu_accel", "imu_gyro", "imu_mag", "truth_pos", "truth_quat",
-                "truth_linvel", "truth_angvel", "gps_pos", "gps_linvel",
-            )
-        }
-        self._wind_enu_m_s = _ZERO3
-        # Cached views into MjData (its buffers are allocated once, reset included):
-        # slicing and fancy indexing at every step would cost more than the physics.
-        d = self.data
-        ids = self._act_ids.tolist()
-        self._ctrl = d.ctrl[ids[0]:ids[-1] + 1] if ids == list(range(ids[0], ids[0] + len(ids))) else None
-        adr = self._act_adr.tolist()
-        self._act_view = d.act[adr[0]:adr[-1] + 1] if adr == list(range(adr[0], adr[0] + len(adr))) else None
+        self.addresses = a = ModelAddresses.of(self.model)
+        # Views into MjData for the drag of each step (its buffers are allocated once,
+        # reset included): indexing them anew at every step would cost about as much.
         self._qvel_lin = d.qvel[0:3]
-        self._xmat_rows = d.xmat[self._body]  # R_world_body row by row, (9,)
-        self._xfrc_force = d.xfrc_applied[self._body, 0:3]
+        self._xmat_rows = d.xmat[a.body]  # R_world_body row by row, (9,)
+        self._xfrc_force = d.xfrc_applied[a.body, 0:3]
         self._cda = self.params.drag_cda_body_m2.tolist()
         self.reset()
-
-    def _sensor_slice(self, name: str) -> slice:
-        i = _id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, name)
-        adr = self.model.sensor_adr[i]
-        return slice(adr, adr + self.model.sensor_dim[i])
 
     # -- state -----------------------------------------------------------------------
 
@@ -318,9 +323,8 @@ class Vehicle:
         d.qpos[0:3] = (0.0, 0.0, self.params.landed_height_m) if landed else pos_enu_m
         d.qpos[3:7] = quat_from_yaw(yaw_rad)
         thrust = self.params.hover_thrust_per_rotor_n if airborne else 0.0
-        d.act[self._act_adr] = thrust
-        d.ctrl[self._act_ids] = thrust
-        self._wind_enu_m_s = _ZERO3
+        d.act[self.addresses.activations] = thrust
+        d.ctrl[self.addresses.actuators] = thrust
         if landed and not airborne:
             # The feet start exactly touching: without settling, the soft contact would
             # first let the vehicle sink for a few steps (the accelerometer reading 0).
@@ -343,17 +347,11 @@ class Vehicle:
                 on the velocity relative to the air.
         """
         m, d = self.model, self.data
-        if self._ctrl is not None:
-            self._ctrl[:] = thrust_cmd_n
-        else:
-            d.ctrl[self._act_ids] = thrust_cmd_n
-        if wind_enu_m_s is None:
-            self._wind_enu_m_s = _ZERO3
-        else:
-            self._wind_enu_m_s = np.asarray(wind_enu_m_s, dtype=float)
+        d.ctrl[self.addresses.actuators] = thrust_cmd_n
         if self.drag_enabled:
             # xfrc_applied acts at the body's centre of mass, in world axes.
-            v, w, (cx, cy, cz) = self._qvel_lin, self._wind_enu_m_s, self._cda
+            v, (cx, cy, cz) = self._qvel_lin, self._cda
+            w = (0.0, 0.0, 0.0) if wind_enu_m_s is None else wind_enu_m_s
             drag_force_enu(v[0] - w[0], v[1] - w[1], v[2] - w[2], self._xmat_rows, cx, cy, cz,
                            self.params.air_density_kg_m3, self._xfrc_force)
         mujoco.mj_step2(m, d)
@@ -367,20 +365,13 @@ class Vehicle:
     @property
     def rotor_thrust_n(self) -> NDArray:
         """Actual (lagged) thrust of each rotor, N, (4,)."""
-        if self._act_view is not None:
-            return self._act_view.copy()
-        return self.data.act[self._act_adr].copy()
-
-    @property
-    def wind_enu_m_s(self) -> NDArray:
-        """The wind last passed to :meth:`step`, ENU, m/s, (3,)."""
-        return self._wind_enu_m_s.copy()
+        return self.data.act[self.addresses.activations]
 
     def true_state(self) -> VehicleState:
         """The ground truth from the model's frame sensors (the body frame, not the CoM)."""
         # Fresh copies handed to VehicleState.trusted (finiteness still checked): the
         # truth is read at the IMU rate when flying on it.
-        sd, s = self.data.sensordata.copy(), self._s
+        sd, s = self.data.sensordata.copy(), self.addresses.sensors
         quat = sd[s["truth_quat"]]
         return VehicleState.trusted(
             float(self.data.time), sd[s["truth_pos"]], sd[s["truth_linvel"]], quat,
@@ -391,7 +382,7 @@ class Vehicle:
         """What ideal sensors would read now (see the module docstring for the timing)."""
         # One copy of all sensor data, the fields views into it (one copy instead of five,
         # at every physics step).
-        sd, s = self.data.sensordata.copy(), self._s
+        sd, s = self.data.sensordata.copy(), self.addresses.sensors
         return Measurands(
             time_s=float(self.data.time),
             specific_force_body_m_s2=sd[s["imu_accel"]],
@@ -402,12 +393,6 @@ class Vehicle:
             height_enu_m=float(sd[s["truth_pos"].start + 2]),
         )
 
-    def sensor(self, name: str) -> NDArray:
-        """A view of one sensor's reading in ``MjData.sensordata`` (it changes as the model
-        is stepped): ``imu_accel``, ``imu_gyro``, ``imu_mag``, ``truth_pos``, ``truth_quat``,
-        ``truth_linvel``, ``truth_angvel`` (world axes), ``gps_pos``, ``gps_linvel``."""
-        return self.data.sensordata[self._s[name]]
-
     def contact_free_height_m(self) -> float:
         """Height of the body origin above which no geom of the vehicle can touch the
         world, whatever the attitude, m: the highest horizontal plane it collides with,
@@ -417,10 +402,11 @@ class Vehicle:
         m = self.model
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)  # the reference pose: only distances within the vehicle are used
-        root = m.body_rootid[self._body]
+        body = self.addresses.body
+        root = m.body_rootid[body]
         geoms = range(m.ngeom)
         own = [g for g in geoms if m.body_rootid[m.geom_bodyid[g]] == root]
-        reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[self._body])) + m.geom_rbound[g] + m.geom_margin[g]
+        reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[body])) + m.geom_rbound[g] + m.geom_margin[g]
                     for g in own)
         ground = -math.inf
         for g in geoms:
@@ -436,9 +422,9 @@ class Vehicle:
 
     def in_contact(self) -> bool:
         """Whether any vehicle geom touches the world (landed, or crashed)."""
-        d, m = self.data, self.model
+        d, m, body = self.data, self.model, self.addresses.body
         for i in range(d.ncon):
             c = d.contact[i]
-            if self._body in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]):
+            if body in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]):
                 return True
         return False
