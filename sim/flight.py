@@ -214,8 +214,7 @@ class _Flight:
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
                  progress: Callable[[float, float], None] | None = None,
                  stop: Callable[[], str | None] | None = None) -> None:
-        self.sim, self.plan, self.options, self.log, self.progress = sim, plan, options, log, progress
-        self.stop = stop
+        self.sim, self.plan, self.options, self.log, self.progress, self.stop = sim, plan, options, log, progress, stop
         model = load_model()
         model.opt.timestep = sim.physics.timestep_s
         self.vehicle = vehicle = Vehicle(model)
@@ -223,19 +222,15 @@ class _Flight:
         self.dt = params.timestep_s
         rng_sensors, rng_wind = np.random.default_rng(sim.seed).spawn(2)
         self.sensors = SensorSuite(sim.sensors, sim.enu, rng_sensors, self.dt, sim.faults if sim.faults.any else None)
-        est_cfg = estimator_config(sim.sensors)
         # Flying on truth, the estimator is not stepped (the loop publishes the true state),
         # but it is there all the same: the loop's types, and so its compiled code, are one.
-        self.estimator = NavigationEstimator.for_vehicle(params, sim.enu, est_cfg)
+        self.estimator = NavigationEstimator.for_vehicle(params, sim.enu, estimator_config(sim.sensors))
         self.truth = options.truth
-        align_s = 0.0 if options.truth else est_cfg.align_time_s
         self.controller = CascadeController(Airframe.from_params(params), sim.gains)
         self.wind = WindModel(sim.wind, rng_wind, self.dt)
-        self.mission = mission = Mission(plan, sim.mission, params.landed_height_m,
-                                         time_limit_s=options.time_limit_s, align_time_s=align_s,
-                                         period_s=1.0 / sim.gains.rates.position_hz,
-                                         air_density_kg_m3=params.air_density_kg_m3,
-                                         disk_area_m2=rotor_disk_area_m2(model))
+        self.mission = mission = _mission(sim, plan, options, params, period_s=1.0 / sim.gains.rates.position_hz,
+                                          air_density_kg_m3=params.air_density_kg_m3,
+                                          disk_area_m2=rotor_disk_area_m2(model))
         problem = refusal(mission)
         if problem is not None:
             raise MissionRefused(problem)
@@ -283,10 +278,9 @@ class _Flight:
         """What follows a navigator tick: the notes due (GPS outage, faults), the events to
         the log, the progress report. True when the mission has finished."""
         mission = self.mission
-        if any(t >= note[0] for note in self.notes):
-            for _, kind, text, level in (n for n in self.notes if t >= n[0]):
-                mission.note(t, kind, text, level)
-            self.notes = [n for n in self.notes if t < n[0]]
+        for note in [n for n in self.notes if t >= n[0]]:
+            self.notes.remove(note)
+            mission.note(t, *note[1:])
         self._log_events()
         if mission.finished:
             return True
@@ -321,11 +315,9 @@ class _Flight:
         thrust = np.zeros(len(act_adr))
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
-        flags[FLAG_DRAG] = vehicle.drag_enabled
         still = self.wind.still
-        flags[FLAG_WIND] = not still
-        flags[FLAG_MOTOR_FAULTS] = motors.active
-        flags[FLAG_TRUTH] = self.truth
+        flags[[FLAG_DRAG, FLAG_WIND, FLAG_MOTOR_FAULTS, FLAG_TRUTH]] = (vehicle.drag_enabled, not still, motors.active,
+                                                                        self.truth)
         # The wind of the coming steps, drawn ahead (it does not depend on the vehicle).
         wind_buf = np.zeros((1 if still else _WIND_AHEAD_STEPS, 3))
         wind_pos = wind_buf.shape[0]
@@ -488,9 +480,12 @@ def prepare_engine(sim: SimScenario, plan: FlightPlan) -> float:
 def check_flyable(sim: SimScenario, plan: FlightPlan, options: FlightOptions = FlightOptions()) -> str | None:
     """Why the planned mission cannot be flown (one line), or None: what :func:`fly`
     would refuse, found without stepping anything (``python -m sim.run`` exits 2 on it)."""
-    model = load_model()
-    params = VehicleParams.from_model(model)
+    return refusal(_mission(sim, plan, options, VehicleParams.from_model(load_model())))
+
+
+def _mission(sim: SimScenario, plan: FlightPlan, options: FlightOptions, params: VehicleParams, **kw) -> Mission:
+    """The flight's mission (``kw``: :class:`sim.navigation.mission.Mission`'s options); on
+    truth, nothing to align."""
     align_s = 0.0 if options.truth else estimator_config(sim.sensors).align_time_s
-    mission = Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
-                      align_time_s=align_s)
-    return refusal(mission)
+    return Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
+                   align_time_s=align_s, **kw)

@@ -187,34 +187,29 @@ class FlightRecorder:
         rec.log("world/route", rr.LineStrips3D([path], radii=0.4, colors=[_ORANGE], labels=["planned route"]),
                 static=True)
         self._log_body(params)
+        enu3 = [_RED, _GREEN, _BLUE]
         styles = {
             "world/trajectory": rr.Points3D.from_fields(radii=0.3, colors=[_BLUE]),
             "world/estimate": rr.Points3D.from_fields(radii=0.2, colors=[_PURPLE]),
             "world/gps": rr.Points3D.from_fields(radii=0.4, colors=[_RED]),
+            "plots/gps_error": rr.SeriesPoints(names=["east", "north", "up"], colors=enu3, marker_sizes=2.0),
         }
+        for axis in ("east", "north", "up"):
+            styles[f"plots/position/{axis}/gps"] = rr.SeriesPoints(names=["GPS fix"], colors=[_RED], marker_sizes=2.0)
+        lines = {  # the time series drawn as lines: their names and colours
+            **{f"plots/position/{axis}": (["true", "setpoint", "estimate"], [_BLUE, _ORANGE, _PURPLE])
+               for axis in ("east", "north", "up")},
+            **{f"plots/attitude/{axis}": (["true", "estimate"], [_BLUE, _PURPLE]) for axis in ("roll", "pitch", "yaw")},
+            "plots/rotor_thrust": ([f"rotor {i}" for i in range(4)], [_RED, _GREEN, _BLUE, _ORANGE]),
+            "plots/cross_track": (["cross-track"], [_RED]),
+            "plots/path_length": (["planned so far", "flown so far"], [_ORANGE, _BLUE]),
+            "plots/speed": (["horizontal", "vertical"], [_BLUE, _GREEN]),
+            "plots/nav_error": (["horizontal", "vertical"], [_PURPLE, _GREEN]),
+            "plots/wind": (["east", "north", "up"], enu3),
+        }
+        styles.update({entity: rr.SeriesLines(names=names, colors=colors) for entity, (names, colors) in lines.items()})
         for entity, style in styles.items():
             rec.log(entity, style, static=True)
-        three = [_BLUE, _ORANGE, _PURPLE]
-        for axis in ("east", "north", "up"):
-            rec.log(f"plots/position/{axis}", rr.SeriesLines(names=["true", "setpoint", "estimate"], colors=three),
-                    static=True)
-            rec.log(f"plots/position/{axis}/gps", rr.SeriesPoints(names=["GPS fix"], colors=[_RED], marker_sizes=2.0),
-                    static=True)
-        for axis in ("roll", "pitch", "yaw"):
-            rec.log(f"plots/attitude/{axis}", rr.SeriesLines(names=["true", "estimate"], colors=[_BLUE, _PURPLE]),
-                    static=True)
-        rec.log("plots/rotor_thrust", rr.SeriesLines(names=[f"rotor {i}" for i in range(4)],
-                                                      colors=[_RED, _GREEN, _BLUE, _ORANGE]), static=True)
-        rec.log("plots/cross_track", rr.SeriesLines(names=["cross-track"], colors=[_RED]), static=True)
-        rec.log("plots/path_length", rr.SeriesLines(names=["planned so far", "flown so far"], colors=[_ORANGE, _BLUE]),
-                static=True)
-        rec.log("plots/speed", rr.SeriesLines(names=["horizontal", "vertical"], colors=[_BLUE, _GREEN]), static=True)
-        rec.log("plots/nav_error", rr.SeriesLines(names=["horizontal", "vertical"], colors=[_PURPLE, _GREEN]),
-                static=True)
-        enu3 = [_RED, _GREEN, _BLUE]
-        rec.log("plots/gps_error", rr.SeriesPoints(names=["east", "north", "up"], colors=enu3, marker_sizes=2.0),
-                static=True)
-        rec.log("plots/wind", rr.SeriesLines(names=["east", "north", "up"], colors=enu3), static=True)
 
     def _log_body(self, params: VehicleParams) -> None:
         rec = self.rec
@@ -250,11 +245,8 @@ class FlightRecorder:
 
     def event(self, event: MissionEvent) -> None:
         """Log one mission event (events are rare: logged at once)."""
-        self.rec.send_columns(
-            "events",
-            indexes=[rr.TimeColumn(TIMELINE, duration=[event.time_s])],
-            columns=rr.TextLog.columns(text=[f"{event.kind}: {event.message}"], level=[_LEVELS[event.level]]),
-        )
+        self._send("events", rr.TimeColumn(TIMELINE, duration=[event.time_s]),
+                   rr.TextLog.columns(text=[f"{event.kind}: {event.message}"], level=[_LEVELS[event.level]]))
 
     def end(self, summary: FlightSummary) -> None:
         """Write what is buffered (the file is finished by :meth:`close`)."""
@@ -305,23 +297,22 @@ class FlightRecorder:
         self._send("world/vehicle", times, rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(b.quat)))
         self._send("world/trajectory", times, rr.Points3D.columns(positions=pos))
         self._send("world/estimate", times, rr.Points3D.columns(positions=est))
-        for i, axis in enumerate(("east", "north", "up")):
-            self._send(f"plots/position/{axis}", times,
-                       rr.Scalars.columns(scalars=np.column_stack([pos[:, i], sp[:, i], est[:, i]])))
         true_deg, est_deg = euler_zyx_deg(b.quat), euler_zyx_deg(b.est_quat)
-        for i, axis in enumerate(("roll", "pitch", "yaw")):
-            self._send(f"plots/attitude/{axis}", times,
-                       rr.Scalars.columns(scalars=np.column_stack([true_deg[:, i], est_deg[:, i]])))
-        self._send("plots/rotor_thrust", times, rr.Scalars.columns(scalars=b.thrust))
-        self._send("plots/cross_track", times, rr.Scalars.columns(scalars=b.cross_track))
-        self._send("plots/path_length", times, rr.Scalars.columns(scalars=np.column_stack([b.planned, b.flown])))
-        vel = b.vel
-        self._send("plots/speed", times,
-                   rr.Scalars.columns(scalars=np.column_stack([np.hypot(vel[:, 0], vel[:, 1]), vel[:, 2]])))
-        err = est - pos
-        self._send("plots/nav_error", times,
-                   rr.Scalars.columns(scalars=np.column_stack([np.hypot(err[:, 0], err[:, 1]), err[:, 2]])))
-        self._send("plots/wind", times, rr.Scalars.columns(scalars=b.wind))
+        vel, err = b.vel, est - pos
+        scalars = {
+            **{f"plots/position/{axis}": np.column_stack([pos[:, i], sp[:, i], est[:, i]])
+               for i, axis in enumerate(("east", "north", "up"))},
+            **{f"plots/attitude/{axis}": np.column_stack([true_deg[:, i], est_deg[:, i]])
+               for i, axis in enumerate(("roll", "pitch", "yaw"))},
+            "plots/rotor_thrust": b.thrust,
+            "plots/cross_track": b.cross_track,
+            "plots/path_length": np.column_stack([b.planned, b.flown]),
+            "plots/speed": np.column_stack([np.hypot(vel[:, 0], vel[:, 1]), vel[:, 2]]),
+            "plots/nav_error": np.column_stack([np.hypot(err[:, 0], err[:, 1]), err[:, 2]]),
+            "plots/wind": b.wind,
+        }
+        for entity, values in scalars.items():
+            self._send(entity, times, rr.Scalars.columns(scalars=values))
 
     def _flush_gps(self) -> None:
         n = self._n_gps

@@ -9,6 +9,9 @@ from sim.navigation.mission import MissionEvent, Status, Visit
 # Fields that depend on the machine, not on the flight: left out when two runs are
 # compared for determinism.
 WALL_CLOCK_FIELDS = ("wall_time_s", "real_time_factor")
+# The summary's keys that issue 5 asks for (after "status", before "visits"), in its order.
+_ISSUE_KEYS = ("targets_total", "targets_reached", "planned_length_m", "flown_length_m", "mission_time_s",
+               "sim_time_s", "wall_time_s", "real_time_factor", "max_cross_track_m")
 
 
 @dataclass(frozen=True)
@@ -89,40 +92,24 @@ class FlightSummary:
 
     def to_json(self) -> dict:
         """The ``--summary`` JSON object: the keys of issue 5 first, then the extras."""
+        def fields(*names: str) -> dict:
+            return {k: getattr(self, k) for k in names}
+
         return {
             "status": str(self.status),
-            "targets_total": self.targets_total,
-            "targets_reached": self.targets_reached,
-            "planned_length_m": self.planned_length_m,
-            "flown_length_m": self.flown_length_m,
-            "mission_time_s": self.mission_time_s,
-            "sim_time_s": self.sim_time_s,
-            "wall_time_s": self.wall_time_s,
-            "real_time_factor": self.real_time_factor,
-            "max_cross_track_m": self.max_cross_track_m,
+            **fields(*_ISSUE_KEYS),
             "visits": [{"name": v.name, "t_s": v.t_s, "miss_m": v.miss_m} for v in self.visits],
             # Extras.
-            "message": self.message,
-            "scenario": self.scenario,
-            "seed": self.seed,
-            "truth": self.truth,
+            **fields("message", "scenario", "seed", "truth"),
             "planner": {"algorithm": self.algorithm, "endpoints": self.endpoints, "order": list(self.order),
                         "route_length_m": self.route_length_m},
-            "climb_m": self.climb_m,
-            "descent_m": self.descent_m,
-            "estimated_mission_time_s": self.estimated_mission_time_s,
-            "rms_cross_track_m": self.rms_cross_track_m,
-            "energy_j": self.energy_j,
+            **fields("climb_m", "descent_m", "estimated_mission_time_s", "rms_cross_track_m", "energy_j"),
             "energy_definition": "integral of sum(T_i^1.5) / sqrt(2 rho A): ideal induced power, arming to landing",
-            "mean_power_w": self.mean_power_w,
-            "nav_error_max_h_m": self.nav_error_max_h_m,
-            "nav_error_rms_h_m": self.nav_error_rms_h_m,
-            "touchdown_speed_m_s": self.touchdown_speed_m_s,
+            **fields("mean_power_w", "nav_error_max_h_m", "nav_error_rms_h_m", "touchdown_speed_m_s"),
             "missed": list(self.missed),
             "events": [{"t_s": e.time_s, "kind": str(e.kind), "level": e.level, "message": e.message}
                        for e in self.events],
-            "recording": self.recording,
-            "pose_samples": self.pose_samples,
+            **fields("recording", "pose_samples"),
             "rates_hz": {"physics": self.physics_rate_hz, "imu": self.imu_rate_hz,
                          "navigator": self.navigator_rate_hz},
         }

@@ -12,6 +12,7 @@ Exit codes: 0 built (or already built), 1 the build failed (the error on stderr)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import tempfile
 from pathlib import Path
@@ -52,11 +53,9 @@ def main(argv: list[str] | None = None) -> int:
             print("python -m sim.compiled: the flight loop is compiled (numba's disk cache)")
         return 0
     try:
-        if args.quiet:
+        with contextlib.nullcontext() if args.quiet else CompileProgress("the flight loop", BUILD_TIME_S,
+                                                                         "python -m sim.compiled", sys.stdout):
             build()
-        else:
-            with CompileProgress("the flight loop", BUILD_TIME_S, "python -m sim.compiled", sys.stdout):
-                build()
     except Exception as err:  # a failed build leaves the loop to compile at its first flight
         print(f"python -m sim.compiled: the build failed: {type(err).__name__}: {err}", file=sys.stderr)
         return 1

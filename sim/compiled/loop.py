@@ -235,19 +235,16 @@ def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, bu
     lp.rec_next_s = nxt if nxt > time_s else time_s + period
     m = mission[0]
     row = buf[n]
-    row.t = time_s
     p, q, v = adr[_SD_POS], adr[_SD_QUAT], adr[_SD_VEL]
-    for i in range(3):
-        row.pos[i] = sensordata[p + i]
-        row.vel[i] = sensordata[v + i]
-        row.est_pos[i] = est[EST_POS + i]
-        row.setpoint[i] = m.setpoint_shown_enu_m[i]
-        row.wind[i] = lp.wind_enu_m_s[i]
-    for i in range(4):
-        row.quat[i] = sensordata[q + i]
-        row.est_quat[i] = est[EST_QUAT + i]
-    for i in range(thrust.shape[0]):
-        row.thrust[i] = thrust[i]
+    row.t = time_s
+    row.pos[:] = sensordata[p:p + 3]
+    row.quat[:] = sensordata[q:q + 4]
+    row.vel[:] = sensordata[v:v + 3]
+    row.est_pos[:] = est[EST_POS:EST_POS + 3]
+    row.est_quat[:] = est[EST_QUAT:EST_QUAT + 4]
+    row.setpoint[:] = m.setpoint_shown_enu_m
+    row.thrust[:] = thrust
+    row.wind[:] = lp.wind_enu_m_s
     row.cross_track = m.cross_track_m
     row.planned = planned_so_far_m(mission, segments)
     row.flown = m.flown_m

@@ -70,12 +70,6 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(path if path is not None else model_path()))
 
 
-def _readonly(a: ArrayLike) -> NDArray:
-    out = np.array(a, dtype=float)
-    out.flags.writeable = False
-    return out
-
-
 @dataclass(frozen=True)
 class VehicleParams:
     """Constant vehicle parameters, read from the compiled model (:meth:`from_model`).
@@ -120,23 +114,15 @@ class VehicleParams:
     timestep_s: float
 
     def __post_init__(self) -> None:
-        shapes = {
-            "inertia_body_kg_m2": (3, 3),
-            "com_body_m": (3,),
-            "rotor_pos_body_m": (4, 3),
-            "rotor_axis_body": (4, 3),
-            "rotor_spin": (4,),
-            "thrust_min_n": (4,),
-            "thrust_max_n": (4,),
-            "drag_cda_body_m2": (3,),
-            "imu_pos_body_m": (3,),
-            "gps_pos_body_m": (3,),
-            "mag_field_enu_tesla": (3,),
-        }
+        shapes = {"inertia_body_kg_m2": (3, 3), "rotor_pos_body_m": (4, 3), "rotor_axis_body": (4, 3),
+                  **dict.fromkeys(("rotor_spin", "thrust_min_n", "thrust_max_n"), (4,)),
+                  **dict.fromkeys(("com_body_m", "drag_cda_body_m2", "imu_pos_body_m", "gps_pos_body_m",
+                                   "mag_field_enu_tesla"), (3,))}
         for name, shape in shapes.items():
-            a = _readonly(getattr(self, name))
+            a = np.array(getattr(self, name), dtype=float)
             if a.shape != shape:
                 raise ValueError(f"VehicleParams.{name}: expected shape {shape}, got {a.shape}")
+            a.flags.writeable = False
             object.__setattr__(self, name, a)
         for name in ("mass_kg", "gravity_m_s2", "torque_per_thrust_m", "motor_tau_s", "timestep_s"):
             if not getattr(self, name) > 0.0:
