@@ -185,7 +185,6 @@ def fly(
     """
     flight = _Flight(sim, plan, options, log, progress, stop)
     data = flight.data
-    qpos, qvel = data.qpos, data.qvel
     wall0 = time.perf_counter()
     try:
         flight.run()
@@ -195,7 +194,7 @@ def fly(
     except ValueError:
         # A non-finite state trips the checks of the loop and the filters before the
         # navigator sees it: that is a divergence, anything else a bug.
-        if np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)):
+        if np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)):
             raise
         flight.mission.diverge(float(data.time), "the simulated state is not finite")
     wall = time.perf_counter() - wall0

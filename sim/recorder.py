@@ -235,10 +235,7 @@ class FlightRecorder:
 
     def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
         """Buffer one GPS fix (ENU) at its time of validity, with the true antenna position."""
-        row = self._gps[self._n_gps]
-        row[0] = time_s
-        row[1:4] = fix_enu_m
-        row[4:7] = truth_enu_m
+        self._gps[self._n_gps] = (time_s, *fix_enu_m, *truth_enu_m)
         self._n_gps += 1
         if self._n_gps == CHUNK_ROWS:
             self._flush_gps()

@@ -59,14 +59,7 @@ def model_path() -> Path:
 
 
 def load_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile the quadrotor model.
-
-    Args:
-        path: an MJCF file; default :func:`model_path`.
-
-    Returns:
-        The compiled ``MjModel``.
-    """
+    """The compiled ``MjModel`` of the MJCF file ``path`` (default :func:`model_path`)."""
     return mujoco.MjModel.from_xml_path(str(path if path is not None else model_path()))
 
 
