@@ -265,8 +265,8 @@ class Vehicle:
         self.params = VehicleParams.from_model(self.model)
         self.drag_enabled = drag_enabled
         self.addresses = a = ModelAddresses.of(self.model)
-        # Views into MjData for the drag of each step (its buffers are allocated once,
-        # reset included): indexing them anew at every step would cost about as much.
+        # Views into MjData for the drag of each step, made once (its buffers are allocated
+        # once, reset included).
         self._qvel_lin = d.qvel[0:3]
         self._xmat_rows = d.xmat[a.body]  # R_world_body row by row, (9,)
         self._xfrc_force = d.xfrc_applied[a.body, 0:3]
