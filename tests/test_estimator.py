@@ -107,7 +107,7 @@ def _fly(duration_s, reference, *, sensors=None, landed=False, seed=SEED):
                     e.pos_enu_m - truth.pos_enu_m,
                     angle_between_rad(e.quat_wxyz, truth.quat_wxyz),
                     float(np.linalg.norm(truth.vel_enu_m_s)),
-                    est.position.pos_std_m,
+                    np.sqrt(np.diag(est.position.P)[:3]),
                 )
             )
     return _Flight(
@@ -280,7 +280,7 @@ def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
     n = int(round((2.0 * cfg.gps_tilt_window_s + 0.8) / dt))
     for k in range(n + 1):
         aiding.add_imu(k * dt, np.array([0.0, 0.0, 9.81]), dt)
-    assert aiding.impulse_times_s[0] == 0.0  # 2.8 s old, still there
+    assert aiding.impulses.time_s[aiding.head] == 0.0  # the oldest, 2.8 s old, still there
 
 
 # -- the position filter's arithmetic (sim/estimation/position_filter.py) ------------------------
@@ -319,7 +319,7 @@ class _BatchPositionFilter:
 def _position_filter():
     from sim.estimation.position_filter import PositionFilter, PositionFilterConfig
 
-    return PositionFilter(PositionFilterConfig(), 9.81)
+    return PositionFilter(PositionFilterConfig())
 
 
 def _gps_and_baro_models(pf):
@@ -361,7 +361,7 @@ def test_sequential_scalar_updates_equal_the_batch_update():
         for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: pf.update_gps(0.0, z[:3], z[3:])),
                                     (z[2:3], H_baro, R_baro, lambda: pf.update_baro(0.0, float(z[2])))):
             pf.initialise(0.0, np.zeros(3))
-            pf.x, pf.P = x, P
+            pf.record.x[0], pf.record.P[0] = x, P
             fuse()
             x_b, P_b = _BatchPositionFilter.update(x, P, z_batch, H, R)
             worst_x = max(worst_x, np.max(np.abs(pf.x - x_b)) / np.max(np.abs(x_b)))
@@ -377,7 +377,7 @@ def test_structured_prediction_equals_the_matrix_product():
     for seed, dt in enumerate((0.004, 0.002, 0.0037, 0.1)):
         P = _random_covariance(np.random.default_rng(seed))
         pf.initialise(0.0, np.zeros(3))
-        pf.P = P
+        pf.record.P[0] = P
         pf.predict(dt, np.zeros(3))
         got = pf.P
         want = _BatchPositionFilter.predict_covariance(P, dt, pf.config)

@@ -41,7 +41,8 @@ from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, 
 from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
     est_publish
 from sim.flight import estimator_config
-from sim.estimation.position_filter import UNCACHED, BufferOverflowError, PositionFilter, PositionFilterConfig, history_capacity
+from sim.estimation import BufferOverflowError
+from sim.estimation.position_filter import UNCACHED, PositionFilter, PositionFilterConfig, history_capacity
 from sim.plant.sensors import BaroSample, GpsFix, ImuSample, MagSample, SensorConfig, SensorReadings
 from sim.plant.vehicle import VehicleParams, load_model
 
@@ -139,7 +140,7 @@ def _drive_position():
     transition cache fills and is passed), barometer, fixes 0.11 s late (replayed), one
     0.8 s late (dropped), a 4 s outage."""
     rng = np.random.default_rng(11)
-    pf = PositionFilter(PositionFilterConfig(), 9.81, max_rate_hz=MAX_RATE_HZ)
+    pf = PositionFilter(PositionFilterConfig(), max_rate_hz=MAX_RATE_HZ)
     pf.initialise(0.0, [10.0, -5.0, 20.0], [0.5, 0.0, -0.1])
     t, pending = 0.0, []
     xs, Ps, slots = [], [], []

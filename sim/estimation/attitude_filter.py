@@ -27,7 +27,8 @@ inclined field cannot tilt the estimate.
 One implementation. The per-sample steps (:func:`mahony_update`, :func:`tilt_add_imu`,
 :func:`tilt_add_fix`, :func:`tilt_rate`) are functions that numba compiles, over named
 records (:data:`MAHONY_DTYPE`, :data:`TILT_DTYPE` and the impulses' ring of
-:data:`IMPULSE_DTYPE`); the classes hold the records and call them, and the compiled
+:data:`IMPULSE_DTYPE`); the classes (:class:`MahonyFilter`, :class:`GpsTiltAiding`) hold
+the records and call them, and the compiled
 flight loop calls them from its own compiled code. The vector algebra is written out on
 floats (:mod:`core.rotations`: ``rotation_rows``, ``rotate``, ``rotate_back``, ``norm3``): no
 BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
@@ -44,15 +45,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import sim.estimation as estimation
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.estimation.position_filter import CAPACITY_MARGIN, BufferOverflowError
+from sim.estimation import CAPACITY_MARGIN, BufferOverflowError, RecordHolder, ring_append, ring_pop, ring_slot, vec3
 
-# The kernels compile in core.pymath and core.rotations: their disk cache depends on both.
-_kernel = njit_cached(pymath, rotations, error_model="numpy")
+# The kernels compile in core.pymath, core.rotations and the rings' functions
+# (sim/estimation/__init__.py): their disk cache depends on those.
+_kernel = njit_cached(pymath, rotations, estimation, error_model="numpy")
 
 
 @dataclass(frozen=True)
@@ -323,22 +326,16 @@ def tilt_add_imu(tilt, impulses, time_s, fx, fy, fz, dt_s):
         fx, fy, fz: the specific force in the estimated world frame, m/s^2.
         dt_s: the IMU period, s.
     """
-    cap = tilt.capacity
-    n = tilt.count
-    if n == cap:
+    slot = ring_append(tilt)
+    if slot < 0:
         raise BufferOverflowError("the tilt aiding's impulse buffer is full (max_rate_hz too low for the IMU rate)")
-    head = tilt.head
-    imp = impulses[(head + n) % cap]
+    imp = impulses[slot]
     imp.time_s = time_s
     dv = imp.dv_enu_m_s
     dv[0], dv[1], dv[2] = fx * dt_s, fy * dt_s, fz * dt_s
-    n += 1
     horizon = time_s - 2.0 * tilt.config.gps_tilt_window_s - tilt.config.gps_tilt_latency_s
-    while n > 0 and impulses[head].time_s < horizon:
-        head = (head + 1) % cap
-        n -= 1
-    tilt.head = head
-    tilt.count = n
+    while tilt.count > 0 and impulses[tilt.head].time_s < horizon:
+        ring_pop(tilt)
 
 
 @_kernel
@@ -372,10 +369,8 @@ def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
         return
     # S: the specific force integrated over (t0, time_s], in the order it was recorded.
     s0 = s1 = s2 = 0.0
-    cap = tilt.capacity
-    head = tilt.head
     for i in range(tilt.count):
-        imp = impulses[(head + i) % cap]
+        imp = impulses[ring_slot(tilt, i)]
         t = imp.time_s
         if t0 < t <= time_s + 1e-9:
             dv = imp.dv_enu_m_s
@@ -431,20 +426,18 @@ def tilt_rate(tilt, time_s):
 # -- the readable API --------------------------------------------------------------------
 
 
-def _vec3(v: ArrayLike) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=float)
-    return float(a[0]), float(a[1]), float(a[2])
-
-
-class MahonyFilter:
+class MahonyFilter(RecordHolder):
     """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains, in
-    :attr:`record` (1-element recarray of :data:`MAHONY_DTYPE`).
+    :attr:`record` (:data:`MAHONY_DTYPE`; its fields read as attributes: ``quat_wxyz``,
+    ``gyro_bias_rad_s``, ``last_accel_weight``).
 
     Args:
         config: gains.
         gravity_m_s2: magnitude of gravity, m/s^2.
         mag_ref_enu_tesla: the Earth's magnetic field at the site in ENU, T, (3,).
     """
+
+    dtype = MAHONY_DTYPE
 
     def __init__(
         self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike
@@ -453,9 +446,9 @@ class MahonyFilter:
         h = math.hypot(ref[0], ref[1])
         if h == 0.0:
             raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
+        super().__init__()
         self.config = config
-        self.record = np.zeros(1, MAHONY_DTYPE).view(np.recarray)
-        self._r = r = self.record[0]
+        r = self._r
         for name in MAHONY_CONFIG_DTYPE.names[:8]:  # the gains, named as in AttitudeFilterConfig
             setattr(r.config, name, getattr(config, name))
         r.config.gravity_m_s2 = float(gravity_m_s2)
@@ -463,48 +456,18 @@ class MahonyFilter:
         r.config.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
         r.quat_wxyz[0] = 1.0
 
-    def _adopt(self, record: np.recarray) -> None:
-        """Move the state into ``record`` (a view inside an estimator's record)."""
-        record[:] = self.record
-        self.record, self._r = record, record[0]
-
-    @property
-    def gravity_m_s2(self) -> float:
-        """Magnitude of gravity, m/s^2."""
-        return float(self._r.config.gravity_m_s2)
-
-    @property
-    def mag_ref_enu_tesla(self) -> NDArray:
-        """The Earth's magnetic field at the site in ENU, T, (3,)."""
-        return self._r.config.mag_ref_enu_tesla.copy()
-
-    @property
-    def quat_wxyz(self) -> NDArray:
-        """Attitude, world <- body, w x y z, (4,) (a copy)."""
-        return self._r.quat_wxyz.copy()
-
-    @property
-    def gyro_bias_rad_s(self) -> NDArray:
-        """Learnt gyro bias, rad/s, (3,) (a copy)."""
-        return self._r.gyro_bias_rad_s.copy()
-
-    @property
-    def last_accel_weight(self) -> float:
-        """The accelerometer's tilt weight at the last sample, in [0, 1]."""
-        return float(self._r.last_accel_weight)
-
     def initialise(self, quat_wxyz: ArrayLike, gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Set the attitude and the gyro bias (for instance after a stationary alignment)."""
         q = np.asarray(quat_wxyz, dtype=float)
-        mahony_initialise(self._r, q[0], q[1], q[2], q[3], *_vec3(gyro_bias_rad_s))
+        mahony_initialise(self._r, q[0], q[1], q[2], q[3], *vec3(gyro_bias_rad_s))
 
     def update(
         self,
-        gyro_body_rad_s: NDArray,
-        accel_body_m_s2: NDArray,
-        mag_body_tesla: NDArray | None,
+        gyro_body_rad_s: ArrayLike,
+        accel_body_m_s2: ArrayLike,
+        mag_body_tesla: ArrayLike | None,
         dt_s: float,
-        gps_tilt_rate_world_rad_s: NDArray | None = None,
+        gps_tilt_rate_world_rad_s: ArrayLike | None = None,
     ) -> NDArray:
         """Advance the attitude by one IMU sample (:func:`mahony_update`).
 
@@ -523,80 +486,54 @@ class MahonyFilter:
         """
         has_mag = mag_body_tesla is not None
         aided = gps_tilt_rate_world_rad_s is not None
-        mahony_update(self._r, *_vec3(gyro_body_rad_s), *_vec3(accel_body_m_s2), has_mag,
-                      *(_vec3(mag_body_tesla) if has_mag else (0.0, 0.0, 0.0)), aided,
-                      *(_vec3(gps_tilt_rate_world_rad_s) if aided else (0.0, 0.0, 0.0)), float(dt_s))
+        mahony_update(self._r, *vec3(gyro_body_rad_s), *vec3(accel_body_m_s2), has_mag,
+                      *(vec3(mag_body_tesla) if has_mag else (0.0, 0.0, 0.0)), aided,
+                      *(vec3(gps_tilt_rate_world_rad_s) if aided else (0.0, 0.0, 0.0)), float(dt_s))
         return self.quat_wxyz
 
 
-class GpsTiltAiding:
-    """Tilt error from GPS velocity: the integrated specific force against the velocity change.
+class GpsTiltAiding(RecordHolder):
+    """Tilt error from GPS velocity: the integrated specific force against the velocity
+    change over windows between fixes (:func:`tilt_add_fix`), corrected at a constant
+    rate over the next window (:func:`tilt_rate`).
 
-    Over each window ``(t_j, t_k]`` between two GPS fixes about ``gps_tilt_window_s``
-    apart, ``S = sum R_est f dt`` (the IMU's velocity change without gravity, in the
-    estimated world frame) must equal ``T = v_k - v_j - g_vec (t_k - t_j)``; the
-    rotation taking ``S`` to ``T``, horizontal part only, is the tilt error. It is
-    corrected at a constant rate over the next window. A window whose error is beyond
-    :attr:`MAX_ERROR_RAD` is rejected and its start kept: the next fix closes a longer
-    window that leaves the suspect velocity out.
-
-    Holds :attr:`record` (1-element recarray of :data:`TILT_DTYPE`) and :attr:`impulses`
-    (the ring of :data:`IMPULSE_DTYPE`).
+    Holds :attr:`record` (:data:`TILT_DTYPE`; its fields read as attributes:
+    ``last_error_world_rad``, ``window_start_s``, ``accepted``, ...) and :attr:`impulses`
+    (the ring of :data:`IMPULSE_DTYPE`, oldest at ``head``).
 
     Args:
         config: the attitude filter's configuration (window, gain, latency).
         gravity_m_s2: magnitude of gravity, m/s^2.
         max_rate_hz: the highest IMU rate, Hz (the physics rate; 500 Hz is the project's
-            default): sizes the impulses' ring, which raises :class:`BufferOverflowError`
-            rather than overflow.
+            default): sizes the impulses' ring, which raises
+            :class:`sim.estimation.BufferOverflowError` rather than overflow.
     """
 
+    dtype = TILT_DTYPE
     # Beyond this the window is not trusted (a GPS glitch, or a filter far off): 10 deg.
     MAX_ERROR_RAD = math.radians(10.0)
 
     def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
         if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
             raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
+        super().__init__()
         self.config = config
-        self.record = np.zeros(1, TILT_DTYPE).view(np.recarray)
-        self._r = r = self.record[0]
-        r.config.gps_tilt_gain = config.gps_tilt_gain
-        r.config.gps_tilt_window_s = config.gps_tilt_window_s
-        r.config.gps_tilt_latency_s = config.gps_tilt_latency_s
+        r = self._r
+        for name in TILT_CONFIG_DTYPE.names[:3]:  # named as in AttitudeFilterConfig
+            setattr(r.config, name, getattr(config, name))
         r.config.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
         r.config.sin_max_error = math.sin(self.MAX_ERROR_RAD)
         r.rate_until_s = -math.inf
         r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
         self.impulses = np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
 
-    def _adopt(self, record: np.recarray) -> None:
-        """Move the state into ``record`` (a view inside an estimator's record)."""
-        record[:] = self.record
-        self.record, self._r = record, record[0]
-
-    @property
-    def last_error_world_rad(self) -> NDArray:
-        """The last accepted window's tilt error, world axes, rad (sin of), (3,)."""
-        return self._r.last_error_world_rad.copy()
-
-    @property
-    def window_start_s(self) -> float | None:
-        """The open window's start (a fix's time of validity), s; None before any fix."""
-        return float(self._r.window_start_s) if self._r.has_window else None
-
-    @property
-    def impulse_times_s(self) -> NDArray:
-        """The times of the impulses held, oldest first, s."""
-        r = self._r
-        return self.impulses.time_s[(r.head + np.arange(r.count)) % r.capacity].copy()
-
-    def add_imu(self, time_s: float, specific_force_world_m_s2: NDArray, dt_s: float) -> None:
+    def add_imu(self, time_s: float, specific_force_world_m_s2: ArrayLike, dt_s: float) -> None:
         """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s)."""
-        tilt_add_imu(self._r, self.impulses, float(time_s), *_vec3(specific_force_world_m_s2), float(dt_s))
+        tilt_add_imu(self._r, self.impulses, float(time_s), *vec3(specific_force_world_m_s2), float(dt_s))
 
-    def add_fix(self, time_s: float, vel_enu_m_s: NDArray, now_s: float) -> None:
+    def add_fix(self, time_s: float, vel_enu_m_s: ArrayLike, now_s: float) -> None:
         """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at ``now_s``."""
-        tilt_add_fix(self._r, self.impulses, float(time_s), *_vec3(vel_enu_m_s), float(now_s))
+        tilt_add_fix(self._r, self.impulses, float(time_s), *vec3(vel_enu_m_s), float(now_s))
 
     def correction_rate_world_rad_s(self, time_s: float) -> NDArray | None:
         """The tilt correction rate to apply at ``time_s`` (world axes, rad/s), or None

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import controllers.cascade as cascade_module
+import sim.estimation as estimation
 import sim.estimation.attitude_filter as attitude_filter
 import sim.estimation.position_filter as position_filter
 from controllers.cascade import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL
@@ -54,10 +55,12 @@ from core import pymath, rotations
 from core.jit import njit_cached
 from core.rotations import cross3, rotate, rotation_rows
 from planner.geodesy import LocalENU
+from sim.estimation import RecordHolder
 from sim.estimation.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
-                                 mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
+                                            mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate,
+                                            triad_quat)
 from sim.estimation.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
-                                 kf_predict, kf_update_baro, kf_update_gps)
+                                            kf_predict, kf_update_baro, kf_update_gps)
 from sim.plant.sensors import SensorReadings
 from sim.plant.state import VehicleState
 
@@ -67,8 +70,8 @@ if TYPE_CHECKING:  # sim.plant.vehicle imports MuJoCo; the estimator itself must
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
 # estimate's layout (EST_*) is the controller's input, defined there.
-KERNEL_SOURCES = (attitude_filter, position_filter, pymath, rotations, cascade_module, sys.modules[__name__])
-_kernel = njit_cached(attitude_filter, position_filter, pymath, rotations, cascade_module, error_model="numpy")
+KERNEL_SOURCES = (estimation, attitude_filter, position_filter, pymath, rotations, cascade_module, sys.modules[__name__])
+_kernel = njit_cached(*KERNEL_SOURCES[:-1], error_model="numpy")
 
 
 @dataclass(frozen=True)
@@ -303,13 +306,14 @@ def state_of(est: NDArray) -> VehicleState:
 # -- the readable API --------------------------------------------------------------------
 
 
-class NavigationEstimator:
+class NavigationEstimator(RecordHolder):
     """Attitude (Mahony) and position/velocity (Kalman) estimation from IMU, magnetometer,
     barometer and GPS.
 
     Holds :attr:`kernel` (:class:`EstimatorState`), which the compiled flight loop steps
-    itself; :attr:`attitude`, :attr:`tilt_aiding` and :attr:`position` are views of the
-    filters inside it.
+    itself: its :attr:`record` (:data:`ESTIMATOR_DTYPE`; its fields read as attributes:
+    ``aligned``, ...) and the rings; :attr:`attitude`, :attr:`tilt_aiding` and
+    :attr:`position` are views of the filters inside it.
 
     Args:
         config: filter configuration.
@@ -321,8 +325,10 @@ class NavigationEstimator:
         max_rate_hz: the highest rate at which readings arrive, Hz (the physics rate: at
             most one IMU sample, one barometer sample and one fix per physics step;
             500 Hz is the project's default): sizes the filters' ring buffers, which
-            raise :class:`sim.estimation.position_filter.BufferOverflowError` rather than overflow.
+            raise :class:`sim.estimation.BufferOverflowError` rather than overflow.
     """
+
+    dtype = ESTIMATOR_DTYPE
 
     def __init__(
         self,
@@ -333,20 +339,19 @@ class NavigationEstimator:
         gps_antenna_body_m: ArrayLike = (0.0, 0.0, 0.0),
         max_rate_hz: float = 500.0,
     ) -> None:
+        super().__init__()
         self.config = config
         self.enu = enu
-        self.gravity_m_s2 = float(gravity_m_s2)
         self.attitude = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
         self.tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2, max_rate_hz)
-        self.position = PositionFilter(config.position, gravity_m_s2, max_rate_hz)
-        nav = np.zeros(1, ESTIMATOR_DTYPE).view(np.recarray)
+        self.position = PositionFilter(config.position, max_rate_hz)
+        nav, r = self.record, self._r
         self.attitude._adopt(nav.att)
         self.tilt_aiding._adopt(nav.tilt)
         self.position._adopt(nav.kf)
         self.kernel = EstimatorState(nav, self.position.history, self.tilt_aiding.impulses)
-        self._r = r = nav[0]
         r.lever_body_m[:] = np.asarray(gps_antenna_body_m, dtype=float)
-        r.g_vec_enu_m_s2[:] = 0.0, 0.0, -self.gravity_m_s2
+        r.g_vec_enu_m_s2[:] = 0.0, 0.0, -float(gravity_m_s2)
         r.align_time_s = config.align_time_s
         r.initial_pos_enu_m[:] = np.asarray(config.initial_pos_enu_m, dtype=float)
         r.align_t0_s = math.nan
@@ -371,20 +376,10 @@ class NavigationEstimator:
         )
 
     @property
-    def aligned(self) -> bool:
-        """Whether the stationary alignment is over and the estimate can be flown on."""
-        return bool(self._r.aligned)
-
-    @property
     def state(self) -> VehicleState:
         """The latest estimate (:func:`est_publish` of the state now)."""
         est_publish(self.kernel, self._est)
         return state_of(self._est)
-
-    @property
-    def gyro_bias_rad_s(self) -> NDArray:
-        """Current gyro bias estimate, rad/s, (3,)."""
-        return self._r.att.gyro_bias_rad_s.copy()
 
     def update(self, readings: SensorReadings) -> VehicleState:
         """Fuse one physics step's readings: the magnetometer (held for the attitude

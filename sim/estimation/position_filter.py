@@ -38,10 +38,10 @@ uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``):
 State. :data:`POSITION_FILTER_DTYPE` (constants in ``config``, then the state, the
 transition cache and the history ring's head and count) and the history itself, a ring
 of :data:`ENTRY_DTYPE` records sized at construction (:func:`history_capacity`): a ring
-that would overflow raises :class:`BufferOverflowError`, never drops silently. The ring
-is an array of its own, not a field of the record, so that the record's type (and the
-compiled code) does not depend on the rates and horizons. :class:`PositionFilter` holds
-both and calls the functions. Pure numpy and numba: no MuJoCo.
+that would overflow raises :class:`sim.estimation.BufferOverflowError`, never drops
+silently. The ring is an array of its own, not a field of the record, so that the
+record's type (and the compiled code) does not depend on the rates and horizons.
+:class:`PositionFilter` holds both and calls the functions. Pure numpy and numba: no MuJoCo.
 """
 
 from __future__ import annotations
@@ -50,9 +50,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+import sim.estimation as estimation
 from core.jit import njit_cached
+from sim.estimation import CAPACITY_MARGIN, BufferOverflowError, RecordHolder, ring_append, ring_pop, ring_slot, vec3
+
+# The kernels call the rings' functions: their disk cache depends on sim/estimation/__init__.py.
+_kernel = njit_cached(estimation, error_model="numpy")
 
 N_STATES = 8
 N_GPS = 6  # the GPS measures position and velocity: the first six states
@@ -71,12 +76,6 @@ UNCACHED = TRANSITION_CACHE_SIZE
 
 # History entries per physics step at most: a prediction, a barometer update, a fix.
 ENTRIES_PER_STEP = 3
-# Margin on the steps a horizon spans (clock rounding, uneven sensor periods).
-CAPACITY_MARGIN = 1.25
-
-
-class BufferOverflowError(RuntimeError):
-    """A filter's ring buffer is full (its ``max_rate_hz`` was too low for the sensor rates)."""
 
 
 @dataclass(frozen=True)
@@ -188,7 +187,7 @@ def history_capacity(history_s: float, max_rate_hz: float) -> int:
 # -- the steps ---------------------------------------------------------------------------
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def _transition(kf, dt):
     """Select the transition for ``dt`` (a ``dt`` other than the last one: the callers test
     ``dt != kf.last_dt_s`` first, the IMU period's shortcut) in ``kf.current``: found in
@@ -226,7 +225,7 @@ def _transition(kf, dt):
     kf.current = slot
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def _predict(kf, dt, ax, ay, az):
     """Propagate by ``dt`` (s) with the acceleration ``R f + g_vec`` (ENU, m/s^2).
 
@@ -276,7 +275,7 @@ def _predict(kf, dt, ax, ay, az):
             P[i, j] = P[j, i]
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def _fuse_scalar(kf, s, innovation):
     """One scalar measurement update in place, ``kf.ph`` holding ``c = P h`` for the
     measurement's row ``h`` and ``s`` the innovation variance ``h'P h + r``.
@@ -300,7 +299,7 @@ def _fuse_scalar(kf, s, innovation):
             P[a, b] = (P[a, b] - (K[a] * c[b] + K[b] * c[a])) + K[a] * K[b] * s
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def _fuse_baro(kf, alt_m):
     """Fuse ``z = p_up + b_baro`` (m): the row ``h = e_2 + e_7``."""
     c, P, x = kf.ph, kf.P, kf.x
@@ -309,7 +308,7 @@ def _fuse_baro(kf, alt_m):
     _fuse_scalar(kf, c[2] + c[7] + kf.config.baro_var_m2, alt_m - (x[2] + x[7]))
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def _fuse_gps(kf, z0, z1, z2, z3, z4, z5):
     """Fuse a fix ``z = [p, v]`` (ENU, m and m/s) component by component: the rows
     ``h = e_i``, i < 6 (``P e_i`` is the column i; ``e_i'P e_i + r`` its diagonal element
@@ -322,35 +321,41 @@ def _fuse_gps(kf, z0, z1, z2, z3, z4, z5):
         _fuse_scalar(kf, P[i, i] + var[i], z[i] - x[i])
 
 
-@njit_cached(error_model="numpy")
-def _record(kf, history, time_s, kind, p0, p1, p2, p3, p4, p5):
-    """Append an entry (``time_s``, ``kind``, payload ``p0..p5``, the posterior ``kf.x``,
-    ``kf.P``), then keep one entry at or before ``time_s - history_s`` as the rewind point."""
-    cap = kf.capacity
-    n = kf.count
-    if n == cap:
-        raise BufferOverflowError("the position filter's history is full (max_rate_hz too low for the sensor rates)")
-    head = kf.head
-    e = history[(head + n) % cap]
+@_kernel
+def _copy_posterior(src, dst):
+    """``dst.x, dst.P = src.x, src.P`` (the filter's record or a history entry, either way)."""
+    x, P, dx, dP = src.x, src.P, dst.x, dst.P
+    for a in range(N_STATES):
+        dx[a] = x[a]
+        for b in range(N_STATES):
+            dP[a, b] = P[a, b]
+
+
+@_kernel
+def _write(e, time_s, kind, p0, p1, p2, p3, p4, p5):
+    """A history entry's step: ``time_s``, ``kind``, payload ``p0..p5``."""
     e.time_s = time_s
     e.kind = kind
     pl = e.payload
     pl[0], pl[1], pl[2], pl[3], pl[4], pl[5] = p0, p1, p2, p3, p4, p5
-    x, P, ex, eP = kf.x, kf.P, e.x, e.P
-    for a in range(N_STATES):
-        ex[a] = x[a]
-        for b in range(N_STATES):
-            eP[a, b] = P[a, b]
-    n += 1
+
+
+@_kernel
+def _record(kf, history, time_s, kind, p0, p1, p2, p3, p4, p5):
+    """Append an entry (``time_s``, ``kind``, payload ``p0..p5``, the posterior ``kf.x``,
+    ``kf.P``), then keep one entry at or before ``time_s - history_s`` as the rewind point."""
+    slot = ring_append(kf)
+    if slot < 0:
+        raise BufferOverflowError("the position filter's history is full (max_rate_hz too low for the sensor rates)")
+    e = history[slot]
+    _write(e, time_s, kind, p0, p1, p2, p3, p4, p5)
+    _copy_posterior(kf, e)
     horizon = time_s - kf.config.history_s
-    drop = 0
-    while drop + 1 < n and history[(head + drop + 1) % cap].time_s <= horizon:
-        drop += 1
-    kf.head = (head + drop) % cap
-    kf.count = n - drop
+    while kf.count > 1 and history[ring_slot(kf, 1)].time_s <= horizon:
+        ring_pop(kf)
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
     """Start from a position (ENU, m) and velocity (m/s) with the configured initial
     uncertainty at ``time_s`` (s); the history restarts with this as its rewind point."""
@@ -366,7 +371,7 @@ def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
     _record(kf, history, time_s, KIND_INIT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def kf_predict(kf, history, time_s, ax, ay, az):
     """Propagate to ``time_s`` (s, at or after the filter's) with the rotated specific
     force plus gravity, ``R f + g_vec``: the measured acceleration in ENU, m/s^2."""
@@ -378,105 +383,88 @@ def kf_predict(kf, history, time_s, ax, ay, az):
     _record(kf, history, time_s, KIND_PREDICT, dt, ax, ay, az, 0.0, 0.0)
 
 
-@njit_cached(error_model="numpy")
+@_kernel
 def kf_update_baro(kf, history, time_s, alt_m):
     """Fuse a barometric altitude (m) taken at ``time_s`` (s, now)."""
     _fuse_baro(kf, alt_m)
     _record(kf, history, time_s, KIND_BARO, alt_m, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit_cached(error_model="numpy")
+@_kernel
+def _replay(kf, e):
+    """Redo a history entry's step (not its recording)."""
+    pl = e.payload
+    kind = e.kind
+    if kind == KIND_PREDICT:
+        _predict(kf, pl[0], pl[1], pl[2], pl[3])
+    elif kind == KIND_BARO:
+        _fuse_baro(kf, pl[0])
+    elif kind == KIND_GPS:
+        _fuse_gps(kf, pl[0], pl[1], pl[2], pl[3], pl[4], pl[5])
+    else:  # an "init" entry is only ever a rewind point
+        raise AssertionError("an 'init' history entry cannot be replayed")
+
+
+@_kernel
 def kf_update_gps(kf, history, time_s, z0, z1, z2, z3, z4, z5):
     """Fuse a GPS position (ENU, m) and velocity (m/s) of the body origin valid at
     ``time_s`` (s, maybe past): at its place in the history (rewind to the posterior
     before it, insert, replay the later entries); a fix older than the history is
     dropped and counted (``kf.dropped_fixes``)."""
-    cap = kf.capacity
-    head = kf.head
     n = kf.count
-    if n == 0 or time_s >= history[(head + n - 1) % cap].time_s:
+    i = n - 1  # the fix goes after the last entry at or before its time
+    while i >= 0 and history[ring_slot(kf, i)].time_s > time_s:
+        i -= 1
+    if i == n - 1:  # not delayed: fused now
         _fuse_gps(kf, z0, z1, z2, z3, z4, z5)
         _record(kf, history, time_s, KIND_GPS, z0, z1, z2, z3, z4, z5)
         return
-    i = n - 1
-    while i >= 0 and history[(head + i) % cap].time_s > time_s:
-        i -= 1
     if i < 0:
         kf.dropped_fixes += 1
         return
-    if n == cap:
+    if ring_append(kf) < 0:
         raise BufferOverflowError("the position filter's history is full (max_rate_hz too low for the sensor rates)")
-    # Rewind to the posterior at the fix's time, insert the fix, replay to now.
-    x, P = kf.x, kf.P
-    e = history[(head + i) % cap]
-    for a in range(N_STATES):
-        x[a] = e.x[a]
-        for b in range(N_STATES):
-            P[a, b] = e.P[a, b]
-    _fuse_gps(kf, z0, z1, z2, z3, z4, z5)
-    # Make room at i + 1: move the later entries one slot on (their posteriors are
-    # rewritten by the replay).
+    # Rewind to the posterior at the fix's time; make room at i + 1, the later entries
+    # one slot on (their posteriors are rewritten by the replay); insert the fix.
+    _copy_posterior(history[ring_slot(kf, i)], kf)
     for m in range(n - 1, i, -1):
-        src = history[(head + m) % cap]
-        dst = history[(head + m + 1) % cap]
-        dst.time_s = src.time_s
-        dst.kind = src.kind
-        for a in range(PAYLOAD_SIZE):
-            dst.payload[a] = src.payload[a]
-    e = history[(head + i + 1) % cap]
-    e.time_s = time_s
-    e.kind = KIND_GPS
-    pl = e.payload
-    pl[0], pl[1], pl[2], pl[3], pl[4], pl[5] = z0, z1, z2, z3, z4, z5
-    kf.count = n + 1
+        src = history[ring_slot(kf, m)]
+        pl = src.payload
+        _write(history[ring_slot(kf, m + 1)], src.time_s, src.kind, pl[0], pl[1], pl[2], pl[3], pl[4], pl[5])
+    _write(history[ring_slot(kf, i + 1)], time_s, KIND_GPS, z0, z1, z2, z3, z4, z5)
+    # Fuse it and replay the later entries, each with its new posterior.
     for m in range(i + 1, n + 1):
-        e = history[(head + m) % cap]
-        if m > i + 1:  # replay the later entries
-            pl = e.payload
-            kind = e.kind
-            if kind == KIND_PREDICT:
-                _predict(kf, pl[0], pl[1], pl[2], pl[3])
-            elif kind == KIND_BARO:
-                _fuse_baro(kf, pl[0])
-            elif kind == KIND_GPS:
-                _fuse_gps(kf, pl[0], pl[1], pl[2], pl[3], pl[4], pl[5])
-            else:  # an "init" entry is only ever a rewind point
-                raise AssertionError("an 'init' history entry cannot be replayed")
-        ex, eP = e.x, e.P
-        for a in range(N_STATES):
-            ex[a] = x[a]
-            for b in range(N_STATES):
-                eP[a, b] = P[a, b]
+        e = history[ring_slot(kf, m)]
+        _replay(kf, e)
+        _copy_posterior(kf, e)
     kf.replayed_fixes += 1
 
 
 # -- the readable API --------------------------------------------------------------------
 
 
-class PositionFilter:
+class PositionFilter(RecordHolder):
     """Kalman filter for position, velocity, vertical accelerometer bias and baro drift.
 
-    Holds :attr:`record` (1-element recarray of :data:`POSITION_FILTER_DTYPE`) and
-    :attr:`history` (the ring of :data:`ENTRY_DTYPE`), and steps them with the ``kf_*``
-    functions.
+    Holds :attr:`record` (:data:`POSITION_FILTER_DTYPE`; its fields read as attributes:
+    ``x``, ``P``, ``time_s``, ``dropped_fixes``, ...) and :attr:`history` (the ring of
+    :data:`ENTRY_DTYPE`), and steps them with the ``kf_*`` functions.
 
     Args:
         config: noise model.
-        gravity_m_s2: magnitude of gravity, m/s^2 (the caller adds ``g_vec`` to the
-            rotated specific force; kept for the interface).
         max_rate_hz: the highest rate of the filter's steps, Hz (the physics rate; 500 Hz
             is the project's default): sizes the history, which raises
-            :class:`BufferOverflowError` rather than overflow.
+            :class:`sim.estimation.BufferOverflowError` rather than overflow.
     """
 
-    def __init__(self, config: PositionFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
+    dtype = POSITION_FILTER_DTYPE
+
+    def __init__(self, config: PositionFilterConfig, max_rate_hz: float = 500.0) -> None:
         if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
             raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
+        super().__init__()
         c = self.config = config
-        self.gravity_m_s2 = float(gravity_m_s2)
-        self.record = np.zeros(1, POSITION_FILTER_DTYPE).view(np.recarray)
-        self._r = r = self.record[0]
-        p = r.config
+        r, p = self._r, self._r.config
         p.history_s = c.history_s
         p.accel_psd_m2_s3 = c.accel_psd_m2_s3
         p.accel_bias_var_rate = c.accel_bias_rw_m_s2_rts**2
@@ -492,88 +480,20 @@ class PositionFilter:
         r.capacity = history_capacity(c.history_s, max_rate_hz)
         self.history = np.zeros(r.capacity, ENTRY_DTYPE).view(np.recarray)
 
-    def _adopt(self, record: np.recarray) -> None:
-        """Move the state into ``record`` (a view inside an estimator's record)."""
-        record[:] = self.record
-        self.record, self._r = record, record[0]
-
-    # -- state -----------------------------------------------------------------------
-
     def initialise(self, time_s: float, pos_enu_m: ArrayLike, vel_enu_m_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
-        """Start from a position and velocity with the configured initial uncertainty."""
-        p = np.asarray(pos_enu_m, dtype=float)
-        v = np.asarray(vel_enu_m_s, dtype=float)
-        kf_initialise(self._r, self.history, float(time_s), p[0], p[1], p[2], v[0], v[1], v[2])
+        """Start from a position (ENU, m) and velocity (m/s) with the configured initial uncertainty."""
+        kf_initialise(self._r, self.history, float(time_s), *vec3(pos_enu_m), *vec3(vel_enu_m_s))
 
-    @property
-    def x(self) -> NDArray:
-        """The state ``[p_enu (3), v_enu (3), b_acc_up, b_baro]``, (8,) (a copy)."""
-        return self._r.x.copy()
-
-    @x.setter
-    def x(self, value: ArrayLike) -> None:
-        self._r.x[:] = value
-
-    @property
-    def P(self) -> NDArray:
-        """The state's covariance, (8, 8) (a copy)."""
-        return self._r.P.copy()
-
-    @P.setter
-    def P(self, value: ArrayLike) -> None:
-        self._r.P[:] = value
-
-    @property
-    def time_s(self) -> float:
-        """Time of the last prediction (or of the initialisation), s."""
-        return float(self._r.time_s)
-
-    @property
-    def dropped_fixes(self) -> int:
-        """GPS fixes older than the history, dropped."""
-        return int(self._r.dropped_fixes)
-
-    @property
-    def replayed_fixes(self) -> int:
-        """Delayed GPS fixes inserted into the history and replayed."""
-        return int(self._r.replayed_fixes)
-
-    @property
-    def pos_enu_m(self) -> NDArray:
-        """Estimated position, ENU, m, (3,)."""
-        return self._r.x[0:3].copy()
-
-    @property
-    def vel_enu_m_s(self) -> NDArray:
-        """Estimated velocity, ENU, m/s, (3,)."""
-        return self._r.x[3:6].copy()
-
-    @property
-    def pos_std_m(self) -> NDArray:
-        """1-sigma position uncertainty per ENU axis, m, (3,)."""
-        return np.sqrt(np.diag(self._r.P)[0:3])
-
-    # -- steps (recorded in the history) -------------------------------------------------
-
-    def predict(self, time_s: float, accel_world_m_s2: NDArray) -> None:
-        """Propagate to ``time_s`` with the rotated specific force plus gravity.
-
-        Args:
-            time_s: new time, s (at or after the filter's).
-            accel_world_m_s2: ``R f + g_vec``: the measured acceleration in ENU, m/s^2, (3,).
-        """
-        a = np.asarray(accel_world_m_s2, dtype=float)
-        kf_predict(self._r, self.history, float(time_s), a[0], a[1], a[2])
+    def predict(self, time_s: float, accel_world_m_s2: ArrayLike) -> None:
+        """Propagate to ``time_s`` (s, at or after the filter's) with ``R f + g_vec``, the
+        measured acceleration in ENU, m/s^2, (3,)."""
+        kf_predict(self._r, self.history, float(time_s), *vec3(accel_world_m_s2))
 
     def update_baro(self, time_s: float, alt_m: float) -> None:
-        """Fuse a barometric altitude (taken now)."""
+        """Fuse a barometric altitude (m, taken now)."""
         kf_update_baro(self._r, self.history, float(time_s), float(alt_m))
 
-    def update_gps(self, time_s: float, pos_enu_m: NDArray, vel_enu_m_s: NDArray) -> None:
-        """Fuse a GPS position and velocity of the body origin valid at ``time_s`` (maybe past).
-
-        Returns nothing; a fix older than the history is dropped (``dropped_fixes``).
-        """
-        p = np.asarray(pos_enu_m, dtype=float)
-        v = np.asarray(vel_enu_m_s, dtype=float)
-        kf_update_gps(self._r, self.history, float(time_s), p[0], p[1], p[2], v[0], v[1], v[2])
+    def update_gps(self, time_s: float, pos_enu_m: ArrayLike, vel_enu_m_s: ArrayLike) -> None:
+        """Fuse a GPS position (m) and velocity (m/s) of the body origin, ENU, valid at
+        ``time_s`` (maybe past); a fix older than the history is dropped (``dropped_fixes``)."""
+        kf_update_gps(self._r, self.history, float(time_s), *vec3(pos_enu_m), *vec3(vel_enu_m_s))
