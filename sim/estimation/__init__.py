@@ -5,12 +5,16 @@
 :mod:`sim.estimation.estimator` (the alignment, the published estimate).
 
 Here, what they share: :class:`RecordHolder`, the base of their classes, and the ring
-buffers of the filters' histories (:func:`ring_append`, :func:`ring_pop`,
-:func:`ring_slot`), with the error a full one raises.
+buffers of the filters' histories (:func:`ring_capacity`, :func:`ring_append`,
+:func:`ring_pop`, :func:`ring_slot`). A ring is an array of entries of its own, not a
+field of the filter's record, so that the record's type (and the compiled code) does not
+depend on the rates and horizons; it is sized at construction, and one that would
+overflow raises :class:`BufferOverflowError`, never drops silently.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -61,6 +65,13 @@ def vec3(v: ArrayLike) -> tuple[float, float, float]:
 
 # -- the rings: an array of entries, and in the filter's record its capacity, the slot of
 # the oldest entry (head) and the number of entries (count) ------------------------------
+
+
+def ring_capacity(horizon_s: float, max_rate_hz: float) -> int:
+    """The steps of at most ``max_rate_hz`` (Hz) that ``horizon_s`` (s) spans, with margin."""
+    if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
+        raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
+    return math.ceil(horizon_s * max_rate_hz * CAPACITY_MARGIN) + 2
 
 
 @njit_cached(error_model="numpy")

@@ -28,10 +28,9 @@ One implementation. The per-sample steps (:func:`mahony_update`, :func:`tilt_add
 :func:`tilt_add_fix`, :func:`tilt_rate`) are functions that numba compiles, over named
 records (:data:`MAHONY_DTYPE`, :data:`TILT_DTYPE` and the impulses' ring of
 :data:`IMPULSE_DTYPE`); the classes (:class:`MahonyFilter`, :class:`GpsTiltAiding`) hold
-the records and call them, and the compiled
-flight loop calls them from its own compiled code. The vector algebra is written out on
-floats (:mod:`core.rotations`: ``rotation_rows``, ``rotate``, ``rotate_back``, ``norm3``): no
-BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
+the records and call them, and the compiled flight loop calls them from its own compiled
+code. The vector algebra is written out on floats (:mod:`core.rotations`:
+``rotation_rows``, ``rotate``, ``rotate_back``, ``norm3``): no BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
 ``math.hypot`` (:func:`core.pymath.hypot2` is CPython's), so that the functions give the
 same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``). Divisions
 follow IEEE (``error_model="numpy"``). Pure numpy and numba: no MuJoCo.
@@ -51,7 +50,7 @@ from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.estimation import CAPACITY_MARGIN, BufferOverflowError, RecordHolder, ring_append, ring_pop, ring_slot, vec3
+from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
 
 # The kernels compile in core.pymath, core.rotations and the rings' functions
 # (sim/estimation/__init__.py): their disk cache depends on those.
@@ -101,28 +100,22 @@ class AttitudeFilterConfig:
     gyro_bias_limit_rad_s: float = math.radians(10.0)
 
     def __post_init__(self) -> None:
-        for name in (
-            "kp_accel_rad_s", "ki_accel_rad_s2", "kp_accel_aided_rad_s", "gps_tilt_gain",
-            "ki_gps_rad_s2", "kp_mag_rad_s", "ki_mag_rad_s2",
-        ):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"AttitudeFilterConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("accel_gate_g", "gyro_bias_limit_rad_s", "gps_tilt_window_s", "gps_tilt_latency_s"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"AttitudeFilterConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in self.__dataclass_fields__:
+            value, positive = getattr(self, name), name in _POSITIVE
+            if not (value > 0.0 if positive else value >= 0.0):
+                raise ValueError(f"AttitudeFilterConfig.{name} must be {'>' if positive else '>='} 0, got {value}")
 
+
+# AttitudeFilterConfig's fields that must be > 0 (the others: >= 0).
+_POSITIVE = ("accel_gate_g", "gyro_bias_limit_rad_s", "gps_tilt_window_s", "gps_tilt_latency_s")
+# Those the Mahony filter's record holds, and the tilt aiding's, under the same names.
+_MAHONY_GAINS = ("kp_accel_rad_s", "ki_accel_rad_s2", "kp_accel_aided_rad_s", "ki_gps_rad_s2", "kp_mag_rad_s",
+                 "ki_mag_rad_s2", "accel_gate_g", "gyro_bias_limit_rad_s")
+_TILT_GAINS = ("gps_tilt_gain", "gps_tilt_window_s", "gps_tilt_latency_s")
 
 # -- the records -------------------------------------------------------------------------
 
-MAHONY_CONFIG_DTYPE = np.dtype([
-    ("kp_accel_rad_s", "f8"),
-    ("ki_accel_rad_s2", "f8"),
-    ("kp_accel_aided_rad_s", "f8"),
-    ("ki_gps_rad_s2", "f8"),
-    ("kp_mag_rad_s", "f8"),
-    ("ki_mag_rad_s2", "f8"),
-    ("accel_gate_g", "f8"),
-    ("gyro_bias_limit_rad_s", "f8"),
+MAHONY_CONFIG_DTYPE = np.dtype([(name, "f8") for name in _MAHONY_GAINS] + [
     ("gravity_m_s2", "f8"),
     ("mag_ref_enu_tesla", "f8", (3,)),  # the Earth's field at the site, ENU, T
     ("mag_ref_h_enu", "f8", (2,)),  # its horizontal direction, east and north (unit)
@@ -138,10 +131,7 @@ MAHONY_DTYPE = np.dtype([
 # One IMU sample's specific-force impulse R_est f dt, ENU, m/s.
 IMPULSE_DTYPE = np.dtype([("time_s", "f8"), ("dv_enu_m_s", "f8", (3,))], align=True)
 
-TILT_CONFIG_DTYPE = np.dtype([
-    ("gps_tilt_gain", "f8"),
-    ("gps_tilt_window_s", "f8"),
-    ("gps_tilt_latency_s", "f8"),
+TILT_CONFIG_DTYPE = np.dtype([(name, "f8") for name in _TILT_GAINS] + [
     ("g_up_m_s2", "f8", (3,)),  # (0, 0, g)
     ("sin_max_error", "f8"),  # sin(GpsTiltAiding.MAX_ERROR_RAD)
 ], align=True)
@@ -166,7 +156,7 @@ TILT_DTYPE = np.dtype([
 def impulse_capacity(window_s: float, latency_s: float, max_rate_hz: float) -> int:
     """Impulses the tilt aiding can hold: ``2 window + latency`` (what
     :func:`tilt_add_imu` keeps) of IMU samples at most ``max_rate_hz``, with margin."""
-    return math.ceil((2.0 * window_s + latency_s) * max_rate_hz * CAPACITY_MARGIN) + 2
+    return ring_capacity(2.0 * window_s + latency_s, max_rate_hz)
 
 
 # -- the alignment's attitude (TRIAD) ---------------------------------------------------
@@ -439,9 +429,7 @@ class MahonyFilter(RecordHolder):
 
     dtype = MAHONY_DTYPE
 
-    def __init__(
-        self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike
-    ) -> None:
+    def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike) -> None:
         ref = np.asarray(mag_ref_enu_tesla, dtype=float)
         h = math.hypot(ref[0], ref[1])
         if h == 0.0:
@@ -449,7 +437,7 @@ class MahonyFilter(RecordHolder):
         super().__init__()
         self.config = config
         r = self._r
-        for name in MAHONY_CONFIG_DTYPE.names[:8]:  # the gains, named as in AttitudeFilterConfig
+        for name in _MAHONY_GAINS:
             setattr(r.config, name, getattr(config, name))
         r.config.gravity_m_s2 = float(gravity_m_s2)
         r.config.mag_ref_enu_tesla[:] = ref
@@ -457,9 +445,8 @@ class MahonyFilter(RecordHolder):
         r.quat_wxyz[0] = 1.0
 
     def initialise(self, quat_wxyz: ArrayLike, gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
-        """Set the attitude and the gyro bias (for instance after a stationary alignment)."""
-        q = np.asarray(quat_wxyz, dtype=float)
-        mahony_initialise(self._r, q[0], q[1], q[2], q[3], *vec3(gyro_bias_rad_s))
+        """Set the attitude (w x y z) and the gyro bias (rad/s), for instance after a stationary alignment."""
+        mahony_initialise(self._r, *np.asarray(quat_wxyz, dtype=float).tolist(), *vec3(gyro_bias_rad_s))
 
     def update(
         self,
@@ -469,21 +456,10 @@ class MahonyFilter(RecordHolder):
         dt_s: float,
         gps_tilt_rate_world_rad_s: ArrayLike | None = None,
     ) -> NDArray:
-        """Advance the attitude by one IMU sample (:func:`mahony_update`).
-
-        Args:
-            gyro_body_rad_s: measured angular rate, rad/s, (3,).
-            accel_body_m_s2: measured specific force, m/s^2, (3,).
-            mag_body_tesla: latest magnetometer sample, T, (3,), or None.
-            dt_s: time since the previous sample, s.
-            gps_tilt_rate_world_rad_s: the GPS tilt correction as a rate in world axes
-                (:meth:`GpsTiltAiding.correction_rate_world_rad_s`), rad/s, (3,); None
-                when GPS aiding is not running (the accelerometer gain is then the
-                unaided one).
-
-        Returns:
-            The new attitude, w x y z, (4,).
-        """
+        """Advance the attitude by one IMU sample (:func:`mahony_update`: the arguments' units
+        and frames) and return it, w x y z, (4,). No magnetometer sample: ``mag_body_tesla``
+        None; no GPS tilt aiding: ``gps_tilt_rate_world_rad_s`` None
+        (:meth:`GpsTiltAiding.correction_rate_world_rad_s` gives it)."""
         has_mag = mag_body_tesla is not None
         aided = gps_tilt_rate_world_rad_s is not None
         mahony_update(self._r, *vec3(gyro_body_rad_s), *vec3(accel_body_m_s2), has_mag,
@@ -514,12 +490,10 @@ class GpsTiltAiding(RecordHolder):
     MAX_ERROR_RAD = math.radians(10.0)
 
     def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
-        if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
-            raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
         super().__init__()
         self.config = config
         r = self._r
-        for name in TILT_CONFIG_DTYPE.names[:3]:  # named as in AttitudeFilterConfig
+        for name in _TILT_GAINS:
             setattr(r.config, name, getattr(config, name))
         r.config.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
         r.config.sin_max_error = math.sin(self.MAX_ERROR_RAD)

@@ -31,9 +31,9 @@ its own compiled code, from any instant (alignment included):
 They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
 float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
 
-:attr:`NavigationEstimator.state` is a :class:`sim.plant.state.VehicleState`, the type
-the controller consumes (flying on truth, the loop publishes the true state in the same
-layout instead).
+:meth:`NavigationEstimator.update` returns a :class:`sim.plant.state.VehicleState`, the
+type the controller consumes (flying on truth, the loop publishes the true state in the
+same layout instead).
 """
 
 from __future__ import annotations
@@ -70,8 +70,9 @@ if TYPE_CHECKING:  # sim.plant.vehicle imports MuJoCo; the estimator itself must
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
 # estimate's layout (EST_*) is the controller's input, defined there.
-KERNEL_SOURCES = (estimation, attitude_filter, position_filter, pymath, rotations, cascade_module, sys.modules[__name__])
-_kernel = njit_cached(*KERNEL_SOURCES[:-1], error_model="numpy")
+KERNEL_SOURCES = (estimation, attitude_filter, position_filter, pymath, rotations, cascade_module,
+                  sys.modules[__name__])
+_kernel = njit_cached(*KERNEL_SOURCES[:-1], error_model="numpy")  # (this file's own functions: always a source)
 
 
 @dataclass(frozen=True)
@@ -96,9 +97,7 @@ class EstimatorConfig:
         if not (math.isfinite(self.align_time_s) and self.align_time_s > 0.0):
             raise ValueError(f"EstimatorConfig.align_time_s must be > 0, got {self.align_time_s!r}")
         if len(self.initial_pos_enu_m) != 3:
-            raise ValueError(
-                f"EstimatorConfig.initial_pos_enu_m must have 3 values, got {self.initial_pos_enu_m!r}"
-            )
+            raise ValueError(f"EstimatorConfig.initial_pos_enu_m must have 3 values, got {self.initial_pos_enu_m!r}")
 
 
 ESTIMATOR_DTYPE = np.dtype([
@@ -132,8 +131,7 @@ ESTIMATOR_DTYPE = np.dtype([
 
 class EstimatorState(NamedTuple):
     """All constants and state of a navigation estimator: the one argument of the
-    ``est_*`` functions (the rings are arrays of their own, sized at construction, so
-    that the record's type does not depend on the rates and horizons)."""
+    ``est_*`` functions (the rings apart: sized at construction, see :mod:`sim.estimation`)."""
 
     nav: np.recarray  # 1 record of ESTIMATOR_DTYPE
     history: np.recarray  # the position filter's history ring (sim.estimation.position_filter.ENTRY_DTYPE)
@@ -155,36 +153,31 @@ def _lever(r):
 
 
 @_kernel
-def _align(r, history, time_s, wx, wy, wz, ax, ay, az):
+def _align(r, history, time_s, gyro, accel):
     """One IMU sample of the stationary alignment: the sums; the mean gyro as the bias
     and the body rate's estimate; once a field is held, the attitude by TRIAD of the
     summed specific force and field; after ``align_time_s`` the position filter started
     at the latest fix (body origin) with the barometer's height, and ``aligned`` set."""
     if math.isnan(r.align_t0_s):
         r.align_t0_s = time_s
-    g, a = r.align_gyro_sum, r.align_accel_sum
-    g[0] += wx
-    g[1] += wy
-    g[2] += wz
-    a[0] += ax
-    a[1] += ay
-    a[2] += az
+    g, a, mag, s = r.align_gyro_sum, r.align_accel_sum, r.mag_body_tesla, r.align_mag_sum
+    for i in range(3):
+        g[i] += gyro[i]
+        a[i] += accel[i]
+        if r.has_mag:
+            s[i] += mag[i]
     r.align_n += 1
     if r.has_mag:
-        m, s = r.mag_body_tesla, r.align_mag_sum
-        s[0] += m[0]
-        s[1] += m[1]
-        s[2] += m[2]
         r.align_mag_n += 1
     r.imu_time_s = time_s
     n = r.align_n
     bx, by, bz = g[0] / n, g[1] / n, g[2] / n
     om = r.omega_body_rad_s
-    om[0], om[1], om[2] = wx - bx, wy - by, wz - bz
+    om[0], om[1], om[2] = gyro[0] - bx, gyro[1] - by, gyro[2] - bz
     if r.align_mag_n == 0:
         return
-    m, ref = r.align_mag_sum, r.att.config.mag_ref_enu_tesla
-    qw, qx, qy, qz = triad_quat(a[0], a[1], a[2], m[0], m[1], m[2], ref[0], ref[1], ref[2])
+    ref = r.att.config.mag_ref_enu_tesla
+    qw, qx, qy, qz = triad_quat(a[0], a[1], a[2], s[0], s[1], s[2], ref[0], ref[1], ref[2])
     mahony_initialise(r.att, qw, qx, qy, qz, bx, by, bz)
     if time_s - r.align_t0_s + 1e-9 < r.align_time_s:
         return
@@ -223,11 +216,11 @@ def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
         accel_body_m_s2: measured specific force, m/s^2, (3,).
     """
     r = k.nav[0]
+    if not r.aligned:
+        _align(r, k.history, time_s, gyro_body_rad_s, accel_body_m_s2)
+        return
     wx, wy, wz = gyro_body_rad_s[0], gyro_body_rad_s[1], gyro_body_rad_s[2]
     ax, ay, az = accel_body_m_s2[0], accel_body_m_s2[1], accel_body_m_s2[2]
-    if not r.aligned:
-        _align(r, k.history, time_s, wx, wy, wz, ax, ay, az)
-        return
     dt = time_s - r.imu_time_s
     r.imu_time_s = time_s
     aided, rx, ry, rz = tilt_rate(r.tilt, time_s)
@@ -361,29 +354,17 @@ class NavigationEstimator(RecordHolder):
         self._in_b = np.zeros(3)
 
     @classmethod
-    def for_vehicle(
-        cls, params: VehicleParams, enu: LocalENU, config: EstimatorConfig | None = None
-    ) -> NavigationEstimator:
+    def for_vehicle(cls, params: VehicleParams, enu: LocalENU,
+                    config: EstimatorConfig | None = None) -> NavigationEstimator:
         """An estimator for a :class:`sim.plant.vehicle.VehicleParams` (gravity, field, antenna;
         its ring buffers sized for the physics rate)."""
-        return cls(
-            config if config is not None else EstimatorConfig(),
-            enu,
-            params.gravity_m_s2,
-            params.mag_field_enu_tesla,
-            params.gps_pos_body_m,
-            max_rate_hz=1.0 / params.timestep_s,
-        )
-
-    @property
-    def state(self) -> VehicleState:
-        """The latest estimate (:func:`est_publish` of the state now)."""
-        est_publish(self.kernel, self._est)
-        return state_of(self._est)
+        return cls(config if config is not None else EstimatorConfig(), enu, params.gravity_m_s2,
+                   params.mag_field_enu_tesla, params.gps_pos_body_m, max_rate_hz=1.0 / params.timestep_s)
 
     def update(self, readings: SensorReadings) -> VehicleState:
         """Fuse one physics step's readings: the magnetometer (held for the attitude
-        filter), then the IMU, the barometer and the GPS fix."""
+        filter), then the IMU, the barometer and the GPS fix; return the estimate now
+        (:func:`est_publish`)."""
         k, a, b = self.kernel, self._in_a, self._in_b
         if readings.mag is not None:
             a[:] = readings.mag.mag_body_tesla
@@ -400,4 +381,5 @@ class NavigationEstimator(RecordHolder):
             a[:] = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
             b[:] = fix.vel_enu_m_s
             est_gps(k, float(fix.time_s), a, b, float(readings.time_s))
-        return self.state
+        est_publish(k, self._est)
+        return state_of(self._est)

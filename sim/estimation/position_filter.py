@@ -22,25 +22,17 @@ Arithmetic. Every step is elementwise float64 arithmetic, without BLAS or LAPACK
 functions that numba compiles (``kf_*``) and that run unchanged, and to the same bits,
 uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``):
 
-* prediction ``P <- F P F' + Q``: ``F`` is the identity plus ``dt`` from velocity to
-  position, ``-dt^2/2`` and ``-dt`` from ``b_acc_up`` to the vertical position and
-  velocity, so ``F P`` is a few row updates (``row_i += f row_j``) and ``(F P) F'`` the
-  same on the columns; then ``+ Q``, and the upper triangle copied onto the lower one,
-  which keeps ``P`` exactly symmetric;
+* prediction ``P <- F P F' + Q``: ``F`` is sparse, so ``F P F'`` is a few row and column
+  updates (:func:`_predict`), and the upper triangle copied onto the lower one keeps
+  ``P`` exactly symmetric;
 * measurements (the GPS' six components, diagonal noise, and the barometer) are fused
-  sequentially, one scalar at a time, as PX4's EKF2 does: for a row ``h`` and noise
-  variance ``r``, ``c = P h``, ``s = h'c + r``, ``K = c / s``, ``x += K (z - h'x)`` and
-  the Joseph form ``(I - K h') P (I - K h')' + r K K'``, which for a scalar is
-  ``P - (K c' + c K') + s K K'`` (symmetric operand by operand). For a diagonal noise
-  covariance this equals the batch update exactly in exact arithmetic, and needs no
-  matrix inverse.
+  sequentially, one scalar at a time, as PX4's EKF2 does, in the Joseph form
+  (:func:`_fuse_scalar`). For a diagonal noise covariance this equals the batch update
+  exactly in exact arithmetic, and needs no matrix inverse.
 
 State. :data:`POSITION_FILTER_DTYPE` (constants in ``config``, then the state, the
-transition cache and the history ring's head and count) and the history itself, a ring
-of :data:`ENTRY_DTYPE` records sized at construction (:func:`history_capacity`): a ring
-that would overflow raises :class:`sim.estimation.BufferOverflowError`, never drops
-silently. The ring is an array of its own, not a field of the record, so that the
-record's type (and the compiled code) does not depend on the rates and horizons.
+transition cache and the history ring's head and count) and the history, a ring of
+:data:`ENTRY_DTYPE` (see :mod:`sim.estimation`) sized by :func:`history_capacity`.
 :class:`PositionFilter` holds both and calls the functions. Pure numpy and numba: no MuJoCo.
 """
 
@@ -54,7 +46,7 @@ from numpy.typing import ArrayLike
 
 import sim.estimation as estimation
 from core.jit import njit_cached
-from sim.estimation import CAPACITY_MARGIN, BufferOverflowError, RecordHolder, ring_append, ring_pop, ring_slot, vec3
+from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
 
 # The kernels call the rings' functions: their disk cache depends on sim/estimation/__init__.py.
 _kernel = njit_cached(estimation, error_model="numpy")
@@ -180,8 +172,7 @@ POSITION_FILTER_DTYPE = np.dtype([
 def history_capacity(history_s: float, max_rate_hz: float) -> int:
     """Entries the position filter's history can hold: the horizon's physics steps (with
     margin) times the entries per step, plus the rewind point and a delayed insertion."""
-    steps = math.ceil(history_s * max_rate_hz * CAPACITY_MARGIN) + 2
-    return ENTRIES_PER_STEP * steps + 2
+    return ENTRIES_PER_STEP * ring_capacity(history_s, max_rate_hz) + 2
 
 
 # -- the steps ---------------------------------------------------------------------------
@@ -211,9 +202,7 @@ def _transition(kf, dt):
     tr.vel_acc_s = -dt
     q = kf.config.accel_psd_m2_s3
     Q = tr.Q
-    for i in range(N_STATES):
-        for j in range(N_STATES):
-            Q[i, j] = 0.0
+    Q[:, :] = 0.0
     for i in range(3):
         Q[i, i] = q * dt ** 3.0 / 3.0  # dt**3: C pow, as CPython's float power
         Q[i, 3 + i] = Q[3 + i, i] = q * (dt * dt) / 2.0  # (numba makes dt**2 a product: the same)
@@ -258,7 +247,6 @@ def _predict(kf, dt, ax, ay, az):
             P[i, j] = P[i, j] + f_pv * P[3 + i, j]
     for j in range(N_STATES):
         P[2, j] = P[2, j] + f_pa * P[6, j]
-    for j in range(N_STATES):
         P[5, j] = P[5, j] + f_va * P[6, j]
     # (F P) F': the same on the columns.
     for i in range(N_STATES):
@@ -278,7 +266,8 @@ def _predict(kf, dt, ax, ay, az):
 @_kernel
 def _fuse_scalar(kf, s, innovation):
     """One scalar measurement update in place, ``kf.ph`` holding ``c = P h`` for the
-    measurement's row ``h`` and ``s`` the innovation variance ``h'P h + r``.
+    measurement's row ``h`` and ``s`` the innovation variance ``h'P h + r`` (``r``: the
+    noise variance).
 
     The gain ``K = c / s`` (into ``kf.gain``), ``x += K innovation``, and the Joseph form
     ``(I - K h') P (I - K h')' + r K K'``. With ``h'P = c'`` and ``h'c + r = s`` it expands
@@ -362,9 +351,8 @@ def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
     kf.time_s = time_s
     x, P = kf.x, kf.P
     x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7] = px, py, pz, vx, vy, vz, 0.0, 0.0
+    P[:, :] = 0.0
     for a in range(N_STATES):
-        for b in range(N_STATES):
-            P[a, b] = 0.0
         P[a, a] = kf.config.init_var[a]
     kf.head = 0
     kf.count = 0
@@ -460,8 +448,6 @@ class PositionFilter(RecordHolder):
     dtype = POSITION_FILTER_DTYPE
 
     def __init__(self, config: PositionFilterConfig, max_rate_hz: float = 500.0) -> None:
-        if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
-            raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
         super().__init__()
         c = self.config = config
         r, p = self._r, self._r.config
