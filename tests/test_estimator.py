@@ -14,6 +14,8 @@ import pytest
 from core.rotations import angle_between_rad, cross
 from planner.geodesy import LocalENU
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator
+from sim.estimation.position_filter import (PositionFilter, PositionFilterConfig, kf_initialise, kf_predict,
+                                            kf_update_baro, kf_update_gps)
 from sim.plant.sensors import SensorConfig, SensorSuite
 from sim.plant.vehicle import Vehicle
 
@@ -214,23 +216,43 @@ def test_position_drift_through_a_5_s_gps_outage_in_hover_is_within_the_bound():
     assert f.pos_std[i1 - 1, 0] > f.pos_std[i0, 0]  # it knows it is dead-reckoning
 
 
+def _tilt_aiding(config=None):
+    """A GPS tilt aiding (sim.estimation.attitude_filter) and functions that step it: a fix
+    (time of validity, velocity ENU, delivery time), a level and still IMU sample (R f dt
+    = g dt up) and the correction rate (None: not aided)."""
+    from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, tilt_add_fix, tilt_add_imu, tilt_rate
+
+    aiding = GpsTiltAiding(config or AttitudeFilterConfig(), 9.81)
+    r = aiding.record[0]
+
+    def fix(t, vel, now):
+        tilt_add_fix(r, aiding.impulses, t, *vel, now)
+
+    def still_imu(t, dt):
+        tilt_add_imu(r, aiding.impulses, t, 0.0, 0.0, 9.81, dt)
+
+    def rate(t):
+        aided, *w = tilt_rate(r, t)
+        return np.array(w) if aided else None
+
+    return aiding, fix, still_imu, rate
+
+
 def test_gps_tilt_aiding_skips_a_window_without_imu_samples() -> None:
     """Two fixes a window apart with no IMU impulse between them (S = 0): nothing to
     compare, so no correction, and no NaN (the rejection test lets none through)."""
-    from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
-
-    aiding = GpsTiltAiding(AttitudeFilterConfig(), 9.81)
-    aiding.add_fix(0.0, np.zeros(3), 0.11)
-    aiding.add_fix(1.0, np.array([0.5, 0.0, 0.0]), 1.11)
-    assert aiding.correction_rate_world_rad_s(1.2) is None
+    aiding, fix, still_imu, rate = _tilt_aiding()
+    fix(0.0, np.zeros(3), 0.11)
+    fix(1.0, np.array([0.5, 0.0, 0.0]), 1.11)
+    assert rate(1.2) is None
     assert np.all(np.isfinite(aiding.last_error_world_rad))
     # With the impulses of a level, still vehicle (R f dt = g dt up): a zero error.
-    aiding.add_fix(2.0, np.zeros(3), 2.11)  # a second empty window: it only moves the window start
+    fix(2.0, np.zeros(3), 2.11)  # a second empty window: it only moves the window start
     for k in range(1, 251):
-        aiding.add_imu(2.0 + k * 0.004, np.array([0.0, 0.0, 9.81]), 0.004)
-    aiding.add_fix(3.0, np.zeros(3), 3.11)
-    rate = aiding.correction_rate_world_rad_s(3.2)
-    assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
+        still_imu(2.0 + k * 0.004, 0.004)
+    fix(3.0, np.zeros(3), 3.11)
+    w = rate(3.2)
+    assert w is not None and np.allclose(w, 0.0, atol=1e-12)
 
 
 def test_a_glitched_fix_is_left_out_of_the_tilt_windows() -> None:
@@ -238,27 +260,25 @@ def test_a_glitched_fix_is_left_out_of_the_tilt_windows() -> None:
     keeps its start, so that the next fix closes a 1.2 s window from that start, which
     leaves the glitch out and is accepted with the true (zero) error. Starting the next
     window from the glitched velocity would have spoiled it too."""
-    from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding
-
     dt = 0.004  # 250 Hz
-    aiding = GpsTiltAiding(AttitudeFilterConfig(), 9.81)
+    aiding, fix, still_imu, rate = _tilt_aiding()
 
-    def hover_until(t0: float, t1: float) -> None:  # level and still: R f dt = g dt up
+    def hover_until(t0: float, t1: float) -> None:
         for k in range(1, int(round((t1 - t0) / dt)) + 1):
-            aiding.add_imu(t0 + k * dt, np.array([0.0, 0.0, 9.81]), dt)
+            still_imu(t0 + k * dt, dt)
 
-    aiding.add_fix(0.0, np.zeros(3), 0.11)
+    fix(0.0, np.zeros(3), 0.11)
     hover_until(0.0, 1.0)
-    aiding.add_fix(1.0, np.zeros(3), 1.11)  # accepted: zero error
+    fix(1.0, np.zeros(3), 1.11)  # accepted: zero error
     hover_until(1.0, 2.0)
-    aiding.add_fix(2.0, np.array([3.0, 0.0, 0.0]), 2.11)  # the glitch: rejected
-    assert aiding.window_start_s == 1.0
+    fix(2.0, np.array([3.0, 0.0, 0.0]), 2.11)  # the glitch: rejected
+    assert aiding.window_start_s == 1.0 and aiding.rejected == 1
     hover_until(2.0, 2.2)
-    aiding.add_fix(2.2, np.zeros(3), 2.31)  # the window (1.0, 2.2]: accepted
+    fix(2.2, np.zeros(3), 2.31)  # the window (1.0, 2.2]: accepted
     assert aiding.window_start_s == 2.2
     assert np.allclose(aiding.last_error_world_rad, 0.0, atol=1e-12)
-    rate = aiding.correction_rate_world_rad_s(2.4)
-    assert rate is not None and np.allclose(rate, 0.0, atol=1e-12)
+    w = rate(2.4)
+    assert w is not None and np.allclose(w, 0.0, atol=1e-12)
 
 
 def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
@@ -267,7 +287,6 @@ def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
     fixed 0.5 s, and such windows lost their oldest samples)."""
     from dataclasses import replace as dc_replace
 
-    from sim.estimation.attitude_filter import GpsTiltAiding
     from sim.flight import estimator_config
 
     late = SensorConfig()
@@ -275,11 +294,11 @@ def test_the_tilt_windows_keep_the_impulses_a_long_gps_latency_needs() -> None:
     cfg = estimator_config(late).attitude
     assert cfg.gps_tilt_latency_s >= 0.8
     assert estimator_config(SensorConfig()).attitude.gps_tilt_latency_s == 0.5  # the default receiver: as before
-    aiding = GpsTiltAiding(cfg, 9.81)
+    aiding, _, still_imu, _ = _tilt_aiding(cfg)
     dt = 0.004
     n = int(round((2.0 * cfg.gps_tilt_window_s + 0.8) / dt))
     for k in range(n + 1):
-        aiding.add_imu(k * dt, np.array([0.0, 0.0, 9.81]), dt)
+        still_imu(k * dt, dt)
     assert aiding.impulses.time_s[aiding.head] == 0.0  # the oldest, 2.8 s old, still there
 
 
@@ -317,9 +336,11 @@ class _BatchPositionFilter:
 
 
 def _position_filter():
-    from sim.estimation.position_filter import PositionFilter, PositionFilterConfig
-
-    return PositionFilter(PositionFilterConfig())
+    """A position filter (default noise model) started at the origin at t = 0, and its
+    record, which the ``kf_*`` functions step."""
+    pf = PositionFilter(PositionFilterConfig())
+    kf_initialise(pf.record[0], pf.history, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return pf, pf.record[0]
 
 
 def _gps_and_baro_models(pf):
@@ -348,8 +369,7 @@ def test_sequential_scalar_updates_equal_the_batch_update():
     """The GPS fix fused one component at a time (diagonal R) and the barometer's scalar
     update give the batch update's state and covariance, to 1e-12 relative, on random
     SPD covariances (in exact arithmetic they are equal)."""
-    pf = _position_filter()
-    pf.initialise(0.0, np.zeros(3))
+    pf, r = _position_filter()
     (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
     worst_x = worst_P = 0.0
     for seed in range(100):
@@ -358,10 +378,10 @@ def test_sequential_scalar_updates_equal_the_batch_update():
         x = 30.0 * rng.standard_normal(8)
         z = x[:6] + 3.0 * rng.standard_normal(6)
         # Fused now (at the filter's time): no replay.
-        for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: pf.update_gps(0.0, z[:3], z[3:])),
-                                    (z[2:3], H_baro, R_baro, lambda: pf.update_baro(0.0, float(z[2])))):
-            pf.initialise(0.0, np.zeros(3))
-            pf.record.x[0], pf.record.P[0] = x, P
+        for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: kf_update_gps(r, pf.history, 0.0, *z)),
+                                    (z[2:3], H_baro, R_baro, lambda: kf_update_baro(r, pf.history, 0.0, z[2]))):
+            kf_initialise(r, pf.history, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            r.x[:], r.P[:] = x, P
             fuse()
             x_b, P_b = _BatchPositionFilter.update(x, P, z_batch, H, R)
             worst_x = max(worst_x, np.max(np.abs(pf.x - x_b)) / np.max(np.abs(x_b)))
@@ -373,12 +393,12 @@ def test_sequential_scalar_updates_equal_the_batch_update():
 def test_structured_prediction_equals_the_matrix_product():
     """The prediction's covariance (row and column updates) is ``F P F' + Q`` to rounding,
     and exactly symmetric."""
-    pf = _position_filter()
+    pf, r = _position_filter()
     for seed, dt in enumerate((0.004, 0.002, 0.0037, 0.1)):
         P = _random_covariance(np.random.default_rng(seed))
-        pf.initialise(0.0, np.zeros(3))
-        pf.record.P[0] = P
-        pf.predict(dt, np.zeros(3))
+        kf_initialise(r, pf.history, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        r.P[:] = P
+        kf_predict(r, pf.history, dt, 0.0, 0.0, 0.0)
         got = pf.P
         want = _BatchPositionFilter.predict_covariance(P, dt, pf.config)
         np.testing.assert_array_equal(got, got.T)
@@ -393,13 +413,13 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
     textbook batch formulas (matrix products, linear solve) from the same prior to
     1e-12 relative, and replaying the late fixes ends on exactly the estimate of fusing
     them on time."""
-    pf = _position_filter()  # fixes delivered late, replayed
-    seq = _position_filter()  # the same fixes fused on time, checked step by step
+    pf, r = _position_filter()  # fixes delivered late, replayed
+    seq, rs = _position_filter()  # the same fixes fused on time, checked step by step
     (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
     rng = np.random.default_rng(3)
     home = np.array([10.0, -5.0, 20.0])
-    pf.initialise(0.0, home)
-    seq.initialise(0.0, home)
+    kf_initialise(r, pf.history, 0.0, *home, 0.0, 0.0, 0.0)
+    kf_initialise(rs, seq.history, 0.0, *home, 0.0, 0.0, 0.0)
     dt, latency = 0.004, 0.11
     pending = []
     min_eig = math.inf
@@ -413,33 +433,33 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
         a_world = np.array([0.3 * math.sin(0.2 * t), 0.2 * math.cos(0.3 * t), 0.1 * math.sin(t)])
         a_world += 0.05 * rng.standard_normal(3)
         P_prior = seq.P
-        pf.predict(t, a_world)
-        seq.predict(t, a_world)
+        kf_predict(r, pf.history, t, *a_world)
+        kf_predict(rs, seq.history, t, *a_world)
         # (The filter reuses the transition of the first 0.004 s period for the later
         # ones, which differ from it by rounding of n dt.)
         worst["predict"] = max(worst["predict"], rel(seq.P, _BatchPositionFilter.predict_covariance(P_prior, dt, seq.config)))
         xb, Pb = seq.x, seq.P
         if n % 5 == 0:
             alt = home[2] + 0.1 * rng.standard_normal()
-            pf.update_baro(t, alt)
-            seq.update_baro(t, alt)
+            kf_update_baro(r, pf.history, t, alt)
+            kf_update_baro(rs, seq.history, t, alt)
             xb, Pb = _BatchPositionFilter.update(xb, Pb, np.array([alt]), H_baro, R_baro)
         if n % 50 == 0 and not 60.0 <= t < 80.0:
             z = np.concatenate([home + 2.0 * rng.standard_normal(3), 0.05 * rng.standard_normal(3)])
             pending.append((t + latency, t, z))
-            seq.update_gps(t, z[:3], z[3:])
+            kf_update_gps(rs, seq.history, t, *z)
             xb, Pb = _BatchPositionFilter.update(xb, Pb, z, H_gps, R_gps)
         worst["x"] = max(worst["x"], rel(seq.x, xb))
         worst["P"] = max(worst["P"], rel(seq.P, Pb))
         while pending and pending[0][0] <= t + 1e-9:
             _, t_valid, z = pending.pop(0)
-            pf.update_gps(t_valid, z[:3], z[3:])
+            kf_update_gps(r, pf.history, t_valid, *z)
         if n % 100 == 0:
             for P in (pf.P, seq.P):
                 assert np.array_equal(P, P.T)
                 min_eig = min(min_eig, float(np.linalg.eigvalsh(P)[0]))
     for _, t_valid, z in pending:  # the last ones, still within the history
-        pf.update_gps(t_valid, z[:3], z[3:])
+        kf_update_gps(r, pf.history, t_valid, *z)
     assert min_eig > 0.0
     assert worst["predict"] <= 1e-14 and worst["x"] <= 1e-12 and worst["P"] <= 1e-12, worst
     assert pf.dropped_fixes == 0

@@ -1,8 +1,8 @@
 """The estimator's compiled functions against the same functions uncompiled, bit for bit.
 
 One implementation serves both worlds: sim/estimation/attitude_filter.py, sim/estimation/position_filter.py and
-sim/estimation/estimator.py are numba functions over named records, wrapped by the classes. Here each
-module's functions are driven through their classes on seeded inputs twice: compiled (in
+sim/estimation/estimator.py are numba functions over named records, held by the classes. Here each
+module's functions are driven on the records of its classes on seeded inputs twice: compiled (in
 this process) and uncompiled (``NUMBA_DISABLE_JIT=1``, in a subprocess that runs this file
 as a script); every output and the whole final state (records and ring buffers, byte for
 byte) must be equal.
@@ -37,12 +37,15 @@ from core.jit import njit_cached
 
 from core.rotations import cross, quat_from_rotvec, quat_multiply, quat_to_rotmat, rotate, rotation_rows
 from planner.geodesy import LocalENU
-from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity, triad_quat
+from sim.estimation.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity,
+                                            mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate,
+                                            triad_quat)
 from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
     est_publish
 from sim.flight import estimator_config
 from sim.estimation import BufferOverflowError
-from sim.estimation.position_filter import UNCACHED, PositionFilter, PositionFilterConfig, history_capacity
+from sim.estimation.position_filter import (UNCACHED, PositionFilter, PositionFilterConfig, history_capacity,
+                                            kf_initialise, kf_predict, kf_update_baro, kf_update_gps)
 from sim.plant.sensors import BaroSample, GpsFix, ImuSample, MagSample, SensorConfig, SensorReadings
 from sim.plant.vehicle import VehicleParams, load_model
 
@@ -132,7 +135,7 @@ def _bytes(*arrays):
     return np.concatenate([np.frombuffer(a.tobytes(), np.uint8) for a in arrays])
 
 
-# -- the drivers: each runs one module's functions through its classes ---------------------
+# -- the drivers: each runs one module's functions on its classes' records ----------------
 
 
 def _drive_position():
@@ -141,22 +144,24 @@ def _drive_position():
     0.8 s late (dropped), a 4 s outage."""
     rng = np.random.default_rng(11)
     pf = PositionFilter(PositionFilterConfig(), max_rate_hz=MAX_RATE_HZ)
-    pf.initialise(0.0, [10.0, -5.0, 20.0], [0.5, 0.0, -0.1])
+    r, history = pf.record[0], pf.history
+    kf_initialise(r, history, 0.0, 10.0, -5.0, 20.0, 0.5, 0.0, -0.1)
     t, pending = 0.0, []
     xs, Ps, slots = [], [], []
     for n in range(1, 6001):  # 24 s at 250 Hz
         t += 0.004 + (1e-6 * n if n <= 100 else 0.0)
-        pf.predict(t, np.array([0.3 * math.sin(0.2 * t), 0.2 * math.cos(0.3 * t), 0.1]) + 0.05 * rng.standard_normal(3))
-        slots.append(int(pf.record.current[0]))
+        a = np.array([0.3 * math.sin(0.2 * t), 0.2 * math.cos(0.3 * t), 0.1]) + 0.05 * rng.standard_normal(3)
+        kf_predict(r, history, t, *a)
+        slots.append(int(pf.current))
         if n % 5 == 0:
-            pf.update_baro(t, 20.0 + 0.1 * rng.standard_normal())
+            kf_update_baro(r, history, t, 20.0 + 0.1 * rng.standard_normal())
         if n % 50 == 0 and not 2000 <= n < 3000:
             z = np.concatenate([[10.0, -5.0, 20.0] + 2.0 * rng.standard_normal(3), 0.05 * rng.standard_normal(3)])
             pending.append((t + (0.8 if n == 4000 else 0.11), t, z))
             pending.sort(key=lambda p: p[0])
         while pending and pending[0][0] <= t + 1e-9:
             _, t_valid, z = pending.pop(0)
-            pf.update_gps(t_valid, z[:3], z[3:])
+            kf_update_gps(r, history, t_valid, *z)
         xs.append(pf.x)
         Ps.append(pf.P)
     return dict(x=np.array(xs), P=np.array(Ps), slots=np.array(slots), dropped=np.array(pf.dropped_fixes),
@@ -172,8 +177,9 @@ def _drive_attitude():
     cfg = AttitudeFilterConfig()
     ref = PARAMS.mag_field_enu_tesla
     att = MahonyFilter(cfg, 9.81, ref)
-    att.initialise(quat_from_rotvec([0.1, -0.2, 0.3]), [0.01, -0.01, 0.005])
+    mahony_initialise(att.record[0], *quat_from_rotvec([0.1, -0.2, 0.3]), 0.01, -0.01, 0.005)
     aid = GpsTiltAiding(cfg, 9.81, max_rate_hz=MAX_RATE_HZ)
+    ra, rt = att.record[0], aid.record[0]
     tilt = rotation_rows(*quat_from_rotvec([0.035, -0.02, 0.0]).tolist())
     t, dt, vel, vels = 0.0, 0.004, np.zeros(3), {}
     quats, biases, weights, rates = [], [], [], []
@@ -182,19 +188,20 @@ def _drive_attitude():
         gyro = 0.3 * rng.standard_normal(3)
         accel = np.array([0.0, 0.0, 9.81]) + 1.2 * rng.standard_normal(3)
         mag = quat_to_rotmat(att.quat_wxyz).T @ ref + 2e-7 * rng.standard_normal(3) if n % 5 == 0 else None
-        rate = aid.correction_rate_world_rad_s(t)
-        q = att.update(gyro, accel, mag, dt, rate)
+        aided, *rate = tilt_rate(rt, t)
+        mahony_update(ra, *gyro, *accel, mag is not None, *(np.zeros(3) if mag is None else mag), aided, *rate, dt)
+        q = att.quat_wxyz
         f_world = np.array(rotate(rotation_rows(*q.tolist()), *accel.tolist()))
-        aid.add_imu(t, f_world, dt)
+        tilt_add_imu(rt, aid.impulses, t, *f_world, dt)
         vel = vel + (np.array(rotate(tilt, *f_world.tolist())) - [0.0, 0.0, 9.81]) * dt
         vels[n] = vel
         if n % 50 == 0 and n > 25 and not 2500 <= n < 3500:  # valid 0.1 s ago, delivered now
             v = vels[n - 25] + 0.02 * rng.standard_normal(3) + ([3.0, 0.0, 0.0] if n == 1550 else 0.0)
-            aid.add_fix(t - 0.1, v, t)
+            tilt_add_fix(rt, aid.impulses, t - 0.1, *v, t)
         quats.append(q)
         biases.append(att.gyro_bias_rad_s)
         weights.append(att.last_accel_weight)
-        rates.append(np.full(3, np.nan) if rate is None else rate)
+        rates.append(np.array(rate) if aided else np.full(3, np.nan))
     triads = [triad_quat(*(9.81 * 250 * np.array([0.0, 0.0, 1.0]) + 50.0 * rng.standard_normal(3)),
                          *(250 * ref + 2e-6 * rng.standard_normal(3)), *ref) for _ in range(200)]
     return dict(quat=np.array(quats), bias=np.array(biases), weight=np.array(weights), rate=np.array(rates),
@@ -211,7 +218,7 @@ def _drive_estimator():
         published.append(np.concatenate([[s.time_s], s.pos_enu_m, s.vel_enu_m_s, s.quat_wxyz, s.omega_body_rad_s]))
         if r.imu is not None:
             weights.append(nav.attitude.last_accel_weight)
-            aided.append(nav.tilt_aiding.correction_rate_world_rad_s(r.imu.time_s) is not None)
+            aided.append(tilt_rate(nav.tilt_aiding.record[0], r.imu.time_s)[0])
             aligned.append(nav.aligned)
     k = nav.kernel
     tilt = k.nav.tilt[0]

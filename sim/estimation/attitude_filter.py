@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 import sim.estimation as estimation
 from core import pymath, rotations
@@ -50,7 +50,7 @@ from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
+from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot
 
 # The kernels compile in core.pymath, core.rotations and the rings' functions
 # (sim/estimation/__init__.py): their disk cache depends on those.
@@ -419,7 +419,8 @@ def tilt_rate(tilt, time_s):
 class MahonyFilter(RecordHolder):
     """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains, in
     :attr:`record` (:data:`MAHONY_DTYPE`; its fields read as attributes: ``quat_wxyz``,
-    ``gyro_bias_rad_s``, ``last_accel_weight``).
+    ``gyro_bias_rad_s``, ``last_accel_weight``), stepped by :func:`mahony_initialise` and
+    :func:`mahony_update` on ``record[0]``.
 
     Args:
         config: gains.
@@ -444,34 +445,12 @@ class MahonyFilter(RecordHolder):
         r.config.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
         r.quat_wxyz[0] = 1.0
 
-    def initialise(self, quat_wxyz: ArrayLike, gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
-        """Set the attitude (w x y z) and the gyro bias (rad/s), for instance after a stationary alignment."""
-        mahony_initialise(self._r, *np.asarray(quat_wxyz, dtype=float).tolist(), *vec3(gyro_bias_rad_s))
-
-    def update(
-        self,
-        gyro_body_rad_s: ArrayLike,
-        accel_body_m_s2: ArrayLike,
-        mag_body_tesla: ArrayLike | None,
-        dt_s: float,
-        gps_tilt_rate_world_rad_s: ArrayLike | None = None,
-    ) -> NDArray:
-        """Advance the attitude by one IMU sample (:func:`mahony_update`: the arguments' units
-        and frames) and return it, w x y z, (4,). No magnetometer sample: ``mag_body_tesla``
-        None; no GPS tilt aiding: ``gps_tilt_rate_world_rad_s`` None
-        (:meth:`GpsTiltAiding.correction_rate_world_rad_s` gives it)."""
-        has_mag = mag_body_tesla is not None
-        aided = gps_tilt_rate_world_rad_s is not None
-        mahony_update(self._r, *vec3(gyro_body_rad_s), *vec3(accel_body_m_s2), has_mag,
-                      *(vec3(mag_body_tesla) if has_mag else (0.0, 0.0, 0.0)), aided,
-                      *(vec3(gps_tilt_rate_world_rad_s) if aided else (0.0, 0.0, 0.0)), float(dt_s))
-        return self.quat_wxyz
-
 
 class GpsTiltAiding(RecordHolder):
-    """Tilt error from GPS velocity: the integrated specific force against the velocity
-    change over windows between fixes (:func:`tilt_add_fix`), corrected at a constant
-    rate over the next window (:func:`tilt_rate`).
+    """Tilt error from GPS velocity: the specific force integrated over windows between
+    fixes (:func:`tilt_add_imu`) against the velocity change (:func:`tilt_add_fix`),
+    corrected at a constant rate over the next window (:func:`tilt_rate`), each function
+    on ``record[0]`` and :attr:`impulses`.
 
     Holds :attr:`record` (:data:`TILT_DTYPE`; its fields read as attributes:
     ``last_error_world_rad``, ``window_start_s``, ``accepted``, ...) and :attr:`impulses`
@@ -500,17 +479,3 @@ class GpsTiltAiding(RecordHolder):
         r.rate_until_s = -math.inf
         r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
         self.impulses = np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
-
-    def add_imu(self, time_s: float, specific_force_world_m_s2: ArrayLike, dt_s: float) -> None:
-        """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s)."""
-        tilt_add_imu(self._r, self.impulses, float(time_s), *vec3(specific_force_world_m_s2), float(dt_s))
-
-    def add_fix(self, time_s: float, vel_enu_m_s: ArrayLike, now_s: float) -> None:
-        """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at ``now_s``."""
-        tilt_add_fix(self._r, self.impulses, float(time_s), *vec3(vel_enu_m_s), float(now_s))
-
-    def correction_rate_world_rad_s(self, time_s: float) -> NDArray | None:
-        """The tilt correction rate to apply at ``time_s`` (world axes, rad/s), or None
-        when no recent window exists (no GPS: the filter runs unaided)."""
-        aided, rx, ry, rz = tilt_rate(self._r, float(time_s))
-        return np.array([rx, ry, rz]) if aided else None
