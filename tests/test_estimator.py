@@ -109,7 +109,7 @@ def _fly(duration_s, reference, *, sensors=None, landed=False, seed=SEED):
                     e.pos_enu_m - truth.pos_enu_m,
                     angle_between_rad(e.quat_wxyz, truth.quat_wxyz),
                     float(np.linalg.norm(truth.vel_enu_m_s)),
-                    np.sqrt(np.diag(est.position.P)[:3]),
+                    np.sqrt(np.diag(est.kf.P)[:3]),
                 )
             )
     return _Flight(

@@ -217,14 +217,14 @@ def _drive_estimator():
         s = nav.update(r)
         published.append(np.concatenate([[s.time_s], s.pos_enu_m, s.vel_enu_m_s, s.quat_wxyz, s.omega_body_rad_s]))
         if r.imu is not None:
-            weights.append(nav.attitude.last_accel_weight)
-            aided.append(tilt_rate(nav.tilt_aiding.record[0], r.imu.time_s)[0])
+            weights.append(nav.att.last_accel_weight)
+            aided.append(tilt_rate(nav.record.tilt[0], r.imu.time_s)[0])
             aligned.append(nav.aligned)
     k = nav.kernel
     tilt = k.nav.tilt[0]
     return dict(published=np.array(published), weight=np.array(weights), aided=np.array(aided),
-                aligned=np.array(aligned), dropped=np.array(nav.position.dropped_fixes),
-                replayed=np.array(nav.position.replayed_fixes), accepted=np.array(tilt.accepted),
+                aligned=np.array(aligned), dropped=np.array(nav.kf.dropped_fixes),
+                replayed=np.array(nav.kf.replayed_fixes), accepted=np.array(tilt.accepted),
                 rejected=np.array(tilt.rejected), state=_bytes(k.nav, k.history, k.impulses))
 
 

@@ -44,11 +44,6 @@ class RecordHolder:
         self.record = np.zeros(1, self.dtype).view(np.recarray)
         self._r = self.record[0]
 
-    def _adopt(self, record: np.recarray) -> None:
-        """Move the state into ``record`` (a view inside an estimator's record)."""
-        record[:] = self.record
-        self.record, self._r = record, record[0]
-
     def __getattr__(self, name: str) -> Any:
         if name in type(self).dtype.names:
             value = self._r[name]

@@ -304,9 +304,8 @@ class NavigationEstimator(RecordHolder):
     barometer and GPS.
 
     Holds :attr:`kernel` (:class:`EstimatorState`), which the compiled flight loop steps
-    itself: its :attr:`record` (:data:`ESTIMATOR_DTYPE`; its fields read as attributes:
-    ``aligned``, ...) and the rings; :attr:`attitude`, :attr:`tilt_aiding` and
-    :attr:`position` are views of the filters inside it.
+    itself: its :attr:`record` (:data:`ESTIMATOR_DTYPE`, the filters' records in it; its
+    fields read as attributes: ``aligned``, ``att``, ``kf``, ...) and the rings.
 
     Args:
         config: filter configuration.
@@ -323,26 +322,19 @@ class NavigationEstimator(RecordHolder):
 
     dtype = ESTIMATOR_DTYPE
 
-    def __init__(
-        self,
-        config: EstimatorConfig,
-        enu: LocalENU,
-        gravity_m_s2: float,
-        mag_ref_enu_tesla: ArrayLike,
-        gps_antenna_body_m: ArrayLike = (0.0, 0.0, 0.0),
-        max_rate_hz: float = 500.0,
-    ) -> None:
+    def __init__(self, config: EstimatorConfig, enu: LocalENU, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike,
+                 gps_antenna_body_m: ArrayLike = (0.0, 0.0, 0.0), max_rate_hz: float = 500.0) -> None:
         super().__init__()
         self.config = config
         self.enu = enu
-        self.attitude = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
-        self.tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2, max_rate_hz)
-        self.position = PositionFilter(config.position, max_rate_hz)
         nav, r = self.record, self._r
-        self.attitude._adopt(nav.att)
-        self.tilt_aiding._adopt(nav.tilt)
-        self.position._adopt(nav.kf)
-        self.kernel = EstimatorState(nav, self.position.history, self.tilt_aiding.impulses)
+        # The filters' records, built by their classes, copied into this one; their rings kept.
+        nav.att[:] = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla).record
+        tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2, max_rate_hz)
+        nav.tilt[:] = tilt_aiding.record
+        position = PositionFilter(config.position, max_rate_hz)
+        nav.kf[:] = position.record
+        self.kernel = EstimatorState(nav, position.history, tilt_aiding.impulses)
         r.lever_body_m[:] = np.asarray(gps_antenna_body_m, dtype=float)
         r.g_vec_enu_m_s2[:] = 0.0, 0.0, -float(gravity_m_s2)
         r.align_time_s = config.align_time_s
