@@ -13,6 +13,7 @@ import pytest
 
 from core.rotations import angle_between_rad, cross
 from planner.geodesy import LocalENU
+from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, tilt_add_fix, tilt_add_imu, tilt_rate
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator
 from sim.estimation.position_filter import (PositionFilter, PositionFilterConfig, kf_initialise, kf_predict,
                                             kf_update_baro, kf_update_gps)
@@ -220,8 +221,6 @@ def _tilt_aiding(config=None):
     """A GPS tilt aiding (sim.estimation.attitude_filter) and functions that step it: a fix
     (time of validity, velocity ENU, delivery time), a level and still IMU sample (R f dt
     = g dt up) and the correction rate (None: not aided)."""
-    from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, tilt_add_fix, tilt_add_imu, tilt_rate
-
     aiding = GpsTiltAiding(config or AttitudeFilterConfig(), 9.81)
     r = aiding.record[0]
 

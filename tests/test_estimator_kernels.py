@@ -37,15 +37,14 @@ from core.jit import njit_cached
 
 from core.rotations import cross, quat_from_rotvec, quat_multiply, quat_to_rotmat, rotate, rotation_rows
 from planner.geodesy import LocalENU
-from sim.estimation.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, impulse_capacity,
-                                            mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate,
-                                            triad_quat)
+from sim.estimation.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, mahony_initialise,
+                                            mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
 from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
     est_publish
 from sim.flight import estimator_config
 from sim.estimation import BufferOverflowError
-from sim.estimation.position_filter import (UNCACHED, PositionFilter, PositionFilterConfig, history_capacity,
-                                            kf_initialise, kf_predict, kf_update_baro, kf_update_gps)
+from sim.estimation.position_filter import (UNCACHED, PositionFilter, PositionFilterConfig, kf_initialise, kf_predict,
+                                            kf_update_baro, kf_update_gps)
 from sim.plant.sensors import BaroSample, GpsFix, ImuSample, MagSample, SensorConfig, SensorReadings
 from sim.plant.vehicle import VehicleParams, load_model
 
@@ -319,10 +318,12 @@ def test_est_functions_called_from_compiled_code_agree_with_the_class():
 
 
 def test_capacities_cover_the_horizons_at_the_physics_rate():
+    """At 500 Hz: the history holds 3 entries (prediction, barometer, fix) per step of its
+    0.5 s, the rewind point and an insertion; the impulses, one per step of 2 windows of
+    1 s and the 0.5 s latency."""
     cfg = estimator_config(SensorConfig())
-    assert history_capacity(cfg.position.history_s, 500.0) >= 3 * 0.5 * 500 + 2
-    assert impulse_capacity(cfg.attitude.gps_tilt_window_s, cfg.attitude.gps_tilt_latency_s, 500.0) >= \
-        (2 * 1.0 + 0.5) * 500
+    assert PositionFilter(cfg.position, 500.0).capacity >= 3 * 0.5 * 500 + 2
+    assert GpsTiltAiding(cfg.attitude, 9.81, 500.0).capacity >= (2 * 1.0 + 0.5) * 500
 
 
 @pytest.mark.parametrize("max_rate_hz, buffer", [(20.0, "history"), (100.0, "impulse")])

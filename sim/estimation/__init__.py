@@ -34,7 +34,7 @@ class RecordHolder:
     the class's ``dtype`` (``_r``: its element, which the compiled functions take).
 
     Each field of the record reads as an attribute of the same name: arrays and nested
-    records as copies, scalars as Python numbers. The record is the state: only the
+    records as copies, scalars as Python numbers: the record is the state, and the
     compiled functions write it.
     """
 

@@ -27,13 +27,14 @@ inclined field cannot tilt the estimate.
 One implementation. The per-sample steps (:func:`mahony_update`, :func:`tilt_add_imu`,
 :func:`tilt_add_fix`, :func:`tilt_rate`) are functions that numba compiles, over named
 records (:data:`MAHONY_DTYPE`, :data:`TILT_DTYPE` and the impulses' ring of
-:data:`IMPULSE_DTYPE`); the classes (:class:`MahonyFilter`, :class:`GpsTiltAiding`) hold
-the records and call them, and the compiled flight loop calls them from its own compiled
-code. The vector algebra is written out on floats (:mod:`core.rotations`:
-``rotation_rows``, ``rotate``, ``rotate_back``, ``norm3``): no BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
-``math.hypot`` (:func:`core.pymath.hypot2` is CPython's), so that the functions give the
-same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``). Divisions
-follow IEEE (``error_model="numpy"``). Pure numpy and numba: no MuJoCo.
+:data:`IMPULSE_DTYPE`), which the classes (:class:`MahonyFilter`, :class:`GpsTiltAiding`)
+build; the estimator calls them, in Python or from the compiled flight loop. The vector
+algebra is written out on floats (:mod:`core.rotations`: ``rotation_rows``, ``rotate``,
+``rotate_back``, ``norm3``): no BLAS call, whose summation order and fused multiply-adds
+are the library's choice, and no ``math.hypot`` (:func:`core.pymath.hypot2` is CPython's),
+so that the functions give the same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1``
+or ``.py_func``). Divisions follow IEEE (``error_model="numpy"``). Pure numpy and numba:
+no MuJoCo.
 """
 
 from __future__ import annotations
@@ -151,12 +152,6 @@ TILT_DTYPE = np.dtype([
     ("head", "i8"),
     ("count", "i8"),
 ], align=True)
-
-
-def impulse_capacity(window_s: float, latency_s: float, max_rate_hz: float) -> int:
-    """Impulses the tilt aiding can hold: ``2 window + latency`` (what
-    :func:`tilt_add_imu` keeps) of IMU samples at most ``max_rate_hz``, with margin."""
-    return ring_capacity(2.0 * window_s + latency_s, max_rate_hz)
 
 
 # -- the alignment's attitude (TRIAD) ---------------------------------------------------
@@ -389,11 +384,8 @@ def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
     e = tilt.last_error_world_rad
     e[0], e[1], e[2] = a0, a1, 0.0
     # Spread over the window's own length (the fixes' times apart).
-    gain = c.gps_tilt_gain
-    r = tilt.rate_world_rad_s
-    r[0] = gain * a0 / dtw
-    r[1] = gain * a1 / dtw
-    r[2] = gain * 0.0 / dtw
+    gain, r = c.gps_tilt_gain, tilt.rate_world_rad_s
+    r[0], r[1], r[2] = gain * a0 / dtw, gain * a1 / dtw, gain * 0.0 / dtw
     tilt.rate_until_s = now_s + dtw
     tilt.accepted += 1
 
@@ -436,7 +428,6 @@ class MahonyFilter(RecordHolder):
         if h == 0.0:
             raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
         super().__init__()
-        self.config = config
         r = self._r
         for name in _MAHONY_GAINS:
             setattr(r.config, name, getattr(config, name))
@@ -449,12 +440,10 @@ class MahonyFilter(RecordHolder):
 class GpsTiltAiding(RecordHolder):
     """Tilt error from GPS velocity: the specific force integrated over windows between
     fixes (:func:`tilt_add_imu`) against the velocity change (:func:`tilt_add_fix`),
-    corrected at a constant rate over the next window (:func:`tilt_rate`), each function
-    on ``record[0]`` and :attr:`impulses`.
-
-    Holds :attr:`record` (:data:`TILT_DTYPE`; its fields read as attributes:
-    ``last_error_world_rad``, ``window_start_s``, ``accepted``, ...) and :attr:`impulses`
-    (the ring of :data:`IMPULSE_DTYPE`, oldest at ``head``).
+    corrected at a constant rate over the next window (:func:`tilt_rate`), on
+    :attr:`record` (:data:`TILT_DTYPE`; its fields read as attributes:
+    ``last_error_world_rad``, ``window_start_s``, ...) and :attr:`impulses` (the ring of
+    :data:`IMPULSE_DTYPE`, oldest at ``head``).
 
     Args:
         config: the attitude filter's configuration (window, gain, latency).
@@ -470,12 +459,12 @@ class GpsTiltAiding(RecordHolder):
 
     def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
         super().__init__()
-        self.config = config
         r = self._r
         for name in _TILT_GAINS:
             setattr(r.config, name, getattr(config, name))
         r.config.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
         r.config.sin_max_error = math.sin(self.MAX_ERROR_RAD)
         r.rate_until_s = -math.inf
-        r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
+        # The IMU samples of two windows and the latency, what tilt_add_imu keeps.
+        r.capacity = ring_capacity(2.0 * config.gps_tilt_window_s + config.gps_tilt_latency_s, max_rate_hz)
         self.impulses = np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)

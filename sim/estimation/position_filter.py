@@ -32,8 +32,8 @@ uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``):
 
 State. :data:`POSITION_FILTER_DTYPE` (constants in ``config``, then the state, the
 transition cache and the history ring's head and count) and the history, a ring of
-:data:`ENTRY_DTYPE` (see :mod:`sim.estimation`) sized by :func:`history_capacity`.
-:class:`PositionFilter` holds both and calls the functions. Pure numpy and numba: no MuJoCo.
+:data:`ENTRY_DTYPE` (see :mod:`sim.estimation`) sized at construction.
+:class:`PositionFilter` builds both. Pure numpy and numba: no MuJoCo.
 """
 
 from __future__ import annotations
@@ -166,12 +166,6 @@ POSITION_FILTER_DTYPE = np.dtype([
     ("ph", "f8", (N_STATES,)),
     ("gain", "f8", (N_STATES,)),
 ], align=True)
-
-
-def history_capacity(history_s: float, max_rate_hz: float) -> int:
-    """Entries the position filter's history can hold: the horizon's physics steps (with
-    margin) times the entries per step, plus the rewind point and a delayed insertion."""
-    return ENTRIES_PER_STEP * ring_capacity(history_s, max_rate_hz) + 2
 
 
 # -- the steps ---------------------------------------------------------------------------
@@ -463,5 +457,6 @@ class PositionFilter(RecordHolder):
         r.P[:] = np.eye(N_STATES)
         r.current = -1
         r.last_dt_s = math.nan
-        r.capacity = history_capacity(c.history_s, max_rate_hz)
+        # The horizon's physics steps times the entries per step, the rewind point and a delayed insertion.
+        r.capacity = ENTRIES_PER_STEP * ring_capacity(c.history_s, max_rate_hz) + 2
         self.history = np.zeros(r.capacity, ENTRY_DTYPE).view(np.recarray)
