@@ -27,13 +27,14 @@ inclined field cannot tilt the estimate.
 One implementation. The per-sample steps (:func:`mahony_update`, :func:`tilt_add_imu`,
 :func:`tilt_add_fix`, :func:`tilt_rate`) are functions that numba compiles, over named
 records (:data:`MAHONY_DTYPE`, :data:`TILT_DTYPE` and the impulses' ring of
-:data:`IMPULSE_DTYPE`); the classes hold the records and call them, and the compiled
-flight loop calls them from its own compiled code. The vector algebra is written out on
-floats (:mod:`core.rotations`: ``rotation_rows``, ``rotate``, ``rotate_back``, ``norm3``): no
-BLAS call, whose summation order and fused multiply-adds are the library's choice, and no
-``math.hypot`` (:func:`core.pymath.hypot2` is CPython's), so that the functions give the
-same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1`` or ``.py_func``). Divisions
-follow IEEE (``error_model="numpy"``). Pure numpy and numba: no MuJoCo.
+:data:`IMPULSE_DTYPE`), which the classes (:class:`MahonyFilter`, :class:`GpsTiltAiding`)
+build; the estimator calls them, in Python or from the compiled flight loop. The vector
+algebra is written out on floats (:mod:`core.rotations`: ``rotation_rows``, ``rotate``,
+``rotate_back``, ``norm3``): no BLAS call, whose summation order and fused multiply-adds
+are the library's choice, and no ``math.hypot`` (:func:`core.pymath.hypot2` is CPython's),
+so that the functions give the same bits compiled and uncompiled (``NUMBA_DISABLE_JIT=1``
+or ``.py_func``). Divisions follow IEEE (``error_model="numpy"``). Pure numpy and numba:
+no MuJoCo.
 """
 
 from __future__ import annotations
@@ -42,17 +43,19 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+import sim.estimation as estimation
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.estimation.position_filter import CAPACITY_MARGIN, BufferOverflowError
+from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot
 
-# The kernels compile in core.pymath and core.rotations: their disk cache depends on both.
-_kernel = njit_cached(pymath, rotations, error_model="numpy")
+# The kernels compile in core.pymath, core.rotations and the rings' functions
+# (sim/estimation/__init__.py): their disk cache depends on those.
+_kernel = njit_cached(pymath, rotations, estimation, error_model="numpy")
 
 
 @dataclass(frozen=True)
@@ -98,28 +101,22 @@ class AttitudeFilterConfig:
     gyro_bias_limit_rad_s: float = math.radians(10.0)
 
     def __post_init__(self) -> None:
-        for name in (
-            "kp_accel_rad_s", "ki_accel_rad_s2", "kp_accel_aided_rad_s", "gps_tilt_gain",
-            "ki_gps_rad_s2", "kp_mag_rad_s", "ki_mag_rad_s2",
-        ):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"AttitudeFilterConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("accel_gate_g", "gyro_bias_limit_rad_s", "gps_tilt_window_s", "gps_tilt_latency_s"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"AttitudeFilterConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in self.__dataclass_fields__:
+            value, positive = getattr(self, name), name in _POSITIVE
+            if not (value > 0.0 if positive else value >= 0.0):
+                raise ValueError(f"AttitudeFilterConfig.{name} must be {'>' if positive else '>='} 0, got {value}")
 
+
+# AttitudeFilterConfig's fields that must be > 0 (the others: >= 0).
+_POSITIVE = ("accel_gate_g", "gyro_bias_limit_rad_s", "gps_tilt_window_s", "gps_tilt_latency_s")
+# Those the Mahony filter's record holds, and the tilt aiding's, under the same names.
+_MAHONY_GAINS = ("kp_accel_rad_s", "ki_accel_rad_s2", "kp_accel_aided_rad_s", "ki_gps_rad_s2", "kp_mag_rad_s",
+                 "ki_mag_rad_s2", "accel_gate_g", "gyro_bias_limit_rad_s")
+_TILT_GAINS = ("gps_tilt_gain", "gps_tilt_window_s", "gps_tilt_latency_s")
 
 # -- the records -------------------------------------------------------------------------
 
-MAHONY_CONFIG_DTYPE = np.dtype([
-    ("kp_accel_rad_s", "f8"),
-    ("ki_accel_rad_s2", "f8"),
-    ("kp_accel_aided_rad_s", "f8"),
-    ("ki_gps_rad_s2", "f8"),
-    ("kp_mag_rad_s", "f8"),
-    ("ki_mag_rad_s2", "f8"),
-    ("accel_gate_g", "f8"),
-    ("gyro_bias_limit_rad_s", "f8"),
+MAHONY_CONFIG_DTYPE = np.dtype([(name, "f8") for name in _MAHONY_GAINS] + [
     ("gravity_m_s2", "f8"),
     ("mag_ref_enu_tesla", "f8", (3,)),  # the Earth's field at the site, ENU, T
     ("mag_ref_h_enu", "f8", (2,)),  # its horizontal direction, east and north (unit)
@@ -135,10 +132,7 @@ MAHONY_DTYPE = np.dtype([
 # One IMU sample's specific-force impulse R_est f dt, ENU, m/s.
 IMPULSE_DTYPE = np.dtype([("time_s", "f8"), ("dv_enu_m_s", "f8", (3,))], align=True)
 
-TILT_CONFIG_DTYPE = np.dtype([
-    ("gps_tilt_gain", "f8"),
-    ("gps_tilt_window_s", "f8"),
-    ("gps_tilt_latency_s", "f8"),
+TILT_CONFIG_DTYPE = np.dtype([(name, "f8") for name in _TILT_GAINS] + [
     ("g_up_m_s2", "f8", (3,)),  # (0, 0, g)
     ("sin_max_error", "f8"),  # sin(GpsTiltAiding.MAX_ERROR_RAD)
 ], align=True)
@@ -158,12 +152,6 @@ TILT_DTYPE = np.dtype([
     ("head", "i8"),
     ("count", "i8"),
 ], align=True)
-
-
-def impulse_capacity(window_s: float, latency_s: float, max_rate_hz: float) -> int:
-    """Impulses the tilt aiding can hold: ``2 window + latency`` (what
-    :func:`tilt_add_imu` keeps) of IMU samples at most ``max_rate_hz``, with margin."""
-    return math.ceil((2.0 * window_s + latency_s) * max_rate_hz * CAPACITY_MARGIN) + 2
 
 
 # -- the alignment's attitude (TRIAD) ---------------------------------------------------
@@ -323,22 +311,16 @@ def tilt_add_imu(tilt, impulses, time_s, fx, fy, fz, dt_s):
         fx, fy, fz: the specific force in the estimated world frame, m/s^2.
         dt_s: the IMU period, s.
     """
-    cap = tilt.capacity
-    n = tilt.count
-    if n == cap:
+    slot = ring_append(tilt)
+    if slot < 0:
         raise BufferOverflowError("the tilt aiding's impulse buffer is full (max_rate_hz too low for the IMU rate)")
-    head = tilt.head
-    imp = impulses[(head + n) % cap]
+    imp = impulses[slot]
     imp.time_s = time_s
     dv = imp.dv_enu_m_s
     dv[0], dv[1], dv[2] = fx * dt_s, fy * dt_s, fz * dt_s
-    n += 1
     horizon = time_s - 2.0 * tilt.config.gps_tilt_window_s - tilt.config.gps_tilt_latency_s
-    while n > 0 and impulses[head].time_s < horizon:
-        head = (head + 1) % cap
-        n -= 1
-    tilt.head = head
-    tilt.count = n
+    while tilt.count > 0 and impulses[tilt.head].time_s < horizon:
+        ring_pop(tilt)
 
 
 @_kernel
@@ -372,10 +354,8 @@ def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
         return
     # S: the specific force integrated over (t0, time_s], in the order it was recorded.
     s0 = s1 = s2 = 0.0
-    cap = tilt.capacity
-    head = tilt.head
     for i in range(tilt.count):
-        imp = impulses[(head + i) % cap]
+        imp = impulses[ring_slot(tilt, i)]
         t = imp.time_s
         if t0 < t <= time_s + 1e-9:
             dv = imp.dv_enu_m_s
@@ -404,11 +384,8 @@ def tilt_add_fix(tilt, impulses, time_s, vx, vy, vz, now_s):
     e = tilt.last_error_world_rad
     e[0], e[1], e[2] = a0, a1, 0.0
     # Spread over the window's own length (the fixes' times apart).
-    gain = c.gps_tilt_gain
-    r = tilt.rate_world_rad_s
-    r[0] = gain * a0 / dtw
-    r[1] = gain * a1 / dtw
-    r[2] = gain * 0.0 / dtw
+    gain, r = c.gps_tilt_gain, tilt.rate_world_rad_s
+    r[0], r[1], r[2] = gain * a0 / dtw, gain * a1 / dtw, gain * 0.0 / dtw
     tilt.rate_until_s = now_s + dtw
     tilt.accepted += 1
 
@@ -431,14 +408,11 @@ def tilt_rate(tilt, time_s):
 # -- the readable API --------------------------------------------------------------------
 
 
-def _vec3(v: ArrayLike) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=float)
-    return float(a[0]), float(a[1]), float(a[2])
-
-
-class MahonyFilter:
+class MahonyFilter(RecordHolder):
     """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains, in
-    :attr:`record` (1-element recarray of :data:`MAHONY_DTYPE`).
+    :attr:`record` (:data:`MAHONY_DTYPE`; its fields read as attributes: ``quat_wxyz``,
+    ``gyro_bias_rad_s``, ``last_accel_weight``), stepped by :func:`mahony_initialise` and
+    :func:`mahony_update` on ``record[0]``.
 
     Args:
         config: gains.
@@ -446,160 +420,51 @@ class MahonyFilter:
         mag_ref_enu_tesla: the Earth's magnetic field at the site in ENU, T, (3,).
     """
 
-    def __init__(
-        self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike
-    ) -> None:
+    dtype = MAHONY_DTYPE
+
+    def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike) -> None:
         ref = np.asarray(mag_ref_enu_tesla, dtype=float)
         h = math.hypot(ref[0], ref[1])
         if h == 0.0:
             raise ValueError("the reference magnetic field has no horizontal component: yaw is unobservable")
-        self.config = config
-        self.record = np.zeros(1, MAHONY_DTYPE).view(np.recarray)
-        self._r = r = self.record[0]
-        for name in MAHONY_CONFIG_DTYPE.names[:8]:  # the gains, named as in AttitudeFilterConfig
+        super().__init__()
+        r = self._r
+        for name in _MAHONY_GAINS:
             setattr(r.config, name, getattr(config, name))
         r.config.gravity_m_s2 = float(gravity_m_s2)
         r.config.mag_ref_enu_tesla[:] = ref
         r.config.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
         r.quat_wxyz[0] = 1.0
 
-    def _adopt(self, record: np.recarray) -> None:
-        """Move the state into ``record`` (a view inside an estimator's record)."""
-        record[:] = self.record
-        self.record, self._r = record, record[0]
 
-    @property
-    def gravity_m_s2(self) -> float:
-        """Magnitude of gravity, m/s^2."""
-        return float(self._r.config.gravity_m_s2)
-
-    @property
-    def mag_ref_enu_tesla(self) -> NDArray:
-        """The Earth's magnetic field at the site in ENU, T, (3,)."""
-        return self._r.config.mag_ref_enu_tesla.copy()
-
-    @property
-    def quat_wxyz(self) -> NDArray:
-        """Attitude, world <- body, w x y z, (4,) (a copy)."""
-        return self._r.quat_wxyz.copy()
-
-    @property
-    def gyro_bias_rad_s(self) -> NDArray:
-        """Learnt gyro bias, rad/s, (3,) (a copy)."""
-        return self._r.gyro_bias_rad_s.copy()
-
-    @property
-    def last_accel_weight(self) -> float:
-        """The accelerometer's tilt weight at the last sample, in [0, 1]."""
-        return float(self._r.last_accel_weight)
-
-    def initialise(self, quat_wxyz: ArrayLike, gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
-        """Set the attitude and the gyro bias (for instance after a stationary alignment)."""
-        q = np.asarray(quat_wxyz, dtype=float)
-        mahony_initialise(self._r, q[0], q[1], q[2], q[3], *_vec3(gyro_bias_rad_s))
-
-    def update(
-        self,
-        gyro_body_rad_s: NDArray,
-        accel_body_m_s2: NDArray,
-        mag_body_tesla: NDArray | None,
-        dt_s: float,
-        gps_tilt_rate_world_rad_s: NDArray | None = None,
-    ) -> NDArray:
-        """Advance the attitude by one IMU sample (:func:`mahony_update`).
-
-        Args:
-            gyro_body_rad_s: measured angular rate, rad/s, (3,).
-            accel_body_m_s2: measured specific force, m/s^2, (3,).
-            mag_body_tesla: latest magnetometer sample, T, (3,), or None.
-            dt_s: time since the previous sample, s.
-            gps_tilt_rate_world_rad_s: the GPS tilt correction as a rate in world axes
-                (:meth:`GpsTiltAiding.correction_rate_world_rad_s`), rad/s, (3,); None
-                when GPS aiding is not running (the accelerometer gain is then the
-                unaided one).
-
-        Returns:
-            The new attitude, w x y z, (4,).
-        """
-        has_mag = mag_body_tesla is not None
-        aided = gps_tilt_rate_world_rad_s is not None
-        mahony_update(self._r, *_vec3(gyro_body_rad_s), *_vec3(accel_body_m_s2), has_mag,
-                      *(_vec3(mag_body_tesla) if has_mag else (0.0, 0.0, 0.0)), aided,
-                      *(_vec3(gps_tilt_rate_world_rad_s) if aided else (0.0, 0.0, 0.0)), float(dt_s))
-        return self.quat_wxyz
-
-
-class GpsTiltAiding:
-    """Tilt error from GPS velocity: the integrated specific force against the velocity change.
-
-    Over each window ``(t_j, t_k]`` between two GPS fixes about ``gps_tilt_window_s``
-    apart, ``S = sum R_est f dt`` (the IMU's velocity change without gravity, in the
-    estimated world frame) must equal ``T = v_k - v_j - g_vec (t_k - t_j)``; the
-    rotation taking ``S`` to ``T``, horizontal part only, is the tilt error. It is
-    corrected at a constant rate over the next window. A window whose error is beyond
-    :attr:`MAX_ERROR_RAD` is rejected and its start kept: the next fix closes a longer
-    window that leaves the suspect velocity out.
-
-    Holds :attr:`record` (1-element recarray of :data:`TILT_DTYPE`) and :attr:`impulses`
-    (the ring of :data:`IMPULSE_DTYPE`).
+class GpsTiltAiding(RecordHolder):
+    """Tilt error from GPS velocity: the specific force integrated over windows between
+    fixes (:func:`tilt_add_imu`) against the velocity change (:func:`tilt_add_fix`),
+    corrected at a constant rate over the next window (:func:`tilt_rate`), on
+    :attr:`record` (:data:`TILT_DTYPE`; its fields read as attributes:
+    ``last_error_world_rad``, ``window_start_s``, ...) and :attr:`impulses` (the ring of
+    :data:`IMPULSE_DTYPE`, oldest at ``head``).
 
     Args:
         config: the attitude filter's configuration (window, gain, latency).
         gravity_m_s2: magnitude of gravity, m/s^2.
         max_rate_hz: the highest IMU rate, Hz (the physics rate; 500 Hz is the project's
-            default): sizes the impulses' ring, which raises :class:`BufferOverflowError`
-            rather than overflow.
+            default): sizes the impulses' ring, which raises
+            :class:`sim.estimation.BufferOverflowError` rather than overflow.
     """
 
+    dtype = TILT_DTYPE
     # Beyond this the window is not trusted (a GPS glitch, or a filter far off): 10 deg.
     MAX_ERROR_RAD = math.radians(10.0)
 
     def __init__(self, config: AttitudeFilterConfig, gravity_m_s2: float, max_rate_hz: float = 500.0) -> None:
-        if not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
-            raise ValueError(f"max_rate_hz must be a finite number > 0, got {max_rate_hz!r}")
-        self.config = config
-        self.record = np.zeros(1, TILT_DTYPE).view(np.recarray)
-        self._r = r = self.record[0]
-        r.config.gps_tilt_gain = config.gps_tilt_gain
-        r.config.gps_tilt_window_s = config.gps_tilt_window_s
-        r.config.gps_tilt_latency_s = config.gps_tilt_latency_s
+        super().__init__()
+        r = self._r
+        for name in _TILT_GAINS:
+            setattr(r.config, name, getattr(config, name))
         r.config.g_up_m_s2[:] = 0.0, 0.0, float(gravity_m_s2)
         r.config.sin_max_error = math.sin(self.MAX_ERROR_RAD)
         r.rate_until_s = -math.inf
-        r.capacity = impulse_capacity(config.gps_tilt_window_s, config.gps_tilt_latency_s, max_rate_hz)
+        # The IMU samples of two windows and the latency, what tilt_add_imu keeps.
+        r.capacity = ring_capacity(2.0 * config.gps_tilt_window_s + config.gps_tilt_latency_s, max_rate_hz)
         self.impulses = np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
-
-    def _adopt(self, record: np.recarray) -> None:
-        """Move the state into ``record`` (a view inside an estimator's record)."""
-        record[:] = self.record
-        self.record, self._r = record, record[0]
-
-    @property
-    def last_error_world_rad(self) -> NDArray:
-        """The last accepted window's tilt error, world axes, rad (sin of), (3,)."""
-        return self._r.last_error_world_rad.copy()
-
-    @property
-    def window_start_s(self) -> float | None:
-        """The open window's start (a fix's time of validity), s; None before any fix."""
-        return float(self._r.window_start_s) if self._r.has_window else None
-
-    @property
-    def impulse_times_s(self) -> NDArray:
-        """The times of the impulses held, oldest first, s."""
-        r = self._r
-        return self.impulses.time_s[(r.head + np.arange(r.count)) % r.capacity].copy()
-
-    def add_imu(self, time_s: float, specific_force_world_m_s2: NDArray, dt_s: float) -> None:
-        """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s)."""
-        tilt_add_imu(self._r, self.impulses, float(time_s), *_vec3(specific_force_world_m_s2), float(dt_s))
-
-    def add_fix(self, time_s: float, vel_enu_m_s: NDArray, now_s: float) -> None:
-        """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at ``now_s``."""
-        tilt_add_fix(self._r, self.impulses, float(time_s), *_vec3(vel_enu_m_s), float(now_s))
-
-    def correction_rate_world_rad_s(self, time_s: float) -> NDArray | None:
-        """The tilt correction rate to apply at ``time_s`` (world axes, rad/s), or None
-        when no recent window exists (no GPS: the filter runs unaided)."""
-        aided, rx, ry, rz = tilt_rate(self._r, float(time_s))
-        return np.array([rx, ry, rz]) if aided else None

@@ -31,9 +31,9 @@ its own compiled code, from any instant (alignment included):
 They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
 float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
 
-:attr:`NavigationEstimator.state` is a :class:`sim.plant.state.VehicleState`, the type
-the controller consumes (flying on truth, the loop publishes the true state in the same
-layout instead).
+:meth:`NavigationEstimator.update` returns a :class:`sim.plant.state.VehicleState`, the
+type the controller consumes (flying on truth, the loop publishes the true state in the
+same layout instead).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import controllers.cascade as cascade_module
+import sim.estimation as estimation
 import sim.estimation.attitude_filter as attitude_filter
 import sim.estimation.position_filter as position_filter
 from controllers.cascade import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL
@@ -54,10 +55,12 @@ from core import pymath, rotations
 from core.jit import njit_cached
 from core.rotations import cross3, rotate, rotation_rows
 from planner.geodesy import LocalENU
+from sim.estimation import RecordHolder
 from sim.estimation.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
-                                 mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
+                                            mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate,
+                                            triad_quat)
 from sim.estimation.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
-                                 kf_predict, kf_update_baro, kf_update_gps)
+                                            kf_predict, kf_update_baro, kf_update_gps)
 from sim.plant.sensors import SensorReadings
 from sim.plant.state import VehicleState
 
@@ -67,8 +70,9 @@ if TYPE_CHECKING:  # sim.plant.vehicle imports MuJoCo; the estimator itself must
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
 # estimate's layout (EST_*) is the controller's input, defined there.
-KERNEL_SOURCES = (attitude_filter, position_filter, pymath, rotations, cascade_module, sys.modules[__name__])
-_kernel = njit_cached(attitude_filter, position_filter, pymath, rotations, cascade_module, error_model="numpy")
+KERNEL_SOURCES = (estimation, attitude_filter, position_filter, pymath, rotations, cascade_module,
+                  sys.modules[__name__])
+_kernel = njit_cached(*KERNEL_SOURCES[:-1], error_model="numpy")  # (this file's own functions: always a source)
 
 
 @dataclass(frozen=True)
@@ -93,9 +97,7 @@ class EstimatorConfig:
         if not (math.isfinite(self.align_time_s) and self.align_time_s > 0.0):
             raise ValueError(f"EstimatorConfig.align_time_s must be > 0, got {self.align_time_s!r}")
         if len(self.initial_pos_enu_m) != 3:
-            raise ValueError(
-                f"EstimatorConfig.initial_pos_enu_m must have 3 values, got {self.initial_pos_enu_m!r}"
-            )
+            raise ValueError(f"EstimatorConfig.initial_pos_enu_m must have 3 values, got {self.initial_pos_enu_m!r}")
 
 
 ESTIMATOR_DTYPE = np.dtype([
@@ -129,8 +131,7 @@ ESTIMATOR_DTYPE = np.dtype([
 
 class EstimatorState(NamedTuple):
     """All constants and state of a navigation estimator: the one argument of the
-    ``est_*`` functions (the rings are arrays of their own, sized at construction, so
-    that the record's type does not depend on the rates and horizons)."""
+    ``est_*`` functions (the rings apart: sized at construction, see :mod:`sim.estimation`)."""
 
     nav: np.recarray  # 1 record of ESTIMATOR_DTYPE
     history: np.recarray  # the position filter's history ring (sim.estimation.position_filter.ENTRY_DTYPE)
@@ -152,36 +153,31 @@ def _lever(r):
 
 
 @_kernel
-def _align(r, history, time_s, wx, wy, wz, ax, ay, az):
+def _align(r, history, time_s, gyro, accel):
     """One IMU sample of the stationary alignment: the sums; the mean gyro as the bias
     and the body rate's estimate; once a field is held, the attitude by TRIAD of the
     summed specific force and field; after ``align_time_s`` the position filter started
     at the latest fix (body origin) with the barometer's height, and ``aligned`` set."""
     if math.isnan(r.align_t0_s):
         r.align_t0_s = time_s
-    g, a = r.align_gyro_sum, r.align_accel_sum
-    g[0] += wx
-    g[1] += wy
-    g[2] += wz
-    a[0] += ax
-    a[1] += ay
-    a[2] += az
+    g, a, mag, s = r.align_gyro_sum, r.align_accel_sum, r.mag_body_tesla, r.align_mag_sum
+    for i in range(3):
+        g[i] += gyro[i]
+        a[i] += accel[i]
+        if r.has_mag:
+            s[i] += mag[i]
     r.align_n += 1
     if r.has_mag:
-        m, s = r.mag_body_tesla, r.align_mag_sum
-        s[0] += m[0]
-        s[1] += m[1]
-        s[2] += m[2]
         r.align_mag_n += 1
     r.imu_time_s = time_s
     n = r.align_n
     bx, by, bz = g[0] / n, g[1] / n, g[2] / n
     om = r.omega_body_rad_s
-    om[0], om[1], om[2] = wx - bx, wy - by, wz - bz
+    om[0], om[1], om[2] = gyro[0] - bx, gyro[1] - by, gyro[2] - bz
     if r.align_mag_n == 0:
         return
-    m, ref = r.align_mag_sum, r.att.config.mag_ref_enu_tesla
-    qw, qx, qy, qz = triad_quat(a[0], a[1], a[2], m[0], m[1], m[2], ref[0], ref[1], ref[2])
+    ref = r.att.config.mag_ref_enu_tesla
+    qw, qx, qy, qz = triad_quat(a[0], a[1], a[2], s[0], s[1], s[2], ref[0], ref[1], ref[2])
     mahony_initialise(r.att, qw, qx, qy, qz, bx, by, bz)
     if time_s - r.align_t0_s + 1e-9 < r.align_time_s:
         return
@@ -220,11 +216,11 @@ def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
         accel_body_m_s2: measured specific force, m/s^2, (3,).
     """
     r = k.nav[0]
+    if not r.aligned:
+        _align(r, k.history, time_s, gyro_body_rad_s, accel_body_m_s2)
+        return
     wx, wy, wz = gyro_body_rad_s[0], gyro_body_rad_s[1], gyro_body_rad_s[2]
     ax, ay, az = accel_body_m_s2[0], accel_body_m_s2[1], accel_body_m_s2[2]
-    if not r.aligned:
-        _align(r, k.history, time_s, wx, wy, wz, ax, ay, az)
-        return
     dt = time_s - r.imu_time_s
     r.imu_time_s = time_s
     aided, rx, ry, rz = tilt_rate(r.tilt, time_s)
@@ -303,13 +299,13 @@ def state_of(est: NDArray) -> VehicleState:
 # -- the readable API --------------------------------------------------------------------
 
 
-class NavigationEstimator:
+class NavigationEstimator(RecordHolder):
     """Attitude (Mahony) and position/velocity (Kalman) estimation from IMU, magnetometer,
     barometer and GPS.
 
     Holds :attr:`kernel` (:class:`EstimatorState`), which the compiled flight loop steps
-    itself; :attr:`attitude`, :attr:`tilt_aiding` and :attr:`position` are views of the
-    filters inside it.
+    itself: its :attr:`record` (:data:`ESTIMATOR_DTYPE`, the filters' records in it; its
+    fields read as attributes: ``aligned``, ``att``, ``kf``, ...) and the rings.
 
     Args:
         config: filter configuration.
@@ -321,32 +317,26 @@ class NavigationEstimator:
         max_rate_hz: the highest rate at which readings arrive, Hz (the physics rate: at
             most one IMU sample, one barometer sample and one fix per physics step;
             500 Hz is the project's default): sizes the filters' ring buffers, which
-            raise :class:`sim.estimation.position_filter.BufferOverflowError` rather than overflow.
+            raise :class:`sim.estimation.BufferOverflowError` rather than overflow.
     """
 
-    def __init__(
-        self,
-        config: EstimatorConfig,
-        enu: LocalENU,
-        gravity_m_s2: float,
-        mag_ref_enu_tesla: ArrayLike,
-        gps_antenna_body_m: ArrayLike = (0.0, 0.0, 0.0),
-        max_rate_hz: float = 500.0,
-    ) -> None:
+    dtype = ESTIMATOR_DTYPE
+
+    def __init__(self, config: EstimatorConfig, enu: LocalENU, gravity_m_s2: float, mag_ref_enu_tesla: ArrayLike,
+                 gps_antenna_body_m: ArrayLike = (0.0, 0.0, 0.0), max_rate_hz: float = 500.0) -> None:
+        super().__init__()
         self.config = config
         self.enu = enu
-        self.gravity_m_s2 = float(gravity_m_s2)
-        self.attitude = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla)
-        self.tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2, max_rate_hz)
-        self.position = PositionFilter(config.position, gravity_m_s2, max_rate_hz)
-        nav = np.zeros(1, ESTIMATOR_DTYPE).view(np.recarray)
-        self.attitude._adopt(nav.att)
-        self.tilt_aiding._adopt(nav.tilt)
-        self.position._adopt(nav.kf)
-        self.kernel = EstimatorState(nav, self.position.history, self.tilt_aiding.impulses)
-        self._r = r = nav[0]
+        nav, r = self.record, self._r
+        # The filters' records, built by their classes, copied into this one; their rings kept.
+        nav.att[:] = MahonyFilter(config.attitude, gravity_m_s2, mag_ref_enu_tesla).record
+        tilt_aiding = GpsTiltAiding(config.attitude, gravity_m_s2, max_rate_hz)
+        nav.tilt[:] = tilt_aiding.record
+        position = PositionFilter(config.position, max_rate_hz)
+        nav.kf[:] = position.record
+        self.kernel = EstimatorState(nav, position.history, tilt_aiding.impulses)
         r.lever_body_m[:] = np.asarray(gps_antenna_body_m, dtype=float)
-        r.g_vec_enu_m_s2[:] = 0.0, 0.0, -self.gravity_m_s2
+        r.g_vec_enu_m_s2[:] = 0.0, 0.0, -float(gravity_m_s2)
         r.align_time_s = config.align_time_s
         r.initial_pos_enu_m[:] = np.asarray(config.initial_pos_enu_m, dtype=float)
         r.align_t0_s = math.nan
@@ -356,39 +346,17 @@ class NavigationEstimator:
         self._in_b = np.zeros(3)
 
     @classmethod
-    def for_vehicle(
-        cls, params: VehicleParams, enu: LocalENU, config: EstimatorConfig | None = None
-    ) -> NavigationEstimator:
+    def for_vehicle(cls, params: VehicleParams, enu: LocalENU,
+                    config: EstimatorConfig | None = None) -> NavigationEstimator:
         """An estimator for a :class:`sim.plant.vehicle.VehicleParams` (gravity, field, antenna;
         its ring buffers sized for the physics rate)."""
-        return cls(
-            config if config is not None else EstimatorConfig(),
-            enu,
-            params.gravity_m_s2,
-            params.mag_field_enu_tesla,
-            params.gps_pos_body_m,
-            max_rate_hz=1.0 / params.timestep_s,
-        )
-
-    @property
-    def aligned(self) -> bool:
-        """Whether the stationary alignment is over and the estimate can be flown on."""
-        return bool(self._r.aligned)
-
-    @property
-    def state(self) -> VehicleState:
-        """The latest estimate (:func:`est_publish` of the state now)."""
-        est_publish(self.kernel, self._est)
-        return state_of(self._est)
-
-    @property
-    def gyro_bias_rad_s(self) -> NDArray:
-        """Current gyro bias estimate, rad/s, (3,)."""
-        return self._r.att.gyro_bias_rad_s.copy()
+        return cls(config if config is not None else EstimatorConfig(), enu, params.gravity_m_s2,
+                   params.mag_field_enu_tesla, params.gps_pos_body_m, max_rate_hz=1.0 / params.timestep_s)
 
     def update(self, readings: SensorReadings) -> VehicleState:
         """Fuse one physics step's readings: the magnetometer (held for the attitude
-        filter), then the IMU, the barometer and the GPS fix."""
+        filter), then the IMU, the barometer and the GPS fix; return the estimate now
+        (:func:`est_publish`)."""
         k, a, b = self.kernel, self._in_a, self._in_b
         if readings.mag is not None:
             a[:] = readings.mag.mag_body_tesla
@@ -405,4 +373,5 @@ class NavigationEstimator:
             a[:] = self.enu.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m)
             b[:] = fix.vel_enu_m_s
             est_gps(k, float(fix.time_s), a, b, float(readings.time_s))
-        return self.state
+        est_publish(k, self._est)
+        return state_of(self._est)
