@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from core.rotations import angle_between_rad, cross
+from core.rotations import angle_between_rad, cross, quat_from_rotvec, quat_to_rotmat
 from planner.geodesy import LocalENU
-from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, tilt_add_fix, tilt_add_imu, tilt_rate
+from sim.estimation.attitude_filter import AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, tilt_add_fix, tilt_rate
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator
 from sim.estimation.position_filter import (PositionFilter, PositionFilterConfig, kf_initialise, kf_predict,
                                             kf_update_baro, kf_update_gps)
@@ -217,6 +217,28 @@ def test_position_drift_through_a_5_s_gps_outage_in_hover_is_within_the_bound():
     assert f.pos_std[i1 - 1, 0] > f.pos_std[i0, 0]  # it knows it is dead-reckoning
 
 
+def test_the_mahony_filter_class_steps_in_a_plain_python_loop_and_levels_a_10_degree_error():
+    """MahonyFilter's methods on a still vehicle rolled 10 deg, started level: the tilt
+    error decays with the accelerometer gain kp, faster than 10 deg exp(-kp t) at 5 s
+    (measured 1.75 deg against 2.23); the integral (gyro bias) term then overshoots and
+    unlearns slowly (ki 0.01 rad/s^2): measured at most 0.73 deg after 10 s, 0.37 deg at
+    40 s; bounds 1 and 0.5 deg."""
+    config = AttitudeFilterConfig()
+    mag_ref = np.array([0.0, 2.8e-5, -4.5e-5])  # T, ENU: a mid-latitude field
+    q_true = quat_from_rotvec([math.radians(10.0), 0.0, 0.0])
+    R = quat_to_rotmat(q_true)
+    att = MahonyFilter(config, 9.81, mag_ref)
+    att.initialise([1.0, 0.0, 0.0, 0.0])
+    accel, mag = R.T @ [0.0, 0.0, 9.81], R.T @ mag_ref
+    errors = []
+    for n in range(1, 40 * 250 + 1):  # 40 s at 250 Hz, the magnetometer at 50 Hz
+        q = att.update((0.0, 0.0, 0.0), accel, mag if n % 5 == 0 else None, 0.004)
+        errors.append(math.degrees(angle_between_rad(q, q_true)))
+    errors = np.array(errors)
+    assert errors[5 * 250 - 1] < 10.0 * math.exp(-config.kp_accel_rad_s * 5.0)
+    assert errors[10 * 250:].max() < 1.0 and errors[-1] < 0.5
+
+
 def _tilt_aiding(config=None):
     """A GPS tilt aiding (sim.estimation.attitude_filter) and functions that step it: a fix
     (time of validity, velocity ENU, delivery time), a level and still IMU sample (R f dt
@@ -228,7 +250,7 @@ def _tilt_aiding(config=None):
         tilt_add_fix(r, aiding.impulses, t, *vel, now)
 
     def still_imu(t, dt):
-        tilt_add_imu(r, aiding.impulses, t, 0.0, 0.0, 9.81, dt)
+        aiding.add_imu(t, (0.0, 0.0, 9.81), dt)  # the class's method: the same kernel from Python
 
     def rate(t):
         aided, *w = tilt_rate(r, t)
@@ -418,7 +440,7 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
     rng = np.random.default_rng(3)
     home = np.array([10.0, -5.0, 20.0])
     kf_initialise(r, pf.history, 0.0, *home, 0.0, 0.0, 0.0)
-    kf_initialise(rs, seq.history, 0.0, *home, 0.0, 0.0, 0.0)
+    seq.initialise(0.0, home)  # the class's methods: the same kernels from Python
     dt, latency = 0.004, 0.11
     pending = []
     min_eig = math.inf
@@ -433,7 +455,7 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
         a_world += 0.05 * rng.standard_normal(3)
         P_prior = seq.P
         kf_predict(r, pf.history, t, *a_world)
-        kf_predict(rs, seq.history, t, *a_world)
+        seq.predict(t, a_world)
         # (The filter reuses the transition of the first 0.004 s period for the later
         # ones, which differ from it by rounding of n dt.)
         worst["predict"] = max(worst["predict"], rel(seq.P, _BatchPositionFilter.predict_covariance(P_prior, dt, seq.config)))
@@ -441,12 +463,12 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
         if n % 5 == 0:
             alt = home[2] + 0.1 * rng.standard_normal()
             kf_update_baro(r, pf.history, t, alt)
-            kf_update_baro(rs, seq.history, t, alt)
+            seq.update_baro(t, alt)
             xb, Pb = _BatchPositionFilter.update(xb, Pb, np.array([alt]), H_baro, R_baro)
         if n % 50 == 0 and not 60.0 <= t < 80.0:
             z = np.concatenate([home + 2.0 * rng.standard_normal(3), 0.05 * rng.standard_normal(3)])
             pending.append((t + latency, t, z))
-            kf_update_gps(rs, seq.history, t, *z)
+            seq.update_gps(t, z[:3], z[3:])
             xb, Pb = _BatchPositionFilter.update(xb, Pb, z, H_gps, R_gps)
         worst["x"] = max(worst["x"], rel(seq.x, xb))
         worst["P"] = max(worst["P"], rel(seq.P, Pb))

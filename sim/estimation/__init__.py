@@ -18,6 +18,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from core.jit import njit_cached
 
@@ -49,6 +50,12 @@ class RecordHolder:
             value = self._r[name]
             return value.copy() if isinstance(value, (np.ndarray, np.void)) else value.item()
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+
+def vec3(v: ArrayLike) -> tuple[float, float, float]:
+    """A 3-vector as three floats (the compiled functions take vectors as floats)."""
+    a = np.asarray(v, dtype=float)
+    return float(a[0]), float(a[1]), float(a[2])
 
 
 # -- the rings: an array of entries, and in the filter's record its capacity, the slot of

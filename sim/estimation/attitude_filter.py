@@ -43,7 +43,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 import sim.estimation as estimation
 from core import pymath, rotations
@@ -51,7 +51,7 @@ from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot
+from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
 
 # The kernels compile in core.pymath, core.rotations and the rings' functions
 # (sim/estimation/__init__.py): their disk cache depends on those.
@@ -411,8 +411,7 @@ def tilt_rate(tilt, time_s):
 class MahonyFilter(RecordHolder):
     """Mahony attitude filter: mutable state (quaternion, gyro bias), constant gains, in
     :attr:`record` (:data:`MAHONY_DTYPE`; its fields read as attributes: ``quat_wxyz``,
-    ``gyro_bias_rad_s``, ``last_accel_weight``), stepped by :func:`mahony_initialise` and
-    :func:`mahony_update` on ``record[0]``.
+    ``gyro_bias_rad_s``, ``last_accel_weight``).
 
     Args:
         config: gains.
@@ -435,6 +434,29 @@ class MahonyFilter(RecordHolder):
         r.config.mag_ref_enu_tesla[:] = ref
         r.config.mag_ref_h_enu[:] = ref[0] / h, ref[1] / h
         r.quat_wxyz[0] = 1.0
+
+    def initialise(self, quat_wxyz: ArrayLike, gyro_bias_rad_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+        """Set the attitude (w x y z) and the gyro bias (rad/s), for instance after a stationary alignment."""
+        mahony_initialise(self._r, *np.asarray(quat_wxyz, dtype=float).tolist(), *vec3(gyro_bias_rad_s))
+
+    def update(
+        self,
+        gyro_body_rad_s: ArrayLike,
+        accel_body_m_s2: ArrayLike,
+        mag_body_tesla: ArrayLike | None,
+        dt_s: float,
+        gps_tilt_rate_world_rad_s: ArrayLike | None = None,
+    ) -> NDArray:
+        """Advance the attitude by one IMU sample (:func:`mahony_update`: the arguments' units
+        and frames) and return it, w x y z, (4,). No magnetometer sample: ``mag_body_tesla``
+        None; no GPS tilt aiding: ``gps_tilt_rate_world_rad_s`` None
+        (:meth:`GpsTiltAiding.correction_rate_world_rad_s` gives it)."""
+        has_mag = mag_body_tesla is not None
+        aided = gps_tilt_rate_world_rad_s is not None
+        mahony_update(self._r, *vec3(gyro_body_rad_s), *vec3(accel_body_m_s2), has_mag,
+                      *(vec3(mag_body_tesla) if has_mag else (0.0, 0.0, 0.0)), aided,
+                      *(vec3(gps_tilt_rate_world_rad_s) if aided else (0.0, 0.0, 0.0)), float(dt_s))
+        return self.quat_wxyz
 
 
 class GpsTiltAiding(RecordHolder):
@@ -468,3 +490,17 @@ class GpsTiltAiding(RecordHolder):
         # The IMU samples of two windows and the latency, what tilt_add_imu keeps.
         r.capacity = ring_capacity(2.0 * config.gps_tilt_window_s + config.gps_tilt_latency_s, max_rate_hz)
         self.impulses = np.zeros(r.capacity, IMPULSE_DTYPE).view(np.recarray)
+
+    def add_imu(self, time_s: float, specific_force_world_m_s2: ArrayLike, dt_s: float) -> None:
+        """Record one IMU sample's specific-force impulse ``R_est f dt`` (ENU, m/s)."""
+        tilt_add_imu(self._r, self.impulses, float(time_s), *vec3(specific_force_world_m_s2), float(dt_s))
+
+    def add_fix(self, time_s: float, vel_enu_m_s: ArrayLike, now_s: float) -> None:
+        """Use a GPS velocity (body origin, ENU, m/s) valid at ``time_s``, delivered at ``now_s``."""
+        tilt_add_fix(self._r, self.impulses, float(time_s), *vec3(vel_enu_m_s), float(now_s))
+
+    def correction_rate_world_rad_s(self, time_s: float) -> NDArray | None:
+        """The tilt correction rate to apply at ``time_s`` (world axes, rad/s), or None
+        when no recent window exists (no GPS: the filter runs unaided)."""
+        aided, rx, ry, rz = tilt_rate(self._r, float(time_s))
+        return np.array([rx, ry, rz]) if aided else None

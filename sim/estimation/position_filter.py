@@ -42,10 +42,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 import sim.estimation as estimation
 from core.jit import njit_cached
-from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot
+from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
 
 # The kernels call the rings' functions: their disk cache depends on sim/estimation/__init__.py.
 _kernel = njit_cached(estimation, error_model="numpy")
@@ -429,8 +430,7 @@ class PositionFilter(RecordHolder):
 
     Holds :attr:`record` (:data:`POSITION_FILTER_DTYPE`; its fields read as attributes:
     ``x``, ``P``, ``time_s``, ``dropped_fixes``, ...) and :attr:`history` (the ring of
-    :data:`ENTRY_DTYPE`), which :func:`kf_initialise`, :func:`kf_predict`,
-    :func:`kf_update_baro` and :func:`kf_update_gps` step (on ``record[0]`` and ``history``).
+    :data:`ENTRY_DTYPE`), and steps them with the ``kf_*`` functions.
 
     Args:
         config: noise model.
@@ -460,3 +460,21 @@ class PositionFilter(RecordHolder):
         # The horizon's physics steps times the entries per step, the rewind point and a delayed insertion.
         r.capacity = ENTRIES_PER_STEP * ring_capacity(c.history_s, max_rate_hz) + 2
         self.history = np.zeros(r.capacity, ENTRY_DTYPE).view(np.recarray)
+
+    def initialise(self, time_s: float, pos_enu_m: ArrayLike, vel_enu_m_s: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+        """Start from a position (ENU, m) and velocity (m/s) with the configured initial uncertainty."""
+        kf_initialise(self._r, self.history, float(time_s), *vec3(pos_enu_m), *vec3(vel_enu_m_s))
+
+    def predict(self, time_s: float, accel_world_m_s2: ArrayLike) -> None:
+        """Propagate to ``time_s`` (s, at or after the filter's) with ``R f + g_vec``, the
+        measured acceleration in ENU, m/s^2, (3,)."""
+        kf_predict(self._r, self.history, float(time_s), *vec3(accel_world_m_s2))
+
+    def update_baro(self, time_s: float, alt_m: float) -> None:
+        """Fuse a barometric altitude (m, taken now)."""
+        kf_update_baro(self._r, self.history, float(time_s), float(alt_m))
+
+    def update_gps(self, time_s: float, pos_enu_m: ArrayLike, vel_enu_m_s: ArrayLike) -> None:
+        """Fuse a GPS position (m) and velocity (m/s) of the body origin, ENU, valid at
+        ``time_s`` (maybe past); a fix older than the history is dropped (``dropped_fixes``)."""
+        kf_update_gps(self._r, self.history, float(time_s), *vec3(pos_enu_m), *vec3(vel_enu_m_s))
