@@ -48,9 +48,10 @@ and the thrust's projection on the body z axis are explicit left-to-right sums o
 products (no BLAS), and the norm limits use CPython's ``math.hypot``
 (:func:`core.pymath.hypot2`).
 
-The state estimate and the setpoint cross the interface as flat arrays: ``est``,
-float64[:data:`EST_SIZE`] (slots ``EST_*``, :func:`pack_state`) and ``sp``,
-float64[:data:`SP_SIZE`] (slots ``SP_*``, :func:`pack_setpoint`).
+The state estimate and the setpoint cross the interface as records: ``est``, a 1-element
+:data:`ESTIMATE_DTYPE` array (:func:`pack_state`), and ``sp``, a 1-element
+:data:`SETPOINT_DTYPE` array (:func:`pack_setpoint`); their fields are named as those of
+:class:`VehicleStateLike` and :class:`Setpoint`.
 """
 
 from __future__ import annotations
@@ -88,19 +89,21 @@ MIN_VERTICAL_ACC_FRACTION_G = 0.2
 _DUE_TOLERANCE = 1e-6
 
 # -- the interface arrays ---------------------------------------------------------------------
-# The estimated state, float64[EST_SIZE] (the layout sim.estimation.estimator publishes):
-EST_T = 0  # time, s (informational: the update takes the time as an argument)
-EST_POS = 1  # ENU position, m, 3 slots
-EST_VEL = 4  # ENU velocity, m/s, 3 slots
-EST_QUAT = 7  # attitude world <- body (FLU), w x y z, 4 slots
-EST_OMEGA = 11  # body rates, FLU, rad/s, 3 slots
-EST_SIZE = 14
-# The setpoint, float64[SP_SIZE]:
-SP_POS = 0  # ENU position, m, 3 slots
-SP_YAW = 3  # heading, rad, counter-clockwise from east
-SP_VEL_FF = 4  # ENU velocity feed-forward, m/s, 3 slots
-SP_ACC_FF = 7  # ENU acceleration feed-forward, m/s^2, 3 slots
-SP_SIZE = 10
+# The estimated state (what sim.estimation.estimator publishes), the fields of VehicleStateLike:
+ESTIMATE_DTYPE = np.dtype([
+    ("time_s", "f8"),  # informational: the update takes the time as an argument
+    ("pos_enu_m", "f8", (3,)),
+    ("vel_enu_m_s", "f8", (3,)),
+    ("quat_wxyz", "f8", (4,)),  # attitude world <- body (FLU)
+    ("omega_body_rad_s", "f8", (3,)),
+], align=True)
+# The setpoint, the fields of Setpoint:
+SETPOINT_DTYPE = np.dtype([
+    ("pos_enu_m", "f8", (3,)),
+    ("yaw_rad", "f8"),  # heading, counter-clockwise from east
+    ("vel_ff_enu_m_s", "f8", (3,)),
+    ("acc_ff_enu_m_s2", "f8", (3,)),
+], align=True)
 
 # -- the record ---------------------------------------------------------------------------------
 # The PID elements are rows pid[loop, axis]: axes ENU x, y, z for the position and velocity
@@ -328,23 +331,23 @@ def _run_position(r, est, sp, dt):
     z_sat = thrust_sat if thrust_sat != 0 else lim.acc_z_sat
     pos_sat_x = lim.speed_sat[0] if lim.speed_sat[0] != 0 else acc_sat_x
     pos_sat_y = lim.speed_sat[1] if lim.speed_sat[1] != 0 else acc_sat_y
-    vx = est[EST_VEL]
-    vy = est[EST_VEL + 1]
-    vz = est[EST_VEL + 2]
+    vx = est.vel_enu_m_s[0]
+    vy = est.vel_enu_m_s[1]
+    vz = est.vel_enu_m_s[2]
 
     pos = r.pid[LOOP_POSITION]
     # The derivative term (if any) uses the estimated velocity.
-    v0 = pid_step(pos[0], sp[SP_POS], est[EST_POS], dt, True, vx, sp[SP_VEL_FF], pos_sat_x)
-    v1 = pid_step(pos[1], sp[SP_POS + 1], est[EST_POS + 1], dt, True, vy, sp[SP_VEL_FF + 1], pos_sat_y)
-    v2 = pid_step(pos[2], sp[SP_POS + 2], est[EST_POS + 2], dt, True, vz, sp[SP_VEL_FF + 2], z_sat)
+    v0 = pid_step(pos[0], sp.pos_enu_m[0], est.pos_enu_m[0], dt, True, vx, sp.vel_ff_enu_m_s[0], pos_sat_x)
+    v1 = pid_step(pos[1], sp.pos_enu_m[1], est.pos_enu_m[1], dt, True, vy, sp.vel_ff_enu_m_s[1], pos_sat_y)
+    v2 = pid_step(pos[2], sp.pos_enu_m[2], est.pos_enu_m[2], dt, True, vz, sp.vel_ff_enu_m_s[2], z_sat)
     cut_x, cut_y, v0, v1 = limit_norm_xy(v0, v1, r.params.pos_xy_limit_m_s)
     lim.speed_sat[0] = cut_x
     lim.speed_sat[1] = cut_y
 
     vel = r.pid[LOOP_VELOCITY]
-    a0 = pid_step(vel[0], v0, vx, dt, False, 0.0, sp[SP_ACC_FF], acc_sat_x)
-    a1 = pid_step(vel[1], v1, vy, dt, False, 0.0, sp[SP_ACC_FF + 1], acc_sat_y)
-    a2 = pid_step(vel[2], v2, vz, dt, False, 0.0, sp[SP_ACC_FF + 2], thrust_sat)
+    a0 = pid_step(vel[0], v0, vx, dt, False, 0.0, sp.acc_ff_enu_m_s2[0], acc_sat_x)
+    a1 = pid_step(vel[1], v1, vy, dt, False, 0.0, sp.acc_ff_enu_m_s2[1], acc_sat_y)
+    a2 = pid_step(vel[2], v2, vz, dt, False, 0.0, sp.acc_ff_enu_m_s2[2], thrust_sat)
     min_vertical = r.params.min_vertical_acc_m_s2
     acc_z = a2 + r.params.gravity_m_s2
     a2 = py_max(acc_z, min_vertical)
@@ -360,7 +363,7 @@ def _run_position(r, est, sp, dt):
     h.vel_sp_enu_m_s[0], h.vel_sp_enu_m_s[1], h.vel_sp_enu_m_s[2] = v0, v1, v2
     h.acc_sp_enu_m_s2[0], h.acc_sp_enu_m_s2[1], h.acc_sp_enu_m_s2[2] = a0, a1, a2
     q = h.quat_sp_wxyz
-    q[0], q[1], q[2], q[3] = quat_from_thrust_yaw(a0, a1, a2, _slew_yaw(r, est, sp[SP_YAW], dt))
+    q[0], q[1], q[2], q[3] = quat_from_thrust_yaw(a0, a1, a2, _slew_yaw(r, est, sp.yaw_rad, dt))
 
 
 @_compiled
@@ -370,7 +373,7 @@ def _slew_yaw(r, est, yaw_rad, dt):
     at the first run after a reset (PX4's MPC_YAWRAUTO_MAX)."""
     h = r.hold
     if not h.has_yaw_sp:
-        h.yaw_sp_rad = quat_yaw(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3])
+        h.yaw_sp_rad = quat_yaw(est.quat_wxyz[0], est.quat_wxyz[1], est.quat_wxyz[2], est.quat_wxyz[3])
         h.has_yaw_sp = True
     d = yaw_rad - h.yaw_sp_rad
     d = math.atan2(math.sin(d), math.cos(d))  # to [-pi, pi]
@@ -397,15 +400,15 @@ def _run_attitude(r, est, dt):
             rate_sp[i] = r.rate_mode_sp_body_rad_s[i]
     else:
         q = r.hold.quat_sp_wxyz
-        ex, ey, ez = attitude_error_tilt_first(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2],
-                                               est[EST_QUAT + 3], q[0], q[1], q[2], q[3], r.params.yaw_weight)
+        ex, ey, ez = attitude_error_tilt_first(est.quat_wxyz[0], est.quat_wxyz[1], est.quat_wxyz[2],
+                                               est.quat_wxyz[3], q[0], q[1], q[2], q[3], r.params.yaw_weight)
         att = r.pid[LOOP_ATTITUDE]
         sat = r.mixer.saturation
         # The loop's "measurement" is the attitude relative to the setpoint, -error; its
         # rate is the gyro's, so the derivative term (if any) needs no differencing.
-        r0 = pid_step_inline(att[0], 0.0, -ex, dt, True, est[EST_OMEGA], 0.0, sat[1])
-        r1 = pid_step_inline(att[1], 0.0, -ey, dt, True, est[EST_OMEGA + 1], 0.0, sat[2])
-        r2 = pid_step_inline(att[2], 0.0, -ez, dt, True, est[EST_OMEGA + 2], 0.0, sat[3])
+        r0 = pid_step_inline(att[0], 0.0, -ex, dt, True, est.omega_body_rad_s[0], 0.0, sat[1])
+        r1 = pid_step_inline(att[1], 0.0, -ey, dt, True, est.omega_body_rad_s[1], 0.0, sat[2])
+        r2 = pid_step_inline(att[2], 0.0, -ez, dt, True, est.omega_body_rad_s[2], 0.0, sat[3])
         rate_sp[0], rate_sp[1], rate_sp[2] = r0, r1, r2
 
 
@@ -416,7 +419,7 @@ def _run_rate(r, est, dt):
     Returns:
         The wrench for the mixer, ``(thrust N, tau_x, tau_y, tau_z N m)``.
     """
-    wx, wy, wz = est[EST_OMEGA], est[EST_OMEGA + 1], est[EST_OMEGA + 2]
+    wx, wy, wz = est.omega_body_rad_s[0], est.omega_body_rad_s[1], est.omega_body_rad_s[2]
     h = r.hold
     rate = r.pid[LOOP_RATE]
     sat = r.mixer.saturation
@@ -431,7 +434,7 @@ def _run_rate(r, est, dt):
     tx, ty, tz = tx + gx, ty + gy, tz + gz
     h.torque_body_nm[0], h.torque_body_nm[1], h.torque_body_nm[2] = tx, ty, tz
     # Collective thrust: the thrust setpoint on the current body z axis.
-    R = rotation_rows(est[EST_QUAT], est[EST_QUAT + 1], est[EST_QUAT + 2], est[EST_QUAT + 3])
+    R = rotation_rows(est.quat_wxyz[0], est.quat_wxyz[1], est.quat_wxyz[2], est.quat_wxyz[3])
     bx, by, bz = R[2], R[5], R[8]
     a = h.acc_sp_enu_m_s2
     thrust = py_max(r.params.mass_kg * (a[0] * bx + a[1] * by + a[2] * bz), 0.0)
@@ -485,8 +488,9 @@ def cascade_update_thrust(ctl, est, sp, time_s, thrust_out):
 
     Args:
         ctl: the controller's record, a 1-element :func:`cascade_dtype` array, updated.
-        est: the estimated state, float64[EST_SIZE] (``est[EST_T]`` is not read).
-        sp: the setpoint, float64[SP_SIZE].
+        est: the estimated state, a 1-element :data:`ESTIMATE_DTYPE` array (its
+            ``time_s`` is not read).
+        sp: the setpoint, a 1-element :data:`SETPOINT_DTYPE` array.
         time_s: the time of the state, s; non-decreasing from call to call.
         thrust_out: float64[n], written: the rotor thrusts, N, actuator order; between runs
             of the rate loop the last ones.
@@ -496,8 +500,6 @@ def cascade_update_thrust(ctl, est, sp, time_s, thrust_out):
             non-finite wrench (each before the part it guards changes anything).
     """
     r = ctl[0]
-    if est.shape[0] != EST_SIZE or sp.shape[0] != SP_SIZE:
-        raise ValueError("cascade_update_thrust: est and sp must have EST_SIZE and SP_SIZE elements")
     rotor = r.mixer.rotor
     n = rotor.shape[0]
     if thrust_out.shape[0] != n:
@@ -509,15 +511,15 @@ def cascade_update_thrust(ctl, est, sp, time_s, thrust_out):
     due, dt = schedule_due(r.schedule[SCHED_POSITION], time_s)
     if due:
         _check_dt(dt)
-        _run_position(r, est, sp, dt)
+        _run_position(r, est[0], sp[0], dt)
     due, dt = schedule_due(r.schedule[SCHED_ATTITUDE], time_s)
     if due:
         _check_dt(dt)
-        _run_attitude(r, est, dt)
+        _run_attitude(r, est[0], dt)
     due, dt = schedule_due(r.schedule[SCHED_RATE], time_s)
     if due:
         _check_dt(dt)
-        w0, w1, w2, w3 = _run_rate(r, est, dt)
+        w0, w1, w2, w3 = _run_rate(r, est[0], dt)
         check_wrench(w0, w1, w2, w3)
         mixer_allocate(r.mixer, w0, w1, w2, w3)
     for i in range(n):
@@ -527,13 +529,28 @@ def cascade_update_thrust(ctl, est, sp, time_s, thrust_out):
 # -- the readable API ---------------------------------------------------------------------------
 
 
+def new_estimate() -> np.recarray:
+    """An ``est`` record, a 1-element :data:`ESTIMATE_DTYPE` recarray of zeros."""
+    return np.zeros(1, ESTIMATE_DTYPE).view(np.recarray)
+
+
+def new_setpoint() -> np.recarray:
+    """An ``sp`` record, a 1-element :data:`SETPOINT_DTYPE` recarray of zeros."""
+    return np.zeros(1, SETPOINT_DTYPE).view(np.recarray)
+
+
+def _check_record(out: NDArray, dtype: np.dtype, owner: str) -> None:
+    if out.shape != (1,) or out.dtype != dtype:
+        raise ValueError(f"{owner}: out must be a 1-element array of its record, got {out.dtype}{out.shape}")
+
+
 def pack_state(state_like: VehicleStateLike, out: NDArray | None = None, *, time_s: float | None = None) -> NDArray:
-    """A state estimate as the ``est`` layout, float64[EST_SIZE].
+    """A state estimate as an ``est`` record (:data:`ESTIMATE_DTYPE`, 1 element).
 
     Args:
         state_like: an object with ``pos_enu_m``, ``vel_enu_m_s``, ``quat_wxyz``,
             ``omega_body_rad_s`` (and ``time_s``, as ``sim.plant.state.VehicleState``).
-        out: an array to fill (float64[EST_SIZE]); default a new one.
+        out: a record to fill; default a new one (:func:`new_estimate`).
         time_s: the time, s; default ``state_like.time_s`` (required where the state
             has none, as :class:`VehicleStateLike`).
 
@@ -545,31 +562,27 @@ def pack_state(state_like: VehicleStateLike, out: NDArray | None = None, *, time
         if time_s is None:
             raise ValueError("pack_state: the state has no time_s; pass time_s")
     if out is None:
-        out = np.empty(EST_SIZE)
-    elif out.shape != (EST_SIZE,) or out.dtype != np.float64:
-        raise ValueError(f"pack_state: out must be float64[{EST_SIZE}], got {out.dtype}{out.shape}")
-    out[EST_T] = time_s
-    out[EST_POS:EST_POS + 3] = state_like.pos_enu_m
-    out[EST_VEL:EST_VEL + 3] = state_like.vel_enu_m_s
-    out[EST_QUAT:EST_QUAT + 4] = state_like.quat_wxyz
-    out[EST_OMEGA:EST_OMEGA + 3] = state_like.omega_body_rad_s
+        out = new_estimate()
+    _check_record(out, ESTIMATE_DTYPE, "pack_state")
+    e = out[0]
+    e["time_s"] = time_s
+    for name in ("pos_enu_m", "vel_enu_m_s", "quat_wxyz", "omega_body_rad_s"):
+        e[name] = getattr(state_like, name)
     return out
 
 
 def pack_setpoint(setpoint: Setpoint, out: NDArray | None = None) -> NDArray:
-    """A :class:`Setpoint` as the ``sp`` layout, float64[SP_SIZE].
+    """A :class:`Setpoint` as an ``sp`` record (:data:`SETPOINT_DTYPE`, 1 element).
 
     Raises:
         ValueError: a wrong ``out``.
     """
     if out is None:
-        out = np.empty(SP_SIZE)
-    elif out.shape != (SP_SIZE,) or out.dtype != np.float64:
-        raise ValueError(f"pack_setpoint: out must be float64[{SP_SIZE}], got {out.dtype}{out.shape}")
-    out[SP_POS:SP_POS + 3] = setpoint.pos_enu_m
-    out[SP_YAW] = setpoint.yaw_rad
-    out[SP_VEL_FF:SP_VEL_FF + 3] = setpoint.vel_ff_enu_m_s
-    out[SP_ACC_FF:SP_ACC_FF + 3] = setpoint.acc_ff_enu_m_s2
+        out = new_setpoint()
+    _check_record(out, SETPOINT_DTYPE, "pack_setpoint")
+    p = out[0]
+    for name in SETPOINT_DTYPE.names:
+        p[name] = getattr(setpoint, name)
     return out
 
 
@@ -617,8 +630,8 @@ class CascadeController:
         self.loops = {name: PIDAxes(lg, record=r.pid[0, i].view(np.recarray))
                       for i, (name, lg) in enumerate(zip(LOOPS, loop_gains, strict=True))}
         r.schedule.period_s[0] = [1.0 / g.rates.position_hz, 1.0 / g.rates.attitude_hz, 1.0 / g.rates.rate_hz]
-        self._est = np.zeros(EST_SIZE)
-        self._sp = np.zeros(SP_SIZE)
+        self._est = new_estimate()
+        self._sp = new_setpoint()
         self._thrust = np.zeros(airframe.n_rotors)
         # cascade_reset at the first use of the record, not here: a process's first call of
         # a compiled function costs ~0.5 s (numba's start), which a constructor should not.

@@ -42,7 +42,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.cascade import SP_SIZE, CascadeController
+from controllers.cascade import CascadeController, new_estimate, new_setpoint
 from controllers.mixer import Airframe
 from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
@@ -51,7 +51,7 @@ from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FL
                                record_row)
 from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
-from sim.estimation.estimator import EST_POS, EST_SIZE, EstimatorConfig, NavigationEstimator, est_gps, est_publish
+from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_gps, est_publish
 from sim.plant.faults import MotorFaults, fault_notes
 from sim.navigation.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
 from sim.navigation.plan import FlightPlan
@@ -251,8 +251,8 @@ class _Flight:
             log.begin(sim, plan, params)
 
         self.data = vehicle.data
-        self.sp = np.zeros(SP_SIZE)  # the controller's setpoint, as the mission's tick writes it
-        self.est = np.zeros(EST_SIZE)  # the published estimate (EST_* layout)
+        self.sp = new_setpoint()  # the controller's setpoint, as the mission's tick writes it
+        self.est = new_estimate()  # the published estimate, the controller's input
         est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
         self.next_progress = 0.0
@@ -350,7 +350,7 @@ class _Flight:
             # navigator's tick done too).
             if t != data.time:
                 raise AssertionError(f"the loop's clock {t!r} differs from MuJoCo's {data.time!r}")
-            if not (math.isfinite(est[EST_POS]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
+            if not (math.isfinite(est.pos_enu_m[0, 0]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
                 raise ValueError("the simulated or estimated state is not finite")
             if gps.is_due(t):
                 m = vehicle.measurands()
@@ -372,7 +372,7 @@ class _Flight:
                 if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
                     # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
                     navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, qpos, qvel,
-                                   est[EST_POS:EST_POS + 3], vehicle.rotor_thrust_n, vehicle.in_contact(),
+                                   est.pos_enu_m[0], vehicle.rotor_thrust_n, vehicle.in_contact(),
                                    self.truth or self.estimator.aligned, self.sp)
                     reason = TICKED
                 if reason == TICKED and self._after_tick(t):

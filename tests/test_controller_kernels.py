@@ -427,36 +427,35 @@ def test_the_functions_run_inside_other_compiled_code_on_the_controllers_record(
     assert_same_record(inside.record, outside.record)
 
 
-def test_pack_state_and_setpoint_follow_the_documented_layout():
+def test_pack_state_and_setpoint_fill_the_named_records():
     from sim.plant.state import VehicleState
 
     q = _unit(np.array([0.9, 0.1, -0.2, 0.3]))
     s = VehicleState(1.25, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0], q, [7.0, 8.0, 9.0])
     est = pack_state(s)
-    assert est.shape == (cascade.EST_SIZE,) == (14,)
-    assert est[cascade.EST_T] == 1.25
-    np.testing.assert_array_equal(est[cascade.EST_POS:cascade.EST_POS + 3], [1.0, 2.0, 3.0])
-    np.testing.assert_array_equal(est[cascade.EST_VEL:cascade.EST_VEL + 3], [4.0, 5.0, 6.0])
-    np.testing.assert_array_equal(est[cascade.EST_QUAT:cascade.EST_QUAT + 4], q)
-    np.testing.assert_array_equal(est[cascade.EST_OMEGA:cascade.EST_OMEGA + 3], [7.0, 8.0, 9.0])
-    buf = np.zeros(cascade.EST_SIZE)
-    assert pack_state(s, buf, time_s=2.0) is buf and buf[cascade.EST_T] == 2.0
+    assert est.shape == (1,) and est.dtype == cascade.ESTIMATE_DTYPE
+    assert est.time_s[0] == 1.25
+    np.testing.assert_array_equal(est.pos_enu_m[0], [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(est.vel_enu_m_s[0], [4.0, 5.0, 6.0])
+    np.testing.assert_array_equal(est.quat_wxyz[0], q)
+    np.testing.assert_array_equal(est.omega_body_rad_s[0], [7.0, 8.0, 9.0])
+    buf = cascade.new_estimate()
+    assert pack_state(s, buf, time_s=2.0) is buf and buf.time_s[0] == 2.0
     timeless = SimpleNamespace(pos_enu_m=np.zeros(3), vel_enu_m_s=np.zeros(3), quat_wxyz=q,
                                omega_body_rad_s=np.zeros(3))
     with pytest.raises(ValueError, match="time_s"):
         pack_state(timeless)
     with pytest.raises(ValueError, match="out"):
-        pack_state(s, np.zeros(3))
+        pack_state(s, np.zeros(14))
 
     sp = pack_setpoint(Setpoint([1.0, 2.0, 3.0], 0.5, [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]))
-    assert sp.shape == (cascade.SP_SIZE,) == (10,)
-    np.testing.assert_array_equal(sp, [1.0, 2.0, 3.0, 0.5, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
-    assert (cascade.SP_POS, cascade.SP_YAW, cascade.SP_VEL_FF, cascade.SP_ACC_FF) == (0, 3, 4, 7)
-    # The estimator publishes this very layout (one definition, the controller's).
-    import sim.estimation.estimator
-
-    for name in ("EST_T", "EST_POS", "EST_VEL", "EST_QUAT", "EST_OMEGA", "EST_SIZE"):
-        assert getattr(sim.estimation.estimator, name) is getattr(cascade, name), name
+    assert sp.shape == (1,) and sp.dtype == cascade.SETPOINT_DTYPE
+    np.testing.assert_array_equal(sp.pos_enu_m[0], [1.0, 2.0, 3.0])
+    assert sp.yaw_rad[0] == 0.5
+    np.testing.assert_array_equal(sp.vel_ff_enu_m_s[0], [4.0, 5.0, 6.0])
+    np.testing.assert_array_equal(sp.acc_ff_enu_m_s2[0], [7.0, 8.0, 9.0])
+    with pytest.raises(ValueError, match="out"):
+        pack_setpoint(Setpoint([0.0, 0.0, 0.0]), cascade.new_estimate())
 
 
 def test_the_cascade_helpers_agree_uncompiled():

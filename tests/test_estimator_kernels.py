@@ -39,8 +39,8 @@ from core.rotations import cross, quat_from_rotvec, quat_multiply, quat_to_rotma
 from planner.geodesy import LocalENU
 from sim.estimation.attitude_filter import (AttitudeFilterConfig, GpsTiltAiding, MahonyFilter, mahony_initialise,
                                             mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate, triad_quat)
-from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL, NavigationEstimator, est_propagate, \
-    est_publish
+from controllers.cascade import ESTIMATE_DTYPE
+from sim.estimation.estimator import NavigationEstimator, est_propagate, est_publish
 from sim.flight import estimator_config
 from sim.estimation import BufferOverflowError
 from sim.estimation.position_filter import (UNCACHED, PositionFilter, PositionFilterConfig, kf_initialise, kf_predict,
@@ -289,7 +289,7 @@ def _fly_imu(k, times, gyros, accels, est_out):
     """What the fused flight loop does at each IMU sample, from compiled code."""
     for i in range(times.shape[0]):
         est_propagate(k, times[i], gyros[i], accels[i])
-        est_publish(k, est_out[i])
+        est_publish(k, est_out[i:i + 1])
 
 
 def test_est_functions_called_from_compiled_code_agree_with_the_class():
@@ -304,15 +304,13 @@ def test_est_functions_called_from_compiled_code_agree_with_the_class():
     times = np.array([s.time_s for s in imu])
     gyros = np.array([s.gyro_body_rad_s for s in imu])
     accels = np.array([s.accel_body_m_s2 for s in imu])
-    est = np.zeros((len(imu), EST_SIZE))
+    est = np.zeros(len(imu), ESTIMATE_DTYPE).view(np.recarray)
     _fly_imu(a.kernel, times, gyros, accels, est)
     for i, s in enumerate(imu):
         st = b.update(SensorReadings(s.time_s, imu=s))
-        assert est[i, EST_T] == st.time_s
-        np.testing.assert_array_equal(est[i, EST_POS:EST_POS + 3], st.pos_enu_m)
-        np.testing.assert_array_equal(est[i, EST_VEL:EST_VEL + 3], st.vel_enu_m_s)
-        np.testing.assert_array_equal(est[i, EST_QUAT:EST_QUAT + 4], st.quat_wxyz)
-        np.testing.assert_array_equal(est[i, EST_OMEGA:EST_OMEGA + 3], st.omega_body_rad_s)
+        assert est.time_s[i] == st.time_s
+        for name in ("pos_enu_m", "vel_enu_m_s", "quat_wxyz", "omega_body_rad_s"):
+            np.testing.assert_array_equal(est[name][i], getattr(st, name))
     assert a.aligned and b.aligned
     np.testing.assert_array_equal(_bytes(*a.kernel), _bytes(*b.kernel))
 

@@ -49,7 +49,6 @@ import sim.plant.sensors as compiled_sensors
 from controllers.cascade import cascade_reset, cascade_update_thrust
 from core.rotations import rotate_back, rotation_rows
 from sim.plant.drag import drag_force_enu
-from sim.estimation.estimator import EST_OMEGA, EST_POS, EST_QUAT, EST_T, EST_VEL
 from sim.estimation.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimation.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.navigation.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
@@ -148,18 +147,19 @@ def physics_step(phys, thrust_cmd, motor_scale, flags, wind):
 
 @njit_cached(pymath, *ESTIMATOR_SOURCES)
 def publish_truth(time_s, sensordata, adr, est):
-    """The true state into the published estimate ``est`` (``EST_*`` layout): the body
-    frame's position, velocity and attitude, and its angular velocity in body axes."""
+    """The true state into the published estimate ``est`` (the controller's record): the
+    body frame's position, velocity and attitude, and its angular velocity in body axes."""
     p, q, v, w = adr[_SD_POS], adr[_SD_QUAT], adr[_SD_VEL], adr[_SD_ANGVEL]
-    est[EST_T] = time_s
+    e = est[0]
+    e.time_s = time_s
     for i in range(3):
-        est[EST_POS + i] = sensordata[p + i]
-        est[EST_VEL + i] = sensordata[v + i]
+        e.pos_enu_m[i] = sensordata[p + i]
+        e.vel_enu_m_s[i] = sensordata[v + i]
     for i in range(4):
-        est[EST_QUAT + i] = sensordata[q + i]
+        e.quat_wxyz[i] = sensordata[q + i]
     R = rotation_rows(sensordata[q], sensordata[q + 1], sensordata[q + 2], sensordata[q + 3])
-    est[EST_OMEGA], est[EST_OMEGA + 1], est[EST_OMEGA + 2] = rotate_back(R, sensordata[w], sensordata[w + 1],
-                                                                         sensordata[w + 2])
+    om = e.omega_body_rad_s
+    om[0], om[1], om[2] = rotate_back(R, sensordata[w], sensordata[w + 1], sensordata[w + 2])
 
 
 @njit_cached(pymath, *ESTIMATOR_SOURCES, compiled_sensors, jit)
@@ -240,8 +240,8 @@ def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, bu
     row.pos[:] = sensordata[p:p + 3]
     row.quat[:] = sensordata[q:q + 4]
     row.vel[:] = sensordata[v:v + 3]
-    row.est_pos[:] = est[EST_POS:EST_POS + 3]
-    row.est_quat[:] = est[EST_QUAT:EST_QUAT + 4]
+    row.est_pos[:] = est[0].pos_enu_m
+    row.est_quat[:] = est[0].quat_wxyz
     row.setpoint[:] = m.setpoint_shown_enu_m
     row.thrust[:] = thrust
     row.wind[:] = lp.wind_enu_m_s
@@ -280,10 +280,10 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp):
         for i in range(act_adr.shape[0]):  # the rotors' thrusts now, for the energy and the recording
             thrust[i] = act[act_adr[i]]
     if tick:
-        if qpos[2] <= lp.clear_z_m or not math.isfinite(est[EST_POS]):
+        est_pos = est[0].pos_enu_m
+        if qpos[2] <= lp.clear_z_m or not math.isfinite(est_pos[0]):
             return STOP
-        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est[EST_POS:EST_POS + 3], thrust,
-                       False, aligned, sp)
+        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_pos, thrust, False, aligned, sp)
         m = mission[0]
         if m.status != RUNNING:
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
@@ -325,8 +325,8 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         controller: the controller's record (``CascadeController.record``).
         navigator: the navigator's and recorder's arrays (:func:`nav_and_record`; the
             wind of each step is written into its loop record).
-        setpoint: the controller's setpoint (``controllers.cascade`` ``SP_*`` layout).
-        est: the published estimate (written), float64[14].
+        setpoint: the controller's setpoint, its ``sp`` record (``controllers.cascade``).
+        est: the published estimate, the controller's ``est`` record (written).
         thrust: the rotor commands held between IMU samples (written), N.
         imu_out, mag_out: the last IMU sample (specific force, angular rate) and
             magnetometer sample (written).

@@ -26,7 +26,8 @@ its own compiled code, from any instant (alignment included):
 * :func:`est_propagate`: one IMU sample (an alignment step until aligned);
 * :func:`est_baro`: one barometric altitude;
 * :func:`est_gps`: one GPS fix, the antenna's ENU position given;
-* :func:`est_publish`: the estimate into a float64[14] array, laid out as ``EST_*``.
+* :func:`est_publish`: the estimate into the controller's ``est`` record
+  (:data:`controllers.cascade.ESTIMATE_DTYPE`).
 
 They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
 float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
@@ -50,7 +51,7 @@ import controllers.cascade as cascade_module
 import sim.estimation as estimation
 import sim.estimation.attitude_filter as attitude_filter
 import sim.estimation.position_filter as position_filter
-from controllers.cascade import EST_OMEGA, EST_POS, EST_QUAT, EST_SIZE, EST_T, EST_VEL
+from controllers.cascade import new_estimate
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.rotations import cross3, rotate, rotation_rows
@@ -69,7 +70,7 @@ if TYPE_CHECKING:  # sim.plant.vehicle imports MuJoCo; the estimator itself must
 
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
-# estimate's layout (EST_*) is the controller's input, defined there.
+# estimate's record (ESTIMATE_DTYPE) is the controller's input, defined there.
 KERNEL_SOURCES = (estimation, attitude_filter, position_filter, pymath, rotations, cascade_module,
                   sys.modules[__name__])
 _kernel = njit_cached(*KERNEL_SOURCES[:-1], error_model="numpy")  # (this file's own functions: always a source)
@@ -275,25 +276,27 @@ def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
 
 @_kernel
 def est_publish(k, est_out):
-    """The estimate into ``est_out``, float64[EST_SIZE]: time of the last IMU sample,
-    position and velocity (the Kalman state; until aligned the initial position and no
-    velocity), attitude, body rates (gyro minus bias)."""
+    """The estimate into ``est_out``, the controller's 1-element ``est`` record: time of
+    the last IMU sample, position and velocity (the Kalman state; until aligned the initial
+    position and no velocity), attitude, body rates (gyro minus bias)."""
     r = k.nav[0]
+    e = est_out[0]
     x, om, q, p0 = r.kf.x, r.omega_body_rad_s, r.att.quat_wxyz, r.initial_pos_enu_m
-    est_out[EST_T] = r.imu_time_s
+    e.time_s = r.imu_time_s
     aligned = r.aligned
     for i in range(3):
-        est_out[EST_POS + i] = x[i] if aligned else p0[i]
-        est_out[EST_VEL + i] = x[3 + i] if aligned else 0.0
-        est_out[EST_OMEGA + i] = om[i]
+        e.pos_enu_m[i] = x[i] if aligned else p0[i]
+        e.vel_enu_m_s[i] = x[3 + i] if aligned else 0.0
+        e.omega_body_rad_s[i] = om[i]
     for i in range(4):
-        est_out[EST_QUAT + i] = q[i]
+        e.quat_wxyz[i] = q[i]
 
 
 def state_of(est: NDArray) -> VehicleState:
-    """The estimate in a published array (``EST_*`` layout) as a :class:`sim.plant.state.VehicleState`."""
-    return VehicleState.trusted(float(est[EST_T]), est[EST_POS:EST_POS + 3].copy(), est[EST_VEL:EST_VEL + 3].copy(),
-                                est[EST_QUAT:EST_QUAT + 4].copy(), est[EST_OMEGA:EST_OMEGA + 3].copy())
+    """A published ``est`` record as a :class:`sim.plant.state.VehicleState`."""
+    e = est[0]
+    return VehicleState.trusted(float(e["time_s"]), e["pos_enu_m"].copy(), e["vel_enu_m_s"].copy(),
+                                e["quat_wxyz"].copy(), e["omega_body_rad_s"].copy())
 
 
 # -- the readable API --------------------------------------------------------------------
@@ -340,7 +343,7 @@ class NavigationEstimator(RecordHolder):
         r.align_time_s = config.align_time_s
         r.initial_pos_enu_m[:] = np.asarray(config.initial_pos_enu_m, dtype=float)
         r.align_t0_s = math.nan
-        self._est = np.zeros(EST_SIZE)
+        self._est = new_estimate()
         # Writable contiguous inputs: one compiled signature whatever the readings hold.
         self._in_a = np.zeros(3)
         self._in_b = np.zeros(3)

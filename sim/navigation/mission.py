@@ -42,12 +42,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 import controllers.cascade as cascade_module
 import sim.plant.energy as energy_module
 import sim.navigation.trajectory as trajectory_module
-from controllers.cascade import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min
@@ -562,7 +560,7 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
     Args:
         est_pos: the estimated position, ENU, m (the navigation error).
         thrust_n: the rotors' thrusts, N (the induced power).
-        setpoint: the controller's setpoint (``controllers`` SP_* layout): written when
+        setpoint: the controller's setpoint, its ``sp`` record (``controllers.cascade``): written when
             the mission guides.
 
     Returns:
@@ -596,12 +594,13 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
         m.n_metric += 1
     if guided:
         g = m.guidance
+        sp = setpoint[0]
         for i in range(3):
-            setpoint[SP_POS + i] = g[REF_POS, i]
-            setpoint[SP_VEL_FF + i] = g[REF_VEL, i]
-            setpoint[SP_ACC_FF + i] = g[REF_ACC, i]
+            sp.pos_enu_m[i] = g[REF_POS, i]
+            sp.vel_ff_enu_m_s[i] = g[REF_VEL, i]
+            sp.acc_ff_enu_m_s2[i] = g[REF_ACC, i]
             m.setpoint_shown_enu_m[i] = g[REF_POS, i]
-        setpoint[SP_YAW] = m.yaw_rad
+        sp.yaw_rad = m.yaw_rad
     return guided
 
 
