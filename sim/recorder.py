@@ -32,8 +32,28 @@ Layout (entity paths; world frame ENU, metres, origin at home on the ground)::
     plots/wind                  air velocity, [east, north, up], m/s
     events                      mission events (TextLog: take-off, targets reached, landing, ...)
 
-A blueprint is stored with the recording: the 3-D view and the events on the left, the
-time series in tabs on the right.
+Geodetic scenarios (targets in lon/lat) also get a map (``map/``: latitude, longitude in
+degrees, CGCS2000, within centimetres of the WGS 84 that the map view expects), drawn
+over OpenStreetMap by a map view beside the 3-D view::
+
+    map/home                    the take-off point (GeoPoints, static)
+    map/targets                 targets in visiting order (GeoPoints, static): class id k, and an
+                                annotation context naming class k "k: name" (rerun 0.41's GeoPoints
+                                have no labels: the viewer shows the class on hover)
+    map/route                   the planned path (GeoLineStrings, static)
+    map/vehicle                 the true position at each sample (GeoPoints): at the time cursor
+    map/track/NNNN              the true track, one piece per chunk written (GeoLineStrings, static:
+                                a map view has no visible time range, so the whole track flown
+                                so far is drawn; each piece starts where the last one ended)
+    map/gps/NNNN                the GPS fixes, one piece per chunk written (GeoPoints, static)
+
+ENU becomes lon/lat with :meth:`planner.geodesy.LocalENU.to_geodetic` (pyproj), once per
+chunk for the whole chunk at its flush: the flight loop does nothing more for the map.
+Local (x/y) scenarios have no place on the Earth, and no map.
+
+A blueprint is stored with the recording when the flight begins (:meth:`FlightRecorder.begin`):
+the 3-D view (and the map beside it) and the events on the left, the time series in tabs
+on the right.
 """
 
 from __future__ import annotations
@@ -48,12 +68,14 @@ import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from core.rotations import euler_zyx_rad, wxyz_to_xyzw
+from planner.geodesy import LocalENU
 from sim.flight import SAMPLE_DTYPE
 from sim.navigation.mission import MissionEvent
 from sim.navigation.plan import FlightPlan
 from sim.scenario import SimScenario
 from sim.summary import FlightSummary
 from sim.plant.vehicle import VehicleParams
+from sim.track import FlownTrack
 
 APPLICATION_ID = "prim_uav_testbed"
 TIMELINE = "sim_time"
@@ -75,18 +97,21 @@ _ORANGE, _PURPLE = [240, 150, 30], [150, 80, 200]
 _GPS_COLS = 7
 
 
-def blueprint() -> rrb.Blueprint:
-    """The default layout of a flight recording."""
+def blueprint(*, map_view: bool = False) -> rrb.Blueprint:
+    """The default layout of a flight recording; ``map_view``: the map beside the 3-D view."""
     trail = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.cursor_relative())
 
     def series(origin: str, name: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(origin=origin, name=name)
 
+    scene = [rrb.Spatial3DView(origin="world", name="flight (ENU, m)", time_ranges=[trail])]
+    if map_view:
+        scene.append(rrb.MapView(origin="map", name="map (OpenStreetMap)", background=rrb.MapProvider.OpenStreetMap))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(origin="world", name="flight (ENU, m)", time_ranges=[trail]),
+                rrb.Horizontal(*scene) if map_view else scene[0],
                 rrb.TextLogView(origin="events", name="mission events"),
                 row_shares=[3, 1],
             ),
@@ -141,21 +166,19 @@ class FlightRecorder:
         self.path = Path(path)
         self.rec = rr.RecordingStream(APPLICATION_ID)
         self.spawn_error: str | None = None
-        bp = blueprint()
         self._streaming = False
         if spawn:
             try:
                 self.rec.spawn(port=VIEWER_PORT, connect=False)
                 if not _port_open(VIEWER_PORT):
                     raise RuntimeError(f"the viewer did not open port {VIEWER_PORT} (no display?)")
-                self.rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"),
-                                   default_blueprint=bp)
+                self.rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"))
                 self._streaming = True
             except Exception as err:  # no viewer here: record to the file only
                 first_line = (str(err).strip().splitlines() or [""])[0]
                 self.spawn_error = f"{type(err).__name__}: {first_line}"
         if not self._streaming:
-            self.rec.save(str(self.path), default_blueprint=bp)
+            self.rec.save(str(self.path))
         if recording_name:
             self.rec.send_recording_name(recording_name)
         # The sample buffer the flight fills (sim.flight.FlightLog), and its rows filled.
@@ -165,12 +188,25 @@ class FlightRecorder:
         self._n_gps = 0
         self.samples = 0
         self._closed = False
+        # The map and the flown track (geodetic scenarios, from begin()): the world's
+        # anchor, chunks of [t, true ENU, estimated ENU] kept for flown_track(), the last
+        # true position drawn (lat, lon: the next track piece starts there), pieces sent.
+        self._frame: LocalENU | None = None
+        self._track_chunks: list[NDArray] = []
+        self._track_end: NDArray | None = None
+        self._map_pieces = {"track": 0, "gps": 0}
+        self._plan: FlightPlan | None = None
+        self._rate_hz = math.nan
 
     # -- FlightLog -----------------------------------------------------------------------
 
     def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:
-        """Log the static scene: ground, home, targets, route, vehicle body, series styles."""
+        """Send the blueprint (with the map for a geodetic scenario) and log the static scene:
+        ground, home, targets, route, vehicle body, series styles, the map's static part."""
         rec = self.rec
+        self._frame, self._plan, self._rate_hz = sim.scenario.frame, plan, sim.recording.rate_hz
+        # make_default (not active): the layout a viewer opens with, as save(default_blueprint=...) sends it.
+        rec.send_blueprint(blueprint(map_view=self._frame is not None), make_active=False, make_default=True)
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         path = plan.full_path_enu_m
         pts = np.vstack([path, plan.targets_enu_m])
@@ -210,6 +246,41 @@ class FlightRecorder:
         styles.update({entity: rr.SeriesLines(names=names, colors=colors) for entity, (names, colors) in lines.items()})
         for entity, style in styles.items():
             rec.log(entity, style, static=True)
+        if self._frame is not None:
+            self._log_map(plan, labels)
+
+    def _lat_lon(self, enu_m: NDArray) -> NDArray:
+        """World ENU (m, (n, 3)) to (latitude, longitude), deg, (n, 2): the order rerun's Geo* take."""
+        geo = self._frame.to_geodetic(enu_m)
+        return np.column_stack([geo[:, 1], geo[:, 0]])
+
+    def _log_map(self, plan: FlightPlan, labels: list[str]) -> None:
+        rec = self.rec
+        rec.log("map/home", rr.GeoPoints(lat_lon=self._lat_lon(plan.home_enu_m[None, :]), radii=rr.Radius.ui_points(6.0),
+                                         colors=[_GREY]), static=True)
+        order = np.arange(1, len(labels) + 1)
+        rec.log("map/targets", rr.AnnotationContext([(int(k), label) for k, label in zip(order, labels)]), static=True)
+        rec.log("map/targets", rr.GeoPoints(lat_lon=self._lat_lon(plan.targets_enu_m), class_ids=order,
+                                            radii=rr.Radius.ui_points(7.0), colors=[_ORANGE]), static=True)
+        rec.log("map/route", rr.GeoLineStrings(lat_lon=[self._lat_lon(plan.full_path_enu_m)],
+                                               radii=rr.Radius.ui_points(2.0), colors=[_ORANGE]), static=True)
+        rec.log("map/vehicle", rr.GeoPoints.from_fields(radii=rr.Radius.ui_points(6.0), colors=[_BLUE]), static=True)
+
+    def _map_piece(self, kind: str) -> str:
+        """The entity of the next static piece of the track or the fixes."""
+        k = self._map_pieces[kind]
+        self._map_pieces[kind] = k + 1
+        return f"map/{kind}/{k:04d}"
+
+    def flown_track(self) -> FlownTrack | None:
+        """What was flown (every sample written so far: call after :meth:`close` for all of
+        it), for ``--track``; None for a local (x/y) scenario or before :meth:`begin`."""
+        if self._frame is None:
+            return None
+        rows = np.vstack(self._track_chunks) if self._track_chunks else np.empty((0, 7))
+        plan = self._plan
+        return FlownTrack(self._frame, rows[:, 0], rows[:, 1:4], rows[:, 4:7], plan.names, plan.targets_enu_m,
+                          self._rate_hz)
 
     def _log_body(self, params: VehicleParams) -> None:
         rec = self.rec
@@ -294,6 +365,8 @@ class FlightRecorder:
         self._send("world/vehicle", times, rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(b.quat)))
         self._send("world/trajectory", times, rr.Points3D.columns(positions=pos))
         self._send("world/estimate", times, rr.Points3D.columns(positions=est))
+        if self._frame is not None:
+            self._map_samples(b.t, pos, est, times)
         true_deg, est_deg = euler_zyx_deg(b.quat), euler_zyx_deg(b.est_quat)
         vel, err = b.vel, est - pos
         scalars = {
@@ -310,6 +383,18 @@ class FlightRecorder:
         }
         for entity, values in scalars.items():
             self._send(entity, times, rr.Scalars.columns(scalars=values))
+        self._flush_gps()  # the fixes of the same stretch of flight (a viewer draws them with the track)
+
+    def _map_samples(self, t: NDArray, pos: NDArray, est: NDArray, times: rr.TimeColumn) -> None:
+        """The chunk's true positions on the map (one vectorised conversion), kept for the track."""
+        self._track_chunks.append(np.column_stack([t, pos, est]))
+        lat_lon = self._lat_lon(pos)
+        self._send("map/vehicle", times, rr.GeoPoints.columns(positions=lat_lon))
+        line = lat_lon if self._track_end is None else np.vstack([self._track_end, lat_lon])
+        self._track_end = lat_lon[-1:]
+        if len(line) >= 2:
+            self.rec.log(self._map_piece("track"), rr.GeoLineStrings(lat_lon=[line], radii=rr.Radius.ui_points(1.5),
+                                                                     colors=[_BLUE]), static=True)
 
     def _flush_gps(self) -> None:
         n = self._n_gps
@@ -323,6 +408,9 @@ class FlightRecorder:
         for i, axis in enumerate(("east", "north", "up")):
             self._send(f"plots/position/{axis}/gps", times, rr.Scalars.columns(scalars=fix[:, i]))
         self._send("plots/gps_error", times, rr.Scalars.columns(scalars=fix - truth))
+        if self._frame is not None:
+            self.rec.log(self._map_piece("gps"), rr.GeoPoints(lat_lon=self._lat_lon(fix), radii=rr.Radius.ui_points(2.5),
+                                                              colors=[_RED]), static=True)
 
 
 # -- python -m sim.tune --out: predicted and flown step responses (issue 6) ----------------

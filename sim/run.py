@@ -3,7 +3,10 @@
 Prints one line about the flight, a progress bar on stderr while flying (when stderr is
 a terminal), then the summary table. The recording goes to ``--out``, else the
 scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current directory;
-``--summary`` writes the summary as JSON.
+``--summary`` writes the summary as JSON; ``--track FILE.geojson|FILE.kml`` (repeatable,
+geodetic scenarios) the flown track (true and estimated, every recorded sample) with the
+targets in visiting order (:mod:`sim.track`), after the recording is closed, also when
+the flight failed or was interrupted.
 
 The first flight after installing compiles the flight loop with numba (about 30 s here,
 then cached on disk) and says so on one line, with what it is compiling and how far it
@@ -44,6 +47,7 @@ from sim.navigation.mission import Status
 from sim.navigation.plan import plan_flight
 from sim.recorder import FlightRecorder
 from sim.scenario import load_sim_scenario
+from sim.track import track_format, write_track
 
 PROG = "python -m sim.run"
 # The signals that stop a flight (noted by a handler, acted on at the flight's next step).
@@ -57,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", metavar="FILE.rrd", help="recording (default: the scenario's recording.path, "
                         "else <scenario name>.rrd in the current directory)")
     parser.add_argument("--summary", metavar="FILE.json", help="write the summary as JSON")
+    parser.add_argument("--track", metavar="FILE.geojson|FILE.kml", action="append", default=[],
+                        help="write the flown track and the targets (kind by extension; repeatable; "
+                             "geodetic scenarios only)")
     parser.add_argument("--seed", type=integer_in(0, 2**63 - 1),
                         help="seed of the sensor noise and turbulence (default: the scenario's)")
     parser.add_argument("--planner", choices=ALGORITHM_NAMES, help="planner algorithm (default: the scenario's)")
@@ -90,7 +97,8 @@ def _run(args: argparse.Namespace) -> int:
         if args.seed is not None:
             sim = sim.with_seed(args.seed)
         out = Path(args.out or sim.recording.path or f"{sim.name}.rrd")
-        if problem := unwritable((out, "--out"), (args.summary, "--summary")):
+        if problem := _track_problem(args, sim) or unwritable((out, "--out"), (args.summary, "--summary"),
+                                                                *((track, "--track") for track in args.track)):
             return usage_error(PROG, problem)
         plan = plan_flight(sim, args.planner)
     except (ScenarioError, PlannerError) as err:
@@ -147,6 +155,7 @@ def _run(args: argparse.Namespace) -> int:
         try:
             if recorder is not None:
                 recorder.close()
+                _write_tracks(args.track, recorder)
         finally:
             handle(previous)
 
@@ -160,6 +169,27 @@ def _run(args: argparse.Namespace) -> int:
     if not summary.status.succeeded:
         print(f"{PROG}: mission failed: {summary.status}: {summary.message}", file=sys.stderr)
     return stdout.status(exit_code(summary.status))
+
+
+def _track_problem(args: argparse.Namespace, sim) -> str | None:
+    """Why the ``--track`` files cannot be written (before anything is flown), or None."""
+    for track in args.track:
+        if track_format(track) is None:
+            return f"--track {track}: expected a .geojson or .kml file"
+    if args.track and sim.scenario.frame is None:
+        return (f"--track {args.track[0]}: {args.scenario}: the targets are local x/y metres: a track needs "
+                f"a geodetic scenario (targets in lon/lat)")
+    return None
+
+
+def _write_tracks(paths: list[str], recorder: FlightRecorder) -> None:
+    """Write the flown track to each ``--track`` file (what was recorded, however the flight ended)."""
+    track = recorder.flown_track() if paths else None
+    for path in paths if track is not None else ():
+        try:
+            write_track(path, track)
+        except OSError as err:  # checked writable before the flight: the disk filled up, or it went away
+            print(f"{PROG}: error: --track {path}: cannot write ({err.strerror or err})", file=sys.stderr)
 
 
 if __name__ == "__main__":

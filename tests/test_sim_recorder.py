@@ -1,6 +1,8 @@
-"""The flight recording (sim/recorder.py): layout, chunked writing, read back with RrdReader.
+"""The flight recording (sim/recorder.py): layout, chunked writing, the map of geodetic
+scenarios, the blueprint, read back with RrdReader.
 
-``read_rrd`` is shared with tests/test_sim_run.py.
+``read_rrd``, ``read_blueprint`` and ``enu_of`` are shared with tests/test_sim_run.py and
+tests/test_sim_track.py.
 """
 
 from __future__ import annotations
@@ -12,9 +14,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+import rerun.blueprint as rrb
+from rerun.blueprint.components import ContainerKind
 from rerun.chunk import RrdReader
 
 from core.rotations import quat_from_yaw
+from planner.geodesy import ecef_to_enu_rotation, geodetic_to_ecef_closed_form
 from sim.navigation.mission import EventKind, MissionEvent
 from sim.navigation.plan import plan_flight
 from sim.recorder import CHUNK_ROWS, TIMELINE, FlightRecorder, euler_zyx_deg
@@ -61,6 +66,31 @@ def read_rrd(path: str | Path) -> dict[str, Entity]:
                 cols.setdefault(k, []).append(v)
         out[path_] = Entity(e["static"], np.array([r[0] for r in rows]), cols)
     return out
+
+
+def read_blueprint(path: str | Path) -> dict[str, dict[str, list]]:
+    """The recording's (one) blueprint: entity path -> component -> value."""
+    reader = RrdReader(str(path))
+    (entry,) = reader.blueprints()
+    out: dict[str, dict[str, list]] = {}
+    for chunk in reader.store(store=entry).stream():
+        rb = chunk.to_record_batch()
+        row = out.setdefault(chunk.entity_path, {})
+        row.update({k: rb.column(k).to_pylist()[-1] for k in rb.schema.names if ":" in k})
+    return out
+
+
+def views(bp: dict) -> dict[str, dict]:
+    """The blueprint's views by class (``3D``, ``Map``, ...): entity path and components."""
+    return {c["ViewBlueprint:class_identifier"][0]: {"path": p, **c} for p, c in bp.items()
+            if "ViewBlueprint:class_identifier" in c}
+
+
+def enu_of(home: tuple[float, float, float], lon_lat_h: np.ndarray) -> np.ndarray:
+    """ENU (m) at ``home`` of geodetic points, by the textbook formula (ECEF by the closed
+    form, then the ENU rotation), independent of the pyproj pipeline the code converts with."""
+    d = geodetic_to_ecef_closed_form(*np.asarray(lon_lat_h).T) - geodetic_to_ecef_closed_form(*home)
+    return d @ ecef_to_enu_rotation(home[0], home[1]).T
 
 
 SCENARIO = """
@@ -207,3 +237,131 @@ def test_the_samples_are_counted_and_flushed_with_the_buffer_full(tmp_path):
     assert np.allclose(np.array(pose.column("Transform3D:translation"))[:, 0, 0], np.arange(n))
     flown = np.array(data["/plots/path_length"].column("Scalars:scalars"))[:, 1]
     assert np.allclose(flown, 2.0 * np.arange(n))
+
+
+def test_a_local_scenario_has_the_3d_view_and_no_map(recording):
+    path, _, data = recording
+    kinds = views(read_blueprint(path))
+    assert "3D" in kinds and "TimeSeries" in kinds and "Map" not in kinds
+    assert not [entity for entity in data if entity.startswith("/map")]
+
+
+# -- the map of a geodetic scenario ------------------------------------------------------------------
+
+HOME = (114.3194, 34.8249, 72.0)  # Kaifeng, lon deg, lat deg, ellipsoidal h m
+GEO_SCENARIO = f"""
+home: {{lon: {HOME[0]}, lat: {HOME[1]}, h: {HOME[2]}}}
+mission: {{cruise_altitude_m: 10}}
+targets:
+  - {{name: far, lon: 114.3294, lat: 34.8349, h: 72}}
+  - {{name: near, lon: 114.3200, lat: 34.8249, h: 72}}
+"""
+# The samples: a 1.3 km diagonal climbing from 72 m to 92 m, then GPS fixes 3 m east and 4 m
+# north of it, chosen in lon/lat/h and turned into ENU by the textbook formula.
+GEO_TRACK = np.column_stack([np.linspace(HOME[0], HOME[0] + 0.01, N), np.linspace(HOME[1], HOME[1] + 0.008, N),
+                             np.linspace(HOME[2], HOME[2] + 20.0, N)])
+# Tolerance on lon/lat read back, deg: the two conversions agree to ~1e-9 m in ECEF (float64
+# at 6.4e6 m), ~1e-14 deg; 1e-10 deg (11 um) is 4 orders of margin.
+GEO_TOL_DEG = 1e-10
+
+
+@pytest.fixture(scope="module")
+def geo_recording(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("geo")
+    (tmp / "g.yaml").write_text(GEO_SCENARIO)
+    sim = load_sim_scenario(tmp / "g.yaml")
+    plan = plan_flight(sim)
+    path = tmp / "geo.rrd"
+    enu = enu_of(HOME, GEO_TRACK)
+    est = enu + [0.0, 0.0, 1.0]
+    state = lambda t, p: VehicleState(t, p, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0])  # noqa: E731
+    with FlightRecorder(path) as rec:
+        rec.begin(sim, plan, VehicleParams.from_model(load_model()))
+        for k in range(N):
+            t = k * DT
+            _sample(rec, t, state(t, enu[k]), state(t, est[k]), enu[k], np.zeros(4), np.zeros(3), 0.0, 0.0, 0.0)
+            if k % 10 == 0:
+                rec.gps_fix(t, enu[k] + [3.0, 4.0, 0.0], enu[k])
+    return path, sim, plan, rec, read_rrd(path)
+
+
+def _lon_lat(lat_lon) -> np.ndarray:
+    return np.asarray(lat_lon)[..., ::-1]
+
+
+def test_the_vehicle_on_the_map_is_every_sample_in_lat_lon(geo_recording):
+    _, _, _, _, data = geo_recording
+    vehicle = data["/map/vehicle"]
+    assert len(vehicle.time_s) == N and np.allclose(vehicle.time_s, np.arange(N) * DT)
+    got = _lon_lat(vehicle.column("GeoPoints:positions"))[:, 0]  # one point per row, stored as float64
+    assert np.abs(got - GEO_TRACK[:, :2]).max() < GEO_TOL_DEG
+
+
+def test_the_track_is_drawn_whole_in_static_pieces_that_join(geo_recording):
+    _, _, _, _, data = geo_recording
+    pieces = sorted(k for k in data if k.startswith("/map/track/"))
+    assert len(pieces) == math.ceil(N / CHUNK_ROWS)  # one per chunk written
+    lines = [_lon_lat(data[k].static["GeoLineStrings:line_strings"][0]) for k in pieces]
+    for before, after in zip(lines, lines[1:]):
+        assert np.array_equal(before[-1], after[0])  # each piece starts where the last one ended
+    track = np.vstack([lines[0], *(line[1:] for line in lines[1:])])
+    assert track.shape == (N, 2) and np.abs(track - GEO_TRACK[:, :2]).max() < GEO_TOL_DEG
+
+
+def test_the_gps_fixes_are_on_the_map(geo_recording):
+    _, _, _, _, data = geo_recording
+    fixes = np.vstack([_lon_lat(data[k].static["GeoPoints:positions"])
+                       for k in sorted(k for k in data if k.startswith("/map/gps/"))])
+    # Expected: 3 m east, 4 m north of the track, by the spherical small-offset formula on
+    # the ellipsoid's radii of curvature (M, N at the fix's latitude): exact to (5 m / R)^2 ~ 1e-12.
+    a, e2 = 6378137.0, 0.00669438002290  # GRS80 (CGCS2000)
+    truth = GEO_TRACK[::10]
+    lat = np.radians(truth[:, 1])
+    n_rad = a / np.sqrt(1 - e2 * np.sin(lat) ** 2)
+    m_rad = n_rad * (1 - e2) / (1 - e2 * np.sin(lat) ** 2)
+    expected = truth[:, :2] + np.degrees(np.column_stack([3.0 / ((n_rad + truth[:, 2]) * np.cos(lat)),
+                                                          4.0 / (m_rad + truth[:, 2])]))
+    assert fixes.shape == (math.ceil(N / 10), 2)
+    # ENU east/north at the home point are tilted against the fix's own by up to 1.3 km / R
+    # (2e-4 rad): 5 m x 2e-4 = 1 mm, 1e-8 deg; the tolerance 3e-8 deg (3 mm) covers it.
+    assert np.abs(fixes - expected).max() < 3e-8
+
+
+def test_the_targets_route_and_home_are_on_the_map_in_visiting_order(geo_recording):
+    _, sim, plan, _, data = geo_recording
+    given = dict(zip(sim.scenario.targets.names, sim.scenario.targets.geodetic))
+    targets = data["/map/targets"].static
+    order = np.array([given[name][:2] for name in plan.names])
+    assert np.abs(_lon_lat(targets["GeoPoints:positions"]) - order).max() < GEO_TOL_DEG
+    assert targets["GeoPoints:class_ids"] == list(range(1, len(plan.names) + 1))
+    labels = {c["class_id"]: c["class_description"]["info"]["label"] for c in targets["AnnotationContext:context"][0]}
+    assert labels == {k: f"{k}: {name}" for k, name in enumerate(plan.names, start=1)}
+    assert plan.names[0] == "near"  # from home, the near target first
+    (route,) = data["/map/route"].static["GeoLineStrings:line_strings"]
+    route = _lon_lat(route)
+    assert np.abs(route[0] - HOME[:2]).max() < GEO_TOL_DEG  # home on the ground
+    # The waypoints are 10 m above each target along home's up, tilted from the target's
+    # own up by at most 1.3 km / R = 2e-4 rad: 2 mm, 2e-8 deg.
+    assert np.abs(route[2:2 + len(order)] - order).max() < 3e-8  # home, top of climb, the waypoints, landing
+    assert np.abs(_lon_lat(data["/map/home"].static["GeoPoints:positions"]) - HOME[:2]).max() < GEO_TOL_DEG
+
+
+def test_the_blueprint_puts_the_map_beside_the_3d_view_over_openstreetmap(geo_recording):
+    path = geo_recording[0]
+    bp = read_blueprint(path)
+    kinds = views(bp)
+    assert kinds["Map"]["ViewBlueprint:space_origin"] == ["map"]
+    background = bp[f"{kinds['Map']['path']}/MapBackground"]["MapBackground:provider"]
+    assert background == [rrb.MapProvider.OpenStreetMap.value]
+    (row,) = [c for c in bp.values() if {kinds["Map"]["path"].lstrip("/"), kinds["3D"]["path"].lstrip("/")}
+              <= set(c.get("ContainerBlueprint:contents") or [])]
+    assert row["ContainerBlueprint:container_kind"] == [ContainerKind.Horizontal.value]
+
+
+def test_the_flown_track_keeps_every_sample_in_enu(geo_recording):
+    _, _, plan, rec, _ = geo_recording
+    track = rec.flown_track()
+    assert np.allclose(track.time_s, np.arange(N) * DT)
+    enu = enu_of(HOME, GEO_TRACK)
+    assert np.abs(track.true_enu_m - enu).max() < 1e-9 and np.abs(track.estimate_enu_m - enu - [0, 0, 1]).max() < 1e-9
+    assert track.target_names == plan.names and track.sample_rate_hz == 50.0
