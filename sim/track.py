@@ -3,9 +3,10 @@
 One file holds, in this order: the targets as points in visiting order, each named
 "k: name" (k from 1, as in the recording), the true track and the estimated track (what
 the controller flew on) as line strings, one vertex per sample of the recording (at
-``recording.rate_hz``, 50 Hz by default, and the final state: not decimated). A track of
-fewer than two samples (a flight stopped at its start) is left out; the targets are
-always written.
+``recording.rate_hz``, 50 Hz by default, and the final state: not decimated; samples that
+are not finite, as a diverged flight's last ones may be, are left out). A track of fewer
+than two samples (a flight stopped at its start) is left out; the targets are always
+written.
 
 Coordinates are CGCS2000 longitude and latitude in degrees (within centimetres of WGS 84,
 which both formats assume), converted from the world's ENU frame by
@@ -90,15 +91,19 @@ def _labels(track: FlownTrack) -> list[str]:
 
 
 def _lines(track: FlownTrack) -> list[tuple[str, NDArray]]:
-    """The tracks written (two samples at least), ENU."""
-    if len(track.time_s) < 2:
-        return []
-    return [(TRUE_TRACK, track.true_enu_m), (ESTIMATED_TRACK, track.estimate_enu_m)]
+    """The tracks written, ENU: their finite samples (a diverged flight's last ones may not
+    be), two at least."""
+    lines = []
+    for name, enu in ((TRUE_TRACK, track.true_enu_m), (ESTIMATED_TRACK, track.estimate_enu_m)):
+        enu = np.asarray(enu)[np.isfinite(enu).all(axis=1)]
+        if len(enu) >= 2:
+            lines.append((name, enu))
+    return lines
 
 
-def _line_properties(track: FlownTrack, name: str) -> dict:
+def _line_properties(track: FlownTrack, name: str, enu: NDArray) -> dict:
     t = track.time_s
-    return {"name": name, "samples": int(len(t)), "start_time_s": float(t[0]), "end_time_s": float(t[-1]),
+    return {"name": name, "samples": int(len(enu)), "start_time_s": float(t[0]), "end_time_s": float(t[-1]),
             "sample_rate_hz": float(track.sample_rate_hz)}
 
 
@@ -109,10 +114,11 @@ def _write_geojson(path: Path, track: FlownTrack) -> None:
         features.append({"type": "Feature", "properties": {"name": label, "target": name, "order": k},
                          "geometry": {"type": "Point", "coordinates": geo.tolist()}})
     for name, enu in _lines(track):
-        features.append({"type": "Feature", "properties": _line_properties(track, name),
+        features.append({"type": "Feature", "properties": _line_properties(track, name, enu),
                          "geometry": {"type": "LineString", "coordinates": track.frame.to_geodetic(enu).tolist()}})
     doc = {"type": "FeatureCollection", "features": features}
-    path.write_text(json.dumps(doc, separators=(",", ":")) + "\n", encoding="utf-8")
+    # allow_nan=False: strict JSON (RFC 8259 has no NaN); every number written is finite.
+    path.write_text(json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n", encoding="utf-8")
 
 
 def _kml_coords(track: FlownTrack, enu: NDArray) -> list[tuple[float, float, float]]:
@@ -131,7 +137,7 @@ def _write_kml(path: Path, track: FlownTrack) -> None:
                                                                 start=1)]
     lines = []
     for name, enu in _lines(track):
-        p = _line_properties(track, name)
+        p = _line_properties(track, name, enu)
         lines.append(Placemark(
             name=name,
             description=(f"{p['samples']} samples at {p['sample_rate_hz']:g} Hz, t = {p['start_time_s']:.3f} to "
