@@ -376,7 +376,7 @@ def _controller(value: Any, path: Path) -> CascadeGains:
 
 
 def _check_gain_leaves(doc: Mapping, where: str) -> None:
-    """Refuse gain values that are neither mappings, numbers nor null, before
+    """Refuse gain values that are neither mappings, numbers, short words nor null, before
     controllers.gains quotes them: a YAML alias bomb (a billion-item list) in a gain would
     be spelt out in full, an integer of hundreds of digits overflows a float. Each object
     is visited once, so shared (aliased) mappings cost nothing."""
@@ -390,6 +390,8 @@ def _check_gain_leaves(doc: Mapping, where: str) -> None:
             dotted = f"{where}.{key}" if where else str(key)
             if isinstance(value, dict):
                 walk(value, dotted)
+            elif isinstance(value, str) and len(value) <= 64:
+                pass  # a word (a PID block's separation form): controllers.gains checks it
             elif value is not None:
                 real(value, dotted)
 

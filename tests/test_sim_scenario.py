@@ -139,6 +139,11 @@ def test_a_gains_file_is_read_relative_to_the_scenario(tmp_path):
     assert sim.gains.velocity.xy.kp == 3.0 and sim.gains.velocity.z.kp == 4.0
 
 
+def test_a_scenario_chooses_the_papers_beta_form_of_integral_separation(tmp_path):
+    sim = load_sim_scenario(write(tmp_path, TARGETS + "controller: {gains: {velocity: {z: {separation: beta}}}}\n"))
+    assert sim.gains.velocity.z.separation == "beta" and sim.gains.velocity.xy.separation == "conditional"
+
+
 def test_the_planner_endpoints_are_noted_when_given(tmp_path):
     assert load_sim_scenario(write(tmp_path, TARGETS + "planner: {endpoints: free}\n")).endpoints_given
     assert not load_sim_scenario(write(tmp_path, TARGETS + "planner: {algorithm: best}\n")).endpoints_given
@@ -164,6 +169,10 @@ def test_the_planner_endpoints_are_noted_when_given(tmp_path):
         ("sensors: {lidar: {}}", "sensors.lidar", "unknown key"),
         ("controller: {gains: {velocity: {xy: {kpp: 1}}}}", "controller.gains.velocity.xy.kpp", "unknown key"),
         ("controller: {gains: {rate: {yaw: {kp: x}}}}", "controller.gains.rate.yaw.kp", "a number"),
+        ("controller: {gains: {rate: {yaw: {separation: paper}}}}", "controller.gains.rate.yaw.separation",
+         "conditional, beta"),
+        ("controller: {gains: {rate: {yaw: {separation: [beta]}}}}", "controller.gains.rate.yaw.separation",
+         "a number"),
         ("controller: {rates: {rate_hz: 100}}", "controller.rates.rate_hz", ">= 250"),
         ("controller: {rates: {rate_hz: 500}}", "controller.rates.rate_hz", "IMU rate"),
         ("wind: {speed_m_s: -1}", "wind.speed_m_s", "[0, 100]"),
