@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -18,14 +19,15 @@ from planner.best import BEST_EXACT_MAX_N
 from planner.cli_support import OneLineParser, usage_error
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
-from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError, load_scenario
+from planner.missionfiles import export_mission_files
+from planner.scenario import ALGORITHM_NAMES, PlannerConfig, Scenario, ScenarioError, load_scenario
 
 PROG = "python -m planner"
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG, description="Plan a UAV cruise order over a scenario's targets.")
-    parser.add_argument("scenario", help="scenario YAML file")
+    parser.add_argument("scenario", help="scenario YAML file, or a mission file (.plan, .waypoints, .geojson, .kml, .csv)")
     parser.add_argument(
         "-a", "--algorithm", action="append", choices=ALGORITHM_NAMES, dest="algorithms",
         help="algorithm to run (repeatable); default: all, exact only up to "
@@ -43,6 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of best's local search (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--export", action="append", metavar="FILE", default=[],
+                        help="write the flight's mission (repeatable; .plan, .waypoints, .geojson or .kml)")
     return parser
 
 
@@ -52,13 +56,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenario = load_scenario(args.scenario)
         endpoints, start = _endpoints(args, scenario)
         routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
+        wrote = export_mission_files(scenario, args.export, algorithm=(args.algorithms or [None])[0], seed=args.seed,
+                                     planner=_override(args, scenario, endpoints, start)) if args.export else []
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
+    for line in (*(f"note: {n}" for n in scenario.notes), *wrote):
+        print(f"{PROG}: {line}", file=sys.stderr)
     if args.json:
         print(json.dumps(_as_json(scenario, routes, args.geodesy)))
     else:
         print(_table(scenario, routes, endpoints, args.geodesy, points))
     return 0
+
+
+def _override(args, scenario: Scenario, endpoints: Endpoints, start: int | None) -> PlannerConfig | None:
+    """The planner configuration of --endpoints/--start for the export, or None without them."""
+    if args.endpoints is None and args.start is None:
+        return None
+    return PlannerConfig(scenario.planner.algorithm, endpoints, start)
 
 
 def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:

@@ -117,6 +117,7 @@ class Scenario:
         home_enu_m: ``(3,)`` take-off point in ENU metres.
         planner: planning configuration.
         targets: the targets.
+        notes: what reading a mission file skipped or interpreted (planner.missionfiles).
     """
 
     path: Path
@@ -126,6 +127,7 @@ class Scenario:
     home_enu_m: NDArray
     planner: PlannerConfig
     targets: Targets
+    notes: tuple[str, ...] = ()
 
 
 def read_yaml(path: str | Path) -> Any:
@@ -147,7 +149,8 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: any problem, with the file and the field named.
     """
     path = Path(path)
-    doc = read_yaml(path)
+    from planner import missionfiles  # here: it imports this module
+    doc = missionfiles.scenario_doc(path) or read_yaml(path)  # a mission file stands for its targets
     v = FieldChecks(path)
     if not isinstance(doc, dict):
         raise ScenarioError(path, "", f"expected a mapping with a 'targets' list, got {describe(doc)}")
@@ -156,12 +159,13 @@ def load_scenario(path: str | Path) -> Scenario:
     description = v.string(doc.get("description", ""), "description")
     if "targets" not in doc:
         raise ScenarioError(path, "targets", "missing: expected a list of at least 2 targets")
-    names, kind, coords = v.targets(doc["targets"])
+    imported = missionfiles.scenario_targets(path, doc)  # targets: {file: ...}
+    names, kind, coords = (list(imported.names), imported.kind, imported.coords) if imported else v.targets(doc["targets"])
 
     if "home" in doc:
         home = v.point(doc["home"], "home", kind)
     else:
-        home = coords[0]
+        home = imported.home if imported is not None and imported.home is not None else coords[0]
     if kind == "geodetic":
         frame = LocalENU(*home)
         enu = frame.to_enu(coords[:, 0], coords[:, 1], coords[:, 2])
@@ -171,7 +175,7 @@ def load_scenario(path: str | Path) -> Scenario:
         frame, enu, home_enu, geodetic = None, coords, np.asarray(home, dtype=float), None
     targets = Targets(tuple(names), kind, geodetic, enu)
     planner = v.planner(doc.get("planner", {}), names)
-    return Scenario(path, name, description, frame, home_enu, planner, targets)
+    return Scenario(path, name, description, frame, home_enu, planner, targets, imported.notes if imported else ())
 
 
 class FieldChecks:

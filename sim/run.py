@@ -84,7 +84,7 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG, description="Plan a UAV reconnaissance cruise, fly it in MuJoCo, record it with rerun.")
-    parser.add_argument("scenario", help="scenario YAML file")
+    parser.add_argument("scenario", help="scenario YAML file, or a mission file (.plan, .waypoints, .geojson, .kml, .csv)")
     parser.add_argument("--out", metavar="FILE.rrd", help="recording (default: the scenario's recording.path, "
                         "else <scenario name>.rrd in the current directory)")
     parser.add_argument("--summary", metavar="FILE.json", help="write the summary as JSON")
@@ -146,6 +146,8 @@ def _run(args: argparse.Namespace) -> int:
         plan = plan_flight(sim, args.planner)
     except (ScenarioError, PlannerError) as err:
         return _error(str(err))
+    for note in sim.scenario.notes:
+        print(f"{PROG}: note: {note}", file=sys.stderr)
     problem = check_flyable(sim, plan, FlightOptions(truth=args.truth))
     if problem is not None:
         return _error(f"{args.scenario}: {problem}")

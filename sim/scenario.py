@@ -81,6 +81,7 @@ from controllers.gains import (
     load_gains,
     read_gains_file,
 )
+from planner import missionfiles
 from planner.geodesy import LocalENU
 from planner.scenario import FieldChecks, Scenario, ScenarioError, describe, load_scenario, read_yaml
 from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
@@ -240,7 +241,7 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
     """
     path = Path(path)
     scenario = load_scenario(path)  # targets, home, planner; rejects unknown top-level keys
-    doc = read_yaml(path)
+    doc = missionfiles.scenario_doc(path) or read_yaml(path)  # a mission file: every flight key at its default
     v = _Fields(path)
     mission = v.mission(doc.get("mission", {}))
     physics = v.physics(doc.get("physics", {}), 1.0 / load_model().opt.timestep)

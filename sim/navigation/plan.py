@@ -3,7 +3,8 @@
 World frame: ENU with its origin at the home point on the ground (for geodetic
 scenarios the planner's frame; for local ones the file's x/y minus home's).
 
-Planning (the order of the targets):
+Planning (the order of the targets, :func:`planner.flight_order.flight_order`, which the
+exported mission files share):
 
 * Default: from the take-off point. Home is added as vertex 0 and the route planned
   with a fixed start there (``Endpoints.FIXED_START``, start 0); with ``return_home``, a
@@ -26,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner import ALGORITHMS
-from planner.problem import Endpoints, PlannerError
+from planner.flight_order import flight_order
+from planner.problem import Endpoints
 from planner.route import Route
 from sim.scenario import SimScenario
 
@@ -119,31 +120,12 @@ def plan_flight(sim: SimScenario, algorithm: str | None = None) -> FlightPlan:
     Raises:
         PlannerError: the planner refused (e.g. ``exact`` above its size limit).
     """
-    cfg = sim.scenario.planner
-    name = algorithm or cfg.algorithm
-    if name not in ALGORITHMS:
-        raise PlannerError(f"unknown planner algorithm {name!r}")
-    plan_fn = ALGORITHMS[name]
     targets = sim.targets_world_m
     names = sim.scenario.targets.names
     home = np.zeros(3)
     return_home = sim.mission.return_home
-    if sim.endpoints_given:
-        endpoints, start = cfg.endpoints, cfg.start
-        route = plan_fn(targets, endpoints, start)
-        order = list(route.order)
-        if endpoints is Endpoints.FREE:
-            # Either end may begin an open path: take the one nearer home.
-            if np.linalg.norm(targets[order[-1], :2]) < np.linalg.norm(targets[order[0], :2]):
-                order.reverse()
-        elif endpoints is Endpoints.CLOSED:
-            order.append(order[0])
-        from_home = False
-    else:
-        endpoints = Endpoints.CLOSED if return_home else Endpoints.FIXED_START
-        route = plan_fn(np.vstack([home, targets]), endpoints, 0)
-        order = [i - 1 for i in route.order[1:]]
-        from_home = True
+    fo = flight_order(targets, sim.scenario.planner, sim.endpoints_given, return_home, algorithm)
+    order = fo.order
     pts = targets[order]
     waypoints = pts.copy()
     waypoints[:, 2] = home[2] + sim.mission.cruise_altitude_m
@@ -153,9 +135,9 @@ def plan_flight(sim: SimScenario, algorithm: str | None = None) -> FlightPlan:
         waypoints_enu_m=waypoints,
         home_enu_m=home,
         return_home=return_home,
-        route=route,
-        algorithm=name,
-        endpoints=endpoints,
-        from_home=from_home,
+        route=fo.route,
+        algorithm=fo.algorithm,
+        endpoints=fo.endpoints,
+        from_home=fo.from_home,
         cruise_altitude_m=sim.mission.cruise_altitude_m,
     )

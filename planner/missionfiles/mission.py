@@ -1,0 +1,159 @@
+"""The mission an autopilot flies, as the exported files carry it.
+
+A take-off to the cruise altitude over home, one NAV_WAYPOINT per target in the
+flight's order (:mod:`planner.flight_order`), then RTL with ``mission.return_home``,
+else LAND at the last target. Each waypoint: hold = ``mission.dwell_s``, acceptance
+radius = ``mission.acceptance_radius_m``, altitude = ``mission.cruise_altitude_m`` relative
+to home (MAV_FRAME_GLOBAL_RELATIVE_ALT, 3), yaw NaN (the autopilot's own choice) or the
+fixed ``mission.heading_deg`` converted to MAVLink's convention.
+
+Angles: the scenario's ``heading_deg`` is ENU yaw, degrees counter-clockwise from east;
+MAVLink's yaw is degrees clockwise from north: yaw = (90 - heading) mod 360.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from pymavlink.dialects.v20 import common as mavlink
+
+from planner.flight_order import flight_order
+from planner.scenario import FieldChecks, Scenario, ScenarioError, describe
+
+# QGroundControl's firmwareType (MAV_AUTOPILOT): 12 PX4; vehicleType (MAV_TYPE): 2 quadrotor.
+FIRMWARE_PX4 = mavlink.MAV_AUTOPILOT_PX4
+VEHICLE_QUADROTOR = mavlink.MAV_TYPE_QUADROTOR
+
+
+@dataclass(frozen=True)
+class MissionSettings:
+    """The keys of the scenario's ``mission`` section that an exported mission carries.
+
+    Defaults and ranges are the flight's (``sim.scenario.MissionConfig``, which validates
+    the whole section; a test checks the defaults agree).
+    """
+
+    cruise_altitude_m: float = 30.0
+    speed_m_s: float = 5.0
+    dwell_s: float = 2.0
+    acceptance_radius_m: float = 5.0
+    return_home: bool = False
+    heading_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MAVLink mission item: command, frame, params [p1, p2, p3, p4, lat, lon, alt]."""
+
+    command: int
+    frame: int
+    params: tuple[float, float, float, float, float, float, float]
+    has_position: bool
+
+
+@dataclass(frozen=True)
+class ExportMission:
+    """A mission to write.
+
+    Attributes:
+        name: the scenario's name.
+        home: ``(3,)`` lon deg, lat deg, h m of the take-off point.
+        names: target names in visiting order.
+        targets: ``(n, 3)`` lon, lat, h of the targets in visiting order.
+        route: ``(k, 3)`` lon, lat, h of the planned path: home, the waypoints at the
+            cruise altitude above home (and home again with return_home).
+        items: the mission items after home (take-off, waypoints, RTL or LAND).
+        speed_m_s: the cruise speed, m/s.
+    """
+
+    name: str
+    home: NDArray
+    names: tuple[str, ...]
+    targets: NDArray
+    route: NDArray
+    items: tuple[MissionItem, ...]
+    speed_m_s: float
+    firmware_type: int = FIRMWARE_PX4
+    vehicle_type: int = VEHICLE_QUADROTOR
+
+
+def settings_from_doc(path: Path, doc: Any) -> tuple[MissionSettings, bool]:
+    """(the mission settings, whether ``planner.endpoints`` is given) from a scenario's YAML document."""
+    if not isinstance(doc, dict):
+        return MissionSettings(), False
+    planner_doc = doc.get("planner", {})
+    endpoints_given = isinstance(planner_doc, dict) and "endpoints" in planner_doc
+    section = doc.get("mission", {})
+    if section is None:
+        section = {}
+    v = FieldChecks(path)
+    if not isinstance(section, dict):
+        raise v.fail("mission", f"expected a mapping, got {describe(section)}")
+    checks = {
+        "cruise_altitude_m": lambda x, f: v.number(x, f, 1.0, 10_000.0),
+        "speed_m_s": lambda x, f: v.number(x, f, 0.0, lo_open=True),
+        "dwell_s": lambda x, f: v.number(x, f, 0.0),
+        "acceptance_radius_m": lambda x, f: v.number(x, f, 0.0, lo_open=True),
+        "return_home": _boolean(v),
+        "heading_deg": lambda x, f: None if x is None else v.number(x, f),
+    }
+    names = {f.name for f in fields(MissionSettings)}
+    values = {k: check(section[k], f"mission.{k}") for k, check in checks.items() if k in section and k in names}
+    return MissionSettings(**values), endpoints_given
+
+
+def _boolean(v: FieldChecks):
+    def check(x: Any, f: str) -> bool:
+        if not isinstance(x, bool):
+            raise v.fail(f, f"expected true or false, got {describe(x)}")
+        return x
+    return check
+
+
+def mavlink_yaw_deg(heading_deg: float | None) -> float:
+    """MAVLink yaw (deg clockwise from north) of an ENU heading (deg counter-clockwise from east); NaN for None."""
+    if heading_deg is None:
+        return math.nan
+    return (90.0 - heading_deg) % 360.0
+
+
+def build_mission(scenario: Scenario, settings: MissionSettings, endpoints_given: bool,
+                  algorithm: str | None = None, seed: int = 0) -> ExportMission:
+    """Plan the flight's order over a geodetic scenario's targets and lay out its mission.
+
+    Raises:
+        ScenarioError: local targets (no longitude and latitude to write).
+        PlannerError: the planner refused.
+    """
+    t = scenario.targets
+    if t.kind != "geodetic" or scenario.frame is None:
+        raise ScenarioError(scenario.path, "targets", "local x/y targets have no longitude and latitude: "
+                            "a mission file needs geodetic targets (lon, lat)")
+    world = t.enu_m - scenario.home_enu_m
+    fo = flight_order(world, scenario.planner, endpoints_given, settings.return_home, algorithm, seed)
+    frame = scenario.frame
+    home = np.array([frame.lon0_deg, frame.lat0_deg, frame.h0_m], dtype=float)
+    targets = t.geodetic[fo.order]
+    alt = settings.cruise_altitude_m
+    rel = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    yaw = mavlink_yaw_deg(settings.heading_deg)
+    items = [MissionItem(mavlink.MAV_CMD_NAV_TAKEOFF, rel, (0.0, 0.0, 0.0, math.nan, home[1], home[0], alt), True)]
+    items += [MissionItem(mavlink.MAV_CMD_NAV_WAYPOINT, rel,
+                          (settings.dwell_s, settings.acceptance_radius_m, 0.0, yaw, lat, lon, alt), True)
+              for lon, lat, _ in targets]
+    if settings.return_home:
+        items.append(MissionItem(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_FRAME_MISSION, (0.0,) * 7, False))
+    else:
+        lon, lat = targets[-1, 0], targets[-1, 1]
+        items.append(MissionItem(mavlink.MAV_CMD_NAV_LAND, rel, (0.0, 0.0, 0.0, math.nan, lat, lon, 0.0), True))
+    cruise_h = home[2] + alt
+    route = [home, *([lon, lat, cruise_h] for lon, lat, _ in targets)]
+    if settings.return_home:
+        route.append(np.array([home[0], home[1], cruise_h]))
+    return ExportMission(scenario.name, home, tuple(t.names[i] for i in fo.order), targets, np.array(route, dtype=float),
+                         tuple(items), settings.speed_m_s)
