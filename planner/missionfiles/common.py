@@ -155,7 +155,7 @@ def check_coordinates(path: Path, kind: str, coords: NDArray, where) -> None:
     value = float(coords[i, j])
     if not math.isfinite(value):
         raise fail(path, where(i, j), f"expected a finite number, got {value}")
-    raise fail(path, where(i, j), f"expected a number in [{lo[j]:g}, {hi[j]:g}], got {value:g}")
+    raise fail(path, where(i, j), f"expected a number in [{lo[j]:g}, {hi[j]:g}], got {value:.10g}")
 
 
 def unique_names(path: Path, names: list[str], where) -> None:
@@ -213,7 +213,7 @@ def mission_item(command: int, frame: int, lat: float, lon: float, alt: float | 
         return None
     if frame not in GLOBAL_FRAMES:
         raise fail(path, where_frame, f"frame {frame} has no global position: expected one of "
-                   f"{', '.join(str(f) for f in GLOBAL_FRAMES)}")
+                   f"{', '.join(str(f) for f in sorted(GLOBAL_FRAMES))}")
     if command != mavlink.MAV_CMD_NAV_WAYPOINT:
         notes.add(f"{command_name(command)}: taken as a target (its hold gives way to mission.dwell_s)", item)
     return lon, lat, item_height_m(frame, alt, home, cruise_altitude_m, notes, item)

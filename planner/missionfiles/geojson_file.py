@@ -7,7 +7,8 @@ name comes from ``properties.name``, else the feature's index (a MultiPoint's po
 add ``-<k>``). Other geometries (the route's LineString, polygons) are skipped with a note.
 
 Written: the targets as Point features labelled with their visiting index
-(``properties``: ``name``, ``visit`` from 1), and the planned route, from home over the
+(``properties``: ``name``, ``visit`` from 1; a closed tour's start once, at its first
+visit), and the planned route, from home over the
 waypoints at the cruise altitude, as a LineString feature named ``route``.
 """
 
@@ -115,8 +116,8 @@ def _position(path: Path, value: Any, where: str) -> list:
 def write(path: Path, mission: ExportMission) -> None:
     features = [
         {"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(lon), float(lat), float(h)]},
-         "properties": {"name": name, "visit": k + 1}}
-        for k, (name, (lon, lat, h)) in enumerate(zip(mission.names, mission.targets))
+         "properties": {"name": name, "visit": k}}
+        for k, name, (lon, lat, h) in mission.first_visits()
     ]
     features.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": mission.route.tolist()},
                      "properties": {"name": "route", "mission": mission.name}})

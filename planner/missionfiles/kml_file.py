@@ -6,7 +6,8 @@ coordinate is the height in metres (default 0). Placemarks with other geometries
 route's LineString, polygons) are skipped with a note; a file without any Point is refused.
 
 Written: a Document with one Placemark per target, named by the target, with its
-visiting index (from 1) as ExtendedData ``visit`` and the description "visit k of n",
+visiting index (from 1; a closed tour's start once, at its first visit) as ExtendedData
+``visit`` and the description "visit k of n",
 and a Placemark ``route`` with the planned path as a LineString (altitudeMode absolute).
 """
 
@@ -30,6 +31,9 @@ def read(path: Path, cruise_altitude_m: float | None = None) -> ImportedTargets:
     if not path.is_file():
         raise fail(path, "", "file not found")
     try:
+        # First a strict, safe parse (no recovery, no entities, no network), which names a
+        # syntax error's line; fastkml's own parse recovers from a truncated file silently.
+        etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False, no_network=True))
         doc = KML.parse(path, strict=False)
     except etree.XMLSyntaxError as err:
         raise fail(path, "", f"malformed XML at line {err.lineno}: {err.msg}") from None
@@ -59,11 +63,11 @@ def read(path: Path, cruise_altitude_m: float | None = None) -> ImportedTargets:
 def write(path: Path, mission: ExportMission) -> None:
     n = len(mission.names)
     placemarks = [
-        Placemark(name=name, description=f"visit {k + 1} of {n}",
-                  extended_data=data.ExtendedData(elements=[data.Data(name="visit", value=str(k + 1))]),
+        Placemark(name=name, description=f"visit {k} of {n}",
+                  extended_data=data.ExtendedData(elements=[data.Data(name="visit", value=str(k))]),
                   kml_geometry=Point(geometry=geo.Point(float(lon), float(lat), float(h)),
                                      altitude_mode=AltitudeMode.absolute))
-        for k, (name, (lon, lat, h)) in enumerate(zip(mission.names, mission.targets))
+        for k, name, (lon, lat, h) in mission.first_visits()
     ]
     placemarks.append(Placemark(name="route", description="the planned route: home, the waypoints at the cruise altitude",
                                 kml_geometry=LineString(geometry=geo.LineString([tuple(p) for p in mission.route.tolist()]),

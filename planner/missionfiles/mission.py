@@ -81,6 +81,17 @@ class ExportMission:
     firmware_type: int = FIRMWARE_PX4
     vehicle_type: int = VEHICLE_QUADROTOR
 
+    def first_visits(self) -> list[tuple[int, str, NDArray]]:
+        """(visiting index from 1, name, lon/lat/h) of each target once, at its first visit
+        (a closed tour visits its start again at the end: the route shows that)."""
+        seen: set[str] = set()
+        out = []
+        for k, (name, point) in enumerate(zip(self.names, self.targets)):
+            if name not in seen:
+                seen.add(name)
+                out.append((k + 1, name, point))
+        return out
+
 
 def settings_from_doc(path: Path, doc: Any) -> tuple[MissionSettings, bool]:
     """(the mission settings, whether ``planner.endpoints`` is given) from a scenario's YAML document."""

@@ -128,7 +128,7 @@ def _check_position(path: Path, lat: float, lon: float, h: float, where: str, k_
         if not math.isfinite(value):
             raise fail(path, f"{where}[{k}]", f"expected a finite number, got {value}")
         if not lo <= value <= hi:
-            raise fail(path, f"{where}[{k}]", f"expected a number in [{lo:g}, {hi:g}], got {value:g}")
+            raise fail(path, f"{where}[{k}]", f"expected a number in [{lo:g}, {hi:g}], got {value:.10g}")
 
 
 # -- writing -------------------------------------------------------------------------

@@ -75,7 +75,7 @@ def read(path: Path, cruise_altitude_m: float = DEFAULT_CRUISE_ALTITUDE_M) -> Im
             if not math.isfinite(value):
                 raise fail(path, f"{line}: {name}", f"expected a finite number, got {value}")
             if not lo <= value <= hi:
-                raise fail(path, f"{line}: {name}", f"expected a number in [{lo:g}, {hi:g}], got {value:g}")
+                raise fail(path, f"{line}: {name}", f"expected a number in [{lo:g}, {hi:g}], got {value:.10g}")
         if k == 0:
             if lat == 0.0 and lon == 0.0:
                 notes.add("home at latitude 0, longitude 0 (not set): the first target is home", "0")
