@@ -17,9 +17,9 @@ import numpy as np
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
 from planner.cli_support import OneLineParser, usage_error
+from planner.missionfiles import export_mission_files
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
-from planner.missionfiles import export_mission_files
 from planner.scenario import ALGORITHM_NAMES, PlannerConfig, Scenario, ScenarioError, load_scenario
 
 PROG = "python -m planner"
