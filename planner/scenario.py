@@ -17,6 +17,10 @@ A scenario is a YAML mapping. Only ``targets`` is required::
       - {name: B, lon: 114.3191, lat: 34.8253, h: 5}
     # or, for planar cases such as the paper's example, local metres east/north/up:
     #   - {name: V1, x: 42, y: 83}                 # optional z in m, default 0
+    # or read from a mission file (planner.missionfiles): targets: {file: survey.plan}
+
+A mission file given in place of the scenario (:func:`read_scenario_doc`) stands for a
+scenario of its targets alone.
 
 All targets use one coordinate kind, geodetic (CGCS2000 ``lon``/``lat``/``h``) or local
 (``x``/``y``/``z`` in the ENU frame), and ``home`` uses the same kind. Any error raises
@@ -52,9 +56,9 @@ PLANNER_KEYS = ("algorithm", "endpoints", "start")
 GEODETIC_KEYS = ("lon", "lat", "h")
 LOCAL_KEYS = ("x", "y", "z")
 # Each coordinate's range: lon, lat in degrees; h in metres, from below the deepest ocean floor
-# (-11 km) to the Karman line (100 km); local metres unbounded.
-_COORDINATES = {"geodetic": {"lon": (-180.0, 180.0), "lat": (-90.0, 90.0), "h": (-11_000.0, 100_000.0)},
-                "local": dict.fromkeys(LOCAL_KEYS, (-math.inf, math.inf))}
+# (-11 km) to the Karman line (100 km); local metres unbounded. The mission-file readers check theirs by it.
+COORDINATE_RANGES = {"geodetic": {"lon": (-180.0, 180.0), "lat": (-90.0, 90.0), "h": (-11_000.0, 100_000.0)},
+                     "local": dict.fromkeys(LOCAL_KEYS, (-math.inf, math.inf))}
 
 
 class ScenarioError(ValueError):
@@ -76,14 +80,14 @@ def fail(field: str, problem: str) -> ScenarioError:
 
 
 @contextmanager
-def naming(path: str | Path) -> Iterator[None]:
-    """Name ``path`` in the errors raised inside that name no file yet."""
+def naming(path: str | Path, error: type[ScenarioError] = ScenarioError) -> Iterator[None]:
+    """Name ``path`` in the errors raised inside that name no file yet (raised again as ``error``)."""
     try:
         yield
     except ScenarioError as err:
         if err.path is not None:
             raise
-        raise ScenarioError(path, err.field, err.problem) from None
+        raise error(path, err.field, err.problem) from None
 
 
 @dataclass(frozen=True)
@@ -143,6 +147,7 @@ class Scenario:
         home_enu_m: ``(3,)`` take-off point in ENU metres.
         planner: planning configuration.
         targets: the targets.
+        notes: what reading a mission file skipped or interpreted (planner.missionfiles), one line each.
     """
 
     path: Path
@@ -152,6 +157,7 @@ class Scenario:
     home_enu_m: NDArray
     planner: PlannerConfig
     targets: Targets
+    notes: tuple[str, ...] = ()
 
 
 def read_yaml(path: str | Path) -> Any:
@@ -173,11 +179,19 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: any problem, with the file and the field named.
     """
     path = Path(path)
-    return scenario_from_doc(path, read_yaml(path))
+    return scenario_from_doc(path, read_scenario_doc(path))
+
+
+def read_scenario_doc(path: Path) -> Any:
+    """A scenario file's YAML; for a mission file (planner.missionfiles), the scenario it
+    stands for: its targets, every other key at its default."""
+    from planner import missionfiles  # here: it imports this module
+    return missionfiles.scenario_doc(path) or read_yaml(path)
 
 
 def scenario_from_doc(path: Path, doc: Any) -> Scenario:
-    """:func:`load_scenario` of a file already read: ``doc`` is its YAML."""
+    """:func:`load_scenario` of a file already read: ``doc`` is what :func:`read_scenario_doc` gave."""
+    from planner import missionfiles  # here: it imports this module
     with naming(path):
         if not isinstance(doc, dict):
             raise fail("", f"expected a mapping with a 'targets' list, got {describe(doc)}")
@@ -186,8 +200,15 @@ def scenario_from_doc(path: Path, doc: Any) -> Scenario:
         description = string(doc.get("description", ""), "description")
         if "targets" not in doc:
             raise fail("targets", "missing: expected a list of at least 2 targets")
-        names, kind, coords = targets(doc["targets"])
-        home = point(doc["home"], "home", kind) if "home" in doc else coords[0]
+        imported = missionfiles.scenario_targets(path, doc)  # targets: {file: ...}, else None
+        if imported is None:
+            names, kind, coords = targets(doc["targets"])
+        else:
+            names, kind, coords = list(imported.names), imported.kind, imported.coords
+        if "home" in doc:
+            home = point(doc["home"], "home", kind)
+        else:  # the mission file's home, else the first target
+            home = imported.home if imported is not None and imported.home is not None else coords[0]
         planner = planner_config(doc.get("planner"), names)
     if kind == "geodetic":
         frame = LocalENU(*home)
@@ -196,7 +217,8 @@ def scenario_from_doc(path: Path, doc: Any) -> Scenario:
         geodetic = coords
     else:
         frame, enu, home_enu, geodetic = None, coords, np.asarray(home, dtype=float), None
-    return Scenario(path, name, description, frame, home_enu, planner, Targets(tuple(names), kind, geodetic, enu))
+    return Scenario(path, name, description, frame, home_enu, planner, Targets(tuple(names), kind, geodetic, enu),
+                    imported.notes if imported is not None else ())
 
 
 # -- field checks: each raises fail(field, problem) ------------------------------------
@@ -230,6 +252,19 @@ def mapping(value: Any, field: str, allowed: tuple[str, ...] | None = None) -> d
 def string(value: Any, field: str) -> str:
     if not isinstance(value, str):
         raise fail(field, f"expected a string, got {describe(value)}")
+    return value
+
+
+def file_name(value: Any, field: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise fail(field, f"expected a file name, got {describe(value)}")
+    return value
+
+
+def choice(value: Any, field: str, choices: tuple[str, ...]) -> str:
+    """One of the strings ``choices``."""
+    if not isinstance(value, str) or value not in choices:
+        raise fail(field, f"expected one of {', '.join(choices)}, got {_show(value)}")
     return value
 
 
@@ -272,19 +307,34 @@ def point(item: Any, field: str, kind: str | None = None) -> tuple[float, float,
     this = "geodetic" if has_geo else "local"
     if kind is not None and this != kind:
         raise fail(field, f"{this} coordinates, but the targets are {kind}: expected one kind")
-    keys = _COORDINATES[this]
+    keys = COORDINATE_RANGES[this]
     require(item, tuple(keys)[:2], field)  # the third (height) defaults to 0
     return tuple(number(item.get(k, 0.0), f"{field}.{k}", lo, hi) for k, (lo, hi) in keys.items())
+
+
+def target_count(n: int, field: str, what: str = "targets") -> None:
+    """Refuse fewer than 2 or more than ``MAX_TARGETS`` targets."""
+    if not 2 <= n <= MAX_TARGETS:
+        wanted = "at least 2" if n < 2 else f"at most {MAX_TARGETS}"
+        raise fail(field, f"expected {wanted} {what}, got {n}")
+
+
+def unique_name(name: str, field: str, seen: dict[str, str], label: str | None = None) -> None:
+    """Refuse an empty name, or one of ``seen`` (name -> where it was given); else add it
+    there, as given at ``label`` (default: ``field``)."""
+    if not name.strip():
+        raise fail(field, "expected a non-empty name")
+    if name in seen:
+        raise fail(field, f"duplicate name {name!r} (also {seen[name]})")
+    seen[name] = field if label is None else label
 
 
 def targets(value: Any) -> tuple[list[str], str, NDArray]:
     """The targets' names, coordinate kind and coordinates ``(n, 3)``."""
     if not isinstance(value, list):
         raise fail("targets", f"expected a list of targets, got {describe(value)}")
-    if not 2 <= len(value) <= MAX_TARGETS:
-        wanted = "at least 2" if len(value) < 2 else f"at most {MAX_TARGETS}"
-        raise fail("targets", f"expected {wanted} targets, got {len(value)}")
-    seen: dict[str, int] = {}
+    target_count(len(value), "targets")
+    seen: dict[str, str] = {}
     kind: str | None = None
     coords = []
     for i, item in enumerate(value):
@@ -296,26 +346,16 @@ def targets(value: Any) -> tuple[list[str], str, NDArray]:
         name = item["name"]
         if isinstance(name, bool) or not isinstance(name, (str, int)):
             raise fail(f"{field}.name", f"expected a string, got {describe(name)}")
-        name = str(name)
-        if not name.strip():
-            raise fail(f"{field}.name", "expected a non-empty name")
-        if name in seen:
-            raise fail(f"{field}.name", f"duplicate name {name!r} (also targets[{seen[name]}])")
-        seen[name] = i
+        unique_name(str(name), f"{field}.name", seen, field)
     return list(seen), kind, np.array(coords, dtype=float)
 
 
 def planner_config(value: Any, names: list[str]) -> PlannerConfig:
     """The ``planner`` section."""
     d = mapping(value, "planner", PLANNER_KEYS)
-    algorithm = d.get("algorithm", PlannerConfig.algorithm)
-    if not isinstance(algorithm, str) or algorithm not in ALGORITHM_NAMES:
-        raise fail("planner.algorithm", f"expected one of {', '.join(ALGORITHM_NAMES)}, got {_show(algorithm)}")
-    raw = d.get("endpoints", PlannerConfig.endpoints.value)
-    values = [e.value for e in Endpoints]
-    if not isinstance(raw, str) or raw not in values:
-        raise fail("planner.endpoints", f"expected one of {', '.join(values)}, got {_show(raw)}")
-    endpoints = Endpoints(raw)
+    algorithm = choice(d.get("algorithm", PlannerConfig.algorithm), "planner.algorithm", ALGORITHM_NAMES)
+    endpoints = Endpoints(choice(d.get("endpoints", PlannerConfig.endpoints.value), "planner.endpoints",
+                                 tuple(e.value for e in Endpoints)))
     start = None
     if "start" in d:
         if endpoints is Endpoints.FREE:
