@@ -3,23 +3,32 @@
 Prints a table (or ``--json``) of each algorithm's order, length in metres, excess over
 the optimum where the optimum is known, and compute time. The file is read as
 ``python -m sim.run`` reads it (:func:`sim.scenario.load_sim_scenario`, which imports
-neither mujoco nor rerun), so that a file one refuses the other refuses too. Exit codes:
-0 success, 2 bad input or usage (one line on stderr, no traceback), 141 (128 + SIGPIPE)
-when the reader of stdout went away before the output was written.
+neither mujoco nor rerun), so that a file one refuses the other refuses too; a mission
+file (``.plan``, ``.waypoints``, ``.geojson``, ``.kml``, ``.csv``) stands for a scenario of
+its targets, and what reading it skipped or interpreted is noted on stderr.
+``--export FILE`` (repeatable) writes the flight's mission (:mod:`planner.missionfiles`);
+the files are checked writable before any work, written before the table is printed,
+and each one written is reported on stderr. Exit codes: 0 success, 2 bad input or usage
+(one line on stderr, no traceback, nothing written), 141 (128 + SIGPIPE) when the
+reader of stdout went away before the output was written (the exported files are
+complete).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
+from dataclasses import replace
 
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
-from planner.cli_support import OneLineParser, Stdout, usage_error
+from planner.cli_support import OneLineParser, Stdout, unwritable, usage_error
+from planner.missionfiles import WRITE_EXTENSIONS, export_format, export_mission_files
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
-from planner.scenario import ALGORITHM_NAMES, Scenario, ScenarioError
+from planner.scenario import ALGORITHM_NAMES, PlannerConfig, Scenario, ScenarioError
 from sim.scenario import load_sim_scenario  # the one validation of every section
 
 PROG = "python -m planner"
@@ -27,7 +36,8 @@ PROG = "python -m planner"
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG, description="Plan a UAV cruise order over a scenario's targets.")
-    parser.add_argument("scenario", help="scenario YAML file")
+    parser.add_argument("scenario",
+                        help="scenario YAML file, or a mission file (.plan, .waypoints, .geojson, .kml, .csv)")
     parser.add_argument(
         "-a", "--algorithm", action="append", choices=ALGORITHM_NAMES, dest="algorithms",
         help="algorithm to run (repeatable); default: all, exact only up to "
@@ -45,23 +55,50 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of best's local search (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--export", action="append", metavar="FILE", default=[],
+                        help="write the flight's mission (repeatable; .plan, .waypoints, .geojson or .kml)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if problem := _export_problem(args.export):
+        return usage_error(PROG, problem)
     try:
-        scenario = load_sim_scenario(args.scenario).scenario
+        sim = load_sim_scenario(args.scenario)
+        scenario = sim.scenario
         endpoints, start = _endpoints(args, scenario)
         routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
+        wrote = _export(args, sim, endpoints, start) if args.export else []
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
+    for line in (*(f"note: {note}" for note in scenario.notes), *wrote):
+        print(f"{PROG}: {line}", file=sys.stderr)
     stdout = Stdout()
     if args.json:
         stdout.print(json.dumps(_as_json(scenario, routes, args.geodesy)))
     else:
         stdout.print(_table(scenario, routes, endpoints, args.geodesy))
     return stdout.status(0)
+
+
+def _export_problem(paths: list[str]) -> str | None:
+    """The first ``--export`` path that cannot be written (no format's extension, or
+    :func:`planner.cli_support.unwritable`), as one line; None when all can."""
+    for path in paths:
+        if export_format(path) is None:
+            return f"--export {path}: expected a file ending in {', '.join(WRITE_EXTENSIONS)}"
+    return unwritable(*((path, "--export") for path in paths))
+
+
+def _export(args, sim, endpoints: Endpoints, start: int | None) -> list[str]:
+    """Write the ``--export`` files: the mission the flight flies (the first ``-a``
+    algorithm, else the scenario's), over ``--endpoints``/``--start`` where given."""
+    scenario, given = sim.scenario, sim.endpoints_given
+    if args.endpoints is not None or args.start is not None:
+        scenario, given = replace(scenario, planner=PlannerConfig(scenario.planner.algorithm, endpoints, start)), True
+    return export_mission_files(scenario, args.export, sim.mission, given,
+                                algorithm=(args.algorithms or [None])[0], seed=args.seed)
 
 
 def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:

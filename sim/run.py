@@ -1,9 +1,11 @@
 """``python -m sim.run SCENARIO.yaml``: plan the cruise, fly it, record it with rerun.
 
-Prints one line about the flight, a progress bar on stderr while flying (when stderr is
-a terminal), then the summary table. The recording goes to ``--out``, else the
-scenario's ``recording.path``, else ``<scenario name>.rrd`` in the current directory;
-``--summary`` writes the summary as JSON.
+The scenario may be a mission file (``.plan``, ``.waypoints``, ``.geojson``, ``.kml``,
+``.csv``: its targets, every other key at its default); what reading it skipped or
+interpreted is noted on stderr before the flight. Prints one line about the flight, a
+progress bar on stderr while flying (when stderr is a terminal), then the summary table.
+The recording goes to ``--out``, else the scenario's ``recording.path``, else
+``<scenario name>.rrd`` in the current directory; ``--summary`` writes the summary as JSON.
 
 The first flight after installing compiles the flight loop with numba (about 30 s here,
 then cached on disk) and says so on one line, with what it is compiling and how far it
@@ -53,7 +55,8 @@ _STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog=PROG,
                            description="Plan a UAV reconnaissance cruise, fly it in MuJoCo, record it with rerun.")
-    parser.add_argument("scenario", help="scenario YAML file")
+    parser.add_argument("scenario",
+                        help="scenario YAML file, or a mission file (.plan, .waypoints, .geojson, .kml, .csv)")
     parser.add_argument("--out", metavar="FILE.rrd", help="recording (default: the scenario's recording.path, "
                         "else <scenario name>.rrd in the current directory)")
     parser.add_argument("--summary", metavar="FILE.json", help="write the summary as JSON")
@@ -98,6 +101,8 @@ def _run(args: argparse.Namespace) -> int:
     options = FlightOptions(truth=args.truth)
     if problem := check_flyable(sim, plan, options):
         return usage_error(PROG, f"{args.scenario}: {problem}")
+    for note in sim.scenario.notes:  # what reading a mission file skipped or interpreted
+        print(f"{PROG}: note: {note}", file=sys.stderr)
 
     received: list[int] = []
 

@@ -2,7 +2,8 @@
 
 The targets, ``home`` and ``planner`` are read by :func:`planner.scenario.scenario_from_doc`;
 this module validates the flight sections into typed, frozen objects. Every key has a
-default: a file with only ``targets`` flies. All keys, with their defaults::
+default: a file with only ``targets`` flies, and so does a mission file
+(:func:`planner.scenario.read_scenario_doc`). All keys, with their defaults::
 
     seed: 0                       # one seed for all sensor noise and the turbulence
     mission: {cruise_altitude_m: 30, speed_m_s: 5, ...}   # how to fly: MissionConfig's
@@ -62,8 +63,9 @@ import numpy as np
 from controllers.gains import (DEFAULT_GAINS_PATH, CascadeGains, GainsError, gains_from_layers, load_gains,
                                read_gains_file)
 from planner.geodesy import LocalENU
-from planner.scenario import (Scenario, ScenarioError, describe, fail, mapping, naming, number, read_yaml, real,
-                              require, scenario_from_doc)
+from planner.missionfiles import CRUISE_ALTITUDE_RANGE_M, DEFAULT_CRUISE_ALTITUDE_M
+from planner.scenario import (Scenario, ScenarioError, describe, fail, file_name, mapping, naming, number,
+                              read_scenario_doc, real, require, scenario_from_doc)
 from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
 from sim.plant.sensors import (MAX_IMU_BIAS_STEPS, MIN_IMU_RATE_HZ, BaroConfig, GpsConfig, ImuConfig, MagConfig,
                                SensorConfig)
@@ -121,12 +123,6 @@ def vector(hi: float) -> Check:
     return check
 
 
-def file_name(value: Any, field_: str) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise fail(field_, f"expected a file name, got {describe(value)}")
-    return value
-
-
 def section(value: Any, where: str, checks: Mapping[str, Check | None], required: tuple[str, ...] = ()) -> dict:
     """A mapping of the keys of ``checks`` (null: empty; ``required`` ones given), each checked.
 
@@ -158,7 +154,9 @@ class MissionConfig:
         cruise_altitude_m: height of the legs above the home point (ENU up), m. Assumed
             30 m: above campus trees and four-storey buildings, far below the 120 m
             ceiling of light UAVs. The simulated ground is a plane at the home point's
-            height: target heights are drawn, not flown around.
+            height: target heights are drawn, not flown around. Its default and range
+            (1 m to 10 km) are planner.missionfiles' (whose readers place a target
+            without an altitude at the cruise altitude).
         speed_m_s: speed limit along a leg, m/s (PX4 ``MPC_XY_CRUISE`` 5 m/s).
         accel_m_s2: acceleration limit of the trapezoidal legs, m/s^2 (PX4
             ``MPC_ACC_HOR`` 3 m/s^2); also used for the vertical legs.
@@ -185,7 +183,7 @@ class MissionConfig:
             + 60 s.
     """
 
-    cruise_altitude_m: float = _key(30.0, num(1.0, 10_000.0))
+    cruise_altitude_m: float = _key(DEFAULT_CRUISE_ALTITUDE_M, num(*CRUISE_ALTITUDE_RANGE_M))
     speed_m_s: float = _key(5.0, POSITIVE)
     accel_m_s2: float = _key(3.0, POSITIVE)
     climb_rate_m_s: float = _key(3.0, POSITIVE)
@@ -280,7 +278,7 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
         ScenarioError: any problem, naming the file and the field.
     """
     path = Path(path)
-    doc = read_yaml(path)
+    doc = read_scenario_doc(path)  # a mission file: its targets, every flight key at its default
     scenario = scenario_from_doc(path, doc)  # targets, home, planner; rejects unknown top-level keys
     with naming(path):
         mission = MissionConfig(**section(doc.get("mission"), "mission", checks_of(MissionConfig)))
