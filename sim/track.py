@@ -21,7 +21,7 @@ which both formats assume), converted from the world's ENU frame by
 
 Only geodetic scenarios have a track file: a local x/y scenario has no place on the Earth
 (``python -m sim.run`` refuses ``--track`` for it before the flight). The mission-file
-export of issue 13 (``planner.missionfiles``, another branch) writes the planned route
+export of issue 13 (``planner.missionfiles``, written separately) writes the planned route
 in these formats too; the two may later share their writers.
 """
 
