@@ -60,7 +60,7 @@ from sim.scenario import SimScenario
 from sim.plant.sensors import SAMPLE_SLACK_S, SensorConfig, SensorSuite
 from sim.summary import FlightSummary
 from sim.plant.vehicle import Vehicle, VehicleParams, load_model
-from sim.plant.wind import WindModel
+from sim.plant.wind import ROW_WIDTH, WindModel
 
 # Floors of the measurement noise the position filter is told (ideal sensors have 0,
 # which a Kalman filter cannot take): m, m/s, m.
@@ -317,20 +317,23 @@ class _Flight:
         still = self.wind.still
         flags[[FLAG_DRAG, FLAG_WIND, FLAG_MOTOR_FAULTS, FLAG_TRUTH]] = (vehicle.drag_enabled, not still, motors.active,
                                                                         self.truth)
-        # The wind of the coming steps, drawn ahead (it does not depend on the vehicle).
-        wind_buf = np.zeros((1 if still else _WIND_AHEAD_STEPS, 3))
+        # The wind's rows of the coming steps, drawn ahead (the mean wind, the gusts and the
+        # turbulence's normals do not depend on the vehicle; the loop shapes the turbulence
+        # at each step's airspeed).
+        wind_buf = np.zeros((1 if still else _WIND_AHEAD_STEPS, ROW_WIDTH))
         wind_pos = wind_buf.shape[0]
         qpos, qvel = data.qpos, data.qvel
         t = data.time
         phase, have_imu = SENSE, False
         step = None  # run, after its first call without numba's type dispatch (the same types each time)
+        turbulence = self.wind.record
         while True:
             lp.py_from_s = self._python_nav_from()
             # A time before which the Python side has no work (a GPS fix to take, motor faults), early by a
             # margin far above the clocks' rounding: a step handed back with nothing due is handled all the same.
             until = min(gps.next_due_s(), self.motor_next_s) - _HANDOFF_MARGIN_S
             args = (phase, have_imu, until, t, self.phys, self.sensors.records, est_k, self.controller.record, nav,
-                    self.sp, est, thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos)
+                    self.sp, est, thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos, turbulence)
             if step is None:
                 (t, phase, have_imu, wind_pos, reason), step = without_dispatch(loop_run, *args)
             else:

@@ -416,7 +416,7 @@ def _wind(value: Any, mission: MissionConfig) -> WindConfig:
         peak = horizontal_wind_enu(g["speed_m_s"], g.get("from_deg", from_deg))
         peak[2] = g.get("up_m_s", 0.0)
         gusts.append(Gust(g["start_s"], g["duration_s"], peak))
-    return WindConfig(horizontal_wind_enu(speed, from_deg), turbulence, tuple(gusts), mission.speed_m_s)
+    return WindConfig(horizontal_wind_enu(speed, from_deg), turbulence, tuple(gusts))
 
 
 def _list(value: Any, field_: str, what: str, most: int = math.inf) -> list:

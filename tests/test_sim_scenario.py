@@ -129,7 +129,8 @@ def test_turbulence_defaults_are_mil_f_8785c_at_the_cruise_altitude(tmp_path):
     t = sim.wind.turbulence
     sigma_h, _, length_h, length_v = mil_f_8785c_low_altitude(30.0, 8.0)
     assert (t.sigma_h_m_s, t.sigma_v_m_s, t.length_h_m, t.length_v_m) == (sigma_h, 0.5, length_h, length_v)
-    assert sim.wind.airspeed_ref_m_s == sim.mission.speed_m_s
+    # The turbulence is swept at the airspeed, floored at its largest intensity (sim.plant.wind).
+    assert sim.wind.airspeed_floor_m_s == max(sigma_h, 0.5)
 
 
 def test_a_gains_file_is_read_relative_to_the_scenario(tmp_path):

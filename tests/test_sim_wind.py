@@ -1,18 +1,19 @@
-"""Wind (sim/plant/wind.py): direction convention, the 1-cos gust, Dryden-like turbulence statistics."""
+"""Wind (sim/plant/wind.py): direction convention, the 1-cos gust, the MIL-F-8785C values, the rows
+drawn ahead and the seed. The turbulence's spectra: tests/test_sim_turbulence.py."""
 
 import math
 
 import numpy as np
 import pytest
 
-from sim.plant.wind import FT_TO_M, Gust, Turbulence, WindConfig, WindModel, horizontal_wind_enu, mil_f_8785c_low_altitude
+from sim.plant.wind import (FT_TO_M, ROW_WIDTH, Gust, Turbulence, WindConfig, WindModel, horizontal_wind_enu,
+                            mil_f_8785c_low_altitude)
 
 
 def _at(model: WindModel, time_s: float) -> np.ndarray:
-    """The model's air velocity during the one physics step from ``time_s``, ENU, m/s, (3,)."""
-    out = np.empty((1, 3))
-    model.fill(time_s, 0.0, out)
-    return out[0]
+    """The model's air velocity during the one physics step from ``time_s`` for a vehicle at
+    rest, ENU, m/s, (3,)."""
+    return model.along(time_s, np.zeros((1, 3)))[0]
 
 
 @pytest.mark.parametrize(
@@ -33,7 +34,7 @@ def test_the_1_cos_gust_rises_to_its_peak_at_mid_duration_and_back_to_zero():
 
 def test_still_air_is_flagged_so_the_vehicle_takes_its_fast_path_and_fills_zeros():
     model = WindModel(WindConfig(), np.random.default_rng(0), 0.002)
-    block = np.ones((4, 3))
+    block = np.ones((4, ROW_WIDTH))
     model.fill(5.0, 0.002, block)
     assert model.still and not block.any()
 
@@ -56,39 +57,6 @@ def test_mil_f_8785c_low_altitude_values_at_30_m_for_an_8_m_s_wind():
     assert length_v == pytest.approx(30.0)
 
 
-def _ar1_standard_errors(phi: float, n: int, lag: int) -> tuple[float, float]:
-    """Standard errors of the sample standard deviation (relative) and of the sample
-    autocorrelation at ``lag`` of ``n`` samples of a first-order autoregressive process
-    of coefficient ``phi`` (Bartlett's formulas for AR(1))."""
-    var_of_variance = 2.0 / n * (1.0 + phi * phi) / (1.0 - phi * phi)  # of s^2 / sigma^2
-    p2k = phi ** (2 * lag)
-    var_of_rho = ((1.0 + phi * phi) * (1.0 - p2k) / (1.0 - phi * phi) - 2.0 * lag * p2k) / n
-    return 0.5 * math.sqrt(var_of_variance), math.sqrt(var_of_rho)
-
-
-def test_turbulence_has_the_configured_deviation_and_correlation_time():
-    """Deviation and autocorrelation at one correlation time, within 4 standard errors of
-    their estimates (measured: the deviations 0.15-0.45 % off, 0.4-0.5 standard errors;
-    the autocorrelations 0.0001-0.0055 off exp(-1), at most 1.3 standard errors)."""
-    # Exactly discretised, so a coarse step gives the same statistics: 0.5 s steps over
-    # 10^5 s (~3,000 correlation times horizontally) keep the test fast.
-    dt, n = 0.5, 200_000
-    airspeed = 10.0
-    turb = Turbulence(sigma_h_m_s=1.5, sigma_v_m_s=0.8, length_h_m=150.0, length_v_m=30.0)
-    model = WindModel(WindConfig(turbulence=turb, airspeed_ref_m_s=airspeed), np.random.default_rng(3), dt)
-    w = np.empty((n, 3))
-    model.fill(0.0, dt, w)
-    std = w.std(axis=0)
-    for axis, sigma, length in ((0, 1.5, 150.0), (1, 1.5, 150.0), (2, 0.8, 30.0)):
-        tau_s = length / airspeed  # tau = L / V
-        lag = int(round(tau_s / dt))
-        se_std, se_rho = _ar1_standard_errors(math.exp(-dt / tau_s), n, lag)
-        assert std[axis] == pytest.approx(sigma, rel=4.0 * se_std)  # se: 0.86 % (h), 0.39 % (v)
-        x = w[:, axis] - w[:, axis].mean()
-        rho = float(np.mean(x[:-lag] * x[lag:]) / np.var(x))
-        assert rho == pytest.approx(math.exp(-1.0), abs=4.0 * se_rho)  # se: 0.0094 (h), 0.0042 (v)
-
-
 def test_the_same_seed_gives_the_same_wind():
     turb = Turbulence(1.0, 0.5, 100.0, 20.0)
     a = WindModel(WindConfig(turbulence=turb), np.random.default_rng(7), 0.002)
@@ -97,23 +65,27 @@ def test_the_same_seed_gives_the_same_wind():
 
 
 def test_fill_draws_ahead_what_one_step_at_a_time_gives() -> None:
-    """The flight loop draws the wind ahead in blocks (WindModel.fill): blocks of any size
-    give the same numbers, bit for bit, as one step at a time, through two overlapping
-    gusts: the turbulence's state and the generator's carry over from call to call."""
+    """The flight loop draws the wind's rows ahead in blocks (WindModel.fill) and shapes the
+    turbulence step by step at the airspeed of each step: blocks of any size give the same
+    numbers, bit for bit, as one step at a time, through two overlapping gusts and an
+    airspeed that changes every step: the filters' state and the generator's carry over
+    from call to call."""
     config = WindConfig(mean_enu_m_s=horizontal_wind_enu(6.0, 200.0),
                         turbulence=Turbulence(sigma_h_m_s=1.0, sigma_v_m_s=0.5, length_h_m=200.0, length_v_m=50.0),
                         gusts=(Gust(0.3, 0.5, np.array([-4.0, 0.0, 1.0])), Gust(0.5, 0.2, np.array([1.0, 2.0, 0.0]))))
     dt = 0.002
+    n = 10000
+    vel = np.random.default_rng(5).normal(0.0, 6.0, (n, 3))
     stepped, ahead = (WindModel(config, np.random.default_rng(3), dt) for _ in range(2))
     expected, t = [], 0.0
-    for _ in range(10000):
-        expected.append(_at(stepped, t))
+    for k in range(n):
+        expected.append(stepped.along(t, vel[k:k + 1])[0])
         t = t + dt
-    got, t = [], 0.0
-    for n in (1, 255, 256, 3000, 4096, 2392):
-        block = np.empty((n, 3))
-        ahead.fill(t, dt, block)
-        got.append(block)
-        for _ in range(n):
+    got, t, k = [], 0.0, 0
+    for m in (1, 255, 256, 3000, 4096, 2392):
+        got.append(ahead.along(t, vel[k:k + m]))
+        k += m
+        for _ in range(m):
             t = t + dt
     np.testing.assert_array_equal(np.vstack(got), np.array(expected))
+    assert not np.array_equal(np.vstack(got)[:, 2], np.zeros(n))  # the turbulence is in it

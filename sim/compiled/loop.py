@@ -46,6 +46,7 @@ import core.pymath as pymath
 import sim.plant.drag as drag_module
 import sim.navigation.mission as mission_module
 import sim.plant.sensors as compiled_sensors
+import sim.plant.wind as wind_module
 from controllers.cascade import cascade_reset, cascade_update_thrust
 from core.rotations import rotate_back, rotation_rows
 from sim.plant.drag import drag_force_enu
@@ -53,6 +54,7 @@ from sim.estimation.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimation.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
 from sim.navigation.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
 from sim.plant.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
+from sim.plant.wind import wind_step
 from core import jit, rotations
 from core.jit import call_c2, njit_cached
 
@@ -293,14 +295,15 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp):
     return TICKED if ticked else -1
 
 
-@njit_cached(*_CONTROLLER_SOURCES, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, drag_module, jit)
+@njit_cached(*_CONTROLLER_SOURCES, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, drag_module, wind_module, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
-        imu_out, mag_out, flags, motor_scale, wind, wind_pos):
+        imu_out, mag_out, flags, motor_scale, wind, wind_pos, turbulence):
     """Step the closed loop until the Python side is needed.
 
     Each physics step has two halves: sensing (:func:`sense_step`) and acting (the
     controller at an IMU sample, armed, else the rotors stopped; then the physics step
-    with the wind sample ``wind[wind_pos]``). The loop returns, with the reason:
+    in the wind of the row ``wind[wind_pos]``, its turbulence shaped at the vehicle's
+    airspeed then, :func:`sim.plant.wind.wind_step`). The loop returns, with the reason:
 
     * ``STOP``: at the first step at or after ``until_s``, or at a step whose navigator
       tick is the Python side's or whose sample found the recorder's buffer full
@@ -332,8 +335,11 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
             magnetometer sample (written).
         flags: see ``FLAG_*``; ``FLAG_RESET_CONTROLLER`` is cleared when done.
         motor_scale: the rotors' thrust fractions (motor faults).
-        wind: wind samples for the coming steps, ENU, m/s, (n, 3) (one row in still air).
-        wind_pos: index of the next wind sample.
+        wind: the wind's rows for the coming steps (``sim.plant.wind.WindModel.fill``: the
+            mean wind and gusts, the turbulence's normals), (n, ``ROW_WIDTH``) (one row in
+            still air).
+        wind_pos: index of the next wind row.
+        turbulence: the turbulence's record (``WindModel.record``), advanced at each step.
 
     Returns:
         ``(time_s, phase, have_imu, wind_pos, reason)``.
@@ -366,11 +372,10 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
                 cascade_update_thrust(controller, est, setpoint, time_s, thrust)
             else:
                 thrust[:] = 0.0
-        physics_step(phys, thrust, motor_scale, flags, wind[wind_pos] if use_wind else wind[0])
+        wind_now = navigator[4][0].wind_enu_m_s  # the wind of the step (0 in still air)
         if use_wind:
-            wind_now = navigator[4][0].wind_enu_m_s
-            for i in range(3):
-                wind_now[i] = wind[wind_pos, i]
+            wind_step(turbulence, wind[wind_pos], phys[3], wind_now)
             wind_pos += 1
+        physics_step(phys, thrust, motor_scale, flags, wind_now)
         time_s = time_s + dt
         phase = SENSE
