@@ -48,8 +48,9 @@ def dryden_psd(kind: str, omega, sigma: float, length: float, airspeed: float):
 
 
 def dryden_correlation(kind: str, tau, length: float, airspeed: float):
-    """The correlation functions of the same forms (MIL-F-8785C, section 3.7.2.1): u
-    ``exp(-tau V / L)``, v and w ``(1 - tau V / (2 L)) exp(-tau V / L)``."""
+    """The correlation functions of the same spectra (their Fourier cosine transforms,
+    as tabulated with the Dryden forms): u ``exp(-tau V / L)``, v and w
+    ``(1 - tau V / (2 L)) exp(-tau V / L)``."""
     xi = np.abs(np.asarray(tau, dtype=float)) * airspeed / length
     return np.exp(-xi) if kind == "u" else (1.0 - 0.5 * xi) * np.exp(-xi)
 

@@ -8,9 +8,9 @@ relative to the air.
 * Mean wind: constant, horizontal, given as a speed and the direction it blows FROM in
   degrees clockwise from north (the meteorological convention: ``from_deg: 270`` is a
   westerly, blowing towards the east).
-* Turbulence: the Dryden form of MIL-F-8785C, section 3.7.2 (the same forms are
-  MIL-HDBK-1797's, which halves ``L_v`` and ``L_w`` at low altitude; this module keeps
-  8785C's scale lengths). A frozen field of air velocities, swept past the vehicle at
+* Turbulence: the Dryden form of MIL-F-8785C, section 3.7.2 (MIL-HDBK-1797 writes the
+  lateral and vertical forms with ``2 L_v`` and ``2 L_w`` and gives low-altitude scale
+  lengths half of 8785C's, the same spectra; this module keeps 8785C's ``L``). A frozen field of air velocities, swept past the vehicle at
   its true airspeed ``V``; with ``Omega = omega / V`` (rad/m) its one-sided spectra,
   each integrating to ``sigma^2`` over ``0 <= omega < inf`` (rad/s), are::
 
@@ -38,7 +38,7 @@ relative to the air.
   blocks state the same limitation); below it the field's own velocities, of order
   ``sigma``, carry the eddies past the vehicle, and the correlation time stays at most
   ``L / sigma``, the large eddies' turnover time (Tennekes and Lumley, *A First Course
-  in Turbulence*, 1972, section 1.5). For the 8 m/s Kaifeng wind at 30 m the floor is
+  in Turbulence*, 1972, chapter 1). For the 8 m/s Kaifeng wind at 30 m the floor is
   1.375 m/s: it applies only on tailwind legs flown at about the wind's speed.
 
   Since ``V`` changes along the flight, the filters are written in the distance flown
