@@ -56,7 +56,7 @@ from sim.plant.faults import MotorFaults, fault_notes
 from sim.navigation.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
 from sim.navigation.plan import FlightPlan
 from sim.estimation.position_filter import PositionFilterConfig
-from sim.scenario import SimScenario
+from sim.scenario import EstimatorKeys, SimScenario
 from sim.plant.sensors import SAMPLE_SLACK_S, SensorConfig, SensorSuite
 from sim.summary import FlightSummary
 from sim.plant.vehicle import Vehicle, VehicleParams, load_model
@@ -113,6 +113,11 @@ class FlightLog(Protocol):
     def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
         """A GPS fix as delivered (back in ENU), at its time of validity, with the true antenna position."""
 
+    def estimator_status(self, time_s: float, kf: np.void) -> None:
+        """The position filter's record (``sim.estimation.position_filter.POSITION_FILTER_DTYPE``)
+        at each GPS fix's step (5 Hz by default), once aligned: its covariance ``P``, its
+        gate counters (``rejected_*``) and resets (``gps_resets``). Only for reading, now."""
+
     def event(self, event: MissionEvent) -> None:
         """A mission event."""
 
@@ -135,17 +140,26 @@ class FlightOptions:
     time_limit_s: float | None = None
 
 
-def estimator_config(sensors: SensorConfig) -> EstimatorConfig:
+def estimator_config(sensors: SensorConfig, gates: EstimatorKeys = EstimatorKeys()) -> EstimatorConfig:
     """The estimator told the noise of the sensors it fuses, as an autopilot is configured
-    for its receiver and barometer (with floors for ideal sensors)."""
+    for its receiver and barometer (with floors for ideal sensors): the GPS position's
+    Gauss-Markov error (its sigma and correlation time) and white jitter as the receiver
+    has them; the gates and the reset timeout of the scenario's ``estimator`` section."""
     g = sensors.gps
     position = replace(
         PositionFilterConfig(),
-        gps_pos_std_h_m=max(g.pos_std_h_m, _MIN_GPS_POS_STD_M),
-        gps_pos_std_v_m=max(g.pos_std_v_m, _MIN_GPS_POS_STD_M),
+        gps_white_std_h_m=max(g.pos_white_std_h_m, _MIN_GPS_POS_STD_M),
+        gps_white_std_v_m=max(g.pos_white_std_v_m, _MIN_GPS_POS_STD_M),
+        gps_bias_std_h_m=max(g.pos_gm_std_h_m, _MIN_GPS_POS_STD_M),
+        gps_bias_std_v_m=max(g.pos_gm_std_v_m, _MIN_GPS_POS_STD_M),
+        gps_bias_tau_s=g.pos_gm_tau_s,
         gps_vel_std_h_m_s=max(g.vel_std_h_m_s, _MIN_GPS_VEL_STD_M_S),
         gps_vel_std_v_m_s=max(g.vel_std_v_m_s, _MIN_GPS_VEL_STD_M_S),
         baro_std_m=max(sensors.baro.noise_std_m, _MIN_BARO_STD_M),
+        gps_pos_gate_sd=gates.gps_pos_gate_sd,
+        gps_vel_gate_sd=gates.gps_vel_gate_sd,
+        baro_gate_sd=gates.baro_gate_sd,
+        reset_timeout_s=gates.reset_timeout_s,
         # A delayed fix must find its time of validity in the filter's history.
         history_s=max(PositionFilterConfig().history_s, 2.0 * g.latency_s + 0.1),
     )
@@ -223,7 +237,7 @@ class _Flight:
         self.sensors = SensorSuite(sim.sensors, sim.enu, rng_sensors, self.dt, sim.faults if sim.faults.any else None)
         # Flying on truth, the estimator is not stepped (the loop publishes the true state),
         # but it is there all the same: the loop's types, and so its compiled code, are one.
-        self.estimator = NavigationEstimator.for_vehicle(params, sim.enu, estimator_config(sim.sensors))
+        self.estimator = NavigationEstimator.for_vehicle(params, sim.enu, estimator_config(sim.sensors, sim.estimator))
         self.truth = options.truth
         self.controller = CascadeController(Airframe.from_params(params), sim.gains)
         self.wind = WindModel(sim.wind, rng_wind, self.dt)
@@ -255,6 +269,7 @@ class _Flight:
         self.est = new_estimate()  # the published estimate, the controller's input
         est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
+        self.resets_noted = 0  # the position filter's resets to GPS noted as mission events
         self.next_progress = 0.0
         self.n_logged = 0  # mission events passed to the log
         # The fixes taken and not yet delivered, by time of validity: (the fix in ENU, the true antenna position).
@@ -352,7 +367,8 @@ class _Flight:
                 raise AssertionError(f"the loop's clock {t!r} differs from MuJoCo's {data.time!r}")
             if not (math.isfinite(est.pos_enu_m[0, 0]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
                 raise ValueError("the simulated or estimated state is not finite")
-            if gps.is_due(t):
+            gps_due = gps.is_due(t)
+            if gps_due:
                 m = vehicle.measurands()
                 fix = gps.take(m)
                 if fix is not None:
@@ -368,6 +384,8 @@ class _Flight:
                 fix_enu, truth = self.gps_truth.pop(delivered.time_s)
                 if log is not None:
                     log.gps_fix(delivered.time_s, fix_enu, truth)
+            if gps_due and est_k.nav[0].aligned:
+                self._estimator_status(t)
             if have_imu:
                 if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
                     # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
@@ -386,6 +404,17 @@ class _Flight:
                 self.motor_next_s = motors.next_s
                 flags[FLAG_MOTOR_FAULTS] = motors.active
             phase = ACT
+
+    def _estimator_status(self, t: float) -> None:
+        """At a GPS fix's step: the position filter's status to the log, and a reset to
+        GPS since the last one as a mission event (noted now, at ``t``)."""
+        kf = self.estimator.kernel.nav[0].kf
+        if self.log is not None:
+            self.log.estimator_status(t, kf)
+        if kf.gps_resets > self.resets_noted:
+            self.resets_noted = int(kf.gps_resets)
+            self.mission.note(t, EventKind.SENSOR, f"position and velocity reset to GPS at {kf.last_reset_s:.1f} s: "
+                              f"fixes rejected by the gates (reset {self.resets_noted})", "warn")
 
     def _python_nav_from(self) -> float:
         """The time from which the navigator's ticks are followed by the Python side's work,
@@ -444,6 +473,7 @@ class _Flight:
             nav_error_max_h_m=float(m.nav_error_max_h_m),
             nav_error_rms_h_m=rms(float(m.nav_error_sq_m2)),
             touchdown_speed_m_s=mission.touchdown_speed_m_s,
+            **gate_counts(self.estimator.kernel.nav[0].kf),
             visits=tuple(mission.visits),
             missed=tuple(mission.missed),
             events=tuple(mission.events),
@@ -458,6 +488,13 @@ class _Flight:
         return summary
 
 
+def gate_counts(kf: np.void) -> dict[str, int]:
+    """The position filter's gate rejections and resets (its record), as the summary's fields."""
+    return dict(rejected_gps_pos_h=int(kf.rejected_gps_pos_h), rejected_gps_pos_v=int(kf.rejected_gps_pos_v),
+                rejected_gps_vel=int(kf.rejected_gps_vel), rejected_baro=int(kf.rejected_baro),
+                gps_resets=int(kf.gps_resets))
+
+
 def exit_code(status: Status) -> int:
     """The CLI's exit code for a mission status: 0 completed, 1 any failure."""
     return 0 if status.succeeded else 1
@@ -468,7 +505,7 @@ def prepare_engine(sim: SimScenario, plan: FlightPlan) -> float:
     (once per installation): a flight of the scenario cut short just after the
     alignment. Returns the wall time it took, s."""
     wall0 = time.perf_counter()
-    cut = estimator_config(sim.sensors).align_time_s + 0.5
+    cut = estimator_config(sim.sensors, sim.estimator).align_time_s + 0.5
     try:
         fly(sim, plan, FlightOptions(time_limit_s=cut))
     except MissionRefused:
@@ -485,6 +522,6 @@ def check_flyable(sim: SimScenario, plan: FlightPlan, options: FlightOptions = F
 def _mission(sim: SimScenario, plan: FlightPlan, options: FlightOptions, params: VehicleParams, **kw) -> Mission:
     """The flight's mission (``kw``: :class:`sim.navigation.mission.Mission`'s options); on
     truth, nothing to align."""
-    align_s = 0.0 if options.truth else estimator_config(sim.sensors).align_time_s
+    align_s = 0.0 if options.truth else estimator_config(sim.sensors, sim.estimator).align_time_s
     return Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
                    align_time_s=align_s, **kw)

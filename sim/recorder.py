@@ -28,6 +28,9 @@ Layout (entity paths; world frame ENU, metres, origin at home on the ground)::
     plots/path_length           [planned so far (behind the setpoint), flown so far (true)], m
     plots/speed                 true [horizontal, vertical] speed, m/s
     plots/nav_error             estimate - truth, [horizontal, vertical], m
+    plots/nav_error/filter      the filter's own 3 sigma, 3 sqrt(P_ee + P_nn) (3 x PX4's eph), m, 5 Hz
+    plots/gate_rejections       the position filter's rejections so far, [GPS position horizontal,
+                                vertical, GPS velocity, barometer], and resets to GPS, 5 Hz
     plots/gps_error             fix - true antenna position, [east, north, up], m
     plots/wind                  air velocity, [east, north, up], m/s
     events                      mission events (TextLog: take-off, targets reached, landing, ...)
@@ -73,6 +76,8 @@ _ORANGE, _PURPLE = [240, 150, 30], [150, 80, 200]
 
 # GPS buffer: time of validity, fix (3), true antenna (3).
 _GPS_COLS = 7
+# Estimator status buffer: time, the filter's horizontal sigma, rejections (4), resets.
+_STATUS_COLS = 7
 
 
 def blueprint() -> rrb.Blueprint:
@@ -102,7 +107,8 @@ def blueprint() -> rrb.Blueprint:
                              series("plots/path_length", "path length: planned / flown so far, m"),
                              series("plots/speed", "speed, m/s"), name="flight"),
                 rrb.Vertical(series("plots/gps_error", "GPS fix - truth, m"),
-                             series("plots/nav_error", "estimate - truth, m"),
+                             series("plots/nav_error", "estimate - truth, and the filter's 3 sigma, m"),
+                             series("plots/gate_rejections", "gate rejections and resets to GPS"),
                              series("plots/wind", "wind, m/s"), name="navigation"),
             ),
             column_shares=[3, 2],
@@ -163,6 +169,8 @@ class FlightRecorder:
         self._rows = np.zeros(1, dtype=np.int64)
         self._gps = np.empty((CHUNK_ROWS, _GPS_COLS))
         self._n_gps = 0
+        self._status = np.empty((CHUNK_ROWS, _STATUS_COLS))
+        self._n_status = 0
         self.samples = 0
         self._closed = False
 
@@ -206,6 +214,9 @@ class FlightRecorder:
             "plots/speed": (["horizontal", "vertical"], [_BLUE, _GREEN]),
             "plots/nav_error": (["horizontal", "vertical"], [_PURPLE, _GREEN]),
             "plots/wind": (["east", "north", "up"], enu3),
+            "plots/nav_error/filter": (["filter's horizontal 3 sigma"], [_GREY]),
+            "plots/gate_rejections": (["GPS position (horizontal)", "GPS position (vertical)", "GPS velocity",
+                                       "barometer", "resets to GPS"], [_RED, _ORANGE, _BLUE, _GREEN, _PURPLE]),
         }
         styles.update({entity: rr.SeriesLines(names=names, colors=colors) for entity, (names, colors) in lines.items()})
         for entity, style in styles.items():
@@ -240,6 +251,15 @@ class FlightRecorder:
         if self._n_gps == CHUNK_ROWS:
             self._flush_gps()
 
+    def estimator_status(self, time_s: float, kf: np.void) -> None:
+        """Buffer the position filter's horizontal sigma and gate counters (at a GPS fix's step)."""
+        P = kf.P
+        self._status[self._n_status] = (time_s, math.sqrt(P[0, 0] + P[1, 1]), kf.rejected_gps_pos_h,
+                                        kf.rejected_gps_pos_v, kf.rejected_gps_vel, kf.rejected_baro, kf.gps_resets)
+        self._n_status += 1
+        if self._n_status == CHUNK_ROWS:
+            self._flush_status()
+
     def event(self, event: MissionEvent) -> None:
         """Log one mission event (events are rare: logged at once)."""
         self._send("events", rr.TimeColumn(TIMELINE, duration=[event.time_s]),
@@ -252,9 +272,10 @@ class FlightRecorder:
     # -- writing -----------------------------------------------------------------------
 
     def flush(self) -> None:
-        """Send every buffered sample and fix."""
+        """Send every buffered sample, fix and estimator status."""
         self.flush_samples()
         self._flush_gps()
+        self._flush_status()
 
     def close(self) -> None:
         """Flush and disconnect: the file is complete. Safe to call twice."""
@@ -323,6 +344,16 @@ class FlightRecorder:
         for i, axis in enumerate(("east", "north", "up")):
             self._send(f"plots/position/{axis}/gps", times, rr.Scalars.columns(scalars=fix[:, i]))
         self._send("plots/gps_error", times, rr.Scalars.columns(scalars=fix - truth))
+
+    def _flush_status(self) -> None:
+        n = self._n_status
+        if n == 0:
+            return
+        st = self._status[:n]
+        self._n_status = 0
+        times = rr.TimeColumn(TIMELINE, duration=st[:, 0])
+        self._send("plots/nav_error/filter", times, rr.Scalars.columns(scalars=3.0 * st[:, 1]))
+        self._send("plots/gate_rejections", times, rr.Scalars.columns(scalars=st[:, 2:]))
 
 
 # -- python -m sim.tune --out: predicted and flown step responses (issue 6) ----------------

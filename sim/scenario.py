@@ -32,6 +32,11 @@ default: a file with only ``targets`` flies. All keys, with their defaults::
     recording:
       path: null                  # null: <scenario name>.rrd in the current directory
       rate_hz: 50                 # samples per second of simulated time
+    estimator:                    # the position filter's gates and reset (EstimatorKeys)
+      gps_pos_gate_sd: 5          # PX4 EKF2_GPS_P_GATE, innovation standard deviations
+      gps_vel_gate_sd: 5          # PX4 EKF2_GPS_V_GATE
+      baro_gate_sd: 5             # PX4 EKF2_BARO_GATE
+      reset_timeout_s: 10         # reset to GPS after rejected fixes, s (PX4 reset_timeout_max, 7 s)
     faults: []                    # injected faults (sim.plant.faults), each one of:
       # {type: gps_jump, start_s, end_s, offset_m: [e, n, u]}       fixes valid in [start, end) offset, m
       # {type: imu_bias_step, start_s, accel_m_s2: [0, 0, 0], gyro_rad_s: [0, 0, 0]}   body axes
@@ -232,6 +237,28 @@ class RecordingConfig:
 
 
 @dataclass(frozen=True)
+class EstimatorKeys:
+    """The position filter's innovation gates and its reset to GPS (the ``estimator``
+    section; :class:`sim.estimation.position_filter.PositionFilterConfig` has their meaning).
+
+    Attributes:
+        gps_pos_gate_sd: GPS position gate, standard deviations of the innovation (PX4
+            ``EKF2_GPS_P_GATE``, default 5).
+        gps_vel_gate_sd: GPS velocity gate (PX4 ``EKF2_GPS_V_GATE``, default 5).
+        baro_gate_sd: barometer gate (PX4 ``EKF2_BARO_GATE``, default 5).
+        reset_timeout_s: reset to GPS when neither horizontal position nor velocity has
+            passed its gate for this long, or the horizontal position alone for twice
+            this long, s (PX4's EKF2 library constant ``reset_timeout_max``, 7 s; 10 s
+            here, so that a 15 s multipath jump is ridden out on the GPS velocity).
+    """
+
+    gps_pos_gate_sd: float = _key(5.0, num(1.0, 100.0))
+    gps_vel_gate_sd: float = _key(5.0, num(1.0, 100.0))
+    baro_gate_sd: float = _key(5.0, num(1.0, 100.0))
+    reset_timeout_s: float = _key(10.0, num(0.5, 3600.0))
+
+
+@dataclass(frozen=True)
 class SimScenario:
     """A validated flight scenario: the planner's part (``scenario``: targets in ENU, home,
     planner configuration) and one typed section each; ``gains`` merges the defaults, the
@@ -249,6 +276,7 @@ class SimScenario:
     seed: int = 0
     endpoints_given: bool = False
     faults: FaultConfig = field(default_factory=FaultConfig)
+    estimator: EstimatorKeys = field(default_factory=EstimatorKeys)
 
     @property
     def name(self) -> str:
@@ -294,8 +322,10 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
         seed = integer(doc.get("seed", 0), "seed", 0, 2**63 - 1)
         _check_rates(physics, sensors, gains, recording)
         faults = _faults(doc.get("faults"))
+        estimator = EstimatorKeys(**section(doc.get("estimator"), "estimator", checks_of(EstimatorKeys)))
     endpoints_given = "endpoints" in mapping(doc.get("planner"), "planner")
-    return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given, faults)
+    return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given, faults,
+                       estimator)
 
 
 # -- the sections -----------------------------------------------------------------------

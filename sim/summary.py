@@ -46,6 +46,11 @@ class FlightSummary:
         nav_error_max_h_m, nav_error_rms_h_m: horizontal error of the estimate the
             controller flew on, while armed, m (0 on truth).
         touchdown_speed_m_s: vertical speed at touchdown, m/s (None: no touchdown).
+        rejected_gps_pos_h, rejected_gps_pos_v, rejected_gps_vel, rejected_baro: GPS
+            fixes whose horizontal position, vertical position, velocity the position
+            filter's innovation gates rejected, and barometer samples rejected (PX4
+            ``EKF2_GPS_P_GATE``, ``EKF2_GPS_V_GATE``, ``EKF2_BARO_GATE``); 0 on truth.
+        gps_resets: resets of the position and velocity to GPS after sustained rejection.
         visits: targets reached, in order, with time and closest approach.
         missed: targets given up.
         events: the mission's events.
@@ -89,6 +94,11 @@ class FlightSummary:
     physics_rate_hz: float
     imu_rate_hz: float
     navigator_rate_hz: float
+    rejected_gps_pos_h: int = 0
+    rejected_gps_pos_v: int = 0
+    rejected_gps_vel: int = 0
+    rejected_baro: int = 0
+    gps_resets: int = 0
 
     def to_json(self) -> dict:
         """The ``--summary`` JSON object: the keys of issue 5 first, then the extras."""
@@ -106,6 +116,9 @@ class FlightSummary:
             **fields("climb_m", "descent_m", "estimated_mission_time_s", "rms_cross_track_m", "energy_j"),
             "energy_definition": "integral of sum(T_i^1.5) / sqrt(2 rho A): ideal induced power, arming to landing",
             **fields("mean_power_w", "nav_error_max_h_m", "nav_error_rms_h_m", "touchdown_speed_m_s"),
+            "gate_rejections": {"gps_pos_h": self.rejected_gps_pos_h, "gps_pos_v": self.rejected_gps_pos_v,
+                                "gps_vel": self.rejected_gps_vel, "baro": self.rejected_baro},
+            "gps_resets": self.gps_resets,
             "missed": list(self.missed),
             "events": [{"t_s": e.time_s, "kind": str(e.kind), "level": e.level, "message": e.message}
                        for e in self.events],
@@ -127,6 +140,9 @@ class FlightSummary:
             ("cross-track error", f"max {self.max_cross_track_m:.2f} m, RMS {self.rms_cross_track_m:.2f} m"),
             ("navigation error", f"horizontal max {self.nav_error_max_h_m:.2f} m, RMS {self.nav_error_rms_h_m:.2f} m"
                                  + (" (flown on truth)" if self.truth else "")),
+            ("gate rejections", f"GPS position {self.rejected_gps_pos_h} horizontal, {self.rejected_gps_pos_v} "
+                                f"vertical; GPS velocity {self.rejected_gps_vel}; barometer {self.rejected_baro}; "
+                                f"resets to GPS {self.gps_resets}"),
             ("energy (induced)", f"{self.energy_j / 1e3:.1f} kJ, mean {self.mean_power_w:.0f} W"),
             ("simulated / wall", f"{self.sim_time_s:.1f} s / {self.wall_time_s:.2f} s, "
                                  f"real-time factor {self.real_time_factor:.1f}"),

@@ -329,60 +329,69 @@ class _BatchPositionFilter:
     """The textbook forms the position filter's arithmetic replaces, for comparison,
     built here from the model of sim/estimation/position_filter.py's docstring: ``F P F' + Q`` as
     matrix products (``F``: identity, ``dt`` from velocity to position, ``-dt^2/2`` and
-    ``-dt`` from the vertical accelerometer bias to the vertical position and velocity;
-    ``Q``: white acceleration noise and the two bias random walks), and a measurement
-    update with the gain from a linear solve, ``K = P H' (H P H' + R)^-1``, and the Joseph
-    form ``(I - K H) P (I - K H)' + K R K'``."""
+    ``-dt`` from the vertical accelerometer bias to the vertical position and velocity,
+    ``exp(-dt / tau)`` on the Gauss-Markov GPS errors; ``Q``: white acceleration noise, the
+    two bias random walks and the GPS errors' ``sigma^2 (1 - exp(-2 dt / tau))``), and a
+    measurement update with the gain from a linear solve, ``K = P H' (H P H' + R)^-1``, and
+    the Joseph form ``(I - K H) P (I - K H)' + K R K'``."""
 
     @staticmethod
     def predict_covariance(P, dt, c):
-        F = np.eye(8)
+        F = np.eye(N)
         F[0:3, 3:6] = dt * np.eye(3)
         F[2, 6], F[5, 6] = -0.5 * dt * dt, -dt
+        F[8:11, 8:11] = math.exp(-dt / c.gps_bias_tau_s) * np.eye(3)
         q = c.accel_psd_m2_s3
-        Q = np.zeros((8, 8))
+        Q = np.zeros((N, N))
         Q[0:3, 0:3] = q * dt**3 / 3.0 * np.eye(3)
         Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2.0 * np.eye(3)
         Q[3:6, 3:6] = q * dt * np.eye(3)
         Q[6, 6] = c.accel_bias_rw_m_s2_rts**2 * dt
         Q[7, 7] = c.baro_bias_rw_m_rts**2 * dt
+        gm = np.array([c.gps_bias_std_h_m, c.gps_bias_std_h_m, c.gps_bias_std_v_m]) ** 2
+        Q[8:11, 8:11] = np.diag(gm * (1.0 - math.exp(-2.0 * dt / c.gps_bias_tau_s)))
         return F @ P @ F.T + Q
 
     @staticmethod
     def update(x, P, z, H, R):
         PHt = P @ H.T
         K = np.linalg.solve(H @ PHt + R, PHt.T).T
-        I_KH = np.eye(8) - K @ H
+        I_KH = np.eye(N) - K @ H
         return x + K @ (z - H @ x), I_KH @ P @ I_KH.T + K @ R @ K.T
 
 
-def _position_filter():
-    """A position filter (default noise model) started at the origin at t = 0, and its
-    record, which the ``kf_*`` functions step."""
-    pf = PositionFilter(PositionFilterConfig())
+N = 11  # the position filter's states: p, v (ENU), b_acc_up, b_baro, b_gps (ENU)
+# No gate in the way of the arithmetic's checks (the gates have their own tests).
+UNGATED = PositionFilterConfig(gps_pos_gate_sd=1e9, gps_vel_gate_sd=1e9, baro_gate_sd=1e9)
+
+
+def _position_filter(config=UNGATED):
+    """A position filter (default noise model, no gates unless given) started at the
+    origin at t = 0, and its record, which the ``kf_*`` functions step."""
+    pf = PositionFilter(config)
     kf_initialise(pf.record[0], pf.history, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     return pf, pf.record[0]
 
 
 def _gps_and_baro_models(pf):
-    """``H`` and ``R`` of a GPS fix (position and velocity, ENU) and of the barometer
-    (``p_up + b_baro``), from the filter's configuration."""
+    """``H`` and ``R`` of a GPS fix (position plus the GPS error state, and velocity, ENU)
+    and of the barometer (``p_up + b_baro``), from the filter's configuration."""
     c = pf.config
-    H_gps = np.hstack([np.eye(6), np.zeros((6, 2))])
-    R_gps = np.diag(np.array([c.gps_pos_std_h_m, c.gps_pos_std_h_m, c.gps_pos_std_v_m,
+    H_gps = np.hstack([np.eye(6), np.zeros((6, 2)), np.vstack([np.eye(3), np.zeros((3, 3))])])
+    R_gps = np.diag(np.array([c.gps_white_std_h_m, c.gps_white_std_h_m, c.gps_white_std_v_m,
                               c.gps_vel_std_h_m_s, c.gps_vel_std_h_m_s, c.gps_vel_std_v_m_s]) ** 2)
-    H_baro = np.zeros((1, 8))
+    H_baro = np.zeros((1, N))
     H_baro[0, 2] = H_baro[0, 7] = 1.0
     return (H_gps, R_gps), (H_baro, np.array([[c.baro_std_m**2]]))
 
 
 def _random_covariance(rng):
-    """A random SPD 8x8 covariance: a random correlation matrix scaled by standard
-    deviations from 0.01 to 3 (the filter's range: m, m/s, m/s^2)."""
-    A = rng.standard_normal((8, 8))
-    C = A @ A.T + 0.5 * np.eye(8)
+    """A random SPD covariance of the filter's size: a random correlation matrix scaled by
+    standard deviations from 0.01 to 3 (the filter's range: m, m/s, m/s^2)."""
+    A = rng.standard_normal((N, N))
+    C = A @ A.T + 0.5 * np.eye(N)
     d = np.sqrt(np.diag(C))
-    std = np.exp(rng.uniform(math.log(0.01), math.log(3.0), 8))
+    std = np.exp(rng.uniform(math.log(0.01), math.log(3.0), N))
     return C / np.outer(d, d) * np.outer(std, std)
 
 
@@ -396,11 +405,12 @@ def test_sequential_scalar_updates_equal_the_batch_update():
     for seed in range(100):
         rng = np.random.default_rng(seed)
         P = _random_covariance(rng)
-        x = 30.0 * rng.standard_normal(8)
-        z = x[:6] + 3.0 * rng.standard_normal(6)
+        x = 30.0 * rng.standard_normal(N)
+        z = (H_gps @ x) + 3.0 * rng.standard_normal(6)
         # Fused now (at the filter's time): no replay.
         for z_batch, H, R, fuse in ((z, H_gps, R_gps, lambda: kf_update_gps(r, pf.history, 0.0, *z)),
-                                    (z[2:3], H_baro, R_baro, lambda: kf_update_baro(r, pf.history, 0.0, z[2]))):
+                                    (z[2:3] + x[7] - x[10], H_baro, R_baro,
+                                     lambda: kf_update_baro(r, pf.history, 0.0, z[2] + x[7] - x[10]))):
             kf_initialise(r, pf.history, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             r.x[:], r.P[:] = x, P
             fuse()
@@ -486,3 +496,148 @@ def test_covariance_stays_symmetric_positive_definite_through_a_long_run():
     assert pf.dropped_fixes == 0
     np.testing.assert_array_equal(pf.x, seq.x)
     np.testing.assert_array_equal(pf.P, seq.P)
+
+
+# -- the gates and the reset to GPS (PX4 EKF2's innovation checks) ---------------------------
+
+
+def _still_filter(seconds, config=PositionFilterConfig()):
+    """A gated position filter (default config) started at the origin and predicted for
+    ``seconds`` at 250 Hz on a still vehicle (zero acceleration): its covariance grown."""
+    pf = PositionFilter(config)
+    pf.initialise(0.0, np.zeros(3))
+    for n in range(1, int(round(seconds * 250)) + 1):
+        pf.predict(n * 0.004, np.zeros(3))
+    return pf
+
+
+@pytest.mark.parametrize("sigmas", [4.9, 5.1])
+@pytest.mark.parametrize("component", ["east position", "north velocity", "barometer"])
+def test_the_gates_reject_an_innovation_beyond_5_sigma_and_count_it(component, sigmas):
+    """One measurement off by ``sigmas`` standard deviations of its innovation, S = H P H' + R
+    computed here with numpy from the filter's prior, the other components exact: at 4.9
+    it is fused (the batch update's state, 1e-12 relative), at 5.1 rejected (PX4's default
+    gates, 5 sigma: EKF2_GPS_P_GATE, EKF2_GPS_V_GATE, EKF2_BARO_GATE) and counted, and the
+    fix's other groups are fused without it: a position rejected takes the north position
+    with it (the horizontal pair is one test), a velocity component all three."""
+    pf = _still_filter(2.0)
+    r = pf.record[0]
+    (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
+    x, P = pf.x, pf.P
+    if component == "barometer":
+        s = H_baro[0] @ P @ H_baro[0] + R_baro[0, 0]
+        alt = H_baro[0] @ x + sigmas * math.sqrt(s)
+        kf_update_baro(r, pf.history, pf.time_s, alt)
+        rejected = pf.rejected_baro
+        x_b, _ = _BatchPositionFilter.update(x, P, np.array([alt]), H_baro, R_baro)
+        kept = [] if sigmas > 5.0 else [0]
+        H, R, z = H_baro, R_baro, np.array([alt])
+    else:
+        row = 0 if component == "east position" else 4
+        z = H_gps @ x
+        z[row] += sigmas * math.sqrt(H_gps[row] @ P @ H_gps[row] + R_gps[row, row])
+        kf_update_gps(r, pf.history, pf.time_s, *z)
+        rejected = pf.rejected_gps_pos_h if row == 0 else pf.rejected_gps_vel
+        group = [0, 1] if row == 0 else [3, 4, 5]
+        kept = [i for i in range(6) if sigmas < 5.0 or i not in group]
+        H, R = H_gps, R_gps
+    assert rejected == (1 if sigmas > 5.0 else 0)
+    if kept:
+        x_b, _ = _BatchPositionFilter.update(x, P, z[kept], H[kept], R[np.ix_(kept, kept)])
+    else:
+        x_b = x
+    assert np.max(np.abs(pf.x - x_b)) <= 1e-12 * max(1.0, np.max(np.abs(x_b)))
+    assert pf.rejected_gps_pos_v == 0 and pf.gps_resets == 0
+
+
+def _jumped_fixes(pf, t0, t1, pos_offset, vel_offset, rng):
+    """A still vehicle at the origin from ``pf.time_s`` to ``t1``: predictions at 250 Hz,
+    fixes at 5 Hz (the filter's own white noise on the truth), offset from ``t0`` on by
+    ``pos_offset`` (m) and ``vel_offset`` (m/s), east. Returns the fixes' times, their east
+    positions, the resets counted and the estimate's east position after each."""
+    c = pf.config
+    times, resets, east, est_east = [], [], [], []
+    n0 = int(round(pf.time_s / 0.004))
+    for n in range(n0 + 1, int(round(t1 / 0.004)) + 1):
+        t = n * 0.004
+        pf.predict(t, np.zeros(3))
+        if n % 50 == 0:
+            pos = rng.standard_normal(3) * [c.gps_white_std_h_m, c.gps_white_std_h_m, c.gps_white_std_v_m]
+            vel = rng.standard_normal(3) * [c.gps_vel_std_h_m_s, c.gps_vel_std_h_m_s, c.gps_vel_std_v_m_s]
+            if t >= t0 - 1e-9:
+                pos[0] += pos_offset
+                vel[0] += vel_offset
+            pf.update_gps(t, pos, vel)
+            times.append(t)
+            resets.append(pf.gps_resets)
+            east.append(pos[0])
+            est_east.append(pf.x[0])
+    return np.array(times), np.array(resets), np.array(east), np.array(est_east)
+
+
+@pytest.mark.parametrize("velocity_too", [False, True])
+def test_sustained_rejection_resets_to_gps_as_ekf2(velocity_too):
+    """Fixes 30 m off from t0 = 10 s on, every one rejected: EKF2's shouldResetGpsFusion
+    resets to GPS when neither horizontal position nor velocity has been fused for the
+    timeout T (the velocity off by 3 m/s too), or the position alone for 2 T (the velocity
+    still agreeing). The reset comes at the first fix more than that after the last
+    accepted one (t0 - 0.2 s), within one fix period; the position then is the fix's and
+    (the position alone having failed) the later fixes, still offset, are accepted, with a
+    position variance that of the GPS error again: one reset, counted and timed."""
+    T = 3.0
+    pf = _still_filter(0.0, PositionFilterConfig(reset_timeout_s=T))
+    t0 = 10.0
+    timeout = T if velocity_too else 2.0 * T
+    times, resets, east, est_east = _jumped_fixes(pf, t0, t0 + timeout + 3.0, 30.0, 3.0 if velocity_too else 0.0,
+                                                  np.random.default_rng(5))
+    k = np.argmax(resets > 0)
+    first = times[k]
+    assert est_east[k] == east[k]  # reset to the fix
+    assert resets[-1] == 1 and pf.gps_resets == 1
+    assert (t0 - 0.2) + timeout < first <= (t0 - 0.2) + timeout + 0.2 + 1e-9
+    assert pf.last_reset_s == pytest.approx(first, abs=1e-9)
+    rejected_before = np.sum((times >= t0 - 1e-9) & (times <= first + 1e-9))
+    assert pf.rejected_gps_pos_h == rejected_before  # every fix of the jump up to the reset; none after
+    assert pf.rejected_gps_vel == (rejected_before if velocity_too else 0)
+    if velocity_too:  # (the fixes' velocity, 3 m/s off, then contradicts their position)
+        return
+    c = pf.config
+    assert abs(pf.x[0] - 30.0) < 4.0 * c.gps_white_std_h_m  # at the fixes, which it now follows
+    # The covariance the reset leaves, predicted for 3 s and updated by the later fixes: its
+    # horizontal position variance still that of the GPS error (within 30 %), not of a
+    # filter that had dead-reckoned for 20 s.
+    assert pf.P[0, 0] == pytest.approx(c.gps_bias_std_h_m**2 + c.gps_white_std_h_m**2, rel=0.3)
+
+
+def test_the_reset_sets_the_fix_and_its_variances():
+    """Right at the reset: the horizontal position and the velocity are the fix's, the
+    horizontal GPS error states zero, and the covariance of those seven states the
+    initialisation's (independent of the rest). The filter has had no fix for 4 s, more
+    than 2 T: the first fix it rejects (36 m off) resets it."""
+    T = 1.0
+    pf = _still_filter(0.0, PositionFilterConfig(reset_timeout_s=T))
+    r = pf.record[0]
+    for n in range(1, 1001):
+        pf.predict(n * 0.004, np.zeros(3))
+    z = np.array([30.0, -20.0, 0.5, 0.3, -0.2, 0.1])
+    kf_update_gps(r, pf.history, pf.time_s, *z)
+    c = pf.config
+    assert pf.gps_resets == 1 and pf.rejected_gps_pos_h == 1 and pf.last_reset_s == pf.time_s
+    np.testing.assert_array_equal(pf.x[[0, 1, 3, 4, 5, 8, 9]], [30.0, -20.0, 0.3, -0.2, 0.1, 0.0, 0.0])
+    idx = [0, 1, 3, 4, 5, 8, 9]
+    vb, vw = c.gps_bias_std_h_m**2, c.gps_white_std_h_m**2
+    want = np.diag([vb + vw, vb + vw, c.gps_vel_std_h_m_s**2, c.gps_vel_std_h_m_s**2, c.gps_vel_std_v_m_s**2, vb, vb])
+    want[0, 5] = want[5, 0] = want[1, 6] = want[6, 1] = -vb
+    np.testing.assert_allclose(pf.P[np.ix_(idx, idx)], want, rtol=1e-12)
+    rest = [2, 6, 7, 10]
+    assert np.all(pf.P[np.ix_(idx, rest)] == 0.0)
+
+
+def test_the_horizontal_sigma_is_px4s_eph():
+    """pos_std_h_m (the accessor a failsafe reads) is sqrt(P_ee + P_nn); from a fix, before
+    any fusion, the GPS error's total per axis times sqrt 2."""
+    pf = _still_filter(0.0)
+    c = pf.config
+    assert pf.pos_std_h_m == pytest.approx(math.sqrt(2.0 * (c.gps_bias_std_h_m**2 + c.gps_white_std_h_m**2)), rel=1e-12)
+    est = NavigationEstimator(EstimatorConfig(), ENU, 9.81, (0.0, 2.8e-5, -4.5e-5))
+    assert est.pos_std_h_m == math.inf  # nothing known before the alignment

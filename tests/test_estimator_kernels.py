@@ -140,9 +140,10 @@ def _bytes(*arrays):
 def _drive_position():
     """sim.estimation.position_filter: predictions (the first 100 IMU periods distinct: the
     transition cache fills and is passed), barometer, fixes 0.11 s late (replayed), one
-    0.8 s late (dropped), a 4 s outage."""
+    0.8 s late (dropped), a 4 s outage, a 30 m jump of the fixes from 18 s (rejected by
+    the gate, then reset to after 2 x 2 s) and a barometer glitch (rejected)."""
     rng = np.random.default_rng(11)
-    pf = PositionFilter(PositionFilterConfig(), max_rate_hz=MAX_RATE_HZ)
+    pf = PositionFilter(PositionFilterConfig(reset_timeout_s=2.0), max_rate_hz=MAX_RATE_HZ)
     r, history = pf.record[0], pf.history
     kf_initialise(r, history, 0.0, 10.0, -5.0, 20.0, 0.5, 0.0, -0.1)
     t, pending = 0.0, []
@@ -153,9 +154,10 @@ def _drive_position():
         kf_predict(r, history, t, *a)
         slots.append(int(pf.current))
         if n % 5 == 0:
-            kf_update_baro(r, history, t, 20.0 + 0.1 * rng.standard_normal())
+            kf_update_baro(r, history, t, 20.0 + 0.1 * rng.standard_normal() + (5.0 if n == 1000 else 0.0))
         if n % 50 == 0 and not 2000 <= n < 3000:
             z = np.concatenate([[10.0, -5.0, 20.0] + 2.0 * rng.standard_normal(3), 0.05 * rng.standard_normal(3)])
+            z[0] += 30.0 if n >= 4500 else 0.0
             pending.append((t + (0.8 if n == 4000 else 0.11), t, z))
             pending.sort(key=lambda p: p[0])
         while pending and pending[0][0] <= t + 1e-9:
@@ -163,8 +165,11 @@ def _drive_position():
             kf_update_gps(r, history, t_valid, *z)
         xs.append(pf.x)
         Ps.append(pf.P)
+    assert pf.gps_resets >= 1 and pf.rejected_gps_pos_h >= 20 and pf.rejected_baro >= 1  # the driver drives them
     return dict(x=np.array(xs), P=np.array(Ps), slots=np.array(slots), dropped=np.array(pf.dropped_fixes),
-                replayed=np.array(pf.replayed_fixes), state=_bytes(pf.record, pf.history))
+                replayed=np.array(pf.replayed_fixes), resets=np.array(pf.gps_resets),
+                rejected=np.array([pf.rejected_gps_pos_h, pf.rejected_gps_pos_v, pf.rejected_gps_vel, pf.rejected_baro]),
+                state=_bytes(pf.record, pf.history))
 
 
 def _drive_attitude():

@@ -42,6 +42,7 @@ class _Log:
         self.rows = np.zeros(1, dtype=np.int64)
         self.samples: list[tuple] = []
         self.fixes: list[tuple] = []
+        self.status: list[tuple] = []
         self.events: list = []
         self.flushes = 0
 
@@ -59,6 +60,9 @@ class _Log:
 
     def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
         self.fixes.append((time_s, np.array(fix_enu_m), np.array(truth_enu_m)))
+
+    def estimator_status(self, time_s, kf) -> None:
+        self.status.append((time_s, kf.P.copy(), kf.rejected_gps_pos_h, kf.rejected_gps_vel, kf.gps_resets))
 
     def event(self, event) -> None:
         self.events.append(event)

@@ -29,6 +29,11 @@ its own compiled code, from any instant (alignment included):
 * :func:`est_publish`: the estimate into the controller's ``est`` record
   (:data:`controllers.cascade.ESTIMATE_DTYPE`).
 
+What only the navigator needs, not the controller, is read off the estimator's record:
+:func:`est_pos_std_h_m` (the horizontal position's standard deviation, for a
+position-loss failsafe) and the position filter's counters (``nav.kf``: gate rejections,
+resets to GPS).
+
 They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
 float64 arithmetic, elementwise, no BLAS or LAPACK (see the filters' modules).
 
@@ -61,7 +66,7 @@ from sim.estimation.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFi
                                             mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate,
                                             triad_quat)
 from sim.estimation.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
-                                            kf_predict, kf_update_baro, kf_update_gps)
+                                            kf_pos_std_h_m, kf_predict, kf_update_baro, kf_update_gps)
 from sim.plant.sensors import SensorReadings
 from sim.plant.state import VehicleState
 
@@ -292,6 +297,15 @@ def est_publish(k, est_out):
         e.quat_wxyz[i] = q[i]
 
 
+@_kernel
+def est_pos_std_h_m(r):
+    """The horizontal position's standard deviation the estimator claims, m: PX4's ``eph``
+    (:func:`sim.estimation.position_filter.kf_pos_std_h_m`, ``sqrt(P_ee + P_nn)``), from
+    the estimator's record ``r`` (``EstimatorState.nav[0]``); infinite until aligned (no
+    position is known yet). Compiled code (the mission's failsafe) calls it as it is."""
+    return kf_pos_std_h_m(r.kf) if r.aligned else math.inf
+
+
 def state_of(est: NDArray) -> VehicleState:
     """A published ``est`` record as a :class:`sim.plant.state.VehicleState`."""
     e = est[0]
@@ -355,6 +369,11 @@ class NavigationEstimator(RecordHolder):
         its ring buffers sized for the physics rate)."""
         return cls(config if config is not None else EstimatorConfig(), enu, params.gravity_m_s2,
                    params.mag_field_enu_tesla, params.gps_pos_body_m, max_rate_hz=1.0 / params.timestep_s)
+
+    @property
+    def pos_std_h_m(self) -> float:
+        """The horizontal position's standard deviation, m (:func:`est_pos_std_h_m`)."""
+        return float(est_pos_std_h_m(self._r))
 
     def update(self, readings: SensorReadings) -> VehicleState:
         """Fuse one physics step's readings: the magnetometer (held for the attitude
