@@ -89,11 +89,17 @@ def test_the_gps_jump_shows_in_the_navigation_error(tmp_path):
     _, jumped = _run(tmp_path, SCENARIOS / "fault_gps_jump.yaml", "jump")
     text = (SCENARIOS / "fault_gps_jump.yaml").read_text()
     _, clean = _run(tmp_path, _write(tmp_path, text.replace("offset_m: [8, 6, 0]", "offset_m: [0, 0, 0]")), "clean")
-    # The estimator follows the jumped fixes (10 m) part of the way in their 10 s: measured
-    # (seed 1) 5.93 m at worst against 3.65 m without the jump, 4.11 m RMS against 2.31 m;
-    # bounds 80 % of the measured increase and 1.6x (measured 1.78x).
-    assert jumped["nav_error_max_h_m"] > clean["nav_error_max_h_m"] + 1.8
-    assert jumped["nav_error_rms_h_m"] > 1.6 * clean["nav_error_rms_h_m"]
+    # The position filter's gate (issue 16) rejects the jumped fixes (10 m, 5 to 9 sigma of
+    # the innovation) until the innovation variance, grown over 9 s of dead reckoning on
+    # the GPS velocity, lets the offset in near the jump's end; the filter then rejects the
+    # true fixes for a few seconds as it re-converges. Measured (seed 1): 45 of the 50
+    # jumped fixes and 25 after them rejected (none without the jump); navigation error
+    # 5.16 m at worst against 3.65 m, 3.10 m RMS against 2.28 m (1.36x; the filter that
+    # followed the fixes reached 5.93 m and 1.78x). Bounds: 40 of the 50 fixes, and, as
+    # before, 80 % of the measured increase of the worst error and 90 % of the RMS ratio.
+    assert jumped["gate_rejections"]["gps_pos_h"] >= 40 and clean["gate_rejections"]["gps_pos_h"] == 0
+    assert jumped["nav_error_max_h_m"] > clean["nav_error_max_h_m"] + 1.2
+    assert jumped["nav_error_rms_h_m"] > 1.22 * clean["nav_error_rms_h_m"]
 
 
 def test_an_imu_bias_step_adds_to_the_samples_from_its_start():
