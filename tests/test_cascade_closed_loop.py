@@ -23,6 +23,7 @@ from controllers.mixer import Airframe
 from core.rotations import quat_to_rotmat, yaw_of_quat
 from planner.geodesy import LocalENU
 from sim.estimation.estimator import NavigationEstimator
+from sim.flight import estimator_config
 from sim.plant.sensors import SensorConfig, SensorSuite
 from sim.plant.vehicle import Vehicle
 
@@ -131,14 +132,15 @@ def fly_on_estimate(setpoint, duration_s: float, *, seed: int = 7, ideal_sensors
     """Take off from the home point and fly on the navigation estimator's output.
 
     The controller starts once the estimator has aligned (1 s on the ground); the
-    simulated sensors are the defaults of ``sim.plant.sensors`` (or ideal ones).
+    simulated sensors are the defaults of ``sim.plant.sensors`` (or ideal ones), and the
+    estimator is told their noise as a flight tells it (``sim.flight.estimator_config``).
     """
     v, airframe = new_vehicle()
     v.reset()  # landed at the home point, at rest on its feet
     enu = LocalENU(114.3194, 34.8249, 0.0)  # Kaifeng, the paper's home point
     config = SensorConfig.ideal() if ideal_sensors else SensorConfig()
     sensors = SensorSuite(config, enu, np.random.default_rng(seed), v.params.timestep_s)
-    estimator = NavigationEstimator.for_vehicle(v.params, enu)
+    estimator = NavigationEstimator.for_vehicle(v.params, enu, estimator_config(config))
     controller = CascadeController(airframe)
     n = int(round(duration_s / v.params.timestep_s))
     rec = _Recorder(n)
@@ -192,9 +194,14 @@ def test_hover_30_s_on_the_estimate_stays_within_the_gps_error():
     hover = f.after(8.0)
     # The controller holds its estimate on the setpoint ...
     est_error = f.est_pos_enu_m[hover] - HOVER_M
-    # Seeded noise: measured 3.8, 2.7, 2.2 cm RMS and 10.2 cm at worst; bounds 1.5x.
-    assert np.sqrt(np.mean(est_error**2, axis=0)).max() < 0.06
-    assert np.abs(est_error).max() < 0.15
+    # Seeded noise: measured 10.0, 10.2, 2.2 cm RMS and 34 cm at worst; bounds 1.5x. (The
+    # position filter models the GPS error's 60 s correlation since issue 16: it learns its
+    # absolute position from the error's mean reversion, and each fix steps the estimate
+    # by K_p x innovation, K_p ~ 0.08 of ~0.8 m, about 6 cm at 5 Hz, which the position
+    # loop follows with its lag. With the fixes fused as white 2.1 m noise the steps were
+    # about 2.5x smaller: 3.8, 2.7, 2.2 cm RMS, 10.2 cm at worst.)
+    assert np.sqrt(np.mean(est_error**2, axis=0)).max() < 0.15
+    assert np.abs(est_error).max() < 0.5
     # ... so the truth is off by the estimate's error, the GPS error filtered: per axis
     # no larger (RMS) than the receiver's own error over the same 30 s (metres, for a
     # u-blox M8N); vertically the barometer makes it far smaller.
@@ -251,7 +258,9 @@ def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
     start = f.pos_enu_m[f.after(8.0)][0]
     for axis, y1 in ((0, 5.0), (2, 4.0)):
         m = step_metrics(f.time_s, f.pos_enu_m[:, axis], start[axis], y1, t0_s=8.0)
-        # Measured: 0.97 % and 1.66 s east, 0.19 % and 2.59 s up; bounds 2 % and 3 s (the
+        # Measured: 0.0 % and 2.77 s east, 1.48 % and 2.28 s up (the estimator told the
+        # ideal sensors' floors, 0.1 m of correlated GPS error, since issue 16; with the
+        # white-noise filter 0.97 % and 1.66 s, 0.19 % and 2.59 s); bounds 2 % and 3 s (the
         # requirement: 10 % and 4 s).
         assert m.overshoot < 0.02 and m.settling_s < 3.0, (axis, m)
 

@@ -352,4 +352,10 @@ def test_kaifeng_through_a_gps_outage_completes(kaifeng):
     fixes = read_rrd(rrd)["/world/gps"].time_s
     assert not np.any((fixes >= 60.0) & (fixes < 75.0)) and np.any(fixes > 75.0)
     sensor_events = [e["message"] for e in s["events"] if e["kind"] == "sensor"]
-    assert sensor_events == ["GPS outage begins", "GPS outage ends"]
+    # The outage's start and end, then the position filter's resets to GPS (issue 16): the
+    # first fix after 15 s without one resets it (EKF2 restarts GPS fusion so), and with
+    # PX4's 5-sigma velocity gate a second reset follows (seed 1: the dead-reckoned
+    # attitude makes the velocity innovations 5-10 sigma for a while; the cross-track
+    # error reaches 48 m, 5.7 m with a 10-sigma velocity gate: an open item of issue 16).
+    assert sensor_events[:2] == ["GPS outage begins", "GPS outage ends"]
+    assert sensor_events[2:] and all("reset to GPS" in m for m in sensor_events[2:])

@@ -31,7 +31,10 @@ Reset (EKF2's ``shouldResetGpsFusion``): when neither the horizontal position no
 velocity has passed its gate for ``reset_timeout_s``, or the horizontal position alone for
 twice that, the next fix resets the horizontal position and the velocity to the fix, with
 its variance (the horizontal GPS error state to zero, as at the initialisation), and the
-reset is counted (``gps_resets``, ``last_reset_s``).
+reset is counted (``gps_resets``, ``last_reset_s``). So does the first fix after no fix
+at all for longer than ``reset_timeout_s`` (an outage), as EKF2 restarts GPS fusion
+after a loss of the data: dead-reckoned through the outage, the velocity may be off by
+more than its grown variance admits, and gating it would lose the GPS for good.
 
 GPS latency: every prediction and measurement update is kept for ``history_s`` with the
 posterior it produced. A fix valid at ``t`` (delivered later) is inserted at ``t`` in that
@@ -225,6 +228,7 @@ POSITION_FILTER_DTYPE = np.dtype([
     # passed the gate (or of the initialisation, or the last reset), s; resets done.
     ("last_pos_h_fused_s", "f8"),
     ("last_vel_fused_s", "f8"),
+    ("last_fix_s", "f8"),  # validity time of the last fix received (fused or not), s
     ("gps_resets", "i8"),
     ("last_reset_s", "f8"),  # NaN: none
     # The transition cache: slots [0, n_cached) by key, slot UNCACHED for one built past it.
@@ -416,6 +420,18 @@ def _fuse_gps_velocity(kf, i, z):
 
 
 @_kernel
+def _fuse_gps_vertical(kf, z):
+    """The GPS height of a fix that resets the horizontal state, gated as usual."""
+    c, P, x = kf.config, kf.P, kf.x
+    b = GPS_BIAS + 2
+    s = ((P[2, 2] + P[2, b]) + (P[b, 2] + P[b, b])) + c.gps_var[2]
+    if _test_ratio(z - (x[2] + x[b]), s, c.gps_pos_gate_sd) <= 1.0:
+        _fuse_gps_position(kf, 2, z)
+    else:
+        kf.rejected_gps_pos_v += 1
+
+
+@_kernel
 def _reset_to_gps(kf, time_s, z0, z1, z3, z4, z5):
     """EKF2's reset to GPS: the horizontal position to the fix ``(z0, z1)`` (m), the
     velocity to ``(z3, z4, z5)`` (m/s), with the fix's variances, as at the
@@ -454,6 +470,16 @@ def _fuse_gps(kf, time_s, z0, z1, z2, z3, z4, z5, live):
     """
     z = (z0, z1, z2, z3, z4, z5)
     P, x, c = kf.P, kf.x, kf.config
+    if live:
+        since_fix = time_s - kf.last_fix_s
+        kf.last_fix_s = time_s
+        if since_fix > c.reset_timeout_s:
+            # The first fix after a loss of the GPS longer than the timeout: EKF2 restarts
+            # GPS fusion with a reset to it (having dead-reckoned, the filter's velocity may
+            # be off by more than its grown variance admits).
+            _fuse_gps_vertical(kf, z2)
+            _reset_to_gps(kf, time_s, z0, z1, z3, z4, z5)
+            return
     var = c.gps_var
     ratio_h = ratio_v = ratio_vel = 0.0
     for i in range(3):
@@ -550,6 +576,7 @@ def kf_initialise(kf, history, time_s, px, py, pz, vx, vy, vz):
         P[i, GPS_BIAS + i] = P[GPS_BIAS + i, i] = -c.gps_bias_var[i]
     kf.last_pos_h_fused_s = time_s
     kf.last_vel_fused_s = time_s
+    kf.last_fix_s = time_s
     kf.head = 0
     kf.count = 0
     _record(kf, history, time_s, KIND_INIT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
