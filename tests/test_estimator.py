@@ -361,8 +361,8 @@ class _BatchPositionFilter:
 
 
 N = 11  # the position filter's states: p, v (ENU), b_acc_up, b_baro, b_gps (ENU)
-# No gate in the way of the arithmetic's checks (the gates have their own tests).
-UNGATED = PositionFilterConfig(gps_pos_gate_sd=1e9, gps_vel_gate_sd=1e9, baro_gate_sd=1e9)
+# No gate or reset in the way of the arithmetic's checks (they have their own tests).
+UNGATED = PositionFilterConfig(gps_pos_gate_sd=1e9, gps_vel_gate_sd=1e9, baro_gate_sd=1e9, reset_timeout_s=1e9)
 
 
 def _position_filter(config=UNGATED):
@@ -613,7 +613,8 @@ def test_the_reset_sets_the_fix_and_its_variances():
     """Right at the reset: the horizontal position and the velocity are the fix's, the
     horizontal GPS error states zero, and the covariance of those seven states the
     initialisation's (independent of the rest). The filter has had no fix for 4 s, more
-    than 2 T: the first fix it rejects (36 m off) resets it."""
+    than T: its first fix (36 m off) resets it, ungated, as EKF2 restarts GPS fusion after
+    a loss of the data."""
     T = 1.0
     pf = _still_filter(0.0, PositionFilterConfig(reset_timeout_s=T))
     r = pf.record[0]
@@ -622,7 +623,7 @@ def test_the_reset_sets_the_fix_and_its_variances():
     z = np.array([30.0, -20.0, 0.5, 0.3, -0.2, 0.1])
     kf_update_gps(r, pf.history, pf.time_s, *z)
     c = pf.config
-    assert pf.gps_resets == 1 and pf.rejected_gps_pos_h == 1 and pf.last_reset_s == pf.time_s
+    assert pf.gps_resets == 1 and pf.rejected_gps_pos_h == 0 and pf.last_reset_s == pf.time_s
     np.testing.assert_array_equal(pf.x[[0, 1, 3, 4, 5, 8, 9]], [30.0, -20.0, 0.3, -0.2, 0.1, 0.0, 0.0])
     idx = [0, 1, 3, 4, 5, 8, 9]
     vb, vw = c.gps_bias_std_h_m**2, c.gps_white_std_h_m**2
