@@ -278,7 +278,7 @@ def _transition(kf, dt):
     tr.bias_decay = math.exp(-dt / tau)
     q = c.accel_psd_m2_s3
     Q = tr.Q
-    Q[:, :] = 0.0
+    Q[:, :] = 0.0  # its non-zero entries are those _predict adds
     for i in range(3):
         Q[i, i] = q * dt ** 3.0 / 3.0  # dt**3: C pow, as CPython's float power
         Q[i, 3 + i] = Q[3 + i, i] = q * (dt * dt) / 2.0  # (numba makes dt**2 a product: the same)
@@ -338,10 +338,14 @@ def _predict(kf, dt, ax, ay, az):
         P[i, 5] = P[i, 5] + f_va * P[i, 6]
         for b in range(GPS_BIAS, N_STATES):
             P[i, b] = f_bb * P[i, b]
-    # + Q, then the upper triangle onto the lower one.
-    for i in range(N_STATES):
-        for j in range(N_STATES):
-            P[i, j] = P[i, j] + Q[i, j]
+    # + Q on the upper triangle (Q's non-zero entries: see _transition), then the upper
+    # triangle onto the lower one.
+    for i in range(3):
+        P[i, i] = P[i, i] + Q[i, i]
+        P[i, 3 + i] = P[i, 3 + i] + Q[i, 3 + i]
+        P[3 + i, 3 + i] = P[3 + i, 3 + i] + Q[3 + i, 3 + i]
+    for i in range(6, N_STATES):
+        P[i, i] = P[i, i] + Q[i, i]
     for i in range(1, N_STATES):
         for j in range(i):
             P[i, j] = P[j, i]
