@@ -1,15 +1,15 @@
 """The default planner: the exact optimum where it is cheap, refined improved Prim beyond.
 
 Up to ``BEST_EXACT_MAX_N`` targets Held-Karp costs milliseconds, so a heuristic there
-would only give away length. Above it, the improved-Prim route is refined by 2-opt and
-Or-opt local search with perturbation kicks (:func:`planner.local_search.refine`).
+would only give away length. Above it, the improved-Prim route is refined by
+Lin-Kernighan and Or-opt local search with perturbation kicks (:func:`planner.local_search.refine`).
 """
 
 from __future__ import annotations
 
 from planner.exact import exact
 from planner.improved_prim import trace_improved_prim
-from planner.local_search import refine
+from planner.local_search import DEFAULT_TIME_LIMIT_S, refine
 from planner.problem import Endpoints, Problem
 from planner.route import planner_algorithm
 
@@ -18,15 +18,18 @@ BEST_EXACT_MAX_N = 16
 
 
 @planner_algorithm("best")
-def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: int | None = None, seed: int = 0):
+def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: int | None = None, seed: int = 0,
+         time_limit_s: float | None = DEFAULT_TIME_LIMIT_S):
     """The best route this package can find in reasonable time.
 
     Called as every planner (:func:`planner.route.planner_algorithm`):
-    ``best(problem, endpoints="free", start=None, *, kicks=None, seed=0) -> Route``.
+    ``best(problem, endpoints="free", start=None, *, kicks=None, seed=0, time_limit_s=20) -> Route``.
 
     Args:
-        kicks: perturbations of the local search (``None``: its size-dependent default).
+        kicks: perturbations of the local search (``None``: until they stop paying).
         seed: seed of the perturbations; the same seed gives the same route.
+        time_limit_s: wall-clock cap of the local search, s (None: none); a search that
+            reaches it depends on the machine's speed.
 
     Returns:
         The exact optimum for ``n <= BEST_EXACT_MAX_N``, else the refined
@@ -35,4 +38,4 @@ def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: in
     if problem.n <= BEST_EXACT_MAX_N:
         return exact(problem, endpoints, start).order
     initial = trace_improved_prim(problem, endpoints, start).order
-    return refine(problem, initial, endpoints, start, kicks=kicks, seed=seed)
+    return refine(problem, initial, endpoints, start, kicks=kicks, seed=seed, time_limit_s=time_limit_s)

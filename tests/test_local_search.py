@@ -280,7 +280,8 @@ def test_bad_requests_raise(order, endpoints, start):
 
 @pytest.mark.parametrize("endpoints", list(Endpoints))
 def test_search_bookkeeping_stays_exact(endpoints):
-    """White box: positions, cached edge lengths and the tracked length change stay exact.
+    """White box: positions and the tracked length change stay exact through the
+    descent, 500 kicks and their undos.
 
     The final never-longer guard in refine would hide a bookkeeping error; this does not.
     """
@@ -290,20 +291,12 @@ def test_search_bookkeeping_stays_exact(endpoints):
     problem = as_problem(rng.random((300, 2)) * 1000.0)
     start = None if endpoints is Endpoints.FREE else 7
     order = initial_order(rng, 300, endpoints, start)
-    closed = endpoints is Endpoints.CLOSED
-    depot = -1 if closed else 300
-    fixed = start if endpoints is Endpoints.FIXED_START else None
-    dist, scale = ls._distance_function(problem, depot, fixed)
-    cand, cand_d = ls._candidate_lists(problem, dist, depot, fixed)
-    cycle = order.tolist() if closed else [depot] + order.tolist()
-    search = ls._Search(cycle, cand, cand_d, dist, eps=1e-10 * scale, deadline=None)
-    search.descend(cycle)
-    search.iterate(500, np.random.default_rng(0))
+    search = ls._Search(problem, order, endpoints, start)
+    search.run(500, seed=0, deadline=np.inf)
 
-    tour = search.tour.tolist()
-    assert [search.pos[v] for v in tour] == list(range(len(tour)))
-    edges = [dist(u, v) for u, v in zip(tour, tour[1:] + tour[:1])]
-    np.testing.assert_allclose(search.edge.tolist(), edges, rtol=0, atol=1e-9)
-    result = ls._unroll(tour, depot, start, endpoints)
+    np.testing.assert_array_equal(search.pos[search.tour], np.arange(len(search.tour)))
+    result = search.order()
+    assert_valid(result, 300, endpoints, start)
     change = length(problem, result, endpoints) - length(problem, order, endpoints)
-    assert search.length_change == pytest.approx(change, rel=1e-9)
+    assert search.fs[ls._CHANGE] == pytest.approx(change, rel=1e-9)
+    assert search.st[ls._OVERFLOW] == 0
