@@ -59,18 +59,17 @@ from core.jit import njit_cached
 from planner.problem import Endpoints, PlannerError, Problem, as_problem, check_start
 
 # Candidate list size: the nearest neighbours searched from each vertex.
-NEIGHBOURS = 8
+NEIGHBOURS = 10
 # Longest segment Or-opt moves (1 to this many vertices).
 OR_OPT_MAX = 3
-# LK: the most 2-opt steps in one chain, and how many first steps start a chain.
+# LK: the most 2-opt steps in one chain.
 LK_DEPTH = 10
-LK_BREADTH = 1
 # Longest segment a kick swaps.
-KICK_SEGMENT_MAX = 50
+KICK_SEGMENT_MAX = 100
 # Default stop: this many kicks in a row without an improvement (STALL_PER_VERTEX * n
 # within [STALL_MIN, STALL_MAX]), or the time limit.
-STALL_PER_VERTEX = 10
-STALL_MIN = 1_000
+STALL_PER_VERTEX = 50
+STALL_MIN = 10_000
 STALL_MAX = 200_000
 # Wall-clock cap of the default search, s: reached only from several thousand targets.
 DEFAULT_TIME_LIMIT_S = 20.0
@@ -332,7 +331,7 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
         g0 = _dist(t1, t2, g)
         if g0 <= eps:
             continue
-        tried = 0
+        s3, s4, s_open = -1, -1, -math.inf  # the best first step of a chain
         for k in range(cand.shape[1]):
             t3 = cand[t2, k]
             if t3 < 0 or g0 - cand_d[t2, k] <= eps:
@@ -348,9 +347,10 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
                 for v in (t1, t2, t3, t4):
                     _wake(v, queue, queued, st)
                 return gain
-            if tried == LK_BREADTH:
-                continue
-            tried += 1
+            if g_open > s_open and t3 != g[2]:  # chains do not pass the depot
+                s3, s4, s_open = t3, t4, g_open
+        if s3 >= 0:
+            t3, t4, g_open = s3, s4, s_open
             # A chain: step one, then greedy steps (largest removed minus added edge),
             # then back to its best closed prefix. Its windows go to the undo log only
             # once kept.
@@ -366,7 +366,7 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
                     if c < 0 or g_open - cand_d[t2, kk] <= eps:
                         break
                     e = tour[pos[c] - 1] if fwd else tour[(pos[c] + 1) % N]
-                    if c == t1 or e == t2 or e == t1:
+                    if c == t1 or e == t2 or e == t1 or c == g[2]:
                         continue
                     d_ce = _dist(c, e, g)
                     if d_ce < 0 or d_ce - cand_d[t2, kk] <= value:
@@ -390,7 +390,6 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
             for s in range(steps - 1, best_steps - 1, -1):
                 _flip(tour, pos, chain[s, 0], chain[s, 1], log, st)
             st[_LOGGING] = logging
-            t2 = ts[0]
             if best_steps > 0:
                 for s in range(best_steps):  # into the undo log: replaying them is a no-op here
                     if logging and st[_NLOG] < len(log):
