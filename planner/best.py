@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from planner.exact import exact
 from planner.improved_prim import trace_improved_prim
-from planner.local_search import DEFAULT_TIME_LIMIT_S, refine
+from planner.local_search import check_time_limit, refine
 from planner.problem import Endpoints, Problem
 from planner.route import planner_algorithm
 
@@ -19,22 +19,24 @@ BEST_EXACT_MAX_N = 16
 
 @planner_algorithm("best")
 def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: int | None = None, seed: int = 0,
-         time_limit_s: float | None = DEFAULT_TIME_LIMIT_S):
+         time_limit_s: float | None = None):
     """The best route this package can find in reasonable time.
 
     Called as every planner (:func:`planner.route.planner_algorithm`):
-    ``best(problem, endpoints="free", start=None, *, kicks=None, seed=0, time_limit_s=20) -> Route``.
+    ``best(problem, endpoints="free", start=None, *, kicks=None, seed=0, time_limit_s=None) -> Route``.
 
     Args:
         kicks: perturbations of the local search (``None``: until they stop paying).
         seed: seed of the perturbations; the same seed gives the same route.
-        time_limit_s: wall-clock cap of the local search, s (None: none); a search that
-            reaches it depends on the machine's speed.
+        time_limit_s: wall-clock cap of the local search, s (``None``: its default,
+            :func:`planner.local_search.default_time_limit`); a search that reaches it
+            depends on the machine's speed.
 
     Returns:
         The exact optimum for ``n <= BEST_EXACT_MAX_N``, else the refined
         improved-Prim route.
     """
+    check_time_limit(time_limit_s)
     if problem.n <= BEST_EXACT_MAX_N:
         return exact(problem, endpoints, start).order
     initial = trace_improved_prim(problem, endpoints, start).order

@@ -42,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
         "paper's equation (1) as printed",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of best's local search (default 0)")
+    parser.add_argument("--time-limit", type=float, metavar="S", dest="time_limit_s",
+                        help="wall-clock cap of best's local search in seconds (default: 2 ms per target, at most 30 s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     return parser
 
@@ -51,7 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         endpoints, start = _endpoints(args, scenario)
-        routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
+        routes, points = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed, args.time_limit_s)
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
     if args.json:
@@ -93,6 +95,7 @@ def plan_all(
     start: int | None,
     geodesy: str = "pyproj",
     seed: int = 0,
+    time_limit_s: float | None = None,
 ) -> tuple[dict[str, Route], np.ndarray]:
     """Run the chosen algorithms (default: all, exact where n allows) on a scenario."""
     points = planning_points(scenario, geodesy)
@@ -101,7 +104,7 @@ def plan_all(
         algorithms = [a for a in ALGORITHM_NAMES if a != "exact" or n <= EXACT_MAX_N]
     routes: dict[str, Route] = {}
     for name in dict.fromkeys(algorithms):
-        kwargs = {"seed": seed} if name == "best" else {}
+        kwargs = {"seed": seed, "time_limit_s": time_limit_s} if name == "best" else {}
         routes[name] = ALGORITHMS[name](points, endpoints, start, **kwargs)
     return routes, points
 

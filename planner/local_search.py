@@ -41,8 +41,8 @@ the tour is not longer and undone otherwise, so the current tour is the best one
 A kick that would cut the fixed depot-start edge is skipped.
 
 *Budget.* By default the kicks go on until ``stall_kicks(n)`` kicks in a row brought no
-improvement, or ``time_limit_s`` is spent (:data:`DEFAULT_TIME_LIMIT_S`); small instances
-stall in milliseconds. Randomness comes only from ``numpy.random.default_rng(seed)``
+improvement, or the time limit is spent (``default_time_limit(n)``: 2 ms per target, at
+most 30 s); tens of targets stall in milliseconds. Randomness comes only from ``numpy.random.default_rng(seed)``
 (drawn in Python, row by row, and handed to the compiled loop), so the same inputs and
 seed give the same route on any machine unless the time limit stops the search.
 """
@@ -69,15 +69,28 @@ KICK_SEGMENT_MAX = 100
 # Default stop: this many kicks in a row without an improvement (STALL_PER_VERTEX * n
 # within [STALL_MIN, STALL_MAX]), or the time limit.
 STALL_PER_VERTEX = 50
-STALL_MIN = 10_000
+STALL_MIN = 2_000
 STALL_MAX = 200_000
-# Wall-clock cap of the default search, s: reached only from several thousand targets.
-DEFAULT_TIME_LIMIT_S = 20.0
+# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, at most TIME_LIMIT_MAX_S.
+# Below a few hundred targets the stall comes first (milliseconds for tens of targets).
+TIME_PER_TARGET_S = 0.002
+TIME_LIMIT_MAX_S = 30.0
 # Queue pops per compiled call in the first descent (a time-limit check between calls).
 _POPS_PER_CALL = 20_000
 # State slots of the compiled search (the int array ``st`` and the float array ``fs``).
 _QHEAD, _QCOUNT, _NLOG, _LOGGING, _OVERFLOW, _STALL = range(6)
 _CHANGE, _BEST = range(2)
+
+
+def default_time_limit(n: int) -> float:
+    """Wall-clock cap in seconds of :func:`refine` without ``kicks`` or ``time_limit_s``."""
+    return min(TIME_PER_TARGET_S * n, TIME_LIMIT_MAX_S)
+
+
+def check_time_limit(time_limit_s: float | None) -> None:
+    """Raise :class:`PlannerError` unless ``time_limit_s`` is None or a number >= 0."""
+    if time_limit_s is not None and not time_limit_s >= 0:
+        raise PlannerError(f"time limit must be a number of seconds >= 0, got {time_limit_s}")
 
 
 def stall_kicks(n: int) -> int:
@@ -93,7 +106,7 @@ def refine(
     *,
     kicks: int | None = None,
     seed: int = 0,
-    time_limit_s: float | None = DEFAULT_TIME_LIMIT_S,
+    time_limit_s: float | None = None,
 ) -> np.ndarray:
     """Improve a route by Lin-Kernighan and Or-opt local search and perturbation kicks.
 
@@ -108,9 +121,10 @@ def refine(
             local search); ``None``: until :func:`stall_kicks` ``(n)`` kicks in a row gave
             no improvement.
         seed: seed of the kick positions; equal inputs and seed give equal routes.
-        time_limit_s: wall-clock cap in seconds for the whole call, None for none. The
-            search stops where it is when the cap is reached, so a result that hit it
-            depends on the machine's speed.
+        time_limit_s: wall-clock cap in seconds of the search (``math.inf``: none);
+            ``None``: :func:`default_time_limit` ``(n)`` if ``kicks`` is None, else none.
+            The search stops where it is when the cap is reached, so a result that hit
+            it depends on the machine's speed.
 
     Returns:
         ``(n,)`` intp array: the refined order, never longer than ``order``. Fixed-start
@@ -133,20 +147,33 @@ def refine(
         initial = initial[::-1].copy()
     if kicks is not None and kicks < 0:
         raise PlannerError(f"kicks must be >= 0, got {kicks}")
-    if time_limit_s is not None and not time_limit_s >= 0:
-        raise PlannerError(f"time limit must be >= 0 s, got {time_limit_s}")
+    check_time_limit(time_limit_s)
     closed = endpoints is Endpoints.CLOSED
     if n <= 3:  # too small for any move: enumerate
         return _best_small(problem, initial, endpoints, start)
 
-    deadline = math.inf if time_limit_s is None else time.perf_counter() + float(time_limit_s)
+    if time_limit_s is None:
+        time_limit_s = default_time_limit(n) if kicks is None else math.inf
+    _compile()  # before the clock starts: the first call after installing compiles
     search = _Search(problem, initial, endpoints, start)
+    deadline = time.perf_counter() + float(time_limit_s)
     search.run(kicks, seed, deadline)
     result = search.order()
     # Rounding could in principle make a no-gain result a hair longer than the input.
     if problem.path_length(result, closed) > problem.path_length(initial, closed):
         return initial
     return result
+
+
+def _compile() -> None:
+    """Compile (or load from the disk cache) the search, on a tiny instance, once."""
+    if not _compile.done:
+        points = np.linspace(0.0, 1.0, 16)[:, None] * [1.0, 0.5] + np.random.default_rng(0).random((16, 2))
+        _Search(as_problem(points), np.arange(16), Endpoints.FREE, None).run(1, 0, math.inf)
+        _compile.done = True
+
+
+_compile.done = False
 
 
 class _Search:

@@ -72,3 +72,18 @@ def load(name: str) -> Instance:
     dim = int(re.search(r"DIMENSION\s*:\s*(\d+)", text).group(1))
     assert len(coords) == dim, f"{name}: {len(coords)} coordinates, DIMENSION {dim}"
     return Instance(name, metric, coords, optima()[name])
+
+
+def load_tour(name: str) -> np.ndarray:
+    """A published optimal tour ``{name}.opt.tour`` of ``tests/data/tsplib``, 0-based.
+
+    Reads the TOUR_SECTION's city numbers (up to ``-1``). One copy (see the README) leaves
+    out the tour's first city, 1: it is put back where it is missing.
+    """
+    text = (DATA / f"{name}.opt.tour").read_text()
+    body = text.split("TOUR_SECTION", 1)[-1].split()
+    cities = [int(c) for c in body[: body.index("-1")] if c.lstrip("-").isdigit()] if "-1" in body else [
+        int(c) for c in body if c.isdigit()]
+    if 1 not in cities:
+        cities.insert(0, 1)
+    return np.array(cities) - 1
