@@ -300,3 +300,58 @@ def test_search_bookkeeping_stays_exact(endpoints):
     change = length(problem, result, endpoints) - length(problem, order, endpoints)
     assert search.fs[ls._CHANGE] == pytest.approx(change, rel=1e-9)
     assert search.st[ls._OVERFLOW] == 0
+
+
+INTERPRETED = """
+import json, sys
+import numpy as np
+from numba import config
+assert config.DISABLE_JIT
+sys.path.insert(0, {tests!r})
+from test_local_search import compiled_cases
+print(json.dumps(compiled_cases()))
+"""
+
+
+def compiled_cases() -> list[list[int]]:
+    """Routes of 25 seeded points in every endpoint mode, 40 kicks each."""
+    rng = np.random.default_rng(17)
+    problem = as_problem(rng.random((25, 2)) * 100.0)
+    return [refine(problem, initial_order(rng, 25, e, s), e, s, kicks=40, seed=2).tolist()
+            for e, s in ((Endpoints.FREE, None), (Endpoints.FIXED_START, 3), (Endpoints.CLOSED, 5))]
+
+
+def test_interpreted_search_gives_the_compiled_routes():
+    """With NUMBA_DISABLE_JIT=1 (for debugging) the same functions run in the interpreter
+    and must give exactly the compiled routes."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tests = str(Path(__file__).resolve().parent)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1",
+               PYTHONPATH=os.pathsep.join([str(Path(tests).parent), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", INTERPRETED.format(tests=tests)], env=env,
+                         capture_output=True, text=True, timeout=300, check=True)
+    assert json.loads(out.stdout) == compiled_cases()
+
+
+def test_cli_time_limit_reaches_the_search_and_a_negative_one_is_refused(tmp_path, monkeypatch, capsys):
+    import importlib
+
+    from planner.cli import main
+
+    module = importlib.import_module("planner.best")  # the name planner.best is the function
+    seen = []
+    search = module.refine
+    monkeypatch.setattr(module, "refine", lambda *a, **kw: seen.append(kw["time_limit_s"]) or search(*a, **kw))
+    rng = np.random.default_rng(5)
+    targets = "".join(f"  - {{name: T{i}, x: {x:.1f}, y: {y:.1f}}}\n" for i, (x, y) in enumerate(rng.random((20, 2)) * 500))
+    scenario = tmp_path / "twenty.yaml"
+    scenario.write_text("targets:\n" + targets)
+    assert main([str(scenario), "-a", "best", "--time-limit", "0.25", "--json"]) == 0
+    assert seen == [0.25]
+    assert main([str(scenario), "-a", "best", "--time-limit", "-1"]) == 2
+    assert capsys.readouterr().err.strip().endswith("time limit must be a number of seconds >= 0, got -1.0")
