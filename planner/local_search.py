@@ -227,17 +227,20 @@ class _Search:
         stall_limit = stall_kicks(len(self.pos) - (self.depot >= 0)) if kicks is None else 0
         left = math.inf if kicks is None else kicks
         rng, chunk = np.random.default_rng(seed), 16
-        while left > 0 and time.perf_counter() < deadline:
+        while left > 0:
+            t0 = time.perf_counter()
+            if t0 >= deadline:
+                return
             # One draw per kick, row by row: the first k kicks of a longer run are the same
             # k kicks, so with one seed more kicks never give a longer route.
             u = rng.random((int(min(chunk, left)), 3))
-            t0 = time.perf_counter()
             done = self._call(u, 0, stall_limit)
             if done < len(u):
                 return  # stalled
             left -= done
-            if time.perf_counter() - t0 < 0.05:
-                chunk = min(2 * chunk, 1 << 16)
+            # About 20 ms per call, and no further than the deadline.
+            per_kick = max(time.perf_counter() - t0, 1e-6) / done
+            chunk = int(min(1 << 16, max(16, min(0.02, deadline - time.perf_counter()) / per_kick)))
 
     def order(self) -> np.ndarray:
         """The search's cycle as an order that honours the endpoint mode."""

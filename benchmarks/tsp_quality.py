@@ -1,0 +1,144 @@
+"""``best`` against published optima and against LKH: gap and time per instance, side by side.
+
+* The TSPLIB and national instances of ``tests/data/tsplib`` (closed tours, each in its
+  own TSPLIB metric): ``best`` with its default budget, against the published optimum;
+  LKH on the same file beside it.
+* Random open paths (uniform in a square, 100 m between neighbours on average, as
+  ``benchmarks/scaling.py``): n = 1,000 against LKH's open path (a zero-distance dummy
+  city joins its ends); n = 10,000 against LKH's closed tour, for the closed tour and
+  for the open path (LKH's tour less its longest edge: a little longer than LKH's open
+  optimum, so that gap flatters ``best`` slightly).
+
+LKH comes from ``elkai`` (``pip install elkai``; research-only licence, never a project
+dependency), ``RUNS = 1``; without it only the optima are shown. Every case runs in this
+one process, one after the other, after one warm-up call that loads the compiled search.
+
+    python benchmarks/tsp_quality.py [--sizes 1000 10000] [--lkh-time-limit 600] [--no-lkh]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import tsplib  # noqa: E402  (the reader shared with the tests)
+
+from planner import DistanceMatrix, best  # noqa: E402
+
+SPACING_M = 100.0
+LKH_SCALE = 100.0  # LKH rounds coordinates to integers: centimetres
+
+
+def _lkh(problem_text: str, time_limit_s: float) -> tuple[np.ndarray, float]:
+    """LKH on a TSPLIB problem text: its tour (0-based) and wall time."""
+    from elkai import _elkai
+
+    params = f"RUNS = 1\nPROBLEM_FILE = :stdin:\nTIME_LIMIT = {time_limit_s}\n"
+    t0 = time.perf_counter()
+    tour = np.array(_elkai.solve_problem(params, problem_text)) - 1
+    return (tour[:-1] if tour[0] == tour[-1] else tour), time.perf_counter() - t0
+
+
+def _explicit(d: np.ndarray) -> str:
+    rows = "\n".join(" ".join(str(int(round(x))) for x in row) for row in d)
+    return (f"TYPE : TSP\nDIMENSION : {len(d)}\nEDGE_WEIGHT_TYPE : EXPLICIT\n"
+            f"EDGE_WEIGHT_FORMAT : FULL_MATRIX\nEDGE_WEIGHT_SECTION\n{rows}\nEOF\n")
+
+
+def _coordinates(p: np.ndarray) -> str:
+    rows = "\n".join(f"{i + 1} {x * LKH_SCALE:.0f} {y * LKH_SCALE:.0f}" for i, (x, y) in enumerate(p))
+    return f"TYPE : TSP\nDIMENSION : {len(p)}\nEDGE_WEIGHT_TYPE : EUC_2D\nNODE_COORD_SECTION\n{rows}\nEOF\n"
+
+
+def _legs(p: np.ndarray, order, closed: bool) -> np.ndarray:
+    o = np.asarray(order)
+    q = p[np.append(o, o[0]) if closed else o]
+    return np.linalg.norm(np.diff(q, axis=0), axis=1)
+
+
+def _row(case: str, n: int, what: str, gap: float, seconds: float, lkh: str) -> str:
+    return f"{case:<22} {n:>6} {what:<22} {gap:+8.2f} % {seconds:8.2f} s   {lkh}"
+
+
+def tsplib_rows(lkh: bool, lkh_time_limit_s: float):
+    for name in sorted(tsplib.optima(), key=lambda k: tsplib.load(k).n):
+        inst = tsplib.load(name)
+        if inst.n < 100:
+            continue
+        d = inst.matrix()
+        t0 = time.perf_counter()
+        route = best(DistanceMatrix(d), "closed", 0)
+        seconds = time.perf_counter() - t0
+        gap = 100.0 * (inst.tour_length(route.order, d) / inst.optimum - 1.0)
+        other = "-"
+        if lkh:
+            tour, lkh_s = _lkh((tsplib.DATA / f"{name}.tsp").read_text(), lkh_time_limit_s)
+            lkh_gap = 100.0 * (inst.tour_length(tour, d) / inst.optimum - 1.0)
+            other = f"LKH {lkh_gap:+.2f} % in {lkh_s:.1f} s"
+        yield _row(f"{name} ({inst.metric})", inst.n, "closed vs optimum", gap, seconds, other)
+
+
+def random_rows(n: int, lkh: bool, lkh_time_limit_s: float, seed: int = 0):
+    p = np.random.default_rng(seed).uniform(0.0, SPACING_M * np.sqrt(n), (n, 2))
+    modes = ("free",) if n <= 2000 else ("free", "closed")
+    results = {}
+    for mode in modes:
+        t0 = time.perf_counter()
+        route = best(p, mode, None if mode == "free" else 0)
+        results[mode] = (_legs(p, route.order, mode == "closed").sum(), time.perf_counter() - t0)
+    ref = {}
+    if lkh and n <= 2000:  # the open path itself: a dummy city at distance 0 from all
+        d = np.zeros((n + 1, n + 1))
+        d[:n, :n] = np.linalg.norm(p[:, None] - p[None], axis=-1) * LKH_SCALE
+        tour, lkh_s = _lkh(_explicit(d), lkh_time_limit_s)
+        k = int(np.flatnonzero(tour == n)[0])
+        path = np.concatenate([tour[k + 1 :], tour[:k]])
+        ref["free"] = (_legs(p, path, False).sum(), lkh_s, "LKH open path")
+    elif lkh:
+        tour, lkh_s = _lkh(_coordinates(p), lkh_time_limit_s)
+        legs = _legs(p, tour, True)
+        ref["closed"] = (legs.sum(), lkh_s, "LKH closed tour")
+        ref["free"] = (legs.sum() - legs.max(), lkh_s, "LKH tour less longest edge")
+    for mode in modes:
+        length, seconds = results[mode]
+        if mode in ref:
+            r_len, r_s, r_what = ref[mode]
+            yield _row(f"random {mode}", n, f"vs {r_what}", 100.0 * (length / r_len - 1.0), seconds,
+                       f"LKH {r_len:.0f} m in {r_s:.1f} s")
+        else:
+            print(f"{'random ' + mode:<22} {n:>6} {length:.0f} m in {seconds:.2f} s (no LKH)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="*", default=[1000, 10000], help="random open-path sizes")
+    parser.add_argument("--lkh-time-limit", type=float, default=600.0, help="LKH's TIME_LIMIT, s (default 600)")
+    parser.add_argument("--no-lkh", action="store_true", help="skip LKH even where elkai is installed")
+    parser.add_argument("--no-tsplib", action="store_true", help="only the random cases")
+    args = parser.parse_args()
+    try:
+        import elkai  # noqa: F401
+
+        lkh = not args.no_lkh
+    except ImportError:
+        lkh = False
+    best(np.random.default_rng(0).random((40, 2)))  # loads (or compiles) the search
+    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}; best with its default budget; "
+          f"LKH {'RUNS = 1' if lkh else 'not installed or off'}")
+    print(f"{'case':<22} {'n':>6} {'compared with':<22} {'gap':>10} {'time':>10}   reference")
+    rows = [] if args.no_tsplib else [tsplib_rows(lkh, args.lkh_time_limit)]
+    rows += [random_rows(n, lkh, args.lkh_time_limit) for n in args.sizes]
+    for source in rows:
+        for row in source:
+            print(row, flush=True)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
