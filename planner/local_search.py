@@ -23,11 +23,13 @@ undoing a move or a rejected kick replays its log backwards.
 remove the tour edge ``(t3, t4)`` that keeps a Hamiltonian path, close with ``(t4, t1)``,
 and go on from ``t4`` while the partial gain stays positive, up to ``LK_DEPTH`` steps,
 keeping the best closed prefix. Every candidate ``t3`` is first tried as a plain 2-opt
-move (one step); chains start from the ``LK_BREADTH`` best ones. An edge added in a
-chain is never removed in it. Or-opt moves a segment of 1-3 vertices, either way round,
-next to a candidate of its end. Each candidate scan stops at the first candidate too far
-to gain; on instances small enough that the candidate lists hold every vertex, a plain
-descent therefore ends in a true 2-opt and Or-opt optimum.
+move (one step, the first improving one is taken); otherwise one chain starts from the
+best first step (largest removed minus added edge) and goes on greedily. An edge added in
+a chain is never removed in it, and chains do not pass through the depot (its moves, the
+path's ends, are plain 2-opt and Or-opt moves). Or-opt moves a segment of 1-3 vertices,
+either way round, next to a candidate of its end. Each candidate scan stops at the first
+candidate too far to gain; on instances small enough that the candidate lists hold every
+vertex, a plain descent therefore ends in a true 2-opt and Or-opt optimum.
 
 *Don't-look bits.* A queue holds the vertices whose surroundings changed; a vertex leaves
 it when no move from it improves the tour. The first descent starts with every vertex
@@ -37,14 +39,23 @@ queued; after a kick only the kick's six endpoints are.
 segments ``p A B q -> p B A q`` (each of 1 to ``KICK_SEGMENT_MAX`` vertices, at a random
 tour position): three edges change, and neither Or-opt nor a short LK chain undoes it
 unless a segment is short. Local search repairs the neighbourhood; the result is kept if
-the tour is not longer and undone otherwise, so the current tour is the best one seen.
+the tour is not longer and undone otherwise, so the current tour is the best one seen
+(were the undo log, ``4 N + 4096`` reversals, ever to overflow, that kick would stay).
 A kick that would cut the fixed depot-start edge is skipped.
 
 *Budget.* By default the kicks go on until ``stall_kicks(n)`` kicks in a row brought no
 improvement, or the time limit is spent (``default_time_limit(n)``: 2 ms per target, at
-most 30 s); tens of targets stall in milliseconds. Randomness comes only from ``numpy.random.default_rng(seed)``
-(drawn in Python, row by row, and handed to the compiled loop), so the same inputs and
-seed give the same route on any machine unless the time limit stops the search.
+most 30 s); tens of targets stall in milliseconds. Randomness comes only from
+``numpy.random.default_rng(seed)`` (drawn in Python, row by row, and handed to the
+compiled loop), so the same inputs and seed give the same route on any machine unless
+the time limit stops the search.
+
+*Compiled.* The search itself, :func:`_run` and the eight functions it calls, is compiled
+(with :func:`_candidate_lengths`); Python sets up the arrays, draws the kicks and reads
+the clock between calls of about 20 ms. The first use after installing compiles it: 11 s on the
+shared 2-core machine this was written on (load average 5), then 0.4 s to load it.
+
+MEASURED
 """
 
 from __future__ import annotations
@@ -165,15 +176,16 @@ def refine(
     return result
 
 
+_compiled = False
+
+
 def _compile() -> None:
     """Compile (or load from the disk cache) the search, on a tiny instance, once."""
-    if not _compile.done:
-        points = np.linspace(0.0, 1.0, 16)[:, None] * [1.0, 0.5] + np.random.default_rng(0).random((16, 2))
-        _Search(as_problem(points), np.arange(16), Endpoints.FREE, None).run(1, 0, math.inf)
-        _compile.done = True
-
-
-_compile.done = False
+    global _compiled
+    if not _compiled:
+        points = as_problem(np.random.default_rng(0).random((16, 2)))
+        _Search(points, np.arange(16), Endpoints.FREE, None).run(1, 0, math.inf)
+        _compiled = True
 
 
 class _Search:
