@@ -10,8 +10,9 @@
   optimum, so that gap flatters ``best`` slightly).
 
 LKH comes from ``elkai`` (``pip install elkai``; research-only licence, never a project
-dependency), ``RUNS = 1``; without it only the optima are shown. Every case runs in this
-one process, one after the other, after one warm-up call that loads the compiled search.
+dependency), ``RUNS = 1``, in a child process; without it only the optima are shown.
+``best`` runs in this process, case after case, after one warm-up call that loads the
+compiled search.
 
     python benchmarks/tsp_quality.py [--sizes 1000 10000] [--lkh-time-limit 600] [--no-lkh]
 """
@@ -19,6 +20,7 @@ one process, one after the other, after one warm-up call that loads the compiled
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import os
 import sys
 import time
@@ -26,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]  # this checkout's planner, not an installed one
 import tsplib  # noqa: E402  (the reader shared with the tests)
 
 from planner import DistanceMatrix, best  # noqa: E402
@@ -35,14 +38,21 @@ SPACING_M = 100.0
 LKH_SCALE = 100.0  # LKH rounds coordinates to integers: centimetres
 
 
-def _lkh(problem_text: str, time_limit_s: float) -> tuple[np.ndarray, float]:
-    """LKH on a TSPLIB problem text: its tour (0-based) and wall time."""
+def _lkh_here(problem_text: str, time_limit_s: float) -> tuple[np.ndarray, float]:
     from elkai import _elkai
 
     params = f"RUNS = 1\nPROBLEM_FILE = :stdin:\nTIME_LIMIT = {time_limit_s}\n"
     t0 = time.perf_counter()
     tour = np.array(_elkai.solve_problem(params, problem_text)) - 1
     return (tour[:-1] if tour[0] == tour[-1] else tour), time.perf_counter() - t0
+
+
+def _lkh(problem_text: str, time_limit_s: float) -> tuple[np.ndarray, float]:
+    """LKH on a TSPLIB problem text: its tour (0-based) and wall time. In a child
+    process: LKH leaves its process in a state in which the same seeded ``best`` run
+    afterwards gave other (worse) routes."""
+    with mp.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_lkh_here, (problem_text, time_limit_s))
 
 
 def _explicit(d: np.ndarray) -> str:

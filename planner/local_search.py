@@ -55,7 +55,11 @@ the time limit stops the search.
 the clock between calls of about 20 ms. The first use after installing compiles it: 11 s on the
 shared 2-core machine this was written on (load average 5), then 0.4 s to load it.
 
-MEASURED
+*Measured* (``benchmarks/tsp_quality.py``; a shared 2-core machine, load average 5, so
++-30 %): default budget, closed tours on TSPLIB and national instances: 0.00 % over the
+optimum at n = 100-202, 0.07-0.39 % at n = 532-1,002 in 1.2-2.7 s, 1.3-1.4 % at n =
+1,655-1,979 in 4-5.4 s; open path of 1,000 random points: +0.19 % over LKH in 2.3 s;
+10,000 random points: 21 s (the time limit).
 """
 
 from __future__ import annotations
@@ -214,17 +218,14 @@ class _Search:
                 cand[fixed, :-1], cand[fixed, -1] = nb[fixed], -1
         else:
             cand[:, :-1] = nb
-        self.cand = cand
-        self.cand_d = _candidate_lengths(cand, self.geometry)
+        self.cand, self.cand_d = cand, _candidate_lengths(cand, self.geometry)
         cycle = initial if self.depot < 0 else np.append(self.depot, initial)
         self.tour = cycle.astype(np.int64)
         self.pos = np.empty(N, dtype=np.int64)
         self.pos[self.tour] = np.arange(N)
         self.queue, self.queued = self.tour.copy(), np.ones(N, dtype=np.uint8)
         self.log = np.zeros((4 * N + 4096, 2), dtype=np.int64)
-        self.st = np.zeros(6, dtype=np.int64)
-        self.st[_QCOUNT] = N
-        self.fs = np.zeros(2)
+        self.st, self.fs = np.array([0, N, 0, 0, 0, 0], dtype=np.int64), np.zeros(2)  # queue full
 
     def _call(self, u: np.ndarray, max_pops: int, stall_limit: int) -> int:
         return _run(self.tour, self.pos, self.geometry, self.cand, self.cand_d, self.queue, self.queued,
