@@ -54,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
         "paper's equation (1) as printed",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of best's local search (default 0)")
+    parser.add_argument("--time-limit", type=float, metavar="S", dest="time_limit_s",
+                        help="wall-clock cap of best's local search in seconds (default: 2 ms per target, at most 30 s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--export", action="append", metavar="FILE", default=[],
                         help="write the flight's mission (repeatable; .plan, .waypoints, .geojson or .kml)")
@@ -68,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sim = load_sim_scenario(args.scenario)
         scenario = sim.scenario
         endpoints, start = _endpoints(args, scenario)
-        routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed)
+        routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed, args.time_limit_s)
         wrote = _export(args, sim, endpoints, start) if args.export else []
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
@@ -114,11 +116,12 @@ def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:
 
 
 def plan_all(scenario: Scenario, algorithms: Sequence[str] | None, endpoints: Endpoints, start: int | None,
-             geodesy: str = "pyproj", seed: int = 0) -> dict[str, Route]:
+             geodesy: str = "pyproj", seed: int = 0, time_limit_s: float | None = None) -> dict[str, Route]:
     """Run the chosen algorithms (default: all, exact where n allows) on a scenario.
 
     They plan over ENU metres for pyproj (distances are those of ECEF: the two frames
     differ by a rotation and a shift), over the paper's equation-(1) ECEF when asked for.
+    ``seed`` and ``time_limit_s`` (s; None: best's default budget) go to best's search.
     """
     t = scenario.targets
     points = t.ecef_m("paper-eq1") if geodesy == "paper-eq1" and t.kind == "geodetic" else t.enu_m
@@ -126,7 +129,7 @@ def plan_all(scenario: Scenario, algorithms: Sequence[str] | None, endpoints: En
         algorithms = [a for a in ALGORITHM_NAMES if a != "exact" or len(points) <= EXACT_MAX_N]
     routes: dict[str, Route] = {}
     for name in dict.fromkeys(algorithms):
-        kwargs = {"seed": seed} if name == "best" else {}
+        kwargs = {"seed": seed, "time_limit_s": time_limit_s} if name == "best" else {}
         routes[name] = ALGORITHMS[name](points, endpoints, start, **kwargs)
     return routes
 
