@@ -35,7 +35,7 @@ default: a file with only ``targets`` flies, and so does a mission file
       rate_hz: 50                 # samples per second of simulated time
     estimator:                    # the position filter's gates and reset (EstimatorKeys)
       gps_pos_gate_sd: 5          # PX4 EKF2_GPS_P_GATE, innovation standard deviations
-      gps_vel_gate_sd: 5          # PX4 EKF2_GPS_V_GATE
+      gps_vel_gate_sd: 10         # PX4 EKF2_GPS_V_GATE (PX4: 5; see the README)
       baro_gate_sd: 5             # PX4 EKF2_BARO_GATE
       reset_timeout_s: 10         # reset to GPS after rejected fixes, s (PX4 reset_timeout_max, 7 s)
     faults: []                    # injected faults (sim.plant.faults), each one of:
@@ -242,7 +242,10 @@ class EstimatorKeys:
     Attributes:
         gps_pos_gate_sd: GPS position gate, standard deviations of the innovation (PX4
             ``EKF2_GPS_P_GATE``, default 5).
-        gps_vel_gate_sd: GPS velocity gate (PX4 ``EKF2_GPS_V_GATE``, default 5).
+        gps_vel_gate_sd: GPS velocity gate (PX4 ``EKF2_GPS_V_GATE``, whose default is 5;
+            10 here: this filter does not carry the attitude's uncertainty into the
+            velocity as EKF2's does, so after a GPS outage, with the attitude
+            dead-reckoned, its velocity variance is too small for a 5-sigma gate).
         baro_gate_sd: barometer gate (PX4 ``EKF2_BARO_GATE``, default 5).
         reset_timeout_s: reset to GPS when neither horizontal position nor velocity has
             passed its gate for this long, or the horizontal position alone for twice
@@ -251,7 +254,7 @@ class EstimatorKeys:
     """
 
     gps_pos_gate_sd: float = _key(5.0, num(1.0, 100.0))
-    gps_vel_gate_sd: float = _key(5.0, num(1.0, 100.0))
+    gps_vel_gate_sd: float = _key(10.0, num(1.0, 100.0))
     baro_gate_sd: float = _key(5.0, num(1.0, 100.0))
     reset_timeout_s: float = _key(10.0, num(0.5, 3600.0))
 

@@ -191,7 +191,7 @@ def test_the_filter_is_configured_from_the_receiver_and_the_scenario():
     assert (p.gps_white_std_h_m, p.gps_white_std_v_m) == (1.0, 1.5)
     assert (p.gps_pos_gate_sd, p.gps_vel_gate_sd, p.baro_gate_sd, p.reset_timeout_s) == (3.0, 4.0, 6.0, 7.0)
     default = estimator_config(SensorConfig()).position
-    assert (default.gps_pos_gate_sd, default.gps_vel_gate_sd, default.baro_gate_sd) == (5.0, 5.0, 5.0)
+    assert (default.gps_pos_gate_sd, default.gps_vel_gate_sd, default.baro_gate_sd) == (5.0, 10.0, 5.0)
     g = GpsConfig()
     assert default.gps_bias_std_h_m == g.pos_gm_std_h_m and default.gps_white_std_h_m == g.pos_white_std_h_m
     ideal = estimator_config(SensorConfig.ideal()).position  # floors: a Kalman filter needs some noise

@@ -121,7 +121,8 @@ class PositionFilterConfig:
         baro_std_m: barometer noise, 1 sigma, m (the MS5611 figure of the default BaroConfig).
         gps_pos_gate_sd, gps_vel_gate_sd, baro_gate_sd: innovation gates, in standard
             deviations of the innovation (PX4 ``EKF2_GPS_P_GATE``, ``EKF2_GPS_V_GATE``,
-            ``EKF2_BARO_GATE``: 5 each).
+            ``EKF2_BARO_GATE``: 5 each; the velocity's 10 here, see
+            :class:`sim.scenario.EstimatorKeys`).
         reset_timeout_s: the reset to GPS after rejected fixes, s: with neither horizontal
             position nor velocity accepted for this long, or the horizontal position alone
             for twice this long (PX4's EKF2 hard-codes 7 s, ``reset_timeout_max``; 10 s
@@ -146,7 +147,7 @@ class PositionFilterConfig:
     gps_vel_std_v_m_s: float = 0.08
     baro_std_m: float = 0.1
     gps_pos_gate_sd: float = 5.0
-    gps_vel_gate_sd: float = 5.0
+    gps_vel_gate_sd: float = 10.0  # PX4: 5 (see sim.scenario.EstimatorKeys)
     baro_gate_sd: float = 5.0
     reset_timeout_s: float = 10.0
     init_pos_std_v_m: float = 0.2
