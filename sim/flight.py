@@ -5,8 +5,9 @@ The loop, per physics step (500 Hz by default)::
     sensors sample the true measurands        (IMU 250 Hz, mag, baro 50 Hz, GPS 5 Hz)
     the estimator fuses what arrived          (or, flying on truth, the true state is taken)
     on each IMU sample:
-        the navigator (the mission) runs when due, at the position-loop rate (50 Hz), on
-        the TRUE state: reached, landed, crashed, metrics
+        the navigator (the mission) runs when due, at the position-loop rate (50 Hz):
+        sequenced on the ESTIMATE (reached, the land detector), scored on the TRUE state
+        (closest approaches, touchdown, crashed, metrics)
         the controller runs on the ESTIMATE (its rate loop at the IMU rate)
     the recorder takes a sample when due (50 Hz by default)
     the vehicle is stepped with the rotor commands and the wind
@@ -42,7 +43,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.cascade import SP_SIZE, CascadeController
+from controllers.cascade import MIN_VERTICAL_ACC_FRACTION_G, SP_SIZE, CascadeController
+from controllers.gains import CascadeGains
 from controllers.mixer import Airframe
 from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
@@ -155,6 +157,17 @@ def estimator_config(sensors: SensorConfig) -> EstimatorConfig:
     return EstimatorConfig(attitude=attitude, position=position)
 
 
+def land_thrust_range_n(params: VehicleParams, gains: CascadeGains) -> tuple[float, float]:
+    """The land detector's thrust range, N: the cascade's lowest collective thrust command
+    when level (its vertical acceleration setpoint is g plus the vertical velocity loop's
+    output, bounded by that loop's output limit, and never below
+    ``MIN_VERTICAL_ACC_FRACTION_G`` g) and the hover thrust (the weight): PX4's
+    ``MPC_THR_MIN`` and ``MPC_THR_HOVER``."""
+    g = params.gravity_m_s2
+    lowest = max(MIN_VERTICAL_ACC_FRACTION_G * g, g - gains.velocity.z.output_limit)
+    return params.mass_kg * lowest, params.weight_n
+
+
 def fly(
     sim: SimScenario,
     plan: FlightPlan,
@@ -238,7 +251,8 @@ class _Flight:
         self.mission = mission = Mission(plan, sim.mission, params.landed_height_m,
                                          time_limit_s=options.time_limit_s, align_time_s=align_s,
                                          period_s=self.nav_period, air_density_kg_m3=params.air_density_kg_m3,
-                                         disk_area_m2=rotor_disk_area_m2(model))
+                                         disk_area_m2=rotor_disk_area_m2(model),
+                                         thrust_range_n=land_thrust_range_n(params, sim.gains))
         problem = refusal(mission)
         if problem is not None:
             raise MissionRefused(problem)
@@ -261,6 +275,7 @@ class _Flight:
         # What the recording shows of the setpoint, ENU, m (NaN until the first guidance).
         self.setpoint_pos = mission.record[0].setpoint_shown_enu_m
         self.est = np.zeros(EST_SIZE)  # the published estimate (EST_* layout)
+        self.thrust_cmd = np.zeros(len(vehicle._act_adr))  # the rotor commands, N, as the controller holds them
         est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
         self.next_progress = 0.0
@@ -312,13 +327,13 @@ class _Flight:
             self.log.gps_fix(fix.time_s, fix_enu, truth)
 
     def _nav_tick(self, t: float) -> bool:
-        """The navigator's tick (the mission on the TRUE state, the metrics, the setpoint:
+        """The navigator's tick (the mission, the metrics, the setpoint:
         :func:`sim.navigation.mission.navigator_tick`, what the loop runs itself away from the
-        ground), with MuJoCo's contacts, then its events. True when the mission has
-        finished."""
+        ground), with MuJoCo's contacts for its scoring, then its events. True when the
+        mission has finished."""
         mission, data = self.mission, self.data
         navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, data.qpos, data.qvel,
-                       self.est[EST_POS:EST_POS + 3], self.vehicle.rotor_thrust_n, self.vehicle.in_contact(),
+                       self.est, self.vehicle.rotor_thrust_n, self.thrust_cmd, self.vehicle.in_contact(),
                        self.truth or self.estimator.aligned, self.sp)
         return self._after_tick(t)
 
@@ -378,7 +393,7 @@ class _Flight:
         nav = (mission.record, mission.targets, mission.segments, mission.queue, self.loop, data.qpos, data.qvel,
                data.act, vehicle._act_adr.astype(np.int64), np.zeros(len(vehicle._act_adr)), truth_addresses(vehicle),
                buffer, cols)
-        thrust = np.zeros(len(vehicle._act_adr))
+        thrust = self.thrust_cmd
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
         flags[FLAG_DRAG] = vehicle.drag_enabled
@@ -495,7 +510,6 @@ class _Flight:
             if np.all(np.isfinite(data.qpos)):
                 self._record(t)  # the final state, so that the recording ends where the summary does
         mission_time = mission.mission_time_s
-        reached = {v.name for v in mission.visits}
         summary = FlightSummary(
             scenario=sim.name,
             status=mission.status,
@@ -506,7 +520,7 @@ class _Flight:
             endpoints=str(plan.endpoints) + (" from home" if plan.from_home else ""),
             order=plan.names,
             targets_total=len(sim.scenario.targets),
-            targets_reached=len(reached),
+            targets_reached=mission.targets_within,
             planned_length_m=plan.planned_length_m,
             route_length_m=float(plan.route.length),
             climb_m=mission.climb_m,
@@ -524,6 +538,9 @@ class _Flight:
             nav_error_max_h_m=float(m.nav_error_max_h_m),
             nav_error_rms_h_m=rms(float(m.nav_error_sq_m2)),
             touchdown_speed_m_s=mission.touchdown_speed_m_s,
+            max_tilt_deg=mission.max_tilt_deg,
+            max_altitude_deficit_m=mission.max_altitude_deficit_m,
+            true_miss_m=tuple(mission.true_misses),
             visits=tuple(mission.visits),
             missed=tuple(mission.missed),
             events=tuple(mission.events),
@@ -563,5 +580,5 @@ def check_flyable(sim: SimScenario, plan: FlightPlan, options: FlightOptions = F
     params = VehicleParams.from_model(model)
     align_s = 0.0 if options.truth else estimator_config(sim.sensors).align_time_s
     mission = Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
-                      align_time_s=align_s)
+                      align_time_s=align_s, thrust_range_n=land_thrust_range_n(params, sim.gains))
     return refusal(mission)

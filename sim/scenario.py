@@ -22,6 +22,11 @@ sections into typed, frozen objects. Every key has a default: a file with only
                                   # deg counter-clockwise from east (ENU yaw)
       max_deviation_m: 50         # true position this far from the setpoint: diverged, m
       time_limit_s: null          # null: 1.5 x the estimated mission time + 60 s
+      preflight_settle_s: 2       # arm this long after the estimator's alignment, s
+      land_z_vel_max_m_s: 0.25    # land detector (PX4 LNDMC_Z_VEL_MAX): estimated |v_up| below, m/s
+      land_xy_vel_max_m_s: 1.5    # (LNDMC_XY_VEL_MAX) estimated horizontal speed below, m/s
+      land_rot_max_deg_s: 20      # (LNDMC_ROT_MAX) estimated roll/pitch rate below, deg/s
+      land_trigger_time_s: 1      # (LNDMC_TRIG_TIME) its three stages, a third each, s
     controller:
       gains_file: null            # a gains YAML over controllers/gains.yaml (relative to this file)
       gains: {}                   # inline gains, same shape as controllers/gains.yaml, merged last
@@ -132,6 +137,19 @@ class MissionConfig:
             diverged, m.
         time_limit_s: simulated-time limit, s; None for 1.5 x the estimated mission time
             + 60 s.
+        preflight_settle_s: the vehicle arms and takes off this long after the estimator's
+            alignment, s: the position filter starts at one GPS fix and moves by up to
+            1.5 m at each of the next few (with the take-off leg anchored at the estimate,
+            that tilted the vehicle by up to 36 deg below 2 m over seeds 1-20; 2 s: 8 deg).
+            PX4 waits longer before it flies on GPS: its GPS checks must pass for
+            ``EKF2_REQ_GPS_H`` (10 s) before EKF2 fuses GPS, and it spools up for
+            ``COM_SPOOLUP_TIME`` (1 s) after arming.
+        land_z_vel_max_m_s, land_xy_vel_max_m_s, land_rot_max_deg_s, land_trigger_time_s:
+            the land detector's (``sim.navigation.mission.land_detector``) limits on the
+            estimated vertical speed (m/s, below ``land_speed_m_s``), horizontal speed
+            (m/s) and roll/pitch rate (deg/s), and the time its three stages take, s: PX4's
+            ``LNDMC_Z_VEL_MAX`` 0.25 m/s, ``LNDMC_XY_VEL_MAX`` 1.5 m/s, ``LNDMC_ROT_MAX``
+            20 deg/s and ``LNDMC_TRIG_TIME`` 1 s.
     """
 
     cruise_altitude_m: float = 30.0
@@ -148,6 +166,11 @@ class MissionConfig:
     heading_deg: float | None = None
     max_deviation_m: float = 50.0
     time_limit_s: float | None = None
+    preflight_settle_s: float = 2.0
+    land_z_vel_max_m_s: float = 0.25
+    land_xy_vel_max_m_s: float = 1.5
+    land_rot_max_deg_s: float = 20.0
+    land_trigger_time_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -298,16 +321,20 @@ class _Fields(FieldChecks):
         d = self.mapping(value, "mission", _dataclass_keys(MissionConfig))
         # Checked in this fixed order, not the file's: of several bad keys, the first here is reported.
         checks = dict.fromkeys(("speed_m_s", "accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s",
-                                "acceptance_radius_m", "reach_timeout_s", "max_deviation_m"), self.positive)
+                                "acceptance_radius_m", "reach_timeout_s", "max_deviation_m", "land_z_vel_max_m_s",
+                                "land_xy_vel_max_m_s", "land_rot_max_deg_s", "land_trigger_time_s"), self.positive)
         checks.update(cruise_altitude_m=lambda v, f: self.number(v, f, 1.0, 10_000.0),
                       land_height_m=lambda v, f: self.number(v, f, 0.0),
                       dwell_s=lambda v, f: self.number(v, f, 0.0),
+                      preflight_settle_s=lambda v, f: self.number(v, f, 0.0),
                       return_home=self.boolean,
                       heading_deg=lambda v, f: self.optional(v, f, self.number),
                       time_limit_s=lambda v, f: self.optional(v, f, self.positive))
         m = MissionConfig(**{key: check(d[key], f"mission.{key}") for key, check in checks.items() if key in d})
         if m.land_height_m >= m.cruise_altitude_m:
             raise self.fail("mission.land_height_m", f"must be below cruise_altitude_m ({m.cruise_altitude_m:g} m)")
+        if m.land_z_vel_max_m_s >= m.land_speed_m_s:
+            raise self.fail("mission.land_z_vel_max_m_s", f"must be below land_speed_m_s ({m.land_speed_m_s:g} m/s)")
         return m
 
     def physics(self, value: Any, model_rate_hz: float) -> PhysicsConfig:

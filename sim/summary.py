@@ -23,7 +23,9 @@ class FlightSummary:
         algorithm, endpoints: how the route was planned; ``order`` the target names in
             visiting order.
         targets_total: number of distinct targets.
-        targets_reached: distinct targets reached (true position within the acceptance radius).
+        targets_reached: distinct targets whose TRUE closest approach was within the
+            acceptance radius (the mission sequences on the estimate, which the vehicle
+            knows; this counts what it truly did).
         planned_length_m: length of the planned cruise path at cruise altitude (top of
             climb, waypoints, back over home if asked), m; ``route_length_m`` the
             planner's own figure for its route.
@@ -42,8 +44,15 @@ class FlightSummary:
             J; ``mean_power_w`` = energy_j / mission_time_s.
         nav_error_max_h_m, nav_error_rms_h_m: horizontal error of the estimate the
             controller flew on, while armed, m (0 on truth).
-        touchdown_speed_m_s: vertical speed at touchdown, m/s (None: no touchdown).
-        visits: targets reached, in order, with time and closest approach.
+        touchdown_speed_m_s: true sink rate at the first true ground contact while
+            landing, m/s (None: no touchdown).
+        max_tilt_deg: the largest true tilt while armed, at the navigator's rate, deg.
+        max_altitude_deficit_m: the most the true height fell below the setpoint's in the
+            cruise (legs and dwells), at the navigator's rate, m.
+        true_miss_m: each target flown to, in visiting order, and its true closest
+            approach (leg and dwell), m.
+        visits: targets reached by the estimate and dwelt over, in order, with the time
+            and the true closest approach.
         missed: targets given up.
         events: the mission's events.
         recording: the ``.rrd`` path, or None.
@@ -78,6 +87,9 @@ class FlightSummary:
     nav_error_max_h_m: float
     nav_error_rms_h_m: float
     touchdown_speed_m_s: float | None
+    max_tilt_deg: float
+    max_altitude_deficit_m: float
+    true_miss_m: tuple[tuple[str, float], ...]
     visits: tuple[Visit, ...]
     missed: tuple[str, ...]
     events: tuple[MissionEvent, ...]
@@ -118,6 +130,9 @@ class FlightSummary:
             "nav_error_max_h_m": self.nav_error_max_h_m,
             "nav_error_rms_h_m": self.nav_error_rms_h_m,
             "touchdown_speed_m_s": self.touchdown_speed_m_s,
+            "max_tilt_deg": self.max_tilt_deg,
+            "max_altitude_deficit_m": self.max_altitude_deficit_m,
+            "true_miss_m": [{"name": name, "miss_m": miss} for name, miss in self.true_miss_m],
             "missed": list(self.missed),
             "events": [{"t_s": e.time_s, "kind": str(e.kind), "level": e.level, "message": e.message}
                        for e in self.events],
@@ -138,6 +153,10 @@ class FlightSummary:
             ("flown length", f"{self.flown_length_m:.1f} m"),
             ("mission time", f"{self.mission_time_s:.1f} s (estimated {self.estimated_mission_time_s:.1f} s)"),
             ("cross-track error", f"max {self.max_cross_track_m:.2f} m, RMS {self.rms_cross_track_m:.2f} m"),
+            ("true miss", ", ".join(f"{name} {miss:.1f}" for name, miss in self.true_miss_m) + " m"
+             if self.true_miss_m else "none flown to"),
+            ("tilt, altitude", f"max tilt {self.max_tilt_deg:.1f} deg, max {self.max_altitude_deficit_m:.2f} m "
+                               f"below the setpoint in the cruise"),
             ("navigation error", f"horizontal max {self.nav_error_max_h_m:.2f} m, RMS {self.nav_error_rms_h_m:.2f} m"
                                  + (" (flown on truth)" if self.truth else "")),
             ("energy (induced)", f"{self.energy_j / 1e3:.1f} kJ, mean {self.mean_power_w:.0f} W"),

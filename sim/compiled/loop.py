@@ -280,7 +280,7 @@ def record_row(time_s, lp, mission, segments, sensordata, truth_adr, est, thrust
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES, controller_cascade)
-def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
+def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp, thrust_cmd):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
 
@@ -292,6 +292,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     Args:
         nav: the mission's records, the loop's record, MuJoCo's state arrays, the
             recorder's buffer (see ``sim.flight``).
+        thrust_cmd: the rotor commands held, N (the land detector's thrust).
 
     Returns:
         ``STOP`` if the Python side must take the step's tick or sample, ``TICKED`` if it
@@ -307,8 +308,8 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, est, sp):
     if tick:
         if qpos[2] <= lp.clear_z_m or not math.isfinite(est[EST_POS]):
             return STOP
-        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est[EST_POS:EST_POS + 3], thrust,
-                       False, aligned, sp)
+        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, thrust, thrust_cmd, False,
+                       aligned, sp)
         m = mission[0]
         if m.status != RUNNING:
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
@@ -373,7 +374,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth)
             phase = ACT
             handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], est,
-                                     setpoint)
+                                     setpoint, thrust)
             if handoff >= 0:
                 return time_s, ACT, have_imu, wind_pos, handoff
             if time_s >= until_s:

@@ -2,30 +2,51 @@
 
 Phases, in order::
 
-    PREFLIGHT  motors off until the estimator has aligned (on the ground, still)
-    TAKEOFF    vertical trapezoidal leg from the ground to the cruise altitude over home
+    PREFLIGHT  motors off until the estimator has aligned (on the ground, still) and its
+               position estimate has settled for ``preflight_settle_s`` more
+    TAKEOFF    vertical trapezoidal leg from where the vehicle believes it is (the estimate
+               at arming) up to the cruise altitude; the first leg starts at its top
     LEG        trapezoidal leg to the next waypoint (speed and acceleration limited)
     DWELL      hold over the target for ``dwell_s`` (the reconnaissance)
     ... LEG / DWELL for each target; with return_home a last LEG back over home ...
     DESCENT    vertical trapezoidal leg down to ``land_height_m`` above the ground
-    FINAL      constant descent at ``land_speed_m_s`` until touchdown is confirmed
+    FINAL      constant descent at ``land_speed_m_s`` until the land detector says landed
     LANDED     motors off (disarmed): the mission is over
 
-"Reached" is judged on the TRUE position: a target is reached the first time the vehicle
-comes within ``acceptance_radius_m`` of its waypoint; the dwell begins once the leg's
-setpoint has also arrived there, and the next leg after the dwell. A target not reached
-``reach_timeout_s`` after the setpoint arrived is given up (missed).
+Sequencing is on the ESTIMATE, as on a real vehicle: the top of the climb and a target are
+reached when the estimated position comes within ``acceptance_radius_m`` of the waypoint;
+the dwell begins once the leg's setpoint has also arrived there, and the next leg after
+the dwell. A target the estimate has not reached ``reach_timeout_s`` after the setpoint
+arrived is given up (missed). Scoring is on the TRUTH: each target keeps its true closest
+approach (``TARGET_DTYPE.miss_m``, from the start of its leg to the end of its dwell),
+which the summary counts against the acceptance radius.
 
-Touchdown: ground contact in FINAL. It is confirmed (and the motors stopped) after
-``LAND_CONFIRM_S`` of continuous contact, PX4's land detector in spirit (it asks for
-low thrust and no vertical motion for a moment); the contact itself comes from the
-physics.
+Touchdown and disarm: the land detector (:func:`land_detector`), PX4's multicopter one
+(``MulticopterLandDetector``) on the estimate and the commanded thrust, in its three
+stages, each held for a third of ``land_trigger_time_s`` (``LNDMC_TRIG_TIME``) on top of
+the one before:
 
-Failures end the mission with a :class:`Status` and a message: ground contact while
-airborne outside the landing (crashed), a touchdown faster than
-``MAX_TOUCHDOWN_SPEED_M_S`` (crashed), a true position more than ``max_deviation_m``
-from the setpoint, a non-finite state or a tilt beyond ``MAX_TILT_DEG`` (diverged), the
-time limit (timeout). No MuJoCo here: the caller passes the true values in.
+* ground contact: landing (DESCENT or FINAL), estimated vertical speed within
+  ``land_z_vel_max_m_s`` (``LNDMC_Z_VEL_MAX``), horizontal within
+  ``land_xy_vel_max_m_s`` (``LNDMC_XY_VEL_MAX``), collective thrust command at most
+  :data:`GROUND_CONTACT_THRUST_FRACTION` of the way from the controller's lowest thrust to
+  the hover thrust; the horizontal setpoint then follows the estimate (PX4 drops the
+  horizontal thrust);
+* maybe landed: ground contact, the thrust at most :data:`MAYBE_LANDED_THRUST_FRACTION` of
+  that range, the estimated roll/pitch rate within ``land_rot_max_deg_s``
+  (``LNDMC_ROT_MAX``); while it holds, the speed and rate limits are
+  :data:`MAYBE_LANDED_WIDENING` times wider;
+* landed: maybe landed held: the motors stop.
+
+MuJoCo's contacts only score: the first true contact while landing is the touchdown
+whose sink rate the summary reports (faster than ``MAX_TOUCHDOWN_SPEED_M_S``: crashed);
+ground contact while airborne outside the landing is a crash, and so is a disarm with no
+ground contact (the detector fooled in the air).
+
+Other failures end the mission with a :class:`Status` and a message: a true position
+more than ``max_deviation_m`` from the setpoint, a non-finite state or a tilt beyond
+``MAX_TILT_DEG`` (diverged), the time limit (timeout). No MuJoCo here: the caller passes
+the true values in.
 
 One implementation: the machine is a set of numba functions over named records (the
 mission :data:`MISSION_DTYPE`, its targets, segments and event queue), which the flight's
@@ -47,7 +68,7 @@ from numpy.typing import NDArray
 import controllers.cascade as cascade_module
 import sim.plant.energy as energy_module
 import sim.navigation.trajectory as trajectory_module
-from controllers.cascade import SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
+from controllers.cascade import EST_OMEGA, EST_POS, EST_VEL, SP_ACC_FF, SP_POS, SP_VEL_FF, SP_YAW
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min
@@ -60,8 +81,16 @@ from sim.navigation.trajectory import LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, leg_
 # The functions compile in the setpoint's layout and the legs', and numba keys its cache on one file.
 _kernel = njit_cached(pymath, rotations, trajectory_module, energy_module, cascade_module)
 
-# Continuous ground contact in the final descent that confirms a landing, s.
-LAND_CONFIRM_S = 0.5
+# The land detector's low-thrust tests, as PX4's MulticopterLandDetector: the collective
+# thrust command at most this fraction of the way from the controller's lowest thrust
+# (PX4's MPC_THR_MIN) to the hover thrust (MPC_THR_HOVER); PX4 hard-codes 0.3 for ground
+# contact (without a hover-thrust estimate; here the hover thrust is the known weight)
+# and 0.1 for maybe landed.
+GROUND_CONTACT_THRUST_FRACTION = 0.3
+MAYBE_LANDED_THRUST_FRACTION = 0.1
+# PX4 widens the vertical-speed and rotation limits by this factor while maybe landed
+# (the estimate's noise on the ground, the motors spinning down).
+MAYBE_LANDED_WIDENING = 2.5
 # A touchdown faster than this breaks a light landing gear: a crash, m/s (about the
 # impact of a drop from 0.2 m; the default final descent touches down at 0.7 m/s).
 MAX_TOUCHDOWN_SPEED_M_S = 2.0
@@ -134,6 +163,7 @@ class EventKind(enum.StrEnum):
     HOME = "home"
     LANDING = "landing"
     TOUCHDOWN = "touchdown"
+    GROUND_CONTACT = "ground_contact"
     LANDED = "landed"
     END = "end"
     # Noted from outside the mission (Mission.note), never queued by the machine.
@@ -146,16 +176,18 @@ PHASES, STATUSES, KINDS = tuple(Phase), tuple(Status), tuple(EventKind)
 PREFLIGHT, TAKEOFF, LEG, DWELL, DESCENT, FINAL, LANDED = range(7)
 RUNNING, COMPLETED, INCOMPLETE, CRASHED, DIVERGED, TIMEOUT, INTERRUPTED = range(7)
 (EV_ARMED, EV_LIFTOFF, EV_CRUISE_ALTITUDE, EV_REACHED, EV_DWELL_DONE, EV_MISSED, EV_HOME, EV_LANDING, EV_TOUCHDOWN,
- EV_LANDED, EV_END) = range(11)
+ EV_GROUND_CONTACT, EV_LANDED, EV_END) = range(12)
 # Why an END event ended the mission (EVENT_DTYPE.reason), for its message.
-END_NOT_FINITE, END_TIME_LIMIT, END_TILT, END_DEVIATION, END_GROUND_CONTACT, END_HARD_TOUCHDOWN, END_LANDED = range(7)
+(END_NOT_FINITE, END_TIME_LIMIT, END_TILT, END_DEVIATION, END_GROUND_CONTACT, END_HARD_TOUCHDOWN, END_LANDED,
+ END_DISARMED_IN_AIR) = range(8)
 
 # The MissionConfig fields the machine reads, copied into its record: m, s, m/s, m/s^2.
-_CONFIG_FIELDS = ("acceptance_radius_m", "dwell_s", "reach_timeout_s", "max_deviation_m", "speed_m_s", "accel_m_s2",
-                  "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s")
+_CONFIG_FIELDS = ("preflight_settle_s", "acceptance_radius_m", "dwell_s", "reach_timeout_s", "max_deviation_m", "speed_m_s", "accel_m_s2",
+                  "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s", "land_z_vel_max_m_s",
+                  "land_xy_vel_max_m_s", "land_trigger_time_s")
 # The record's times of what has not happened yet, NaN until it has, s (and the touchdown's speed, m/s).
-_NOT_YET = ("end_time_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s", "arrived_s",
-            "contact_since_s")
+_NOT_YET = ("end_time_s", "aligned_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s", "arrived_s",
+            "ground_contact_s", "contact_since_s", "maybe_since_s", "landed_since_s")
 
 # The constant part of a mission and its state: one record (np.recarray of one element).
 MISSION_DTYPE = np.dtype([
@@ -170,23 +202,32 @@ MISSION_DTYPE = np.dtype([
     ("period_s", "f8"),  # the navigator's tick period (the metrics' integration step), s
     ("air_density_kg_m3", "f8"),  # for the induced power
     ("disk_area_m2", "f8"),  # 0: no energy figure
+    ("land_rot_max_rad_s", "f8"),  # the land detector's roll/pitch rate limit (LNDMC_ROT_MAX), rad/s
+    ("land_thrust_contact_n", "f8"),  # its low thrust for ground contact, N
+    ("land_thrust_maybe_n", "f8"),  # and for maybe landed, N
     # -- the machine --
     ("phase", "i8"),  # PHASES index
     ("status", "i8"),  # STATUSES index
     ("end_time_s", "f8"),  # NaN while running
+    ("aligned_s", "f8"),  # the estimator aligned, NaN: not yet
     ("armed_s", "f8"),  # NaN: not yet
-    ("touchdown_s", "f8"),
-    ("landed_s", "f8"),
-    ("touchdown_speed_m_s", "f8"),
+    ("touchdown_s", "f8"),  # the first TRUE ground contact while landing (scoring)
+    ("landed_s", "f8"),  # the land detector's landed: disarmed
+    ("touchdown_speed_m_s", "f8"),  # true sink rate at touchdown
+    # -- the land detector (on the estimate and the thrust command) --
+    ("ground_contact_s", "f8"),  # its first ground contact, NaN: none yet
+    ("contact_since_s", "f8"),  # since when its ground-contact conditions hold, NaN: they do not
+    ("maybe_since_s", "f8"),  # the maybe-landed ones
+    ("landed_since_s", "f8"),  # maybe landed
+    ("ground_contact", "b1"),  # the stages now
+    ("maybe_landed", "b1"),
     ("airborne", "b1"),
     ("k", "i8"),  # index into the targets of the current leg or dwell
     ("seg", "i8"),  # index into the segments of the piece flown
     ("leg", LEG_DTYPE),  # the current leg
     ("t0_s", "f8"),  # start of the leg, the dwell or the final descent
-    ("reached_s", "f8"),  # NaN: the target of the leg not reached yet
+    ("reached_s", "f8"),  # NaN: the target of the leg not reached yet (by the estimate)
     ("arrived_s", "f8"),  # NaN: the leg's setpoint not arrived yet
-    ("miss_m", "f8"),  # closest approach since the target was reached
-    ("contact_since_s", "f8"),  # NaN: no ground contact being timed
     ("yaw_rad", "f8"),  # the heading asked for, rad, counter-clockwise from east
     ("final_z0_m", "f8"),  # height the final descent starts from
     ("has_guidance", "b1"),
@@ -202,6 +243,8 @@ MISSION_DTYPE = np.dtype([
     ("prev_enu_m", "f8", (3,)),  # the last armed tick's true position
     *[(name, "f8") for name in ("flown_m", "cross_track_m", "cross_track_max_m", "cross_track_sq_m2",
                                 "nav_error_max_h_m", "nav_error_sq_m2", "energy_j")],
+    ("tilt_cos_min", "f8"),  # cosine of the largest true tilt (body z against world up)
+    ("alt_deficit_max_m", "f8"),  # largest height of the setpoint over the true position in the cruise, m
     ("n_metric", "i8"),
 ], align=True)
 
@@ -211,8 +254,8 @@ TARGET_DTYPE = np.dtype([
     ("named", "b1"),
     ("visited", "b1"),  # dwell done
     ("missed", "b1"),
-    ("reached_s", "f8"),
-    ("miss_m", "f8"),
+    ("reached_s", "f8"),  # when the estimate came within the acceptance radius, NaN: never
+    ("miss_m", "f8"),  # TRUE closest approach, from the start of its leg to the end of its dwell (inf: not flown to)
 ], align=True)
 
 # A straight piece of the planned path: start, end, its length and the length before it.
@@ -261,9 +304,9 @@ class Visit:
 
     Attributes:
         name: the target.
-        t_s: when it was first within the acceptance radius (true position), s.
-        miss_m: the closest the true position came to its waypoint, from reaching it to
-            the end of the dwell, m.
+        t_s: when the estimate first came within the acceptance radius, s.
+        miss_m: the closest the TRUE position came to its waypoint, from the start of its
+            leg to the end of the dwell, m.
     """
 
     name: str
@@ -344,7 +387,7 @@ def _next_leg(m, targets, segments, events, time_s):
     sx, sy, sz = end[0], end[1], end[2]
     start = np.array([sx, sy, sz])
     m.k += 1
-    m.reached_s, m.arrived_s, m.miss_m = math.nan, math.nan, math.inf
+    m.reached_s, m.arrived_s = math.nan, math.nan
     if m.k < targets.shape[0]:
         leg_init(m.leg, start, targets[m.k].pos_enu_m, m.speed_m_s, m.accel_m_s2)
         _start_leg(m, LEG, time_s, m.k + 1)
@@ -356,20 +399,21 @@ def _next_leg(m, targets, segments, events, time_s):
 
 
 @_kernel
-def _fly_leg(m, targets, events, time_s, px, py, pz):
-    """The leg to target ``m.k``: reached, arrived, missed. True when the next leg is due."""
+def _fly_leg(m, targets, events, time_s, px, py, pz, est):
+    """The leg to target ``m.k``: reached (by the estimate ``est``), arrived, missed; the
+    true closest approach (``px, py, pz``). True when the next leg is due."""
     k = m.k
     target = targets[k]
-    d = distance(px, py, pz, target.pos_enu_m)
+    target.miss_m = py_min(target.miss_m, distance(px, py, pz, target.pos_enu_m))
+    d = distance(est[EST_POS], est[EST_POS + 1], est[EST_POS + 2], target.pos_enu_m)
     if math.isnan(m.reached_s) and d <= m.acceptance_radius_m:
         m.reached_s = time_s
+        target.reached_s = time_s
         if not target.named:
             _event(m, events, time_s, EV_HOME, -1, d)
         else:
             e = _event(m, events, time_s, EV_REACHED, k, d)
             e.count = m.n_visits + m.n_missed + 1
-    if not math.isnan(m.reached_s):
-        m.miss_m = py_min(m.miss_m, d)
     if not _leg_done(m, time_s):
         return False
     if math.isnan(m.arrived_s):
@@ -388,39 +432,76 @@ def _fly_leg(m, targets, events, time_s, px, py, pz):
 
 
 @_kernel
-def _advance(m, targets, segments, events, time_s, px, py, pz):
+def _advance(m, targets, segments, events, time_s, px, py, pz, est):
     """The next leg, and every leg after it that is over at once (zero-length legs)."""
-    while _next_leg(m, targets, segments, events, time_s) and _fly_leg(m, targets, events, time_s, px, py, pz):
+    while _next_leg(m, targets, segments, events, time_s) and _fly_leg(m, targets, events, time_s, px, py, pz, est):
         pass
 
 
 @_kernel
+def _held(since_s, condition, time_s, hold_s):
+    """A hysteresis timer (PX4's ``systemlib::Hysteresis`` from false to true): the start of
+    the current run of ``condition`` (NaN while it is false) and whether it has held
+    ``hold_s``; it drops at once when the condition does."""
+    if not condition:
+        return math.nan, False
+    if math.isnan(since_s):
+        since_s = time_s
+    return since_s, time_s - since_s >= hold_s - _EPS_DONE_S
+
+
+@_kernel
+def land_detector(m, time_s, est, thrust_n):
+    """PX4's multicopter land detector, one tick (see the module docstring): the stages
+    ground contact and maybe landed into ``m``, on the estimate ``est`` (``EST_*`` layout)
+    and the collective thrust command ``thrust_n``, N. Runs while landing (the setpoint
+    descends, PX4's ``in_descend``). Returns whether the vehicle is landed."""
+    hold = m.land_trigger_time_s / 3.0
+    widen = MAYBE_LANDED_WIDENING if m.maybe_landed else 1.0
+    vz = est[EST_VEL + 2]
+    v_xy = hypot2(est[EST_VEL], est[EST_VEL + 1])
+    w_xy = hypot2(est[EST_OMEGA], est[EST_OMEGA + 1])
+    contact = (abs(vz) <= m.land_z_vel_max_m_s * widen and v_xy <= m.land_xy_vel_max_m_s
+               and thrust_n <= m.land_thrust_contact_n)
+    m.contact_since_s, m.ground_contact = _held(m.contact_since_s, contact, time_s, hold)
+    maybe = m.ground_contact and thrust_n <= m.land_thrust_maybe_n and w_xy <= m.land_rot_max_rad_s * widen
+    m.maybe_since_s, m.maybe_landed = _held(m.maybe_since_s, maybe, time_s, hold)
+    m.landed_since_s, landed = _held(m.landed_since_s, m.maybe_landed, time_s, hold)
+    return landed
+
+
+@_kernel
 def _touchdown(m, events, time_s, vel_up_m_s):
+    """The first TRUE ground contact while landing: scored (its sink rate), never sequenced on."""
     m.touchdown_s = time_s
     m.touchdown_speed_m_s = -vel_up_m_s
     _event(m, events, time_s, EV_TOUCHDOWN, -1, -vel_up_m_s)
     if -vel_up_m_s > MAX_TOUCHDOWN_SPEED_M_S:
         end_mission(m, events, time_s, CRASHED, END_HARD_TOUCHDOWN, -vel_up_m_s)
-        return
-    if m.phase == DESCENT:
-        # Touched down before the final descent began (the estimate's height was high):
-        # go straight to the land detection.
-        m.phase = FINAL
-        m.t0_s = time_s
-        m.final_z0_m = m.guidance[REF_POS, 2] if m.has_guidance else m.landed_z_m
-        m.contact_since_s = time_s
 
 
 @_kernel
-def _land(m, events, time_s):
+def _final(m, time_s, z0_m):
+    """The final descent begins now, from the height ``z0_m``."""
+    m.phase = FINAL
+    m.t0_s = time_s
+    m.final_z0_m = z0_m
+
+
+@_kernel
+def _land(m, events, time_s, pz, in_contact):
+    """The land detector says landed: disarm. A disarm without TRUE ground contact is a crash."""
     m.phase = LANDED
     m.landed_s = time_s
     _event(m, events, time_s, EV_LANDED, -1, 0.0)
+    if not in_contact:
+        end_mission(m, events, time_s, CRASHED, END_DISARMED_IN_AIR, pz - m.landed_z_m)
+        return
     end_mission(m, events, time_s, INCOMPLETE if m.n_missed > 0 else COMPLETED, END_LANDED, 0.0)
 
 
 @_kernel
-def _guidance(m, time_s):
+def _guidance(m, time_s, est):
     """The reference of the current (armed) phase into ``m.guidance``."""
     phase = m.phase
     g = m.guidance
@@ -433,18 +514,22 @@ def _guidance(m, time_s):
         reference_hold(g, m.leg.end_enu_m)
     else:
         # FINAL: sink at the land speed, with its velocity as feed-forward, through the
-        # ground until the contact is confirmed.
+        # ground until the land detector says landed; horizontally, once it has ground
+        # contact, where the vehicle believes it is (no horizontal thrust on the ground).
         v = m.land_speed_m_s
         reference_hold(g, m.land_point_enu_m)
+        if m.ground_contact:
+            g[REF_POS, 0], g[REF_POS, 1] = est[EST_POS], est[EST_POS + 1]
         g[REF_POS, 2] = m.final_z0_m - v * (time_s - m.t0_s)
         g[REF_VEL, 2] = -v
     m.has_guidance = True
 
 
 @_kernel
-def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_up_m_s, tilt_cos, in_contact,
-                   aligned):
-    """Advance the mission one tick (the machine of :func:`navigator_tick`, on the true state).
+def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_up_m_s, tilt_cos, est, thrust_n,
+                   in_contact, aligned):
+    """Advance the mission one tick (the machine of :func:`navigator_tick`): sequenced on
+    the estimate, scored and failed on the truth.
 
     Args:
         mission: the mission record (one element of :data:`MISSION_DTYPE`).
@@ -453,7 +538,9 @@ def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_u
         px, py, pz: the TRUE position of the body origin, ENU, m.
         vel_up_m_s: true vertical velocity, m/s.
         tilt_cos: cosine of the true tilt (body z against world up).
-        in_contact: whether the vehicle touches the ground.
+        est: the estimated state (``controllers.cascade`` ``EST_*`` layout).
+        thrust_n: the collective thrust command, N (the land detector's).
+        in_contact: whether the vehicle TRULY touches the ground (MuJoCo's contacts).
         aligned: whether the estimator can be flown on.
 
     Returns:
@@ -483,52 +570,58 @@ def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_u
 
     phase = m.phase
     if phase == PREFLIGHT:
-        if aligned:
+        if aligned and math.isnan(m.aligned_s):
+            m.aligned_s = time_s
+        if aligned and time_s - m.aligned_s >= m.preflight_settle_s - _EPS_DONE_S:
             m.armed_s = time_s
             _event(m, events, time_s, EV_ARMED, -1, 0.0)
-            top = m.top_enu_m
-            leg_init(m.leg, np.array([top[0], top[1], m.landed_z_m]), top, m.climb_rate_m_s, m.accel_m_s2)
+            # Straight up from where the vehicle believes it is to the cruise altitude (the
+            # first leg starts from there).
+            top = np.array([est[EST_POS], est[EST_POS + 1], m.top_enu_m[2]])
+            leg_init(m.leg, est[EST_POS:EST_POS + 3], top, m.climb_rate_m_s, m.accel_m_s2)
             _start_leg(m, TAKEOFF, time_s, 0)
     elif phase == TAKEOFF:
         if not m.airborne and not in_contact and pz > m.landed_z_m + LIFTOFF_HEIGHT_M:
             m.airborne = True
             _event(m, events, time_s, EV_LIFTOFF, -1, 0.0)
-        if _leg_done(m, time_s) and distance(px, py, pz, m.top_enu_m) <= m.acceptance_radius_m:
+        if (_leg_done(m, time_s)
+                and distance(est[EST_POS], est[EST_POS + 1], est[EST_POS + 2], m.leg.end_enu_m) <= m.acceptance_radius_m):
             _event(m, events, time_s, EV_CRUISE_ALTITUDE, -1, 0.0)
-            _advance(m, targets, segments, events, time_s, px, py, pz)
+            _advance(m, targets, segments, events, time_s, px, py, pz, est)
     elif phase == LEG:
-        if _fly_leg(m, targets, events, time_s, px, py, pz):
-            _advance(m, targets, segments, events, time_s, px, py, pz)
+        if _fly_leg(m, targets, events, time_s, px, py, pz, est):
+            _advance(m, targets, segments, events, time_s, px, py, pz, est)
     elif phase == DWELL:
         target = targets[m.k]
-        m.miss_m = py_min(m.miss_m, distance(px, py, pz, target.pos_enu_m))
+        target.miss_m = py_min(target.miss_m, distance(px, py, pz, target.pos_enu_m))
         if time_s - m.t0_s >= m.dwell_s - _EPS_DONE_S:
-            target.visited, target.reached_s, target.miss_m = True, m.reached_s, m.miss_m
+            target.visited = True
             m.n_visits += 1
-            _event(m, events, time_s, EV_DWELL_DONE, m.k, m.miss_m)
-            _advance(m, targets, segments, events, time_s, px, py, pz)
-    elif phase == DESCENT:
-        if in_contact:
+            _event(m, events, time_s, EV_DWELL_DONE, m.k, target.miss_m)
+            _advance(m, targets, segments, events, time_s, px, py, pz, est)
+    if m.phase == DESCENT or m.phase == FINAL:
+        if in_contact and math.isnan(m.touchdown_s):
             _touchdown(m, events, time_s, vel_up_m_s)
-        if _leg_done(m, time_s) and m.phase == DESCENT:
-            m.phase = FINAL
-            m.t0_s = time_s
-            m.final_z0_m = m.leg.end_enu_m[2]
-    if m.phase == FINAL:
-        if in_contact:
-            if math.isnan(m.touchdown_s):
-                _touchdown(m, events, time_s, vel_up_m_s)
-            if math.isnan(m.contact_since_s):
-                m.contact_since_s = time_s
-            if time_s - m.contact_since_s >= LAND_CONFIRM_S - _EPS_DONE_S:
-                _land(m, events, time_s)
+            if m.status != RUNNING:
                 return False
-        else:
-            m.contact_since_s = math.nan
+        landed = land_detector(m, time_s, est, thrust_n)
+        if m.ground_contact and math.isnan(m.ground_contact_s):
+            m.ground_contact_s = time_s
+            _event(m, events, time_s, EV_GROUND_CONTACT, -1, -est[EST_VEL + 2])
+        if m.phase == DESCENT and m.ground_contact:
+            # The ground met on the way down (the estimated height was high): the final
+            # descent from the setpoint's height now.
+            _final(m, time_s, m.guidance[REF_POS, 2] if m.has_guidance else m.leg.end_enu_m[2])
+        elif m.phase == DESCENT and _leg_done(m, time_s):
+            _final(m, time_s, m.leg.end_enu_m[2])
+        if landed:
+            _land(m, events, time_s, pz, in_contact)
+            m.has_guidance = False
+            return False
     if not is_armed(m):
         m.has_guidance = False
         return False
-    _guidance(m, time_s)
+    _guidance(m, time_s, est)
     return True
 
 
@@ -553,15 +646,16 @@ def tick_due(mission, time_s, due_tolerance):
 
 
 @_kernel
-def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_pos, thrust_n, in_contact, aligned,
-                   setpoint):
-    """The navigator's tick: its grid, the mission on the TRUE state (``qpos``, ``qvel``:
-    MuJoCo's free joint, ENU position and w x y z attitude, velocity), the metrics, and the
-    controller's setpoint.
+def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, thrust_n, thrust_cmd_n, in_contact,
+                   aligned, setpoint):
+    """The navigator's tick: its grid, the mission (:func:`mission_update`: sequenced on the
+    estimate, scored on the TRUE state ``qpos``, ``qvel``: MuJoCo's free joint, ENU
+    position and w x y z attitude, velocity), the metrics, and the controller's setpoint.
 
     Args:
-        est_pos: the estimated position, ENU, m (the navigation error).
+        est: the estimated state (``controllers.cascade`` ``EST_*`` layout).
         thrust_n: the rotors' thrusts, N (the induced power).
+        thrust_cmd_n: the rotors' thrust commands, N (the land detector's collective).
         setpoint: the controller's setpoint (``controllers`` SP_* layout): written when
             the mission guides.
 
@@ -578,8 +672,11 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
     if m.has_prev:  # the way from the last armed tick
         m.flown_m += distance(px, py, pz, prev)
         prev[0], prev[1], prev[2] = px, py, pz
-    guided = mission_update(mission, targets, segments, events, time_s, px, py, pz, qvel[2],
-                            tilt_cos, in_contact, aligned)
+    collective = 0.0
+    for i in range(thrust_cmd_n.shape[0]):
+        collective += thrust_cmd_n[i]
+    guided = mission_update(mission, targets, segments, events, time_s, px, py, pz, qvel[2], tilt_cos, est,
+                            collective, in_contact, aligned)
     if is_armed(m):
         if not m.has_prev:
             prev[0], prev[1], prev[2], m.has_prev = px, py, pz, True
@@ -588,11 +685,14 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_p
         m.cross_track_m = ct
         m.cross_track_max_m = py_max(m.cross_track_max_m, ct)
         m.cross_track_sq_m2 += ct * ct
-        nav_h = hypot2(est_pos[0] - px, est_pos[1] - py)
+        nav_h = hypot2(est[EST_POS] - px, est[EST_POS + 1] - py)
         m.nav_error_max_h_m = py_max(m.nav_error_max_h_m, nav_h)
         m.nav_error_sq_m2 += nav_h * nav_h
         if m.disk_area_m2 > 0.0:
             m.energy_j += induced_power_sum(thrust_n, m.air_density_kg_m3, m.disk_area_m2) * m.period_s
+        m.tilt_cos_min = py_min(m.tilt_cos_min, tilt_cos)
+        if guided and (m.phase == LEG or m.phase == DWELL):  # the cruise
+            m.alt_deficit_max_m = py_max(m.alt_deficit_max_m, m.guidance[REF_POS, 2] - pz)
         m.n_metric += 1
     if guided:
         g = m.guidance
@@ -636,6 +736,9 @@ class Mission:
             the ISA sea-level density).
         disk_area_m2: one rotor's disk area, m^2 (``sim.plant.energy.rotor_disk_area_m2``
             of the model); None: no energy figure.
+        thrust_range_n: the controller's lowest collective thrust command and the hover
+            thrust, N (PX4's ``MPC_THR_MIN`` and ``MPC_THR_HOVER``): the land detector's
+            low-thrust tests lie between them.
     """
 
     def __init__(
@@ -649,6 +752,7 @@ class Mission:
         period_s: float = 1.0 / 50.0,
         air_density_kg_m3: float = 1.225,
         disk_area_m2: float | None = None,
+        thrust_range_n: tuple[float, float],
     ) -> None:
         self.plan, self.config = plan, config
         c = config
@@ -661,7 +765,7 @@ class Mission:
         self._names: list[str | None] = list(plan.names) + ([None] if plan.return_home else [])
         self.targets = tg = _record(TARGET_DTYPE, len(points))
         tg.pos_enu_m, tg.named = points, [name is not None for name in self._names]
-        tg.reached_s, tg.miss_m = math.nan, math.nan
+        tg.reached_s, tg.miss_m = math.nan, math.inf
         last = cruise[-1]
         land_point = np.array([last[0], last[1], landed_z])
         descent_end = land_point + np.array([0.0, 0.0, c.land_height_m])
@@ -685,23 +789,29 @@ class Mission:
         m.landed_z_m, m.top_enu_m, m.land_point_enu_m, m.descent_end_enu_m = landed_z, top, land_point, descent_end
         m.planned_total_m, m.period_s, m.air_density_kg_m3 = self.planned_total_m, period_s, air_density_kg_m3
         m.disk_area_m2 = 0.0 if disk_area_m2 is None else disk_area_m2
+        low, hover = thrust_range_n
+        if not 0.0 <= low < hover:
+            raise ValueError(f"thrust_range_n: expected 0 <= lowest < hover thrust, got {thrust_range_n}")
+        m.land_rot_max_rad_s = math.radians(c.land_rot_max_deg_s)
+        m.land_thrust_contact_n = low + GROUND_CONTACT_THRUST_FRACTION * (hover - low)
+        m.land_thrust_maybe_n = low + MAYBE_LANDED_THRUST_FRACTION * (hover - low)
         m.phase, m.status, m.k = PREFLIGHT, RUNNING, -1
-        m.miss_m = math.inf
+        m.tilt_cos_min = 1.0
         m.setpoint_shown_enu_m = math.nan
         self.queue = _record(EVENT_DTYPE, EVENT_CAPACITY)
 
-        # The estimated mission time, s: the alignment, the legs as planned (each one's speed limit,
-        # the acceleration limit), the dwells, the final descent and the land confirmation.
+        # The estimated mission time, s: the alignment and the settling, the legs as planned (each one's speed limit,
+        # the acceleration limit), the dwells, the final descent and the land detector's trigger time.
         legs = [(ground, top, m.climb_rate_m_s, 0.0)]
         legs += [(a, b, m.speed_m_s, c.dwell_s if name is not None else 0.0)
                  for a, b, name in zip([top, *points], points, self._names)]
         legs.append((last, descent_end, m.descent_rate_m_s, 0.0))
-        leg, t = _record(LEG_DTYPE)[0], align_time_s
+        leg, t = _record(LEG_DTYPE)[0], align_time_s + c.preflight_settle_s
         for a, b, speed, dwell_s in legs:
             leg_init(leg, a, b, speed, m.accel_m_s2)
             t += float(leg.duration_s)
             t += dwell_s
-        self.estimated_duration_s = t + c.land_height_m / c.land_speed_m_s + LAND_CONFIRM_S
+        self.estimated_duration_s = t + c.land_height_m / c.land_speed_m_s + c.land_trigger_time_s
         if time_limit_s is None:
             time_limit_s = c.time_limit_s if c.time_limit_s is not None else 1.5 * self.estimated_duration_s + 60.0
         self.time_limit_s = m.time_limit_s = float(time_limit_s)
@@ -742,8 +852,30 @@ class Mission:
 
     @property
     def missed(self) -> list[str]:
-        """The targets given up, in visiting order."""
+        """The targets given up (the estimate never came within the radius), in visiting order."""
         return [name for name, t in zip(self._names, self.targets) if t.missed]
+
+    @property
+    def true_misses(self) -> list[tuple[str, float]]:
+        """Each target flown to (named, in visiting order) and its TRUE closest approach, m."""
+        return [(name, float(t.miss_m)) for name, t in zip(self._names, self.targets)
+                if name is not None and math.isfinite(t.miss_m)]
+
+    @property
+    def targets_within(self) -> int:
+        """Distinct targets whose TRUE closest approach was within the acceptance radius."""
+        return len({name for name, miss in self.true_misses if miss <= self.config.acceptance_radius_m})
+
+    @property
+    def max_tilt_deg(self) -> float:
+        """The largest true tilt while armed, at the navigator's ticks, deg."""
+        return math.degrees(math.acos(min(1.0, max(-1.0, float(self._m.tilt_cos_min)))))
+
+    @property
+    def max_altitude_deficit_m(self) -> float:
+        """The most the true height fell below the setpoint's in the cruise (legs and
+        dwells), at the navigator's ticks, m (0: never below)."""
+        return float(self._m.alt_deficit_max_m)
 
     @property
     def touchdown_speed_m_s(self) -> float | None:
@@ -817,12 +949,14 @@ class Mission:
             EventKind.LIFTOFF: "lift-off",
             EventKind.CRUISE_ALTITUDE: f"cruise altitude {self.plan.cruise_altitude_m:g} m",
             EventKind.HOME: "over home",
-            EventKind.REACHED: f"reached {name} ({e.count}/{len(self.plan.names)}), {value:.2f} m",
-            EventKind.DWELL_DONE: f"{name}: dwell done, closest {value:.2f} m",
-            EventKind.MISSED: f"missed {name or 'home'}: {value:.2f} m away after {self.config.reach_timeout_s:g} s",
+            EventKind.REACHED: f"reached {name} ({e.count}/{len(self.plan.names)}), {value:.2f} m by the estimate",
+            EventKind.DWELL_DONE: f"{name}: dwell done, true closest approach {value:.2f} m",
+            EventKind.MISSED: (f"missed {name or 'home'}: the estimate {value:.2f} m away after "
+                               f"{self.config.reach_timeout_s:g} s"),
             EventKind.LANDING: "landing",
-            EventKind.TOUCHDOWN: f"touchdown at {value:.2f} m/s",
-            EventKind.LANDED: "landed: motors off",
+            EventKind.TOUCHDOWN: f"touchdown at {value:.2f} m/s (true contact)",
+            EventKind.GROUND_CONTACT: f"land detector: ground contact (estimated sink rate {value:.2f} m/s)",
+            EventKind.LANDED: "land detector: landed, motors off",
         }[kind]
         return MissionEvent(t, kind, text, "warn" if kind is EventKind.MISSED else "info", name)
 
@@ -832,7 +966,7 @@ class Mission:
         short = (f" (shorter than the estimated mission time of {self.estimated_duration_s:.1f} s)"
                  if self.time_limit_s < self.estimated_duration_s else "")
         landed = (f"landed; missed {', '.join(self.missed)}" if STATUSES[e.status] is Status.INCOMPLETE
-                  else f"all {len({v.name for v in self.visits})} targets reached, landed")
+                  else f"all {len({v.name for v in self.visits})} targets reached by the estimate, landed")
         return {
             END_NOT_FINITE: "the simulated state is not finite",
             END_TIME_LIMIT: f"time limit of {self.time_limit_s:.1f} s reached in phase {phase}{short}",
@@ -841,6 +975,7 @@ class Mission:
             END_GROUND_CONTACT: f"ground contact in phase {phase}",
             END_HARD_TOUCHDOWN: f"hard touchdown at {value:.2f} m/s (limit {MAX_TOUCHDOWN_SPEED_M_S:g} m/s)",
             END_LANDED: landed,
+            END_DISARMED_IN_AIR: f"disarmed in the air, {value:.2f} m above the ground (the land detector fooled)",
         }[int(e.reason)]
 
 
