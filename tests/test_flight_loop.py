@@ -142,14 +142,24 @@ def _mixed_hop():
     return replace(sim, wind=wind, faults=faults, sensors=sim.sensors.with_gps_outage(1.5, 2.5))
 
 
+def _tiny_hop():
+    """A hop of 1 m at 2 m that lands (the land detector) within 10 s."""
+    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
+    targets = replace(sim.scenario.targets, enu_m=np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]))
+    return replace(sim, scenario=replace(sim.scenario, targets=targets), mission=replace(sim.mission, cruise_altitude_m=2.0, land_height_m=1.0,
+                                                         dwell_s=0.0))
+
+
 # The flights compared, short (the interpreter flies about one simulated second per wall
-# second): (name, scenario, options, log).
+# second): (name, scenario, options, log). Armed at 3 s (the alignment and the
+# preflight settling).
 CASES = {
-    "buffer": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}, _BufferLog),
-    "arrays": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}, _ArrayLog),
-    "mixed": (_mixed_hop, {"time_limit_s": 4.5}, _BufferLog),
-    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 3.0, "truth": True},
+    "buffer": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 6.0}, _BufferLog),
+    "arrays": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 6.0}, _ArrayLog),
+    "mixed": (_mixed_hop, {"time_limit_s": 6.5}, _BufferLog),
+    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 5.0, "truth": True},
               _BufferLog),
+    "landing": (_tiny_hop, {"time_limit_s": 20.0}, _BufferLog),
 }
 
 
@@ -183,7 +193,8 @@ def _assert_same_flight(a, b) -> None:
     assert [(e.kind, e.time_s) for e in b.events] == [(e.kind, e.time_s) for e in a.events]
     assert b.sim_time_s == a.sim_time_s and b.mission_time_s == a.mission_time_s
     for field in ("flown_length_m", "max_cross_track_m", "rms_cross_track_m", "energy_j", "nav_error_max_h_m",
-                  "nav_error_rms_h_m", "touchdown_speed_m_s"):
+                  "nav_error_rms_h_m", "touchdown_speed_m_s", "max_tilt_deg", "max_altitude_deficit_m",
+                  "true_miss_m"):
         assert getattr(b, field) == getattr(a, field), field
 
 
@@ -204,7 +215,7 @@ def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_pat
     for name in CASES:
         a, samples, fixes, events = interpreted[name]
         b, log = _fly_case(name)
-        assert a.sim_time_s >= CASES[name][1]["time_limit_s"], name
+        assert a.sim_time_s >= CASES[name][1]["time_limit_s"] or a.status.value == "completed", name
         _assert_same_flight(a, b)
         plain = _Log()
         plain.samples, plain.fixes = samples, fixes
@@ -212,6 +223,8 @@ def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_pat
         assert [(e.kind, e.time_s, e.message) for e in log.events] == events
     kinds = {e.kind for e in interpreted["mixed"][0].events}
     assert kinds >= {"fault", "sensor", "armed", "liftoff"}, kinds
+    kinds = {e.kind for e in interpreted["landing"][0].events}
+    assert kinds >= {"touchdown", "ground_contact", "landed"}, kinds  # the land detector, compiled and not
 
 
 def test_the_buffered_rows_and_the_python_sides_samples_are_the_same() -> None:
