@@ -458,6 +458,9 @@ class _Flight:
                         return
                 elif mission.due(t, _DUE_TOLERANCE) and self._nav_tick(t):
                     return
+                if mission.record[0].reset_controller:  # the land detector's ground contact began
+                    mission.record[0].reset_controller = False
+                    flags[FLAG_RESET_CONTROLLER] = 1
                 if mission.armed and not self.was_armed:
                     flags[FLAG_RESET_CONTROLLER] = 1
                     self.was_armed = True

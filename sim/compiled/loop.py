@@ -375,6 +375,9 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
             phase = ACT
             handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], est,
                                      setpoint, thrust)
+            if navigator[0][0].reset_controller:  # the land detector's ground contact began
+                navigator[0][0].reset_controller = False
+                flags[FLAG_RESET_CONTROLLER] = 1
             if handoff >= 0:
                 return time_s, ACT, have_imu, wind_pos, handoff
             if time_s >= until_s:

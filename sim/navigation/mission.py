@@ -30,8 +30,9 @@ the one before:
   ``land_z_vel_max_m_s`` (``LNDMC_Z_VEL_MAX``), horizontal within
   ``land_xy_vel_max_m_s`` (``LNDMC_XY_VEL_MAX``), collective thrust command at most
   :data:`GROUND_CONTACT_THRUST_FRACTION` of the way from the controller's lowest thrust to
-  the hover thrust; the horizontal setpoint then follows the estimate (PX4 drops the
-  horizontal thrust);
+  the hover thrust; then, as PX4 with ground contact, no corrections: the horizontal
+  reference is the estimate itself, the controller's integrators are reset and the
+  lowest thrust is asked for;
 * maybe landed: ground contact, the thrust at most :data:`MAYBE_LANDED_THRUST_FRACTION` of
   that range, the estimated roll/pitch rate within ``land_rot_max_deg_s``
   (``LNDMC_ROT_MAX``); while it holds, the speed and rate limits are
@@ -91,6 +92,10 @@ MAYBE_LANDED_THRUST_FRACTION = 0.1
 # PX4 widens the vertical-speed and rotation limits by this factor while maybe landed
 # (the estimate's noise on the ground, the motors spinning down).
 MAYBE_LANDED_WIDENING = 2.5
+# The vertical acceleration feed-forward asked for on the ground, m/s^2: PX4's "high
+# downwards acceleration to make sure there's no thrust" (100 m/s^2 down), which the
+# controller's limits cut to its lowest thrust.
+_NO_THRUST_ACC_M_S2 = -100.0
 # A touchdown faster than this breaks a light landing gear: a crash, m/s (about the
 # impact of a drop from 0.2 m; the default final descent touches down at 0.7 m/s).
 MAX_TOUCHDOWN_SPEED_M_S = 2.0
@@ -221,6 +226,7 @@ MISSION_DTYPE = np.dtype([
     ("landed_since_s", "f8"),  # maybe landed
     ("ground_contact", "b1"),  # the stages now
     ("maybe_landed", "b1"),
+    ("reset_controller", "b1"),  # ground contact began: the flight resets the controller (then clears it)
     ("airborne", "b1"),
     ("k", "i8"),  # index into the targets of the current leg or dwell
     ("seg", "i8"),  # index into the segments of the piece flown
@@ -463,7 +469,10 @@ def land_detector(m, time_s, est, thrust_n):
     w_xy = hypot2(est[EST_OMEGA], est[EST_OMEGA + 1])
     contact = (abs(vz) <= m.land_z_vel_max_m_s * widen and v_xy <= m.land_xy_vel_max_m_s
                and thrust_n <= m.land_thrust_contact_n)
+    was = m.ground_contact
     m.contact_since_s, m.ground_contact = _held(m.contact_since_s, contact, time_s, hold)
+    if m.ground_contact and not was:
+        m.reset_controller = True
     maybe = m.ground_contact and thrust_n <= m.land_thrust_maybe_n and w_xy <= m.land_rot_max_rad_s * widen
     m.maybe_since_s, m.maybe_landed = _held(m.maybe_since_s, maybe, time_s, hold)
     m.landed_since_s, landed = _held(m.landed_since_s, m.maybe_landed, time_s, hold)
@@ -518,10 +527,14 @@ def _guidance(m, time_s, est):
         # contact, where the vehicle believes it is (no horizontal thrust on the ground).
         v = m.land_speed_m_s
         reference_hold(g, m.land_point_enu_m)
-        if m.ground_contact:
-            g[REF_POS, 0], g[REF_POS, 1] = est[EST_POS], est[EST_POS + 1]
         g[REF_POS, 2] = m.final_z0_m - v * (time_s - m.t0_s)
         g[REF_VEL, 2] = -v
+        if m.ground_contact:
+            # PX4's "flying but ground contact": no corrections (the reference is the
+            # estimate itself, the integrators reset) and the lowest thrust.
+            for i in range(2):
+                g[REF_POS, i], g[REF_VEL, i] = est[EST_POS + i], est[EST_VEL + i]
+            g[REF_ACC, 2] = _NO_THRUST_ACC_M_S2
     m.has_guidance = True
 
 
