@@ -543,6 +543,7 @@ class _Flight:
             touchdown_speed_m_s=mission.touchdown_speed_m_s,
             max_tilt_deg=mission.max_tilt_deg,
             max_altitude_deficit_m=mission.max_altitude_deficit_m,
+            max_altitude_deficit_est_m=mission.max_altitude_deficit_est_m,
             true_miss_m=tuple(mission.true_misses),
             visits=tuple(mission.visits),
             missed=tuple(mission.missed),

@@ -48,7 +48,8 @@ class FlightSummary:
             landing, m/s (None: no touchdown).
         max_tilt_deg: the largest true tilt while armed, at the navigator's rate, deg.
         max_altitude_deficit_m: the most the true height fell below the setpoint's in the
-            cruise (legs and dwells), at the navigator's rate, m.
+            cruise (legs and dwells), at the navigator's rate, m;
+            ``max_altitude_deficit_est_m`` the same by the estimate (the control's part).
         true_miss_m: each target flown to, in visiting order, and its true closest
             approach (leg and dwell), m.
         visits: targets reached by the estimate and dwelt over, in order, with the time
@@ -89,6 +90,7 @@ class FlightSummary:
     touchdown_speed_m_s: float | None
     max_tilt_deg: float
     max_altitude_deficit_m: float
+    max_altitude_deficit_est_m: float
     true_miss_m: tuple[tuple[str, float], ...]
     visits: tuple[Visit, ...]
     missed: tuple[str, ...]
@@ -132,6 +134,7 @@ class FlightSummary:
             "touchdown_speed_m_s": self.touchdown_speed_m_s,
             "max_tilt_deg": self.max_tilt_deg,
             "max_altitude_deficit_m": self.max_altitude_deficit_m,
+            "max_altitude_deficit_est_m": self.max_altitude_deficit_est_m,
             "true_miss_m": [{"name": name, "miss_m": miss} for name, miss in self.true_miss_m],
             "missed": list(self.missed),
             "events": [{"t_s": e.time_s, "kind": str(e.kind), "level": e.level, "message": e.message}
@@ -156,7 +159,8 @@ class FlightSummary:
             ("true miss", ", ".join(f"{name} {miss:.1f}" for name, miss in self.true_miss_m) + " m"
              if self.true_miss_m else "none flown to"),
             ("tilt, altitude", f"max tilt {self.max_tilt_deg:.1f} deg, max {self.max_altitude_deficit_m:.2f} m "
-                               f"below the setpoint in the cruise"),
+                               f"below the setpoint in the cruise ({self.max_altitude_deficit_est_m:.2f} m by "
+                               f"the estimate)"),
             ("navigation error", f"horizontal max {self.nav_error_max_h_m:.2f} m, RMS {self.nav_error_rms_h_m:.2f} m"
                                  + (" (flown on truth)" if self.truth else "")),
             ("energy (induced)", f"{self.energy_j / 1e3:.1f} kJ, mean {self.mean_power_w:.0f} W"),

@@ -194,7 +194,7 @@ def _assert_same_flight(a, b) -> None:
     assert b.sim_time_s == a.sim_time_s and b.mission_time_s == a.mission_time_s
     for field in ("flown_length_m", "max_cross_track_m", "rms_cross_track_m", "energy_j", "nav_error_max_h_m",
                   "nav_error_rms_h_m", "touchdown_speed_m_s", "max_tilt_deg", "max_altitude_deficit_m",
-                  "true_miss_m"):
+                  "max_altitude_deficit_est_m", "true_miss_m"):
         assert getattr(b, field) == getattr(a, field), field
 
 

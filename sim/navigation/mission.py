@@ -251,6 +251,7 @@ MISSION_DTYPE = np.dtype([
                                 "nav_error_max_h_m", "nav_error_sq_m2", "energy_j")],
     ("tilt_cos_min", "f8"),  # cosine of the largest true tilt (body z against world up)
     ("alt_deficit_max_m", "f8"),  # largest height of the setpoint over the true position in the cruise, m
+    ("alt_deficit_est_max_m", "f8"),  # over the estimated position (the control's part), m
     ("n_metric", "i8"),
 ], align=True)
 
@@ -706,6 +707,7 @@ def navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, 
         m.tilt_cos_min = py_min(m.tilt_cos_min, tilt_cos)
         if guided and (m.phase == LEG or m.phase == DWELL):  # the cruise
             m.alt_deficit_max_m = py_max(m.alt_deficit_max_m, m.guidance[REF_POS, 2] - pz)
+            m.alt_deficit_est_max_m = py_max(m.alt_deficit_est_max_m, m.guidance[REF_POS, 2] - est[EST_POS + 2])
         m.n_metric += 1
     if guided:
         g = m.guidance
@@ -889,6 +891,12 @@ class Mission:
         """The most the true height fell below the setpoint's in the cruise (legs and
         dwells), at the navigator's ticks, m (0: never below)."""
         return float(self._m.alt_deficit_max_m)
+
+    @property
+    def max_altitude_deficit_est_m(self) -> float:
+        """The same below the setpoint by the ESTIMATE: the control's part of it (the rest is
+        the estimate's vertical error), m."""
+        return float(self._m.alt_deficit_est_max_m)
 
     @property
     def touchdown_speed_m_s(self) -> float | None:
