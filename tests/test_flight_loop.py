@@ -146,8 +146,8 @@ def _tiny_hop():
     """A hop of 1 m at 2 m that lands (the land detector) within 10 s."""
     sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
     targets = replace(sim.scenario.targets, enu_m=np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]))
-    return replace(sim, scenario=replace(sim.scenario, targets=targets), mission=replace(sim.mission, cruise_altitude_m=2.0, land_height_m=1.0,
-                                                         dwell_s=0.0))
+    mission = replace(sim.mission, cruise_altitude_m=2.0, land_height_m=1.0, dwell_s=0.0)
+    return replace(sim, scenario=replace(sim.scenario, targets=targets), mission=mission)
 
 
 # The flights compared, short (the interpreter flies about one simulated second per wall

@@ -187,11 +187,13 @@ RUNNING, COMPLETED, INCOMPLETE, CRASHED, DIVERGED, TIMEOUT, INTERRUPTED = range(
  END_DISARMED_IN_AIR) = range(8)
 
 # The MissionConfig fields the machine reads, copied into its record: m, s, m/s, m/s^2.
-_CONFIG_FIELDS = ("preflight_settle_s", "acceptance_radius_m", "dwell_s", "reach_timeout_s", "max_deviation_m", "speed_m_s", "accel_m_s2",
+_CONFIG_FIELDS = ("preflight_settle_s", "acceptance_radius_m", "dwell_s", "reach_timeout_s", "max_deviation_m",
+                  "speed_m_s", "accel_m_s2",
                   "climb_rate_m_s", "descent_rate_m_s", "land_speed_m_s", "land_z_vel_max_m_s",
                   "land_xy_vel_max_m_s", "land_trigger_time_s")
 # The record's times of what has not happened yet, NaN until it has, s (and the touchdown's speed, m/s).
-_NOT_YET = ("end_time_s", "aligned_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s", "arrived_s",
+_NOT_YET = ("end_time_s", "aligned_s", "armed_s", "touchdown_s", "landed_s", "touchdown_speed_m_s", "reached_s",
+            "arrived_s",
             "ground_contact_s", "contact_since_s", "maybe_since_s", "landed_since_s")
 
 # The constant part of a mission and its state: one record (np.recarray of one element).
@@ -598,8 +600,8 @@ def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_u
         if not m.airborne and not in_contact and pz > m.landed_z_m + LIFTOFF_HEIGHT_M:
             m.airborne = True
             _event(m, events, time_s, EV_LIFTOFF, -1, 0.0)
-        if (_leg_done(m, time_s)
-                and distance(est[EST_POS], est[EST_POS + 1], est[EST_POS + 2], m.leg.end_enu_m) <= m.acceptance_radius_m):
+        d_top = distance(est[EST_POS], est[EST_POS + 1], est[EST_POS + 2], m.leg.end_enu_m)
+        if _leg_done(m, time_s) and d_top <= m.acceptance_radius_m:
             _event(m, events, time_s, EV_CRUISE_ALTITUDE, -1, 0.0)
             _advance(m, targets, segments, events, time_s, px, py, pz, est)
     elif phase == LEG:
