@@ -256,7 +256,7 @@ def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, bu
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES, controller_cascade)
-def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp):
+def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thrust_cmd):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
 
@@ -268,6 +268,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp):
     Args:
         nav: the mission's records, the loop's record, MuJoCo's state arrays, the rotors'
             thrusts (written), the recorder's buffer and its rows filled (see ``sim.flight``).
+        thrust_cmd: the rotor commands held, N (the land detector's thrust).
 
     Returns:
         ``STOP`` if the Python side must take the step's tick or empty the recorder's full
@@ -285,7 +286,8 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp):
         est_pos = est[0].pos_enu_m
         if qpos[2] <= lp.clear_z_m or not math.isfinite(est_pos[0]):
             return STOP
-        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est_pos, thrust, False, aligned, sp)
+        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, thrust, thrust_cmd, False,
+                       aligned, sp)
         m = mission[0]
         if m.status != RUNNING:
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
@@ -357,7 +359,10 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth)
             phase = ACT
             handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], phys[7],
-                                     est, setpoint)
+                                     est, setpoint, thrust)
+            if navigator[0][0].reset_controller:  # the land detector's ground contact began
+                navigator[0][0].reset_controller = False
+                flags[FLAG_RESET_CONTROLLER] = 1
             if handoff >= 0:
                 return time_s, ACT, have_imu, wind_pos, handoff
             if time_s >= until_s:
