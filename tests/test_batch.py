@@ -70,10 +70,15 @@ def test_batch_flies_every_run_and_writes_one_row_each(batch):
     for r in rows:
         assert r["status"] == "completed", r["message"]
         assert (r["targets_reached"], r["targets_total"]) == ("2", "2")
-        # Flown, measured for these three draws (master seed 7): 30.3-31.3 m, up to 4 % over
-        # the nominal path. Bounds: 3 % under it (the landing point is the estimate's, a GPS
-        # metre or so off) to 10 % over it (2.4 times the largest excess measured).
-        assert 0.97 * NOMINAL_PATH_M <= float(r["flown_length_m"]) <= 1.10 * NOMINAL_PATH_M
+        # Flown, measured for these three draws (master seed 7): 30.3-33.4 m. The take-off
+        # goes straight up from the estimate at arming (issue 16) and the first leg then over
+        # to target a above home: an L whose horizontal arm is the estimate's error at arming
+        # (2.9 m in run 1: 33.4 m) where the straight climb from home was 30.3-31.3 m (up to
+        # 4 % over the nominal path). Bounds: 3 % under it (the landing point is the
+        # estimate's, a GPS metre or so off) to 10 % over it plus that arm at the acceptance
+        # radius (5 m, the default receiver's 95 % horizontal error radius).
+        takeoff_arm_m = load_sim_scenario(SHORT_HOP).mission.acceptance_radius_m
+        assert 0.97 * NOMINAL_PATH_M <= float(r["flown_length_m"]) <= 1.10 * NOMINAL_PATH_M + takeoff_arm_m
         assert 10.0 < float(r["mission_time_s"]) < float(r["sim_time_s"])
         assert 0.0 < float(r["rms_cross_track_m"]) <= float(r["max_cross_track_m"]) < 10.0
         assert float(r["wall_time_s"]) > 0.0 and float(r["cpu_time_s"]) > 0.0
