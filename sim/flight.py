@@ -5,8 +5,9 @@ The loop, per physics step (500 Hz by default)::
     sensors sample the true measurands        (IMU 250 Hz, mag, baro 50 Hz, GPS 5 Hz)
     the estimator fuses what arrived          (or, flying on truth, the true state is taken)
     on each IMU sample:
-        the navigator (the mission) runs when due, at the position-loop rate (50 Hz), on
-        the TRUE state: reached, landed, crashed, metrics
+        the navigator (the mission) runs when due, at the position-loop rate (50 Hz):
+        sequenced on the ESTIMATE (reached, the land detector), scored on the TRUE state
+        (closest approaches, touchdown, crashed, metrics)
         the controller runs on the ESTIMATE (its rate loop at the IMU rate)
     the recorder takes a sample when due (50 Hz by default)
     the vehicle is stepped with the rotor commands and the wind
@@ -42,7 +43,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.cascade import CascadeController, new_estimate, new_setpoint
+from controllers.cascade import MIN_VERTICAL_ACC_FRACTION_G, CascadeController, new_estimate, new_setpoint
+from controllers.gains import CascadeGains
 from controllers.mixer import Airframe
 from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
@@ -169,6 +171,17 @@ def estimator_config(sensors: SensorConfig, gates: EstimatorKeys = EstimatorKeys
     return EstimatorConfig(attitude=attitude, position=position)
 
 
+def land_thrust_range_n(params: VehicleParams, gains: CascadeGains) -> tuple[float, float]:
+    """The land detector's thrust range, N: the cascade's lowest collective thrust command
+    when level (its vertical acceleration setpoint is g plus the vertical velocity loop's
+    output, bounded by that loop's output limit, and never below
+    ``MIN_VERTICAL_ACC_FRACTION_G`` g) and the hover thrust (the weight): PX4's
+    ``MPC_THR_MIN`` and ``MPC_THR_HOVER``."""
+    g = params.gravity_m_s2
+    lowest = max(MIN_VERTICAL_ACC_FRACTION_G * g, g - gains.velocity.z.output_limit)
+    return params.mass_kg * lowest, params.weight_n
+
+
 def fly(
     sim: SimScenario,
     plan: FlightPlan,
@@ -267,6 +280,8 @@ class _Flight:
         self.data = vehicle.data
         self.sp = new_setpoint()  # the controller's setpoint, as the mission's tick writes it
         self.est = new_estimate()  # the published estimate, the controller's input
+        # The rotor commands, N, as the controller holds them (the land detector's thrust).
+        self.thrust_cmd = np.zeros(len(vehicle.addresses.activations))
         est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
         self.resets_noted = 0  # the position filter's resets to GPS noted as mission events
@@ -326,7 +341,7 @@ class _Flight:
         act_adr = vehicle.addresses.activations
         nav = (mission.record, mission.targets, mission.segments, mission.queue, self.loop, data.qpos, data.qvel,
                data.act, act_adr, np.zeros(len(act_adr)), self.buffer, self.rows)
-        thrust = np.zeros(len(act_adr))
+        thrust = self.thrust_cmd
         imu_out, mag_out = np.zeros(6), np.zeros(3)
         flags = np.zeros(N_FLAGS, dtype=np.int64)
         still = self.wind.still
@@ -393,11 +408,14 @@ class _Flight:
                 if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
                     # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
                     navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, qpos, qvel,
-                                   est.pos_enu_m[0], vehicle.rotor_thrust_n, vehicle.in_contact(),
+                                   est, vehicle.rotor_thrust_n, thrust, vehicle.in_contact(),
                                    self.truth or self.estimator.aligned, self.sp)
                     reason = TICKED
                 if reason == TICKED and self._after_tick(t):
                     return
+                if mission.record[0].reset_controller:  # the land detector's ground contact began
+                    mission.record[0].reset_controller = False
+                    flags[FLAG_RESET_CONTROLLER] = 1
                 if mission.armed and not self.was_armed:
                     flags[FLAG_RESET_CONTROLLER] = 1
                     self.was_armed = True
@@ -447,7 +465,6 @@ class _Flight:
                                                            data.sensordata, self.phys[7], self.est,
                                                            self.vehicle.rotor_thrust_n, self.buffer, self.rows)
         mission_time = mission.mission_time_s
-        reached = {v.name for v in mission.visits}
         summary = FlightSummary(
             scenario=sim.name,
             status=mission.status,
@@ -458,7 +475,7 @@ class _Flight:
             endpoints=str(plan.endpoints) + (" from home" if plan.from_home else ""),
             order=plan.names,
             targets_total=len(sim.scenario.targets),
-            targets_reached=len(reached),
+            targets_reached=mission.targets_within,
             planned_length_m=plan.planned_length_m,
             route_length_m=float(plan.route.length),
             climb_m=mission.climb_m,
@@ -476,6 +493,10 @@ class _Flight:
             nav_error_max_h_m=float(m.nav_error_max_h_m),
             nav_error_rms_h_m=rms(float(m.nav_error_sq_m2)),
             touchdown_speed_m_s=mission.touchdown_speed_m_s,
+            max_tilt_deg=mission.max_tilt_deg,
+            max_altitude_deficit_m=mission.max_altitude_deficit_m,
+            max_altitude_deficit_est_m=mission.max_altitude_deficit_est_m,
+            true_miss_m=tuple(mission.true_misses),
             **gate_counts(self.estimator.kernel.nav[0].kf),
             visits=tuple(mission.visits),
             missed=tuple(mission.missed),
@@ -527,4 +548,4 @@ def _mission(sim: SimScenario, plan: FlightPlan, options: FlightOptions, params:
     truth, nothing to align."""
     align_s = 0.0 if options.truth else estimator_config(sim.sensors, sim.estimator).align_time_s
     return Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
-                   align_time_s=align_s, **kw)
+                   align_time_s=align_s, thrust_range_n=land_thrust_range_n(params, sim.gains), **kw)

@@ -172,8 +172,9 @@ class MissionConfig:
             0.7 m/s).
         land_height_m: height above ground at which the final descent begins, m.
         dwell_s: hold over each target after it is reached (the reconnaissance), s.
-        acceptance_radius_m: a target counts as reached when the TRUE position comes
-            within this distance of its waypoint, m. 5 m: the 95 % horizontal error radius
+        acceptance_radius_m: a target counts as reached (the mission goes on) when the
+            ESTIMATED position comes within this distance of its waypoint, and as truly
+            reached (the summary's count) when the TRUE closest approach does, m. 5 m: the 95 % horizontal error radius
             of the default receiver (2.08 x 2.5 m CEP), which the vehicle flying on its
             estimate inherits.
         reach_timeout_s: a target not reached this long after the setpoint arrived there
@@ -186,6 +187,19 @@ class MissionConfig:
             diverged, m.
         time_limit_s: simulated-time limit, s; None for 1.5 x the estimated mission time
             + 60 s.
+        preflight_settle_s: the vehicle arms and takes off this long after the estimator's
+            alignment, s: the position filter starts at one GPS fix and moves by up to
+            1.5 m at each of the next few (with the take-off leg anchored at the estimate,
+            that tilted the vehicle by up to 36 deg below 2 m over seeds 1-20; 2 s: 8 deg).
+            PX4 waits longer before it flies on GPS: its GPS checks must pass for
+            ``EKF2_REQ_GPS_H`` (10 s) before EKF2 fuses GPS, and it spools up for
+            ``COM_SPOOLUP_TIME`` (1 s) after arming.
+        land_z_vel_max_m_s, land_xy_vel_max_m_s, land_rot_max_deg_s, land_trigger_time_s:
+            the land detector's (``sim.navigation.mission.land_detector``) limits on the
+            estimated vertical speed (m/s, below ``land_speed_m_s``), horizontal speed
+            (m/s) and roll/pitch rate (deg/s), and the time its three stages take, s: PX4's
+            ``LNDMC_Z_VEL_MAX`` 0.25 m/s, ``LNDMC_XY_VEL_MAX`` 1.5 m/s, ``LNDMC_ROT_MAX``
+            20 deg/s and ``LNDMC_TRIG_TIME`` 1 s.
     """
 
     cruise_altitude_m: float = _key(DEFAULT_CRUISE_ALTITUDE_M, num(*CRUISE_ALTITUDE_RANGE_M))
@@ -202,6 +216,11 @@ class MissionConfig:
     heading_deg: float | None = _key(None, optional(num()))
     max_deviation_m: float = _key(50.0, POSITIVE)
     time_limit_s: float | None = _key(None, optional(POSITIVE))
+    preflight_settle_s: float = _key(2.0, NON_NEGATIVE)
+    land_z_vel_max_m_s: float = _key(0.25, POSITIVE)
+    land_xy_vel_max_m_s: float = _key(1.5, POSITIVE)
+    land_rot_max_deg_s: float = _key(20.0, POSITIVE)
+    land_trigger_time_s: float = _key(1.0, POSITIVE)
 
 
 @dataclass(frozen=True)
@@ -315,6 +334,8 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
         mission = MissionConfig(**section(doc.get("mission"), "mission", checks_of(MissionConfig)))
         if mission.land_height_m >= mission.cruise_altitude_m:
             raise fail("mission.land_height_m", f"must be below cruise_altitude_m ({mission.cruise_altitude_m:g} m)")
+        if mission.land_z_vel_max_m_s >= mission.land_speed_m_s:
+            raise fail("mission.land_z_vel_max_m_s", f"must be below land_speed_m_s ({mission.land_speed_m_s:g} m/s)")
         physics = PhysicsConfig(**section(doc.get("physics"), "physics", checks_of(PhysicsConfig)))
         sensors = _sensors(doc.get("sensors"))
         gains = _controller(doc.get("controller"), path)

@@ -85,12 +85,22 @@ def _mixed_hop():
     return replace(sim, wind=wind, faults=faults, sensors=sim.sensors.with_gps_outage(1.5, 2.5))
 
 
+def _tiny_hop():
+    """A hop of 1 m at 2 m that lands (the land detector) within 10 s."""
+    sim = load_sim_scenario(SCENARIOS / "short_hop.yaml")
+    targets = replace(sim.scenario.targets, enu_m=np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]))
+    mission = replace(sim.mission, cruise_altitude_m=2.0, land_height_m=1.0, dwell_s=0.0)
+    return replace(sim, scenario=replace(sim.scenario, targets=targets), mission=mission)
+
+
 # The flights compared, short (the interpreter flies about one simulated second per wall
-# second): (name, scenario, options).
+# second): (name, scenario, options). Armed at 3 s (the alignment and the preflight
+# settling).
 CASES = {
-    "plain": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 4.0}),
-    "mixed": (_mixed_hop, {"time_limit_s": 4.5}),
-    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 3.0, "truth": True}),
+    "plain": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 6.0}),
+    "mixed": (_mixed_hop, {"time_limit_s": 6.5}),
+    "truth": (lambda: load_sim_scenario(SCENARIOS / "short_hop.yaml"), {"time_limit_s": 5.0, "truth": True}),
+    "landing": (_tiny_hop, {"time_limit_s": 20.0}),
 }
 
 
@@ -124,7 +134,8 @@ def _assert_same_flight(a, b) -> None:
     assert [(e.kind, e.time_s) for e in b.events] == [(e.kind, e.time_s) for e in a.events]
     assert b.sim_time_s == a.sim_time_s and b.mission_time_s == a.mission_time_s
     for field in ("flown_length_m", "max_cross_track_m", "rms_cross_track_m", "energy_j", "nav_error_max_h_m",
-                  "nav_error_rms_h_m", "touchdown_speed_m_s"):
+                  "nav_error_rms_h_m", "touchdown_speed_m_s", "max_tilt_deg", "max_altitude_deficit_m",
+                  "max_altitude_deficit_est_m", "true_miss_m"):
         assert getattr(b, field) == getattr(a, field), field
 
 
@@ -145,7 +156,7 @@ def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_pat
     for name in CASES:
         a, samples, fixes, events = interpreted[name]
         b, log = _fly_case(name)
-        assert a.sim_time_s >= CASES[name][1]["time_limit_s"], name
+        assert a.sim_time_s >= CASES[name][1]["time_limit_s"] or a.status.value == "completed", name
         _assert_same_flight(a, b)
         plain = _Log()
         plain.samples, plain.fixes = samples, fixes
@@ -153,6 +164,8 @@ def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_pat
         assert [(e.kind, e.time_s, e.message) for e in log.events] == events
     kinds = {e.kind for e in interpreted["mixed"][0].events}
     assert kinds >= {"fault", "sensor", "armed", "liftoff"}, kinds
+    kinds = {e.kind for e in interpreted["landing"][0].events}
+    assert kinds >= {"touchdown", "ground_contact", "landed"}, kinds  # the land detector, compiled and not
 
 
 def test_the_samples_come_at_the_recording_rate_through_the_buffers_flushes() -> None:
@@ -165,7 +178,7 @@ def test_the_samples_come_at_the_recording_rate_through_the_buffers_flushes() ->
     assert len(times) == summary.pose_samples and log.flushes > len(times) // _Log.ROWS
     assert times[0] == 0.0 and times[-1] == summary.sim_time_s
     np.testing.assert_allclose(np.diff(times[:-1]), 1.0 / rate_hz, atol=1e-12)
-    # The truth recorded is the flight's: a take-off within the first 4 s, the quaternions unit.
+    # The truth recorded is the flight's: a take-off within the first 6 s, the quaternions unit.
     assert max(s[1][2] for s in log.samples) > 1.0
     np.testing.assert_allclose([np.linalg.norm(s[2]) for s in log.samples], 1.0, atol=1e-12)
 
