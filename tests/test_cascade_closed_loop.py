@@ -261,7 +261,7 @@ def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
         # Measured: 2.06 % and 1.98 s east, 0.71 % and 2.50 s up (the estimator told the
         # ideal sensors' floors, 0.1 m of correlated GPS error, and a 10-sigma velocity
         # gate, since issue 16; with the white-noise filter 0.97 % and 1.66 s, 0.19 % and
-        # 2.59 s); bounds 3 % and 3 s, a third above the larger overshoot (the
+        # 2.59 s); bounds 3 % and 3 s, about half above the larger overshoot (the
         # requirement: 10 % and 4 s).
         assert m.overshoot < 0.03 and m.settling_s < 3.0, (axis, m)
 

@@ -511,15 +511,22 @@ def _still_filter(seconds, config=PositionFilterConfig()):
     return pf
 
 
-@pytest.mark.parametrize("sigmas", [4.9, 5.1])
+@pytest.mark.parametrize("share", [0.98, 1.02])
 @pytest.mark.parametrize("component", ["east position", "north velocity", "barometer"])
-def test_the_gates_reject_an_innovation_beyond_5_sigma_and_count_it(component, sigmas):
-    """One measurement off by ``sigmas`` standard deviations of its innovation, S = H P H' + R
-    computed here with numpy from the filter's prior, the other components exact: at 4.9
-    it is fused (the batch update's state, 1e-12 relative), at 5.1 rejected (PX4's default
-    gates, 5 sigma: EKF2_GPS_P_GATE, EKF2_GPS_V_GATE, EKF2_BARO_GATE) and counted, and the
-    fix's other groups are fused without it: a position rejected takes the north position
-    with it (the horizontal pair is one test), a velocity component all three."""
+def test_the_gates_reject_an_innovation_beyond_the_gate_and_count_it(component, share):
+    """One measurement off by ``share`` times its gate in standard deviations of its
+    innovation, S = H P H' + R computed here with numpy from the filter's prior, the other
+    components exact: at 0.98 it is fused (the batch update's state, 1e-12 relative), at
+    1.02 rejected (the default gates: 5 sigma for the positions and the barometer, PX4's
+    EKF2_GPS_P_GATE and EKF2_BARO_GATE; 10 for the velocity, EKF2_GPS_V_GATE's 5 widened)
+    and counted, and the fix's other groups are fused without it: a position rejected
+    takes the north position with it (the horizontal pair is one test), a velocity
+    component all three."""
+    defaults = PositionFilterConfig()
+    gate = {"east position": defaults.gps_pos_gate_sd, "north velocity": defaults.gps_vel_gate_sd,
+            "barometer": defaults.baro_gate_sd}[component]
+    sigmas = share * gate
+    assert (defaults.gps_pos_gate_sd, defaults.gps_vel_gate_sd, defaults.baro_gate_sd) == (5.0, 10.0, 5.0)
     pf = _still_filter(2.0)
     r = pf.record[0]
     (H_gps, R_gps), (H_baro, R_baro) = _gps_and_baro_models(pf)
@@ -530,7 +537,7 @@ def test_the_gates_reject_an_innovation_beyond_5_sigma_and_count_it(component, s
         kf_update_baro(r, pf.history, pf.time_s, alt)
         rejected = pf.rejected_baro
         x_b, _ = _BatchPositionFilter.update(x, P, np.array([alt]), H_baro, R_baro)
-        kept = [] if sigmas > 5.0 else [0]
+        kept = [] if share > 1.0 else [0]
         H, R, z = H_baro, R_baro, np.array([alt])
     else:
         row = 0 if component == "east position" else 4
@@ -539,9 +546,9 @@ def test_the_gates_reject_an_innovation_beyond_5_sigma_and_count_it(component, s
         kf_update_gps(r, pf.history, pf.time_s, *z)
         rejected = pf.rejected_gps_pos_h if row == 0 else pf.rejected_gps_vel
         group = [0, 1] if row == 0 else [3, 4, 5]
-        kept = [i for i in range(6) if sigmas < 5.0 or i not in group]
+        kept = [i for i in range(6) if share < 1.0 or i not in group]
         H, R = H_gps, R_gps
-    assert rejected == (1 if sigmas > 5.0 else 0)
+    assert rejected == (1 if share > 1.0 else 0)
     if kept:
         x_b, _ = _BatchPositionFilter.update(x, P, z[kept], H[kept], R[np.ix_(kept, kept)])
     else:
