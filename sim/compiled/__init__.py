@@ -7,7 +7,7 @@ here steps them together, with MuJoCo, without returning to the interpreter.
 
 # About how long numba takes to compile the loop the first time after installing, s (a
 # shared 2-core machine; said on the line that reports the compilation).
-BUILD_TIME_S = 30.0
+BUILD_TIME_S = 35.0
 
 
 def compiled_on_disk() -> bool:
