@@ -20,8 +20,14 @@ class YamlFileError(ValueError):
         super().__init__(f"{self.path}: {problem}")
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses duplicate mapping keys instead of keeping the last."""
+# libyaml's C parser where PyYAML was built with it (the wheels are), else the pure-Python
+# one: the same safe constructors either way, the C scanner and parser about 4x faster on
+# 100,000 targets (issue 15).
+_SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _UniqueKeyLoader(_SafeLoader):
+    """The safe loader that refuses duplicate mapping keys instead of keeping the last."""
 
 
 def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
@@ -60,7 +66,7 @@ def read_yaml(path: str | Path) -> Any:
     except ValueError as err:  # PyYAML's own int(): more than sys.get_int_max_str_digits() digits
         raise YamlFileError(path, f"malformed YAML: {_one_line(str(err))}") from None
     except RecursionError:  # thousands of nested brackets exhaust the parser's stack
-        raise YamlFileError(path, "malformed YAML: nested too deeply") from None
+        raise YamlFileError(path, "malformed YAML: exceeded maximum nesting depth") from None
     except TypeError as err:  # a list or mapping as a mapping key (the duplicate check hashes keys)
         raise YamlFileError(path, f"malformed YAML: {_one_line(str(err))}") from None
 

@@ -1,4 +1,4 @@
-# expect: malformed YAML: nested too deeply
+# expect: exceeded maximum nesting depth
 # expect-file: gains_files/deep.yaml
 targets:
   - {name: a, x: 20, y: 0}

@@ -1,4 +1,4 @@
-# expect: malformed YAML: nested too deeply
+# expect: exceeded maximum nesting depth
 targets:
   - {name: a, x: 20, y: 0}
   - {name: b, x: 20, y: 20}
