@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from sim.flight import SAMPLE_DTYPE, estimator_config, fly
 from sim.navigation.mission import EventKind, Status
 from sim.navigation.plan import plan_flight
 from sim.plant.sensors import GpsConfig, SensorConfig
+from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import EstimatorKeys, load_sim_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -192,6 +192,10 @@ def test_the_filter_is_configured_from_the_receiver_and_the_scenario():
     assert (p.gps_pos_gate_sd, p.gps_vel_gate_sd, p.baro_gate_sd, p.reset_timeout_s) == (3.0, 4.0, 6.0, 7.0)
     default = estimator_config(SensorConfig()).position
     assert (default.gps_pos_gate_sd, default.gps_vel_gate_sd, default.baro_gate_sd) == (5.0, 10.0, 5.0)
+    # The scenario's defaults and the filter's own are written twice (sim.scenario must not
+    # import the compiled filter, for the planner's validation): they must agree.
+    names = ("gps_pos_gate_sd", "gps_vel_gate_sd", "baro_gate_sd", "reset_timeout_s")
+    assert [getattr(EstimatorKeys(), n) for n in names] == [getattr(PositionFilterConfig(), n) for n in names]
     g = GpsConfig()
     assert default.gps_bias_std_h_m == g.pos_gm_std_h_m and default.gps_white_std_h_m == g.pos_white_std_h_m
     ideal = estimator_config(SensorConfig.ideal()).position  # floors: a Kalman filter needs some noise
