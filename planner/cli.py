@@ -26,6 +26,7 @@ from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
 from planner.cli_support import OneLineParser, Stdout, unwritable, usage_error
 from planner.missionfiles import WRITE_EXTENSIONS, export_format, export_mission_files
+from planner.missionfiles.mission import FIRMWARE_TYPES
 from planner.problem import Endpoints, PlannerError
 from planner.route import Route
 from planner.scenario import ALGORITHM_NAMES, PlannerConfig, Scenario, ScenarioError
@@ -59,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--export", action="append", metavar="FILE", default=[],
                         help="write the flight's mission (repeatable; .plan, .waypoints, .geojson or .kml)")
+    parser.add_argument("--firmware", choices=tuple(FIRMWARE_TYPES), default="px4",
+                        help="the autopilot an exported .plan is for (its firmwareType; default px4)")
     return parser
 
 
@@ -100,7 +103,7 @@ def _export(args, sim, endpoints: Endpoints, start: int | None) -> list[str]:
     if args.endpoints is not None or args.start is not None:
         scenario, given = replace(scenario, planner=PlannerConfig(scenario.planner.algorithm, endpoints, start)), True
     return export_mission_files(scenario, args.export, sim.mission, given,
-                                algorithm=(args.algorithms or [None])[0], seed=args.seed)
+                                algorithm=(args.algorithms or [None])[0], seed=args.seed, firmware=args.firmware)
 
 
 def _endpoints(args, scenario: Scenario) -> tuple[Endpoints, int | None]:

@@ -143,12 +143,22 @@ KINDS = (".plan", ".waypoints", ".geojson", ".kml")
 
 
 def _export(tmp_path: Path, scenario: Path, *extra: str) -> dict[str, Path]:
+    tmp_path.mkdir(parents=True, exist_ok=True)
     paths = {kind: tmp_path / f"mission{kind}" for kind in KINDS}
     args = [str(scenario), "-a", "improved_prim", *extra]
     for p in paths.values():
         args += ["--export", str(p)]
     assert planner_main(args) == 0
     return paths
+
+
+def test_firmware_ardupilot_names_ardupilot_in_the_plan_and_changes_no_item(tmp_path):
+    # MAVLink's MAV_AUTOPILOT enum (common.xml): 3 ARDUPILOTMEGA, 12 PX4; QGroundControl
+    # keys its firmware plugin on the .plan's firmwareType.
+    px4 = json.loads(_export(tmp_path / "px4", KAIFENG)[".plan"].read_text())
+    ardupilot = json.loads(_export(tmp_path / "ap", KAIFENG, "--firmware", "ardupilot")[".plan"].read_text())
+    assert (px4["mission"]["firmwareType"], ardupilot["mission"]["firmwareType"]) == (12, 3)
+    assert ardupilot["mission"]["items"] == px4["mission"]["items"]
 
 
 @pytest.mark.parametrize("scenario", ["kaifeng.yaml", "kaifeng_return_home.yaml"])

@@ -165,7 +165,7 @@ def scenario_targets(scenario_path: Path, doc: dict) -> ImportedTargets | None:
 
 
 def export_mission_files(scenario, paths: list[str], settings, endpoints_given: bool, *,
-                         algorithm: str | None = None, seed: int = 0) -> list[str]:
+                         algorithm: str | None = None, seed: int = 0, firmware: str = "px4") -> list[str]:
     """Write the flight's mission to every path (kind by extension); one line per file written.
 
     The mission is laid out before any file is written: local targets and a planner that
@@ -180,6 +180,8 @@ def export_mission_files(scenario, paths: list[str], settings, endpoints_given: 
         endpoints_given: whether ``planner.endpoints`` is given (the command line's
             ``--endpoints``/``--start`` count as given).
         algorithm, seed: the planner algorithm (default: the scenario's) and best's seed.
+        firmware: the autopilot a ``.plan`` names, "px4" or "ardupilot"
+            (:data:`planner.missionfiles.mission.FIRMWARE_TYPES`).
 
     Raises:
         ScenarioError, PlannerError: nothing written (an OSError while writing: what was
@@ -188,7 +190,7 @@ def export_mission_files(scenario, paths: list[str], settings, endpoints_given: 
     from planner.missionfiles.mission import build_mission
     from planner.problem import PlannerError
 
-    mission = build_mission(scenario, settings, endpoints_given, algorithm, seed)
+    mission = build_mission(scenario, settings, endpoints_given, algorithm, seed, firmware)
     done = []
     for p in paths:
         try:

@@ -24,8 +24,14 @@ from pymavlink.dialects.v20 import common as mavlink
 from planner.flight_order import flight_order
 from planner.scenario import Scenario, ScenarioError
 
-# QGroundControl's firmwareType (MAV_AUTOPILOT): 12 PX4; vehicleType (MAV_TYPE): 2 quadrotor.
-FIRMWARE_PX4 = mavlink.MAV_AUTOPILOT_PX4
+# QGroundControl's firmwareType (MAV_AUTOPILOT): 12 PX4, 3 ArduPilot; vehicleType
+# (MAV_TYPE): 2 quadrotor. The items are MAVLink common commands that both stacks fly; a
+# .plan names the firmware so that QGroundControl loads it for that autopilot.
+# ArduCopter reads only NAV_WAYPOINT's hold, lat, lon and alt (ArduCopter's
+# command_description.txt): its acceptance radius is its own WPNAV_RADIUS and the yaw
+# follows WP_YAW_BEHAVIOR.
+FIRMWARE_TYPES = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
+FIRMWARE_PX4 = FIRMWARE_TYPES["px4"]
 VEHICLE_QUADROTOR = mavlink.MAV_TYPE_QUADROTOR
 
 
@@ -65,6 +71,8 @@ class ExportMission:
             cruise altitude above home (and home again with return_home).
         items: the mission items after home (take-off, waypoints, RTL or LAND).
         speed_m_s: the cruise speed, m/s.
+        firmware_type: the autopilot the .plan is for (MAV_AUTOPILOT, FIRMWARE_TYPES).
+        vehicle_type: the vehicle (MAV_TYPE).
     """
 
     name: str
@@ -97,8 +105,9 @@ def mavlink_yaw_deg(heading_deg: float | None) -> float:
 
 
 def build_mission(scenario: Scenario, settings: MissionSettings, endpoints_given: bool,
-                  algorithm: str | None = None, seed: int = 0) -> ExportMission:
-    """Plan the flight's order over a geodetic scenario's targets and lay out its mission.
+                  algorithm: str | None = None, seed: int = 0, firmware: str = "px4") -> ExportMission:
+    """Plan the flight's order over a geodetic scenario's targets and lay out its mission
+    for ``firmware`` (a key of FIRMWARE_TYPES).
 
     Raises:
         ScenarioError: local targets (no longitude and latitude to write).
@@ -130,4 +139,4 @@ def build_mission(scenario: Scenario, settings: MissionSettings, endpoints_given
     if settings.return_home:
         route.append(np.array([home[0], home[1], cruise_h]))
     return ExportMission(scenario.name, home, tuple(t.names[i] for i in fo.order), targets, np.array(route, dtype=float),
-                         tuple(items), settings.speed_m_s)
+                         tuple(items), settings.speed_m_s, FIRMWARE_TYPES[firmware])
