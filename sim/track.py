@@ -20,24 +20,25 @@ which both formats assume), converted from the world's ENU frame by
   the testbed does not model.
 
 Only geodetic scenarios have a track file: a local x/y scenario has no place on the Earth
-(``python -m sim.run`` refuses ``--track`` for it before the flight). The mission-file
-export of issue 13 (``planner.missionfiles``, written separately) writes the planned route
-in these formats too; the two may later share their writers.
+(``python -m sim.run`` refuses ``--track`` for it before the flight). The files are
+written by the mission-file export's writers (:mod:`planner.missionfiles`), which write
+the planned route in these formats.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from fastkml import KML, Coordinates, Document, Folder, Placemark
+from fastkml import Coordinates, Folder, Placemark
 from fastkml.enums import AltitudeMode
 from fastkml.geometry import LineString, Point
 from numpy.typing import NDArray
 
 from planner.geodesy import LocalENU
+from planner.missionfiles.geojson_file import feature, write_features
+from planner.missionfiles.kml_file import write_document
 
 # File kinds by extension (lower case).
 TRACK_FORMATS = {".geojson": "GeoJSON", ".kml": "KML"}
@@ -108,17 +109,12 @@ def _line_properties(track: FlownTrack, name: str, enu: NDArray) -> dict:
 
 
 def _write_geojson(path: Path, track: FlownTrack) -> None:
-    features = []
-    for k, (label, name, geo) in enumerate(zip(_labels(track), track.target_names,
-                                               track.frame.to_geodetic(track.targets_enu_m)), start=1):
-        features.append({"type": "Feature", "properties": {"name": label, "target": name, "order": k},
-                         "geometry": {"type": "Point", "coordinates": geo.tolist()}})
-    for name, enu in _lines(track):
-        features.append({"type": "Feature", "properties": _line_properties(track, name, enu),
-                         "geometry": {"type": "LineString", "coordinates": track.frame.to_geodetic(enu).tolist()}})
-    doc = {"type": "FeatureCollection", "features": features}
-    # allow_nan=False: strict JSON (RFC 8259 has no NaN); every number written is finite.
-    path.write_text(json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n", encoding="utf-8")
+    features = [feature("Point", geo.tolist(), {"name": label, "target": name, "order": k})
+                for k, (label, name, geo) in enumerate(zip(_labels(track), track.target_names,
+                                                           track.frame.to_geodetic(track.targets_enu_m)), start=1)]
+    features += [feature("LineString", track.frame.to_geodetic(enu).tolist(), _line_properties(track, name, enu))
+                 for name, enu in _lines(track)]
+    write_features(path, features)
 
 
 def _kml_coords(track: FlownTrack, enu: NDArray) -> list[tuple[float, float, float]]:
@@ -144,5 +140,4 @@ def _write_kml(path: Path, track: FlownTrack) -> None:
                          f"{p['end_time_s']:.3f} s; height above the take-off point's ground, m"),
             kml_geometry=LineString(kml_coordinates=Coordinates(coords=_kml_coords(track, enu)),
                                     altitude_mode=ground)))
-    doc = Document(name="flown track", features=[Folder(name="targets (visiting order)", features=targets), *lines])
-    path.write_text(KML(features=[doc]).to_string(prettyprint=True) + "\n", encoding="utf-8")
+    write_document(path, "flown track", [Folder(name="targets (visiting order)", features=targets), *lines])

@@ -113,13 +113,19 @@ def _position(path: Path, value: Any, where: str) -> list:
     return value if len(value) == 3 else [value[0], value[1], 0.0]
 
 
-def write(path: Path, mission: ExportMission) -> None:
-    features = [
-        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(lon), float(lat), float(h)]},
-         "properties": {"name": name, "visit": k}}
-        for k, name, (lon, lat, h) in mission.first_visits()
-    ]
-    features.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": mission.route.tolist()},
-                     "properties": {"name": "route", "mission": mission.name}})
+def feature(kind: str, coordinates: list, properties: dict) -> dict:
+    """A GeoJSON Feature with a ``kind`` geometry ("Point", "LineString")."""
+    return {"type": "Feature", "geometry": {"type": kind, "coordinates": coordinates}, "properties": properties}
+
+
+def write_features(path: Path, features: list[dict]) -> None:
+    """Write a FeatureCollection as strict JSON (RFC 8259 has no NaN: every number must be finite)."""
     doc = {"type": "FeatureCollection", "features": features}
-    path.write_text(json.dumps(doc, allow_nan=False) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n", encoding="utf-8")
+
+
+def write(path: Path, mission: ExportMission) -> None:
+    features = [feature("Point", [float(lon), float(lat), float(h)], {"name": name, "visit": k})
+                for k, name, (lon, lat, h) in mission.first_visits()]
+    features.append(feature("LineString", mission.route.tolist(), {"name": "route", "mission": mission.name}))
+    write_features(path, features)

@@ -72,4 +72,10 @@ def write(path: Path, mission: ExportMission) -> None:
     placemarks.append(Placemark(name="route", description="the planned route: home, the waypoints at the cruise altitude",
                                 kml_geometry=LineString(geometry=geo.LineString([tuple(p) for p in mission.route.tolist()]),
                                                         altitude_mode=AltitudeMode.absolute)))
-    KML(features=[Document(name=mission.name, features=placemarks)]).write(path, prettyprint=True)
+    write_document(path, mission.name, placemarks)
+
+
+def write_document(path: Path, name: str, features: list) -> None:
+    """Write one KML Document named ``name`` holding ``features`` (Placemarks, Folders)."""
+    path.write_text(KML(features=[Document(name=name, features=features)]).to_string(prettyprint=True) + "\n",
+                    encoding="utf-8")
