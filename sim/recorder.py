@@ -43,6 +43,8 @@ over OpenStreetMap by a map view beside the 3-D view::
     map/targets                 targets in visiting order (GeoPoints, static): class id k, and an
                                 annotation context naming class k "k: name" (rerun 0.41's GeoPoints
                                 have no labels: the viewer shows the class on hover)
+    map/legend                  the same labels with their lat, lon (TextDocument, static), in a
+                                text view under the map
     map/route                   the planned path (GeoLineStrings, static)
     map/vehicle                 the true position at each sample (GeoPoints): at the time cursor
     map/track/NNNN              the true track, one piece per chunk written (GeoLineStrings, static:
@@ -112,7 +114,9 @@ def blueprint(*, map_view: bool = False) -> rrb.Blueprint:
 
     scene = [rrb.Spatial3DView(origin="world", name="flight (ENU, m)", time_ranges=[trail])]
     if map_view:
-        scene.append(rrb.MapView(origin="map", name="map (OpenStreetMap)", background=rrb.MapProvider.OpenStreetMap))
+        scene.append(rrb.Vertical(
+            rrb.MapView(origin="map", name="map (OpenStreetMap)", background=rrb.MapProvider.OpenStreetMap),
+            rrb.TextDocumentView(origin="map/legend", name="targets in visiting order"), row_shares=[4, 1]))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -273,6 +277,10 @@ class FlightRecorder:
         rec.log("map/targets", rr.AnnotationContext([(int(k), label) for k, label in zip(order, labels)]), static=True)
         rec.log("map/targets", rr.GeoPoints(lat_lon=self._lat_lon(plan.targets_enu_m), class_ids=order,
                                             radii=rr.Radius.ui_points(7.0), colors=[_ORANGE]), static=True)
+        geo = self._lat_lon(plan.targets_enu_m)
+        rows = "\n".join(f"| {label} | {lat:.7f} | {lon:.7f} |" for label, (lat, lon) in zip(labels, geo))
+        rec.log("map/legend", rr.TextDocument(f"| visit: target | lat, deg | lon, deg |\n|---|---|---|\n{rows}\n",
+                                              media_type=rr.MediaType.MARKDOWN), static=True)
         rec.log("map/route", rr.GeoLineStrings(lat_lon=[self._lat_lon(plan.full_path_enu_m)],
                                                radii=rr.Radius.ui_points(2.0), colors=[_ORANGE]), static=True)
         rec.log("map/vehicle", rr.GeoPoints.from_fields(radii=rr.Radius.ui_points(6.0), colors=[_BLUE]), static=True)

@@ -353,9 +353,29 @@ def test_the_blueprint_puts_the_map_beside_the_3d_view_over_openstreetmap(geo_re
     assert kinds["Map"]["ViewBlueprint:space_origin"] == ["map"]
     background = bp[f"{kinds['Map']['path']}/MapBackground"]["MapBackground:provider"]
     assert background == [rrb.MapProvider.OpenStreetMap.value]
-    (row,) = [c for c in bp.values() if {kinds["Map"]["path"].lstrip("/"), kinds["3D"]["path"].lstrip("/")}
-              <= set(c.get("ContainerBlueprint:contents") or [])]
+    def holder(child: str) -> tuple[str, dict]:  # the container whose contents hold ``child``
+        (found,) = [(p, c) for p, c in bp.items() if child.lstrip("/") in (c.get("ContainerBlueprint:contents") or [])]
+        return found
+
+    # The map over its legend (a text view of the labels), the two beside the 3-D view.
+    column_path, column = holder(kinds["Map"]["path"])
+    assert column["ContainerBlueprint:container_kind"] == [ContainerKind.Vertical.value]
+    assert kinds["TextDocument"]["path"].lstrip("/") in column["ContainerBlueprint:contents"]
+    assert kinds["TextDocument"]["ViewBlueprint:space_origin"] == ["map/legend"]
+    row_path, row = holder(column_path)
     assert row["ContainerBlueprint:container_kind"] == [ContainerKind.Horizontal.value]
+    assert kinds["3D"]["path"].lstrip("/") in row["ContainerBlueprint:contents"]
+
+
+def test_the_legend_lists_the_targets_labels_and_positions_in_visiting_order(geo_recording):
+    _, sim, plan, _, data = geo_recording
+    given = dict(zip(sim.scenario.targets.names, sim.scenario.targets.geodetic))
+    text = data["/map/legend"].static["TextDocument:text"][0]
+    rows = [line.strip("|").split("|") for line in text.splitlines()[2:]]
+    assert [r[0].strip() for r in rows] == [f"{k}: {name}" for k, name in enumerate(plan.names, start=1)]
+    lat_lon = np.array([[float(r[1]), float(r[2])] for r in rows])
+    # Written with 7 decimals: within 5e-8 deg (5 mm) of the given lon/lat.
+    assert np.abs(lat_lon - [given[name][1::-1] for name in plan.names]).max() <= 5e-8 + GEO_TOL_DEG
 
 
 def test_the_flown_track_keeps_every_sample_in_enu(geo_recording):
