@@ -50,7 +50,7 @@ from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
 from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER, FLAG_TRUTH,
                                FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED, physics_arrays,
-                               record_row)
+                               position_trust, record_row)
 from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_gps, est_publish
@@ -407,6 +407,7 @@ class _Flight:
             if have_imu:
                 if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
                     # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
+                    getattr(position_trust, "py_func", position_trust)(mission.record, est_k.nav, self.truth, t)
                     navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, qpos, qvel,
                                    est, vehicle.rotor_thrust_n, thrust, vehicle.in_contact(),
                                    self.truth or self.estimator.aligned, self.sp)
@@ -498,6 +499,7 @@ class _Flight:
             max_altitude_deficit_est_m=mission.max_altitude_deficit_est_m,
             true_miss_m=tuple(mission.true_misses),
             **gate_counts(self.estimator.kernel.nav[0].kf),
+            failsafe=mission.failsafe,
             visits=tuple(mission.visits),
             missed=tuple(mission.missed),
             events=tuple(mission.events),
@@ -548,4 +550,5 @@ def _mission(sim: SimScenario, plan: FlightPlan, options: FlightOptions, params:
     truth, nothing to align."""
     align_s = 0.0 if options.truth else estimator_config(sim.sensors, sim.estimator).align_time_s
     return Mission(plan, sim.mission, params.landed_height_m, time_limit_s=options.time_limit_s,
-                   align_time_s=align_s, thrust_range_n=land_thrust_range_n(params, sim.gains), **kw)
+                   align_time_s=align_s, thrust_range_n=land_thrust_range_n(params, sim.gains),
+                   failsafe=sim.failsafe, **kw)

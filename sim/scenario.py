@@ -38,6 +38,11 @@ default: a file with only ``targets`` flies, and so does a mission file
       gps_vel_gate_sd: 10         # PX4 EKF2_GPS_V_GATE (PX4: 5; see the README)
       baro_gate_sd: 5             # PX4 EKF2_BARO_GATE
       reset_timeout_s: 10         # reset to GPS after rejected fixes, s (PX4 reset_timeout_max, 7 s)
+    failsafe:                     # the position-loss failsafe (FailsafeConfig; PX4's defaults)
+      pos_fs_eph_m: 5             # PX4 COM_POS_FS_EPH: lost at eph > 2.5 x this, m (-1: off)
+      noaid_timeout_s: 5          # PX4 EKF2_NOAID_TOUT: lost after this long without horizontal aiding, s
+      delay_s: 1                  # PX4 COM_POS_FS_DELAY: either condition held this long trips it, s
+      hold_s: 5                   # altitude held before the descent at mission.land_speed_m_s, s (COM_FAIL_ACT_T)
     faults: []                    # injected faults (sim.plant.faults), each one of:
       # {type: gps_jump, start_s, end_s, offset_m: [e, n, u]}       fixes valid in [start, end) offset, m
       # {type: imu_bias_step, start_s, accel_m_s2: [0, 0, 0], gyro_rad_s: [0, 0, 0]}   body axes
@@ -278,6 +283,43 @@ class EstimatorKeys:
     reset_timeout_s: float = _key(10.0, num(0.5, 3600.0))
 
 
+def _eph_threshold(value: Any, field_: str) -> float:
+    """PX4's ``COM_POS_FS_EPH``: a number in (0, 400] m, or -1 (off)."""
+    eph = number(value, field_, -1.0, 400.0)
+    if eph != -1.0 and eph <= 0.0:
+        raise fail(field_, f"expected -1 (off) or a number in (0, 400], got {eph:g}")
+    return eph
+
+
+@dataclass(frozen=True)
+class FailsafeConfig:
+    """The position-loss failsafe (the ``failsafe`` section; ``sim.navigation.mission`` flies it):
+    when the position estimate can no longer be trusted the mission is abandoned, the
+    altitude held, and the vehicle lands where it is (PX4's Descend). Decided on the
+    ESTIMATOR's own figures, never on the truth. PX4's names and defaults:
+
+    Attributes:
+        pos_fs_eph_m: PX4 ``COM_POS_FS_EPH`` (5 m): the position, once valid, is lost when
+            the estimator's horizontal standard deviation (``eph``, sqrt(P_ee + P_nn))
+            exceeds 2.5 times this (PX4's hysteresis factor, commander
+            ``EstimatorChecks::checkPosVelValidity``), m; -1 switches the test off (as PX4).
+        noaid_timeout_s: PX4 ``EKF2_NOAID_TOUT`` (5 s; PX4 allows 0.5-10 s): the position is
+            lost after this long without any horizontal aiding (no GPS position or
+            velocity fused: an outage, or every fix rejected by the gates), s.
+        delay_s: PX4 ``COM_POS_FS_DELAY`` (1 s, PX4 v1.15 and earlier; from 1.16 the
+            commander acts at once): either condition must hold this long, s.
+        hold_s: the altitude is held this long before the descent (the braking to a stop
+            on the estimated velocity happens meanwhile), s; PX4 holds for
+            ``COM_FAIL_ACT_T`` (5 s) before a failsafe action. The descent is at
+            ``mission.land_speed_m_s`` (PX4 ``MPC_LAND_SPEED``, as its Descend mode).
+    """
+
+    pos_fs_eph_m: float = _key(5.0, _eph_threshold)
+    noaid_timeout_s: float = _key(5.0, num(0.5, 3600.0))
+    delay_s: float = _key(1.0, num(0.0, 60.0))
+    hold_s: float = _key(5.0, num(0.0, 60.0))
+
+
 @dataclass(frozen=True)
 class SimScenario:
     """A validated flight scenario: the planner's part (``scenario``: targets in ENU, home,
@@ -297,6 +339,7 @@ class SimScenario:
     endpoints_given: bool = False
     faults: FaultConfig = field(default_factory=FaultConfig)
     estimator: EstimatorKeys = field(default_factory=EstimatorKeys)
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
 
     @property
     def name(self) -> str:
@@ -345,9 +388,10 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
         _check_rates(physics, sensors, gains, recording)
         faults = _faults(doc.get("faults"))
         estimator = EstimatorKeys(**section(doc.get("estimator"), "estimator", checks_of(EstimatorKeys)))
+        failsafe = FailsafeConfig(**section(doc.get("failsafe"), "failsafe", checks_of(FailsafeConfig)))
     endpoints_given = "endpoints" in mapping(doc.get("planner"), "planner")
     return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given, faults,
-                       estimator)
+                       estimator, failsafe)
 
 
 # -- the sections -----------------------------------------------------------------------

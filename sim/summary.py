@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.navigation.mission import MissionEvent, Status, Visit
+from sim.navigation.mission import FailsafeTrip, MissionEvent, Status, Visit
 
 # Fields that depend on the machine, not on the flight: left out when two runs are
 # compared for determinism.
@@ -60,6 +60,9 @@ class FlightSummary:
             filter's innovation gates rejected, and barometer samples rejected (PX4
             ``EKF2_GPS_P_GATE``, ``EKF2_GPS_V_GATE``, ``EKF2_BARO_GATE``); 0 on truth.
         gps_resets: resets of the position and velocity to GPS after sustained rejection.
+        failsafe: the position-loss failsafe's trip (what tripped, its value against the
+            limit, when, the phase abandoned), or None; the mission then ends
+            ``failsafe_landed`` if the vehicle landed in place.
         visits: targets reached by the estimate and dwelt over, in order, with the time
             and the true closest approach.
         missed: targets given up.
@@ -113,6 +116,7 @@ class FlightSummary:
     rejected_gps_vel: int = 0
     rejected_baro: int = 0
     gps_resets: int = 0
+    failsafe: FailsafeTrip | None = None
 
     def to_json(self) -> dict:
         """The ``--summary`` JSON object: the keys of issue 5 first, then the extras."""
@@ -134,6 +138,7 @@ class FlightSummary:
             "gate_rejections": {"gps_pos_h": self.rejected_gps_pos_h, "gps_pos_v": self.rejected_gps_pos_v,
                                 "gps_vel": self.rejected_gps_vel, "baro": self.rejected_baro},
             "gps_resets": self.gps_resets,
+            "failsafe": None if self.failsafe is None else self.failsafe.to_json(),
             "true_miss_m": [{"name": name, "miss_m": miss} for name, miss in self.true_miss_m],
             "missed": list(self.missed),
             "events": [{"t_s": e.time_s, "kind": str(e.kind), "level": e.level, "message": e.message}
@@ -142,6 +147,14 @@ class FlightSummary:
             "rates_hz": {"physics": self.physics_rate_hz, "imu": self.imu_rate_hz,
                          "navigator": self.navigator_rate_hz},
         }
+
+    def _failsafe_line(self) -> str:
+        """The table's failsafe row: not tripped, or what tripped, against what, when."""
+        f = self.failsafe
+        if f is None:
+            return "not tripped"
+        return (f"position lost at {f.time_s:.1f} s in phase {f.phase}: {f.trigger.replace('_', ' ')} "
+                f"{f.value:.2f} {f.unit} > {f.limit:g} {f.unit} ({f.px4})")
 
     def table(self) -> str:
         """The end-of-run table, one quantity per line."""
@@ -164,6 +177,7 @@ class FlightSummary:
             ("gate rejections", f"GPS position {self.rejected_gps_pos_h} horizontal, {self.rejected_gps_pos_v} "
                                 f"vertical; GPS velocity {self.rejected_gps_vel}; barometer {self.rejected_baro}; "
                                 f"resets to GPS {self.gps_resets}"),
+            ("failsafe", self._failsafe_line()),
             ("energy (induced)", f"{self.energy_j / 1e3:.1f} kJ, mean {self.mean_power_w:.0f} W"),
             ("simulated / wall", f"{self.sim_time_s:.1f} s / {self.wall_time_s:.2f} s, "
                                  f"real-time factor {self.real_time_factor:.1f}"),

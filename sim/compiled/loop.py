@@ -51,7 +51,8 @@ from controllers.cascade import cascade_reset, cascade_update_thrust
 from core.rotations import rotate_back, rotation_rows
 from sim.plant.drag import drag_force_enu
 from sim.estimation.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
-from sim.estimation.estimator import est_baro, est_gps, est_propagate, est_publish, est_set_mag
+from sim.estimation.estimator import (est_baro, est_gps, est_pos_std_h_m, est_propagate, est_publish, est_set_mag,
+                                      est_unaided_s)
 from sim.navigation.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
 from sim.plant.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
 from sim.plant.wind import wind_step
@@ -255,8 +256,22 @@ def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, bu
     return True
 
 
+@njit_cached(mission_module, *ESTIMATOR_SOURCES)
+def position_trust(mission, estimator_nav, truth, time_s):
+    """What the mission's position-loss failsafe reads, written into its record before a
+    navigator tick: the estimator's horizontal standard deviation (eph) and its time
+    without horizontal aiding (``estimator_nav``: ``NavigationEstimator.kernel.nav``);
+    flying on ``truth``, 0 and 0 (the truth is never lost)."""
+    m = mission[0]
+    if truth:
+        m.pos_eph_m, m.pos_unaided_s = 0.0, 0.0
+    else:
+        r = estimator_nav[0]
+        m.pos_eph_m, m.pos_unaided_s = est_pos_std_h_m(r), est_unaided_s(r, time_s)
+
+
 @njit_cached(mission_module, *ESTIMATOR_SOURCES, controller_cascade)
-def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thrust_cmd):
+def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thrust_cmd, estimator_nav, truth):
     """The navigator's tick (at an IMU sample, when due) and the recorder's sample (when
     due) of one step, after its sensing.
 
@@ -269,6 +284,8 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
         nav: the mission's records, the loop's record, MuJoCo's state arrays, the rotors'
             thrusts (written), the recorder's buffer and its rows filled (see ``sim.flight``).
         thrust_cmd: the rotor commands held, N (the land detector's thrust).
+        estimator_nav, truth: the estimator's record and whether the flight is on truth
+            (:func:`position_trust`).
 
     Returns:
         ``STOP`` if the Python side must take the step's tick or empty the recorder's full
@@ -286,6 +303,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
         est_pos = est[0].pos_enu_m
         if qpos[2] <= lp.clear_z_m or not math.isfinite(est_pos[0]):
             return STOP
+        position_trust(mission, estimator_nav, truth, time_s)
         navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, thrust, thrust_cmd, False,
                        aligned, sp)
         m = mission[0]
@@ -359,7 +377,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth)
             phase = ACT
             handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], phys[7],
-                                     est, setpoint, thrust)
+                                     est, setpoint, thrust, estimator.nav, truth)
             if navigator[0][0].reset_controller:  # the land detector's ground contact began
                 navigator[0][0].reset_controller = False
                 flags[FLAG_RESET_CONTROLLER] = 1

@@ -31,7 +31,8 @@ its own compiled code, from any instant (alignment included):
 
 What only the navigator needs, not the controller, is read off the estimator's record:
 :func:`est_pos_std_h_m` (the horizontal position's standard deviation, for a
-position-loss failsafe) and the position filter's counters (``nav.kf``: gate rejections,
+position-loss failsafe), :func:`est_unaided_s` (the time without horizontal aiding, its
+other test) and the position filter's counters (``nav.kf``: gate rejections,
 resets to GPS).
 
 They run uncompiled too (``NUMBA_DISABLE_JIT=1`` or ``.py_func``), to the same bits: plain
@@ -304,6 +305,19 @@ def est_pos_std_h_m(r):
     the estimator's record ``r`` (``EstimatorState.nav[0]``); infinite until aligned (no
     position is known yet). Compiled code (the mission's failsafe) calls it as it is."""
     return kf_pos_std_h_m(r.kf) if r.aligned else math.inf
+
+
+@_kernel
+def est_unaided_s(r, time_s):
+    """The time since the horizontal estimate was last aided, s: since the latest validity
+    time of a GPS fix whose horizontal position or velocity passed the gates (or of the
+    filter's start or last reset to GPS), PX4 EKF2's dead-reckoning time (``EKF2_NOAID_TOUT``
+    limits it); infinite until aligned. From the estimator's record ``r``, as
+    :func:`est_pos_std_h_m`."""
+    if not r.aligned:
+        return math.inf
+    kf = r.kf
+    return time_s - max(kf.last_pos_h_fused_s, kf.last_vel_fused_s)
 
 
 def state_of(est: NDArray) -> VehicleState:

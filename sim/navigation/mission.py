@@ -12,6 +12,9 @@ Phases, in order::
     DESCENT    vertical trapezoidal leg down to ``land_height_m`` above the ground
     FINAL      constant descent at ``land_speed_m_s`` until the land detector says landed
     LANDED     motors off (disarmed): the mission is over
+    FAILSAFE   the position-loss failsafe (from TAKEOFF, LEG or DWELL): the mission abandoned,
+               the altitude held, then a descent in place at ``land_speed_m_s`` until the
+               land detector says landed (see "Position-loss failsafe" below)
 
 Sequencing is on the ESTIMATE, as on a real vehicle: the top of the climb and a target are
 reached when the estimated position comes within ``acceptance_radius_m`` of the waypoint;
@@ -44,6 +47,27 @@ whose sink rate the summary reports (faster than ``MAX_TOUCHDOWN_SPEED_M_S``: cr
 ground contact while airborne outside the landing is a crash, and so is a disarm with no
 ground contact (the detector fooled in the air).
 
+Position-loss failsafe (:func:`_position_loss`, PX4's commander and its Descend mode). The
+flight writes the estimator's own figures into the record before each tick
+(``pos_eph_m``, its horizontal standard deviation, PX4's ``eph``; ``pos_unaided_s``, the
+time since a GPS position or velocity was last fused): never the truth. In TAKEOFF, LEG or
+DWELL, an ``eph`` above 2.5 x ``COM_POS_FS_EPH`` or no aiding for longer than
+``EKF2_NOAID_TOUT``, either held for ``COM_POS_FS_DELAY``
+(:class:`sim.scenario.FailsafeConfig`), abandons the mission: a FAILSAFE event says what
+tripped, its value against the limit, and when. The vehicle then holds the estimated
+velocity at zero horizontally (the position reference is the estimate itself, so a
+drifting or resetting position estimate commands nothing) and keeps its heading; it
+holds the altitude of the (barometer-aided) vertical estimate at the trip for ``hold_s``,
+then descends at ``land_speed_m_s`` (PX4 ``MPC_LAND_SPEED``) with the land detector as in
+FINAL. Why velocity, not PX4's level attitude: in PX4's Descend the velocity is assumed
+lost too; here it is dead-reckoned from the same attitude, so holding it at zero flies
+level on the estimated attitude once stopped, and also brakes the motion (up to the
+cruise speed) that the estimate knew at the trip, which a level attitude would coast on.
+GPS that returns does not resume the mission (PX4 neither): the landing goes on. Only
+the height is held to the setpoint in FAILSAFE: the ``max_deviation_m`` test is vertical
+there (a horizontal setpoint no longer exists). Landed so, the mission ends
+FAILSAFE_LANDED; the failsafe is not armed in DESCENT and FINAL (the vehicle is landing).
+
 Other failures end the mission with a :class:`Status` and a message: a true position
 more than ``max_deviation_m`` from the setpoint, a non-finite state or a tilt beyond
 ``MAX_TILT_DEG`` (diverged), the time limit (timeout). No MuJoCo here: the caller passes
@@ -71,10 +95,10 @@ import sim.navigation.trajectory as trajectory_module
 from core import pymath, rotations
 from core.jit import njit_cached
 from core.pymath import hypot2, py_max, py_min
-from core.rotations import rotation_rows
+from core.rotations import quat_yaw, rotation_rows
 from sim.plant.energy import induced_power_sum
 from sim.navigation.plan import FlightPlan
-from sim.scenario import MissionConfig
+from sim.scenario import FailsafeConfig, MissionConfig
 from sim.navigation.trajectory import LEG_DTYPE, REF_ACC, REF_POS, REF_VEL, leg_init, leg_sample, reference_hold
 
 # The functions compile in the setpoint's layout and the legs', and numba keys its cache on one file.
@@ -131,6 +155,7 @@ class Phase(enum.StrEnum):
     DESCENT = "descent"
     FINAL = "final"
     LANDED = "landed"
+    FAILSAFE = "failsafe"
 
 
 class Status(enum.StrEnum):
@@ -138,7 +163,8 @@ class Status(enum.StrEnum):
 
     COMPLETED: every target reached, landed. INCOMPLETE: landed, but a target was missed.
     CRASHED, DIVERGED, TIMEOUT: failures (see the module docstring). INTERRUPTED: the
-    run was stopped (Ctrl-C, SIGTERM).
+    run was stopped (Ctrl-C, SIGTERM). FAILSAFE_LANDED: the position-loss failsafe
+    abandoned the mission and the vehicle landed in place.
     """
 
     RUNNING = "running"
@@ -148,6 +174,7 @@ class Status(enum.StrEnum):
     DIVERGED = "diverged"
     TIMEOUT = "timeout"
     INTERRUPTED = "interrupted"
+    FAILSAFE_LANDED = "failsafe_landed"
 
     @property
     def succeeded(self) -> bool:
@@ -172,6 +199,8 @@ class EventKind(enum.StrEnum):
     # Noted from outside the mission (Mission.note), never queued by the machine.
     SENSOR = "sensor"
     FAULT = "fault"
+    # Queued by the machine's position-loss failsafe.
+    FAILSAFE = "failsafe"
 
 
 # The enums' codes in the records: their index in declaration order.
@@ -183,6 +212,16 @@ RUNNING, COMPLETED, INCOMPLETE, CRASHED, DIVERGED, TIMEOUT, INTERRUPTED = range(
 # Why an END event ended the mission (EVENT_DTYPE.reason), for its message.
 (END_NOT_FINITE, END_TIME_LIMIT, END_TILT, END_DEVIATION, END_GROUND_CONTACT, END_HARD_TOUCHDOWN, END_LANDED,
  END_DISARMED_IN_AIR) = range(8)
+# The position-loss failsafe's codes (appended: the ones above keep theirs).
+FAILSAFE = PHASES.index(Phase.FAILSAFE)
+FAILSAFE_LANDED = STATUSES.index(Status.FAILSAFE_LANDED)
+EV_FAILSAFE = KINDS.index(EventKind.FAILSAFE)
+END_FAILSAFE_LANDED = 8
+# What tripped it (MISSION_DTYPE.fs_trigger, the FAILSAFE event's reason).
+FS_EPH, FS_NO_AIDING = 0, 1
+# PX4 invalidates a position that was valid when its eph exceeds this many times
+# COM_POS_FS_EPH (commander, EstimatorChecks::checkPosVelValidity: the 2.5 hysteresis).
+EPH_INVALIDATION_FACTOR = 2.5
 
 # The MissionConfig fields the machine reads, copied into its record: m, s, m/s, m/s^2.
 _CONFIG_FIELDS = ("preflight_settle_s", "acceptance_radius_m", "dwell_s", "reach_timeout_s", "max_deviation_m",
@@ -253,6 +292,21 @@ MISSION_DTYPE = np.dtype([
     ("alt_deficit_max_m", "f8"),  # largest height of the setpoint over the true position in the cruise, m
     ("alt_deficit_est_max_m", "f8"),  # over the estimated position (the control's part), m
     ("n_metric", "i8"),
+    # -- the position-loss failsafe (_position_loss; sim.scenario.FailsafeConfig) --
+    ("fs_eph_limit_m", "f8"),  # eph beyond which the position is lost: 2.5 x COM_POS_FS_EPH (inf: off), m
+    ("fs_noaid_timeout_s", "f8"),  # EKF2_NOAID_TOUT, s
+    ("fs_delay_s", "f8"),  # COM_POS_FS_DELAY, s
+    ("fs_hold_s", "f8"),  # the altitude held this long before the descent, s
+    ("pos_eph_m", "f8"),  # INPUT, written by the flight before each tick: the estimator's eph, m (0 on truth)
+    ("pos_unaided_s", "f8"),  # INPUT: time since a GPS position or velocity was last fused, s (0 on truth)
+    ("fs_eph_since_s", "f8"),  # since when eph is beyond its limit (NaN: it is not)
+    ("fs_noaid_since_s", "f8"),  # since when the aiding has timed out (NaN: it has not)
+    ("failsafe_s", "f8"),  # when the failsafe tripped, NaN: never
+    ("fs_trigger", "i8"),  # FS_EPH or FS_NO_AIDING
+    ("fs_value", "f8"),  # the tripping value then (m or s) ...
+    ("fs_limit", "f8"),  # ... and its limit
+    ("fs_phase", "i8"),  # the phase it abandoned
+    ("fs_z_m", "f8"),  # the altitude held: the estimate's at the trip, m
 ], align=True)
 
 # One target (waypoint) of the mission; the way back over home is a target without a name.
@@ -319,6 +373,34 @@ class Visit:
     name: str
     t_s: float
     miss_m: float
+
+
+@dataclass(frozen=True)
+class FailsafeTrip:
+    """The position-loss failsafe tripped (the summary's ``failsafe``).
+
+    Attributes:
+        trigger: ``"eph"`` (the horizontal position's standard deviation) or
+            ``"no_aiding"`` (time without a GPS position or velocity fused).
+        time_s: when it tripped, s.
+        value: the tripping value then (m for eph, s for no aiding) ...
+        limit: ... and its limit (2.5 x ``COM_POS_FS_EPH``; ``EKF2_NOAID_TOUT``).
+        unit: ``"m"`` or ``"s"``.
+        px4: the PX4 parameter of the limit.
+        phase: the phase abandoned.
+    """
+
+    trigger: str
+    time_s: float
+    value: float
+    limit: float
+    unit: str
+    px4: str
+    phase: Phase
+
+    def to_json(self) -> dict:
+        return {"trigger": self.trigger, "t_s": self.time_s, "value": self.value, "limit": self.limit,
+                "unit": self.unit, "px4": self.px4, "phase": str(self.phase)}
 
 
 # -- the one implementation (numba; plain Python with NUMBA_DISABLE_JIT=1) ----------------
@@ -509,7 +591,57 @@ def _land(m, events, time_s, pz, in_contact):
     if not in_contact:
         end_mission(m, events, time_s, CRASHED, END_DISARMED_IN_AIR, pz - m.landed_z_m)
         return
+    if not math.isnan(m.failsafe_s):  # landed by the position-loss failsafe
+        end_mission(m, events, time_s, FAILSAFE_LANDED, END_FAILSAFE_LANDED, 0.0)
+        return
     end_mission(m, events, time_s, INCOMPLETE if m.n_missed > 0 else COMPLETED, END_LANDED, 0.0)
+
+
+@_kernel
+def _position_loss(m, events, time_s, est):
+    """The position-loss failsafe's test, one tick (TAKEOFF, LEG, DWELL): on the estimator's
+    figures the flight wrote into ``m`` (``pos_eph_m``, ``pos_unaided_s``), each condition
+    held for ``fs_delay_s``; once tripped, the FAILSAFE phase from now, the altitude of the
+    estimate ``est`` held and its heading kept, and a FAILSAFE event. True if it tripped."""
+    m.fs_eph_since_s, eph_lost = _held(m.fs_eph_since_s, m.pos_eph_m > m.fs_eph_limit_m, time_s, m.fs_delay_s)
+    m.fs_noaid_since_s, unaided = _held(m.fs_noaid_since_s, m.pos_unaided_s > m.fs_noaid_timeout_s, time_s,
+                                        m.fs_delay_s)
+    if not (eph_lost or unaided):
+        return False
+    if unaided:
+        m.fs_trigger, m.fs_value, m.fs_limit = FS_NO_AIDING, m.pos_unaided_s, m.fs_noaid_timeout_s
+    else:
+        m.fs_trigger, m.fs_value, m.fs_limit = FS_EPH, m.pos_eph_m, m.fs_eph_limit_m
+    m.failsafe_s, m.fs_phase = time_s, m.phase
+    e = est[0]
+    m.fs_z_m = e.pos_enu_m[2]
+    q = e.quat_wxyz
+    m.yaw_rad = quat_yaw(q[0], q[1], q[2], q[3])  # keep the heading (PX4's Descend)
+    m.phase, m.t0_s = FAILSAFE, time_s
+    ev = _event(m, events, time_s, EV_FAILSAFE, -1, m.fs_value)
+    ev.reason = m.fs_trigger
+    return True
+
+
+@_kernel
+def _failsafe_guidance(m, time_s, est, g):
+    """FAILSAFE's reference into ``g``: horizontally the estimate itself with no velocity (the
+    controller holds the estimated velocity at zero); vertically the altitude held for
+    ``fs_hold_s``, then a descent at ``land_speed_m_s`` through the ground until the land
+    detector says landed; with ground contact, as in FINAL, no corrections and the lowest
+    thrust."""
+    e = est[0]
+    reference_hold(g, e.pos_enu_m)
+    g[REF_POS, 2] = m.fs_z_m
+    sink_s = time_s - m.t0_s - m.fs_hold_s
+    if sink_s > 0.0:
+        v = m.land_speed_m_s
+        g[REF_POS, 2] = m.fs_z_m - v * sink_s
+        g[REF_VEL, 2] = -v
+    if m.ground_contact:
+        for i in range(2):
+            g[REF_VEL, i] = e.vel_enu_m_s[i]
+        g[REF_ACC, 2] = _NO_THRUST_ACC_M_S2
 
 
 @_kernel
@@ -524,6 +656,8 @@ def _guidance(m, time_s, est):
             leg_sample(m.leg, time_s - m.t0_s, g)
     elif phase == DWELL:
         reference_hold(g, m.leg.end_enu_m)
+    elif phase == FAILSAFE:
+        _failsafe_guidance(m, time_s, est, g)
     else:
         # FINAL: sink at the land speed, with its velocity as feed-forward, through the
         # ground until the land detector says landed; horizontally, once it has ground
@@ -576,13 +710,16 @@ def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_u
             end_mission(m, events, time_s, DIVERGED, END_TILT, 0.0)
             return False
         if m.has_guidance:
-            dev = distance(px, py, pz, m.guidance[REF_POS])
+            # In FAILSAFE only the height has a setpoint (the horizontal one is the estimate).
+            dev = abs(pz - m.guidance[REF_POS, 2]) if m.phase == FAILSAFE else distance(px, py, pz, m.guidance[REF_POS])
             if dev > m.max_deviation_m:
                 end_mission(m, events, time_s, DIVERGED, END_DEVIATION, dev)
                 return False
-        if in_contact and m.airborne and m.phase != DESCENT and m.phase != FINAL:
+        if in_contact and m.airborne and m.phase != DESCENT and m.phase != FINAL and m.phase != FAILSAFE:
             end_mission(m, events, time_s, CRASHED, END_GROUND_CONTACT, 0.0)
             return False
+        if m.phase == TAKEOFF or m.phase == LEG or m.phase == DWELL:
+            _position_loss(m, events, time_s, est)
 
     phase = m.phase
     if phase == PREFLIGHT:
@@ -617,7 +754,7 @@ def mission_update(mission, targets, segments, events, time_s, px, py, pz, vel_u
             m.n_visits += 1
             _event(m, events, time_s, EV_DWELL_DONE, m.k, target.miss_m)
             _advance(m, targets, segments, events, time_s, px, py, pz, est)
-    if m.phase == DESCENT or m.phase == FINAL:
+    if m.phase == DESCENT or m.phase == FINAL or m.phase == FAILSAFE:
         if in_contact and math.isnan(m.touchdown_s):
             _touchdown(m, events, time_s, vel_up_m_s)
             if m.status != RUNNING:
@@ -760,6 +897,7 @@ class Mission:
         thrust_range_n: the controller's lowest collective thrust command and the hover
             thrust, N (PX4's ``MPC_THR_MIN`` and ``MPC_THR_HOVER``): the land detector's
             low-thrust tests lie between them.
+        failsafe: the position-loss failsafe's limits (PX4's defaults when None).
     """
 
     def __init__(
@@ -774,6 +912,7 @@ class Mission:
         air_density_kg_m3: float = 1.225,
         disk_area_m2: float | None = None,
         thrust_range_n: tuple[float, float],
+        failsafe: FailsafeConfig | None = None,
     ) -> None:
         self.plan, self.config = plan, config
         c = config
@@ -820,6 +959,13 @@ class Mission:
         m.tilt_cos_min = 1.0
         m.setpoint_shown_enu_m = math.nan
         self.queue = _record(EVENT_DTYPE, EVENT_CAPACITY)
+        # The position-loss failsafe: its limits; the estimator's figures trusted until the flight writes them.
+        self.failsafe_config = fs = failsafe if failsafe is not None else FailsafeConfig()
+        m.fs_eph_limit_m = EPH_INVALIDATION_FACTOR * fs.pos_fs_eph_m if fs.pos_fs_eph_m > 0.0 else math.inf
+        m.fs_noaid_timeout_s, m.fs_delay_s, m.fs_hold_s = fs.noaid_timeout_s, fs.delay_s, fs.hold_s
+        m.pos_eph_m = m.pos_unaided_s = 0.0
+        m.fs_eph_since_s = m.fs_noaid_since_s = m.failsafe_s = m.fs_value = m.fs_limit = m.fs_z_m = math.nan
+        m.fs_trigger, m.fs_phase = -1, -1
 
         # The estimated mission time, s: the alignment and the settling, the legs as planned (each one's speed limit,
         # the acceleration limit), the dwells, the final descent and the land detector's trigger time.
@@ -886,6 +1032,16 @@ class Mission:
     def targets_within(self) -> int:
         """Distinct targets whose TRUE closest approach was within the acceptance radius."""
         return len({name for name, miss in self.true_misses if miss <= self.config.acceptance_radius_m})
+
+    @property
+    def failsafe(self) -> FailsafeTrip | None:
+        """The position-loss failsafe's trip, or None (it did not trip)."""
+        m = self._m
+        if math.isnan(m.failsafe_s):
+            return None
+        eph = m.fs_trigger == FS_EPH
+        return FailsafeTrip("eph" if eph else "no_aiding", float(m.failsafe_s), float(m.fs_value), float(m.fs_limit),
+                            "m" if eph else "s", "COM_POS_FS_EPH" if eph else "EKF2_NOAID_TOUT", PHASES[m.fs_phase])
 
     @property
     def max_tilt_deg(self) -> float:
@@ -962,7 +1118,8 @@ class Mission:
 
     def _ended(self, time_s: float, status: Status, message: str) -> MissionEvent:
         self.message = message
-        level = "info" if status.succeeded else ("warn" if status is Status.INCOMPLETE else "error")
+        level = "info" if status.succeeded else ("warn" if status in (Status.INCOMPLETE, Status.FAILSAFE_LANDED)
+                                                 else "error")
         return MissionEvent(time_s, EventKind.END, f"{status}: {message}", level)
 
     def _describe(self, e) -> MissionEvent:
@@ -984,8 +1141,21 @@ class Mission:
             EventKind.TOUCHDOWN: f"touchdown at {value:.2f} m/s (true contact)",
             EventKind.GROUND_CONTACT: f"land detector: ground contact (estimated sink rate {value:.2f} m/s)",
             EventKind.LANDED: "land detector: landed, motors off",
-        }[kind]
-        return MissionEvent(t, kind, text, "warn" if kind is EventKind.MISSED else "info", name)
+        }[kind] if kind is not EventKind.FAILSAFE else self._failsafe_message()
+        return MissionEvent(t, kind, text, "warn" if kind in (EventKind.MISSED, EventKind.FAILSAFE) else "info", name)
+
+    def _failsafe_message(self) -> str:
+        """The FAILSAFE event's message: what tripped, its value against the limit, what follows."""
+        trip, fs, c = self.failsafe, self.failsafe_config, self.config
+        if trip.trigger == "eph":
+            why = (f"estimated horizontal position error (eph) {trip.value:.2f} m above {trip.limit:.2f} m "
+                   f"(2.5 x COM_POS_FS_EPH {fs.pos_fs_eph_m:g} m)")
+        else:
+            why = (f"no horizontal aiding (GPS position or velocity fused) for {trip.value:.2f} s, limit "
+                   f"{trip.limit:g} s (EKF2_NOAID_TOUT)")
+        return (f"position-loss failsafe: {why}, held {fs.delay_s:g} s (COM_POS_FS_DELAY); mission abandoned in "
+                f"phase {trip.phase}: holding {float(self._m.fs_z_m):.1f} m for {fs.hold_s:g} s, then landing in "
+                f"place at {c.land_speed_m_s:g} m/s (PX4 Descend)")
 
     def _end_message(self, e) -> str:
         """The message of an END event (why the mission ended: ``e.reason``, END_*)."""
@@ -994,6 +1164,12 @@ class Mission:
                  if self.time_limit_s < self.estimated_duration_s else "")
         landed = (f"landed; missed {', '.join(self.missed)}" if STATUSES[e.status] is Status.INCOMPLETE
                   else f"all {len({v.name for v in self.visits})} targets reached by the estimate, landed")
+        if int(e.reason) == END_FAILSAFE_LANDED:
+            trip = self.failsafe
+            done = len({v.name for v in self.visits if v.name is not None})
+            return (f"landed in place by the position-loss failsafe: {trip.trigger.replace('_', ' ')} "
+                    f"{trip.value:.2f} {trip.unit} > {trip.limit:g} {trip.unit} ({trip.px4}) at {trip.time_s:.1f} s "
+                    f"in phase {trip.phase}; mission abandoned after {done} of {len(self.plan.names)} targets")
         return {
             END_NOT_FINITE: "the simulated state is not finite",
             END_TIME_LIMIT: f"time limit of {self.time_limit_s:.1f} s reached in phase {phase}{short}",
