@@ -1,6 +1,8 @@
 # The Kaifeng cruise (scenarios/kaifeng.yaml) with a 15 s GPS outage in the middle of
 # the cruise (simulated time from power-on): the estimator dead-reckons on the IMU and
-# the barometer, and its drift is what the vehicle flies with until the fixes return.
+# the barometer. With PX4's defaults (the failsafe section, EKF2_NOAID_TOUT 5 s) the
+# position is lost 6 s in: the mission is abandoned and the vehicle lands in place
+# (status failsafe_landed); `failsafe: {noaid_timeout_s: 20}` would ride it through.
 name: kaifeng_gps_outage
 description: Kaifeng cruise with a 15 s GPS outage
 planner:

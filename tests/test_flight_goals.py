@@ -125,8 +125,9 @@ def test_kaifeng_completes_every_seed_with_every_target_truly_within_the_radius_
 def test_the_true_tilt_stays_within_3_deg_of_the_tilt_limit(flights, path):
     for seed in range(1, 11):
         status, _, _, tilt, _, _, _, limit, _, message = flights[(path.name, seed)]
-        assert status == "completed", (seed, message)
-        # Measured: 37.9 deg at worst over every scenario (kaifeng_gps_outage) against 38.
+        # kaifeng_gps_outage's 15 s outage trips the position-loss failsafe (PX4's defaults): it lands in place.
+        assert status == ("failsafe_landed" if path.stem == "kaifeng_gps_outage" else "completed"), (seed, message)
+        # Measured: 37.9 deg at worst over every scenario (kaifeng_gps_outage, before the failsafe) against 38.
         assert tilt <= limit + TILT_OVER_LIMIT_DEG, (seed, tilt)
 
 

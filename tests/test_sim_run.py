@@ -346,16 +346,18 @@ def test_kaifeng_in_an_8_m_s_wind_completes(kaifeng):
     assert s["energy_j"] / s["mission_time_s"] > 1.05 * still["energy_j"] / still["mission_time_s"]
 
 
-def test_kaifeng_through_a_gps_outage_completes(kaifeng):
+def test_kaifeng_through_a_15_s_gps_outage_lands_by_the_position_loss_failsafe(kaifeng):
     _, s, rrd, _ = kaifeng.result("kaifeng_gps_outage")
-    assert s["status"] == "completed" and s["targets_reached"] == 11
+    # PX4's defaults: no horizontal aiding for EKF2_NOAID_TOUT (5 s) held COM_POS_FS_DELAY (1 s)
+    # after the last fix before the outage (within a GPS period, 0.2 s, of 60 s): the mission is
+    # abandoned and the vehicle lands in place (tests/test_failsafe.py has the machine).
+    assert s["status"] == "failsafe_landed" and s["failsafe"]["trigger"] == "no_aiding"
+    assert 65.8 - 1e-6 <= s["failsafe"]["t_s"] <= 66.02 + 1e-6
     fixes = read_rrd(rrd)["/world/gps"].time_s
     assert not np.any((fixes >= 60.0) & (fixes < 75.0)) and np.any(fixes > 75.0)
     sensor_events = [e["message"] for e in s["events"] if e["kind"] == "sensor"]
-    # The outage's start and end, then the position filter's resets to GPS (issue 16): the
-    # first fix after 15 s without one resets it (EKF2 restarts GPS fusion so), and with
-    # PX4's 5-sigma velocity gate a second reset follows (seed 1: the dead-reckoned
-    # attitude makes the velocity innovations 5-10 sigma for a while; the cross-track
-    # error reaches 48 m, 5.7 m with a 10-sigma velocity gate: an open item of issue 16).
+    # The outage's start and end, then the position filter's reset to GPS (issue 16): the
+    # first fix after 15 s without one resets it (EKF2 restarts GPS fusion so), during the
+    # failsafe's descent, which goes on (PX4 does not resume the mission).
     assert sensor_events[:2] == ["GPS outage begins", "GPS outage ends"]
     assert sensor_events[2:] and all("reset to GPS" in m for m in sensor_events[2:])
