@@ -64,13 +64,14 @@ class _Background:
         }
         self._done: dict[str, tuple[int, str, str]] = {}
 
-    def result(self, name: str) -> tuple[int, dict, Path, str]:
-        """(exit code, summary JSON, recording path, stdout) of a finished flight."""
+    def result(self, name: str, expected_code: int = 0) -> tuple[int, dict, Path, str]:
+        """(exit code, summary JSON, recording path, stdout) of a finished flight, which
+        exited with ``expected_code``."""
         if name not in self._done:
             out, err = self.procs[name].communicate(timeout=KAIFENG_TIMEOUT_S)
             self._done[name] = (self.procs[name].returncode, out, err)
         code, out, err = self._done[name]
-        assert code == 0, err
+        assert code == expected_code, err
         return code, json.loads((self.tmp / f"{name}.json").read_text()), self.tmp / f"{name}.rrd", out
 
     def close(self) -> None:
@@ -347,7 +348,8 @@ def test_kaifeng_in_an_8_m_s_wind_completes(kaifeng):
 
 
 def test_kaifeng_through_a_15_s_gps_outage_lands_by_the_position_loss_failsafe(kaifeng):
-    _, s, rrd, _ = kaifeng.result("kaifeng_gps_outage")
+    _, s, rrd, out = kaifeng.result("kaifeng_gps_outage", 1)  # exit 1: the mission was not completed
+    assert "status             failsafe_landed: landed in place by the position-loss failsafe" in out
     # PX4's defaults: no horizontal aiding for EKF2_NOAID_TOUT (5 s) held COM_POS_FS_DELAY (1 s)
     # after the last fix before the outage (within a GPS period, 0.2 s, of 60 s): the mission is
     # abandoned and the vehicle lands in place (tests/test_failsafe.py has the machine).

@@ -216,4 +216,4 @@ def test_an_unknown_top_level_key_is_still_refused(tmp_path):
 
 def test_status_values_are_the_summary_strings():
     assert [str(s) for s in Status] == ["running", "completed", "incomplete", "crashed", "diverged",
-                                        "timeout", "interrupted"]
+                                        "timeout", "interrupted", "failsafe_landed"]
