@@ -35,15 +35,21 @@ position:
 # Velocity loop: error m/s -> acceleration m/s^2 (vertical: about hover). kp 5 1/s (xy):
 # a crossover of 5.1 rad/s, a factor ~3 below the closed attitude loop's bandwidth (16
 # rad/s; `python -m sim.tune`, column sep); 6 1/s (z): 5.8 rad/s. The integrator
-# (2.5 1/s^2 horizontally: its zero at 0.5 rad/s; 1.0 1/s^2 vertically) rejects drag and
-# wind (5 m/s of wind is ~0.5 m/s^2 on this airframe); it is frozen beyond 0.5 (0.3) m/s
-# of error and while the tilt or thrust limit is met. A small derivative on the
+# (2.5 1/s^2 horizontally, 3.0 1/s^2 vertically: both zeros at 0.5 rad/s) rejects drag
+# and wind (5 m/s of wind is ~0.5 m/s^2 on this airframe); it is frozen beyond 0.5 (0.3)
+# m/s of error and while the tilt or thrust limit is met. Vertically 1.0 1/s^2 (a zero
+# at 0.17 rad/s) was too slow for the vertical drag, quadratic in the airspeed: climbing
+# at 3 m/s through 8 m/s of wind (kaifeng_windy) the vehicle held 2.8 instead of 3 m/s
+# for the whole take-off, the position loop had no speed left to take the lag back (the
+# climb rate is the 3 m/s limit), and the first leg began up to 0.73 m below the cruise
+# altitude (seeds 1-10); with 3.0 at most 0.27 m (sim.tune: vertical_velocity PM 68.6
+# -> 65.3 deg, step overshoot 3.3 -> 8.3 %; altitude overshoot 6.8 -> 5.7 %). A small derivative on the
 # measured velocity (filtered at 5 Hz) damps the attitude lag. Output limits: horizontal
 # acceleration (a limit on the norm; the tilt limit usually cuts first) and 0.5 g
 # vertically about hover, inside the motors' range.
 velocity:
   xy: {kp: 5.0, ki: 2.5, kd: 0.1, epsilon: 0.5, integrator_limit: 3.0, output_limit: 10.0, d_cutoff_hz: 5.0}
-  z:  {kp: 6.0, ki: 1.0, kd: 0.0, epsilon: 0.3, integrator_limit: 4.0, output_limit: 5.0}
+  z:  {kp: 6.0, ki: 3.0, kd: 0.0, epsilon: 0.3, integrator_limit: 4.0, output_limit: 5.0}
 
 # Attitude loop: error rad (body rotation vector) -> rate setpoint rad/s. kp 7 1/s: a
 # crossover of 7.6 rad/s with 59 deg of phase margin on the closed rate loop (whose

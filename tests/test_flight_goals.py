@@ -96,16 +96,20 @@ def flights() -> dict:
     return {(r[0], r[1]): r[2:] for r in rows}
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 part 2's goal is not met since the GPS error states: 11.3 deg "
-                   "at seed 16 (7.7 deg with the white-noise filter); a longer preflight settle does not help "
-                   "(3 s: 12.0, 4 s: 10.9 deg)")
+@pytest.mark.xfail(strict=True, reason="issue 16 part 2's goal is not met: 11.3 deg at seed 16 (11.1, 11.2 at "
+                   "seeds 17, 19). The estimate steps 0.1-0.3 m at every 5 Hz GPS fix, also standing still before "
+                   "arming (0.15-0.33 m RMS per fix, up to 0.7 m, seeds 1-20): the position filter's output; "
+                   "the cascade turns a 0.26 m step into ~11 deg (kp 1.5 x 5 1/s^2), no limit is met. PX4's "
+                   "take-off tilt limit (MPC_TILTMAX_LND 12 deg) gives 11.1 deg; its take-off speed "
+                   "(MPC_TKO_SPEED 1.5 m/s) 14.8 deg (more fixes below 2 m)")
 def test_the_take_off_from_the_estimate_stays_within_10_deg_of_tilt_below_2_m():
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(_takeoff_tilt, range(1, 21)))
     worst = max(tilt for tilt, _ in results)
     # Measured with the white-noise position filter: 7.7 deg at worst (seed 16) against 10;
     # with the GPS error states (issue 16 part 3) 11.3 deg at seed 16, 11.1 and 11.2 at
-    # seeds 17 and 19 (the take-off from the true home tilted 37.6 deg at seed 1).
+    # seeds 17 and 19 (the take-off from the true home tilted 37.6 deg at seed 1). Each
+    # peak comes 0.04-0.28 s after a step of the estimate at a fix (see the reason).
     assert worst <= TAKEOFF_TILT_MAX_DEG, [round(t, 1) for t, _ in results]
 
 
@@ -130,20 +134,15 @@ def test_the_true_tilt_stays_within_3_deg_of_the_tilt_limit(flights, path):
         assert tilt <= limit + TILT_OVER_LIMIT_DEG, (seed, tilt)
 
 
-# kaifeng_windy (8 m/s of wind, MIL-F-8785C turbulence shaped at the airspeed): by the
-# estimate 0.52, 0.56 and 0.81 m at seeds 3, 5 and 10, over the goal; the controller's
-# (issue 16 part 1), reported, not hidden.
-_WINDY = pytest.mark.xfail(strict=True, reason="kaifeng_windy sags up to 0.81 m below the setpoint by the estimate "
-                                                "(seed 10)")
-
-
-@pytest.mark.parametrize("path", [pytest.param(p, marks=_WINDY) if p.stem == "kaifeng_windy" else p
-                                  for p in SCENARIOS], ids=[p.stem for p in SCENARIOS])
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_the_cruise_altitude_stays_within_half_a_metre_below_the_setpoint_by_the_estimate(flights, path):
-    # By the estimate, which is what the controller holds (measured: at most 0.2 m in still
-    # air). On the truth the estimate's own vertical error adds to it (the GPS height fused
-    # as white noise: up to 3.6 m below on the Kaifeng flights): issue 16's part 3, not the
-    # controller's; the summary reports both.
+    # By the estimate, which is what the controller holds. Measured: at most 0.2 m in still
+    # air; kaifeng_windy (8 m/s of wind, MIL-F-8785C turbulence) 0.27 m at worst (seed 9),
+    # since the vertical velocity integrator rejects the climb's drag (controllers/gains.yaml;
+    # before, the first leg began up to 0.73 m below the cruise altitude). On the truth
+    # the estimate's own vertical error adds to it (the GPS height fused as white noise: up
+    # to 3.6 m below on the Kaifeng flights): issue 16's part 3, not the controller's; the
+    # summary reports both.
     for seed in range(1, 11):
         deficit_est = flights[(path.name, seed)][5]
         assert deficit_est <= ALTITUDE_DEFICIT_MAX_M, (seed, deficit_est)
