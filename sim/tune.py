@@ -21,6 +21,13 @@ of a loop that has none, are null). ``--out FILE.rrd`` records, per loop, the pr
 and the flown step response on one timeline so that they overlay in the rerun viewer
 (:func:`sim.recorder.record_tuning`).
 
+With the vertical velocity loop reported (the default), the two forms of the integral
+separation (issue 16 part 6) are flown on one step that crosses its epsilon with a trim in
+the integrator (:func:`sim.tuning.loop_steps.compare_separation`): two lines after the
+table, ``"separation"`` in the JSON. The beta form's commanded acceleration steps down by
+the whole trim at the step and the velocity dips below conditional integration's until
+the error is back within epsilon: the bump.
+
 Exit codes: 0 done; 1 a loop's closed loop is unstable, or ``--auto`` found no gains
 meeting its targets; 2 bad input or usage (one line on stderr naming the file and field,
 no traceback; the output files are checked before any work); 141 (128 + SIGPIPE) for a
@@ -41,8 +48,9 @@ from controllers.gains import DEFAULT_GAINS_PATH, GainsError, gains_from_layers,
 from planner.scenario import ScenarioError
 from sim.tuning.autotune import AutoTuneError, TuningTargets, autotune, gains_yaml
 from sim.tuning.linear_models import LOOPS, LinearModelError, PlantConstants
+from sim.tuning.loop_steps import SEPARATION_LOOP, compare_separation
 from sim.tuning.report import TuningReport, evaluate, finite_or_none
-from sim.plant.vehicle import VehicleParams, load_model
+from sim.plant.vehicle import Vehicle, VehicleParams, load_model
 from sim.scenario import load_sim_scenario
 
 PROG = "python -m sim.tune"
@@ -98,6 +106,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             tuned = autotune(constants, gains, TuningTargets())
             gains, source = tuned.gains, f"sim.tuning.autotune, starting from {source}"
         report = evaluate(gains, args.loop, model=model, gains_source=source)
+        separation = None
+        if (args.loop is None or SEPARATION_LOOP in args.loop) and gains.velocity.z.epsilon is not None \
+                and gains.velocity.z.ki > 0.0:
+            separation = compare_separation(gains, vehicle=Vehicle(model))
     except LinearModelError as err:  # named in the last layer of gains
         where = (f"{args.gains}: " if args.gains is not None else f"{args.scenario}: controller."
                  if args.scenario is not None else f"{DEFAULT_GAINS_PATH}: ")
@@ -125,6 +137,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    "crossover_limit_rad_s": finite_or_none(t.crossover_limit_rad_s)}
                            for t in tuned.loops},
             }
+        if separation is not None:
+            b = separation.bump
+            doc["separation"] = {"loop": SEPARATION_LOOP, "step_m_s": separation.amplitude,
+                                 "epsilon_m_s": separation.epsilon, "trim_m_s2": separation.trim_m_s2,
+                                 "acc_step_beta_less_conditional_m_s2": float(separation.acc_z_m_s2["beta"][0]
+                                                                              - separation.acc_z_m_s2["conditional"][0]),
+                                 "bump_min_m_s": float(b.min()), "bump_min_t_s": float(separation.time_s[b.argmin()])}
         stdout.print(json.dumps(doc, indent=2, allow_nan=False))
     else:
         stdout.print(f"{PROG}: gains {source}; physics {report.physics_rate_hz:g} Hz; "
@@ -132,6 +151,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if tuned is not None:
             stdout.print(_tuned_lines(tuned))
         stdout.print(report.table())
+        if separation is not None:
+            stdout.print(separation.table())
         if args.write is not None:
             stdout.print(f"{PROG}: gains written to {args.write}")
     return stdout.status(0 if all(r.analysis.stable for r in report.loops) else EXIT_FAILED)

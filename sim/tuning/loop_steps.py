@@ -241,9 +241,18 @@ def simulate_step(
         rate_sp = np.zeros(3)
         rate_sp[_RATE_LOOPS.index(loop)] = amplitude
         controller.set_rate_mode(rate_sp)
-    setpoint = _setpoint(loop, amplitude, airframe.gravity_m_s2)
+    t, y, tilt, _ = _fly(loop, v, controller, _setpoint(loop, amplitude, airframe.gravity_m_s2), duration_s)
+    final = amplitude if final is None else final
+    return SimulatedStep(t, y, step_metrics(t, y, final), tilt)
+
+
+def _fly(loop: str, v: Vehicle, controller: CascadeController, setpoint: Setpoint,
+         duration_s: float) -> tuple[NDArray, NDArray, float, NDArray]:
+    """Fly ``setpoint`` from the vehicle's state for ``duration_s``: the times (s), the
+    loop's measure less its start, the largest tilt (rad) and the vertical thrust
+    acceleration commanded at each step (m/s^2, after the limits)."""
     n = int(round(duration_s / v.params.timestep_s)) + 1
-    t, y = np.empty(n), np.empty(n)
+    t, y, acc_z = np.empty(n), np.empty(n), np.empty(n)
     tilt = 0.0
     y0 = _measure(loop, v)
     for k in range(n):
@@ -251,6 +260,86 @@ def simulate_step(
         y[k] = _measure(loop, v) - y0
         tilt = max(tilt, math.acos(min(1.0, quat_to_rotmat(v.data.qpos[3:7])[2, 2])))
         cmd = controller.update(v.true_state(), setpoint, t[k])
+        acc_z[k] = cmd.acc_setpoint_enu_m_s2[2]
         v.step(cmd.thrust_n)
-    final = amplitude if final is None else final
-    return SimulatedStep(t, y, step_metrics(t, y, final), tilt)
+    return t, y, tilt, acc_z
+
+
+# -- the two forms of the integral separation on one step (issue 16 part 6) ---------------------
+# A vertical-velocity step of SEPARATION_STEP_EPSILONS times the loop's epsilon, flown
+# with a trim in its integrator: the controller is told a mass SEPARATION_TRIM_FRACTION
+# lighter than the vehicle's (an unmodelled payload), so that hover needs an integral of
+# g f (the integrator starts there: an exact equilibrium). Then the paper's beta form
+# drops that integral from the output while |e| > epsilon (u = Kp e + beta Ki int(e)),
+# which conditional integration keeps: the bump, where the error crosses epsilon.
+SEPARATION_LOOP = "vertical_velocity"
+SEPARATION_STEP_EPSILONS = 2.0
+SEPARATION_TRIM_FRACTION = 0.1  # of g: 10 % of the weight carried by the integrator
+SEPARATION_DURATION_S = 4.0
+
+
+@dataclass(frozen=True)
+class SeparationComparison:
+    """The same step flown with each form of the integral separation.
+
+    Attributes:
+        amplitude: the vertical velocity step, m/s.
+        epsilon: the vertical velocity loop's integral-separation threshold, m/s.
+        trim_m_s2: the integral the hover needs (and starts with), m/s^2.
+        time_s: time from the step, s, (n,).
+        response: ``{"conditional": ..., "beta": ...}``, the vertical velocity less its
+            start, m/s, (n,) each.
+        acc_z_m_s2: the same, the vertical thrust acceleration commanded, m/s^2.
+    """
+
+    amplitude: float
+    epsilon: float
+    trim_m_s2: float
+    time_s: NDArray
+    response: dict[str, NDArray]
+    acc_z_m_s2: dict[str, NDArray]
+
+    @property
+    def bump(self) -> NDArray:
+        """The beta form's response less the conditional one's, m/s, (n,)."""
+        return self.response["beta"] - self.response["conditional"]
+
+    def table(self) -> str:
+        """Two lines for ``sim.tune``'s report."""
+        b = self.bump
+        k = int(np.argmin(b))
+        return (f"integral separation: a {self.amplitude:.2f} m/s {SEPARATION_LOOP} step ({SEPARATION_STEP_EPSILONS:g} x "
+                f"epsilon {self.epsilon:g} m/s) with {self.trim_m_s2:.2f} m/s^2 of trim in the integrator (a "
+                f"{SEPARATION_TRIM_FRACTION:.0%} heavier vehicle)\n"
+                f"  beta less conditional: the commanded acceleration {self.acc_z_m_s2['beta'][0] - self.acc_z_m_s2['conditional'][0]:+.2f} "
+                f"m/s^2 at the step; the velocity {b[k]:+.3f} m/s at t = {self.time_s[k]:.2f} s, "
+                f"{b[-1]:+.3f} m/s at {self.time_s[-1]:.1f} s")
+
+
+def compare_separation(gains: CascadeGains, *, vehicle: Vehicle | None = None) -> SeparationComparison:
+    """Fly :data:`SEPARATION_LOOP`'s step with a trim in the integrator, once with each form
+    of the integral separation (``velocity.z.separation``), everything else alike.
+
+    Raises:
+        ValueError: the vertical velocity loop has no integral separation (epsilon None)
+            or no integrator.
+    """
+    block = gains.velocity.z
+    if block.epsilon is None or block.ki <= 0.0:
+        raise ValueError("compare_separation: velocity.z needs an integrator and an epsilon")
+    v = vehicle if vehicle is not None else Vehicle()
+    amplitude = SEPARATION_STEP_EPSILONS * block.epsilon
+    trim = SEPARATION_TRIM_FRACTION * v.params.gravity_m_s2
+    true_frame = Airframe.from_params(v.params)
+    airframe = replace(true_frame, mass_kg=true_frame.mass_kg / (1.0 + SEPARATION_TRIM_FRACTION))
+    response, acc = {}, {}
+    for form in ("conditional", "beta"):
+        g = replace(gains, velocity=TranslationGains(gains.velocity.xy, replace(block, separation=form)))
+        v.reset(np.array(HOVER_M), airborne=True)
+        controller = CascadeController(airframe, isolated_gains(g, SEPARATION_LOOP))
+        controller.reset()
+        controller.loops["velocity"].reset([0.0, 0.0, trim])
+        t, response[form], _, acc[form] = _fly(SEPARATION_LOOP, v, controller,
+                                               _setpoint(SEPARATION_LOOP, amplitude, airframe.gravity_m_s2),
+                                               SEPARATION_DURATION_S)
+    return SeparationComparison(float(amplitude), float(block.epsilon), float(trim), t, response, acc)
