@@ -220,7 +220,9 @@ def test_hover_30_s_on_the_estimate_stays_within_the_gps_error():
 # response's slow tail), the other axes 1.5x.
 STEP_BOUNDS = {
     "east 5 m": (0.005, 2.5, 0.08),  # measured: 0.10 %, 2.20 s, 5.3 cm of height
-    "climb 2 m": (0.005, 2.65, 1e-6),  # measured: 0.0 %, 2.35 s, 1e-15 m (nothing pushes sideways)
+    # measured: 0.15 %, 2.78 s, 1e-15 m (nothing pushes sideways); 2.35 s with the vertical
+    # velocity integrator's ki 1.0 before 3.0 (controllers/gains.yaml)
+    "climb 2 m": (0.005, 3.1, 1e-6),
 }
 
 
