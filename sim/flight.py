@@ -251,6 +251,8 @@ class _Flight:
         # Flying on truth, the estimator is not stepped (the loop publishes the true state),
         # but it is there all the same: the loop's types, and so its compiled code, are one.
         self.estimator = NavigationEstimator.for_vehicle(params, sim.enu, estimator_config(sim.sensors, sim.estimator))
+        # A view of the position filter's record, read at every fix (finding a nested record costs ~10 us).
+        self._kf = self.estimator.kernel.nav[0].kf
         self.truth = options.truth
         self.controller = CascadeController(Airframe.from_params(params), sim.gains)
         self.wind = WindModel(sim.wind, rng_wind, self.dt)
@@ -429,7 +431,7 @@ class _Flight:
     def _estimator_status(self, t: float) -> None:
         """At a GPS fix's step: the position filter's status to the log, and a reset to
         GPS since the last one as a mission event (noted now, at ``t``)."""
-        kf = self.estimator.kernel.nav[0].kf
+        kf = self._kf
         if self.log is not None:
             self.log.estimator_status(t, kf)
         if kf.gps_resets > self.resets_noted:

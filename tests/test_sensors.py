@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from planner.geodesy import LocalENU
-from sim.plant.faults import ImuBiasStep
+from sim.plant.faults import GpsJump, ImuBiasStep
 from sim.plant.sensors import (
+    GPS_NOISE_BLOCK_FIXES,
     GPS_QUEUE_CAPACITY,
     IMU_BLOCK,
     MAX_IMU_BIAS_STEPS,
@@ -210,6 +211,48 @@ def test_imu_samples_follow_the_error_model_on_the_generators_stream():
     assert imu.rec[0].next_bias_step == imu.rec[0].n_bias_steps == 3  # every step applied
     with pytest.raises(ValueError, match="at most"):
         Imu(c, np.random.default_rng(0), [ImuBiasStep(1.0)] * (MAX_IMU_BIAS_STEPS + 1))
+
+
+def test_gps_fixes_follow_the_error_model_on_the_generators_stream():
+    """The receiver's noise is drawn in blocks; the fixes are those of its error model with
+    the draws taken fix by fix from the same generator: the Gauss-Markov error's
+    stationary start (3 normals, at construction), then per fix the Gauss-Markov step
+    ``phi b + sigma sqrt(1 - phi^2) w`` (3, not at the first fix), the white position noise
+    (3) and the velocity noise (3). Over several blocks, through a jump (added to the
+    error while it lasts) and an outage (no fix, the error processes run on)."""
+    c = replace(GpsConfig(), outage_start_s=20.0, outage_end_s=30.0)  # 50 fixes at 5 Hz
+    jump = GpsJump(5.0, 15.0, (30.0, -4.0, 2.0))
+    gps = Gps(c, ENU, np.random.default_rng(11), [jump])
+    rng = np.random.default_rng(11)
+    gm_std = np.array([c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m])
+    white_std = np.array([c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m])
+    vel_std = np.array([c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s])
+    gm = gm_std * rng.standard_normal(3)
+    dt = 1.0 / c.rate_hz
+    phi = math.exp(-dt / c.pos_gm_tau_s)
+    n = 3 * GPS_NOISE_BLOCK_FIXES + 5  # several blocks, not a whole number of them (39.2 s)
+    taken = 0
+    for k in range(n):
+        t = k * dt
+        fix = gps.take(_m(t))
+        if k > 0:
+            gm = phi * gm + gm_std * math.sqrt(1.0 - phi * phi) * rng.standard_normal(3)
+        err = gm + white_std * rng.standard_normal(3)
+        vel = TRUE_VEL + vel_std * rng.standard_normal(3)
+        if jump.start_s <= t < jump.end_s:
+            err = err + np.array(jump.offset_enu_m)
+        # Tolerance: the same float64 operations; 1e-12 m covers a reordering of the sums.
+        np.testing.assert_allclose(gps.last_error_enu_m, err, rtol=0, atol=1e-12)
+        if c.outage_start_s <= t < c.outage_end_s:
+            assert fix is None
+            continue
+        taken += 1
+        np.testing.assert_allclose(fix.vel_enu_m_s, vel, rtol=0, atol=1e-12)
+        # Through longitude, latitude and height and back: pyproj's round trip, well under 1 um.
+        np.testing.assert_allclose(ENU.to_enu(fix.lon_deg, fix.lat_deg, fix.h_m), TRUE_POS + err, rtol=0, atol=1e-6)
+        while gps.deliver(fix.arrival_s) is not None:  # the queue emptied: it holds a few fixes only
+            pass
+    assert taken == n - round((c.outage_end_s - c.outage_start_s) * c.rate_hz)
 
 
 def test_gps_fixes_arrive_after_the_latency_in_order_and_none_in_the_outage():

@@ -322,22 +322,32 @@ def _predict(kf, dt, ax, ay, az):
     x[5] = vz + az * dt
     for b in range(GPS_BIAS, N_STATES):
         x[b] = f_bb * x[b]
-    # F P: P[0:3] += f_pv P[3:6]; P[2] += f_pa P[6]; P[5] += f_va P[6]; P[8:11] *= f_bb.
+    # F P then (F P) F', on the upper triangle only (j >= i), in place. F P: P[0:3] +=
+    # f_pv P[3:6]; P[2] += f_pa P[6]; P[5] += f_va P[6]; P[8:11] *= f_bb. Element (i, j)
+    # of a row update reads rows 3-6 at column j: rows 3, 4 and 6 are never written, row 5
+    # is read (by row 2) before it is written, and below the diagonal nothing is written,
+    # so every read finds P's old value (P is symmetric: its lower triangle is the upper's).
     for i in range(3):
-        for j in range(N_STATES):
+        for j in range(i, N_STATES):
             P[i, j] = P[i, j] + f_pv * P[3 + i, j]
-    for j in range(N_STATES):
+    for j in range(2, N_STATES):
         P[2, j] = P[2, j] + f_pa * P[6, j]
+    for j in range(5, N_STATES):
         P[5, j] = P[5, j] + f_va * P[6, j]
-        for b in range(GPS_BIAS, N_STATES):
+    for b in range(GPS_BIAS, N_STATES):
+        for j in range(b, N_STATES):
             P[b, j] = f_bb * P[b, j]
-    # (F P) F': the same on the columns.
+    # (F P) F': the same on the columns. Row i of the result reads only row i of F P, at
+    # columns at or right of j (3 + j, 5, 6): upper triangle, and column 5 is read (by
+    # column 2) before it is written.
     for i in range(N_STATES):
-        for j in range(3):
+        for j in range(i, 3):
             P[i, j] = P[i, j] + f_pv * P[i, 3 + j]
-        P[i, 2] = P[i, 2] + f_pa * P[i, 6]
-        P[i, 5] = P[i, 5] + f_va * P[i, 6]
-        for b in range(GPS_BIAS, N_STATES):
+        if i <= 2:
+            P[i, 2] = P[i, 2] + f_pa * P[i, 6]
+        if i <= 5:
+            P[i, 5] = P[i, 5] + f_va * P[i, 6]
+        for b in range(max(i, GPS_BIAS), N_STATES):
             P[i, b] = f_bb * P[i, b]
     # + Q on the upper triangle (Q's non-zero entries: see _transition), then the upper
     # triangle onto the lower one.
@@ -372,9 +382,15 @@ def _fuse_scalar(kf, s, innovation):
         K[a] = c[a] / s
     for a in range(N_STATES):
         x[a] = x[a] + K[a] * innovation
+    # The upper triangle, mirrored: the element (b, a) would be the same operations on the
+    # same operands swapped (a product and a sum of two, each commutative in IEEE), so the
+    # same bits as the full square.
     for a in range(N_STATES):
-        for b in range(N_STATES):
-            P[a, b] = (P[a, b] - (K[a] * c[b] + K[b] * c[a])) + K[a] * K[b] * s
+        ka, ca = K[a], c[a]
+        for b in range(a, N_STATES):
+            v = (P[a, b] - (ka * c[b] + K[b] * ca)) + ka * K[b] * s
+            P[a, b] = v
+            P[b, a] = v
 
 
 @_kernel

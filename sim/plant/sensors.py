@@ -56,6 +56,9 @@ MBAR_TO_PA = 100.0
 # ISA sea-level density (ICAO Doc 7488): dp/dh = -rho g converts the barometer's pressure
 # noise to height (Kaifeng is at ~75 m, where rho differs by < 1 %).
 ISA_RHO0_KG_M3 = 1.225
+# The GPS receiver's normal draws are taken from its generator this many fixes' worth at
+# a time (Gps._normals; a count of fixes, chosen: any block gives the same draws).
+GPS_NOISE_BLOCK_FIXES = 64
 # CEP (50 % circle) of a circular 2-D Gaussian is sqrt(2 ln 2) sigma = 1.1774 sigma.
 CEP_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))
 
@@ -714,10 +717,16 @@ class Gps(_Scheduled):
         c = config
         self.enu = enu
         self.jumps = tuple(jumps)
-        self._gm_std = np.array([c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m])
-        self._white_std = np.array([c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m])
-        self._vel_std = np.array([c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s])
-        self._gm = self._gm_std * rng.standard_normal(3)  # stationary from the start
+        # Per axis (E, N, U), as floats: a fix's arithmetic is on floats, elementwise, in
+        # the order numpy's vector expressions took (a 3-vector's numpy operation costs
+        # about 1 us, more than its arithmetic).
+        self._gm_std = (c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m)
+        self._white_std = (c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m)
+        self._vel_std = (c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s)
+        # The Gauss-Markov error, stationary from the start, m.
+        self._gm = [s * n for s, n in zip(self._gm_std, rng.standard_normal(3).tolist())]
+        # The normal draws of the fixes to come, drawn ahead (see _normals).
+        self._noise, self._noise_pos = np.zeros(0), 0
         # The position error of the last fix taken (in the outage too), ENU, m.
         self.last_error_enu_m = np.zeros(3)
         # The queue's columns, as plain arrays (a record's attributes cost ~1 us each).
@@ -725,30 +734,54 @@ class Gps(_Scheduled):
         self._queue = {name: fixes[name] for name in FIX_DTYPE.names}
         self._tail = self.rec["tail"]
 
+    def _normals(self, n: int) -> list[float]:
+        """The generator's next ``n`` normal draws, as floats. They are drawn
+        ``GPS_NOISE_BLOCK_FIXES`` fixes' worth at a time: numpy's ``Generator`` fills an
+        array one draw after another, so these are the draws that ``n`` draws at each fix
+        would give (one generator call per fix costs about 1 us)."""
+        i = self._noise_pos
+        if i + n > self._noise.shape[0]:
+            self._noise = np.concatenate((self._noise[i:], self.rng.standard_normal(9 * GPS_NOISE_BLOCK_FIXES)))
+            i = 0
+        self._noise_pos = i + n
+        return self._noise[i:i + n].tolist()
+
     def take(self, m: Measurands) -> GpsFix | None:
         """Take a fix if one is due and queue it for its delivery ``latency_s`` later: the fix,
         or None (none due, or its time of validity in the outage)."""
-        dt = schedule_take(self.rec, m.time_s)
+        t = m.time_s
+        dt = schedule_take(self.rec, t)
         if dt < 0.0:
             return None
+        c = self.config
+        gm, ws, vs = self._gm, self._white_std, self._vel_std
         # The error processes run through an outage: the receiver keeps tracking what it
         # can, and its error on reacquisition is not reset. The slow part is a first-order
         # Gauss-Markov process, exactly discretised: x_(k+1) = phi x_k + sigma sqrt(1 - phi^2) w_k,
-        # phi = exp(-dt / tau).
+        # phi = exp(-dt / tau). The draws: w (after the first fix), the white position
+        # noise, the velocity noise, three each.
         if dt > 0.0:
-            phi = math.exp(-dt / self.config.pos_gm_tau_s)
-            self._gm = phi * self._gm + self._gm_std * math.sqrt(1.0 - phi * phi) * self.rng.standard_normal(3)
-        err = self._gm + self._white_std * self.rng.standard_normal(3)
-        vel = m.gps_vel_enu_m_s + self._vel_std * self.rng.standard_normal(3)
-        offset = gps_offset_enu_m(self.jumps, m.time_s)
-        if offset is not None:
-            err = err + offset  # multipath: the fix (and its error) steps
-        self.last_error_enu_m = err
-        if self.config.in_outage(m.time_s):
+            w = self._normals(9)
+            phi = math.exp(-dt / c.pos_gm_tau_s)
+            sq, gs = math.sqrt(1.0 - phi * phi), self._gm_std
+            gm = self._gm = [phi * gm[0] + gs[0] * sq * w[0], phi * gm[1] + gs[1] * sq * w[1],
+                             phi * gm[2] + gs[2] * sq * w[2]]
+            w = w[3:]
+        else:
+            w = self._normals(6)
+        err = [gm[0] + ws[0] * w[0], gm[1] + ws[1] * w[1], gm[2] + ws[2] * w[2]]
+        v = m.gps_vel_enu_m_s
+        vel = np.array([v[0] + vs[0] * w[3], v[1] + vs[1] * w[4], v[2] + vs[2] * w[5]])
+        offset = gps_offset_enu_m(self.jumps, t)
+        if offset is not None:  # multipath: the fix (and its error) steps
+            err = [err[0] + offset[0], err[1] + offset[1], err[2] + offset[2]]
+        self.last_error_enu_m = np.array(err)
+        if c.in_outage(t):
             return None
-        lon, lat, h = (float(x) for x in self.enu.to_geodetic(m.gps_pos_enu_m + err))
-        fix = GpsFix(m.time_s, m.time_s + self.config.latency_s, lon, lat, h, vel)
-        if not gps_push(self.rec, fix.arrival_s, fix.time_s, self.enu.to_enu(lon, lat, h), vel, lon, lat, h):
+        p = m.gps_pos_enu_m
+        lon, lat, h = self.enu.to_geodetic((p[0] + err[0], p[1] + err[1], p[2] + err[2])).tolist()
+        fix = GpsFix(t, t + c.latency_s, lon, lat, h, vel)
+        if not gps_push(self.rec, fix.arrival_s, t, self.enu.to_enu(lon, lat, h), vel, lon, lat, h):
             raise RuntimeError(f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight")
         return fix
 
