@@ -10,7 +10,10 @@ per-call overhead (the flight loop calls MuJoCo from compiled code, so this is t
 stricter baseline). The three are measured in turn, ``--repeat`` rounds, so that a load
 on the machine weighs on all of them alike; prints the best of each, the ratios (a
 flight's wall time over the bare physics') and the goals set for the testbed: at least
-100x real time, at most 2.5x the bare physics cost (judged on the Python loop).
+100x real time, at most 2.5x the bare physics cost (judged on the Python loop). The
+flight's and the Python loop's CPU time (``time.process_time``: this process, all its
+threads, the recorder's writer included) and their ratio are printed too: on a machine
+loaded by other processes they move far less than wall times.
 
     python benchmarks/realtime.py [--scenario scenarios/kaifeng.yaml] [--seed 1] [--repeat 5]
 
@@ -45,34 +48,34 @@ GOAL_COST_OVER_BARE = 2.5
 HOVER_HEIGHT_M = 30.0
 
 
-def bare_steps(timestep_s: float, n_steps: int, *, one_call: bool = False) -> float:
-    """Wall time of ``n_steps`` bare ``mj_step`` calls on the vehicle model from a hover, s."""
+def bare_steps(timestep_s: float, n_steps: int, *, one_call: bool = False) -> tuple[float, float]:
+    """Wall and CPU time of ``n_steps`` bare ``mj_step`` calls on the vehicle model from a hover, s."""
     model = load_model()
     model.opt.timestep = timestep_s
     vehicle = Vehicle(model)
     vehicle.reset(pos_enu_m=(0.0, 0.0, HOVER_HEIGHT_M), airborne=True)
     data = vehicle.data
     step = mujoco.mj_step
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if one_call:
         step(model, data, nstep=n_steps)
     else:
         for _ in range(n_steps):
             step(model, data)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def fly_timed(sim, plan) -> tuple[object, float, float]:
-    """One recorded flight: its summary, wall time (fly() and closing the recording), MB."""
+def fly_timed(sim, plan) -> tuple[object, float, float, float]:
+    """One recorded flight: its summary, wall time (fly() and closing the recording), MB, CPU time."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / f"{sim.name}.rrd"
         recorder = FlightRecorder(out, recording_name=f"{sim.name} (benchmark)")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             summary = fly(sim, plan, log=recorder)
         finally:
             recorder.close()
-        return summary, time.perf_counter() - t0, out.stat().st_size / 1e6
+        return summary, time.perf_counter() - t0, out.stat().st_size / 1e6, time.process_time() - c0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,9 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         n_steps = int(round(flights[-1][0].sim_time_s / dt))
         loops.append(bare_steps(dt, n_steps))
         one_calls.append(bare_steps(dt, n_steps, one_call=True))
-    summary, wall, rrd_mb = min(flights, key=lambda r: r[1])
-    loop_wall, one_call_wall = min(loops), min(one_calls)
-    rounds = [f[1] / lw for f, lw in zip(flights, loops)]
+    summary, wall, rrd_mb, _ = min(flights, key=lambda r: r[1])
+    loop_wall, one_call_wall = min(w for w, _ in loops), min(w for w, _ in one_calls)
+    flight_cpu, loop_cpu = min(f[3] for f in flights), min(c for _, c in loops)
+    rounds = [f[1] / lw for f, (lw, _) in zip(flights, loops)]
 
     sim_s = summary.sim_time_s
     print(f"{sim.name}, seed {sim.seed}: {summary.status}, {summary.targets_reached}/{summary.targets_total} targets, "
@@ -109,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  bare mj_step, one call with nstep={n_steps}: {one_call_wall:6.2f} s wall  "
           f"x{sim_s / one_call_wall:7.1f} real time")
     print(f"  flight / bare (loop), round by round: {', '.join(f'{r:.2f}' for r in rounds)}")
+    print(f"  CPU time (best): flight {flight_cpu:.2f} s, bare loop {loop_cpu:.2f} s = {flight_cpu / loop_cpu:.2f}x")
     rtf, ratio = sim_s / wall, wall / loop_wall
     print(f"  goals: <= {GOAL_COST_OVER_BARE:g}x the bare physics cost (Python loop): "
           f"{ratio:.2f}x, {'met' if ratio <= GOAL_COST_OVER_BARE else 'not met'}; "
