@@ -1,31 +1,34 @@
-"""Sub-quadratic improved Prim for large point sets: a Delaunay MST and k-d-tree joins.
+"""Sub-quadratic improved Prim for large point sets: a Boruvka MST and k-d-tree joins.
 
 The dense code builds the ``n x n`` matrix (8 n^2 bytes). For point input this module
 computes the same two things without it:
 
-* :func:`euclidean_mst`: steps 1-2. The Euclidean MST is a subgraph of the Delaunay
-  graph in any dimension, so Kruskal over the O(n) Delaunay edges, sorted by the strict
-  key ``(w, i, j)`` of :mod:`planner.mst`, returns the unique tree the dense Prim grows.
+* :func:`euclidean_mst`: steps 1-2. Boruvka's algorithm over a k-d tree: each round,
+  every component's lightest edge to another component, found by a nearest-neighbour
+  search that skips the tree's nodes lying wholly inside the component. Under the strict
+  key ``(w, i, j)`` of :mod:`planner.mst` the tree is unique and each such edge is in it
+  (the cut property), so the result is the tree the dense Prim grows, in any dimension
+  and for any point set: flat, curved, cocircular, near-duplicate.
 * :func:`join_kdtree`: steps 4-5. Repeatedly the lightest admissible edge among the
   path ends, found from nearest-neighbour queries instead of sorting all ``|L|^2`` pairs.
 
-Both compare weights computed by :meth:`Problem.dist_many`, the same floating-point
-formula as the dense matrix, so ties and near-ties resolve exactly as in the dense code:
-``trace_improved_prim(points, method="sparse")`` gives the dense route. One visible
-difference: its ``mst`` lists the tree edges in key order (Kruskal's), not Prim's.
+Both compare weights computed as :meth:`Problem.dist_many` computes them (the compiled
+search sums the squares in the same order, bit for bit), so ties and near-ties resolve
+exactly as in the dense code: ``trace_improved_prim(points, method="sparse")`` gives the
+dense route. One visible difference: its ``mst`` lists the tree edges in key order
+(Kruskal's), not Prim's.
+
+Why not the Delaunay triangulation (the Euclidean MST lies in it, and this module used
+it until issue 15): targets at the same height lie on the curved Earth, so their local
+ENU coordinates are a thin, nearly cospherical slab, Qhull's worst case in 3-D (94 s for
+100,000 targets over 0.1 deg, against about 1 s here), and Qhull decides such near-
+degenerate sets in floating point. The k-d tree's search needs no geometric predicate,
+only distances.
 
 Limitations (documented, not hidden):
 
-* Qhull decides degenerate cases (cocircular points, near-flat sets) in floating point.
-  An MST edge always has an empty closed diametral ball, so it is in every Delaunay
-  triangulation and Qhull's choices between cocircular diagonals do not matter. What
-  could matter is a configuration decided by rounding: points that are distinct but
-  closer than about 1e-12 of the set's extent, or sets flat to within that tolerance
-  (projected onto their affine hull). There the graph may, in principle, miss a tree
-  edge of the dense version. Exact duplicates are handled exactly. Points Qhull leaves
-  out (near-duplicates) are joined to all points, exact again, unless that exceeds
-  ``_DROPPED_ALL_PAIRS_BUDGET`` edges: then only to their 64 nearest neighbours.
-* The Delaunay graph grows quickly with the dimension; intended for d <= 3.
+* The search's cost grows with the dimension like any k-d tree's; intended for d <= 3
+  (it stays exact in any dimension).
 * The join costs about ``c^2`` for ``c`` copies of one point among the path ends (each
   copy asks the k-d tree for more than ``c`` neighbours to see past the zero distances):
   fine for a few copies, slow for thousands.
@@ -39,18 +42,16 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
-from scipy.spatial import Delaunay, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
+from core.jit import njit_cached
 from planner.improved_prim import UnionFind
 from planner.mst import Edge, PrimTree
 from planner.problem import PlannerError, Problem
 
-# Up to this many distinct points every pair is a candidate edge: exact, and it keeps
-# Qhull away from the tiny sets it refuses (fewer than d + 2 points).
-_ALL_PAIRS_MAX = 16
-# Points Qhull leaves out of the triangulation (near-duplicates) are joined to every
-# other point while that stays under this many extra edges, else to their k nearest.
-_DROPPED_ALL_PAIRS_BUDGET = 4_000_000
+# Points per leaf of the MST's k-d tree: scipy's cKDTree default (its leafsize, 16).
+# 100,000 points in 3-D: 8 per leaf 1.0 s, 16 0.9 s, 32 1.0 s (this machine).
+_LEAF_SIZE = 16
 # Bound on the relative difference between cKDTree's distances and dist_many's. Both
 # are a sum of d squares and a square root (a few ulps apart, measured 3e-16 at d = 5);
 # the margin only makes a few more neighbours "uncertain", never a wrong answer.
@@ -62,11 +63,11 @@ _REBUILD_MIN = 64
 
 
 def euclidean_mst(problem: Problem) -> PrimTree:
-    """The Euclidean MST of ``problem.points`` from the Delaunay graph, without a matrix.
+    """The Euclidean MST of ``problem.points`` by Boruvka over a k-d tree, without a matrix.
 
     The tree is the one :func:`planner.mst.prim_dense` returns (unique under the strict
-    key ``(w, i, j)``), as an edge set. Time is typically O(n log n) and memory O(n)
-    for d <= 3 (Qhull's Delaunay triangulation dominates).
+    key ``(w, i, j)``), as an edge set. Time is typically O(n log n) (a k-d tree search
+    per point in each of at most log2(n) rounds) and memory O(n).
 
     Args:
         problem: an instance with ``points`` of shape ``(n, d)``, d >= 1.
@@ -82,16 +83,16 @@ def euclidean_mst(problem: Problem) -> PrimTree:
     """
     pts = _points_of(problem)
     n = problem.n
-    # Exact duplicates: Qhull would drop all but one. Each group of equal points is
+    # Exact duplicates: no k-d tree can split a pile of them. Each group of equal points is
     # represented by its lowest index (np.unique's first occurrence); the other members
     # hang off it by zero-length edges, exactly the zero edges the strict key picks
     # first (the star from the group's lowest index). Between two groups every pair has
-    # the same weight, and the pair of lowest indices has the smallest key, so Kruskal
-    # on the representatives decides those edges as it would on all points.
+    # the same weight, and the pair of lowest indices has the smallest key, so the tree
+    # of the representatives (under their own indices) has the edges the whole set's has.
     uniq, first, inverse = np.unique(pts, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     rep = first.astype(np.intp)
-    a_u, b_u = _candidate_edges(uniq)
+    a_u, b_u = _tree_edges(uniq, rep)
     a, b = rep[a_u], rep[b_u]
     dup = np.flatnonzero(rep[inverse] != np.arange(n))
     a = np.concatenate([a, rep[inverse[dup]]])
@@ -135,69 +136,206 @@ def _kruskal(problem: Problem, i: NDArray, j: NDArray) -> tuple[NDArray, NDArray
     return i[sel], j[sel], w[sel]
 
 
-def _candidate_edges(x: NDArray) -> tuple[NDArray, NDArray]:
-    """Index pairs of distinct points ``x`` (``(m, d)``) containing their Euclidean MST.
+def _tree_edges(x: NDArray, label: NDArray) -> tuple[NDArray, NDArray]:
+    """The Euclidean MST of distinct points ``x`` (``(m, d)``), as ``m - 1`` pairs of row
+    indices; ties are broken by the key ``(w, label_i, label_j)`` (``label``: ``(m,)``
+    distinct integers, the points' indices in the problem).
 
-    Flat sets are projected onto their affine hull (exact for truly flat sets, whose
-    distances the projection preserves; only the graph is taken from it, never a
-    weight). Collinear sets reduce to consecutive points in sorted order.
+    Boruvka over a k-d tree (:func:`_build_kdtree`, :func:`_boruvka`). Exact: each round
+    adds every component's lightest outgoing edge under the strict key, which the cut
+    property puts in the (unique) tree.
+    """
+    m = len(x)
+    if m < 2:
+        return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
+    x = np.ascontiguousarray(x, dtype=float)
+    perm, start, end, left, right, lo, hi = _build_kdtree(x, _LEAF_SIZE)
+    # The search runs over the points in tree order (neighbours near in memory); the
+    # key's indices stay the problem's, so ties resolve as in the dense code.
+    a, b = _boruvka(np.ascontiguousarray(x[perm]), np.asarray(label, dtype=np.int64)[perm],
+                    start, end, left, right, lo, hi)
+    if len(a) != m - 1:
+        raise AssertionError(f"Boruvka built {len(a)} edges, expected {m - 1}")  # a bug, not an input
+    return perm[a], perm[b]
+
+
+@njit_cached()
+def _build_kdtree(x, leaf_size):
+    """A k-d tree over ``x`` (``(m, d)``): median splits on the widest side.
+
+    Returns:
+        ``(perm, start, end, left, right, lo, hi)``: node ``k`` holds the points
+        ``perm[start[k]:end[k]]``, its children are ``left[k]``, ``right[k]`` (-1 for a
+        leaf, of at most ``leaf_size`` points or all alike), its bounding box is
+        ``lo[k]``-``hi[k]``. Children come after their parent (root 0).
     """
     m, d = x.shape
-    if m <= _ALL_PAIRS_MAX:
-        return np.triu_indices(m, k=1)
-    centred = x - x.mean(axis=0)
-    _, s, vt = np.linalg.svd(centred, full_matrices=False)
-    # numpy.linalg.matrix_rank's tolerance: a flat set's roundoff, not real thickness.
-    rank = int(np.sum(s > s[0] * max(m, d) * np.finfo(float).eps))
-    for r in range(max(rank, 1), 0, -1):
-        if r == 1:
-            y = x[:, 0] if d == 1 else centred @ vt[0]
-            o = np.argsort(y, kind="stable")
-            return o[:-1], o[1:]
-        y = x if r == d else centred @ vt[:r].T
-        for options in (None, "QJ"):
-            # Qhull may still call a nearly flat set degenerate; joggling ("QJ") or, failing
-            # that, one dimension less describe such a set to within its roundoff.
-            try:
-                simplices = Delaunay(y, qhull_options=options).simplices
-            except QhullError:
-                continue
-            return _simplex_edges(x, simplices)
-    raise AssertionError("unreachable: the 1-D case always returns")
+    cap = 2 * m + 1
+    perm = np.arange(m)
+    start = np.empty(cap, dtype=np.int64)
+    end = np.empty(cap, dtype=np.int64)
+    left = np.full(cap, -1, dtype=np.int64)
+    right = np.full(cap, -1, dtype=np.int64)
+    lo = np.empty((cap, d))
+    hi = np.empty((cap, d))
+    todo = np.empty(cap, dtype=np.int64)
+    start[0], end[0], todo[0] = 0, m, 0
+    n_nodes, top = 1, 1
+    while top > 0:
+        top -= 1
+        k = todo[top]
+        s, e = start[k], end[k]
+        for c in range(d):
+            lo[k, c] = np.inf
+            hi[k, c] = -np.inf
+        for i in range(s, e):
+            for c in range(d):
+                v = x[perm[i], c]
+                lo[k, c] = min(lo[k, c], v)
+                hi[k, c] = max(hi[k, c], v)
+        widest = 0
+        for c in range(1, d):
+            if hi[k, c] - lo[k, c] > hi[k, widest] - lo[k, widest]:
+                widest = c
+        if e - s <= leaf_size or hi[k, widest] == lo[k, widest]:
+            continue
+        part = perm[s:e]
+        perm[s:e] = part[np.argsort(x[part, widest])]
+        mid = (s + e) // 2
+        for child, cs, ce in ((n_nodes, s, mid), (n_nodes + 1, mid, e)):
+            start[child], end[child] = cs, ce
+            todo[top] = child
+            top += 1
+        left[k], right[k] = n_nodes, n_nodes + 1
+        n_nodes += 2
+    return (perm, start[:n_nodes].copy(), end[:n_nodes].copy(), left[:n_nodes].copy(),
+            right[:n_nodes].copy(), lo[:n_nodes].copy(), hi[:n_nodes].copy())
 
 
-def _simplex_edges(x: NDArray, simplices: NDArray) -> tuple[NDArray, NDArray]:
-    """The edges of a triangulation, plus edges for the points Qhull left out of it."""
-    m = x.shape[0]
-    cols = simplices.shape[1]
-    pairs = [(simplices[:, c], simplices[:, e]) for c in range(cols) for e in range(c + 1, cols)]
-    a = np.concatenate([p for p, _ in pairs])
-    b = np.concatenate([q for _, q in pairs])
-    ok = (a < m) & (b < m)  # a joggled "point at infinity", if Qhull adds one
-    a, b = a[ok], b[ok]
-    used = np.zeros(m, dtype=bool)
-    used[a] = used[b] = True
-    lost = np.flatnonzero(~used)
-    if len(lost):
-        # A point within Qhull's tolerance of another is left out ("coplanar"). Removing
-        # points keeps the other Delaunay edges, so the MST edges not at a lost point are
-        # still here; those at a lost point are among its edges to all points.
-        if len(lost) * m <= _DROPPED_ALL_PAIRS_BUDGET:
-            la = np.repeat(lost, m)
-            lb = np.tile(np.arange(m), len(lost))
-        else:
-            # Best effort (see the module's limitations): the nearest neighbours, plus
-            # the nearest triangulated point, which keeps the graph connected.
-            k = min(m, 64)
-            _, idx = cKDTree(x).query(x[lost], k=k)
-            inside = np.flatnonzero(used)
-            _, near = cKDTree(x[inside]).query(x[lost], k=1)
-            la = np.concatenate([np.repeat(lost, k), lost])
-            lb = np.concatenate([idx.ravel(), inside[near]])
-        keep = la != lb
-        a = np.concatenate([a, la[keep]])
-        b = np.concatenate([b, lb[keep]])
-    return np.minimum(a, b), np.maximum(a, b)
+@njit_cached()
+def _boruvka(xs, label, start, end, left, right, lo, hi):
+    """Boruvka's MST of the points ``xs`` (in the k-d tree's order) under the key
+    ``(w, label_i, label_j)``, ``label_i < label_j``; returns the edges as position pairs.
+
+    Each round, for every point, a depth-first search of the tree for its lightest edge
+    to another component: a node is skipped when all its points are in the point's own
+    component, or when its box is farther than the component's lightest edge so far (the
+    box's distance, summed like the points', is never above a point's in it, so a tie is
+    never skipped). An edge found improves both components it joins.
+    """
+    m = xs.shape[0]
+    n_nodes = start.shape[0]
+    parent = np.arange(m)
+    size = np.ones(m, dtype=np.int64)
+    comp = np.empty(m, dtype=np.int64)
+    node_comp = np.empty(n_nodes, dtype=np.int64)
+    best_w = np.empty(m)
+    best_i = np.empty(m, dtype=np.int64)  # the key's labels
+    best_j = np.empty(m, dtype=np.int64)
+    best_a = np.empty(m, dtype=np.int64)  # the same edge's positions
+    best_b = np.empty(m, dtype=np.int64)
+    out_a = np.empty(m - 1, dtype=np.int64)
+    out_b = np.empty(m - 1, dtype=np.int64)
+    stack = np.empty(n_nodes + 1, dtype=np.int64)
+    stack_lb = np.empty(n_nodes + 1)
+    n_out = 0
+    while n_out < m - 1:
+        for v in range(m):
+            comp[v] = _find(parent, v)
+        for k in range(n_nodes - 1, -1, -1):  # children before parents
+            if left[k] < 0:
+                c = comp[start[k]]
+                for v in range(start[k] + 1, end[k]):
+                    if comp[v] != c:
+                        c = -1
+                        break
+                node_comp[k] = c
+            else:
+                c = node_comp[left[k]]
+                node_comp[k] = c if c == node_comp[right[k]] else -1
+        best_w[:] = np.inf
+        best_i[:] = -1
+        best_j[:] = -1
+        best_a[:] = -1
+        for q in range(m):
+            c = comp[q]
+            stack[0], stack_lb[0], top = 0, 0.0, 1
+            while top > 0:
+                top -= 1
+                k = stack[top]
+                if stack_lb[top] > best_w[c] or node_comp[k] == c:
+                    continue
+                if left[k] < 0:
+                    for p in range(start[k], end[k]):
+                        cp = comp[p]
+                        if cp == c:
+                            continue
+                        w = _dist(xs, q, p)
+                        i, j = min(label[q], label[p]), max(label[q], label[p])
+                        for g in (c, cp):
+                            if w < best_w[g] or (w == best_w[g] and (i < best_i[g] or (i == best_i[g] and j < best_j[g]))):
+                                best_w[g], best_i[g], best_j[g], best_a[g], best_b[g] = w, i, j, q, p
+                else:
+                    near, far = left[k], right[k]
+                    d_near, d_far = _box_dist(xs, q, lo, hi, near), _box_dist(xs, q, lo, hi, far)
+                    if d_far < d_near:
+                        near, far, d_near, d_far = far, near, d_far, d_near
+                    stack[top], stack_lb[top] = far, d_far
+                    stack[top + 1], stack_lb[top + 1] = near, d_near
+                    top += 2
+        added = 0
+        for c in range(m):
+            if comp[c] == c and best_a[c] >= 0 and _union(parent, size, best_a[c], best_b[c]):
+                out_a[n_out], out_b[n_out] = best_a[c], best_b[c]
+                n_out += 1
+                added += 1
+        if added == 0:
+            break  # cannot happen for m >= 2 points; the caller checks the count
+    return out_a[:n_out], out_b[:n_out]
+
+
+@njit_cached()
+def _dist(xs, a, b):
+    """The distance of points ``a`` and ``b``, bit for bit as :func:`planner.problem._norm`
+    sums it (the first square, then the others in axis order, then the root)."""
+    t = xs[a, 0] - xs[b, 0]
+    s = t * t
+    for c in range(1, xs.shape[1]):
+        t = xs[a, c] - xs[b, c]
+        s = s + t * t
+    return np.sqrt(s)
+
+
+@njit_cached()
+def _box_dist(xs, q, lo, hi, k):
+    """A lower bound on the distance of point ``q`` to every point in node ``k``'s box:
+    each term ``|x_c - q_c| >= gap_c`` survives rounding, which is monotonic."""
+    s = 0.0
+    for c in range(xs.shape[1]):
+        v = xs[q, c]
+        t = lo[k, c] - v if v < lo[k, c] else (v - hi[k, c] if v > hi[k, c] else 0.0)
+        s = s + t * t
+    return np.sqrt(s)
+
+
+@njit_cached()
+def _find(parent, v):
+    while parent[v] != v:
+        parent[v] = parent[parent[v]]
+        v = parent[v]
+    return v
+
+
+@njit_cached()
+def _union(parent, size, a, b):
+    ra, rb = _find(parent, a), _find(parent, b)
+    if ra == rb:
+        return False
+    if size[ra] < size[rb]:
+        ra, rb = rb, ra
+    parent[rb] = ra
+    size[ra] += size[rb]
+    return True
 
 
 def join_kdtree(problem: Problem, kept: list[Edge], degree, cap, ends) -> list[Edge]:

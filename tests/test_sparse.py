@@ -1,14 +1,14 @@
-"""The sparse improved Prim (Delaunay MST, k-d-tree joins) against the dense version."""
+"""The sparse improved Prim (Boruvka MST over a k-d tree, k-d-tree joins) against the dense version."""
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.spatial import Delaunay
 
 import planner.problem
 from planner import DistanceMatrix, Endpoints, PlannerError, improved_prim, prim, sparse
 from planner import trace_improved_prim
+from planner.geodesy import LocalENU
 from planner.mst import lightest_edge, prim_dense
 from planner.problem import as_problem
 
@@ -85,7 +85,7 @@ def test_mst_matches_dense_on_tilted_planes_lines_and_4d():
     _assert_same_mst(rng.random((300, 1)))
     _assert_same_mst(rng.random((200, 4)))
     thin = rng.random((400, 3))
-    thin[:, 2] *= 1e-12  # nearly flat: full rank for the SVD, delicate for Qhull
+    thin[:, 2] *= 1e-12  # nearly flat: 1e-12 thick
     _assert_same_mst(thin)
 
 
@@ -108,17 +108,50 @@ def test_tiny_instances(pts):
             _assert_same_trace(pts, mode, start)
 
 
-def test_points_qhull_leaves_out_are_joined_exactly(monkeypatch):
+def test_near_duplicates_are_joined_exactly():
+    # Distinct points 1e-17 and 3e-16 apart beside an extent of 1: below any geometric
+    # predicate's tolerance, but the tree search needs only distances.
     rng = np.random.default_rng(3)
     pts = rng.random((500, 2))
     pts[1] = pts[0] + [1e-17, 0.0]
     pts[2] = pts[0] + [0.0, 3e-16]
-    assert len(np.unique(Delaunay(np.unique(pts, axis=0)).simplices)) < 500, "Qhull drops them"
     _assert_same_mst(pts)
     _assert_same_trace(pts, Endpoints.FREE)
-    # Over the all-pairs budget the lost points are joined to their nearest neighbours.
-    monkeypatch.setattr(sparse, "_DROPPED_ALL_PAIRS_BUDGET", 0)
+
+
+def test_mst_matches_dense_on_targets_over_the_curved_earth():
+    # Targets at h = 0 over 0.1 deg (about 9 x 11 km) at Kaifeng: in ENU a slab about
+    # 10 m thick, nearly cospherical (the case that took Qhull's 3-D Delaunay 94 s at
+    # n = 100,000); and the same area with heights 0-50 m, a real 3-D set.
+    rng = np.random.default_rng(21)
+    enu = LocalENU(114.3194, 34.8249)
+    lon, lat = 114.3194 + 0.1 * rng.random(2000), 34.8249 + 0.1 * rng.random(2000)
+    flat = enu.to_enu(lon, lat, 0.0)
+    assert np.ptp(flat[:, 2]) > 5.0, "the Earth's curvature, not a plane"
+    _assert_same_mst(flat)
+    _assert_same_mst(enu.to_enu(lon, lat, 50.0 * rng.random(2000)))
+
+
+def test_mst_matches_dense_on_far_clusters_and_deep_trees(monkeypatch):
+    # Two dense clusters 1e6 apart: the last round's edge is long, every other point's
+    # search is pruned by its own component; one point per leaf makes the tree deepest.
+    rng = np.random.default_rng(4)
+    pts = np.concatenate([rng.random((300, 3)), rng.random((300, 3)) + [1e6, 0.0, 0.0]])
     _assert_same_mst(pts)
+    monkeypatch.setattr(sparse, "_LEAF_SIZE", 1)
+    _assert_same_mst(pts)
+    _assert_same_mst(rng.integers(0, 5, (300, 2)).astype(float))  # ties and duplicates
+
+
+def test_compiled_distance_is_dist_many_bit_for_bit():
+    # The tree search decides ties with its own compiled sum of squares: it must be
+    # dist_many's exactly (no reordering, no fused multiply-add), in every dimension.
+    rng = np.random.default_rng(8)
+    for d in (1, 2, 3, 5):
+        pts = rng.normal(size=(400, d)) * 10.0 ** rng.integers(-3, 7, (400, 1))
+        i, j = rng.integers(0, 400, 5000), rng.integers(0, 400, 5000)
+        compiled = np.array([sparse._dist(pts, a, b) for a, b in zip(i, j)])
+        assert np.array_equal(compiled, as_problem(pts).dist_many(i, j))
 
 
 def _instance(kind: str, n: int, seed: int) -> np.ndarray:
