@@ -120,10 +120,7 @@ def trace_improved_prim(
     if endpoints is Endpoints.FIXED_START:
         cap[s] = 1
     kept, deleted = cut_to_paths(p.n, tree, cap)
-    degree = np.zeros(p.n, dtype=np.intp)
-    for i, j in kept:
-        degree[i] += 1
-        degree[j] += 1
+    degree = np.bincount(np.array(kept, dtype=np.intp).ravel(), minlength=p.n)
     ends = np.flatnonzero(degree < cap)
     added = join(p, kept, degree, cap, ends)
     edges = kept + added
@@ -150,19 +147,25 @@ def cut_to_paths(n: int, tree: PrimTree, cap) -> tuple[list[Edge], list[Edge]]:
     Returns:
         ``(kept, deleted)``: kept edges in the tree's order, deleted edges sorted by key.
     """
-    incident: list[list[tuple[float, Edge]]] = [[] for _ in range(n)]
-    for e, w in zip(tree.edges, tree.weights):
-        incident[e[0]].append((w, e))
-        incident[e[1]].append((w, e))
-    marked: set[Edge] = set()
-    for v in range(n):
-        if len(incident[v]) > cap[v]:
-            ranked = sorted(incident[v])  # by (w, i, j): the strict key
-            marked.update(e for _, e in ranked[cap[v] :])
-    weight = dict(zip(tree.edges, tree.weights))
-    kept = [e for e in tree.edges if e not in marked]
-    deleted = sorted(marked, key=lambda e: (weight[e], *e))
-    return kept, deleted
+    e = np.array(tree.edges, dtype=np.intp).reshape(-1, 2)
+    w = np.array(tree.weights, dtype=float)
+    # Each edge once at each end; sorted by (vertex, w, i, j), an incident edge's rank
+    # among its vertex's is its position after the vertex's first (the strict key).
+    at = np.concatenate([e[:, 0], e[:, 1]])
+    which = np.concatenate([np.arange(len(e))] * 2)
+    o = np.lexsort((e[which, 1], e[which, 0], w[which], at))
+    at, which = at[o], which[o]
+    rank = np.arange(len(at)) - np.searchsorted(at, at, side="left")
+    marked = np.zeros(len(e), dtype=bool)
+    marked[which[rank >= np.asarray(cap)[at]]] = True
+    kept = e[~marked]
+    gone = np.flatnonzero(marked)
+    gone = gone[np.lexsort((e[gone, 1], e[gone, 0], w[gone]))]
+    return _edge_list(kept), _edge_list(e[gone])
+
+
+def _edge_list(e) -> list[Edge]:
+    return list(zip(e[:, 0].tolist(), e[:, 1].tolist()))
 
 
 def _join_dense(p: Problem, kept: list[Edge], degree, cap, ends) -> list[Edge]:
@@ -196,19 +199,27 @@ def walk_path(n: int, edges: list[Edge], head: int | None = None) -> list[int]:
     Args:
         head: the end to start from; default the end with the smaller index.
     """
-    nbr: list[list[int]] = [[] for _ in range(n)]
-    for i, j in edges:
-        nbr[i].append(j)
-        nbr[j].append(i)
+    e = np.array(edges, dtype=np.intp).reshape(-1, 2)
+    degree = np.bincount(e.ravel(), minlength=n)
+    if np.any(degree > 2):
+        raise AssertionError(f"edges do not form a path: vertex {int(np.argmax(degree))} has degree {degree.max()}")
+    # Each vertex's (at most two) neighbours, -1 where it has fewer.
+    at, other = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
+    o = np.argsort(at, kind="stable")
+    at, other = at[o], other[o]
+    nbr = np.full((n, 2), -1, dtype=np.intp)
+    nbr[at, np.arange(len(at)) - np.searchsorted(at, at, side="left")] = other
     if head is None:
-        head = min(v for v in range(n) if len(nbr[v]) <= 1)
+        head = int(np.flatnonzero(degree <= 1)[0])
+    nb = nbr.tolist()
     order = [head]
     prev, cur = -1, head
-    while True:
-        nxt = [v for v in nbr[cur] if v != prev]
-        if not nxt:
+    for _ in range(n - 1):
+        a, b = nb[cur]
+        nxt = b if a == prev else a
+        if nxt < 0:
             break
-        prev, cur = cur, nxt[0]
+        prev, cur = cur, nxt
         order.append(cur)
     if len(order) != n:
         raise AssertionError(f"edges do not form a Hamiltonian path: walked {len(order)} of {n}")
