@@ -1,10 +1,11 @@
 """What every command line of the project shares: usage errors in one line (exit code 2),
-output files checked before any work, a progress bar, and standard output that outlives
-its reader (``| head -1``, ``| true``)."""
+output files checked before any work, a progress bar, and standard output and standard
+error that outlive their readers (``| head -1``, ``| true``, ``2>&-``)."""
 
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import os
 import signal
@@ -89,6 +90,87 @@ class Stdout:
         """``code``, but ``EXIT_SIGPIPE`` for a success whose output was cut short (a
         failure's own code says more, and is kept)."""
         return EXIT_SIGPIPE if self.gone and code == 0 else code
+
+
+def survive_closed_stderr() -> None:
+    """Make this process's standard error outlive its reader; call it first thing in a
+    command line's ``__main__``.
+
+    Diagnostics (errors, notes, the progress bar, warnings) are then dropped, quietly,
+    once standard error cannot be written (a pipe whose reader has gone, ``2>&-``), and
+    the program goes on with its exit status unchanged: an error still exits 2, a flight
+    still writes its files. Without this, the first such write raises ``BrokenPipeError``,
+    and so does printing its traceback ("Exception ignored ... BrokenPipeError": exit 1).
+
+    A descriptor the shell closed (``1>&-``, ``2>&-``) is opened on /dev/null first, so
+    that the next file opened does not become descriptor 2 and take what C libraries
+    (MuJoCo) write to their stderr; Python then has no ``sys.stderr`` (None), and
+    ``print(..., file=None)`` would write to standard output instead.
+    """
+    for fd in (1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_WRONLY)  # the lowest free descriptor: fd itself
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+    if sys.stdout is None:
+        sys.stdout = open(os.devnull, "w", encoding="utf-8")
+    if sys.stderr is None:
+        sys.stderr = open(os.devnull, "w", encoding="utf-8")
+    if not isinstance(sys.stderr, _Diagnostics):
+        sys.stderr = _Diagnostics(sys.stderr)
+
+
+class _Diagnostics(io.TextIOBase):
+    """``sys.stderr`` that, when a write or flush fails (``OSError``: the reader has
+    gone, the disk is full), points descriptor 2 at /dev/null, as :class:`Stdout` does
+    for descriptor 1, and carries on: what the stream still buffers, and all that
+    follows, goes there, and the interpreter's last flush at exit succeeds."""
+
+    def __init__(self, stream) -> None:
+        super().__init__()
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError:
+            self._lost()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError:
+            self._lost()
+
+    def _lost(self) -> None:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self._stream.fileno())
+        except (OSError, ValueError, io.UnsupportedOperation):
+            pass  # not a descriptor (a test's capture): nothing holds the bytes
+        finally:
+            os.close(null)
+
+    def fileno(self) -> int:
+        return self._stream.fileno()
+
+    def isatty(self) -> bool:
+        return self._stream.isatty()
+
+    def writable(self) -> bool:
+        return True
+
+    @property
+    def encoding(self) -> str:
+        return self._stream.encoding
+
+    @property
+    def errors(self) -> str | None:
+        return getattr(self._stream, "errors", None)
 
 
 class ProgressBar:

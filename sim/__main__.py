@@ -2,6 +2,8 @@
 
 import sys
 
+from planner.cli_support import survive_closed_stderr
 from sim.run import main
 
+survive_closed_stderr()
 sys.exit(main())

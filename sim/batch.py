@@ -512,4 +512,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    from planner.cli_support import survive_closed_stderr
+
+    survive_closed_stderr()
     sys.exit(main())

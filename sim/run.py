@@ -198,4 +198,7 @@ def _write_tracks(paths: list[str], recorder: FlightRecorder) -> None:
 
 
 if __name__ == "__main__":
+    from planner.cli_support import survive_closed_stderr
+
+    survive_closed_stderr()
     sys.exit(main())

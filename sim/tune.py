@@ -164,4 +164,7 @@ def _header(report: TuningReport, tuned) -> str:
 
 
 if __name__ == "__main__":
+    from planner.cli_support import survive_closed_stderr
+
+    survive_closed_stderr()
     sys.exit(main())

@@ -151,3 +151,84 @@ def test_a_closed_stdout_ends_quietly_with_the_sigpipe_status(tmp_path):
     shell = subprocess.run(["bash", "-c", f"{sys.executable} -m planner {KAIFENG} | true; echo ${{PIPESTATUS[0]}}"],
                            capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=120)
     assert (shell.stdout, shell.stderr) == ("141\n", "")
+
+
+# -- a closed standard error (planner.cli_support.survive_closed_stderr), every command line --
+
+MISSION_42 = "mission: 42\ntargets:\n  - {name: a, x: 0, y: 0}\n  - {name: b, x: 30, y: 40}\n"
+COMMAND_LINES = [["planner"], ["sim.run"], ["sim.tune"], ["sim.batch", "--runs", "2"], ["sim"]]
+STDERR_GONE = ["reader gone", "closed (2>&-)"]
+# Two waypoints 20 m apart and a DO_CHANGE_SPEED, which sim.run notes on stderr as skipped.
+TWO_WAYPOINTS = ("QGC WPL 110\n"
+                 "0\t1\t0\t16\t0\t0\t0\t0\t34.8249\t114.3194\t0\t1\n"
+                 "1\t0\t3\t16\t0\t0\t0\t0\t34.8249\t114.3196\t5\t1\n"
+                 "2\t0\t3\t178\t1\t5\t-1\t0\t0\t0\t0\t1\n"
+                 "3\t0\t3\t16\t0\t0\t0\t0\t34.8251\t114.3196\t5\t1\n")
+# A first flight in a fresh checkout compiles the flight loop (about 35 s alone, 100 s under load).
+FLIGHT_TIMEOUT_S = 400
+
+
+def _stderr_gone(how: str, argv: list[str], cwd: Path, stdout=subprocess.PIPE) -> subprocess.CompletedProcess:
+    """``python -m ARGV`` whose stderr is a pipe with no reader left, or closed by the shell."""
+    if how == "reader gone":
+        read, write = os.pipe()
+        os.close(read)
+        try:
+            return subprocess.run([sys.executable, "-m", *argv], stdout=stdout, stderr=write, text=True, cwd=cwd,
+                                  env=ENV, timeout=FLIGHT_TIMEOUT_S)
+        finally:
+            os.close(write)
+    return subprocess.run(["bash", "-c", '"$@" 2>&-', "bash", sys.executable, "-m", *argv], stdout=stdout, text=True,
+                          cwd=cwd, env=ENV, timeout=FLIGHT_TIMEOUT_S)
+
+
+@pytest.mark.parametrize("how", STDERR_GONE)
+@pytest.mark.parametrize("argv", COMMAND_LINES, ids=lambda argv: argv[0])
+def test_bad_input_with_stderr_gone_still_exits_2_and_prints_nothing(tmp_path, argv, how):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(MISSION_42)
+    done = _stderr_gone(how, [argv[0], str(bad), *argv[1:]], tmp_path)
+    # Before: exit 1 (the error's BrokenPipeError, then its traceback's), or, with the
+    # descriptor closed, the error line on standard output (print(file=None)).
+    assert (done.returncode, done.stdout) == (2, "")
+
+
+@pytest.mark.parametrize("how", STDERR_GONE)
+def test_the_planner_with_stderr_gone_prints_its_table_and_writes_its_export(tmp_path, how):
+    mission = str(REPO / "tests" / "data" / "missions" / "ardupilot_DO_CHANGE_SPEED_mission.txt")  # notes on stderr
+    argv = ["planner", mission, "-a", "improved_prim", "--export", "out.plan", "--json"]
+    normal = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, cwd=tmp_path, env=ENV)
+    assert normal.returncode == 0 and "note: " in normal.stderr and "out.plan" in normal.stderr
+    expected = (tmp_path / "out.plan").read_text()
+    (tmp_path / "out.plan").unlink()
+    done = _stderr_gone(how, argv, tmp_path)
+    assert done.returncode == 0
+    assert _timeless(json.loads(done.stdout)) == _timeless(json.loads(normal.stdout))
+    assert (tmp_path / "out.plan").read_text() == expected
+
+
+def _timeless(out: dict) -> dict:
+    for route in out["routes"].values():
+        route.pop("time_s")
+    return out
+
+
+def test_the_planner_with_stdout_and_stderr_gone_ends_with_the_sigpipe_status(tmp_path):
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = _stderr_gone("reader gone", ["planner", KAIFENG], tmp_path, stdout=write)
+    finally:
+        os.close(write)
+    assert done.returncode == 141  # 128 + SIGPIPE: stdout's reader went first
+
+
+@pytest.mark.parametrize("how", STDERR_GONE)
+def test_a_flight_with_stderr_gone_completes_and_writes_its_files(tmp_path, how):
+    (tmp_path / "two.waypoints").write_text(TWO_WAYPOINTS)
+    done = _stderr_gone(how, ["sim.run", "two.waypoints", "--out", "two.rrd", "--summary", "two.json"], tmp_path)
+    assert done.returncode == 0
+    summary = json.loads((tmp_path / "two.json").read_text())
+    assert (summary["status"], summary["targets_reached"]) == ("completed", 2)
+    assert (tmp_path / "two.rrd").stat().st_size > 0
+    assert "targets reached    2 / 2" in done.stdout
