@@ -42,24 +42,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
-from scipy.spatial import cKDTree
 
 from core.jit import njit_cached
-from planner.improved_prim import UnionFind
 from planner.mst import Edge, PrimTree
 from planner.problem import PlannerError, Problem
 
 # Points per leaf of the MST's k-d tree: scipy's cKDTree default (its leafsize, 16).
 # 100,000 points in 3-D: 8 per leaf 1.0 s, 16 0.9 s, 32 1.0 s (this machine).
 _LEAF_SIZE = 16
-# Bound on the relative difference between cKDTree's distances and dist_many's. Both
-# are a sum of d squares and a square root (a few ulps apart, measured 3e-16 at d = 5);
-# the margin only makes a few more neighbours "uncertain", never a wrong answer.
-_KD_REL_ERR = 1e-12
-# Neighbours fetched per end in the batch query after each k-d tree (re)build.
-_K_BATCH = 8
-# Trees this small are not worth rebuilding.
-_REBUILD_MIN = 64
 
 
 def euclidean_mst(problem: Problem) -> PrimTree:
@@ -345,14 +335,13 @@ def join_kdtree(problem: Problem, kept: list[Edge], degree, cap, ends) -> list[E
     below their degree cap and lie in different path fragments, until there are
     ``n - 1`` edges.
 
-    How: a heap holds, for each active end ``v`` (degree below its cap), one candidate,
-    its nearest active end not yet ruled out, from a k-d tree over the active ends.
-    A candidate becomes inadmissible only permanently (an end fills up, two fragments
-    merge), so the heap minimum is a lower bound on every admissible edge and the first
-    admissible pop is the lightest one. Inadmissible candidates are skipped; an end whose
-    fetched neighbours run out queries again with twice as many. When half the ends in
-    the tree are full it is rebuilt over the rest, so queries stay short (each fragment
-    has at most two active ends, so few neighbours are in the same fragment).
+    How (:func:`_join`, compiled): a heap holds, for each active end ``v`` (degree below
+    its cap), one candidate: its lightest admissible partner, from a search of a k-d tree
+    over the ends that skips the nodes with no active end. An active end's fragment is a
+    path whose only other active vertex can be its other end, so admissible means active
+    and not that one. A candidate becomes inadmissible only permanently (an end fills up,
+    two fragments merge), so the heap minimum is a lower bound on every admissible edge
+    and the first admissible pop is the lightest one; an inadmissible pop searches again.
 
     Args:
         problem: the instance; needs ``points``.
@@ -369,118 +358,128 @@ def join_kdtree(problem: Problem, kept: list[Edge], degree, cap, ends) -> list[E
     need = n - 1 - len(kept)
     if need <= 0:
         return []
-    degree = np.array(degree, dtype=np.intp)
-    cap = np.asarray(cap)
-    forest = _forest(n, kept)
-    find = forest.find
-    active = np.zeros(n, dtype=bool)
-    active[np.asarray(ends, dtype=np.intp)] = True
+    ends = np.asarray(ends, dtype=np.intp)
+    x = np.ascontiguousarray(pts[ends], dtype=float)
+    perm, start, end, left, right, lo, hi = _build_kdtree(x, _LEAF_SIZE)
+    # In the tree's order: each end's vertex, degree, cap and its fragment's other end.
+    vertex = ends[perm]
+    where = np.full(n, -1, dtype=np.int64)
+    where[vertex] = np.arange(len(vertex))
+    other = where[_other_end(n, kept, degree)[vertex]]
+    a, b = _join(np.ascontiguousarray(x[perm]), vertex.astype(np.int64), start, end, left, right, lo, hi, other,
+                 np.asarray(degree, dtype=np.int64)[vertex], np.asarray(cap, dtype=np.int64)[vertex], need)
+    if len(a) != need:
+        raise AssertionError("no admissible joining edge left")  # a bug, not an input
+    i, j = vertex[a], vertex[b]
+    return list(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
 
-    # Per end: its certain candidates (ascending (w, u)), a read pointer, how many
-    # neighbours the last query asked for, and whether that covered the whole tree.
-    cand_u: dict[int, list[int]] = {}
-    cand_w: dict[int, list[float]] = {}
-    ptr: dict[int, int] = {}
-    asked: dict[int, int] = {}
-    complete: dict[int, bool] = {}
-    state: dict = {}
 
-    def build() -> list[tuple[float, int, int, int]]:
-        """(Re)build the tree over the active ends; return a fresh heap of candidates."""
-        members = np.flatnonzero(active)
-        state["members"], state["tree"] = members, cKDTree(pts[members])
-        cand_u.clear(), cand_w.clear(), ptr.clear(), asked.clear(), complete.clear()
-        fill(members, _K_BATCH)
-        heap = []
-        for v in members.tolist():
-            c = advance(v)
-            if c is not None:
-                heap.append(c)
-        heapq.heapify(heap)
-        return heap
+def _other_end(n: int, kept: list[Edge], degree) -> NDArray:
+    """For each vertex, the other end of its path fragment: the fragment's other vertex of
+    degree below 2 in ``kept`` (itself for a lone vertex; any for an inner vertex)."""
+    e = np.array(kept, dtype=np.intp).reshape(-1, 2)
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    tip = np.flatnonzero(np.asarray(degree) < 2)  # each fragment's one or two ends, by label
+    tip = tip[np.argsort(label[tip], kind="stable")]
+    first = np.searchsorted(label[tip], label[tip], side="left")
+    last = np.searchsorted(label[tip], label[tip], side="right") - 1
+    other = np.arange(n)
+    other[tip] = np.where(np.arange(len(tip)) == first, tip[last], tip[first])
+    return other
 
-    def fill(vs: NDArray, k: int) -> None:
-        """Query the ``k`` nearest members of each of ``vs``; keep the certain ones."""
-        members, tree = state["members"], state["tree"]
-        kq = min(k + 1, len(members))  # + 1: the query returns the vertex itself
-        dist, loc = tree.query(pts[vs], k=kq)
-        dist, loc = dist.reshape(len(vs), kq), loc.reshape(len(vs), kq)
-        u = members[loc]
-        w = problem.dist_many(np.broadcast_to(vs[:, None], u.shape), u)
-        w[u == vs[:, None]] = np.inf
-        whole = kq == len(members)
-        if whole:
-            limit = np.full(len(vs), np.inf)
+
+@njit_cached()
+def _join(xs, vertex, start, end, left, right, lo, hi, other, degree, cap, need):
+    """The joining edges as position pairs in the order added (see :func:`join_kdtree`).
+
+    ``xs``, ``vertex`` (the key's indices), ``other``, ``degree`` and ``cap`` are per end
+    in the k-d tree's order; ``other`` is -1 where the other end is full (a fixed start).
+    """
+    m = xs.shape[0]
+    n_nodes = start.shape[0]
+    active = degree < cap
+    # Active ends below each node, kept up to date along the leaf-to-root path.
+    up = np.full(n_nodes, -1, dtype=np.int64)
+    leaf = np.empty(m, dtype=np.int64)
+    count = np.zeros(n_nodes, dtype=np.int64)
+    for k in range(n_nodes):
+        if left[k] >= 0:
+            up[left[k]] = k
+            up[right[k]] = k
         else:
-            # Members not returned are at tree distance >= the last one returned, so at
-            # dist_many distance >= limit; a returned one strictly below is certainly
-            # ahead of all of them (ties at the boundary may have been cut arbitrarily).
-            limit = dist[:, -1] * (1 - _KD_REL_ERR)
-        certain = w < limit[:, None]
-        o = np.lexsort((u, w), axis=-1)
-        u, w = np.take_along_axis(u, o, axis=-1), np.take_along_axis(w, o, axis=-1)
-        counts = certain.sum(axis=1).tolist()  # the certain ones sort first
-        for r, (v, c) in enumerate(zip(vs.tolist(), counts)):
-            cand_u[v] = u[r, :c].tolist()
-            cand_w[v] = w[r, :c].tolist()
-            ptr[v], asked[v], complete[v] = 0, k, whole
-
-    def advance(v: int) -> tuple[float, int, int, int] | None:
-        """The heap entry for ``v``'s next admissible candidate, or None if none is left."""
-        fv = find(v)
-        while True:
-            us = cand_u[v]
-            p = ptr[v]
-            while p < len(us):
-                u = us[p]
-                if active[u] and find(u) != fv:
-                    ptr[v] = p
-                    w = cand_w[v][p]
-                    return (w, v, u, v) if v < u else (w, u, v, v)
-                p += 1
-            ptr[v] = p
-            if complete[v]:
-                return None  # no admissible partner is left anywhere
-            fill(np.array([v]), 2 * asked[v])
-
-    added: list[Edge] = []
-    n_active = int(active.sum())
-    heap = build()
-    while len(added) < need:
-        if not heap:
-            raise AssertionError("no admissible joining edge left")
-        _, a, b, v = heapq.heappop(heap)
+            for p in range(start[k], end[k]):
+                leaf[p] = k
+    for p in range(m):
+        if active[p]:
+            k = leaf[p]
+            while k >= 0:
+                count[k] += 1
+                k = up[k]
+    stack = np.empty(n_nodes + 1, dtype=np.int64)
+    stack_lb = np.empty(n_nodes + 1)
+    heap = [(0.0, 0, 0, 0, 0)]  # (w, i, j, v, u): the key, then whose candidate, the partner
+    heap.pop()
+    for v in range(m):
+        if active[v]:
+            _push_candidate(heap, v, xs, vertex, start, end, left, right, lo, hi, other, active, count, stack, stack_lb)
+    out_a = np.empty(need, dtype=np.int64)
+    out_b = np.empty(need, dtype=np.int64)
+    n_out = 0
+    while n_out < need and len(heap) > 0:
+        _, _, _, v, u = heapq.heappop(heap)
         if not active[v]:
             continue  # v filled up after this entry was pushed
-        u = a if b == v else b
-        if active[u] and forest.union(a, b):
-            added.append((a, b))
-            for x in (a, b):
+        if active[u] and u != other[v]:
+            out_a[n_out], out_b[n_out] = v, u
+            n_out += 1
+            # The merged fragment's ends: each side's other end, or the vertex itself if
+            # it was alone (then it is still an end, with degree 1).
+            end_v = v if other[v] == v else other[v]
+            end_u = u if other[u] == u else other[u]
+            if end_v >= 0:
+                other[end_v] = end_u
+            if end_u >= 0:
+                other[end_u] = end_v
+            for x in (v, u):
                 degree[x] += 1
                 if degree[x] >= cap[x]:
                     active[x] = False
-                    n_active -= 1
-            size = len(state["members"])
-            if size > _REBUILD_MIN and n_active <= size // 2 and len(added) < need:
-                heap = build()
-                continue
+                    k = leaf[x]
+                    while k >= 0:
+                        count[k] -= 1
+                        k = up[k]
             if not active[v]:
                 continue
-        c = advance(v)
-        if c is not None:
-            heapq.heappush(heap, c)
-    return added
+        _push_candidate(heap, v, xs, vertex, start, end, left, right, lo, hi, other, active, count, stack, stack_lb)
+    return out_a[:n_out], out_b[:n_out]
 
 
-def _forest(n: int, kept: list[Edge]) -> UnionFind:
-    """A union-find whose sets are the fragments (connected components) of ``kept``."""
-    forest = UnionFind(n)
-    if kept:
-        e = np.array(kept, dtype=np.intp)
-        g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-        _, label = connected_components(g, directed=False)
-        # Each fragment's root: its lowest vertex; sizes as union by size expects.
-        _, root = np.unique(label, return_index=True)
-        forest.parent = root[label].tolist()
-        forest.size = np.bincount(root[label], minlength=n).tolist()
-    return forest
+@njit_cached()
+def _push_candidate(heap, v, xs, vertex, start, end, left, right, lo, hi, other, active, count, stack, stack_lb):
+    """Push ``v``'s lightest admissible edge under the key onto ``heap``, if it has one."""
+    best_w, best_i, best_j, best_u = np.inf, -1, -1, -1
+    stack[0], stack_lb[0], top = 0, 0.0, 1
+    while top > 0:
+        top -= 1
+        k = stack[top]
+        if stack_lb[top] > best_w or count[k] == 0:
+            continue
+        if left[k] < 0:
+            for u in range(start[k], end[k]):
+                if u == v or u == other[v] or not active[u]:
+                    continue
+                w = _dist(xs, v, u)
+                i, j = min(vertex[v], vertex[u]), max(vertex[v], vertex[u])
+                if w < best_w or (w == best_w and (i < best_i or (i == best_i and j < best_j))):
+                    best_w, best_i, best_j, best_u = w, i, j, u
+        else:
+            near, far = left[k], right[k]
+            d_near, d_far = _box_dist(xs, v, lo, hi, near), _box_dist(xs, v, lo, hi, far)
+            if d_far < d_near:
+                near, far, d_near, d_far = far, near, d_far, d_near
+            stack[top], stack_lb[top] = far, d_far
+            stack[top + 1], stack_lb[top + 1] = near, d_near
+            top += 2
+    if best_u >= 0:
+        heapq.heappush(heap, (best_w, best_i, best_j, v, best_u))

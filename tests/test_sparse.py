@@ -4,6 +4,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial import Delaunay
 
 import planner.problem
 from planner import DistanceMatrix, Endpoints, PlannerError, improved_prim, prim, sparse
@@ -143,6 +146,22 @@ def test_mst_matches_dense_on_far_clusters_and_deep_trees(monkeypatch):
     _assert_same_mst(rng.integers(0, 5, (300, 2)).astype(float))  # ties and duplicates
 
 
+def test_mst_matches_scipys_delaunay_mst_beyond_the_dense_size():
+    # 20,000 points, too many for the dense reference (3.2 GB): an independent exact tree
+    # instead, scipy's MST over scipy's 2-D Delaunay edges (the Euclidean MST lies in the
+    # Delaunay graph; uniform random floats have neither ties nor cocircular quadruples).
+    pts = _instance("uniform", 20_000, seed=9)
+    tri = Delaunay(pts).simplices
+    a = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2]])
+    b = np.concatenate([tri[:, 1], tri[:, 2], tri[:, 0]])
+    key = np.unique(np.minimum(a, b) * 20_000 + np.maximum(a, b))  # each edge once (a sparse matrix adds repeats)
+    i, j = key // 20_000, key % 20_000
+    w = np.linalg.norm(pts[i] - pts[j], axis=1)
+    ref = minimum_spanning_tree(coo_matrix((w, (i, j)), shape=(20_000, 20_000))).tocoo()
+    expected = set(zip(np.minimum(ref.row, ref.col).tolist(), np.maximum(ref.row, ref.col).tolist()))
+    assert set(sparse.euclidean_mst(as_problem(pts)).edges) == expected
+
+
 def test_compiled_distance_is_dist_many_bit_for_bit():
     # The tree search decides ties with its own compiled sum of squares: it must be
     # dist_many's exactly (no reordering, no fused multiply-add), in every dimension.
@@ -197,10 +216,9 @@ def test_route_matches_dense_on_random_instances(pts, mode, data):
 
 
 @pytest.mark.parametrize("mode", list(Endpoints))
-def test_join_requeries_and_rebuilds_exactly(monkeypatch, mode):
-    # One neighbour per batch query and tiny rebuild threshold: every fallback path runs.
-    monkeypatch.setattr(sparse, "_K_BATCH", 1)
-    monkeypatch.setattr(sparse, "_REBUILD_MIN", 2)
+def test_join_with_one_point_leaves_is_exact(monkeypatch, mode):
+    # The deepest k-d trees: every search crosses many nodes whose ends have filled up.
+    monkeypatch.setattr(sparse, "_LEAF_SIZE", 1)
     for kind in ("uniform", "grid", "3d"):
         start = None if mode is Endpoints.FREE else 0
         _assert_same_trace(_instance(kind, 400, seed=5), mode, start)
