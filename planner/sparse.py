@@ -29,9 +29,9 @@ Limitations (documented, not hidden):
 
 * The search's cost grows with the dimension like any k-d tree's; intended for d <= 3
   (it stays exact in any dimension).
-* The join costs about ``c^2`` for ``c`` copies of one point among the path ends (each
-  copy asks the k-d tree for more than ``c`` neighbours to see past the zero distances):
-  fine for a few copies, slow for thousands.
+* The join costs about ``c^2`` for ``c`` copies of one point among the path ends (no
+  k-d tree splits them: each copy's search scans them all): fine for a few copies, slow
+  for thousands.
 """
 
 from __future__ import annotations
@@ -47,8 +47,9 @@ from core.jit import njit_cached
 from planner.mst import Edge, PrimTree
 from planner.problem import PlannerError, Problem
 
-# Points per leaf of the MST's k-d tree: scipy's cKDTree default (its leafsize, 16).
-# 100,000 points in 3-D: 8 per leaf 1.0 s, 16 0.9 s, 32 1.0 s (this machine).
+# Points per leaf of the k-d trees: scipy's cKDTree default (its leafsize, 16). The
+# sparse improved Prim on 100,000 ENU targets took 2.0-2.6 s with 8, 16 or 32 (no
+# difference above the noise of a shared machine, load 6).
 _LEAF_SIZE = 16
 
 
