@@ -9,8 +9,8 @@ first reached; the jumps back up the tree become straight legs. For a closed tou
 route returns to the start: the classic tree-doubling tour, at most twice the optimum
 on metric instances.
 
-The tree is built on the dense matrix, or from the Delaunay triangulation for large
-point sets (the same tree: see :mod:`planner.mst`).
+The tree is built on the dense matrix, or by :func:`planner.sparse.euclidean_mst` for
+large point sets (the same tree: see :mod:`planner.mst`).
 """
 
 from __future__ import annotations

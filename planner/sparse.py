@@ -21,7 +21,7 @@ dense route. One visible difference: its ``mst`` lists the tree edges in key ord
 Why not the Delaunay triangulation (the Euclidean MST lies in it, and this module used
 it until issue 15): targets at the same height lie on the curved Earth, so their local
 ENU coordinates are a thin, nearly cospherical slab, Qhull's worst case in 3-D (94 s for
-100,000 targets over 0.1 deg, against about 1 s here), and Qhull decides such near-
+100,000 targets over 0.1 deg, against 1.4-1.9 s here), and Qhull decides such near-
 degenerate sets in floating point. The k-d tree's search needs no geometric predicate,
 only distances.
 
