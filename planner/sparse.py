@@ -264,16 +264,10 @@ def _boruvka(xs, label, start, end, left, right, lo, hi):
                         w = _dist(xs, q, p)
                         i, j = min(label[q], label[p]), max(label[q], label[p])
                         for g in (c, cp):
-                            if w < best_w[g] or (w == best_w[g] and (i < best_i[g] or (i == best_i[g] and j < best_j[g]))):
+                            if _lighter(w, i, j, best_w[g], best_i[g], best_j[g]):
                                 best_w[g], best_i[g], best_j[g], best_a[g], best_b[g] = w, i, j, q, p
                 else:
-                    near, far = left[k], right[k]
-                    d_near, d_far = _box_dist(xs, q, lo, hi, near), _box_dist(xs, q, lo, hi, far)
-                    if d_far < d_near:
-                        near, far, d_near, d_far = far, near, d_far, d_near
-                    stack[top], stack_lb[top] = far, d_far
-                    stack[top + 1], stack_lb[top + 1] = near, d_near
-                    top += 2
+                    top = _push_children(stack, stack_lb, top, xs, q, lo, hi, left[k], right[k])
         added = 0
         for c in range(m):
             if comp[c] == c and best_a[c] >= 0 and _union(parent, size, best_a[c], best_b[c]):
@@ -295,6 +289,25 @@ def _dist(xs, a, b):
         t = xs[a, c] - xs[b, c]
         s = s + t * t
     return np.sqrt(s)
+
+
+@njit_cached()
+def _lighter(w, i, j, w0, i0, j0):
+    """Whether edge ``(i, j)`` of weight ``w`` is lighter than ``(i0, j0)`` of ``w0`` under
+    the strict key ``(w, i, j)``."""
+    return w < w0 or (w == w0 and (i < i0 or (i == i0 and j < j0)))
+
+
+@njit_cached()
+def _push_children(stack, stack_lb, top, xs, q, lo, hi, a, b):
+    """Push nodes ``a`` and ``b`` with their box distances from point ``q``, the nearer
+    on top (searched first); return the new stack height."""
+    d_a, d_b = _box_dist(xs, q, lo, hi, a), _box_dist(xs, q, lo, hi, b)
+    if d_b < d_a:
+        a, b, d_a, d_b = b, a, d_b, d_a
+    stack[top], stack_lb[top] = b, d_b
+    stack[top + 1], stack_lb[top + 1] = a, d_a
+    return top + 2
 
 
 @njit_cached()
@@ -472,15 +485,9 @@ def _push_candidate(heap, v, xs, vertex, start, end, left, right, lo, hi, other,
                     continue
                 w = _dist(xs, v, u)
                 i, j = min(vertex[v], vertex[u]), max(vertex[v], vertex[u])
-                if w < best_w or (w == best_w and (i < best_i or (i == best_i and j < best_j))):
+                if _lighter(w, i, j, best_w, best_i, best_j):
                     best_w, best_i, best_j, best_u = w, i, j, u
         else:
-            near, far = left[k], right[k]
-            d_near, d_far = _box_dist(xs, v, lo, hi, near), _box_dist(xs, v, lo, hi, far)
-            if d_far < d_near:
-                near, far, d_near, d_far = far, near, d_far, d_near
-            stack[top], stack_lb[top] = far, d_far
-            stack[top + 1], stack_lb[top + 1] = near, d_near
-            top += 2
+            top = _push_children(stack, stack_lb, top, xs, v, lo, hi, left[k], right[k])
     if best_u >= 0:
         heapq.heappush(heap, (best_w, best_i, best_j, v, best_u))
