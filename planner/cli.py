@@ -20,18 +20,24 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
 
+from core.jit import CompileProgress, cached_on_disk
 from planner import ALGORITHMS, EXACT_MAX_N
 from planner.best import BEST_EXACT_MAX_N
 from planner.cli_support import OneLineParser, Stdout, unwritable, usage_error
 from planner.missionfiles import WRITE_EXTENSIONS, export_format, export_mission_files
-from planner.problem import Endpoints, PlannerError
+from planner.problem import DENSE_LIMIT, Endpoints, PlannerError
 from planner.route import Route
 from planner.scenario import ALGORITHM_NAMES, PlannerConfig, Scenario, ScenarioError
 from sim.scenario import load_sim_scenario  # the one validation of every section
 
 PROG = "python -m planner"
+# numba's first compilation of the sparse path (planner.sparse), once after installing, s:
+# measured 14.3 s by CompileProgress (load 5) and about 22 s (load 7, the first run on
+# 100,000 targets 27.9 s against 6.2 s for the next).
+SPARSE_BUILD_TIME_S = 20.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -70,7 +76,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sim = load_sim_scenario(args.scenario)
         scenario = sim.scenario
         endpoints, start = _endpoints(args, scenario)
-        routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed, args.time_limit_s)
+        with compiling(len(scenario.targets)):
+            routes = plan_all(scenario, args.algorithms, endpoints, start, args.geodesy, args.seed, args.time_limit_s)
         wrote = _export(args, sim, endpoints, start) if args.export else []
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
@@ -82,6 +89,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         stdout.print(_table(scenario, routes, endpoints, args.geodesy))
     return stdout.status(0)
+
+
+def compiling(n: int) -> AbstractContextManager:
+    """A line on stderr while numba compiles the sparse path, when ``n`` targets need it
+    and its disk cache has none (as sim.run says so of the flight loop)."""
+    from planner import sparse
+
+    if n > DENSE_LIMIT and not all(cached_on_disk(f) for f in (sparse._boruvka, sparse._join)):
+        return CompileProgress("the sparse planner", SPARSE_BUILD_TIME_S, PROG)
+    return nullcontext()
 
 
 def _export_problem(paths: list[str]) -> str | None:

@@ -232,3 +232,19 @@ def test_a_flight_with_stderr_gone_completes_and_writes_its_files(tmp_path, how)
     assert (summary["status"], summary["targets_reached"]) == ("completed", 2)
     assert (tmp_path / "two.rrd").stat().st_size > 0
     assert "targets reached    2 / 2" in done.stdout
+
+
+def test_the_sparse_path_says_on_stderr_when_numba_compiles_it(monkeypatch, capsys):
+    import re
+    from contextlib import nullcontext
+
+    import planner.cli
+    from planner.problem import DENSE_LIMIT
+
+    assert isinstance(planner.cli.compiling(DENSE_LIMIT), nullcontext)  # dense: nothing compiled
+    monkeypatch.setattr(planner.cli, "cached_on_disk", lambda dispatcher: False)  # a fresh install
+    with planner.cli.compiling(DENSE_LIMIT + 1):
+        pass
+    err = capsys.readouterr().err
+    assert re.fullmatch(r"python -m planner: compiling the sparse planner with numba \(once after installing, "
+                        r"about 20 s\): \d+ functions in \d+\.\d s\n", err), err
