@@ -1,14 +1,17 @@
-"""The sparse improved Prim (Delaunay MST, k-d-tree joins) against the dense version."""
+"""The sparse improved Prim (Boruvka MST over a k-d tree, k-d-tree joins) against the dense version."""
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial import Delaunay
 
 import planner.problem
 from planner import DistanceMatrix, Endpoints, PlannerError, improved_prim, prim, sparse
 from planner import trace_improved_prim
+from planner.geodesy import LocalENU
 from planner.mst import lightest_edge, prim_dense
 from planner.problem import as_problem
 
@@ -85,7 +88,7 @@ def test_mst_matches_dense_on_tilted_planes_lines_and_4d():
     _assert_same_mst(rng.random((300, 1)))
     _assert_same_mst(rng.random((200, 4)))
     thin = rng.random((400, 3))
-    thin[:, 2] *= 1e-12  # nearly flat: full rank for the SVD, delicate for Qhull
+    thin[:, 2] *= 1e-12  # nearly flat: 1e-12 thick
     _assert_same_mst(thin)
 
 
@@ -108,17 +111,66 @@ def test_tiny_instances(pts):
             _assert_same_trace(pts, mode, start)
 
 
-def test_points_qhull_leaves_out_are_joined_exactly(monkeypatch):
+def test_near_duplicates_are_joined_exactly():
+    # Distinct points 1e-17 and 3e-16 apart beside an extent of 1: below any geometric
+    # predicate's tolerance, but the tree search needs only distances.
     rng = np.random.default_rng(3)
     pts = rng.random((500, 2))
     pts[1] = pts[0] + [1e-17, 0.0]
     pts[2] = pts[0] + [0.0, 3e-16]
-    assert len(np.unique(Delaunay(np.unique(pts, axis=0)).simplices)) < 500, "Qhull drops them"
     _assert_same_mst(pts)
     _assert_same_trace(pts, Endpoints.FREE)
-    # Over the all-pairs budget the lost points are joined to their nearest neighbours.
-    monkeypatch.setattr(sparse, "_DROPPED_ALL_PAIRS_BUDGET", 0)
+
+
+def test_mst_matches_dense_on_targets_over_the_curved_earth():
+    # Targets at h = 0 over 0.1 deg (about 9 x 11 km) at Kaifeng: in ENU a slab about
+    # 10 m thick, nearly cospherical (the case that took Qhull's 3-D Delaunay 94 s at
+    # n = 100,000); and the same area with heights 0-50 m, a real 3-D set.
+    rng = np.random.default_rng(21)
+    enu = LocalENU(114.3194, 34.8249)
+    lon, lat = 114.3194 + 0.1 * rng.random(2000), 34.8249 + 0.1 * rng.random(2000)
+    flat = enu.to_enu(lon, lat, 0.0)
+    assert np.ptp(flat[:, 2]) > 5.0, "the Earth's curvature, not a plane"
+    _assert_same_mst(flat)
+    _assert_same_mst(enu.to_enu(lon, lat, 50.0 * rng.random(2000)))
+
+
+def test_mst_matches_dense_on_far_clusters_and_deep_trees(monkeypatch):
+    # Two dense clusters 1e6 apart: the last round's edge is long, every other point's
+    # search is pruned by its own component; one point per leaf makes the tree deepest.
+    rng = np.random.default_rng(4)
+    pts = np.concatenate([rng.random((300, 3)), rng.random((300, 3)) + [1e6, 0.0, 0.0]])
     _assert_same_mst(pts)
+    monkeypatch.setattr(sparse, "_LEAF_SIZE", 1)
+    _assert_same_mst(pts)
+    _assert_same_mst(rng.integers(0, 5, (300, 2)).astype(float))  # ties and duplicates
+
+
+def test_mst_matches_scipys_delaunay_mst_beyond_the_dense_size():
+    # 20,000 points, too many for the dense reference (3.2 GB): an independent exact tree
+    # instead, scipy's MST over scipy's 2-D Delaunay edges (the Euclidean MST lies in the
+    # Delaunay graph; uniform random floats have neither ties nor cocircular quadruples).
+    pts = _instance("uniform", 20_000, seed=9)
+    tri = Delaunay(pts).simplices
+    a = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2]])
+    b = np.concatenate([tri[:, 1], tri[:, 2], tri[:, 0]])
+    key = np.unique(np.minimum(a, b) * 20_000 + np.maximum(a, b))  # each edge once (a sparse matrix adds repeats)
+    i, j = key // 20_000, key % 20_000
+    w = np.linalg.norm(pts[i] - pts[j], axis=1)
+    ref = minimum_spanning_tree(coo_matrix((w, (i, j)), shape=(20_000, 20_000))).tocoo()
+    expected = set(zip(np.minimum(ref.row, ref.col).tolist(), np.maximum(ref.row, ref.col).tolist()))
+    assert set(sparse.euclidean_mst(as_problem(pts)).edges) == expected
+
+
+def test_compiled_distance_is_dist_many_bit_for_bit():
+    # The tree search decides ties with its own compiled sum of squares: it must be
+    # dist_many's exactly (no reordering, no fused multiply-add), in every dimension.
+    rng = np.random.default_rng(8)
+    for d in (1, 2, 3, 5):
+        pts = rng.normal(size=(400, d)) * 10.0 ** rng.integers(-3, 7, (400, 1))
+        i, j = rng.integers(0, 400, 5000), rng.integers(0, 400, 5000)
+        compiled = np.array([sparse._dist(pts, a, b) for a, b in zip(i, j)])
+        assert np.array_equal(compiled, as_problem(pts).dist_many(i, j))
 
 
 def _instance(kind: str, n: int, seed: int) -> np.ndarray:
@@ -164,10 +216,9 @@ def test_route_matches_dense_on_random_instances(pts, mode, data):
 
 
 @pytest.mark.parametrize("mode", list(Endpoints))
-def test_join_requeries_and_rebuilds_exactly(monkeypatch, mode):
-    # One neighbour per batch query and tiny rebuild threshold: every fallback path runs.
-    monkeypatch.setattr(sparse, "_K_BATCH", 1)
-    monkeypatch.setattr(sparse, "_REBUILD_MIN", 2)
+def test_join_with_one_point_leaves_is_exact(monkeypatch, mode):
+    # The deepest k-d trees: every search crosses many nodes whose ends have filled up.
+    monkeypatch.setattr(sparse, "_LEAF_SIZE", 1)
     for kind in ("uniform", "grid", "3d"):
         start = None if mode is Endpoints.FREE else 0
         _assert_same_trace(_instance(kind, 400, seed=5), mode, start)
