@@ -136,6 +136,27 @@
       <geom name="camera" type="box" size="0.04 0.04 0.035" pos="0 0 -0.055" mass="0.250"
             rgba="0.05 0.05 0.05 1"/>
 
+      <!--
+        The reconnaissance camera, on an IDEAL two-axis stabilised gimbal under the payload box
+        (sim/plant/camera.py poses it kinematically at each photo: roll held at 0, pitch held at
+        the scenario's camera.gimbal_pitch_deg, default -90 deg, straight down; yaw following the
+        body's heading; the optical centre at this mount point, carried by the body). A camera
+        has no mass and no contact: the physics is that of the model without it.
+        The pose written here is the gimbal's at pitch -90 deg on a level body: looking down
+        (a MuJoCo camera looks along its -z), the image's right towards the body's right (-y)
+        and its top towards the body's front (+x).
+        Intrinsics of a DJI Phantom 3 Professional class camera (DJI's specification): a Sony
+        EXMOR 1/2.3 in CMOS, 6.17 x 4.55 mm (sensorsize, in metres), 4000 x 3000 px stills
+        (resolution), lens "FOV 94 deg, 20 mm (35 mm format equivalent)". The focal length is
+        the equivalent scaled by the diagonals of the sensor and of 35 mm film:
+        f = 20 mm x 7.67 mm / 43.27 mm = 3.55 mm (focal, in metres), which gives a horizontal
+        field of view of 2 atan(6.17 / (2 x 3.55)) = 81.9 deg and a diagonal one of 94.4 deg
+        (the datasheet's 94). The photos are rendered at camera.width x camera.height (default
+        640 x 480) with square pixels over this horizontal field of view.
+      -->
+      <camera name="gimbal" pos="0 0 -0.095" xyaxes="0 -1 0  1 0 0"
+              sensorsize="0.00617 0.00455" focal="0.00355 0.00355" resolution="4000 3000"/>
+
       <!-- Arms at +-45 deg, from the hub edge to the motors at 0.225 m (0.1591 m per axis).
            PX4 quad-X numbering: 0 front-right, 1 rear-left, 2 front-left, 3 rear-right. -->
       <geom name="arm0" class="arm" fromto="0.035 -0.035 0  0.1591 -0.1591 0" rgba="0.8 0.1 0.1 1"/>

@@ -50,7 +50,8 @@ ALGORITHM_NAMES = ("improved_prim", "prim", "exact", "best")
 MAX_TARGETS = 100_000
 
 # Top-level keys of the flight simulation (``python -m sim.run``), validated by sim.scenario.
-SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "faults", "estimator")
+SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "faults", "estimator",
+                "camera")
 TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets") + SIM_SECTIONS
 PLANNER_KEYS = ("algorithm", "endpoints", "start")
 GEODETIC_KEYS = ("lon", "lat", "h")

@@ -55,13 +55,15 @@ from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_gps, est_publish
 from sim.plant.faults import MotorFaults, fault_notes
-from sim.navigation.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
+from sim.navigation.mission import (DWELL, LEG, EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick,
+                                    refusal)
 from sim.navigation.plan import FlightPlan
 from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import EstimatorKeys, SimScenario
 from sim.plant.sensors import SAMPLE_SLACK_S, SensorConfig, SensorSuite
 from sim.summary import FlightSummary
-from sim.plant.vehicle import Vehicle, VehicleParams, load_model
+from sim.plant.camera import CaptureList, Photo, Scene, develop
+from sim.plant.vehicle import Vehicle, VehicleParams, load_model, model_path
 from sim.plant.wind import ROW_WIDTH, WindModel
 
 # Floors of the measurement noise the position filter is told (ideal sensors have 0,
@@ -123,6 +125,10 @@ class FlightLog(Protocol):
     def event(self, event: MissionEvent) -> None:
         """A mission event."""
 
+    def photos(self, photos: list[Photo]) -> None:
+        """The camera's photos (``sim.plant.camera.Photo``), rendered after the flight, before
+        :meth:`end`; asked only of a flight with ``FlightOptions.photos`` (issue 14)."""
+
     def end(self, summary: FlightSummary) -> None:
         """The flight is over."""
 
@@ -136,10 +142,14 @@ class FlightOptions:
             the IMU's samples) instead of the navigation estimate: named as such in the
             summary.
         time_limit_s: overrides the scenario's time limit, s.
+        photos: photograph each target at its dwell start with the scenario's camera (when
+            ``camera.enabled``), rendered after the flight, into the log and the summary
+            (``python -m sim.run``; ``sim.batch --camera``).
     """
 
     truth: bool = False
     time_limit_s: float | None = None
+    photos: bool = False
 
 
 def estimator_config(sensors: SensorConfig, gates: EstimatorKeys = EstimatorKeys()) -> EstimatorConfig:
@@ -276,6 +286,12 @@ class _Flight:
         self.notes = outage + [(t, EventKind.FAULT, text, level) for t, text, level in fault_notes(sim.faults)]
         if log is not None:
             log.begin(sim, plan, params)
+        # The camera (issue 14): the true poses to photograph, taken at each dwell start (and the
+        # video's, from the recording's samples), rendered after the flight (:meth:`finish`).
+        self.capture = (CaptureList(sim.camera.rate_hz if log is not None else 0.0)
+                        if options.photos and sim.camera.enabled else None)
+        self.photographed: set[int] = set()  # the targets (plan indices) whose dwell start was taken
+        self.await_dwell = False  # a target reached by the estimate, its dwell not yet begun
 
         self.data = vehicle.data
         self.sp = new_setpoint()  # the controller's setpoint, as the mission's tick writes it
@@ -307,6 +323,8 @@ class _Flight:
         """What follows a navigator tick: the notes due (GPS outage, faults), the events to
         the log, the progress report. True when the mission has finished."""
         mission = self.mission
+        if self.capture is not None:
+            self._camera_tick(t)
         for note in [n for n in self.notes if t >= n[0]]:
             self.notes.remove(note)
             mission.note(t, *note[1:])
@@ -328,7 +346,48 @@ class _Flight:
     def _room_for_a_sample(self) -> None:
         """Empty the log's sample buffer if it is full (the loop waits for it with the sample due)."""
         if self.rows[0] == len(self.buffer):
+            self._video_samples()
             self.log.flush_samples()
+
+    # -- the camera (issue 14) ---------------------------------------------------------
+
+    def _camera_tick(self, t: float) -> None:
+        """At a navigator tick the Python side follows: a target's dwell that starts at this
+        tick is photographed (the true pose now). From the tick its target is reached by the
+        estimate to its dwell start, every tick is followed (:meth:`_python_nav_from`): the
+        mission starts a dwell at a tick that raises no event."""
+        m = self.mission.record[0]
+        k = int(m.k)
+        named = 0 <= k < len(self.plan.names)
+        if m.phase == DWELL and named and k not in self.photographed:
+            self.photographed.add(k)
+            self.capture.target(t, k, self.data.qpos)
+        self.await_dwell = bool(m.phase == LEG and named and k not in self.photographed
+                                and math.isfinite(m.reached_s))
+
+    def _video_samples(self) -> None:
+        """The recorder's samples buffered, offered to the video (before they are flushed)."""
+        if self.capture is not None and self.capture.video_rate_hz > 0.0:
+            rows = self.buffer[:int(self.rows[0])]
+            self.capture.video(rows.t, rows.pos, rows.quat)
+
+    def _develop(self, t: float) -> tuple[list[Photo], tuple | None, int | None, str | None]:
+        """Render the captures: the photos, the visits' figures (in :attr:`Mission.visits`'
+        order), the targets photographed (in frame), and why there are no photos (no GL)."""
+        if self.capture is None:
+            return [], None, None, None
+        self._video_samples()
+        plan = self.plan
+        scene = Scene(plan.names, plan.targets_enu_m, plan.home_enu_m, plan.cruise_altitude_m)
+        captures = self.capture.captures
+        photos, why = develop(captures, self.vehicle.model, str(model_path()), scene, self.sim.camera)
+        if why is not None:
+            self.mission.note(t, EventKind.SENSOR, f"camera: no photos: {why}", "warn")
+            return [], tuple(None for t_ in self.mission.targets if t_.visited), None, why
+        by_target = {c.target: p.figure for c, p in zip(captures, photos) if c.target >= 0}
+        figures = tuple(by_target.get(k) for k, tg in enumerate(self.mission.targets) if tg.visited)
+        in_frame = {plan.names[c.target] for c, p in zip(captures, photos) if c.target >= 0 and p.figure.in_frame}
+        return photos, figures, len(in_frame), None
 
     # -- the loop --------------------------------------------------------------------
 
@@ -441,6 +500,8 @@ class _Flight:
         """The time from which the navigator's ticks are followed by the Python side's work,
         whatever the mission does: a note due (GPS outage, fault) or a progress report, s."""
         t = min((note[0] for note in self.notes), default=math.inf)
+        if self.await_dwell:
+            t = -math.inf  # the camera's: every tick until the dwell starts (_camera_tick)
         return min(t, self.next_progress) if self.progress is not None else t
 
     # -- the end ---------------------------------------------------------------------
@@ -464,6 +525,9 @@ class _Flight:
                 getattr(record_row, "py_func", record_row)(t, self.loop, mission.record, mission.segments,
                                                            data.sensordata, self.phys[7], self.est,
                                                            self.vehicle.rotor_thrust_n, self.buffer, self.rows)
+        photos, figures, photographed, camera_warning = self._develop(t)
+        if self.log is not None:
+            self._log_events()  # the camera's warning, if any
         mission_time = mission.mission_time_s
         summary = FlightSummary(
             scenario=sim.name,
@@ -506,8 +570,13 @@ class _Flight:
             physics_rate_hz=1.0 / self.dt,
             imu_rate_hz=sim.sensors.imu.rate_hz,
             navigator_rate_hz=sim.gains.rates.position_hz,
+            photos=figures,
+            targets_photographed=photographed,
+            camera_warning=camera_warning,
         )
         if self.log is not None:
+            if photos:
+                self.log.photos(photos)
             self.log.end(summary)
         return summary
 

@@ -34,6 +34,11 @@ Layout (entity paths; world frame ENU, metres, origin at home on the ground)::
     plots/gps_error             fix - true antenna position, [east, north, up], m
     plots/wind                  air velocity, [east, north, up], m/s
     events                      mission events (TextLog: take-off, targets reached, landing, ...)
+    world/camera                the camera's true pose at each photo (Transform3D: the gimbal's optical
+                                centre and orientation, x right, y down, z along the optical axis)
+    world/camera/image          the photo (EncodedImage, JPEG) and its pinhole (Pinhole: K, resolution,
+                                the image plane drawn on the ground), at each target's dwell start and
+                                each video frame (issue 14; sim.plant.camera renders them after the flight)
 
 Geodetic scenarios (targets in lon/lat) also get a map (``map/``: latitude, longitude in
 degrees, CGCS2000, within centimetres of the WGS 84 that the map view expects), drawn
@@ -70,11 +75,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from core.rotations import euler_zyx_rad, wxyz_to_xyzw
+from core.rotations import euler_zyx_rad, rotmat_to_quat, wxyz_to_xyzw
 from planner.geodesy import LocalENU
 from sim.flight import SAMPLE_DTYPE
 from sim.navigation.mission import MissionEvent
 from sim.navigation.plan import FlightPlan
+from sim.plant.camera import Photo
 from sim.scenario import SimScenario
 from sim.summary import FlightSummary
 from sim.plant.vehicle import VehicleParams
@@ -98,12 +104,18 @@ _ORANGE, _PURPLE = [240, 150, 30], [150, 80, 200]
 
 # GPS buffer: time of validity, fix (3), true antenna (3).
 _GPS_COLS = 7
+# The camera's entities (issue 14), and where its image plane is drawn when the optical axis
+# does not meet the ground steeply (the photo's plane otherwise lies on the ground), m.
+CAMERA_ENTITY = "world/camera"
+IMAGE_ENTITY = "world/camera/image"
+IMAGE_PLANE_DEFAULT_M = 10.0
 # Estimator status buffer: time, the filter's horizontal sigma, rejections (4), resets.
 _STATUS_COLS = 7
 
 
-def blueprint(*, map_view: bool = False) -> rrb.Blueprint:
-    """The default layout of a flight recording; ``map_view``: the map beside the 3-D view."""
+def blueprint(*, map_view: bool = False, camera: bool = False) -> rrb.Blueprint:
+    """The default layout of a flight recording; ``map_view``: the map beside the 3-D view;
+    ``camera``: the camera's photos beside the events."""
     trail = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.cursor_relative())
 
@@ -117,8 +129,10 @@ def blueprint(*, map_view: bool = False) -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Horizontal(*scene) if map_view else scene[0],
-                rrb.TextLogView(origin="events", name="mission events"),
-                row_shares=[3, 1],
+                rrb.Horizontal(rrb.TextLogView(origin="events", name="mission events"),
+                               rrb.Spatial2DView(origin=IMAGE_ENTITY, name="camera (photos)"))
+                if camera else rrb.TextLogView(origin="events", name="mission events"),
+                row_shares=[3, 2] if camera else [3, 1],
             ),
             rrb.Tabs(
                 rrb.Vertical(series("plots/position/east", "east: true / setpoint / estimate / GPS, m"),
@@ -214,7 +228,8 @@ class FlightRecorder:
         rec = self.rec
         self._frame, self._plan, self._rate_hz = sim.scenario.frame, plan, sim.recording.rate_hz
         # make_default (not active): the layout a viewer opens with, as save(default_blueprint=...) sends it.
-        rec.send_blueprint(blueprint(map_view=self._frame is not None), make_active=False, make_default=True)
+        rec.send_blueprint(blueprint(map_view=self._frame is not None, camera=sim.camera.enabled), make_active=False,
+                           make_default=True)
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         path = plan.full_path_enu_m
         pts = np.vstack([path, plan.targets_enu_m])
@@ -336,6 +351,23 @@ class FlightRecorder:
         self._send("events", rr.TimeColumn(TIMELINE, duration=[event.time_s]),
                    rr.TextLog.columns(text=[f"{event.kind}: {event.message}"], level=[_LEVELS[event.level]]))
 
+    def photos(self, photos: list[Photo]) -> None:
+        """Log the camera's photos (rendered after the flight): each one's pose, pinhole and
+        JPEG image at its time, so that the 3-D view draws the frustum with the photo."""
+        if not photos:
+            return
+        times = rr.TimeColumn(TIMELINE, duration=[p.time_s for p in photos])
+        quats = np.array([wxyz_to_xyzw(rotmat_to_quat(p.R_world_cam)) for p in photos])
+        self._send(CAMERA_ENTITY, times, rr.Transform3D.columns(translation=np.array([p.centre_enu_m for p in photos]),
+                                                                quaternion=quats))
+        self._send(IMAGE_ENTITY, times, rr.Pinhole.columns(
+            image_from_camera=[p.intrinsics.matrix for p in photos],
+            resolution=[[p.intrinsics.width_px, p.intrinsics.height_px] for p in photos],
+            camera_xyz=[rr.ViewCoordinates.RDF] * len(photos),
+            image_plane_distance=[_image_plane_m(p) for p in photos]))
+        self._send(IMAGE_ENTITY, times, rr.EncodedImage.columns(blob=[p.jpeg for p in photos],
+                                                                media_type=["image/jpeg"] * len(photos)))
+
     def end(self, summary: FlightSummary) -> None:
         """Write what is buffered (the file is finished by :meth:`close`)."""
         self.flush()
@@ -442,6 +474,15 @@ class FlightRecorder:
         times = rr.TimeColumn(TIMELINE, duration=st[:, 0])
         self._send("plots/nav_error/filter", times, rr.Scalars.columns(scalars=3.0 * st[:, 1]))
         self._send("plots/gate_rejections", times, rr.Scalars.columns(scalars=st[:, 2:]))
+
+
+def _image_plane_m(photo: Photo) -> float:
+    """Where the 3-D view draws a photo's image plane: on the ground (its depth there along
+    the optical axis) when the camera looks down by more than about 6 deg, else
+    IMAGE_PLANE_DEFAULT_M, m."""
+    down = -float(photo.R_world_cam[2, 2])
+    height = float(photo.centre_enu_m[2])
+    return height / down if down > 0.1 and height > 0.0 else IMAGE_PLANE_DEFAULT_M
 
 
 # -- python -m sim.tune --out: predicted and flown step responses (issue 6) ----------------

@@ -106,7 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         plan = plan_flight(sim, args.planner)
     except (ScenarioError, PlannerError) as err:
         return usage_error(PROG, str(err))
-    options = FlightOptions(truth=args.truth)
+    options = FlightOptions(truth=args.truth, photos=True)
     if problem := check_flyable(sim, plan, options):
         return usage_error(PROG, f"{args.scenario}: {problem}")
     for note in sim.scenario.notes:  # what reading a mission file skipped or interpreted
@@ -165,6 +165,8 @@ def _run(args: argparse.Namespace) -> int:
             handle(previous)
 
     summary = replace(summary, recording=str(out), pose_samples=recorder.samples)
+    if summary.camera_warning is not None:  # no GL here: the flight went on without photos (issue 14)
+        print(f"{PROG}: warning: no photos: {summary.camera_warning}", file=sys.stderr)
     if args.summary is not None:
         Path(args.summary).write_text(json.dumps(summary.to_json(), indent=2) + "\n", encoding="utf-8")
     stdout.print(summary.table())

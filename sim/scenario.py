@@ -38,6 +38,14 @@ default: a file with only ``targets`` flies, and so does a mission file
       gps_vel_gate_sd: 10         # PX4 EKF2_GPS_V_GATE (PX4: 5; see the README)
       baro_gate_sd: 5             # PX4 EKF2_BARO_GATE
       reset_timeout_s: 10         # reset to GPS after rejected fixes, s (PX4 reset_timeout_max, 7 s)
+    camera:                       # the reconnaissance camera (CameraConfig, sim.plant.camera)
+      enabled: true               # a photo of each target at the start of its dwell
+      width: 640                  # the rendered image, px
+      height: 480
+      fov_deg: null               # horizontal field of view; null: the lens of models/quad.xml (81.9 deg)
+      gimbal_pitch_deg: -90       # -90 straight down, 0 level (DJI's range -90 to +30)
+      rate_hz: 0                  # continuous video, frames per second (0: none)
+      jpeg_quality: 85            # 1-95
     faults: []                    # injected faults (sim.plant.faults), each one of:
       # {type: gps_jump, start_s, end_s, offset_m: [e, n, u]}       fixes valid in [start, end) offset, m
       # {type: imu_bias_step, start_s, accel_m_s2: [0, 0, 0], gyro_rad_s: [0, 0, 0]}   body axes
@@ -278,6 +286,45 @@ class EstimatorKeys:
     reset_timeout_s: float = _key(10.0, num(0.5, 3600.0))
 
 
+# -- the camera section (issue 14) -------------------------------------------------------
+
+# Rendered image sizes accepted, px (a side of 16 px is a thumbnail; 4096 is the largest
+# offscreen buffer every OpenGL 3 implementation must offer, GL_MAX_RENDERBUFFER_SIZE).
+CAMERA_SIZE_RANGE_PX = (16, 4096)
+
+
+def _camera_size(value: Any, field_: str) -> int:
+    return integer(value, field_, *CAMERA_SIZE_RANGE_PX)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The reconnaissance camera (the ``camera`` section; :mod:`sim.plant.camera`).
+
+    Attributes:
+        enabled: photograph each target at the start of its dwell, into the recording
+            (``python -m sim.run``; ``python -m sim.batch`` only with ``--camera``).
+        width, height: the rendered image, px (square pixels).
+        fov_deg: horizontal field of view, deg; None for the lens of ``models/quad.xml``
+            (a 1/2.3 in sensor behind a 3.55 mm lens: 81.9 deg).
+        gimbal_pitch_deg: the gimbal's pitch, held: -90 straight down, 0 level, positive
+            up, deg; the range of the DJI Phantom 3's gimbal, -90 to +30 deg (DJI's
+            specification, "pitch: -90 to +30 deg").
+        rate_hz: continuous video, frames per second of simulated time (0: none); at most
+            ``recording.rate_hz`` (the frames are posed from the recording's samples).
+        jpeg_quality: the photos' JPEG quality, 1-95 (Pillow's scale: above 95 its
+            documentation advises against, files grow for no visible gain).
+    """
+
+    enabled: bool = _key(True, boolean)
+    width: int = _key(640, _camera_size)
+    height: int = _key(480, _camera_size)
+    fov_deg: float | None = _key(None, optional(num(1.0, 170.0)))
+    gimbal_pitch_deg: float = _key(-90.0, num(-90.0, 30.0))
+    rate_hz: float = _key(0.0, NON_NEGATIVE)
+    jpeg_quality: int = _key(85, lambda value, field_: integer(value, field_, 1, 95))
+
+
 @dataclass(frozen=True)
 class SimScenario:
     """A validated flight scenario: the planner's part (``scenario``: targets in ENU, home,
@@ -297,6 +344,7 @@ class SimScenario:
     endpoints_given: bool = False
     faults: FaultConfig = field(default_factory=FaultConfig)
     estimator: EstimatorKeys = field(default_factory=EstimatorKeys)
+    camera: CameraConfig = field(default_factory=CameraConfig)
 
     @property
     def name(self) -> str:
@@ -345,9 +393,18 @@ def load_sim_scenario(path: str | Path) -> SimScenario:
         _check_rates(physics, sensors, gains, recording)
         faults = _faults(doc.get("faults"))
         estimator = EstimatorKeys(**section(doc.get("estimator"), "estimator", checks_of(EstimatorKeys)))
+        camera = _camera(doc.get("camera"), recording)
     endpoints_given = "endpoints" in mapping(doc.get("planner"), "planner")
     return SimScenario(scenario, mission, gains, physics, sensors, wind, recording, seed, endpoints_given, faults,
-                       estimator)
+                       estimator, camera=camera)
+
+
+def _camera(value: Any, recording: RecordingConfig) -> CameraConfig:
+    camera = CameraConfig(**section(value, "camera", checks_of(CameraConfig)))
+    if camera.rate_hz > recording.rate_hz:
+        raise fail("camera.rate_hz", f"must not exceed recording.rate_hz ({recording.rate_hz:g} Hz): the video's "
+                   f"frames are posed from the recording's samples")
+    return camera
 
 
 # -- the sections -----------------------------------------------------------------------

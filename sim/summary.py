@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from sim.navigation.mission import MissionEvent, Status, Visit
+
+if TYPE_CHECKING:
+    from sim.plant.camera import PhotoFigure
 
 # Fields that depend on the machine, not on the flight: left out when two runs are
 # compared for determinism.
@@ -67,6 +71,12 @@ class FlightSummary:
         recording: the ``.rrd`` path, or None.
         pose_samples: number of samples recorded.
         physics_rate_hz, imu_rate_hz, navigator_rate_hz: the rates flown.
+        photos: with a camera flown (``FlightOptions.photos`` and ``camera.enabled``), each
+            visit's photo figure (``sim.plant.camera.PhotoFigure``: the target's true position
+            projected from the true camera pose at its dwell start), in the order of
+            ``visits``, None for a visit without a photo; None without a camera.
+        targets_photographed: distinct targets in frame in their photo; None without a
+            camera or where no photo could be rendered (``camera_warning`` says why).
     """
 
     scenario: str
@@ -113,6 +123,10 @@ class FlightSummary:
     rejected_gps_vel: int = 0
     rejected_baro: int = 0
     gps_resets: int = 0
+    # The camera (issue 14).
+    photos: tuple[PhotoFigure | None, ...] | None = None
+    targets_photographed: int | None = None
+    camera_warning: str | None = None
 
     def to_json(self) -> dict:
         """The ``--summary`` JSON object: the keys of issue 5 first, then the extras."""
@@ -122,7 +136,8 @@ class FlightSummary:
         return {
             "status": str(self.status),
             **fields(*_ISSUE_KEYS),
-            "visits": [{"name": v.name, "t_s": v.t_s, "miss_m": v.miss_m} for v in self.visits],
+            "visits": [{"name": v.name, "t_s": v.t_s, "miss_m": v.miss_m, **self._photo_json(i)}
+                       for i, v in enumerate(self.visits)],
             # Extras.
             **fields("message", "scenario", "seed", "truth"),
             "planner": {"algorithm": self.algorithm, "endpoints": self.endpoints, "order": list(self.order),
@@ -141,7 +156,26 @@ class FlightSummary:
             **fields("recording", "pose_samples"),
             "rates_hz": {"physics": self.physics_rate_hz, "imu": self.imu_rate_hz,
                          "navigator": self.navigator_rate_hz},
+            "targets_photographed": self.targets_photographed,
         }
+
+    def _photo_json(self, i: int) -> dict:
+        """A visit's ``photo`` key, with a camera flown: its figure, or None (no photo)."""
+        if self.photos is None:
+            return {}
+        figure = self.photos[i] if i < len(self.photos) else None
+        return {"photo": None if figure is None else figure.to_json()}
+
+    def _photo_row(self) -> tuple[str, str] | None:
+        """The table's line about the photos, with a camera flown."""
+        if self.photos is None:
+            return None
+        if self.targets_photographed is None:
+            return "photos", f"none: {self.camera_warning}"
+        gsd = [f.ground_sample_distance_m for f in self.photos if f is not None and f.in_frame]
+        scale = f", {min(gsd):.3f}-{max(gsd):.3f} m per pixel" if gsd else ""
+        return "photos", (f"{self.targets_photographed} of {self.targets_total} targets in frame at their dwell "
+                          f"start{scale}")
 
     def table(self) -> str:
         """The end-of-run table, one quantity per line."""
@@ -168,6 +202,8 @@ class FlightSummary:
             ("simulated / wall", f"{self.sim_time_s:.1f} s / {self.wall_time_s:.2f} s, "
                                  f"real-time factor {self.real_time_factor:.1f}"),
         ]
+        if (photo_row := self._photo_row()) is not None:
+            rows.append(photo_row)
         if self.recording:
             rows.append(("recording", f"{self.recording} ({self.pose_samples} samples)"))
         width = max(len(k) for k, _ in rows)

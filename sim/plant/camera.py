@@ -1,0 +1,558 @@
+"""The reconnaissance camera: a 1/2.3 in camera on an ideal two-axis gimbal, its pinhole
+model, and its photos rendered with MuJoCo's offscreen renderer (issue 14).
+
+Frames and units: world ENU, body FLU (``models/quad.xml``), metres, radians inside. The
+camera frame is the pinhole's (OpenCV's, and rerun's default ``RDF``): x right and y down
+in the image, z forward along the optical axis; ``R_world_cam`` has those axes as its
+columns. A MuJoCo camera looks along its -z with its y up (:func:`mujoco_cam_xmat`).
+
+The gimbal is ideal (kinematic, as the camera of ``models/quad.xml`` says): its roll is
+held at 0 and its pitch at ``camera.gimbal_pitch_deg`` (-90: straight down, 0: level,
+DJI's convention), its yaw follows the vehicle's heading (the body x axis projected on the
+ground), and its optical centre is the mount point of the model's camera, carried by the
+body. Nothing of it touches the physics: the photos are rendered after the flight from the
+true poses taken at each dwell start (and, for the video, from the recording's samples).
+
+The pinhole (square pixels, principal point at the image centre; pixel coordinates from
+the top-left corner of the image, so the centre of pixel (i, j) is (i + 0.5, j + 0.5))::
+
+    u = fx x / z + cx,  v = fy y / z + cy,  fx = fy = (W / 2) / tan(hfov / 2),  cx = W / 2,  cy = H / 2
+
+and the ground sample distance of a point at depth z (metres per pixel on a plane facing
+the camera; on the ground straight below a nadir camera at height h it is the textbook
+2 h tan(hfov / 2) / W)::
+
+    GSD = z / fx
+
+The world the renderer sees (:func:`dress_world`) is a copy of ``models/quad.xml``,
+built per scenario with ``mujoco.MjSpec``; every addition is visual only (contype 0,
+conaffinity 0, on the world body: no mass on a moving body) and the flight's own model is
+never touched: a plain ground, and around each target and home a tile of ground whose
+texture is drawn here with Pillow (grid lines every 10 m on multiples of 10 m from home,
+every 50 m bolder, labelled with their distance east and north of home every 20 m; a
+north arrow; the target's name), a magenta disc of ``MARKER_RADIUS_M`` on each target and a
+cyan square frame around home.
+
+Rendering needs OpenGL. With no display, ``sim/__init__.py`` sets ``MUJOCO_GL=egl`` before
+MuJoCo is imported (MuJoCo picks its backend then); where no GL works at all,
+:func:`open_renderer` returns the reason in one line and the flight goes on without photos.
+This module does not import rerun (``sim.recorder`` logs the photos).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from core.rotations import quat_to_rotmat, yaw_of_quat
+
+if TYPE_CHECKING:
+    from sim.scenario import CameraConfig
+
+CAMERA_NAME = "gimbal"  # the camera of models/quad.xml
+GROUND_GEOM = "ground"
+# The markers (visual only), m: a disc on each target, 2 m across (24 px at the default
+# 30 m over the default lens: 2 m / 0.0815 m per px), and a square frame around home.
+MARKER_RADIUS_M = 1.0
+MARKER_HALF_THICKNESS_M = 0.01
+HOME_FRAME_HALF_SIDE_M = 3.0
+HOME_FRAME_HALF_WIDTH_M = 0.15
+# The markers' colours (RGBA, 0-1): magenta and cyan, far from the ground's greens and
+# the lines' white, so that a test finds them by their hue.
+MARKER_RGBA = (1.0, 0.0, 1.0, 1.0)
+HOME_RGBA = (0.0, 0.9, 1.0, 1.0)
+# The ground (RGB, 0-255): a grass green; the grid lines and labels in off-white.
+GROUND_RGB = (96, 112, 84)
+LINE_RGB = (235, 235, 225)
+# The grid: lines every GRID_M metres on multiples of it from home, every GRID_MAJOR_M
+# bolder; labels (metres east and north of home) every GRID_LABEL_M metres.
+GRID_M = 10.0
+GRID_MAJOR_M = 50.0
+GRID_LABEL_M = 20.0
+LINE_HALF_WIDTH_M = 0.1
+# The tiles: texels of at most this size, m (the default GSD is 0.08 m: 1.5 px a texel), at most
+# MAX_TILE_TEXELS on a side, and all tiles together at most MAX_TEXELS texels (a scenario
+# of many targets gets coarser tiles instead of gigabytes of textures).
+TILE_TEXEL_M = 0.125
+MAX_TILE_TEXELS = 1024
+MAX_TEXELS = 16_000_000
+# The tiles lie this far apart in height (the i-th at (1 + i mod TILE_LEVELS) steps), so
+# that overlapping tiles do not fight in the depth buffer, m; the markers above them all.
+TILE_STEP_M = 0.003
+TILE_LEVELS = 8
+# Clipping planes of the render, m (MuJoCo scales vis.map.znear/zfar by the model's
+# extent, set to 1 m in the dressed copy): near 0.2 m clears the gimbal's own housing
+# (0.005 m above the optical centre) and, with a 24-bit depth buffer, resolves 0.3 mm at
+# 30 m (z^2 / (near 2^24)), a tenth of TILE_STEP_M.
+Z_NEAR_M = 0.2
+Z_FAR_M = 20_000.0
+# MuJoCo's render flags switched off: shadows, reflections, skybox and haze cost most of
+# a frame on a software GL (Mesa llvmpipe) and add nothing to a survey photo.
+_FLAGS_OFF = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX,
+              mujoco.mjtRndFlag.mjRND_HAZE)
+
+
+# -- the pinhole --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """A pinhole camera with square pixels and its principal point at the image centre.
+
+    Attributes:
+        width_px, height_px: the image, px.
+        hfov_rad: horizontal field of view, rad.
+    """
+
+    width_px: int
+    height_px: int
+    hfov_rad: float
+
+    def __post_init__(self) -> None:
+        if not (self.width_px > 0 and self.height_px > 0 and 0.0 < self.hfov_rad < math.pi):
+            raise ValueError(f"Intrinsics: expected a positive size and 0 < hfov < pi, got {self}")
+
+    @property
+    def focal_px(self) -> float:
+        """fx = fy, px."""
+        return 0.5 * self.width_px / math.tan(0.5 * self.hfov_rad)
+
+    @property
+    def principal_px(self) -> tuple[float, float]:
+        """(cx, cy), px."""
+        return 0.5 * self.width_px, 0.5 * self.height_px
+
+    @property
+    def vfov_rad(self) -> float:
+        """Vertical field of view, rad (square pixels)."""
+        return 2.0 * math.atan(0.5 * self.height_px / self.focal_px)
+
+    @property
+    def matrix(self) -> NDArray:
+        """K, (3, 3): image_from_camera."""
+        f, (cx, cy) = self.focal_px, self.principal_px
+        return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+
+
+def camera_id(model: mujoco.MjModel) -> int:
+    """The id of the gimbal camera of ``models/quad.xml``."""
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
+    if cam < 0:
+        raise ValueError(f"the model has no camera named {CAMERA_NAME!r}")
+    return cam
+
+
+def lens_hfov_deg(model: mujoco.MjModel) -> float:
+    """The horizontal field of view of the model's camera, deg: 2 atan(sensor width / 2 f)
+    from its ``sensorsize`` and ``focal`` (the datasheet figures of ``models/quad.xml``)."""
+    cam = camera_id(model)
+    width_m, focal_m = float(model.cam_sensorsize[cam, 0]), float(model.cam_intrinsic[cam, 0])
+    if not (width_m > 0.0 and focal_m > 0.0):
+        raise ValueError(f"camera {CAMERA_NAME!r} has no sensorsize and focal length")
+    return math.degrees(2.0 * math.atan(0.5 * width_m / focal_m))
+
+
+def intrinsics(model: mujoco.MjModel, config: CameraConfig) -> Intrinsics:
+    """The rendered image's pinhole: the scenario's size and field of view (default: the lens's)."""
+    fov_deg = config.fov_deg if config.fov_deg is not None else lens_hfov_deg(model)
+    return Intrinsics(config.width, config.height, math.radians(fov_deg))
+
+
+def mount_body_m(model: mujoco.MjModel) -> NDArray:
+    """The gimbal's mount point (the optical centre) in the body frame, m, (3,)."""
+    return model.cam_pos[camera_id(model)].copy()
+
+
+def gimbal_rotation(body_quat_wxyz: ArrayLike, pitch_rad: float) -> NDArray:
+    """``R_world_cam`` (3, 3) of the ideal gimbal: yaw the body's heading, pitch
+    ``pitch_rad`` (negative down), roll 0; columns: image right, image down, optical axis."""
+    yaw = yaw_of_quat(body_quat_wxyz)
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch_rad), math.sin(pitch_rad)
+    forward = np.array([cp * cy, cp * sy, sp])
+    right = np.array([sy, -cy, 0.0])  # the heading's right (body -y when level), horizontal
+    down = np.cross(forward, right)
+    return np.column_stack([right, down, forward])
+
+
+def gimbal_pose(body_pos_enu_m: ArrayLike, body_quat_wxyz: ArrayLike, mount_m: ArrayLike,
+                pitch_rad: float) -> tuple[NDArray, NDArray]:
+    """The camera's optical centre (ENU, m, (3,)) and ``R_world_cam`` of a body pose: the
+    mount carried by the body, the orientation the gimbal's (:func:`gimbal_rotation`)."""
+    centre = np.asarray(body_pos_enu_m, dtype=float) + quat_to_rotmat(body_quat_wxyz) @ np.asarray(mount_m, dtype=float)
+    return centre, gimbal_rotation(body_quat_wxyz, pitch_rad)
+
+
+def mujoco_cam_xmat(R_world_cam: NDArray) -> NDArray:
+    """MuJoCo's camera frame (x right, y up, looking along -z) of a pinhole's ``R_world_cam``, (9,)."""
+    return (R_world_cam * np.array([1.0, -1.0, -1.0])).reshape(9)
+
+
+def project(points_enu_m: ArrayLike, centre_enu_m: NDArray, R_world_cam: NDArray,
+            intr: Intrinsics) -> tuple[NDArray, NDArray]:
+    """Pixel coordinates (u right, v down, px, (n, 2)) and depths along the optical axis
+    (m, (n,); <= 0: behind the camera, the pixels then meaningless) of world points (n, 3)."""
+    p_cam = (np.atleast_2d(np.asarray(points_enu_m, dtype=float)) - centre_enu_m) @ R_world_cam
+    z = p_cam[:, 2]
+    f, (cx, cy) = intr.focal_px, intr.principal_px
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.column_stack([f * p_cam[:, 0] / z + cx, f * p_cam[:, 1] / z + cy])
+    return uv, z
+
+
+def ground_sample_distance_m(depth_m: float, intr: Intrinsics) -> float:
+    """Metres per pixel at depth ``depth_m`` along the optical axis: depth / f."""
+    return depth_m / intr.focal_px
+
+
+@dataclass(frozen=True)
+class PhotoFigure:
+    """Where a target lies in its photo (the summary's ``photo`` of a visit).
+
+    Attributes:
+        in_frame: the target's true position projects inside the image, in front of the camera.
+        offset_px: (u, v) of that projection from the image centre, px (u right, v down);
+            None when it lies behind the camera.
+        ground_sample_distance_m: metres per pixel at the target's depth (:func:`ground_sample_distance_m`);
+            None when it lies behind the camera.
+    """
+
+    in_frame: bool
+    offset_px: tuple[float, float] | None
+    ground_sample_distance_m: float | None
+
+    @classmethod
+    def of(cls, target_enu_m: ArrayLike, centre_enu_m: NDArray, R_world_cam: NDArray, intr: Intrinsics) -> PhotoFigure:
+        """The figure of a target (true position, m, (3,)) in a photo taken from a true camera pose."""
+        uv, z = project(target_enu_m, centre_enu_m, R_world_cam, intr)
+        if not z[0] > 0.0:
+            return cls(False, None, None)
+        u, v = float(uv[0, 0]), float(uv[0, 1])
+        cx, cy = intr.principal_px
+        inside = 0.0 <= u < intr.width_px and 0.0 <= v < intr.height_px
+        return cls(inside, (u - cx, v - cy), ground_sample_distance_m(float(z[0]), intr))
+
+    def to_json(self) -> dict:
+        return {"in_frame": self.in_frame, "offset_px": None if self.offset_px is None else list(self.offset_px),
+                "ground_sample_distance_m": self.ground_sample_distance_m}
+
+
+# -- what is photographed -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Capture:
+    """A true body pose to photograph: at a target's dwell start (``target`` its index in
+    the plan's visiting order) or a video frame (``target`` -1)."""
+
+    time_s: float
+    target: int
+    body_pos_enu_m: NDArray
+    body_quat_wxyz: NDArray
+
+
+@dataclass(frozen=True)
+class Photo:
+    """A rendered photo.
+
+    Attributes:
+        time_s: when it was taken (simulated), s.
+        target: the target's name, or None for a video frame.
+        centre_enu_m: the optical centre, m, (3,); ``R_world_cam`` the orientation (3, 3).
+        intrinsics: its pinhole.
+        jpeg: the image, JPEG.
+        figure: the target's place in it (targets only).
+    """
+
+    time_s: float
+    target: str | None
+    centre_enu_m: NDArray
+    R_world_cam: NDArray
+    intrinsics: Intrinsics
+    jpeg: bytes
+    figure: PhotoFigure | None = None
+
+
+@dataclass
+class CaptureList:
+    """The poses a flight asks to photograph (``sim.flight`` fills it), in time order.
+
+    Args:
+        video_rate_hz: frames of the video per second of simulated time (0: none).
+    """
+
+    video_rate_hz: float = 0.0
+    captures: list[Capture] = field(default_factory=list)
+    _next_frame_s: float = 0.0
+
+    def target(self, time_s: float, k: int, qpos: NDArray) -> None:
+        """A target's dwell start: the free joint's true pose (``qpos[0:7]``)."""
+        self.captures.append(Capture(float(time_s), int(k), np.array(qpos[0:3]), np.array(qpos[3:7])))
+
+    def video(self, t: NDArray, pos: NDArray, quat_wxyz: NDArray) -> None:
+        """Samples of the recording (times (n,), true positions (n, 3), attitudes (n, 4)):
+        the first at or after each frame time (k / video_rate_hz) is a frame."""
+        if not self.video_rate_hz > 0.0:
+            return
+        period = 1.0 / self.video_rate_hz
+        for i in range(len(t)):
+            if t[i] >= self._next_frame_s - 1e-9 * period:
+                self.captures.append(Capture(float(t[i]), -1, np.array(pos[i]), np.array(quat_wxyz[i])))
+                self._next_frame_s += period * max(1.0, math.floor((t[i] - self._next_frame_s) / period) + 1.0)
+
+
+# -- the world, dressed for the camera ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What the photos show: the targets (visiting order) and home, ENU m."""
+
+    names: tuple[str, ...]
+    targets_enu_m: NDArray
+    home_enu_m: NDArray
+    cruise_altitude_m: float
+
+
+def _tile_half_side_m(intr: Intrinsics, altitude_m: float) -> float:
+    """Half the side of a tile: the nadir footprint's half-diagonal at the cruise altitude,
+    with a fifth more, at least 20 m, up to a whole multiple of the grid."""
+    half_w = altitude_m * math.tan(0.5 * intr.hfov_rad)
+    half_h = altitude_m * math.tan(0.5 * intr.vfov_rad)
+    reach = max(1.2 * math.hypot(half_w, half_h), 20.0)
+    return GRID_M * math.ceil(reach / GRID_M)
+
+
+def _font(size_px: int):
+    from PIL import ImageFont
+    return ImageFont.load_default(size=max(8, int(size_px)))
+
+
+def _grid_label(x_m: float, y_m: float) -> str:
+    def one(v: float, pos: str, neg: str) -> str:
+        return f"{pos if v >= -0.5 else neg}{abs(v):.0f}"
+    return f"{one(x_m, 'E', 'W')} {one(y_m, 'N', 'S')}"
+
+
+def tile_texture(x0_m: float, y0_m: float, side_m: float, texels: int, marks: Sequence[tuple[NDArray, str]],
+                 home_enu_m: NDArray | None) -> NDArray:
+    """The texture (texels x texels x 3, uint8; row 0 north, column 0 west) of the square
+    of ground from (x0_m, y0_m) (its south-west corner, ENU m) of side ``side_m``: the grid,
+    its labels, a north arrow, the names of the targets ``marks`` ((position, name)) and HOME."""
+    from PIL import Image, ImageDraw
+
+    tau = side_m / texels  # m per texel
+    img = Image.new("RGB", (texels, texels), GROUND_RGB)
+    draw = ImageDraw.Draw(img)
+
+    def col(x: float) -> float:
+        return (x - x0_m) / tau
+
+    def row(y: float) -> float:
+        return (y0_m + side_m - y) / tau
+
+    x_lines = np.arange(math.ceil(x0_m / GRID_M), math.floor((x0_m + side_m) / GRID_M) + 1) * GRID_M
+    y_lines = np.arange(math.ceil(y0_m / GRID_M), math.floor((y0_m + side_m) / GRID_M) + 1) * GRID_M
+    for lines, vertical in ((x_lines, True), (y_lines, False)):
+        for v in lines:
+            half = LINE_HALF_WIDTH_M * (2.0 if abs(math.remainder(v, GRID_MAJOR_M)) < 1e-6 else 1.0) / tau
+            c = col(v) if vertical else row(v)
+            box = [c - half, 0, c + half, texels] if vertical else [0, c - half, texels, c + half]
+            draw.rectangle(box, fill=LINE_RGB)
+    small = _font(1.0 / tau)  # labels 1 m tall
+    for x in x_lines:
+        for y in y_lines:
+            if abs(math.remainder(x, GRID_LABEL_M)) < 1e-6 and abs(math.remainder(y, GRID_LABEL_M)) < 1e-6:
+                draw.text((col(x) + 0.4 / tau, row(y) - 0.4 / tau), _grid_label(x, y), fill=LINE_RGB, font=small,
+                          anchor="lb")
+    big = _font(2.5 / tau)  # names 2.5 m tall
+    for pos, name in marks:
+        cx, cy = col(pos[0]), row(pos[1])
+        r = 2.5 * MARKER_RADIUS_M / tau
+        draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=LINE_RGB, width=max(1, int(0.2 / tau)))
+        draw.text((cx + r + 0.5 / tau, cy - r), name, fill=LINE_RGB, font=big, anchor="lt")
+        # The north arrow, 6 m east of the target: a shaft and a head, "N" over it.
+        ax, base, tip = cx + (r + 6.0 / tau), cy + 3.0 / tau, cy - 3.0 / tau
+        draw.line([ax, base, ax, tip], fill=LINE_RGB, width=max(1, int(0.3 / tau)))
+        draw.polygon([(ax, tip - 1.0 / tau), (ax - 0.8 / tau, tip + 0.6 / tau), (ax + 0.8 / tau, tip + 0.6 / tau)],
+                     fill=LINE_RGB)
+        draw.text((ax, tip - 1.3 / tau), "N", fill=LINE_RGB, font=big, anchor="mb")
+    if home_enu_m is not None:
+        hx, hy = col(home_enu_m[0]), row(home_enu_m[1])
+        s = (HOME_FRAME_HALF_SIDE_M + 0.6) / tau
+        draw.text((hx - s, hy + s), "HOME", fill=LINE_RGB, font=big, anchor="lt")
+    return np.asarray(img)
+
+
+def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjModel:
+    """The model the camera renders: ``models/quad.xml`` with a plain ground, a labelled
+    tile around each target and home, the markers; clipping planes for a survey camera
+    and an offscreen buffer of the image's size; the camera's pinhole set to ``intr``."""
+    spec = mujoco.MjSpec.from_file(model_path)
+    spec.stat.extent = 1.0  # so that vis.map.znear / zfar are in metres
+    spec.visual.map.znear, spec.visual.map.zfar = Z_NEAR_M, Z_FAR_M
+    spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, intr.width_px)
+    spec.visual.global_.offheight = max(spec.visual.global_.offheight, intr.height_px)
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    ground_rgba = [c / 255.0 for c in GROUND_RGB] + [1.0]
+    for geom in spec.geoms:
+        if geom.name == GROUND_GEOM:
+            geom.material, geom.rgba = "", ground_rgba
+    world = spec.worldbody
+
+    def visual(geom) -> None:
+        geom.contype, geom.conaffinity, geom.group = 0, 0, 1
+
+    # The tiles: one per distinct target and one at home, on the grid.
+    places: list[tuple[NDArray, list[tuple[NDArray, str]], bool]] = []
+    seen: set[str] = set()
+    for name, pos in zip(scene.names, scene.targets_enu_m):
+        if name not in seen:
+            seen.add(name)
+            places.append((np.asarray(pos, dtype=float), [(np.asarray(pos, dtype=float), name)], False))
+    places.append((np.asarray(scene.home_enu_m, dtype=float), [], True))
+    half = _tile_half_side_m(intr, scene.cruise_altitude_m)
+    side = 2.0 * half
+    texels = min(MAX_TILE_TEXELS, int(math.ceil(side / TILE_TEXEL_M)),
+                 int(math.sqrt(MAX_TEXELS / len(places))))
+    texels = max(texels, 64)
+    for i, (centre, marks, is_home) in enumerate(places):
+        x0 = GRID_M * math.floor((centre[0] - half) / GRID_M)
+        y0 = GRID_M * math.floor((centre[1] - half) / GRID_M)
+        # The tile's texture names every mark that lies on it (a neighbour's name too).
+        on_tile = [(p, n) for _, ms, _ in places for (p, n) in ms if x0 <= p[0] < x0 + side and y0 <= p[1] < y0 + side]
+        home_here = scene.home_enu_m if (x0 <= scene.home_enu_m[0] < x0 + side
+                                         and y0 <= scene.home_enu_m[1] < y0 + side) else None
+        pixels = tile_texture(x0, y0, side, texels, on_tile, home_here)
+        tex = spec.add_texture()
+        tex.name, tex.type, tex.width, tex.height, tex.nchannel = f"tile{i}", mujoco.mjtTexture.mjTEXTURE_2D, \
+            texels, texels, 3
+        tex.data = pixels.tobytes()
+        mat = spec.add_material()
+        mat.name, mat.specular, mat.shininess, mat.reflectance = f"tile{i}", 0.0, 0.0, 0.0
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tile{i}"
+        g = world.add_geom()
+        g.name, g.type, g.material = f"tile{i}", mujoco.mjtGeom.mjGEOM_PLANE, f"tile{i}"
+        g.size = [half, half, 1.0]
+        g.pos = [x0 + half, y0 + half, TILE_STEP_M * (1 + i % TILE_LEVELS)]
+        visual(g)
+    for k, (_, marks, _) in enumerate(places):
+        for pos, name in marks:
+            g = world.add_geom()
+            g.name, g.type = f"marker_{k}", mujoco.mjtGeom.mjGEOM_CYLINDER
+            g.size = [MARKER_RADIUS_M, MARKER_HALF_THICKNESS_M, 0.0]
+            g.pos = [pos[0], pos[1], max(pos[2], 0.0) + TILE_STEP_M * (TILE_LEVELS + 2) + MARKER_HALF_THICKNESS_M]
+            g.rgba = list(MARKER_RGBA)
+            visual(g)
+    hx, hy = float(scene.home_enu_m[0]), float(scene.home_enu_m[1])
+    hz = TILE_STEP_M * (TILE_LEVELS + 1) + MARKER_HALF_THICKNESS_M
+    s, w = HOME_FRAME_HALF_SIDE_M, HOME_FRAME_HALF_WIDTH_M
+    for j, (dx, dy, sx, sy) in enumerate(((0, s, s + w, w), (0, -s, s + w, w), (s, 0, w, s + w), (-s, 0, w, s + w))):
+        g = world.add_geom()
+        g.name, g.type = f"home_frame{j}", mujoco.mjtGeom.mjGEOM_BOX
+        g.size, g.pos, g.rgba = [sx, sy, MARKER_HALF_THICKNESS_M], [hx + dx, hy + dy, hz], list(HOME_RGBA)
+        visual(g)
+    model = spec.compile()
+    # The pinhole of intr (square pixels): MuJoCo renders a camera with a sensorsize from its
+    # intrinsics over the sensor's aspect ratio, so the copy renders with the vertical fov.
+    cam = camera_id(model)
+    model.cam_sensorsize[cam] = 0.0
+    model.cam_fovy[cam] = math.degrees(intr.vfov_rad)
+    return model
+
+
+# -- rendering --------------------------------------------------------------------------------
+
+
+class Renderer:
+    """MuJoCo's offscreen renderer on the dressed world, made once for all the photos.
+
+    Raises (on creation): whatever the GL backend raises where it cannot render.
+    """
+
+    def __init__(self, model: mujoco.MjModel, intr: Intrinsics) -> None:
+        self.model, self.intr = model, intr
+        self.data = mujoco.MjData(model)
+        self.cam = camera_id(model)
+        self._renderer = mujoco.Renderer(model, intr.height_px, intr.width_px)
+        self._quat = slice(3, 7)
+
+    def render(self, body_pos_enu_m: NDArray, body_quat_wxyz: NDArray, centre_enu_m: NDArray,
+               R_world_cam: NDArray) -> NDArray:
+        """The image (H, W, 3, uint8) with the vehicle at its pose and the camera at the gimbal's."""
+        d = self.data
+        d.qpos[0:3], d.qpos[self._quat] = body_pos_enu_m, body_quat_wxyz
+        mujoco.mj_kinematics(self.model, d)
+        d.cam_xpos[self.cam] = centre_enu_m
+        d.cam_xmat[self.cam] = mujoco_cam_xmat(R_world_cam)
+        r = self._renderer
+        r.update_scene(d, camera=self.cam)
+        for flag in _FLAGS_OFF:
+            r.scene.flags[flag] = 0
+        return r.render()
+
+    def close(self) -> None:
+        self._renderer.close()
+
+
+def encode_jpeg(rgb: NDArray, quality: int) -> bytes:
+    """JPEG bytes of an RGB image (Pillow's encoder, libjpeg)."""
+    from PIL import Image
+    out = io.BytesIO()
+    Image.fromarray(rgb).save(out, format="JPEG", quality=int(quality))
+    return out.getvalue()
+
+
+def open_renderer(model_path: str, scene: Scene, intr: Intrinsics) -> tuple[Renderer | None, str | None]:
+    """The renderer of the dressed world, or None and why not, in one line (no GL here)."""
+    model = dress_world(model_path, scene, intr)
+    try:
+        return Renderer(model, intr), None
+    except Exception as err:  # the GL backends raise ImportError, RuntimeError, their own errors
+        first = (str(err).strip().splitlines() or [""])[0]
+        return None, f"cannot render ({type(err).__name__}: {first}); MUJOCO_GL={_gl_backend()!r}"
+
+
+def _gl_backend() -> str:
+    import os
+    return os.environ.get("MUJOCO_GL", "")
+
+
+def develop(captures: Sequence[Capture], model: mujoco.MjModel, model_path: str, scene: Scene, config: CameraConfig,
+            renderer_factory=open_renderer) -> tuple[list[Photo], str | None]:
+    """Render every capture (after the flight), with each target's figure: ``model`` is
+    the flight's (its camera's lens and mount), ``model_path`` its file (dressed anew).
+
+    Returns:
+        The photos in capture order, and None; or no photos and why (one line), where no
+        GL renders.
+    """
+    if not captures:
+        return [], None
+    intr = intrinsics(model, config)
+    mount, pitch = mount_body_m(model), math.radians(config.gimbal_pitch_deg)
+    renderer, why = renderer_factory(model_path, scene, intr)
+    if renderer is None:
+        return [], why
+    photos = []
+    try:
+        for c in captures:
+            centre, R = gimbal_pose(c.body_pos_enu_m, c.body_quat_wxyz, mount, pitch)
+            rgb = renderer.render(c.body_pos_enu_m, c.body_quat_wxyz, centre, R)
+            if c.target >= 0:
+                name = scene.names[c.target]
+                figure = PhotoFigure.of(scene.targets_enu_m[c.target], centre, R, intr)
+            else:
+                name, figure = None, None
+            photos.append(Photo(c.time_s, name, centre, R, intr, encode_jpeg(rgb, config.jpeg_quality), figure))
+    finally:
+        renderer.close()
+    return photos, None
