@@ -149,13 +149,13 @@
         EXMOR 1/2.3 in CMOS, 6.17 x 4.55 mm (sensorsize, in metres), 4000 x 3000 px stills
         (resolution), lens "FOV 94 deg, 20 mm (35 mm format equivalent)". The focal length is
         the equivalent scaled by the diagonals of the sensor and of 35 mm film:
-        f = 20 mm x 7.67 mm / 43.27 mm = 3.55 mm (focal, in metres), which gives a horizontal
-        field of view of 2 atan(6.17 / (2 x 3.55)) = 81.9 deg and a diagonal one of 94.4 deg
+        f = 20 mm x 7.67 mm / 43.27 mm = 3.543 mm (focal, in metres), which gives a horizontal
+        field of view of 2 atan(6.17 / (2 x 3.543)) = 82.1 deg and a diagonal one of 94.5 deg
         (the datasheet's 94). The photos are rendered at camera.width x camera.height (default
         640 x 480) with square pixels over this horizontal field of view.
       -->
       <camera name="gimbal" pos="0 0 -0.095" xyaxes="0 -1 0  1 0 0"
-              sensorsize="0.00617 0.00455" focal="0.00355 0.00355" resolution="4000 3000"/>
+              sensorsize="0.00617 0.00455" focal="0.003543 0.003543" resolution="4000 3000"/>
 
       <!-- Arms at +-45 deg, from the hub edge to the motors at 0.225 m (0.1591 m per axis).
            PX4 quad-X numbering: 0 front-right, 1 rear-left, 2 front-left, 3 rear-right. -->

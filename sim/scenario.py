@@ -42,7 +42,7 @@ default: a file with only ``targets`` flies, and so does a mission file
       enabled: true               # a photo of each target at the start of its dwell
       width: 640                  # the rendered image, px
       height: 480
-      fov_deg: null               # horizontal field of view; null: the lens of models/quad.xml (81.9 deg)
+      fov_deg: null               # horizontal field of view; null: the lens of models/quad.xml (82.1 deg)
       gimbal_pitch_deg: -90       # -90 straight down, 0 level (DJI's range -90 to +30)
       rate_hz: 0                  # continuous video, frames per second (0: none)
       jpeg_quality: 85            # 1-95
@@ -306,7 +306,7 @@ class CameraConfig:
             (``python -m sim.run``; ``python -m sim.batch`` only with ``--camera``).
         width, height: the rendered image, px (square pixels).
         fov_deg: horizontal field of view, deg; None for the lens of ``models/quad.xml``
-            (a 1/2.3 in sensor behind a 3.55 mm lens: 81.9 deg).
+            (a 1/2.3 in sensor behind a 3.543 mm lens: 82.1 deg).
         gimbal_pitch_deg: the gimbal's pitch, held: -90 straight down, 0 level, positive
             up, deg; the range of the DJI Phantom 3's gimbal, -90 to +30 deg (DJI's
             specification, "pitch: -90 to +30 deg").

@@ -59,7 +59,7 @@ if TYPE_CHECKING:
 CAMERA_NAME = "gimbal"  # the camera of models/quad.xml
 GROUND_GEOM = "ground"
 # The markers (visual only), m: a disc on each target, 2 m across (24 px at the default
-# 30 m over the default lens: 2 m / 0.0815 m per px), and a square frame around home.
+# 30 m over the default lens: 2 m / 0.082 m per px), and a square frame around home.
 MARKER_RADIUS_M = 1.0
 MARKER_HALF_THICKNESS_M = 0.01
 HOME_FRAME_HALF_SIDE_M = 3.0
@@ -491,6 +491,7 @@ class Renderer:
         d = self.data
         d.qpos[0:3], d.qpos[self._quat] = body_pos_enu_m, body_quat_wxyz
         mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_camlight(self.model, d)  # the lights (and the body-fixed camera, replaced below)
         d.cam_xpos[self.cam] = centre_enu_m
         d.cam_xmat[self.cam] = mujoco_cam_xmat(R_world_cam)
         r = self._renderer
