@@ -517,14 +517,20 @@ def open_renderer(model_path: str, scene: Scene, intr: Intrinsics) -> tuple[Rend
     model = dress_world(model_path, scene, intr)
     try:
         return Renderer(model, intr), None
-    except Exception as err:  # the GL backends raise ImportError, RuntimeError, their own errors
+    except Exception as err:  # the GL backends raise ImportError, RuntimeError, mujoco.FatalError
         first = (str(err).strip().splitlines() or [""])[0]
-        return None, f"cannot render ({type(err).__name__}: {first}); MUJOCO_GL={_gl_backend()!r}"
+        return None, (f"cannot render ({type(err).__name__}: {first}); MuJoCo's GL backend is MUJOCO_GL="
+                      f"{_gl_backend()!r}, as it was when mujoco was first imported (headless: egl)")
 
 
 def _gl_backend() -> str:
+    """The MUJOCO_GL that MuJoCo read when it was imported (its module's record, else the environment's)."""
     import os
-    return os.environ.get("MUJOCO_GL", "")
+    try:
+        from mujoco.rendering.classic import gl_context
+        return str(getattr(gl_context, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", "")))
+    except ImportError:
+        return os.environ.get("MUJOCO_GL", "")
 
 
 def develop(captures: Sequence[Capture], model: mujoco.MjModel, model_path: str, scene: Scene, config: CameraConfig,
