@@ -19,6 +19,10 @@ i draws from the i-th child of ``numpy.random.SeedSequence(master)``, always all
 in the same order, so a batch is reproducible, does not depend on J, and ``--vary wind``
 and ``--vary wind,noise`` fly the same winds. ``seed`` is always varied.
 
+Nothing is rendered unless ``--camera`` is given: then each flight renders its photos
+(the scenario's ``camera`` section, issue 14) for the ``targets_photographed`` column, and
+keeps no image (a batch records nothing).
+
 Prints a progress bar on stderr (when it is a terminal), then a summary table: success
 rate, percentiles p5 / p50 / p95 of mission time, flown length and max / RMS cross-track
 error (over the runs that flew), throughput (flights per minute, simulated seconds per
@@ -146,6 +150,8 @@ class RunResult:
         sim_time_s: simulated time from power-on, s.
         flown_length_m: 3-D length of the true path, m.
         max_cross_track_m, rms_cross_track_m: cross-track error while armed, m.
+        targets_photographed: targets in frame in their photo, with ``--camera``; None
+            without it (the default: a batch renders nothing) or where no GL renders.
         wall_time_s: wall time of the flight in its worker, s (loading and planning
             excluded); ``cpu_time_s`` its CPU time there, s.
     """
@@ -160,6 +166,7 @@ class RunResult:
     flown_length_m: float = math.nan
     max_cross_track_m: float = math.nan
     rms_cross_track_m: float = math.nan
+    targets_photographed: int | None = None
     wall_time_s: float = 0.0
     cpu_time_s: float = 0.0
 
@@ -325,8 +332,9 @@ def _load(path: str) -> tuple[SimScenario, FlightPlan]:
     return _LOADED[path]
 
 
-def fly_run(path: str, spec: RunSpec) -> RunResult:
-    """Fly one run of a batch, without recording (the function a worker runs).
+def fly_run(path: str, spec: RunSpec, photos: bool = False) -> RunResult:
+    """Fly one run of a batch, without recording (the function a worker runs); ``photos``:
+    render the camera's photos too (``--camera``: their figures only, no recording).
 
     An exception is returned as a result with status ``"error"``, so that one bad run
     does not lose the batch.
@@ -334,7 +342,7 @@ def fly_run(path: str, spec: RunSpec) -> RunResult:
     try:
         sim, plan = _load(path)
         wall0, cpu0 = time.perf_counter(), time.process_time()
-        s = fly(varied_scenario(sim, spec), plan, FlightOptions(), log=None)
+        s = fly(varied_scenario(sim, spec), plan, FlightOptions(photos=photos), log=None)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     except Exception as err:  # noqa: BLE001 - reported in the run's row, the batch goes on
         text = " ".join(str(err).split())
@@ -344,17 +352,18 @@ def fly_run(path: str, spec: RunSpec) -> RunResult:
 
 
 def run_batch(sim: SimScenario, specs: Sequence[RunSpec], executor: Executor, jobs: int, vary: Sequence[str],
-              master_seed: int, on_done: Callable[[int, int], None] | None = None) -> BatchResult:
+              master_seed: int, on_done: Callable[[int, int], None] | None = None,
+              photos: bool = False) -> BatchResult:
     """Fly the runs on an executor (a process pool, or any ``concurrent.futures.Executor``).
 
     The workers load ``sim``'s file; ``jobs`` is the executor's number of workers; ``vary``
     and ``master_seed`` are recorded in the result; ``on_done`` is called with (runs done,
-    runs in all) as runs finish. The result holds the runs in run order; its ``wall_time_s``
+    runs in all) as runs finish; ``photos``: the flights render their photos (``--camera``). The result holds the runs in run order; its ``wall_time_s``
     runs from this call to the last result: a process pool's workers start within it (they
     start on the first submission), a Dask cluster's start is not counted.
     """
     wall0 = time.perf_counter()
-    futures = {executor.submit(fly_run, str(sim.path), spec): spec for spec in specs}
+    futures = {executor.submit(fly_run, str(sim.path), spec, photos): spec for spec in specs}
     results: dict[int, RunResult] = {}
     try:
         for future in as_completed(futures):
@@ -403,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="with --engine dask: the scheduler to use (e.g. tcp://10.0.0.5:8786); default: a "
                         "LocalCluster of --jobs single-threaded worker processes on 127.0.0.1")
+    parser.add_argument("--camera", action="store_true",
+                        help="render each flight's photos (the scenario's camera section) for the "
+                        "targets_photographed column; without it a batch renders nothing")
     return parser
 
 
@@ -486,7 +498,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
     try:
         with engine as (executor, workers):
-            result = run_batch(sim, specs, executor, workers, args.vary, master_seed, on_done=progress)
+            result = run_batch(sim, specs, executor, workers, args.vary, master_seed, on_done=progress,
+                               photos=args.camera)
     except BatchError as err:
         return usage_error(PROG, str(err))
     except KeyboardInterrupt:

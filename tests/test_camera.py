@@ -10,6 +10,7 @@ headless machine, so that ``sim/__init__.py``'s choice of EGL is what they exerc
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 import math
@@ -322,3 +323,33 @@ def test_without_gl_the_flight_goes_on_with_one_warning_and_no_photos(flown, tmp
     # The same flight as with photos (the same seed, on truth).
     assert s["flown_length_m"] == flown["summary"]["flown_length_m"]
     assert "/world/camera/image" not in read_rrd(rrd)
+
+
+def test_the_video_has_a_frame_each_period_and_a_batch_renders_only_when_asked(flown, tmp_path):
+    scenario = tmp_path / "video.yaml"
+    scenario.write_text(_SCENARIO.replace("width: 320", "rate_hz: 1, width: 320"), encoding="utf-8")
+    rrd, summary = tmp_path / "video.rrd", tmp_path / "video.json"
+    done = subprocess.run([sys.executable, "-m", "sim.run", str(scenario), "--truth", "--out", str(rrd),
+                           "--summary", str(summary)], cwd=REPO, env=_headless_env(), capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    sim_time = json.loads(summary.read_text())["sim_time_s"]
+    times = read_rrd(rrd)["/world/camera/image"].time_s
+    photos = flown["rrd"]["/world/camera/image"].time_s  # the same flight's target photos
+    video = np.array(sorted(set(times.tolist()) - set(photos.tolist())))
+    # One frame at the first recorded sample (50 Hz) at or after each whole second.
+    k = np.arange(math.floor(sim_time) + 1)
+    assert len(video) == len(k)
+    assert np.all((video - k >= -1e-6) & (video - k < 0.02 + 1e-6))
+    # A batch flies on the estimate: straight down, the footprint at 12 m (+-10 m by +-8 m)
+    # holds the targets whatever the GPS error (a few metres).
+    nadir = tmp_path / "nadir.yaml"
+    nadir.write_text(_SCENARIO.replace("gimbal_pitch_deg: -70", "gimbal_pitch_deg: -90"), encoding="utf-8")
+    for camera_flag, expected in ((["--camera"], "2"), ([], "")):
+        csv_path = tmp_path / f"batch{len(camera_flag)}.csv"
+        done = subprocess.run([sys.executable, "-m", "sim.batch", str(nadir), "--runs", "1", "--jobs",
+                               "1", "--out", str(csv_path), *camera_flag], cwd=REPO, env=_headless_env(),
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        (row,) = list(csv.DictReader(csv_path.open()))
+        assert row["targets_photographed"] == expected
