@@ -353,3 +353,19 @@ def test_the_video_has_a_frame_each_period_and_a_batch_renders_only_when_asked(f
         assert done.returncode == 0, done.stderr
         (row,) = list(csv.DictReader(csv_path.open()))
         assert row["targets_photographed"] == expected
+
+
+def test_the_gl_backend_is_chosen_from_mujoco_gl_as_it_is_now(monkeypatch):
+    """MuJoCo's own choice is made at its import; the camera's when it renders: glfw with no
+    display is refused with a reason (its empty context would abort MuJoCo's mjr_makeContext)."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "glfw")
+    with pytest.raises(RuntimeError, match="needs a display"):
+        camera.gl_context_class()
+    monkeypatch.setenv("MUJOCO_GL", "vulkan")
+    with pytest.raises(RuntimeError, match="names no backend"):
+        camera.gl_context_class()
+    if sys.platform.startswith("linux"):
+        monkeypatch.delenv("MUJOCO_GL")
+        assert camera.gl_context_class().__module__ == "mujoco.egl"

@@ -179,7 +179,7 @@ def test_the_summary_json_has_the_keys_of_issue_5(tmp_path, capsys):
     assert list(s)[: len(required)] == list(required)
     for key, kind in required.items():
         assert isinstance(s[key], kind), key
-    assert [set(v) for v in s["visits"]] == [{"name", "t_s", "miss_m"}] * 2
+    assert [set(v) for v in s["visits"]] == [{"name", "t_s", "miss_m", "photo"}] * 2  # photo: issue 14
     assert s["targets_total"] == s["targets_reached"] == 2
     out = capsys.readouterr().out
     assert out.startswith("python -m sim.run: short: 2 targets") and "targets reached    2 / 2" in out

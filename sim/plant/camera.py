@@ -41,8 +41,11 @@ This module does not import rerun (``sim.recorder`` logs the photos).
 
 from __future__ import annotations
 
+import gc
 import io
 import math
+import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -399,6 +402,7 @@ def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjMod
     spec.visual.map.znear, spec.visual.map.zfar = Z_NEAR_M, Z_FAR_M
     spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, intr.width_px)
     spec.visual.global_.offheight = max(spec.visual.global_.offheight, intr.height_px)
+    spec.visual.quality.shadowsize = 0  # no shadow map: shadows are off (_FLAGS_OFF), its 4096^2 buffer costs the start
     spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
     spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
@@ -475,33 +479,84 @@ def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjMod
 class Renderer:
     """MuJoCo's offscreen renderer on the dressed world, made once for all the photos.
 
-    Raises (on creation): whatever the GL backend raises where it cannot render.
+    MuJoCo's own ``mujoco.Renderer`` takes its GL context from the backend MuJoCo chose when
+    it was first imported, which is glfw when a script imported mujoco before ``sim`` set
+    ``MUJOCO_GL``: with no display that context is empty and ``mjr_makeContext`` aborts the
+    process. So the context is made here from ``MUJOCO_GL`` as it is now
+    (:func:`gl_context_class`), and the few calls of a render are MuJoCo's own: a scene of
+    the fixed camera, ``mjr_render``, ``mjr_readPixels``.
+
+    Raises (on creation): what the GL backend raises where it cannot render.
     """
 
     def __init__(self, model: mujoco.MjModel, intr: Intrinsics) -> None:
         self.model, self.intr = model, intr
         self.data = mujoco.MjData(model)
         self.cam = camera_id(model)
-        self._renderer = mujoco.Renderer(model, intr.height_px, intr.width_px)
-        self._quat = slice(3, 7)
+        w, h = intr.width_px, intr.height_px
+        self._gl = gl_context_class()(w, h)
+        self._gl.make_current()
+        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
+        self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 100)
+        for flag in _FLAGS_OFF:
+            self._scene.flags[flag] = 0
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type, self._camera.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, self.cam
+        self._rect = mujoco.MjrRect(0, 0, w, h)
+        self._pixels = np.empty((h, w, 3), dtype=np.uint8)
 
     def render(self, body_pos_enu_m: NDArray, body_quat_wxyz: NDArray, centre_enu_m: NDArray,
                R_world_cam: NDArray) -> NDArray:
-        """The image (H, W, 3, uint8) with the vehicle at its pose and the camera at the gimbal's."""
-        d = self.data
-        d.qpos[0:3], d.qpos[self._quat] = body_pos_enu_m, body_quat_wxyz
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_camlight(self.model, d)  # the lights (and the body-fixed camera, replaced below)
+        """The image (H, W, 3, uint8, row 0 at the top) with the vehicle at its pose and the
+        camera at the gimbal's."""
+        m, d = self.model, self.data
+        d.qpos[0:3], d.qpos[3:7] = body_pos_enu_m, body_quat_wxyz
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)  # the lights (and the body-fixed camera, replaced below)
         d.cam_xpos[self.cam] = centre_enu_m
         d.cam_xmat[self.cam] = mujoco_cam_xmat(R_world_cam)
-        r = self._renderer
-        r.update_scene(d, camera=self.cam)
-        for flag in _FLAGS_OFF:
-            r.scene.flags[flag] = 0
-        return r.render()
+        self._gl.make_current()
+        mujoco.mjv_updateScene(m, d, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        mujoco.mjr_render(self._rect, self._scene, self._con)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._con)
+        return np.flipud(self._pixels).copy()  # OpenGL's rows run from the bottom
 
     def close(self) -> None:
-        self._renderer.close()
+        self._gl.make_current()
+        self._con.free()
+        self._gl.free()
+
+
+_HEADLESS_HINT = "MUJOCO_GL=egl renders without a display"
+
+
+def gl_context_class() -> type:
+    """MuJoCo's GL context class of the backend ``MUJOCO_GL`` names now (``sim/__init__.py``
+    sets egl on a Linux machine with no display); unset: egl without a display, else glfw.
+
+    Raises:
+        RuntimeError: glfw with no display (it would abort the process), or an unknown backend.
+        ImportError: the backend's libraries are missing.
+    """
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if backend in ("", "enable", "enabled", "on", "true", "1"):
+        backend = "egl" if headless else "glfw"
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend == "glfw":
+        if headless:
+            raise RuntimeError(f"MUJOCO_GL=glfw needs a display and DISPLAY is not set; {_HEADLESS_HINT}")
+        from mujoco.glfw import GLContext
+    elif backend == "cgl":
+        from mujoco.cgl import GLContext
+    else:
+        raise RuntimeError(f"MUJOCO_GL={backend!r} names no backend of MuJoCo (egl, osmesa, glfw, cgl)")
+    return GLContext
 
 
 def encode_jpeg(rgb: NDArray, quality: int) -> bytes:
@@ -515,22 +570,20 @@ def encode_jpeg(rgb: NDArray, quality: int) -> bytes:
 def open_renderer(model_path: str, scene: Scene, intr: Intrinsics) -> tuple[Renderer | None, str | None]:
     """The renderer of the dressed world, or None and why not, in one line (no GL here)."""
     model = dress_world(model_path, scene, intr)
+    hook = sys.unraisablehook
+    # A backend's half-made context raises again in its __del__ when it is dropped (OSMesa's
+    # without its library): that is the failure already reported, not a second one.
+    sys.unraisablehook = lambda unraisable: None
     try:
-        return Renderer(model, intr), None
-    except Exception as err:  # the GL backends raise ImportError, RuntimeError, mujoco.FatalError
-        first = (str(err).strip().splitlines() or [""])[0]
-        return None, (f"cannot render ({type(err).__name__}: {first}); MuJoCo's GL backend is MUJOCO_GL="
-                      f"{_gl_backend()!r}, as it was when mujoco was first imported (headless: egl)")
-
-
-def _gl_backend() -> str:
-    """The MUJOCO_GL that MuJoCo read when it was imported (its module's record, else the environment's)."""
-    import os
-    try:
-        from mujoco.rendering.classic import gl_context
-        return str(getattr(gl_context, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", "")))
-    except ImportError:
-        return os.environ.get("MUJOCO_GL", "")
+        try:
+            return Renderer(model, intr), None
+        except Exception as err:  # the GL backends raise ImportError, RuntimeError, their own errors
+            first = (str(err).strip().splitlines() or [""])[0]
+            why = f"cannot render ({type(err).__name__}: {first}; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r})"
+        gc.collect()  # the context, held by the traceback's frames, goes now
+        return None, why
+    finally:
+        sys.unraisablehook = hook
 
 
 def develop(captures: Sequence[Capture], model: mujoco.MjModel, model_path: str, scene: Scene, config: CameraConfig,
