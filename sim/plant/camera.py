@@ -406,10 +406,20 @@ def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjMod
     spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
     spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
-    ground_rgba = [c / 255.0 for c in GROUND_RGB] + [1.0]
+    # The plain ground: a flat texture of the tiles' background under the same matte material
+    # (MuJoCo lights a textured and an untextured material differently), so that the two meet
+    # without a seam.
+    flat = spec.add_texture()
+    flat.name, flat.type, flat.width, flat.height, flat.nchannel = "camera_ground", mujoco.mjtTexture.mjTEXTURE_2D, \
+        8, 8, 3
+    flat.data = np.full((8, 8, 3), GROUND_RGB, dtype=np.uint8).tobytes()
+    flat.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR
+    ground = spec.add_material()
+    ground.name, ground.specular, ground.shininess, ground.reflectance = "camera_ground", 0.0, 0.0, 0.0
+    ground.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "camera_ground"
     for geom in spec.geoms:
         if geom.name == GROUND_GEOM:
-            geom.material, geom.rgba = "", ground_rgba
+            geom.material = ground.name
     world = spec.worldbody
 
     def visual(geom) -> None:
@@ -440,6 +450,7 @@ def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjMod
         tex.name, tex.type, tex.width, tex.height, tex.nchannel = f"tile{i}", mujoco.mjtTexture.mjTEXTURE_2D, \
             texels, texels, 3
         tex.data = pixels.tobytes()
+        tex.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR  # as the plain ground's rgba
         mat = spec.add_material()
         mat.name, mat.specular, mat.shininess, mat.reflectance = f"tile{i}", 0.0, 0.0, 0.0
         mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tile{i}"
