@@ -51,7 +51,7 @@ MAX_TARGETS = 100_000
 
 # Top-level keys of the flight simulation (``python -m sim.run``), validated by sim.scenario.
 SIM_SECTIONS = ("mission", "controller", "physics", "sensors", "wind", "recording", "seed", "faults", "estimator",
-                "failsafe")
+                "failsafe", "camera")
 TOP_LEVEL_KEYS = ("name", "description", "home", "planner", "targets") + SIM_SECTIONS
 PLANNER_KEYS = ("algorithm", "endpoints", "start")
 GEODETIC_KEYS = ("lon", "lat", "h")
