@@ -70,11 +70,28 @@ import time
 import numpy as np
 from numpy.typing import ArrayLike
 
-from core.jit import njit_cached
-from planner.problem import Endpoints, PlannerError, Problem, as_problem, check_start
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
-# Candidate list size: the nearest neighbours searched from each vertex.
-NEIGHBOURS = 10
+from core.jit import njit_cached
+from planner.mst import prim_dense
+from planner.problem import Endpoints, PlannerError, Problem, as_problem, check_start
+from planner.sparse import euclidean_mst
+
+# Candidates searched from each vertex: the CANDIDATES alpha-nearest among the POOL
+# nearest neighbours (and the MST's edges). Helsgaun (2000) uses 5 alpha-nearest.
+CANDIDATES = 8
+POOL = 16
+# The subgradient ascent of the node penalties: ASCENT_ITERATIONS 1-trees at most, fewer
+# on big graphs (ASCENT_EDGE_STEPS edge visits in all, at least ASCENT_MIN 1-trees);
+# the first step is ASCENT_FIRST_STEP times the mean edge of the initial tour; it doubles
+# while the bound rises, then halves after ASCENT_PATIENCE 1-trees without a better one
+# (tuned on d1655 and mu1979: the bound reaches 97.6 % of the optimum in 100 1-trees).
+ASCENT_ITERATIONS = 100
+ASCENT_FIRST_STEP = 0.01
+ASCENT_MIN = 10
+ASCENT_EDGE_STEPS = 20_000_000
+ASCENT_PATIENCE = 5
 # Longest segment Or-opt moves (1 to this many vertices).
 OR_OPT_MAX = 3
 # LK: the most 2-opt steps in one chain.
@@ -209,7 +226,7 @@ class _Search:
         # -M outweighs any gain: a chain removes at most LK_DEPTH + 1 edges.
         big = (LK_DEPTH + 10) * scale + 1.0
         self.geometry = (pts, mat, self.depot, fixed, big, 1e-10 * scale)
-        nb = problem.neighbours(NEIGHBOURS)
+        nb = alpha_candidates(problem, problem.path_length(initial, closed=True))
         N = n + (self.depot >= 0)
         cand = np.full((N, nb.shape[1] + 1), -1, dtype=np.int64)
         if self.depot >= 0:  # the depot, at distance 0, is every vertex's first candidate
@@ -377,8 +394,10 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
         s3, s4, s_open = -1, -1, -math.inf  # the best first step of a chain
         for k in range(cand.shape[1]):
             t3 = cand[t2, k]
-            if t3 < 0 or g0 - cand_d[t2, k] <= eps:
+            if t3 < 0:
                 break
+            if g0 - cand_d[t2, k] <= eps:
+                continue
             t4 = tour[pos[t3] - 1] if side == 0 else tour[(pos[t3] + 1) % N]
             d34 = _dist(t3, t4, g)
             if t3 == t1 or t4 == t2 or d34 < 0:
@@ -406,8 +425,10 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
                 c_best, e_best, value = -1, -1, -math.inf
                 for kk in range(cand.shape[1]):
                     c = cand[t2, kk]
-                    if c < 0 or g_open - cand_d[t2, kk] <= eps:
+                    if c < 0:
                         break
+                    if g_open - cand_d[t2, kk] <= eps:
+                        continue
                     e = tour[pos[c] - 1] if fwd else tour[(pos[c] + 1) % N]
                     if c == t1 or e == t2 or e == t1 or c == g[2]:
                         continue
@@ -468,8 +489,10 @@ def _or_opt(a, tour, pos, g, cand, cand_d, queue, queued, log, st):
             for k in range(cand.shape[1]):
                 c = cand[a, k]
                 gain = removed - cand_d[a, k]
-                if c < 0 or gain <= eps:
+                if c < 0:
                     break
+                if gain <= eps:
+                    continue
                 if (s * (pos[c] - i)) % N < m:
                     continue  # c is in the segment
                 j = pos[c]
@@ -558,6 +581,226 @@ def _run(tour, pos, g, cand, cand_d, queue, queued, log, st, fs, u, max_pops, st
             fs[_BEST] = fs[_CHANGE]
             st[_STALL] = 0
     return len(u)
+
+
+# -- candidates: alpha-nearness (Helsgaun 2000, section 4) ---------------------------------
+# The candidates of a vertex are the CANDIDATES pool vertices of smallest alpha, where
+# alpha(i, j) = c(i, j) - beta(i, j): how much longer the minimum spanning tree gets when it
+# must contain (i, j) (beta is the longest edge on the tree path i..j), and c the distance
+# plus the node penalties pi of a short subgradient ascent on the 1-tree bound (Held and
+# Karp 1970; Helsgaun's alpha-nearness with optimised pi). The pool is the sparse graph
+# of the POOL nearest neighbours of every vertex (symmetrised) plus the MST's edges, so
+# the ascent runs Kruskal on O(n) edges, never on n^2.
+
+
+def alpha_candidates(problem: Problem, upper_bound: float, k: int | None = None) -> np.ndarray:
+    """The ``(n, k)`` alpha-nearest candidates of each vertex (``-1`` pads short rows).
+
+    Args:
+        problem: the instance.
+        upper_bound: the length of some closed tour (it sizes the ascent's first step;
+            any tour will do).
+        k: candidates per vertex (default ``CANDIDATES``, or all ``n - 1`` other
+            vertices where ``n - 1 <= POOL``).
+
+    Returns:
+        ``(n, min(k, n - 1))`` int64 array, each row ordered by ascending alpha (ties by
+        the penalised distance).
+    """
+    n = problem.n
+    if k is None:  # up to POOL + 1 vertices every other vertex is a candidate
+        k = CANDIDATES if n - 1 > POOL else n - 1
+    nb = problem.neighbours(POOL)
+    a = np.repeat(np.arange(n), nb.shape[1])
+    b = nb.ravel()
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    if not _connected(n, i, j):  # clustered points: the k nearest do not span
+        tree = np.array((prim_dense(problem, 0) if problem.dense_is_cheap() else euclidean_mst(problem)).edges)
+        i, j = np.concatenate([i, tree[:, 0]]), np.concatenate([j, tree[:, 1]])
+    key = np.unique(i.astype(np.int64) * n + j)
+    i, j = key // n, key % n
+    c = problem.dist_many(i, j).astype(np.float64)
+    iterations = min(ASCENT_ITERATIONS, max(ASCENT_MIN, ASCENT_EDGE_STEPS // len(c)))
+    pi = _ascent(i, j, c, n, iterations, float(upper_bound) / n)
+    return _alpha_nearest(i, j, c + pi[i] + pi[j], n, min(k, n - 1))
+
+
+def _connected(n: int, i: np.ndarray, j: np.ndarray) -> bool:
+    g = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    return connected_components(g, directed=False)[0] == 1
+
+
+@njit_cached()
+def _find(uf, a):
+    while uf[a] != a:
+        uf[a] = uf[uf[a]]
+        a = uf[a]
+    return a
+
+
+@njit_cached()
+def _one_tree(i, j, w, n, deg, in_tree):
+    """Minimum 1-tree of the graph under weights ``w``: Kruskal's spanning tree plus, at
+    the leaf whose shortest other edge is longest, that edge (Helsgaun's choice of the
+    special vertex). Fills ``deg`` and ``in_tree``; returns the 1-tree's weight."""
+    uf = np.arange(n)
+    deg[:] = 0
+    in_tree[:] = 0
+    total, count = 0.0, 0
+    for e in np.argsort(w, kind="mergesort"):
+        ra, rb = _find(uf, i[e]), _find(uf, j[e])
+        if ra != rb:
+            uf[ra] = rb
+            in_tree[e] = 1
+            deg[i[e]] += 1
+            deg[j[e]] += 1
+            total += w[e]
+            count += 1
+            if count == n - 1:
+                break
+    second = np.full(n, np.inf)
+    arg = np.full(n, -1)
+    for e in range(len(w)):
+        if not in_tree[e]:
+            for v in (i[e], j[e]):
+                if deg[v] == 1 and w[e] < second[v]:
+                    second[v], arg[v] = w[e], e
+    leaf, longest = -1, -np.inf
+    for v in range(n):
+        if arg[v] >= 0 and second[v] > longest:
+            leaf, longest = v, second[v]
+    if leaf >= 0:
+        e = arg[leaf]
+        in_tree[e] = 2
+        deg[i[e]] += 1
+        deg[j[e]] += 1
+        total += w[e]
+    return total
+
+
+@njit_cached()
+def _ascent(i, j, c, n, iterations, edge_length):
+    """Node penalties ``pi`` that raise the 1-tree bound ``w(T_pi) - 2 sum(pi)``: steps
+    ``t d`` along ``d = 0.7 v + 0.3 v_prev``, ``v`` the degrees less 2 (Helsgaun's mix).
+    ``t`` starts at ``ASCENT_FIRST_STEP`` of a mean tour edge and doubles while the bound
+    rises (Helsgaun's first period), then halves after ``ASCENT_PATIENCE`` 1-trees
+    without a better bound. Returns the penalties of the best bound."""
+    pi, best_pi = np.zeros(n), np.zeros(n)
+    v_prev = np.zeros(n)
+    deg = np.zeros(n, dtype=np.int64)
+    in_tree = np.zeros(len(c), dtype=np.int8)
+    best, t, doubling, stale = -np.inf, ASCENT_FIRST_STEP * edge_length, True, 0
+    for _ in range(iterations):
+        bound = _one_tree(i, j, c + pi[i] + pi[j], n, deg, in_tree) - 2.0 * pi.sum()
+        if bound > best:
+            best, stale = bound, 0
+            best_pi[:] = pi
+            if doubling:
+                t *= 2.0
+        else:
+            doubling, stale = False, stale + 1
+            if stale >= ASCENT_PATIENCE:
+                t, stale = 0.5 * t, 0
+        v = (deg - 2).astype(np.float64)
+        if not v.any():
+            break  # the 1-tree is a tour
+        pi += t * (0.7 * v + 0.3 * v_prev)
+        v_prev = v
+    return best_pi
+
+
+@njit_cached()
+def _alpha_nearest(i, j, w, n, k):
+    """For each vertex, its ``k`` graph neighbours of smallest alpha under weights ``w``."""
+    deg = np.zeros(n, dtype=np.int64)
+    in_tree = np.zeros(len(w), dtype=np.int8)
+    _one_tree(i, j, w, n, deg, in_tree)
+    # The spanning tree (in_tree == 1), rooted at 0: parent, depth, weight to the parent.
+    start = np.zeros(n + 1, dtype=np.int64)
+    for e in range(len(w)):
+        if in_tree[e] == 1:
+            start[i[e] + 1] += 1
+            start[j[e] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    adj, adj_w, fill = np.empty(start[n], dtype=np.int64), np.empty(start[n]), start[:-1].copy()
+    for e in range(len(w)):
+        if in_tree[e] == 1:
+            for a, b in ((i[e], j[e]), (j[e], i[e])):
+                adj[fill[a]], adj_w[fill[a]] = b, w[e]
+                fill[a] += 1
+    levels = 1
+    while (1 << levels) < n:
+        levels += 1
+    up = np.zeros((levels, n), dtype=np.int64)
+    mx = np.full((levels, n), -np.inf)
+    depth = np.full(n, -1)
+    stack = np.empty(n, dtype=np.int64)
+    for root in range(n):  # one tree, unless the graph were disconnected
+        if depth[root] >= 0:
+            continue
+        depth[root], up[0, root], top = 0, root, 1
+        stack[0] = root
+        while top > 0:
+            top -= 1
+            u = stack[top]
+            for q in range(start[u], start[u + 1]):
+                x = adj[q]
+                if depth[x] < 0:
+                    depth[x], up[0, x], mx[0, x] = depth[u] + 1, u, adj_w[q]
+                    stack[top] = x
+                    top += 1
+    for lv in range(1, levels):
+        for v in range(n):
+            up[lv, v] = up[lv - 1, up[lv - 1, v]]
+            mx[lv, v] = max(mx[lv - 1, v], mx[lv - 1, up[lv - 1, v]])
+    # alpha of every graph edge, then each vertex's k smallest (ties by w).
+    alpha = np.empty(len(w))
+    for e in range(len(w)):
+        a, b, beta = i[e], j[e], -np.inf
+        if depth[a] < depth[b]:
+            a, b = b, a
+        diff, lv = depth[a] - depth[b], 0
+        while diff > 0:
+            if diff & 1:
+                beta = max(beta, mx[lv, a])
+                a = up[lv, a]
+            diff >>= 1
+            lv += 1
+        if a != b:
+            for lv in range(levels - 1, -1, -1):
+                if up[lv, a] != up[lv, b]:
+                    beta = max(beta, mx[lv, a], mx[lv, b])
+                    a, b = up[lv, a], up[lv, b]
+            if up[0, a] == up[0, b]:
+                beta = max(beta, mx[0, a], mx[0, b])
+            else:
+                beta = -np.inf  # different trees: never preferred
+        alpha[e] = w[e] - beta if beta > -np.inf else np.inf
+    start[:] = 0
+    for e in range(len(w)):
+        start[i[e] + 1] += 1
+        start[j[e] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    nbr, fill = np.empty(start[n], dtype=np.int64), start[:-1].copy()
+    key_a, key_w = np.empty(start[n]), np.empty(start[n])
+    for e in range(len(w)):
+        for a, b in ((i[e], j[e]), (j[e], i[e])):
+            nbr[fill[a]], key_a[fill[a]], key_w[fill[a]] = b, alpha[e], w[e]
+            fill[a] += 1
+    out = np.full((n, k), -1, dtype=np.int64)
+    for v in range(n):
+        lo, hi = start[v], start[v + 1]
+        for q in range(lo + 1, hi):  # insertion sort of a short row by (alpha, w)
+            x, xa, xw, r = nbr[q], key_a[q], key_w[q], q
+            while r > lo and (key_a[r - 1] > xa or (key_a[r - 1] == xa and key_w[r - 1] > xw)):
+                nbr[r], key_a[r], key_w[r] = nbr[r - 1], key_a[r - 1], key_w[r - 1]
+                r -= 1
+            nbr[r], key_a[r], key_w[r] = x, xa, xw
+        m = min(k, hi - lo)
+        out[v, :m] = nbr[lo : lo + m]
+    return out
 
 
 # -- set-up helpers ----------------------------------------------------------------------

@@ -203,9 +203,13 @@ def test_kicks_improve_on_plain_local_search():
     order = rng.permutation(400)
     plain = length(problem, refine(problem, order, Endpoints.FREE, kicks=0), "free")
     kicked = length(problem, refine(problem, order, Endpoints.FREE, kicks=1000), "free")
-    # Uniform random points: 2-opt + Or-opt optima sit ~4-5 % above optimal, and a
-    # thousand kicks (2.5 per vertex) close well over a third of that gap.
-    assert kicked < plain * 0.985
+    # LKH (elkai 2.0, RUNS = 1, the open path through a zero-distance dummy city, on
+    # centimetres) finds 14,615 m here. The plain descent ends 1.5 % above it, and a
+    # thousand kicks (2.5 per vertex) at 0.11 %: at least 1 % shorter than the plain
+    # descent (measured 1.38 %) and within 1 % of LKH (margin 0.9 %).
+    lkh_m = 14615.0
+    assert kicked < plain * 0.99
+    assert kicked < lkh_m * 1.01
 
 
 def test_same_seed_same_route():
