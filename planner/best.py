@@ -7,6 +7,8 @@ Lin-Kernighan and Or-opt local search with perturbation kicks (:func:`planner.lo
 
 from __future__ import annotations
 
+import time
+
 from planner.exact import exact
 from planner.improved_prim import trace_improved_prim
 from planner.local_search import check_time_limit, refine
@@ -19,7 +21,7 @@ BEST_EXACT_MAX_N = 16
 
 @planner_algorithm("best")
 def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: int | None = None, seed: int = 0,
-         time_limit_s: float | None = None):
+         time_limit_s: float | None = None, stats: dict | None = None):
     """The best route this package can find in reasonable time.
 
     Called as every planner (:func:`planner.route.planner_algorithm`):
@@ -31,6 +33,8 @@ def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: in
         time_limit_s: wall-clock cap of the local search, s (``None``: its default,
             :func:`planner.local_search.default_time_limit`); a search that reaches it
             depends on the machine's speed.
+        stats: if given, filled with the work done (:func:`planner.local_search.refine`'s
+            ``stats``, and ``construction_s``: improved Prim's wall time, s).
 
     Returns:
         The exact optimum for ``n <= BEST_EXACT_MAX_N``, else the refined
@@ -39,5 +43,9 @@ def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: in
     check_time_limit(time_limit_s)
     if problem.n <= BEST_EXACT_MAX_N:
         return exact(problem, endpoints, start).order
+    t0 = time.perf_counter()
     initial = trace_improved_prim(problem, endpoints, start).order
-    return refine(problem, initial, endpoints, start, kicks=kicks, seed=seed, time_limit_s=time_limit_s)
+    if stats is not None:
+        stats["construction_s"] = time.perf_counter() - t0
+    return refine(problem, initial, endpoints, start, kicks=kicks, seed=seed, time_limit_s=time_limit_s,
+                  stats=stats)

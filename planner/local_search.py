@@ -139,6 +139,7 @@ def refine(
     kicks: int | None = None,
     seed: int = 0,
     time_limit_s: float | None = None,
+    stats: dict | None = None,
 ) -> np.ndarray:
     """Improve a route by Lin-Kernighan and Or-opt local search and perturbation kicks.
 
@@ -157,6 +158,10 @@ def refine(
             ``None``: :func:`default_time_limit` ``(n)`` if ``kicks`` is None, else none.
             The search stops where it is when the cap is reached, so a result that hit
             it depends on the machine's speed.
+        stats: if given, filled with the work done: ``kicks`` (kick rounds made),
+            ``stopped`` (``"kicks"``, ``"stall"`` or ``"time"``), and the wall time in
+            seconds of the set-up (candidates) ``setup_s``, the first descent
+            ``descent_s`` and the kicks ``kicks_s``.
 
     Returns:
         ``(n,)`` intp array: the refined order, never longer than ``order``. Fixed-start
@@ -187,9 +192,12 @@ def refine(
     if time_limit_s is None:
         time_limit_s = default_time_limit(n) if kicks is None else math.inf
     _compile()  # before the clock starts: the first call after installing compiles
+    t0 = time.perf_counter()
+    deadline = t0 + float(time_limit_s)
     search = _Search(problem, initial, endpoints, start)
-    deadline = time.perf_counter() + float(time_limit_s)
     search.run(kicks, seed, deadline)
+    if stats is not None:
+        stats.update(search.stats, setup_s=search.t_setup - t0)
     result = search.order()
     # Rounding could in principle make a no-gain result a hair longer than the input.
     if problem.path_length(result, closed) > problem.path_length(initial, closed):
@@ -243,6 +251,8 @@ class _Search:
         self.queue, self.queued = self.tour.copy(), np.ones(N, dtype=np.uint8)
         self.log = np.zeros((4 * N + 4096, 2), dtype=np.int64)
         self.st, self.fs = np.array([0, N, 0, 0, 0, 0], dtype=np.int64), np.zeros(2)  # queue full
+        self.t_setup = time.perf_counter()
+        self.stats = {"kicks": 0, "stopped": "time", "descent_s": 0.0, "kicks_s": 0.0}
 
     def _call(self, u: np.ndarray, max_pops: int, stall_limit: int) -> int:
         return _run(self.tour, self.pos, self.geometry, self.cand, self.cand_d, self.queue, self.queued,
@@ -250,10 +260,19 @@ class _Search:
 
     def run(self, kicks: int | None, seed: int, deadline: float) -> None:
         """The first descent, then the kicks; between compiled calls, the clock."""
-        no_kicks = np.zeros((0, 3))
+        t0 = time.perf_counter()
+        try:
+            self._run(kicks, seed, deadline)
+        finally:
+            self.stats["kicks_s"] = time.perf_counter() - t0 - self.stats["descent_s"]
+
+    def _run(self, kicks: int | None, seed: int, deadline: float) -> None:
+        t_start, no_kicks = time.perf_counter(), np.zeros((0, 3))
         while self._call(no_kicks, _POPS_PER_CALL, 0) < 0:
             if time.perf_counter() > deadline:
+                self.stats["descent_s"] = time.perf_counter() - t_start
                 return
+        self.stats["descent_s"] = time.perf_counter() - t_start
         stall_limit = stall_kicks(len(self.pos) - (self.depot >= 0)) if kicks is None else 0
         left = math.inf if kicks is None else kicks
         rng, chunk = np.random.default_rng(seed), 16
@@ -265,12 +284,15 @@ class _Search:
             # k kicks, so with one seed more kicks never give a longer route.
             u = rng.random((int(min(chunk, left)), 3))
             done = self._call(u, 0, stall_limit)
+            self.stats["kicks"] += done
             if done < len(u):
-                return  # stalled
+                self.stats["stopped"] = "stall"
+                return
             left -= done
             # About 20 ms per call, and no further than the deadline.
             per_kick = max(time.perf_counter() - t0, 1e-6) / done
             chunk = int(min(1 << 16, max(16, min(0.02, deadline - time.perf_counter()) / per_kick)))
+        self.stats["stopped"] = "kicks"
 
     def order(self) -> np.ndarray:
         """The search's cycle as an order that honours the endpoint mode."""

@@ -29,20 +29,26 @@ class Instance:
 
     def matrix(self) -> np.ndarray:
         """The ``(n, n)`` integer distances of the instance's metric, as float64."""
-        x, y = self.coords[:, 0], self.coords[:, 1]
+        d = self.distances(self.coords[:, None, :], self.coords[None, :, :])
+        np.fill_diagonal(d, 0.0)
+        return d
+
+    def distances(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The metric's integer distances between coordinate arrays ``a`` and ``b``
+        (``(..., 2)``, broadcast), as float64."""
         if self.metric == "GEO":
             # DDD.MM: degrees, then minutes; PI as TSPLIB's reference code writes it.
-            deg = np.trunc(self.coords)
-            rad = 3.141592 * (deg + 5.0 * (self.coords - deg) / 3.0) / 180.0
-            lat, lon = rad[:, 0], rad[:, 1]
-            q1 = np.cos(lon[:, None] - lon[None, :])
-            q2 = np.cos(lat[:, None] - lat[None, :])
-            q3 = np.cos(lat[:, None] + lat[None, :])
+            def radians(c):
+                deg = np.trunc(c)
+                return 3.141592 * (deg + 5.0 * (c - deg) / 3.0) / 180.0
+
+            ra, rb = radians(a), radians(b)
+            q1 = np.cos(ra[..., 1] - rb[..., 1])
+            q2 = np.cos(ra[..., 0] - rb[..., 0])
+            q3 = np.cos(ra[..., 0] + rb[..., 0])
             arg = np.clip(0.5 * ((1.0 + q1) * q2 - (1.0 - q1) * q3), -1.0, 1.0)
-            d = np.trunc(6378.388 * np.arccos(arg) + 1.0)
-            np.fill_diagonal(d, 0.0)
-            return d
-        sq = (x[:, None] - x[None, :]) ** 2 + (y[:, None] - y[None, :]) ** 2
+            return np.trunc(6378.388 * np.arccos(arg) + 1.0)  # TSPLIB's d(i, i) is 0: see matrix
+        sq = (a[..., 0] - b[..., 0]) ** 2 + (a[..., 1] - b[..., 1]) ** 2
         if self.metric == "ATT":
             r = np.sqrt(sq / 10.0)
             t = np.floor(r + 0.5)
@@ -50,10 +56,13 @@ class Instance:
         return np.floor(np.sqrt(sq) + 0.5)  # EUC_2D: nint
 
     def tour_length(self, order, matrix: np.ndarray | None = None) -> int:
-        """Length of the closed tour ``order`` in the instance's metric."""
-        d = self.matrix() if matrix is None else matrix
+        """Length of the closed tour ``order`` in the instance's metric (from ``matrix``
+        where given, else edge by edge: no ``n x n`` matrix)."""
         o = np.asarray(order)
-        return int(d[o, np.roll(o, -1)].sum())
+        nxt = np.roll(o, -1)
+        if matrix is not None:
+            return int(matrix[o, nxt].sum())
+        return int(self.distances(self.coords[o], self.coords[nxt]).sum())
 
 
 def optima() -> dict[str, int]:
