@@ -11,7 +11,7 @@ import time
 
 from planner.exact import exact
 from planner.improved_prim import trace_improved_prim
-from planner.local_search import check_time_limit, refine
+from planner.local_search import check_time_limit, default_time_limit, refine
 from planner.problem import Endpoints, Problem
 from planner.route import planner_algorithm
 
@@ -30,9 +30,10 @@ def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: in
     Args:
         kicks: perturbations of the local search (``None``: until they stop paying).
         seed: seed of the perturbations; the same seed gives the same route.
-        time_limit_s: wall-clock cap of the local search, s (``None``: its default,
-            :func:`planner.local_search.default_time_limit`); a search that reaches it
-            depends on the machine's speed.
+        time_limit_s: wall-clock cap, s, of the construction and the local search
+            together (``None``: :func:`planner.local_search.default_time_limit` ``(n)``
+            unless ``kicks`` is given, then none); a search that reaches it depends on
+            the machine's speed.
         stats: if given, filled with the work done (:func:`planner.local_search.refine`'s
             ``stats``, and ``construction_s``: improved Prim's wall time, s).
 
@@ -45,7 +46,12 @@ def best(problem: Problem, endpoints: Endpoints, start: int | None, *, kicks: in
         return exact(problem, endpoints, start).order
     t0 = time.perf_counter()
     initial = trace_improved_prim(problem, endpoints, start).order
+    elapsed = time.perf_counter() - t0
     if stats is not None:
-        stats["construction_s"] = time.perf_counter() - t0
+        stats["construction_s"] = elapsed
+    if time_limit_s is None and kicks is None:
+        time_limit_s = default_time_limit(problem.n)
+    if time_limit_s is not None:  # the cap covers the construction too
+        time_limit_s = max(0.0, time_limit_s - elapsed)
     return refine(problem, initial, endpoints, start, kicks=kicks, seed=seed, time_limit_s=time_limit_s,
                   stats=stats)

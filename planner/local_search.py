@@ -27,9 +27,18 @@ move (one step, the first improving one is taken); otherwise one chain starts fr
 best first step (largest removed minus added edge) and goes on greedily. An edge added in
 a chain is never removed in it, and chains do not pass through the depot (its moves, the
 path's ends, are plain 2-opt and Or-opt moves). Or-opt moves a segment of 1-3 vertices,
-either way round, next to a candidate of its end. Each candidate scan stops at the first
-candidate too far to gain; on instances small enough that the candidate lists hold every
-vertex, a plain descent therefore ends in a true 2-opt and Or-opt optimum.
+either way round, next to a candidate of its end; a segment is tried from both its ends
+(from each end, the segment running away from it). A candidate too far to gain is
+skipped; up to ``POOL + 1`` vertices the candidate lists hold every vertex, so a plain
+descent there ends in a true 2-opt and Or-opt optimum.
+
+*Candidates* (:func:`alpha_candidates`): the ``CANDIDATES`` alpha-nearest vertices
+(Helsgaun 2000, section 4.1), not the nearest. ``alpha(i, j)`` is how much longer the
+minimum 1-tree gets when it must hold the edge ``(i, j)``, under node penalties ``pi``
+from a short subgradient ascent of the Held-Karp 1-tree bound. Clustered instances need
+it: on d1655 the 10 nearest neighbours miss 10 edges of LKH's tour, the 8 alpha-nearest
+6. Only the edges of the ``POOL`` nearest neighbours and the MST are scored, so set-up is
+O(n log n) per ascent step.
 
 *Don't-look bits.* A queue holds the vertices whose surroundings changed; a vertex leaves
 it when no move from it improves the tour. The first descent starts with every vertex
@@ -44,7 +53,7 @@ the tour is not longer and undone otherwise, so the current tour is the best one
 A kick that would cut the fixed depot-start edge is skipped.
 
 *Budget.* By default the kicks go on until ``stall_kicks(n)`` kicks in a row brought no
-improvement, or the time limit is spent (``default_time_limit(n)``: 2 ms per target, at
+improvement, or the time limit is spent (``default_time_limit(n)``: 1.8 ms per target, at
 most 30 s); tens of targets stall in milliseconds. Randomness comes only from
 ``numpy.random.default_rng(seed)`` (drawn in Python, row by row, and handed to the
 compiled loop), so the same inputs and seed give the same route on any machine unless
@@ -55,11 +64,7 @@ the time limit stops the search.
 the clock between calls of about 20 ms. The first use after installing compiles it: 11 s on the
 shared 2-core machine this was written on (load average 5), then 0.4 s to load it.
 
-*Measured* (``benchmarks/tsp_quality.py``; a shared 2-core machine, load average 5, so
-+-30 %): default budget, closed tours on TSPLIB and national instances: 0.00 % over the
-optimum at n = 100-202, 0.07-0.39 % at n = 532-1,002 in 1.2-2.7 s, 1.3-1.4 % at n =
-1,655-1,979 in 4-5.4 s; open path of 1,000 random points: +0.19 % over LKH in 2.3 s;
-10,000 random points: 21 s (the time limit).
+*Measured*: see the README's TSP-quality table (``benchmarks/tsp_quality.py``).
 """
 
 from __future__ import annotations
@@ -103,9 +108,11 @@ KICK_SEGMENT_MAX = 100
 STALL_PER_VERTEX = 50
 STALL_MIN = 2_000
 STALL_MAX = 200_000
-# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, at most TIME_LIMIT_MAX_S.
-# Below a few hundred targets the stall comes first (milliseconds for tens of targets).
-TIME_PER_TARGET_S = 0.002
+# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, at most TIME_LIMIT_MAX_S
+# (planner.best counts its construction in it). 1.8 ms: 1,000 targets end within the
+# issue's 2 s with 10 % to spare for the route's bookkeeping. Below a few hundred targets
+# the stall comes first (milliseconds for tens of targets).
+TIME_PER_TARGET_S = 0.0018
 TIME_LIMIT_MAX_S = 30.0
 # Queue pops per compiled call in the first descent (a time-limit check between calls).
 _POPS_PER_CALL = 20_000

@@ -356,6 +356,83 @@ def test_cli_time_limit_reaches_the_search_and_a_negative_one_is_refused(tmp_pat
     scenario = tmp_path / "twenty.yaml"
     scenario.write_text("targets:\n" + targets)
     assert main([str(scenario), "-a", "best", "--time-limit", "0.25", "--json"]) == 0
-    assert seen == [0.25]
+    # best's cap covers improved Prim too: the search gets what is left of the 0.25 s.
+    assert len(seen) == 1 and 0.0 < seen[0] <= 0.25
     assert main([str(scenario), "-a", "best", "--time-limit", "-1"]) == 2
     assert capsys.readouterr().err.strip().endswith("time limit must be a number of seconds >= 0, got -1.0")
+
+
+def test_stats_count_the_kicks_and_say_why_the_search_stopped():
+    from planner.local_search import stall_kicks
+
+    rng = np.random.default_rng(8)
+    problem = as_problem(rng.random((60, 2)) * 1000.0)
+    order = rng.permutation(60)
+    fixed = {}
+    refine(problem, order, Endpoints.CLOSED, 0, kicks=300, stats=fixed)
+    assert fixed["kicks"] == 300 and fixed["stopped"] == "kicks"
+    default = {}
+    refine(problem, order, Endpoints.CLOSED, 0, time_limit_s=np.inf, stats=default)
+    # 60 targets stall long before any limit: at least stall_kicks(60) kicks, the last
+    # stall_kicks(60) of them without an improvement.
+    assert default["stopped"] == "stall" and default["kicks"] >= stall_kicks(60)
+    assert min(default["setup_s"], default["descent_s"], default["kicks_s"]) >= 0.0
+
+
+def _alpha_by_brute_force(w: np.ndarray) -> np.ndarray:
+    """alpha(i, j) = w(i, j) - (the longest edge on the MST path i..j), from scipy's MST."""
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    n = len(w)
+    tree = minimum_spanning_tree(w).toarray()
+    tree = np.maximum(tree, tree.T)
+    alpha = np.empty((n, n))
+    for i in range(n):  # the longest edge on the path from i, by a walk over the tree
+        beta, stack, seen = np.full(n, -np.inf), [i], {i}
+        while stack:
+            u = stack.pop()
+            for v in np.flatnonzero(tree[u]):
+                if v not in seen:
+                    seen.add(v)
+                    beta[v] = max(beta[u], tree[u, v])
+                    stack.append(v)
+        alpha[i] = w[i] - beta
+    return alpha
+
+
+def test_alpha_nearest_candidates_agree_with_the_definition():
+    from planner.local_search import _alpha_nearest
+
+    rng = np.random.default_rng(2)
+    n, k = 25, 5
+    p = rng.random((n, 2))
+    pi = rng.normal(0.0, 0.05, n)  # penalties, as the ascent leaves them
+    w = np.linalg.norm(p[:, None] - p[None], axis=-1) + pi[:, None] + pi[None, :]
+    np.fill_diagonal(w, 0.0)
+    i, j = np.triu_indices(n, 1)
+    got = _alpha_nearest(i.astype(np.int64), j.astype(np.int64), w[i, j], n, k)
+    alpha = _alpha_by_brute_force(w + 10.0 * (1.0 - np.eye(n)))  # shift keeps w > 0 for scipy
+    for v in range(n):
+        others = [u for u in range(n) if u != v]
+        expected = sorted(others, key=lambda u: (round(alpha[v, u], 12), w[v, u]))[:k]
+        assert got[v].tolist() == expected
+
+
+def test_the_ascent_raises_the_one_tree_bound_below_the_optimum():
+    from planner.exact import exact
+    from planner.local_search import ASCENT_ITERATIONS, _ascent, _one_tree
+
+    rng = np.random.default_rng(6)
+    n = 12
+    problem = as_problem(rng.random((n, 2)))
+    optimum = length(problem, exact(problem, Endpoints.CLOSED, 0).order, "closed")
+    i, j = (a.astype(np.int64) for a in np.triu_indices(n, 1))
+    c = problem.matrix()[i, j]
+    deg, in_tree = np.zeros(n, dtype=np.int64), np.zeros(len(c), dtype=np.int8)
+    plain = _one_tree(i, j, c, n, deg, in_tree)
+    pi = _ascent(i, j, c, n, ASCENT_ITERATIONS, optimum / n)
+    bound = _one_tree(i, j, c + pi[i] + pi[j], n, deg, in_tree) - 2.0 * pi.sum()
+    # Held and Karp (1970): every 1-tree bound is a lower bound of the optimal tour.
+    # Measured: 0.831 of the optimum without penalties, 1.000 with (the ascent ends on a
+    # 1-tree that is the optimal tour); at least 0.95 asked (margin 0.05).
+    assert plain < 0.95 * optimum < bound <= optimum * (1.0 + REL_TOL)
