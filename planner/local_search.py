@@ -668,15 +668,17 @@ def _find(uf, a):
 
 
 @njit_cached()
-def _one_tree(i, j, w, n, deg, in_tree):
+def _one_tree(i, j, w, n, deg, in_tree, order):
     """Minimum 1-tree of the graph under weights ``w``: Kruskal's spanning tree plus, at
     the leaf whose shortest other edge is longest, that edge (Helsgaun's choice of the
-    special vertex). Fills ``deg`` and ``in_tree``; returns the 1-tree's weight."""
+    special vertex; with it, the minimum 1-tree whose special vertex is that leaf). The
+    edges are taken in ``order``, their order by ``w``. Fills ``deg`` and ``in_tree``;
+    returns the 1-tree's weight."""
     uf = np.arange(n)
     deg[:] = 0
     in_tree[:] = 0
     total, count = 0.0, 0
-    for e in np.argsort(w, kind="mergesort"):
+    for e in order:
         ra, rb = _find(uf, i[e]), _find(uf, j[e])
         if ra != rb:
             uf[ra] = rb
@@ -707,20 +709,20 @@ def _one_tree(i, j, w, n, deg, in_tree):
     return total
 
 
-@njit_cached()
-def _ascent(i, j, c, n, iterations, edge_length):
+def _ascent(i: np.ndarray, j: np.ndarray, c: np.ndarray, n: int, iterations: int, edge_length: float) -> np.ndarray:
     """Node penalties ``pi`` that raise the 1-tree bound ``w(T_pi) - 2 sum(pi)``: steps
     ``t d`` along ``d = 0.7 v + 0.3 v_prev``, ``v`` the degrees less 2 (Helsgaun's mix).
     ``t`` starts at ``ASCENT_FIRST_STEP`` of a mean tour edge and doubles while the bound
     rises (Helsgaun's first period), then halves after ``ASCENT_PATIENCE`` 1-trees
-    without a better bound. Returns the penalties of the best bound."""
-    pi, best_pi = np.zeros(n), np.zeros(n)
-    v_prev = np.zeros(n)
+    without a better bound. Returns the penalties of the best bound. (numpy's argsort
+    here: three times faster than numba's on these arrays; the 1-tree is compiled.)"""
+    pi, best_pi, v_prev = np.zeros(n), np.zeros(n), np.zeros(n)
     deg = np.zeros(n, dtype=np.int64)
     in_tree = np.zeros(len(c), dtype=np.int8)
     best, t, doubling, stale = -np.inf, ASCENT_FIRST_STEP * edge_length, True, 0
     for _ in range(iterations):
-        bound = _one_tree(i, j, c + pi[i] + pi[j], n, deg, in_tree) - 2.0 * pi.sum()
+        w = c + pi[i] + pi[j]
+        bound = _one_tree(i, j, w, n, deg, in_tree, np.argsort(w)) - 2.0 * pi.sum()
         if bound > best:
             best, stale = bound, 0
             best_pi[:] = pi
@@ -743,7 +745,7 @@ def _alpha_nearest(i, j, w, n, k):
     """For each vertex, its ``k`` graph neighbours of smallest alpha under weights ``w``."""
     deg = np.zeros(n, dtype=np.int64)
     in_tree = np.zeros(len(w), dtype=np.int8)
-    _one_tree(i, j, w, n, deg, in_tree)
+    _one_tree(i, j, w, n, deg, in_tree, np.argsort(w))
     # The spanning tree (in_tree == 1), rooted at 0: parent, depth, weight to the parent.
     start = np.zeros(n + 1, dtype=np.int64)
     for e in range(len(w)):

@@ -429,9 +429,9 @@ def test_the_ascent_raises_the_one_tree_bound_below_the_optimum():
     i, j = (a.astype(np.int64) for a in np.triu_indices(n, 1))
     c = problem.matrix()[i, j]
     deg, in_tree = np.zeros(n, dtype=np.int64), np.zeros(len(c), dtype=np.int8)
-    plain = _one_tree(i, j, c, n, deg, in_tree)
+    plain = _one_tree(i, j, c, n, deg, in_tree, np.argsort(c))
     pi = _ascent(i, j, c, n, ASCENT_ITERATIONS, optimum / n)
-    bound = _one_tree(i, j, c + pi[i] + pi[j], n, deg, in_tree) - 2.0 * pi.sum()
+    bound = _one_tree(i, j, c + pi[i] + pi[j], n, deg, in_tree, np.arange(len(c))) - 2.0 * pi.sum()
     # Held and Karp (1970): every 1-tree bound is a lower bound of the optimal tour.
     # Measured: 0.831 of the optimum without penalties, 1.000 with (the ascent ends on a
     # 1-tree that is the optimal tour); at least 0.95 asked (margin 0.05).
