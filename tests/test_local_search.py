@@ -431,7 +431,8 @@ def test_the_ascent_raises_the_one_tree_bound_below_the_optimum():
     deg, in_tree = np.zeros(n, dtype=np.int64), np.zeros(len(c), dtype=np.int8)
     plain = _one_tree(i, j, c, n, deg, in_tree, np.argsort(c))
     pi = _ascent(i, j, c, n, ASCENT_ITERATIONS, optimum / n)
-    bound = _one_tree(i, j, c + pi[i] + pi[j], n, deg, in_tree, np.arange(len(c))) - 2.0 * pi.sum()
+    w = c + pi[i] + pi[j]
+    bound = _one_tree(i, j, w, n, deg, in_tree, np.argsort(w)) - 2.0 * pi.sum()
     # Held and Karp (1970): every 1-tree bound is a lower bound of the optimal tour.
     # Measured: 0.831 of the optimum without penalties, 1.000 with (the ascent ends on a
     # 1-tree that is the optimal tour); at least 0.95 asked (margin 0.05).
