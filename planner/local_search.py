@@ -53,14 +53,15 @@ the tour is not longer and undone otherwise, so the current tour is the best one
 A kick that would cut the fixed depot-start edge is skipped.
 
 *Budget.* By default the kicks go on until ``stall_kicks(n)`` kicks in a row brought no
-improvement, or the time limit is spent (``default_time_limit(n)``: 1.8 ms per target, at
-most 30 s); tens of targets stall in milliseconds. Randomness comes only from
+improvement, or the time limit is spent (``default_time_limit(n)``: 1.8 ms per target,
+0.5 s at least, 30 s at most, the construction included in :func:`planner.best.best`);
+tens of targets stall in a tenth of a second. Randomness comes only from
 ``numpy.random.default_rng(seed)`` (drawn in Python, row by row, and handed to the
 compiled loop), so the same inputs and seed give the same route on any machine unless
 the time limit stops the search.
 
 *Compiled.* The search itself, :func:`_run` and the eight functions it calls, is compiled
-(with :func:`_candidate_lengths`); Python sets up the arrays, draws the kicks and reads
+(with :func:`_candidate_lengths`, the 1-tree and the alpha values); Python sets up the arrays, draws the kicks and reads
 the clock between calls of about 20 ms. The first use after installing compiles it: 11 s on the
 shared 2-core machine this was written on (load average 5), then 0.4 s to load it.
 
@@ -108,11 +109,13 @@ KICK_SEGMENT_MAX = 100
 STALL_PER_VERTEX = 50
 STALL_MIN = 2_000
 STALL_MAX = 200_000
-# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, at most TIME_LIMIT_MAX_S
-# (planner.best counts its construction in it). 1.8 ms: 1,000 targets end within the
-# issue's 2 s with 10 % to spare for the route's bookkeeping. Below a few hundred targets
-# the stall comes first (milliseconds for tens of targets).
+# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, within [TIME_LIMIT_MIN_S,
+# TIME_LIMIT_MAX_S] (planner.best counts its construction in it). 1.8 ms: 1,000 targets
+# end within the issue's 2 s with 10 % to spare for the route's bookkeeping. The floor
+# lets tens of targets end by the stall (deterministic), in 0.1-0.2 s here (load 6), not
+# by the clock (1.8 ms x 20 targets is less than their 2,000 stall kicks take).
 TIME_PER_TARGET_S = 0.0018
+TIME_LIMIT_MIN_S = 0.5
 TIME_LIMIT_MAX_S = 30.0
 # Queue pops per compiled call in the first descent (a time-limit check between calls).
 _POPS_PER_CALL = 20_000
@@ -123,7 +126,7 @@ _CHANGE, _BEST = range(2)
 
 def default_time_limit(n: int) -> float:
     """Wall-clock cap in seconds of :func:`refine` without ``kicks`` or ``time_limit_s``."""
-    return min(TIME_PER_TARGET_S * n, TIME_LIMIT_MAX_S)
+    return min(max(TIME_PER_TARGET_S * n, TIME_LIMIT_MIN_S), TIME_LIMIT_MAX_S)
 
 
 def check_time_limit(time_limit_s: float | None) -> None:
