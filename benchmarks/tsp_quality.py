@@ -13,8 +13,9 @@
   city joins its ends); n = 10,000, closed tour and open path, by length only, or with
   ``--large-lkh`` against LKH's closed tour (for the open path LKH's tour less its
   longest edge: a little longer than LKH's open optimum, so that gap flatters ``best``
-  slightly). LKH with its defaults did not finish that in 60 min here; the 10,000-target
-  goal is measured on ei8246 against its optimum instead.
+  slightly). LKH with its defaults did not finish that in 60 min here, so
+  ``--large-lkh`` bounds it (``LKH_LARGE``, and a 120 s trial limit); the 10,000-target
+  goal is measured on ei8246 against its optimum too.
 
 Each row gives the wall time and the work: the kicks made and why the search stopped
 (``stall``, ``time``). LKH comes from ``elkai`` (``pip install elkai``; research-only
@@ -48,23 +49,27 @@ SPACING_M = 100.0
 DENSE_MAX_N = 4096  # planner.problem.DENSE_LIMIT: above it no n x n matrix (544 MB at 8,246)
 LKH_MAX_N = 5000
 LKH_SCALE = 100.0  # LKH rounds coordinates to integers: centimetres
+# --large-lkh: LKH bounded so that it finishes (with its defaults it did not in 60 min at
+# n = 10,000 here): 100 trials instead of n, a 100-step first ascent period instead of
+# n / 2, and the --lkh-time-limit on the trials. It took 480 s here at n = 10,000.
+LKH_LARGE = "MAX_TRIALS = 100\nINITIAL_PERIOD = 100\n"
 
 
-def _lkh_here(problem_text: str, time_limit_s: float) -> tuple[np.ndarray, float]:
+def _lkh_here(problem_text: str, time_limit_s: float, extra: str) -> tuple[np.ndarray, float]:
     from elkai import _elkai
 
-    params = f"RUNS = 1\nPROBLEM_FILE = :stdin:\nTIME_LIMIT = {time_limit_s}\n"
+    params = f"RUNS = 1\nPROBLEM_FILE = :stdin:\nTIME_LIMIT = {time_limit_s}\n{extra}"
     t0 = time.perf_counter()
     tour = np.array(_elkai.solve_problem(params, problem_text)) - 1
     return (tour[:-1] if tour[0] == tour[-1] else tour), time.perf_counter() - t0
 
 
-def _lkh(problem_text: str, time_limit_s: float) -> tuple[np.ndarray, float]:
+def _lkh(problem_text: str, time_limit_s: float, extra: str = "") -> tuple[np.ndarray, float]:
     """LKH on a TSPLIB problem text: its tour (0-based) and wall time. In a child
     process: LKH leaves its process in a state in which the same seeded ``best`` run
     afterwards gave other (worse) routes."""
     with mp.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_lkh_here, (problem_text, time_limit_s))
+        return pool.apply(_lkh_here, (problem_text, time_limit_s, extra))
 
 
 def _explicit(d: np.ndarray) -> str:
@@ -130,10 +135,10 @@ def random_rows(n: int, lkh: bool, lkh_time_limit_s: float, large_lkh: bool, see
         path = np.concatenate([tour[k + 1 :], tour[:k]])
         ref["free"] = (_legs(p, path, False).sum(), lkh_s, "LKH open path")
     elif lkh and large_lkh:
-        tour, lkh_s = _lkh(_coordinates(p), lkh_time_limit_s)
+        tour, lkh_s = _lkh(_coordinates(p), min(lkh_time_limit_s, 120.0), LKH_LARGE)
         legs = _legs(p, tour, True)
-        ref["closed"] = (legs.sum(), lkh_s, "LKH closed tour")
-        ref["free"] = (legs.sum() - legs.max(), lkh_s, "LKH tour less longest edge")
+        ref["closed"] = (legs.sum(), lkh_s, "bounded LKH tour")
+        ref["free"] = (legs.sum() - legs.max(), lkh_s, "bounded LKH less longest")
     for mode in modes:
         length, seconds, stats = results[mode]
         if mode in ref:
@@ -152,7 +157,7 @@ def main() -> None:
     parser.add_argument("--no-lkh", action="store_true", help="skip LKH even where elkai is installed")
     parser.add_argument("--no-tsplib", action="store_true", help="only the random cases")
     parser.add_argument("--large-lkh", action="store_true",
-                        help=f"run LKH on the random cases above {LKH_MAX_N} too (it took over 60 min here)")
+                        help=f"run a bounded LKH on the random cases above {LKH_MAX_N} too (8 min here)")
     args = parser.parse_args()
     try:
         import elkai  # noqa: F401
