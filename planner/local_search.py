@@ -62,8 +62,9 @@ the time limit stops the search.
 
 *Compiled.* The search itself, :func:`_run` and the eight functions it calls, is compiled
 (with :func:`_candidate_lengths`, the 1-tree and the alpha values); Python sets up the arrays, draws the kicks and reads
-the clock between calls of about 20 ms. The first use after installing compiles it: 11 s on the
-shared 2-core machine this was written on (load average 5), then 0.4 s to load it.
+the clock between calls of about 20 ms. The first use after installing compiles it: 28 s on
+the shared 2-core machine this was written on (load average 7; half of it the candidates'
+functions), then 0.5 s to load it.
 
 *Measured*: see the README's TSP-quality table (``benchmarks/tsp_quality.py``).
 """
