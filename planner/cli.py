@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of best's local search (default 0)")
     parser.add_argument("--time-limit", type=float, metavar="S", dest="time_limit_s",
-                        help="wall-clock cap of best in seconds (default: 1.8 ms per target, at most 30 s)")
+                        help="wall-clock cap of best in seconds (default: 1.8 ms per target, 0.5 s to 30 s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--export", action="append", metavar="FILE", default=[],
                         help="write the flight's mission (repeatable; .plan, .waypoints, .geojson or .kml)")

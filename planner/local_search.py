@@ -36,9 +36,9 @@ descent there ends in a true 2-opt and Or-opt optimum.
 (Helsgaun 2000, section 4.1), not the nearest. ``alpha(i, j)`` is how much longer the
 minimum 1-tree gets when it must hold the edge ``(i, j)``, under node penalties ``pi``
 from a short subgradient ascent of the Held-Karp 1-tree bound. Clustered instances need
-it: on d1655 the 10 nearest neighbours miss 10 edges of LKH's tour, the 8 alpha-nearest
-6. Only the edges of the ``POOL`` nearest neighbours and the MST are scored, so set-up is
-O(n log n) per ascent step.
+it: the 10 nearest neighbours miss 10 edges of LKH's d1655 tour and 15 of its mu1979
+tour, the 8 alpha-nearest 6 and 7. Only the edges of the ``POOL`` nearest neighbours
+and the MST are scored, so set-up is O(n log n) per ascent step.
 
 *Don't-look bits.* A queue holds the vertices whose surroundings changed; a vertex leaves
 it when no move from it improves the tour. The first descent starts with every vertex
@@ -61,10 +61,10 @@ compiled loop), so the same inputs and seed give the same route on any machine u
 the time limit stops the search.
 
 *Compiled.* The search itself, :func:`_run` and the eight functions it calls, is compiled
-(with :func:`_candidate_lengths`, the 1-tree and the alpha values); Python sets up the arrays, draws the kicks and reads
-the clock between calls of about 20 ms. The first use after installing compiles it: 28 s on
-the shared 2-core machine this was written on (load average 7; half of it the candidates'
-functions), then 0.5 s to load it.
+(with :func:`_candidate_lengths`, the 1-tree and the alpha values); Python sets up the
+arrays, draws the kicks and reads the clock between calls of about 20 ms. The first use
+after installing compiles it: 28 s on the shared 2-core machine this was written on (load
+average 7; half of it the candidates' functions), then 0.5 s to load it.
 
 *Measured*: see the README's TSP-quality table (``benchmarks/tsp_quality.py``).
 """
@@ -648,7 +648,8 @@ def alpha_candidates(problem: Problem, upper_bound: float, k: int | None = None)
     b = nb.ravel()
     i, j = np.minimum(a, b), np.maximum(a, b)
     if not _connected(n, i, j):  # clustered points: the k nearest do not span
-        tree = np.array((prim_dense(problem, 0) if problem.dense_is_cheap() else euclidean_mst(problem)).edges)
+        mst = prim_dense(problem, 0) if problem.dense_is_cheap() else euclidean_mst(problem)
+        tree = np.array(mst.edges)
         i, j = np.concatenate([i, tree[:, 0]]), np.concatenate([j, tree[:, 1]])
     key = np.unique(i.astype(np.int64) * n + j)
     i, j = key // n, key % n
@@ -713,7 +714,8 @@ def _one_tree(i, j, w, n, deg, in_tree, order):
     return total
 
 
-def _ascent(i: np.ndarray, j: np.ndarray, c: np.ndarray, n: int, iterations: int, edge_length: float) -> np.ndarray:
+def _ascent(i: np.ndarray, j: np.ndarray, c: np.ndarray, n: int, iterations: int,
+            edge_length: float) -> np.ndarray:
     """Node penalties ``pi`` that raise the 1-tree bound ``w(T_pi) - 2 sum(pi)``: steps
     ``t d`` along ``d = 0.7 v + 0.3 v_prev``, ``v`` the degrees less 2 (Helsgaun's mix).
     ``t`` starts at ``ASCENT_FIRST_STEP`` of a mean tour edge and doubles while the bound
