@@ -27,9 +27,18 @@ move (one step, the first improving one is taken); otherwise one chain starts fr
 best first step (largest removed minus added edge) and goes on greedily. An edge added in
 a chain is never removed in it, and chains do not pass through the depot (its moves, the
 path's ends, are plain 2-opt and Or-opt moves). Or-opt moves a segment of 1-3 vertices,
-either way round, next to a candidate of its end. Each candidate scan stops at the first
-candidate too far to gain; on instances small enough that the candidate lists hold every
-vertex, a plain descent therefore ends in a true 2-opt and Or-opt optimum.
+either way round, next to a candidate of its end; a segment is tried from both its ends
+(from each end, the segment running away from it). A candidate too far to gain is
+skipped; up to ``POOL + 1`` vertices the candidate lists hold every vertex, so a plain
+descent there ends in a true 2-opt and Or-opt optimum.
+
+*Candidates* (:func:`alpha_candidates`): the ``CANDIDATES`` alpha-nearest vertices
+(Helsgaun 2000, section 4.1), not the nearest. ``alpha(i, j)`` is how much longer the
+minimum 1-tree gets when it must hold the edge ``(i, j)``, under node penalties ``pi``
+from a short subgradient ascent of the Held-Karp 1-tree bound. Clustered instances need
+it: the 10 nearest neighbours miss 10 edges of LKH's d1655 tour and 15 of its mu1979
+tour, the 8 alpha-nearest 6 and 7. Only the edges of the ``POOL`` nearest neighbours
+and the MST are scored, so set-up is O(n log n) per ascent step.
 
 *Don't-look bits.* A queue holds the vertices whose surroundings changed; a vertex leaves
 it when no move from it improves the tour. The first descent starts with every vertex
@@ -44,22 +53,20 @@ the tour is not longer and undone otherwise, so the current tour is the best one
 A kick that would cut the fixed depot-start edge is skipped.
 
 *Budget.* By default the kicks go on until ``stall_kicks(n)`` kicks in a row brought no
-improvement, or the time limit is spent (``default_time_limit(n)``: 2 ms per target, at
-most 30 s); tens of targets stall in milliseconds. Randomness comes only from
+improvement, or the time limit is spent (``default_time_limit(n)``: 1.8 ms per target,
+0.5 s at least, 30 s at most, the construction included in :func:`planner.best.best`);
+tens of targets stall in a tenth of a second. Randomness comes only from
 ``numpy.random.default_rng(seed)`` (drawn in Python, row by row, and handed to the
 compiled loop), so the same inputs and seed give the same route on any machine unless
 the time limit stops the search.
 
 *Compiled.* The search itself, :func:`_run` and the eight functions it calls, is compiled
-(with :func:`_candidate_lengths`); Python sets up the arrays, draws the kicks and reads
-the clock between calls of about 20 ms. The first use after installing compiles it: 11 s on the
-shared 2-core machine this was written on (load average 5), then 0.4 s to load it.
+(with :func:`_candidate_lengths`, the 1-tree and the alpha values); Python sets up the
+arrays, draws the kicks and reads the clock between calls of about 20 ms. The first use
+after installing compiles it: 28 s on the shared 2-core machine this was written on (load
+average 7; half of it the candidates' functions), then 0.5 s to load it.
 
-*Measured* (``benchmarks/tsp_quality.py``; a shared 2-core machine, load average 5, so
-+-30 %): default budget, closed tours on TSPLIB and national instances: 0.00 % over the
-optimum at n = 100-202, 0.07-0.39 % at n = 532-1,002 in 1.2-2.7 s, 1.3-1.4 % at n =
-1,655-1,979 in 4-5.4 s; open path of 1,000 random points: +0.19 % over LKH in 2.3 s;
-10,000 random points: 21 s (the time limit).
+*Measured*: see the README's TSP-quality table (``benchmarks/tsp_quality.py``).
 """
 
 from __future__ import annotations
@@ -70,11 +77,28 @@ import time
 import numpy as np
 from numpy.typing import ArrayLike
 
-from core.jit import njit_cached
-from planner.problem import Endpoints, PlannerError, Problem, as_problem, check_start
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
-# Candidate list size: the nearest neighbours searched from each vertex.
-NEIGHBOURS = 10
+from core.jit import njit_cached
+from planner.mst import prim_dense
+from planner.problem import Endpoints, PlannerError, Problem, as_problem, check_start
+from planner.sparse import euclidean_mst
+
+# Candidates searched from each vertex: the CANDIDATES alpha-nearest among the POOL
+# nearest neighbours (and the MST's edges). Helsgaun (2000) uses 5 alpha-nearest.
+CANDIDATES = 8
+POOL = 16
+# The subgradient ascent of the node penalties: ASCENT_ITERATIONS 1-trees at most, fewer
+# on big graphs (ASCENT_EDGE_STEPS edge visits in all, at least ASCENT_MIN 1-trees);
+# the first step is ASCENT_FIRST_STEP times the mean edge of the initial tour; it doubles
+# while the bound rises, then halves after ASCENT_PATIENCE 1-trees without a better one
+# (tuned on d1655 and mu1979: the bound reaches 97.6 % of the optimum in 100 1-trees).
+ASCENT_ITERATIONS = 100
+ASCENT_FIRST_STEP = 0.01
+ASCENT_MIN = 10
+ASCENT_EDGE_STEPS = 5_000_000
+ASCENT_PATIENCE = 5
 # Longest segment Or-opt moves (1 to this many vertices).
 OR_OPT_MAX = 3
 # LK: the most 2-opt steps in one chain.
@@ -86,9 +110,13 @@ KICK_SEGMENT_MAX = 100
 STALL_PER_VERTEX = 50
 STALL_MIN = 2_000
 STALL_MAX = 200_000
-# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, at most TIME_LIMIT_MAX_S.
-# Below a few hundred targets the stall comes first (milliseconds for tens of targets).
-TIME_PER_TARGET_S = 0.002
+# Wall-clock cap of the default search: TIME_PER_TARGET_S * n, within [TIME_LIMIT_MIN_S,
+# TIME_LIMIT_MAX_S] (planner.best counts its construction in it). 1.8 ms: 1,000 targets
+# end within the issue's 2 s with 10 % to spare for the route's bookkeeping. The floor
+# lets tens of targets end by the stall (deterministic), in 0.1-0.2 s here (load 6), not
+# by the clock (1.8 ms x 20 targets is less than their 2,000 stall kicks take).
+TIME_PER_TARGET_S = 0.0018
+TIME_LIMIT_MIN_S = 0.5
 TIME_LIMIT_MAX_S = 30.0
 # Queue pops per compiled call in the first descent (a time-limit check between calls).
 _POPS_PER_CALL = 20_000
@@ -99,7 +127,7 @@ _CHANGE, _BEST = range(2)
 
 def default_time_limit(n: int) -> float:
     """Wall-clock cap in seconds of :func:`refine` without ``kicks`` or ``time_limit_s``."""
-    return min(TIME_PER_TARGET_S * n, TIME_LIMIT_MAX_S)
+    return min(max(TIME_PER_TARGET_S * n, TIME_LIMIT_MIN_S), TIME_LIMIT_MAX_S)
 
 
 def check_time_limit(time_limit_s: float | None) -> None:
@@ -122,6 +150,7 @@ def refine(
     kicks: int | None = None,
     seed: int = 0,
     time_limit_s: float | None = None,
+    stats: dict | None = None,
 ) -> np.ndarray:
     """Improve a route by Lin-Kernighan and Or-opt local search and perturbation kicks.
 
@@ -140,6 +169,10 @@ def refine(
             ``None``: :func:`default_time_limit` ``(n)`` if ``kicks`` is None, else none.
             The search stops where it is when the cap is reached, so a result that hit
             it depends on the machine's speed.
+        stats: if given, filled with the work done: ``kicks`` (kick rounds made),
+            ``stopped`` (``"kicks"``, ``"stall"`` or ``"time"``), and the wall time in
+            seconds of the set-up (candidates) ``setup_s``, the first descent
+            ``descent_s`` and the kicks ``kicks_s``.
 
     Returns:
         ``(n,)`` intp array: the refined order, never longer than ``order``. Fixed-start
@@ -170,9 +203,12 @@ def refine(
     if time_limit_s is None:
         time_limit_s = default_time_limit(n) if kicks is None else math.inf
     _compile()  # before the clock starts: the first call after installing compiles
+    t0 = time.perf_counter()
+    deadline = t0 + float(time_limit_s)
     search = _Search(problem, initial, endpoints, start)
-    deadline = time.perf_counter() + float(time_limit_s)
     search.run(kicks, seed, deadline)
+    if stats is not None:
+        stats.update(search.stats, setup_s=search.t_setup - t0)
     result = search.order()
     # Rounding could in principle make a no-gain result a hair longer than the input.
     if problem.path_length(result, closed) > problem.path_length(initial, closed):
@@ -209,7 +245,7 @@ class _Search:
         # -M outweighs any gain: a chain removes at most LK_DEPTH + 1 edges.
         big = (LK_DEPTH + 10) * scale + 1.0
         self.geometry = (pts, mat, self.depot, fixed, big, 1e-10 * scale)
-        nb = problem.neighbours(NEIGHBOURS)
+        nb = alpha_candidates(problem, problem.path_length(initial, closed=True))
         N = n + (self.depot >= 0)
         cand = np.full((N, nb.shape[1] + 1), -1, dtype=np.int64)
         if self.depot >= 0:  # the depot, at distance 0, is every vertex's first candidate
@@ -226,6 +262,8 @@ class _Search:
         self.queue, self.queued = self.tour.copy(), np.ones(N, dtype=np.uint8)
         self.log = np.zeros((4 * N + 4096, 2), dtype=np.int64)
         self.st, self.fs = np.array([0, N, 0, 0, 0, 0], dtype=np.int64), np.zeros(2)  # queue full
+        self.t_setup = time.perf_counter()
+        self.stats = {"kicks": 0, "stopped": "time", "descent_s": 0.0, "kicks_s": 0.0}
 
     def _call(self, u: np.ndarray, max_pops: int, stall_limit: int) -> int:
         return _run(self.tour, self.pos, self.geometry, self.cand, self.cand_d, self.queue, self.queued,
@@ -233,10 +271,19 @@ class _Search:
 
     def run(self, kicks: int | None, seed: int, deadline: float) -> None:
         """The first descent, then the kicks; between compiled calls, the clock."""
-        no_kicks = np.zeros((0, 3))
+        t0 = time.perf_counter()
+        try:
+            self._run(kicks, seed, deadline)
+        finally:
+            self.stats["kicks_s"] = time.perf_counter() - t0 - self.stats["descent_s"]
+
+    def _run(self, kicks: int | None, seed: int, deadline: float) -> None:
+        t_start, no_kicks = time.perf_counter(), np.zeros((0, 3))
         while self._call(no_kicks, _POPS_PER_CALL, 0) < 0:
             if time.perf_counter() > deadline:
+                self.stats["descent_s"] = time.perf_counter() - t_start
                 return
+        self.stats["descent_s"] = time.perf_counter() - t_start
         stall_limit = stall_kicks(len(self.pos) - (self.depot >= 0)) if kicks is None else 0
         left = math.inf if kicks is None else kicks
         rng, chunk = np.random.default_rng(seed), 16
@@ -248,12 +295,15 @@ class _Search:
             # k kicks, so with one seed more kicks never give a longer route.
             u = rng.random((int(min(chunk, left)), 3))
             done = self._call(u, 0, stall_limit)
+            self.stats["kicks"] += done
             if done < len(u):
-                return  # stalled
+                self.stats["stopped"] = "stall"
+                return
             left -= done
             # About 20 ms per call, and no further than the deadline.
             per_kick = max(time.perf_counter() - t0, 1e-6) / done
             chunk = int(min(1 << 16, max(16, min(0.02, deadline - time.perf_counter()) / per_kick)))
+        self.stats["stopped"] = "kicks"
 
     def order(self) -> np.ndarray:
         """The search's cycle as an order that honours the endpoint mode."""
@@ -377,8 +427,10 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
         s3, s4, s_open = -1, -1, -math.inf  # the best first step of a chain
         for k in range(cand.shape[1]):
             t3 = cand[t2, k]
-            if t3 < 0 or g0 - cand_d[t2, k] <= eps:
+            if t3 < 0:
                 break
+            if g0 - cand_d[t2, k] <= eps:
+                continue
             t4 = tour[pos[t3] - 1] if side == 0 else tour[(pos[t3] + 1) % N]
             d34 = _dist(t3, t4, g)
             if t3 == t1 or t4 == t2 or d34 < 0:
@@ -406,8 +458,10 @@ def _lk(t1, tour, pos, g, cand, cand_d, queue, queued, log, st, chain, ts):
                 c_best, e_best, value = -1, -1, -math.inf
                 for kk in range(cand.shape[1]):
                     c = cand[t2, kk]
-                    if c < 0 or g_open - cand_d[t2, kk] <= eps:
+                    if c < 0:
                         break
+                    if g_open - cand_d[t2, kk] <= eps:
+                        continue
                     e = tour[pos[c] - 1] if fwd else tour[(pos[c] + 1) % N]
                     if c == t1 or e == t2 or e == t1 or c == g[2]:
                         continue
@@ -468,8 +522,10 @@ def _or_opt(a, tour, pos, g, cand, cand_d, queue, queued, log, st):
             for k in range(cand.shape[1]):
                 c = cand[a, k]
                 gain = removed - cand_d[a, k]
-                if c < 0 or gain <= eps:
+                if c < 0:
                     break
+                if gain <= eps:
+                    continue
                 if (s * (pos[c] - i)) % N < m:
                     continue  # c is in the segment
                 j = pos[c]
@@ -558,6 +614,230 @@ def _run(tour, pos, g, cand, cand_d, queue, queued, log, st, fs, u, max_pops, st
             fs[_BEST] = fs[_CHANGE]
             st[_STALL] = 0
     return len(u)
+
+
+# -- candidates: alpha-nearness (Helsgaun 2000, section 4) ---------------------------------
+# The candidates of a vertex are the CANDIDATES pool vertices of smallest alpha, where
+# alpha(i, j) = c(i, j) - beta(i, j): how much longer the minimum spanning tree gets when it
+# must contain (i, j) (beta is the longest edge on the tree path i..j), and c the distance
+# plus the node penalties pi of a short subgradient ascent on the 1-tree bound (Held and
+# Karp 1970; Helsgaun's alpha-nearness with optimised pi). The pool is the sparse graph
+# of the POOL nearest neighbours of every vertex (symmetrised) plus the MST's edges, so
+# the ascent runs Kruskal on O(n) edges, never on n^2.
+
+
+def alpha_candidates(problem: Problem, upper_bound: float, k: int | None = None) -> np.ndarray:
+    """The ``(n, k)`` alpha-nearest candidates of each vertex (``-1`` pads short rows).
+
+    Args:
+        problem: the instance.
+        upper_bound: the length of some closed tour (it sizes the ascent's first step;
+            any tour will do).
+        k: candidates per vertex (default ``CANDIDATES``, or all ``n - 1`` other
+            vertices where ``n - 1 <= POOL``).
+
+    Returns:
+        ``(n, min(k, n - 1))`` int64 array, each row ordered by ascending alpha (ties by
+        the penalised distance).
+    """
+    n = problem.n
+    if k is None:  # up to POOL + 1 vertices every other vertex is a candidate
+        k = CANDIDATES if n - 1 > POOL else n - 1
+    nb = problem.neighbours(POOL)
+    a = np.repeat(np.arange(n), nb.shape[1])
+    b = nb.ravel()
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    if not _connected(n, i, j):  # clustered points: the k nearest do not span
+        mst = prim_dense(problem, 0) if problem.dense_is_cheap() else euclidean_mst(problem)
+        tree = np.array(mst.edges)
+        i, j = np.concatenate([i, tree[:, 0]]), np.concatenate([j, tree[:, 1]])
+    key = np.unique(i.astype(np.int64) * n + j)
+    i, j = key // n, key % n
+    c = problem.dist_many(i, j).astype(np.float64)
+    iterations = min(ASCENT_ITERATIONS, max(ASCENT_MIN, ASCENT_EDGE_STEPS // len(c)))
+    pi = _ascent(i, j, c, n, iterations, float(upper_bound) / n)
+    return _alpha_nearest(i, j, c + pi[i] + pi[j], n, min(k, n - 1))
+
+
+def _connected(n: int, i: np.ndarray, j: np.ndarray) -> bool:
+    g = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    return connected_components(g, directed=False)[0] == 1
+
+
+@njit_cached()
+def _find(uf, a):
+    while uf[a] != a:
+        uf[a] = uf[uf[a]]
+        a = uf[a]
+    return a
+
+
+@njit_cached()
+def _one_tree(i, j, w, n, deg, in_tree, order):
+    """Minimum 1-tree of the graph under weights ``w``: Kruskal's spanning tree plus, at
+    the leaf whose shortest other edge is longest, that edge (Helsgaun's choice of the
+    special vertex; with it, the minimum 1-tree whose special vertex is that leaf). The
+    edges are taken in ``order``, their order by ``w``. Fills ``deg`` and ``in_tree``;
+    returns the 1-tree's weight."""
+    uf = np.arange(n)
+    deg[:] = 0
+    in_tree[:] = 0
+    total, count = 0.0, 0
+    for e in order:
+        ra, rb = _find(uf, i[e]), _find(uf, j[e])
+        if ra != rb:
+            uf[ra] = rb
+            in_tree[e] = 1
+            deg[i[e]] += 1
+            deg[j[e]] += 1
+            total += w[e]
+            count += 1
+            if count == n - 1:
+                break
+    second = np.full(n, np.inf)
+    arg = np.full(n, -1)
+    for e in range(len(w)):
+        if not in_tree[e]:
+            for v in (i[e], j[e]):
+                if deg[v] == 1 and w[e] < second[v]:
+                    second[v], arg[v] = w[e], e
+    leaf, longest = -1, -np.inf
+    for v in range(n):
+        if arg[v] >= 0 and second[v] > longest:
+            leaf, longest = v, second[v]
+    if leaf >= 0:
+        e = arg[leaf]
+        in_tree[e] = 2
+        deg[i[e]] += 1
+        deg[j[e]] += 1
+        total += w[e]
+    return total
+
+
+def _ascent(i: np.ndarray, j: np.ndarray, c: np.ndarray, n: int, iterations: int,
+            edge_length: float) -> np.ndarray:
+    """Node penalties ``pi`` that raise the 1-tree bound ``w(T_pi) - 2 sum(pi)``: steps
+    ``t d`` along ``d = 0.7 v + 0.3 v_prev``, ``v`` the degrees less 2 (Helsgaun's mix).
+    ``t`` starts at ``ASCENT_FIRST_STEP`` of a mean tour edge and doubles while the bound
+    rises (Helsgaun's first period), then halves after ``ASCENT_PATIENCE`` 1-trees
+    without a better bound. Returns the penalties of the best bound. (numpy's argsort
+    here: three times faster than numba's on these arrays; the 1-tree is compiled.)"""
+    pi, best_pi, v_prev = np.zeros(n), np.zeros(n), np.zeros(n)
+    deg = np.zeros(n, dtype=np.int64)
+    in_tree = np.zeros(len(c), dtype=np.int8)
+    best, t, doubling, stale = -np.inf, ASCENT_FIRST_STEP * edge_length, True, 0
+    for _ in range(iterations):
+        w = c + pi[i] + pi[j]
+        bound = _one_tree(i, j, w, n, deg, in_tree, np.argsort(w)) - 2.0 * pi.sum()
+        if bound > best:
+            best, stale = bound, 0
+            best_pi[:] = pi
+            if doubling:
+                t *= 2.0
+        else:
+            doubling, stale = False, stale + 1
+            if stale >= ASCENT_PATIENCE:
+                t, stale = 0.5 * t, 0
+        v = (deg - 2).astype(np.float64)
+        if not v.any():
+            break  # the 1-tree is a tour
+        pi += t * (0.7 * v + 0.3 * v_prev)
+        v_prev = v
+    return best_pi
+
+
+@njit_cached()
+def _alpha_nearest(i, j, w, n, k):
+    """For each vertex, its ``k`` graph neighbours of smallest alpha under weights ``w``."""
+    deg = np.zeros(n, dtype=np.int64)
+    in_tree = np.zeros(len(w), dtype=np.int8)
+    _one_tree(i, j, w, n, deg, in_tree, np.argsort(w))
+    # The spanning tree (in_tree == 1), rooted at 0: parent, depth, weight to the parent.
+    start = np.zeros(n + 1, dtype=np.int64)
+    for e in range(len(w)):
+        if in_tree[e] == 1:
+            start[i[e] + 1] += 1
+            start[j[e] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    adj, adj_w, fill = np.empty(start[n], dtype=np.int64), np.empty(start[n]), start[:-1].copy()
+    for e in range(len(w)):
+        if in_tree[e] == 1:
+            for a, b in ((i[e], j[e]), (j[e], i[e])):
+                adj[fill[a]], adj_w[fill[a]] = b, w[e]
+                fill[a] += 1
+    levels = 1
+    while (1 << levels) < n:
+        levels += 1
+    up = np.zeros((levels, n), dtype=np.int64)
+    mx = np.full((levels, n), -np.inf)
+    depth = np.full(n, -1)
+    stack = np.empty(n, dtype=np.int64)
+    for root in range(n):  # one tree, unless the graph were disconnected
+        if depth[root] >= 0:
+            continue
+        depth[root], up[0, root], top = 0, root, 1
+        stack[0] = root
+        while top > 0:
+            top -= 1
+            u = stack[top]
+            for q in range(start[u], start[u + 1]):
+                x = adj[q]
+                if depth[x] < 0:
+                    depth[x], up[0, x], mx[0, x] = depth[u] + 1, u, adj_w[q]
+                    stack[top] = x
+                    top += 1
+    for lv in range(1, levels):
+        for v in range(n):
+            up[lv, v] = up[lv - 1, up[lv - 1, v]]
+            mx[lv, v] = max(mx[lv - 1, v], mx[lv - 1, up[lv - 1, v]])
+    # alpha of every graph edge, then each vertex's k smallest (ties by w).
+    alpha = np.empty(len(w))
+    for e in range(len(w)):
+        a, b, beta = i[e], j[e], -np.inf
+        if depth[a] < depth[b]:
+            a, b = b, a
+        diff, lv = depth[a] - depth[b], 0
+        while diff > 0:
+            if diff & 1:
+                beta = max(beta, mx[lv, a])
+                a = up[lv, a]
+            diff >>= 1
+            lv += 1
+        if a != b:
+            for lv in range(levels - 1, -1, -1):
+                if up[lv, a] != up[lv, b]:
+                    beta = max(beta, mx[lv, a], mx[lv, b])
+                    a, b = up[lv, a], up[lv, b]
+            if up[0, a] == up[0, b]:
+                beta = max(beta, mx[0, a], mx[0, b])
+            else:
+                beta = -np.inf  # different trees: never preferred
+        alpha[e] = w[e] - beta if beta > -np.inf else np.inf
+    start[:] = 0
+    for e in range(len(w)):
+        start[i[e] + 1] += 1
+        start[j[e] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    nbr, fill = np.empty(start[n], dtype=np.int64), start[:-1].copy()
+    key_a, key_w = np.empty(start[n]), np.empty(start[n])
+    for e in range(len(w)):
+        for a, b in ((i[e], j[e]), (j[e], i[e])):
+            nbr[fill[a]], key_a[fill[a]], key_w[fill[a]] = b, alpha[e], w[e]
+            fill[a] += 1
+    out = np.full((n, k), -1, dtype=np.int64)
+    for v in range(n):
+        lo, hi = start[v], start[v + 1]
+        for q in range(lo + 1, hi):  # insertion sort of a short row by (alpha, w)
+            x, xa, xw, r = nbr[q], key_a[q], key_w[q], q
+            while r > lo and (key_a[r - 1] > xa or (key_a[r - 1] == xa and key_w[r - 1] > xw)):
+                nbr[r], key_a[r], key_w[r] = nbr[r - 1], key_a[r - 1], key_w[r - 1]
+                r -= 1
+            nbr[r], key_a[r], key_w[r] = x, xa, xw
+        m = min(k, hi - lo)
+        out[v, :m] = nbr[lo : lo + m]
+    return out
 
 
 # -- set-up helpers ----------------------------------------------------------------------
