@@ -1,5 +1,6 @@
 """Scenario loading: defaults, coordinates, and one clear error for each kind of bad input."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 from paper_data import TABLE_1_POINTS, TABLE_4_KAIFENG
 from planner.geodesy import LocalENU
 from planner.problem import Endpoints
+import planner.scenario as scenario_module
 from planner.scenario import ScenarioError, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -131,3 +133,50 @@ def test_bad_input_names_the_file_and_the_field(tmp_path, case):
 def test_missing_file(tmp_path):
     with pytest.raises(ScenarioError, match="file not found"):
         load_scenario(tmp_path / "absent.yaml")
+
+
+# -- the column-at-a-time validation of many targets (issue 15) --------------------------
+
+_GOOD = [{"name": "A", "lon": 114.0, "lat": 34.0}, {"name": 7, "lon": 114.1, "lat": 34.1, "h": 5}]
+_LOCAL = {"name": "L", "x": 0.0, "y": 0.0}
+_FAULTS = {  # a third target after _GOOD: what the item-by-item loop refuses, in its words
+    "targets[2].lon: expected a finite number, got an integer too large": {"name": "A", "lon": 10**400, "lat": 34.0},
+    "targets[2].lon: expected a finite number, got nan": {"name": "A", "lon": float("nan"), "lat": 34.0},
+    "targets[2].lon: expected a number, got a boolean": {"name": "A", "lon": True, "lat": 34.0},
+    "targets[2].name: expected a string, got a boolean": {"name": True, "lon": 114.0, "lat": 34.0},
+    "targets[2].name: duplicate name '7'": {"name": "7", "lon": 114.0, "lat": 34.0},
+    "targets[2]: local coordinates, but the targets are geodetic": _LOCAL,
+    "targets[2].lat: expected a number in [-90, 90], got 95": {"name": "A", "lon": 114.0, "lat": 95},
+    "targets[2].name: expected a non-empty name": {"name": " ", "lon": 114.0, "lat": 34.0},
+    "targets[2].name: missing": {"lon": 114.0, "lat": 34.0},
+    "targets[2].alt: unknown key": {"name": "A", "lon": 114.0, "lat": 34.0, "alt": 3},
+}
+
+
+def _item_by_item(items):
+    """The targets as the loop reads them, the column path switched off."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(scenario_module, "_valid_targets", lambda items: None)
+        return scenario_module.targets(items)
+
+
+def test_many_valid_targets_are_read_by_columns_exactly_as_item_by_item():
+    rng = np.random.default_rng(15)
+    geodetic = [{"name": f"T{i}", "lon": float(lon), "lat": float(lat), **({"h": int(h)} if i % 2 else {})}
+                for i, (lon, lat, h) in enumerate(zip(rng.uniform(-180, 180, 5000), rng.uniform(-90, 90, 5000),
+                                                      rng.integers(-10, 500, 5000)))]
+    local = [{"name": i, "x": float(x), "y": -1e9 * float(x)} for i, x in enumerate(rng.normal(size=300))]
+    for items in (_GOOD, geodetic, local):
+        columns = scenario_module._valid_targets(items)
+        assert columns is not None
+        names, kind, coords = columns
+        loop_names, loop_kind, loop_coords = _item_by_item(items)
+        assert (names, kind) == (loop_names, loop_kind) and np.array_equal(coords, loop_coords)
+
+
+@pytest.mark.parametrize("words", list(_FAULTS))
+def test_a_fault_leaves_the_columns_to_the_loop_which_names_it(words):
+    items = [*_GOOD, _FAULTS[words]]
+    assert scenario_module._valid_targets(items) is None
+    with pytest.raises(ScenarioError, match=re.escape(words)):
+        scenario_module.targets(items)
