@@ -380,7 +380,7 @@ class _Flight:
             return [], None, None, None
         self._video_samples()
         plan = self.plan
-        scene = Scene(plan.names, plan.targets_enu_m, plan.home_enu_m, plan.cruise_altitude_m)
+        scene = Scene(plan.names, plan.targets_enu_m, plan.home_enu_m, plan.cruise_altitude_m, plan.cruise_path_enu_m)
         captures = self.capture.captures
         photos, why = develop(captures, self.vehicle.model, str(model_path()), scene, self.sim.camera)
         if why is not None:

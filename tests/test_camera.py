@@ -369,3 +369,115 @@ def test_the_gl_backend_is_chosen_from_mujoco_gl_as_it_is_now(monkeypatch):
     if sys.platform.startswith("linux"):
         monkeypatch.delenv("MUJOCO_GL")
         assert camera.gl_context_class().__module__ == "mujoco.egl"
+
+
+# -- the ground between the targets (the route's corridor) -------------------------------------
+
+# Two targets 323 m apart and a nadir photo (640 x 480, the lens's field) from 30 m over the
+# middle of the leg, heading along it: 161 m from either target, four times the targets' tiles'
+# reach (40 m), so what it shows is the corridor's.
+_LEG = """
+import json, math, sys
+import numpy as np
+from core.rotations import quat_from_yaw
+from sim.plant import camera
+from sim.plant.vehicle import load_model, model_path
+from sim.scenario import CameraConfig
+scene = camera.Scene(("a", "b"), np.array([[0.0, 0.0, 0.0], [300.0, 120.0, 0.0]]), np.zeros(3), 30.0)
+q = quat_from_yaw(math.atan2(120.0, 300.0))
+cap = camera.Capture(0.0, -1, np.array([150.0, 60.0, 30.0]), q)
+photos, why = camera.develop([cap], load_model(), str(model_path()), scene, CameraConfig(jpeg_quality=95))
+assert why is None, why
+p = photos[0]
+open(sys.argv[1], "wb").write(p.jpeg)
+json.dump({"centre": p.centre_enu_m.tolist(), "R": p.R_world_cam.tolist(), "hfov": p.intrinsics.hfov_rad}, open(sys.argv[2], "w"))
+"""
+
+
+def _bright(rgb: np.ndarray) -> np.ndarray:
+    """The lines' and labels' off-white (235, 235, 225): every channel above 170; the ground
+    (96, 112, 84) is below 120 in every channel, the markers far from both."""
+    return np.all(rgb > 170, axis=-1)
+
+
+def test_between_the_targets_the_ground_shows_the_grid_and_its_labels_where_the_pinhole_puts_them(tmp_path):
+    jpeg, pose_path = tmp_path / "leg.jpg", tmp_path / "leg.json"
+    done = subprocess.run([sys.executable, "-c", _LEG, str(jpeg), str(pose_path)], cwd=REPO, env=_headless_env(),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rgb = np.asarray(Image.open(jpeg).convert("RGB"))
+    pose = json.loads(pose_path.read_text())
+    centre, R = np.array(pose["centre"]), np.array(pose["R"])
+    intr = Intrinsics(640, 480, pose["hfov"])
+    z_tile = camera.TILE_STEP_M  # the corridor's cells lie one step above the ground
+
+    def uv_of(points_xy: np.ndarray) -> np.ndarray:
+        pts = np.column_stack([points_xy, np.full(len(points_xy), z_tile)])
+        return project(pts, centre, R, intr)[0]
+
+    def inside(uv: np.ndarray, margin: float = 4.0) -> np.ndarray:
+        return (uv[:, 0] > margin) & (uv[:, 0] < 640 - margin) & (uv[:, 1] > margin) & (uv[:, 1] < 480 - margin)
+
+    def any_bright_near(uv: np.ndarray, r: int) -> np.ndarray:
+        bright = _bright(rgb)
+        return np.array([bright[int(v) - r:int(v) + r + 1, int(u) - r:int(u) + r + 1].any() for u, v in uv])
+
+    # The grid cells in view: (X, Y) the south-west corner of each, on multiples of 10 m.
+    X, Y = np.meshgrid(np.arange(100.0, 210.0, 10.0), np.arange(20.0, 110.0, 10.0), indexing="ij")
+    X, Y = X.ravel(), Y.ravel()
+    # On the lines, a quarter segment from a crossing (clear of the labels at the segments'
+    # middles): the off-white within 2 px of the predicted pixel (a line is 0.2 m, 2.4 px at
+    # this GSD of 0.082 m/px; JPEG and multisampling blur it by about a pixel).
+    on_lines = np.vstack([np.column_stack([X, Y + 2.5]), np.column_stack([X + 2.5, Y])])
+    uv = uv_of(on_lines)
+    keep = inside(uv)
+    assert keep.sum() >= 30  # the 52 x 39 m footprint crosses about 40 segments
+    assert any_bright_near(uv[keep], 2).all(), on_lines[keep][~any_bright_near(uv[keep], 2)]
+    # The middle of the cells' north-east quarters (no line, label or arrow within 1.7 m,
+    # 20 px): ground.
+    uv = uv_of(np.column_stack([X + 7.5, Y + 7.5]))
+    keep = inside(uv, 8.0)
+    assert keep.sum() >= 12 and not any_bright_near(uv[keep], 6).any()
+    # The labels: just east of each north-south segment's middle ("E150", 1.2 m tall, from
+    # 0.4 m east of the line) there is text; 5.8 m further east, at the same height (clear of
+    # the north arrows at x + 5 +- 0.8 m), none.
+    for dx, expect in ((1.2, True), (7.0, False)):
+        uv = uv_of(np.column_stack([X + dx, Y + 5.0]))
+        keep = inside(uv, 8.0)
+        assert keep.sum() >= 12  # about 20 cells in view
+        assert (any_bright_near(uv[keep], 5) == expect).all(), dx
+
+
+def test_a_long_cruise_is_textured_along_its_route_within_the_texel_budget():
+    """A 60 km zigzag of 7 targets: the corridor's cells grow coarser (and wider) so that all
+    the textures stay within MAX_TEXELS and MAX_CORRIDOR_CELLS; every point of the route and
+    of the footprint's reach around it still lies on a textured tile."""
+    targets = np.array([[0.0, 0.0, 0.0], [10_000.0, 2_000.0, 0.0], [0.0, 4_000.0, 0.0], [10_000.0, 6_000.0, 0.0],
+                        [0.0, 8_000.0, 0.0], [10_000.0, 10_000.0, 0.0], [0.0, 12_000.0, 0.0]])
+    scene = Scene(tuple("abcdefg"), targets, np.zeros(3), 30.0)
+    intr = Intrinsics(640, 480, math.radians(82.1))
+    m = camera.dress_world(str(model_path()), scene, intr)
+    tiles = [g for g in range(m.ngeom) if m.geom(g).name.startswith(("corridor", "tile"))]
+    tex = [t for t in range(m.ntex) if m.texture(t).name.startswith(("corridor", "tile"))]
+    assert len(tex) == len(tiles)
+    texels = int(np.sum(m.tex_width[tex].astype(np.int64) * m.tex_height[tex]))
+    assert camera.MAX_TEXELS / 2 < texels <= camera.MAX_TEXELS  # the budget, and used
+    assert len(tiles) <= camera.MAX_CORRIDOR_CELLS + len(targets) + 1
+    # The footprint's reach around the route (the nadir footprint's half-diagonal at 30 m,
+    # 32.2 m): sampled every 25 m along the legs, at 32 m to either side.
+    lo = m.geom_pos[tiles, :2] - m.geom_size[tiles, :2]
+    hi = m.geom_pos[tiles, :2] + m.geom_size[tiles, :2]
+    pts = []
+    for a, b in zip(targets[:-1, :2], targets[1:, :2]):
+        n = int(np.linalg.norm(b - a) / 25.0) + 1
+        along = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        side = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+        pts += [along, along + 32.0 * side, along - 32.0 * side]
+    pts = np.vstack(pts)
+    covered = np.any(np.all((lo[None] <= pts[:, None]) & (pts[:, None] <= hi[None]), axis=2), axis=1)
+    assert covered.all(), pts[~covered][:5]
+    # No two of the corridor's cells overlap (they share one height: they would fight).
+    cells = [g for g in tiles if m.geom(g).name.startswith("corridor")]
+    c_lo, c_hi = m.geom_pos[cells, :2] - m.geom_size[cells, :2], m.geom_pos[cells, :2] + m.geom_size[cells, :2]
+    overlap = np.all((c_lo[:, None] < c_hi[None] - 1e-6) & (c_lo[None] < c_hi[:, None] - 1e-6), axis=2)
+    assert overlap.sum() == len(cells)  # each with itself only

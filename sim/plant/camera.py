@@ -27,11 +27,13 @@ the camera; on the ground straight below a nadir camera at height h it is the te
 The world the renderer sees (:func:`dress_world`) is a copy of ``models/quad.xml``,
 built per scenario with ``mujoco.MjSpec``; every addition is visual only (contype 0,
 conaffinity 0, on the world body: no mass on a moving body) and the flight's own model is
-never touched: a plain ground, and around each target and home a tile of ground whose
-texture is drawn here with Pillow (grid lines every 10 m on multiples of 10 m from home,
-every 50 m bolder, labelled with their distance east and north of home every 20 m; a
-north arrow; the target's name), a magenta disc of ``MARKER_RADIUS_M`` on each target and a
-cyan square frame around home.
+never touched: a plain ground; around each target and home a tile of ground, and along
+the planned route (``Scene.path``) cells of ground covering the camera's nadir footprint,
+whose textures are drawn here with Pillow (grid lines every 10 m on multiples of 10 m from
+home, every 50 m bolder, each line labelled with its distance east or north of home beside
+every 10 m segment; north arrows; the targets' names), a magenta disc of
+``MARKER_RADIUS_M`` on each target and a cyan square frame around home. A tilted gimbal
+sees past the corridor, onto the plain ground.
 
 Rendering needs OpenGL. With no display, ``sim/__init__.py`` sets ``MUJOCO_GL=egl`` before
 MuJoCo is imported (MuJoCo picks its backend then); where no GL works at all,
@@ -41,6 +43,7 @@ This module does not import rerun (``sim.recorder`` logs the photos).
 
 from __future__ import annotations
 
+import functools
 import gc
 import io
 import math
@@ -78,16 +81,35 @@ LINE_RGB = (235, 235, 225)
 # bolder; labels (metres east and north of home) every GRID_LABEL_M metres.
 GRID_M = 10.0
 GRID_MAJOR_M = 50.0
-GRID_LABEL_M = 20.0
 LINE_HALF_WIDTH_M = 0.1
+# Every grid line is labelled with its distance from home ("E40" east of home, "N20" north),
+# beside the middle of each of its 10 m segments, upright (north up). The labels' capital
+# height, m: 1.2 m is 15 px at the default GSD (0.082 m/px), 10 texels of TILE_TEXEL_M;
+# on tiles too coarse to draw it in LABEL_MIN_TEXELS texels (a long cruise's corridor) the
+# labels are left out rather than smudged. Pillow's default font (FreeType) has a capital
+# height of 0.8 of its size.
+LABEL_CAP_M = 1.2
+LABEL_MIN_TEXELS = 6
+FONT_CAP_PER_SIZE = 0.8
 # The tiles: texels of at most this size, m (the default GSD is 0.08 m: 1.5 px a texel), at most
 # MAX_TILE_TEXELS on a side, and all tiles together at most MAX_TEXELS texels (a scenario
 # of many targets gets coarser tiles instead of gigabytes of textures).
 TILE_TEXEL_M = 0.125
 MAX_TILE_TEXELS = 1024
 MAX_TEXELS = 16_000_000
-# The tiles lie this far apart in height (the i-th at (1 + i mod TILE_LEVELS) steps), so
-# that overlapping tiles do not fight in the depth buffer, m; the markers above them all.
+# The route's corridor (the footprint around every leg) is paved with square cells of
+# CORRIDOR_CELL_M (on multiples of GRID_M from home: their edges lie on grid lines), side by
+# side at one height, none overlapping. The target and home tiles lie above them and get
+# at most TILE_SHARE of MAX_TEXELS; the corridor has the rest, its texels as fine as
+# TILE_TEXEL_M where that fits and coarser where not. A corridor of more than
+# MAX_CORRIDOR_CELLS cells gets cells twice (four times, ...) as wide instead, so that a
+# long cruise costs a bounded number of geoms and textures.
+CORRIDOR_CELL_M = 20.0
+MAX_CORRIDOR_CELLS = 1500
+TILE_SHARE = 0.5
+# The tiles lie this far apart in height (the corridor's cells at 1 step, the i-th target or
+# home tile at (2 + i mod (TILE_LEVELS - 1)) steps), so that overlapping tiles do not fight
+# in the depth buffer, m; the markers above them all.
 TILE_STEP_M = 0.003
 TILE_LEVELS = 8
 # Clipping planes of the render, m (MuJoCo scales vis.map.znear/zfar by the model's
@@ -315,39 +337,106 @@ class CaptureList:
 
 @dataclass(frozen=True)
 class Scene:
-    """What the photos show: the targets (visiting order) and home, ENU m."""
+    """What the photos show: the targets (visiting order) and home, ENU m; the path flown
+    at cruise altitude (``FlightPlan.cruise_path_enu_m``, (k, 3)), whose corridor is
+    textured too; None: over home, then the targets in order."""
 
     names: tuple[str, ...]
     targets_enu_m: NDArray
     home_enu_m: NDArray
     cruise_altitude_m: float
+    path_enu_m: NDArray | None = None
+
+    def path(self) -> NDArray:
+        """The cruise path's horizontal vertices, ENU m, (k, 2)."""
+        if self.path_enu_m is not None:
+            return np.asarray(self.path_enu_m, dtype=float)[:, :2]
+        return np.vstack([np.asarray(self.home_enu_m, dtype=float)[None, :2],
+                          np.asarray(self.targets_enu_m, dtype=float).reshape(-1, 3)[:, :2]])
+
+
+def _footprint_reach_m(intr: Intrinsics, altitude_m: float) -> float:
+    """How far from the point below it a nadir camera at the cruise altitude sees the
+    ground: the footprint's half-diagonal with a fifth more (tilt, height error), at least 20 m."""
+    half_w = altitude_m * math.tan(0.5 * intr.hfov_rad)
+    half_h = altitude_m * math.tan(0.5 * intr.vfov_rad)
+    return max(1.2 * math.hypot(half_w, half_h), 20.0)
 
 
 def _tile_half_side_m(intr: Intrinsics, altitude_m: float) -> float:
-    """Half the side of a tile: the nadir footprint's half-diagonal at the cruise altitude,
-    with a fifth more, at least 20 m, up to a whole multiple of the grid."""
-    half_w = altitude_m * math.tan(0.5 * intr.hfov_rad)
-    half_h = altitude_m * math.tan(0.5 * intr.vfov_rad)
-    reach = max(1.2 * math.hypot(half_w, half_h), 20.0)
-    return GRID_M * math.ceil(reach / GRID_M)
+    """Half the side of a target's tile: the footprint's reach up to a whole multiple of the grid."""
+    return GRID_M * math.ceil(_footprint_reach_m(intr, altitude_m) / GRID_M)
 
 
+def corridor_cells(path_xy_m: NDArray, reach_m: float, cell_m: float) -> NDArray:
+    """The south-west corners (ENU m, (n, 2), on multiples of ``cell_m``) of the square cells
+    of side ``cell_m`` that come within ``reach_m`` of the polyline ``path_xy_m`` ((k, 2), m):
+    a cell is in when its centre lies within reach + half its diagonal of a leg."""
+    path = np.atleast_2d(np.asarray(path_xy_m, dtype=float))
+    if len(path) == 1:
+        path = np.vstack([path, path])
+    grow = reach_m + cell_m / math.sqrt(2.0)
+    found: list[NDArray] = []
+    for a, b in zip(path[:-1], path[1:]):
+        lo = np.floor((np.minimum(a, b) - grow) / cell_m).astype(np.int64)
+        hi = np.floor((np.maximum(a, b) + grow) / cell_m).astype(np.int64)
+        ij = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij"),
+                      axis=-1).reshape(-1, 2)
+        centre = (ij + 0.5) * cell_m
+        ab = b - a
+        s = np.clip(((centre - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        dist = np.linalg.norm(centre - (a + s[:, None] * ab), axis=1)
+        found.append(ij[dist <= grow])
+    cells = np.unique(np.vstack(found), axis=0)
+    return cells * cell_m
+
+
+@functools.lru_cache(maxsize=16)
 def _font(size_px: int):
     from PIL import ImageFont
     return ImageFont.load_default(size=max(8, int(size_px)))
 
 
-def _grid_label(x_m: float, y_m: float) -> str:
-    def one(v: float, pos: str, neg: str) -> str:
-        return f"{pos if v >= -0.5 else neg}{abs(v):.0f}"
-    return f"{one(x_m, 'E', 'W')} {one(y_m, 'N', 'S')}"
+@functools.lru_cache(maxsize=4096)
+def _label_mask(text: str, size_px: int, anchor: str):
+    """A label drawn once (Pillow's default font): its mask ("L" image) and the offset of
+    its top-left corner from the anchor point, texels."""
+    from PIL import Image, ImageDraw
+    font = _font(size_px)
+    left, top, right, bottom = font.getbbox(text, anchor=anchor)
+    mask = Image.new("L", (max(1, right - left), max(1, bottom - top)), 0)
+    ImageDraw.Draw(mask).text((-left, -top), text, fill=255, font=font, anchor=anchor)
+    return mask, (left, top)
+
+
+def _label(draw, xy: tuple[float, float], text: str, size_px: float, anchor: str) -> None:
+    """``draw.text`` of a grid label, from the cache (the same few strings on every tile)."""
+    mask, (dx, dy) = _label_mask(text, max(8, int(size_px)), anchor)
+    draw.bitmap((round(xy[0] + dx), round(xy[1] + dy)), mask, fill=LINE_RGB)
+
+
+def grid_label(v_m: float, east: bool) -> str:
+    """The label of the grid line ``v_m`` metres east (``east``) or north of home: "E40",
+    "W30", "N20", "S10"; the lines through home "E0" and "N0"."""
+    pos, neg = ("E", "W") if east else ("N", "S")
+    return f"{pos if v_m >= -0.5 else neg}{abs(v_m):.0f}"
+
+
+def _north_arrow(draw, x_px: float, y_px: float, half_px: float, tau: float, font) -> None:
+    """A north arrow (shaft, head, "N" over it) centred at texel (x_px, y_px), 2 half_px long."""
+    base, tip = y_px + half_px, y_px - half_px
+    draw.line([x_px, base, x_px, tip], fill=LINE_RGB, width=max(1, int(0.3 / tau)))
+    draw.polygon([(x_px, tip - 1.0 / tau), (x_px - 0.8 / tau, tip + 0.6 / tau), (x_px + 0.8 / tau, tip + 0.6 / tau)],
+                 fill=LINE_RGB)
+    draw.text((x_px, tip - 1.3 / tau), "N", fill=LINE_RGB, font=font, anchor="mb")
 
 
 def tile_texture(x0_m: float, y0_m: float, side_m: float, texels: int, marks: Sequence[tuple[NDArray, str]],
                  home_enu_m: NDArray | None) -> NDArray:
     """The texture (texels x texels x 3, uint8; row 0 north, column 0 west) of the square
-    of ground from (x0_m, y0_m) (its south-west corner, ENU m) of side ``side_m``: the grid,
-    its labels, a north arrow, the names of the targets ``marks`` ((position, name)) and HOME."""
+    of ground from (x0_m, y0_m) (its south-west corner, ENU m, on multiples of GRID_M) of
+    side ``side_m``: the grid, its labels and north arrows (where legible), a north arrow by
+    and the name of each target of ``marks`` ((position, name)), and HOME."""
     from PIL import Image, ImageDraw
 
     tau = side_m / texels  # m per texel
@@ -368,24 +457,32 @@ def tile_texture(x0_m: float, y0_m: float, side_m: float, texels: int, marks: Se
             c = col(v) if vertical else row(v)
             box = [c - half, 0, c + half, texels] if vertical else [0, c - half, texels, c + half]
             draw.rectangle(box, fill=LINE_RGB)
-    small = _font(1.0 / tau)  # labels 1 m tall
-    for x in x_lines:
-        for y in y_lines:
-            if abs(math.remainder(x, GRID_LABEL_M)) < 1e-6 and abs(math.remainder(y, GRID_LABEL_M)) < 1e-6:
-                draw.text((col(x) + 0.4 / tau, row(y) - 0.4 / tau), _grid_label(x, y), fill=LINE_RGB, font=small,
-                          anchor="lb")
-    big = _font(2.5 / tau)  # names 2.5 m tall
+    if LABEL_CAP_M / tau >= LABEL_MIN_TEXELS:
+        # Each line labelled beside the middle of each of its segments: a north-south line's
+        # label just east of it, an east-west line's just north of it, centred on the segment.
+        # The tiles' edges lie on grid lines, so the labels of the segments starting on the tile
+        # lie on it (a label is under half a segment long).
+        size = LABEL_CAP_M / FONT_CAP_PER_SIZE / tau
+        small = _font(int(size))
+        gap = 2.0 * LINE_HALF_WIDTH_M + 0.2  # m between a label and its line (a major line's width)
+        xs = np.arange(math.floor(x0_m / GRID_M), math.ceil((x0_m + side_m) / GRID_M)) * GRID_M
+        ys = np.arange(math.floor(y0_m / GRID_M), math.ceil((y0_m + side_m) / GRID_M)) * GRID_M
+        for x in xs:
+            for y in ys:
+                _label(draw, (col(x + gap), row(y + 0.5 * GRID_M)), grid_label(x, True), size, "lm")
+                _label(draw, (col(x + 0.5 * GRID_M), row(y + gap)), grid_label(y, False), size, "ms")
+        # North arrows at the middle of the cell north-east of each major intersection.
+        for x in xs[np.abs(np.remainder(xs + 0.5 * GRID_MAJOR_M, GRID_MAJOR_M) - 0.5 * GRID_MAJOR_M) < 1e-6]:
+            for y in ys[np.abs(np.remainder(ys + 0.5 * GRID_MAJOR_M, GRID_MAJOR_M) - 0.5 * GRID_MAJOR_M) < 1e-6]:
+                _north_arrow(draw, col(x + 0.5 * GRID_M), row(y + 0.5 * GRID_M) + 1.0 / tau, 1.6 / tau, tau, small)
+    big = _font(int(2.5 / tau))  # names 2.5 m tall
     for pos, name in marks:
         cx, cy = col(pos[0]), row(pos[1])
         r = 2.5 * MARKER_RADIUS_M / tau
         draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=LINE_RGB, width=max(1, int(0.2 / tau)))
         draw.text((cx + r + 0.5 / tau, cy - r), name, fill=LINE_RGB, font=big, anchor="lt")
-        # The north arrow, 6 m east of the target: a shaft and a head, "N" over it.
-        ax, base, tip = cx + (r + 6.0 / tau), cy + 3.0 / tau, cy - 3.0 / tau
-        draw.line([ax, base, ax, tip], fill=LINE_RGB, width=max(1, int(0.3 / tau)))
-        draw.polygon([(ax, tip - 1.0 / tau), (ax - 0.8 / tau, tip + 0.6 / tau), (ax + 0.8 / tau, tip + 0.6 / tau)],
-                     fill=LINE_RGB)
-        draw.text((ax, tip - 1.3 / tau), "N", fill=LINE_RGB, font=big, anchor="mb")
+        # The north arrow, 6 m east of the target.
+        _north_arrow(draw, cx + (r + 6.0 / tau), cy, 3.0 / tau, tau, big)
     if home_enu_m is not None:
         hx, hy = col(home_enu_m[0]), row(home_enu_m[1])
         s = (HOME_FRAME_HALF_SIDE_M + 0.6) / tau
@@ -395,7 +492,7 @@ def tile_texture(x0_m: float, y0_m: float, side_m: float, texels: int, marks: Se
 
 def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjModel:
     """The model the camera renders: ``models/quad.xml`` with a plain ground, a labelled
-    tile around each target and home, the markers; clipping planes for a survey camera
+    tile around each target and home, the route's corridor paved with labelled cells, the markers; clipping planes for a survey camera
     and an offscreen buffer of the image's size; the camera's pinhole set to ``intr``."""
     spec = mujoco.MjSpec.from_file(model_path)
     spec.stat.extent = 1.0  # so that vis.map.znear / zfar are in metres
@@ -436,29 +533,56 @@ def dress_world(model_path: str, scene: Scene, intr: Intrinsics) -> mujoco.MjMod
     half = _tile_half_side_m(intr, scene.cruise_altitude_m)
     side = 2.0 * half
     texels = min(MAX_TILE_TEXELS, int(math.ceil(side / TILE_TEXEL_M)),
-                 int(math.sqrt(MAX_TEXELS / len(places))))
+                 int(math.sqrt(TILE_SHARE * MAX_TEXELS / len(places))))
     texels = max(texels, 64)
-    for i, (centre, marks, is_home) in enumerate(places):
-        x0 = GRID_M * math.floor((centre[0] - half) / GRID_M)
-        y0 = GRID_M * math.floor((centre[1] - half) / GRID_M)
+
+    def add_tile(name: str, x0: float, y0: float, tile_side: float, pixels: NDArray, level: int) -> None:
+        tex = spec.add_texture()
+        tex.name, tex.type, tex.width, tex.height, tex.nchannel = name, mujoco.mjtTexture.mjTEXTURE_2D, \
+            pixels.shape[1], pixels.shape[0], 3
+        tex.data = pixels.tobytes()
+        tex.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR  # as the plain ground's rgba
+        mat = spec.add_material()
+        mat.name, mat.specular, mat.shininess, mat.reflectance = name, 0.0, 0.0, 0.0
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
+        g = world.add_geom()
+        g.name, g.type, g.material = name, mujoco.mjtGeom.mjGEOM_PLANE, name
+        # One rendering quad: the headlight is directional and nothing is specular, so a
+        # finer plane would light the same; fewer quads render faster.
+        g.size = [0.5 * tile_side, 0.5 * tile_side, 0.5 * tile_side]
+        g.pos = [x0 + 0.5 * tile_side, y0 + 0.5 * tile_side, TILE_STEP_M * level]
+        visual(g)
+
+    tile_corners = [(GRID_M * math.floor((c[0] - half) / GRID_M), GRID_M * math.floor((c[1] - half) / GRID_M))
+                    for c, _, _ in places]
+    # The corridor: cells side by side at the lowest level, with what the target tiles leave
+    # of the texel budget.
+    reach = _footprint_reach_m(intr, scene.cruise_altitude_m)
+    cell = CORRIDOR_CELL_M
+    corners = corridor_cells(scene.path(), reach, cell)
+    while len(corners) > MAX_CORRIDOR_CELLS:
+        cell *= 2.0
+        corners = corridor_cells(scene.path(), reach, cell)
+    t0 = np.array(tile_corners)
+    under_tile = np.any((t0[None, :, 0] <= corners[:, None, 0]) & (corners[:, None, 0] + cell <= t0[None, :, 0] + side)
+                        & (t0[None, :, 1] <= corners[:, None, 1]) & (corners[:, None, 1] + cell <= t0[None, :, 1] + side),
+                        axis=1)
+    corners = corners[~under_tile]  # the cells wholly under a target's or home's tile are not drawn
+    # The budget's rest (at least (1 - TILE_SHARE) MAX_TEXELS) over at most MAX_CORRIDOR_CELLS
+    # cells: at least 73 texels a side.
+    budget = max(MAX_TEXELS - len(places) * texels ** 2, 0)  # < 0 only past 1953 targets (their 64-texel floor)
+    cell_texels = max(8, min(MAX_TILE_TEXELS, int(math.ceil(cell / TILE_TEXEL_M)),
+                             int(math.sqrt(budget / max(len(corners), 1)))))
+    for j, (x0, y0) in enumerate(corners):
+        add_tile(f"corridor{j}", float(x0), float(y0), cell, tile_texture(x0, y0, cell, cell_texels, [], None), 1)
+
+    for i, (x0, y0) in enumerate(tile_corners):
         # The tile's texture names every mark that lies on it (a neighbour's name too).
         on_tile = [(p, n) for _, ms, _ in places for (p, n) in ms if x0 <= p[0] < x0 + side and y0 <= p[1] < y0 + side]
         home_here = scene.home_enu_m if (x0 <= scene.home_enu_m[0] < x0 + side
                                          and y0 <= scene.home_enu_m[1] < y0 + side) else None
-        pixels = tile_texture(x0, y0, side, texels, on_tile, home_here)
-        tex = spec.add_texture()
-        tex.name, tex.type, tex.width, tex.height, tex.nchannel = f"tile{i}", mujoco.mjtTexture.mjTEXTURE_2D, \
-            texels, texels, 3
-        tex.data = pixels.tobytes()
-        tex.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR  # as the plain ground's rgba
-        mat = spec.add_material()
-        mat.name, mat.specular, mat.shininess, mat.reflectance = f"tile{i}", 0.0, 0.0, 0.0
-        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tile{i}"
-        g = world.add_geom()
-        g.name, g.type, g.material = f"tile{i}", mujoco.mjtGeom.mjGEOM_PLANE, f"tile{i}"
-        g.size = [half, half, 1.0]
-        g.pos = [x0 + half, y0 + half, TILE_STEP_M * (1 + i % TILE_LEVELS)]
-        visual(g)
+        add_tile(f"tile{i}", x0, y0, side, tile_texture(x0, y0, side, texels, on_tile, home_here),
+                 2 + i % (TILE_LEVELS - 1))
     for k, (_, marks, _) in enumerate(places):
         for pos, name in marks:
             g = world.add_geom()
