@@ -14,6 +14,11 @@
    :class:`planner.geodesy.LocalENU` the planner uses (by the caller of the compiled
    steps: pyproj stays in Python), the antenna's lever arm removed, and placed at its
    time of validity (latency handled by replay in the position filter).
+3. What is published to the controller is not the position filter's state, which steps
+   at each delayed fix's replay, but the output predictor's (PX4 EKF2's): the IMU
+   propagated at the current time, pulled towards the filter's state with time constants
+   ``EKF2_TAU_POS`` and ``EKF2_TAU_VEL`` (:mod:`sim.estimation.output_predictor`). What
+   the filter says about itself (eph, the gates, its covariance) is of its own state.
 
 One implementation. Both phases are functions that numba compiles (``est_*``), over the
 estimator's state :class:`EstimatorState`: one record of :data:`ESTIMATOR_DTYPE` (the
@@ -56,6 +61,7 @@ from numpy.typing import ArrayLike, NDArray
 import controllers.cascade as cascade_module
 import sim.estimation as estimation
 import sim.estimation.attitude_filter as attitude_filter
+import sim.estimation.output_predictor as output_predictor
 import sim.estimation.position_filter as position_filter
 from controllers.cascade import new_estimate
 from core import pymath, rotations
@@ -66,6 +72,8 @@ from sim.estimation import RecordHolder
 from sim.estimation.attitude_filter import (MAHONY_DTYPE, TILT_DTYPE, AttitudeFilterConfig, GpsTiltAiding, MahonyFilter,
                                             mahony_initialise, mahony_update, tilt_add_fix, tilt_add_imu, tilt_rate,
                                             triad_quat)
+from sim.estimation.output_predictor import (OUTPUT_PREDICTOR_DTYPE, OutputPredictor, OutputPredictorConfig, op_align,
+                                             op_step, op_take_reset)
 from sim.estimation.position_filter import (POSITION_FILTER_DTYPE, PositionFilter, PositionFilterConfig, kf_initialise,
                                             kf_pos_std_h_m, kf_predict, kf_update_baro, kf_update_gps)
 from sim.plant.sensors import SensorReadings
@@ -77,7 +85,7 @@ if TYPE_CHECKING:  # sim.plant.vehicle imports MuJoCo; the estimator itself must
 # The source files the est_* functions compile in: a compiled function that calls them
 # keys its disk cache on these too (core.jit.njit_cached(*KERNEL_SOURCES)). The published
 # estimate's record (ESTIMATE_DTYPE) is the controller's input, defined there.
-KERNEL_SOURCES = (estimation, attitude_filter, position_filter, pymath, rotations, cascade_module,
+KERNEL_SOURCES = (estimation, attitude_filter, output_predictor, position_filter, pymath, rotations, cascade_module,
                   sys.modules[__name__])
 _kernel = njit_cached(*KERNEL_SOURCES[:-1], error_model="numpy")  # (this file's own functions: always a source)
 
@@ -89,6 +97,8 @@ class EstimatorConfig:
     Attributes:
         attitude: Mahony filter gains.
         position: position filter noise model.
+        output: the output predictor's time constants (what the controller is given:
+            :mod:`sim.estimation.output_predictor`).
         align_time_s: duration of the stationary alignment, s (1 s: 250 gyro samples
             average the ICM-20602's white noise to 0.004 deg/s).
         initial_pos_enu_m: position assumed until a GPS fix arrives, ENU, m (the home
@@ -97,6 +107,7 @@ class EstimatorConfig:
 
     attitude: AttitudeFilterConfig = field(default_factory=AttitudeFilterConfig)
     position: PositionFilterConfig = field(default_factory=PositionFilterConfig)
+    output: OutputPredictorConfig = field(default_factory=OutputPredictorConfig)
     align_time_s: float = 1.0
     initial_pos_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -110,7 +121,8 @@ class EstimatorConfig:
 ESTIMATOR_DTYPE = np.dtype([
     ("att", MAHONY_DTYPE),
     ("tilt", TILT_DTYPE),
-    ("kf", POSITION_FILTER_DTYPE),
+    ("kf", POSITION_FILTER_DTYPE),  # the filter's own state: what eph, the gates and its 3 sigma are of
+    ("out", OUTPUT_PREDICTOR_DTYPE),  # the output predictor: the position and velocity published
     # Constants.
     ("lever_body_m", "f8", (3,)),  # GPS antenna in body axes, m
     ("g_vec_enu_m_s2", "f8", (3,)),  # gravity, (0, 0, -g)
@@ -198,6 +210,7 @@ def _align(r, history, time_s, gyro, accel):
     if r.has_baro:
         pz = r.baro_alt_m
     kf_initialise(r.kf, history, time_s, px, py, pz, 0.0, 0.0, 0.0)
+    op_align(r.out, r.kf.x)
     r.aligned = True
 
 
@@ -214,7 +227,8 @@ def est_set_mag(k, mag_body_tesla):
 def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
     """One IMU sample: an alignment step until aligned; then the attitude update (with
     the GPS tilt correction due now), the specific force rotated into ENU with the new
-    attitude, its impulse for the tilt aiding, and the position prediction.
+    attitude, its impulse for the tilt aiding, the position prediction, and the output
+    predictor's step with the same acceleration, towards the filter's new state.
 
     Args:
         k: the estimator's state (:class:`EstimatorState`).
@@ -238,7 +252,10 @@ def est_propagate(k, time_s, gyro_body_rad_s, accel_body_m_s2):
     fx, fy, fz = rotate(rotation_rows(q[0], q[1], q[2], q[3]), ax, ay, az)
     tilt_add_imu(r.tilt, k.impulses, time_s, fx, fy, fz, dt)
     g = r.g_vec_enu_m_s2
-    kf_predict(r.kf, k.history, time_s, fx + g[0], fy + g[1], fz + g[2])
+    ax, ay, az = fx + g[0], fy + g[1], fz + g[2]
+    kf = r.kf
+    kf_predict(kf, k.history, time_s, ax, ay, az)
+    op_step(r.out, dt, ax, ay, az - kf.x[6], kf.x)  # x[6]: b_acc_up, as the prediction removes it
 
 
 @_kernel
@@ -258,7 +275,7 @@ def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
     current attitude stands for the one at the fix's time: over the 0.1 s of latency the
     lever arm's direction changes by well under a centimetre), the fix fused at its time
     of validity (rewind, insert, replay; a fix older than the history is dropped and
-    counted), then the tilt aiding.
+    counted), a reset to GPS it caused taken by the output predictor, then the tilt aiding.
 
     Args:
         k: the estimator's state.
@@ -276,23 +293,26 @@ def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
         return
     lx, ly, lz, lvx, lvy, lvz = _lever(r)
     vx, vy, vz = vel_enu_m_s[0] - lvx, vel_enu_m_s[1] - lvy, vel_enu_m_s[2] - lvz
-    kf_update_gps(r.kf, k.history, time_valid_s, ant[0] - lx, ant[1] - ly, ant[2] - lz, vx, vy, vz)
+    kf = r.kf
+    kf_update_gps(kf, k.history, time_valid_s, ant[0] - lx, ant[1] - ly, ant[2] - lz, vx, vy, vz)
+    op_take_reset(r.out, kf.gps_resets, kf.x)
     tilt_add_fix(r.tilt, k.impulses, time_valid_s, vx, vy, vz, now_s)
 
 
 @_kernel
 def est_publish(k, est_out):
     """The estimate into ``est_out``, the controller's 1-element ``est`` record: time of
-    the last IMU sample, position and velocity (the Kalman state; until aligned the initial
-    position and no velocity), attitude, body rates (gyro minus bias)."""
+    the last IMU sample, position and velocity (the output predictor's, not the Kalman
+    state, which steps at the fixes: :mod:`sim.estimation.output_predictor`; until aligned
+    the initial position and no velocity), attitude, body rates (gyro minus bias)."""
     r = k.nav[0]
     e = est_out[0]
-    x, om, q, p0 = r.kf.x, r.omega_body_rad_s, r.att.quat_wxyz, r.initial_pos_enu_m
+    o, om, q, p0 = r.out, r.omega_body_rad_s, r.att.quat_wxyz, r.initial_pos_enu_m
     e.time_s = r.imu_time_s
     aligned = r.aligned
     for i in range(3):
-        e.pos_enu_m[i] = x[i] if aligned else p0[i]
-        e.vel_enu_m_s[i] = x[3 + i] if aligned else 0.0
+        e.pos_enu_m[i] = o.pos_enu_m[i] if aligned else p0[i]
+        e.vel_enu_m_s[i] = o.vel_enu_m_s[i] if aligned else 0.0
         e.omega_body_rad_s[i] = om[i]
     for i in range(4):
         e.quat_wxyz[i] = q[i]
@@ -365,6 +385,7 @@ class NavigationEstimator(RecordHolder):
         nav.tilt[:] = tilt_aiding.record
         position = PositionFilter(config.position, max_rate_hz)
         nav.kf[:] = position.record
+        nav.out[:] = OutputPredictor(config.output).record
         self.kernel = EstimatorState(nav, position.history, tilt_aiding.impulses)
         r.lever_body_m[:] = np.asarray(gps_antenna_body_m, dtype=float)
         r.g_vec_enu_m_s2[:] = 0.0, 0.0, -float(gravity_m_s2)
