@@ -54,6 +54,7 @@ from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FL
 from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_gps, est_publish
+from sim.estimation.output_predictor import OutputPredictorConfig
 from sim.plant.faults import MotorFaults, fault_notes
 from sim.navigation.mission import EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick, refusal
 from sim.navigation.plan import FlightPlan
@@ -146,7 +147,8 @@ def estimator_config(sensors: SensorConfig, gates: EstimatorKeys = EstimatorKeys
     """The estimator told the noise of the sensors it fuses, as an autopilot is configured
     for its receiver and barometer (with floors for ideal sensors): the GPS position's
     Gauss-Markov error (its sigma and correlation time) and white jitter as the receiver
-    has them; the gates and the reset timeout of the scenario's ``estimator`` section."""
+    has them; the gates, the reset timeout and the output predictor's time constants of
+    the scenario's ``estimator`` section."""
     g = sensors.gps
     position = replace(
         PositionFilterConfig(),
@@ -168,7 +170,8 @@ def estimator_config(sensors: SensorConfig, gates: EstimatorKeys = EstimatorKeys
     # And the tilt aiding the IMU impulses of a window that ended at a delayed fix.
     attitude = replace(AttitudeFilterConfig(),
                        gps_tilt_latency_s=max(AttitudeFilterConfig().gps_tilt_latency_s, g.latency_s + 0.1))
-    return EstimatorConfig(attitude=attitude, position=position)
+    output = OutputPredictorConfig(tau_pos_s=gates.tau_pos_s, tau_vel_s=gates.tau_vel_s)
+    return EstimatorConfig(attitude=attitude, position=position, output=output)
 
 
 def land_thrust_range_n(params: VehicleParams, gains: CascadeGains) -> tuple[float, float]:

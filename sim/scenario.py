@@ -33,11 +33,13 @@ default: a file with only ``targets`` flies, and so does a mission file
     recording:
       path: null                  # null: <scenario name>.rrd in the current directory
       rate_hz: 50                 # samples per second of simulated time
-    estimator:                    # the position filter's gates and reset (EstimatorKeys)
+    estimator:                    # the position filter's gates and reset, the output predictor (EstimatorKeys)
       gps_pos_gate_sd: 5          # PX4 EKF2_GPS_P_GATE, innovation standard deviations
       gps_vel_gate_sd: 10         # PX4 EKF2_GPS_V_GATE (PX4: 5; see the README)
       baro_gate_sd: 5             # PX4 EKF2_BARO_GATE
       reset_timeout_s: 10         # reset to GPS after rejected fixes, s (PX4 reset_timeout_max, 7 s)
+      tau_pos_s: 0.25             # PX4 EKF2_TAU_POS: the published position follows the filter's, s
+      tau_vel_s: 0.25             # PX4 EKF2_TAU_VEL: the published velocity follows the filter's, s
     failsafe:                     # the position-loss failsafe (FailsafeConfig; PX4's defaults)
       pos_fs_eph_m: 5             # PX4 COM_POS_FS_EPH: lost at eph > 2.5 x this, m (-1: off)
       noaid_timeout_s: 5          # PX4 EKF2_NOAID_TOUT: lost after this long without horizontal aiding, s
@@ -260,8 +262,10 @@ class RecordingConfig:
 
 @dataclass(frozen=True)
 class EstimatorKeys:
-    """The position filter's innovation gates and its reset to GPS (the ``estimator``
-    section; :class:`sim.estimation.position_filter.PositionFilterConfig` has their meaning).
+    """The position filter's innovation gates and its reset to GPS, and the output
+    predictor's time constants (the ``estimator`` section;
+    :class:`sim.estimation.position_filter.PositionFilterConfig` and
+    :class:`sim.estimation.output_predictor.OutputPredictorConfig` have their meaning).
 
     Attributes:
         gps_pos_gate_sd: GPS position gate, standard deviations of the innovation (PX4
@@ -275,12 +279,18 @@ class EstimatorKeys:
             passed its gate for this long, or the horizontal position alone for twice
             this long, s (PX4's EKF2 library constant ``reset_timeout_max``, 7 s; 10 s
             here, so that a 15 s multipath jump is ridden out on the GPS velocity).
+        tau_pos_s, tau_vel_s: the output predictor's time constants, s: the published
+            position and velocity follow the filter's with these (PX4 ``EKF2_TAU_POS``,
+            ``EKF2_TAU_VEL``, 0.25 s each; EKF2 clips them to [its update period, 10 s]:
+            here 0.01-10 s; :mod:`sim.estimation.output_predictor`).
     """
 
     gps_pos_gate_sd: float = _key(5.0, num(1.0, 100.0))
     gps_vel_gate_sd: float = _key(10.0, num(1.0, 100.0))
     baro_gate_sd: float = _key(5.0, num(1.0, 100.0))
     reset_timeout_s: float = _key(10.0, num(0.5, 3600.0))
+    tau_pos_s: float = _key(0.25, num(0.01, 10.0))
+    tau_vel_s: float = _key(0.25, num(0.01, 10.0))
 
 
 def _eph_threshold(value: Any, field_: str) -> float:

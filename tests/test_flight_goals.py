@@ -96,20 +96,16 @@ def flights() -> dict:
     return {(r[0], r[1]): r[2:] for r in rows}
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 part 2's goal is not met: 11.3 deg at seed 16 (11.1, 11.2 at "
-                   "seeds 17, 19). The estimate steps 0.1-0.3 m at every 5 Hz GPS fix, also standing still before "
-                   "arming (0.15-0.33 m RMS per fix, up to 0.7 m, seeds 1-20): the position filter's output; "
-                   "the cascade turns a 0.26 m step into ~11 deg (kp 1.5 x 5 1/s^2), no limit is met. PX4's "
-                   "take-off tilt limit (MPC_TILTMAX_LND 12 deg) gives 11.1 deg; its take-off speed "
-                   "(MPC_TKO_SPEED 1.5 m/s) 14.8 deg (more fixes below 2 m)")
 def test_the_take_off_from_the_estimate_stays_within_10_deg_of_tilt_below_2_m():
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(_takeoff_tilt, range(1, 21)))
     worst = max(tilt for tilt, _ in results)
-    # Measured with the white-noise position filter: 7.7 deg at worst (seed 16) against 10;
-    # with the GPS error states (issue 16 part 3) 11.3 deg at seed 16, 11.1 and 11.2 at
-    # seeds 17 and 19 (the take-off from the true home tilted 37.6 deg at seed 1). Each
-    # peak comes 0.04-0.28 s after a step of the estimate at a fix (see the reason).
+    # Measured with the output predictor (EKF2_TAU_POS, EKF2_TAU_VEL 0.25 s): 8.2 deg at
+    # worst (seed 16), 7.1 at seed 19, the other seeds 1.4-5.8 deg, against 10. The
+    # controller was given the position filter's state before, which steps at every
+    # replayed fix (0.15-0.33 m RMS per fix standing still, up to 0.7 m): 11.3 deg at seed
+    # 16, 11.1 and 11.2 at seeds 17 and 19 (the cascade's 7.5 1/s^2 turns 0.26 m into
+    # ~11 deg); with the white-noise filter 7.7 deg; from the true home 37.6 deg at seed 1.
     assert worst <= TAKEOFF_TILT_MAX_DEG, [round(t, 1) for t, _ in results]
 
 

@@ -23,6 +23,7 @@ from sim.flight import SAMPLE_DTYPE, estimator_config, fly
 from sim.navigation.mission import EventKind, Status
 from sim.navigation.plan import plan_flight
 from sim.plant.sensors import GpsConfig, SensorConfig
+from sim.estimation.output_predictor import OutputPredictorConfig
 from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import EstimatorKeys, load_sim_scenario
 
@@ -48,8 +49,9 @@ targets:
 
 
 class _Log:
-    """A FlightLog that keeps the samples (truth and estimate, 50 Hz) and the position
-    filter's horizontal covariance at each GPS fix's step (5 Hz)."""
+    """A FlightLog that keeps the samples (truth, 50 Hz) and the position filter's own
+    horizontal state and covariance at each GPS fix's step (5 Hz): the filter's, not the
+    published estimate (the output predictor's, which lags the filter's corrections)."""
 
     def __init__(self) -> None:
         self.buf = np.zeros(4096, SAMPLE_DTYPE).view(np.recarray)
@@ -71,7 +73,7 @@ class _Log:
         pass
 
     def estimator_status(self, time_s, kf) -> None:
-        self.status.append((time_s, kf.P[:2, :2].copy()))
+        self.status.append((time_s, kf.x[:2].copy(), kf.P[:2, :2].copy()))
 
     def event(self, event) -> None:
         pass
@@ -80,19 +82,20 @@ class _Log:
         self.flush_samples()
 
     def errors(self, hover: bool) -> tuple[np.ndarray, np.ndarray]:
-        """The true horizontal error (estimate - truth, m) and the filter's horizontal
-        covariance at the status times, airborne (above 2 m), in hover (true speed below
+        """The true horizontal error of the filter's state (filter - truth, m) and its
+        horizontal covariance at the status times, airborne (above 2 m), in hover (true speed below
         0.3 m/s) or in cruise (above 3 m/s)."""
         s = np.concatenate(self.chunks).view(np.recarray)
         t = np.array([x[0] for x in self.status])
-        P = np.array([x[1] for x in self.status])
+        x = np.array([x[1] for x in self.status])
+        P = np.array([x[2] for x in self.status])
         i = np.searchsorted(s.t, t - 1e-9)
         keep = i < len(s)
-        row, t, P = s[i[keep]], t[keep], P[keep]
+        row, t, x, P = s[i[keep]], t[keep], x[keep], P[keep]
         assert np.allclose(row.t, t, atol=1e-9)  # the sample of the same step
         speed = np.hypot(row.vel[:, 0], row.vel[:, 1])
         sel = (row.pos[:, 2] > 2.0) & ((speed < 0.3) if hover else (speed > 3.0))
-        return (row.est_pos - row.pos)[sel, :2], P[sel]
+        return (x - row.pos[:, :2])[sel], P[sel]
 
 
 def _scenario(tmp_path: Path, text: str, name: str):
@@ -185,8 +188,11 @@ def test_the_filter_is_configured_from_the_receiver_and_the_scenario():
     when absent)."""
     gps = replace(GpsConfig(), pos_gm_std_h_m=4.0, pos_gm_std_v_m=6.0, pos_gm_tau_s=20.0, pos_white_std_h_m=1.0,
                   pos_white_std_v_m=1.5)
-    keys = EstimatorKeys(gps_pos_gate_sd=3.0, gps_vel_gate_sd=4.0, baro_gate_sd=6.0, reset_timeout_s=7.0)
-    p = estimator_config(replace(SensorConfig(), gps=gps), keys).position
+    keys = EstimatorKeys(gps_pos_gate_sd=3.0, gps_vel_gate_sd=4.0, baro_gate_sd=6.0, reset_timeout_s=7.0, tau_pos_s=0.1,
+                         tau_vel_s=0.4)
+    config = estimator_config(replace(SensorConfig(), gps=gps), keys)
+    p = config.position
+    assert (config.output.tau_pos_s, config.output.tau_vel_s) == (0.1, 0.4)
     assert (p.gps_bias_std_h_m, p.gps_bias_std_v_m, p.gps_bias_tau_s) == (4.0, 6.0, 20.0)
     assert (p.gps_white_std_h_m, p.gps_white_std_v_m) == (1.0, 1.5)
     assert (p.gps_pos_gate_sd, p.gps_vel_gate_sd, p.baro_gate_sd, p.reset_timeout_s) == (3.0, 4.0, 6.0, 7.0)
@@ -196,6 +202,9 @@ def test_the_filter_is_configured_from_the_receiver_and_the_scenario():
     # import the compiled filter, for the planner's validation): they must agree.
     names = ("gps_pos_gate_sd", "gps_vel_gate_sd", "baro_gate_sd", "reset_timeout_s")
     assert [getattr(EstimatorKeys(), n) for n in names] == [getattr(PositionFilterConfig(), n) for n in names]
+    names = ("tau_pos_s", "tau_vel_s")  # and the output predictor's: EKF2_TAU_POS, EKF2_TAU_VEL, 0.25 s
+    assert [getattr(EstimatorKeys(), n) for n in names] == [getattr(OutputPredictorConfig(), n) for n in names]
+    assert OutputPredictorConfig() == OutputPredictorConfig(0.25, 0.25)
     g = GpsConfig()
     assert default.gps_bias_std_h_m == g.pos_gm_std_h_m and default.gps_white_std_h_m == g.pos_white_std_h_m
     ideal = estimator_config(SensorConfig.ideal()).position  # floors: a Kalman filter needs some noise
@@ -210,6 +219,8 @@ def test_the_estimator_keys_are_read_and_checked(tmp_path):
     for bad, field in (("{gps_pos_gate_sd: 0.5}", "estimator.gps_pos_gate_sd"),
                        ("{baro_gate_sd: x}", "estimator.baro_gate_sd"),
                        ("{reset_timeout_s: -1}", "estimator.reset_timeout_s"),
+                       ("{tau_pos_s: 0}", "estimator.tau_pos_s"),
+                       ("{tau_vel_s: 20}", "estimator.tau_vel_s"),
                        ("{gate: 5}", "estimator")):
         with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
             _scenario(tmp_path, base + f"estimator: {bad}\n", "bad")
