@@ -260,12 +260,15 @@ def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
     start = f.pos_enu_m[f.after(8.0)][0]
     for axis, y1 in ((0, 5.0), (2, 4.0)):
         m = step_metrics(f.time_s, f.pos_enu_m[:, axis], start[axis], y1, t0_s=8.0)
-        # Measured: 2.06 % and 1.98 s east, 0.71 % and 2.50 s up (the estimator told the
-        # ideal sensors' floors, 0.1 m of correlated GPS error, and a 10-sigma velocity
-        # gate, since issue 16; with the white-noise filter 0.97 % and 1.66 s, 0.19 % and
-        # 2.59 s); bounds 3 % and 3 s, about half above the larger overshoot (the
-        # requirement: 10 % and 4 s).
-        assert m.overshoot < 0.03 and m.settling_s < 3.0, (axis, m)
+        # Measured: 3.47 % and 2.20 s east (the output predictor's 0.25 s lag of the
+        # filter's corrections in the loop; given the filter's state, 2.06 % and 1.98 s;
+        # EKF2's integral term in the output predictor: 3.66 %), 1.61 % and 2.27 s up
+        # (0.71 % and 2.50 s given the filter's state; the
+        # estimator told the ideal sensors' floors, 0.1 m of correlated GPS error, and a
+        # 10-sigma velocity gate, since issue 16; with the white-noise filter 0.97 % and
+        # 1.66 s, 0.19 % and 2.59 s); bounds 5 % and 3 s, about half above the larger
+        # overshoot (the requirement: 10 % and 4 s).
+        assert m.overshoot < 0.05 and m.settling_s < 3.0, (axis, m)
 
 
 def test_a_90_degree_yaw_step_settles_within_3_s():

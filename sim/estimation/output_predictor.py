@@ -29,7 +29,9 @@ factor is the exact discretisation ``exp(-dt/tau)``, where EKF2 takes the first-
 gain ``dt/tau``; and no integral term: EKF2's (``0.1 gain^2`` on the summed error) takes
 out an offset its output's own IMU integration leaves, which here is the filter's own;
 by the continuous equivalent of its gains (``1/tau``, ``0.1/tau^2``) it would add to each
-correction an undershoot of 7 % of it, 1.3 s later, fading with a 2.2 s time constant.
+correction an undershoot of 7 % of it, 1.3 s later, fading with a 2.2 s time constant
+(tried: a 5 m step flown on the estimate with ideal sensors overshoots 3.66 % with it,
+3.47 % without, 2.06 % given the filter's state).
 
 Resets: a reset to GPS (:func:`sim.estimation.position_filter._reset_to_gps`) is a step on
 purpose; the output takes it whole (:func:`op_take_reset`), as EKF2's output takes a
