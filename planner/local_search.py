@@ -83,7 +83,8 @@ from scipy.sparse.csgraph import connected_components
 from core.jit import njit_cached
 from planner.mst import prim_dense
 from planner.problem import Endpoints, PlannerError, Problem, as_problem, check_start
-from planner.sparse import euclidean_mst
+import planner.sparse as sparse_module
+from planner.sparse import euclidean_mst, find_root
 
 # Candidates searched from each vertex: the CANDIDATES alpha-nearest among the POOL
 # nearest neighbours (and the MST's edges). Helsgaun (2000) uses 5 alpha-nearest.
@@ -664,15 +665,7 @@ def _connected(n: int, i: np.ndarray, j: np.ndarray) -> bool:
     return connected_components(g, directed=False)[0] == 1
 
 
-@njit_cached()
-def _find(uf, a):
-    while uf[a] != a:
-        uf[a] = uf[uf[a]]
-        a = uf[a]
-    return a
-
-
-@njit_cached()
+@njit_cached(sparse_module)
 def _one_tree(i, j, w, n, deg, in_tree, order):
     """Minimum 1-tree of the graph under weights ``w``: Kruskal's spanning tree plus, at
     the leaf whose shortest other edge is longest, that edge (Helsgaun's choice of the
@@ -684,7 +677,7 @@ def _one_tree(i, j, w, n, deg, in_tree, order):
     in_tree[:] = 0
     total, count = 0.0, 0
     for e in order:
-        ra, rb = _find(uf, i[e]), _find(uf, j[e])
+        ra, rb = find_root(uf, i[e]), find_root(uf, j[e])
         if ra != rb:
             uf[ra] = rb
             in_tree[e] = 1

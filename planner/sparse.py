@@ -232,7 +232,7 @@ def _boruvka(xs, label, start, end, left, right, lo, hi):
     n_out = 0
     while n_out < m - 1:
         for v in range(m):
-            comp[v] = _find(parent, v)
+            comp[v] = find_root(parent, v)
         for k in range(n_nodes - 1, -1, -1):  # children before parents
             if left[k] < 0:
                 c = comp[start[k]]
@@ -323,7 +323,8 @@ def _box_dist(xs, q, lo, hi, k):
 
 
 @njit_cached()
-def _find(parent, v):
+def find_root(parent, v):
+    """The root of ``v`` in the union-find forest ``parent`` (int array), halving the path."""
     while parent[v] != v:
         parent[v] = parent[parent[v]]
         v = parent[v]
@@ -332,7 +333,7 @@ def _find(parent, v):
 
 @njit_cached()
 def _union(parent, size, a, b):
-    ra, rb = _find(parent, a), _find(parent, b)
+    ra, rb = find_root(parent, a), find_root(parent, b)
     if ra == rb:
         return False
     if size[ra] < size[rb]:
