@@ -33,7 +33,7 @@ position:
   z:  {kp: 1.5, ki: 0.2, kd: 0.0, epsilon: 0.05, integrator_limit: 0.5, output_limit: 3.0}
 
 # Velocity loop: error m/s -> acceleration m/s^2 (vertical: about hover). kp 5 1/s (xy):
-# a crossover of 5.1 rad/s, a factor ~3 below the closed attitude loop's bandwidth (16
+# a crossover of 5.0 rad/s, a factor ~3 below the closed attitude loop's bandwidth (15
 # rad/s; `python -m sim.tune`, column sep); 6 1/s (z): 5.8 rad/s. The integrator
 # (2.5 1/s^2 horizontally, 3.0 1/s^2 vertically: both zeros at 0.5 rad/s) rejects drag
 # and wind (5 m/s of wind is ~0.5 m/s^2 on this airframe); it is frozen beyond 0.5 (0.3)
@@ -51,14 +51,19 @@ velocity:
   xy: {kp: 5.0, ki: 2.5, kd: 0.1, epsilon: 0.5, integrator_limit: 3.0, output_limit: 10.0, d_cutoff_hz: 5.0}
   z:  {kp: 6.0, ki: 3.0, kd: 0.0, epsilon: 0.3, integrator_limit: 4.0, output_limit: 5.0}
 
-# Attitude loop: error rad (body rotation vector) -> rate setpoint rad/s. kp 7 1/s: a
-# crossover of 7.6 rad/s with 59 deg of phase margin on the closed rate loop (whose
-# bandwidth is ~23 rad/s; python-control, linearised). The paper's integral separation
+# Attitude loop: error rad (body rotation vector) -> rate setpoint rad/s. kp 6.5 1/s
+# (PX4's MC_ROLL_P / MC_PITCH_P default): a crossover of 7.1 rad/s with 62 deg of phase
+# margin on the closed rate loop (whose bandwidth is ~23 rad/s; python-control,
+# linearised), a step overshoot of 7.7 % (`python -m sim.tune`). kp 7 (7.6 rad/s, 59 deg)
+# overshot a step by 10.9 %, and a tilt setpoint driven to the 35 deg limit by 2-3 deg:
+# fault_gps_jump seed 6 tilted 38.4 deg true (37.8 estimated) when the position filter
+# let the 10 m GPS jump in during a dwell; with 6.5 at most 37.3 deg on every shipped
+# scenario, seeds 1-10 (tests/test_flight_goals.py). The paper's integral separation
 # is here too: a small integrator (trim, CoM offset) active only within ~6 deg (0.1 rad)
 # of the setpoint. Rate limits: 220 deg/s roll/pitch (PX4's MC_ROLLRATE_MAX default),
 # 90 deg/s yaw (the airframe's yaw authority is weak, ~10 rad/s^2 at hover).
 attitude:
-  roll_pitch: {kp: 7.0, ki: 0.5, kd: 0.0, epsilon: 0.1, integrator_limit: 0.3, output_limit: 3.84}
+  roll_pitch: {kp: 6.5, ki: 0.5, kd: 0.0, epsilon: 0.1, integrator_limit: 0.3, output_limit: 3.84}
   yaw:        {kp: 3.5, ki: 0.3, kd: 0.0, epsilon: 0.1, integrator_limit: 0.3, output_limit: 1.57}
 
 # Rate loop: error rad/s -> angular acceleration rad/s^2 (times the inertia gives the

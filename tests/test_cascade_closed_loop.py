@@ -219,7 +219,8 @@ def test_hover_30_s_on_the_estimate_stays_within_the_gps_error():
 # measured (the requirement is 4 s; the 2 % band's crossing moves in steps of the
 # response's slow tail), the other axes 1.5x.
 STEP_BOUNDS = {
-    "east 5 m": (0.005, 2.5, 0.08),  # measured: 0.10 %, 2.20 s, 5.3 cm of height
+    # measured: 0.08 %, 2.17 s, 5.6 cm of height (attitude kp 7: 0.10 %, 2.20 s, 5.3 cm)
+    "east 5 m": (0.005, 2.5, 0.08),
     # measured: 0.15 %, 2.78 s, 1e-15 m (nothing pushes sideways); 2.35 s with the vertical
     # velocity integrator's ki 1.0 before 3.0 (controllers/gains.yaml)
     "climb 2 m": (0.005, 3.1, 1e-6),
@@ -245,7 +246,7 @@ def test_switching_integral_separation_off_increases_the_overshoot(name):
     # Without separation the position integrator accumulates the whole transit's error
     # (the saturation-aware anti-windup alone does not stop it: nothing saturates
     # downstream for most of the transit).
-    # Measured: 3.84 % vs 0.10 % (east), 3.87 % vs 0.0 % (climb).
+    # Measured: 4.01 % vs 0.08 % (east), 3.82 % vs 0.15 % (climb).
     assert off.overshoot > 0.03 and off.overshoot > on.overshoot + 0.03
     assert off.settling_s > 4.0  # outside the 2 % band at the end of the 7 s record
 
@@ -260,9 +261,10 @@ def test_steps_flown_on_the_estimator_with_ideal_sensors_meet_the_same_bounds():
     start = f.pos_enu_m[f.after(8.0)][0]
     for axis, y1 in ((0, 5.0), (2, 4.0)):
         m = step_metrics(f.time_s, f.pos_enu_m[:, axis], start[axis], y1, t0_s=8.0)
-        # Measured: 3.47 % and 2.20 s east (the output predictor's 0.25 s lag of the
-        # filter's corrections in the loop; given the filter's state, 2.06 % and 1.98 s;
-        # EKF2's integral term in the output predictor: 3.66 %), 1.61 % and 2.27 s up
+        # Measured: 3.84 % and 2.24 s east, 1.84 % and 2.20 s up, with the attitude kp 6.5
+        # (PX4's MC_ROLL_P); with kp 7 3.47 % and 2.20 s east (the output predictor's 0.25 s
+        # lag of the filter's corrections in the loop; given the filter's state, 2.06 % and
+        # 1.98 s; EKF2's integral term in the output predictor: 3.66 %), 1.61 % and 2.27 s up
         # (0.71 % and 2.50 s given the filter's state; the
         # estimator told the ideal sensors' floors, 0.1 m of correlated GPS error, and a
         # 10-sigma velocity gate, since issue 16; with the white-noise filter 0.97 % and

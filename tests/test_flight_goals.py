@@ -121,23 +121,16 @@ def test_kaifeng_completes_every_seed_with_every_target_truly_within_the_radius_
         assert r[1] == len({name for name, miss in r[6] if miss <= radius})
 
 
-# fault_gps_jump (a 10 m GPS jump, 1 s dwells), seed 6: 38.44 deg against 38 since the
-# output predictor (37.85 before it), at the leg start after target b (t = 20.7 s): the
-# ESTIMATED tilt itself overshoots the 35 deg limit to 37.8 deg (the attitude loop's
-# overshoot of a near-step tilt command, the vehicle still settling after its 1 s dwell),
-# the estimate's own tilt error (0.6 deg) adds the rest. Issue 16 part 1, reported, not hidden.
-_JUMP_TILT = pytest.mark.xfail(strict=True, reason="fault_gps_jump seed 6 tilts 38.44 deg against the limit + 3 "
-                                                   "(38) at a leg start since the output predictor (37.85 before)")
-
-
-@pytest.mark.parametrize("path", [pytest.param(p, marks=_JUMP_TILT) if p.stem == "fault_gps_jump" else p
-                                  for p in SCENARIOS], ids=[p.stem for p in SCENARIOS])
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_the_true_tilt_stays_within_3_deg_of_the_tilt_limit(flights, path):
     for seed in range(1, 11):
         status, _, _, tilt, _, _, _, limit, _, message = flights[(path.name, seed)]
         # kaifeng_gps_outage's 15 s outage trips the position-loss failsafe (PX4's defaults): it lands in place.
         assert status == ("failsafe_landed" if path.stem == "kaifeng_gps_outage" else "completed"), (seed, message)
-        # Measured: 37.9 deg at worst over every scenario (kaifeng_gps_outage, before the failsafe) against 38.
+        # Measured (attitude kp 6.5, PX4's MC_ROLL_P): 37.25 deg at worst (fault_gps_jump seed 6,
+        # when the position filter lets the 10 m jump in during the dwell at b and the vehicle
+        # tilts to the limit chasing its estimate), the other scenarios 35.6-36.7 deg, against
+        # 38. With kp 7 the attitude loop overshot the limit by 2-3 deg: 38.44 deg there.
         assert tilt <= limit + TILT_OVER_LIMIT_DEG, (seed, tilt)
 
 

@@ -126,7 +126,7 @@ def test_every_loop_of_the_defaults_has_at_least_45_degrees_of_phase_margin(repo
     for r in report.loops:
         m = r.analysis.margins
         assert r.analysis.stable, r.name
-        # Measured: 48.2 deg (velocity) to 70.4 deg (altitude).
+        # Measured: 46.0 deg (velocity) to 70.4 deg (altitude).
         assert m.phase_margin_deg >= 45.0, (r.name, m.phase_margin_deg)
         # Upper gain margins of 6.3 dB (velocity) to 32 dB; no loop is conditionally stable.
         assert m.gain_margin_db >= 6.0, (r.name, m.gain_margin_db)
@@ -137,8 +137,8 @@ def test_every_loop_of_the_defaults_has_at_least_45_degrees_of_phase_margin(repo
 def test_the_rate_and_attitude_margins_equal_a_hand_built_model(report, hand_margins, name):
     """sim.tune's margins against the transfer functions built here (see
     :func:`_hand_built_roll_margins`). Measured: rate loop 16.163 vs 16.161 rad/s, 58.177
-    vs 58.185 deg, 30.45 vs 30.68 dB; attitude 7.641 vs 7.647 rad/s, 59.437 vs 59.455 deg,
-    10.006 vs 10.008 dB. Tolerances: 0.3 % of the crossover and 0.1 deg (4-5x those); 0.5 dB
+    vs 58.185 deg, 30.45 vs 30.68 dB; attitude 7.083 vs 7.083 rad/s, 61.850 vs 61.850 deg,
+    10.646 vs 10.649 dB. Tolerances: 0.3 % of the crossover and 0.1 deg (4-5x those); 0.5 dB
     of gain margin, whose phase crossover (246 rad/s for the rate loop, a third of
     Nyquist) is where modelling the Euler step as a pure half-step delay is roughest."""
     m = {r.name: r.analysis.margins for r in report.loops}[name]
@@ -149,13 +149,13 @@ def test_the_rate_and_attitude_margins_equal_a_hand_built_model(report, hand_mar
 
 
 def test_the_figures_gains_yaml_quotes_are_the_hand_built_models(hand_margins):
-    """controllers/gains.yaml quotes the attitude loop at "a crossover of 7.6 rad/s with 59
+    """controllers/gains.yaml quotes the attitude loop at "a crossover of 7.1 rad/s with 62
     deg of phase margin" and the rate loop at "58 deg of phase margin at a crossover of 16
     rad/s and a gain margin of 30 dB": each to its last digit (half a unit; the rate
-    loop's gain margin to 1 dB). Measured: 7.647 rad/s, 59.46 deg; 16.16 rad/s, 58.19 deg,
+    loop's gain margin to 1 dB). Measured: 7.083 rad/s, 61.85 deg; 16.16 rad/s, 58.19 deg,
     30.7 dB."""
     wc, pm, _ = hand_margins["roll"]
-    assert wc == pytest.approx(7.6, abs=0.05) and pm == pytest.approx(59.0, abs=0.5)
+    assert wc == pytest.approx(7.1, abs=0.05) and pm == pytest.approx(62.0, abs=0.5)
     wc, pm, gm = hand_margins["rate_roll"]
     assert wc == pytest.approx(16.0, abs=0.5) and pm == pytest.approx(58.0, abs=0.5)
     assert gm == pytest.approx(30.0, abs=1.0)
