@@ -139,10 +139,18 @@ def test_the_cruise_altitude_stays_within_half_a_metre_below_the_setpoint_by_the
     # By the estimate, which is what the controller holds. Measured: at most 0.2 m in still
     # air; kaifeng_windy (8 m/s of wind, MIL-F-8785C turbulence) 0.27 m at worst (seed 9),
     # since the vertical velocity integrator rejects the climb's drag (controllers/gains.yaml;
-    # before, the first leg began up to 0.73 m below the cruise altitude). On the truth
-    # the estimate's own vertical error adds to it (the GPS height fused as white noise: up
-    # to 3.6 m below on the Kaifeng flights): issue 16's part 3, not the controller's; the
-    # summary reports both.
+    # before, the first leg began up to 0.73 m below the cruise altitude).
     for seed in range(1, 11):
         deficit_est = flights[(path.name, seed)][5]
         assert deficit_est <= ALTITUDE_DEFICIT_MAX_M, (seed, deficit_est)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_the_cruise_altitude_stays_within_half_a_metre_below_the_setpoint_on_the_truth(flights, path):
+    # The vehicle's true height: the estimate's own vertical error adds to the control's
+    # deficit. Measured (end of session 6): 0.48 m at worst (kaifeng_windy seed 4), 0.36 m
+    # in the still-air Kaifeng flights, 0.14-0.29 m in the others; before the GPS error
+    # states (issue 16 part 3) the GPS height fused as white noise put it up to 3.6 m below.
+    for seed in range(1, 11):
+        deficit_true = flights[(path.name, seed)][4]
+        assert deficit_true <= ALTITUDE_DEFICIT_MAX_M, (seed, deficit_true)
