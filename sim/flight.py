@@ -15,11 +15,11 @@ The loop, per physics step (500 Hz by default)::
 One loop steps it (:func:`sim.compiled.loop.run`), from the first step to the last: every
 component is a set of numba functions over its own records, which the readable classes
 (``sim.plant.sensors``, ``sim.estimation.estimator``, ``controllers``, ``sim.navigation.mission``) hold, so the loop
-steps the very state those objects show. It returns to this module at the steps where
-the Python side has work: a GPS fix to take (the receiver uses pyproj, 5 times a second),
-a motor fault, a navigator tick near the ground (where MuJoCo's contacts are asked) or
-one that raised mission events (their messages, the log, notes, progress), and to draw
-noise and wind ahead. With ``NUMBA_DISABLE_JIT=1`` the same functions run in the
+steps the very state those objects show, the GPS receiver's included. It returns to this
+module at the steps where the Python side has work: a motor fault, a navigator tick near
+the ground (where MuJoCo's contacts are asked) or one that raised mission events (their
+messages, the log, notes, progress), a reset of the position filter to GPS (noted as an
+event), and to draw noise and wind ahead and empty the log's full buffers. With ``NUMBA_DISABLE_JIT=1`` the same functions run in the
 interpreter, for debugging (the same flight to the last bit, far slower).
 
 The controller and the navigator share one time grid from arming, so that each run of the
@@ -49,11 +49,12 @@ from controllers.mixer import Airframe
 from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
 from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER, FLAG_TRUTH,
-                               FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_WIND, SENSE, TICKED, physics_arrays,
+                               FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_ROOM, NEED_WIND, SENSE, TICKED,
+                               physics_arrays,
                                position_trust, record_row)
 from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
-from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_gps, est_publish
+from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_publish
 from sim.estimation.output_predictor import OutputPredictorConfig
 from sim.plant.faults import MotorFaults, fault_notes
 from sim.navigation.mission import (DWELL, LEG, EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick,
@@ -61,7 +62,7 @@ from sim.navigation.mission import (DWELL, LEG, EventKind, Mission, MissionEvent
 from sim.navigation.plan import FlightPlan
 from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import EstimatorKeys, SimScenario
-from sim.plant.sensors import SAMPLE_SLACK_S, SensorConfig, SensorSuite
+from sim.plant.sensors import SensorConfig, SensorSuite
 from sim.summary import FlightSummary
 from sim.plant.camera import CaptureList, Photo, Scene, develop
 from sim.plant.vehicle import Vehicle, VehicleParams, load_model, model_path
@@ -96,13 +97,30 @@ SAMPLE_DTYPE = np.dtype([
     ("cross_track", "f8"),  # distance from the planned segment being flown, m
     ("planned", "f8"), ("flown", "f8"),  # path lengths planned so far (behind the setpoint) and flown so far, m
 ])
+# One GPS fix as delivered (written by sim.compiled.loop.gps_step), ENU, m.
+FIX_ROW_DTYPE = np.dtype([
+    ("t", "f8"),  # its time of validity, s
+    ("fix", "f8", (3,)),  # the fix
+    ("truth", "f8", (3,)),  # the antenna's true position then
+])
+# The position filter's status at a GPS fix's step, once aligned (sim.compiled.loop.gps_step).
+STATUS_ROW_DTYPE = np.dtype([
+    ("t", "f8"),  # s
+    ("eph_m", "f8"),  # its horizontal standard deviation, sqrt(P_ee + P_nn) (PX4's eph), m
+    ("pos_h_m", "f8", (2,)),  # its own horizontal position (not the output predictor's), E, N, m
+    ("cov_h_m2", "f8", (2, 2)),  # and that position's covariance, m^2
+    ("rejected_gps_pos_h", "i8"), ("rejected_gps_pos_v", "i8"), ("rejected_gps_vel", "i8"),
+    ("rejected_baro", "i8"),  # the gates' rejections so far
+    ("gps_resets", "i8"),  # its resets to GPS so far
+])
 
 
 class FlightLog(Protocol):
     """Where a flight's samples go (``sim.recorder.FlightRecorder`` writes them to rerun).
 
-    The log lends the flight its sample buffer, which the flight fills itself, a row at
-    each sample (at the recording rate, and the final state).
+    The log lends the flight its buffers, which the flight fills itself: a row of
+    samples at each sample (at the recording rate, and the final state), a row of fixes
+    at each GPS fix delivered, a row of status at each GPS fix's step once aligned.
     """
 
     def begin(self, sim: SimScenario, plan: FlightPlan, params: VehicleParams) -> None:
@@ -112,16 +130,17 @@ class FlightLog(Protocol):
         """The buffer (a record array of ``SAMPLE_DTYPE``) and how many of its rows are
         filled (``rows[0]``, int64 (1,): the flight counts it up as it fills them)."""
 
+    def fix_buffer(self) -> tuple[NDArray, NDArray]:
+        """The GPS fixes' buffer (a record array of ``FIX_ROW_DTYPE``: each fix as delivered,
+        at its time of validity, with the true antenna position) and its rows filled."""
+
+    def status_buffer(self) -> tuple[NDArray, NDArray]:
+        """The position filter's status buffer (a record array of ``STATUS_ROW_DTYPE``, at
+        each GPS fix's step, 5 Hz by default, once aligned) and its rows filled."""
+
     def flush_samples(self) -> None:
-        """Take the rows filled (the flight asks when the buffer is full): ``rows[0]`` is 0 again."""
-
-    def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
-        """A GPS fix as delivered (back in ENU), at its time of validity, with the true antenna position."""
-
-    def estimator_status(self, time_s: float, kf: np.void) -> None:
-        """The position filter's record (``sim.estimation.position_filter.POSITION_FILTER_DTYPE``)
-        at each GPS fix's step (5 Hz by default), once aligned: its covariance ``P``, its
-        gate counters (``rejected_*``) and resets (``gps_resets``). Only for reading, now."""
+        """Take the rows filled of all three buffers (the flight asks when one is full):
+        each ``rows[0]`` is 0 again."""
 
     def event(self, event: MissionEvent) -> None:
         """A mission event."""
@@ -245,9 +264,9 @@ class _Flight:
     """One flight's objects and bookkeeping, and the Python side of its loop.
 
     :meth:`run` steps :func:`sim.compiled.loop.run` over the components' own records and
-    does, at the steps it hands back, what only Python does: the GPS receiver, the
-    navigator's ticks near the ground, what follows a tick with events
-    (:meth:`_after_tick`), the motor faults, emptying the recorder's full buffer.
+    does, at the steps it hands back, what only Python does: the navigator's ticks near
+    the ground, what follows a tick with events (:meth:`_after_tick`), the note of a reset
+    to GPS, the motor faults, drawing noise and wind, emptying the log's full buffers.
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
@@ -305,11 +324,8 @@ class _Flight:
         self.thrust_cmd = np.zeros(len(vehicle.addresses.activations))
         est_publish(self.estimator.kernel, self.est)
         self.was_armed = False
-        self.resets_noted = 0  # the position filter's resets to GPS noted as mission events
         self.next_progress = 0.0
         self.n_logged = 0  # mission events passed to the log
-        # The fixes taken and not yet delivered, by time of validity: (the fix in ENU, the true antenna position).
-        self.gps_truth: dict[float, tuple[NDArray, NDArray]] = {}
         # The loop's own record: when the Python side wants the navigator's ticks back, the
         # recorder's schedule, the wind of the last step.
         self.loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
@@ -318,9 +334,11 @@ class _Flight:
         lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
         lp.rec_next_s, lp.rec_period_s = 0.0, 1.0 / sim.recording.rate_hz
         lp.record = log is not None
-        # The log's sample buffer, which the loop fills (without a log, one row never written).
-        self.buffer, self.rows = log.sample_buffer() if log is not None else (
-            np.zeros(1, SAMPLE_DTYPE).view(np.recarray), np.zeros(1, dtype=np.int64))
+        # The log's buffers, which the loop fills (without a log, one row of each, never written).
+        self.buffer, self.rows = log.sample_buffer() if log is not None else log_buffer(SAMPLE_DTYPE)
+        fixes, fix_rows = log.fix_buffer() if log is not None else log_buffer(FIX_ROW_DTYPE)
+        status, status_rows = log.status_buffer() if log is not None else log_buffer(STATUS_ROW_DTYPE)
+        self.gps_log = (fixes, fix_rows, status, status_rows)
 
     # -- the Python side's work ------------------------------------------------------
 
@@ -349,8 +367,9 @@ class _Flight:
         self.n_logged = len(self.mission.events)
 
     def _room_for_a_sample(self) -> None:
-        """Empty the log's sample buffer if it is full (the loop waits for it with the sample due)."""
-        if self.rows[0] == len(self.buffer):
+        """Empty the log's buffers if one is full (the loop waits for it with the row due)."""
+        fixes, fix_rows, status, status_rows = self.gps_log
+        if self.rows[0] == len(self.buffer) or fix_rows[0] == len(fixes) or status_rows[0] == len(status):
             self._video_samples()
             self.log.flush_samples()
 
@@ -399,8 +418,8 @@ class _Flight:
     def run(self) -> None:
         """Step the loop until the mission finishes. The Python side runs at the steps the
         loop hands back, after their sensing half and before their acting half."""
-        vehicle, mission, motors, data, log = self.vehicle, self.mission, self.motors, self.data, self.log
-        gps, est, lp = self.sensors.gps, self.est, self._lp
+        vehicle, mission, motors, data = self.vehicle, self.mission, self.motors, self.data
+        est, lp = self.est, self._lp
         est_k = self.estimator.kernel
         act_adr = vehicle.addresses.activations
         nav = (mission.record, mission.targets, mission.segments, mission.queue, self.loop, data.qpos, data.qvel,
@@ -423,11 +442,12 @@ class _Flight:
         turbulence = self.wind.record
         while True:
             lp.py_from_s = self._python_nav_from()
-            # A time before which the Python side has no work (a GPS fix to take, motor faults), early by a
-            # margin far above the clocks' rounding: a step handed back with nothing due is handled all the same.
-            until = min(gps.next_due_s(), self.motor_next_s) - _HANDOFF_MARGIN_S
+            # A time before which the Python side has no work (motor faults), early by a margin far
+            # above the clocks' rounding: a step handed back with nothing due is handled all the same.
+            until = self.motor_next_s - _HANDOFF_MARGIN_S
             args = (phase, have_imu, until, t, self.phys, self.sensors.records, est_k, self.controller.record, nav,
-                    self.sp, est, thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos, turbulence)
+                    self.sp, est, thrust, imu_out, mag_out, flags, motors.scale, wind_buf, wind_pos, turbulence,
+                    self.gps_log)
             if step is None:
                 (t, phase, have_imu, wind_pos, reason), step = without_dispatch(loop_run, *args)
             else:
@@ -443,31 +463,15 @@ class _Flight:
                 self.wind.fill(t, self.dt, wind_buf)
                 wind_pos = 0
                 continue
+            if reason == NEED_ROOM:
+                continue  # the buffers emptied above
             # A step in the Python side's hands, its sensing done (STOP, or TICKED: the
             # navigator's tick done too).
             if t != data.time:
                 raise AssertionError(f"the loop's clock {t!r} differs from MuJoCo's {data.time!r}")
             if not (math.isfinite(est.pos_enu_m[0, 0]) and math.isfinite(qpos[2]) and math.isfinite(qvel[2])):
                 raise ValueError("the simulated or estimated state is not finite")
-            gps_due = gps.is_due(t)
-            if gps_due:
-                m = vehicle.measurands()
-                fix = gps.take(m)
-                if fix is not None:
-                    antenna = gps.queued_antenna_enu_m()
-                    self.gps_truth[t] = (antenna, m.gps_pos_enu_m)
-                    if fix.arrival_s <= t + SAMPLE_SLACK_S and not self.truth:
-                        # No latency: delivered at once, after the step's other sensors
-                        # (gps.deliver below takes it off the queue).
-                        est_gps(est_k, fix.time_s, antenna, fix.vel_enu_m_s, t)
-                        est_publish(est_k, est)
-            # The fixes delivered up to now, for the recording.
-            while (delivered := gps.deliver(t)) is not None:
-                fix_enu, truth = self.gps_truth.pop(delivered.time_s)
-                if log is not None:
-                    log.gps_fix(delivered.time_s, fix_enu, truth)
-            if gps_due and est_k.nav[0].aligned:
-                self._estimator_status(t)
+            self._note_gps_reset(t)
             if have_imu:
                 if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
                     # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
@@ -491,16 +495,14 @@ class _Flight:
                 flags[FLAG_MOTOR_FAULTS] = motors.active
             phase = ACT
 
-    def _estimator_status(self, t: float) -> None:
-        """At a GPS fix's step: the position filter's status to the log, and a reset to
-        GPS since the last one as a mission event (noted now, at ``t``)."""
-        kf = self._kf
-        if self.log is not None:
-            self.log.estimator_status(t, kf)
-        if kf.gps_resets > self.resets_noted:
-            self.resets_noted = int(kf.gps_resets)
+    def _note_gps_reset(self, t: float) -> None:
+        """A reset of the position filter to GPS since the last one noted, as a mission
+        event at ``t`` (the loop hands over the fix's step that finds it)."""
+        kf, lp = self._kf, self._lp
+        if kf.gps_resets > lp.gps_resets_noted:
+            lp.gps_resets_noted = n = int(kf.gps_resets)
             self.mission.note(t, EventKind.SENSOR, f"position and velocity reset to GPS at {kf.last_reset_s:.1f} s: "
-                              f"fixes rejected by the gates (reset {self.resets_noted})", "warn")
+                              f"fixes rejected by the gates (reset {n})", "warn")
 
     def _python_nav_from(self) -> float:
         """The time from which the navigator's ticks are followed by the Python side's work,
@@ -586,6 +588,13 @@ class _Flight:
                 self.log.photos(photos)
             self.log.end(summary)
         return summary
+
+
+def log_buffer(dtype: np.dtype, size: int = 1) -> tuple[NDArray, NDArray]:
+    """A buffer a :class:`FlightLog` lends the flight (a record array of ``size`` rows of
+    ``dtype``: ``SAMPLE_DTYPE``, ``FIX_ROW_DTYPE`` or ``STATUS_ROW_DTYPE``) and its rows
+    filled (int64 (1,), 0); one row for a flight without a log (never written)."""
+    return np.zeros(size, dtype).view(np.recarray), np.zeros(1, dtype=np.int64)
 
 
 def gate_counts(kf: np.void) -> dict[str, int]:

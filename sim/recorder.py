@@ -79,7 +79,7 @@ from numpy.typing import NDArray
 
 from core.rotations import euler_zyx_rad, rotmat_to_quat, wxyz_to_xyzw
 from planner.geodesy import LocalENU
-from sim.flight import SAMPLE_DTYPE
+from sim.flight import FIX_ROW_DTYPE, SAMPLE_DTYPE, STATUS_ROW_DTYPE, log_buffer
 from sim.navigation.mission import MissionEvent
 from sim.navigation.plan import FlightPlan
 from sim.plant.camera import Photo
@@ -104,15 +104,11 @@ _LEVELS = {"info": "INFO", "warn": "WARN", "error": "ERROR"}
 _RED, _GREEN, _BLUE, _GREY = [220, 60, 50], [60, 170, 70], [60, 110, 220], [150, 150, 150]
 _ORANGE, _PURPLE = [240, 150, 30], [150, 80, 200]
 
-# GPS buffer: time of validity, fix (3), true antenna (3).
-_GPS_COLS = 7
 # The camera's entities (issue 14), and where its image plane is drawn when the optical axis
 # does not meet the ground steeply (the photo's plane otherwise lies on the ground), m.
 CAMERA_ENTITY = "world/camera"
 IMAGE_ENTITY = "world/camera/image"
 IMAGE_PLANE_DEFAULT_M = 10.0
-# Estimator status buffer: time, the filter's horizontal sigma, rejections (4), resets.
-_STATUS_COLS = 7
 
 
 def blueprint(*, map_view: bool = False, camera: bool = False) -> rrb.Blueprint:
@@ -206,12 +202,10 @@ class FlightRecorder:
         if recording_name:
             self.rec.send_recording_name(recording_name)
         # The sample buffer the flight fills (sim.flight.FlightLog), and its rows filled.
-        self._buf = np.zeros(CHUNK_ROWS, SAMPLE_DTYPE).view(np.recarray)
-        self._rows = np.zeros(1, dtype=np.int64)
-        self._gps = np.empty((CHUNK_ROWS, _GPS_COLS))
-        self._n_gps = 0
-        self._status = np.empty((CHUNK_ROWS, _STATUS_COLS))
-        self._n_status = 0
+        self._buf, self._rows = log_buffer(SAMPLE_DTYPE, CHUNK_ROWS)
+        # The GPS fixes' and the estimator status's buffers (sim.flight.FlightLog), and theirs.
+        self._gps, self._gps_rows = log_buffer(FIX_ROW_DTYPE, CHUNK_ROWS)
+        self._status, self._status_rows = log_buffer(STATUS_ROW_DTYPE, CHUNK_ROWS)
         self.samples = 0
         self._closed = False
         # The map and the flown track (geodetic scenarios, from begin()): the world's
@@ -338,21 +332,13 @@ class FlightRecorder:
         written when it is full (:meth:`flush_samples`), or at :meth:`close`."""
         return self._buf, self._rows
 
-    def gps_fix(self, time_s: float, fix_enu_m: NDArray, truth_enu_m: NDArray) -> None:
-        """Buffer one GPS fix (ENU) at its time of validity, with the true antenna position."""
-        self._gps[self._n_gps] = (time_s, *fix_enu_m, *truth_enu_m)
-        self._n_gps += 1
-        if self._n_gps == CHUNK_ROWS:
-            self._flush_gps()
+    def fix_buffer(self) -> tuple[NDArray, NDArray]:
+        """The GPS fixes' buffer and its rows filled (:meth:`sim.flight.FlightLog.fix_buffer`)."""
+        return self._gps, self._gps_rows
 
-    def estimator_status(self, time_s: float, kf: np.void) -> None:
-        """Buffer the position filter's horizontal sigma and gate counters (at a GPS fix's step)."""
-        P = kf.P
-        self._status[self._n_status] = (time_s, math.sqrt(P[0, 0] + P[1, 1]), kf.rejected_gps_pos_h,
-                                        kf.rejected_gps_pos_v, kf.rejected_gps_vel, kf.rejected_baro, kf.gps_resets)
-        self._n_status += 1
-        if self._n_status == CHUNK_ROWS:
-            self._flush_status()
+    def status_buffer(self) -> tuple[NDArray, NDArray]:
+        """The estimator status's buffer and its rows filled (:meth:`sim.flight.FlightLog.status_buffer`)."""
+        return self._status, self._status_rows
 
     def event(self, event: MissionEvent) -> None:
         """Log one mission event (events are rare: logged at once)."""
@@ -385,8 +371,6 @@ class FlightRecorder:
     def flush(self) -> None:
         """Send every buffered sample, fix and estimator status."""
         self.flush_samples()
-        self._flush_gps()
-        self._flush_status()
 
     def close(self) -> None:
         """Flush and disconnect: the file is complete. Safe to call twice."""
@@ -414,7 +398,12 @@ class FlightRecorder:
         self.rec.send_columns(entity, indexes=[times], columns=columns)
 
     def flush_samples(self) -> None:
-        """Send the samples buffered; the buffer is empty again."""
+        """Send the samples, fixes and estimator status buffered; the buffers are empty again."""
+        self._flush_rows()
+        self._flush_gps()  # the fixes of the same stretch of flight (a viewer draws them with the track)
+        self._flush_status()
+
+    def _flush_rows(self) -> None:
         n = int(self._rows[0])
         if n == 0:
             return
@@ -444,7 +433,6 @@ class FlightRecorder:
         }
         for entity, values in scalars.items():
             self._send(entity, times, rr.Scalars.columns(scalars=values))
-        self._flush_gps()  # the fixes of the same stretch of flight (a viewer draws them with the track)
 
     def _map_samples(self, t: NDArray, pos: NDArray, est: NDArray, times: rr.TimeColumn) -> None:
         """The chunk's true positions on the map (one vectorised conversion), kept for the track."""
@@ -458,13 +446,13 @@ class FlightRecorder:
                                                                      colors=[_BLUE]), static=True)
 
     def _flush_gps(self) -> None:
-        n = self._n_gps
+        n = int(self._gps_rows[0])
         if n == 0:
             return
         g = self._gps[:n]
-        self._n_gps = 0
-        times = rr.TimeColumn(TIMELINE, duration=g[:, 0])
-        fix, truth = g[:, 1:4], g[:, 4:7]
+        self._gps_rows[0] = 0
+        times = rr.TimeColumn(TIMELINE, duration=g.t)
+        fix, truth = g.fix, g.truth
         self._send("world/gps", times, rr.Points3D.columns(positions=fix))
         for i, axis in enumerate(("east", "north", "up")):
             self._send(f"plots/position/{axis}/gps", times, rr.Scalars.columns(scalars=fix[:, i]))
@@ -474,14 +462,16 @@ class FlightRecorder:
                                                               colors=[_RED]), static=True)
 
     def _flush_status(self) -> None:
-        n = self._n_status
+        n = int(self._status_rows[0])
         if n == 0:
             return
         st = self._status[:n]
-        self._n_status = 0
-        times = rr.TimeColumn(TIMELINE, duration=st[:, 0])
-        self._send("plots/nav_error/filter", times, rr.Scalars.columns(scalars=3.0 * st[:, 1]))
-        self._send("plots/gate_rejections", times, rr.Scalars.columns(scalars=st[:, 2:]))
+        self._status_rows[0] = 0
+        times = rr.TimeColumn(TIMELINE, duration=st.t)
+        self._send("plots/nav_error/filter", times, rr.Scalars.columns(scalars=3.0 * st.eph_m))
+        counts = np.column_stack([st.rejected_gps_pos_h, st.rejected_gps_pos_v, st.rejected_gps_vel, st.rejected_baro,
+                                  st.gps_resets]).astype(float)
+        self._send("plots/gate_rejections", times, rr.Scalars.columns(scalars=counts))
 
 
 def _image_plane_m(photo: Photo) -> float:

@@ -13,10 +13,9 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from sim.flight import SAMPLE_DTYPE, FlightOptions, fly
+from sim.flight import FIX_ROW_DTYPE, SAMPLE_DTYPE, STATUS_ROW_DTYPE, FlightOptions, fly, log_buffer
 from sim.navigation.plan import plan_flight
 from sim.scenario import load_sim_scenario
 
@@ -37,8 +36,8 @@ class _Poses:
     ROWS = 256
 
     def __init__(self) -> None:
-        self.buf = np.zeros(self.ROWS, SAMPLE_DTYPE).view(np.recarray)
-        self.n = np.zeros(1, dtype=np.int64)
+        self.buf, self.n = log_buffer(SAMPLE_DTYPE, self.ROWS)
+        self.fixes, self.status = log_buffer(FIX_ROW_DTYPE, 64), log_buffer(STATUS_ROW_DTYPE, 64)
         self.rows: list[tuple[float, float, float]] = []
 
     def begin(self, sim, plan, params) -> None:
@@ -53,12 +52,13 @@ class _Poses:
             tilt = math.degrees(math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y)))))
             self.rows.append((float(row.t), float(row.pos[2]), tilt))
         self.n[0] = 0
+        self.fixes[1][0] = self.status[1][0] = 0
 
-    def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
-        pass
+    def fix_buffer(self):
+        return self.fixes
 
-    def estimator_status(self, time_s, kf) -> None:
-        pass
+    def status_buffer(self):
+        return self.status
 
     def event(self, event) -> None:
         pass

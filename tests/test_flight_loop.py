@@ -11,6 +11,7 @@ subprocess (the switch is read when numba is imported): this file, run as a scri
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
 import subprocess
@@ -21,9 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from core.rotations import rotate_vector
 from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.flight import SAMPLE_DTYPE, FlightOptions, fly
+from sim.flight import FIX_ROW_DTYPE, SAMPLE_DTYPE, STATUS_ROW_DTYPE, FlightOptions, fly, log_buffer
 from sim.navigation.plan import plan_flight
+from sim.plant.vehicle import VehicleParams, load_model
 from sim.scenario import load_sim_scenario
 from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu
 
@@ -36,10 +39,13 @@ class _Log:
     a small sample buffer, so that the flight empties it many times."""
 
     ROWS = 64
+    FIX_ROWS = 8
 
     def __init__(self) -> None:
         self.buf = np.full(self.ROWS, np.nan, SAMPLE_DTYPE).view(np.recarray)
         self.rows = np.zeros(1, dtype=np.int64)
+        self.fix_buf, self.fix_rows = log_buffer(FIX_ROW_DTYPE, self.FIX_ROWS)
+        self.status_buf, self.status_rows = log_buffer(STATUS_ROW_DTYPE, self.FIX_ROWS)
         self.samples: list[tuple] = []
         self.fixes: list[tuple] = []
         self.status: list[tuple] = []
@@ -52,17 +58,19 @@ class _Log:
     def sample_buffer(self):
         return self.buf, self.rows
 
+    def fix_buffer(self):
+        return self.fix_buf, self.fix_rows
+
+    def status_buffer(self):
+        return self.status_buf, self.status_rows
+
     def flush_samples(self) -> None:
-        self.samples += [tuple(np.array(row[name]) for name in SAMPLE_DTYPE.names) for row in self.buf[:self.rows[0]]]
-        self.buf[:] = np.nan
-        self.rows[0] = 0
+        for rows, buf, kept in ((self.rows, self.buf, self.samples), (self.fix_rows, self.fix_buf, self.fixes),
+                                (self.status_rows, self.status_buf, self.status)):
+            kept += [tuple(np.array(row[name]) for name in buf.dtype.names) for row in buf[:rows[0]]]
+            buf[:] = np.zeros(1, buf.dtype)
+            rows[0] = 0
         self.flushes += 1
-
-    def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
-        self.fixes.append((time_s, np.array(fix_enu_m), np.array(truth_enu_m)))
-
-    def estimator_status(self, time_s, kf) -> None:
-        self.status.append((time_s, kf.P.copy(), kf.rejected_gps_pos_h, kf.rejected_gps_vel, kf.gps_resets))
 
     def event(self, event) -> None:
         self.events.append(event)
@@ -125,7 +133,7 @@ def _interpreted(tmp_path) -> dict:
 
 def _as_plain(summary, log) -> tuple:
     """What the comparison reads, picklable."""
-    return summary, log.samples, log.fixes, [(e.kind, e.time_s, e.message) for e in log.events]
+    return summary, log.samples, log.fixes, log.status, [(e.kind, e.time_s, e.message) for e in log.events]
 
 
 def _assert_same_flight(a, b) -> None:
@@ -140,26 +148,23 @@ def _assert_same_flight(a, b) -> None:
 
 
 def _assert_same_log(a: _Log, b: _Log) -> None:
-    assert len(b.samples) == len(a.samples) > 0
-    for x, y in zip(a.samples, b.samples):
-        assert y[0] == x[0]
-        for u, v in zip(x[1:], y[1:]):
+    """Every row of the three buffers alike, to the bit."""
+    assert len(b.samples) == len(a.samples) > 0 and len(b.fixes) == len(a.fixes) > 0
+    assert len(b.status) == len(a.status)
+    for x, y in zip(a.samples + a.fixes + a.status, b.samples + b.fixes + b.status):
+        for u, v in zip(x, y):
             np.testing.assert_array_equal(v, u)
-    assert [f[0] for f in b.fixes] == [f[0] for f in a.fixes] and a.fixes
-    for x, y in zip(a.fixes, b.fixes):
-        np.testing.assert_array_equal(y[1], x[1])
-        np.testing.assert_array_equal(y[2], x[2])
 
 
 def test_the_interpreted_loop_flies_the_compiled_flights_to_the_last_bit(tmp_path) -> None:
     interpreted = _interpreted(tmp_path)
     for name in CASES:
-        a, samples, fixes, events = interpreted[name]
+        a, samples, fixes, status, events = interpreted[name]
         b, log = _fly_case(name)
         assert a.sim_time_s >= CASES[name][1]["time_limit_s"] or a.status.value == "completed", name
         _assert_same_flight(a, b)
         plain = _Log()
-        plain.samples, plain.fixes = samples, fixes
+        plain.samples, plain.fixes, plain.status = samples, fixes, status
         _assert_same_log(plain, log)
         assert [(e.kind, e.time_s, e.message) for e in log.events] == events
     kinds = {e.kind for e in interpreted["mixed"][0].events}
@@ -222,14 +227,29 @@ def test_return_home_fixed_heading_and_a_progress_report(tmp_path) -> None:
     assert np.all(np.diff(reports) >= 0.5 - 1e-9)
 
 
-def test_a_late_receiver_flies(tmp_path) -> None:
-    """A GPS 0.8 s late: longer history and tilt-impulse horizons (sim.flight.estimator_config)."""
+@pytest.mark.parametrize("latency_s", [0.8, 0.0])
+def test_a_late_receiver_and_one_without_latency_fly(tmp_path, latency_s) -> None:
+    """A GPS 0.8 s late: longer history and tilt-impulse horizons (sim.flight.estimator_config).
+    One without latency: each fix delivered at the step it is taken (the loop's gps_step),
+    one fix recorded per fix taken, at 1 / rate_hz."""
     path = tmp_path / "late.yaml"
-    path.write_text((SCENARIOS / "short_hop.yaml").read_text() + "sensors: {gps: {latency_s: 0.8}}\n")
+    path.write_text((SCENARIOS / "short_hop.yaml").read_text() + f"sensors: {{gps: {{latency_s: {latency_s}}}}}\n")
     sim = load_sim_scenario(path)
-    assert sim.sensors.gps.latency_s == 0.8
-    summary = fly(sim, plan_flight(sim))
+    assert sim.sensors.gps.latency_s == latency_s
+    log = _Log()
+    summary = fly(sim, plan_flight(sim), log=log)
     assert summary.status.succeeded
+    valid = np.array([f[0] for f in log.fixes], dtype=float)
+    # From the first step (t = 0) to the last fix delivered by the end (latency_s before it).
+    assert len(valid) == math.floor((summary.sim_time_s - latency_s) * sim.sensors.gps.rate_hz + 1e-6) + 1
+    np.testing.assert_allclose(np.diff(valid), 1.0 / sim.sensors.gps.rate_hz, atol=1e-9)
+    # The true antenna position recorded with each fix is the gps site of quad.xml on the
+    # recorded pose, p + R(q) r (every fix is valid at a 50 Hz sample's time).
+    lever = VehicleParams.from_model(load_model()).gps_pos_body_m
+    pose = {round(float(row[0]), 6): (row[1], row[2]) for row in log.samples}
+    for t, _, truth in log.fixes:
+        pos, quat = pose[round(float(t), 6)]
+        np.testing.assert_allclose(truth, pos + rotate_vector(quat, lever), rtol=0, atol=1e-9)
 
 
 if __name__ == "__main__":

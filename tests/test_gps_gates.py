@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from planner.scenario import ScenarioError
-from sim.flight import SAMPLE_DTYPE, estimator_config, fly
+from sim.flight import FIX_ROW_DTYPE, SAMPLE_DTYPE, STATUS_ROW_DTYPE, estimator_config, fly, log_buffer
 from sim.navigation.mission import EventKind, Status
 from sim.navigation.plan import plan_flight
 from sim.plant.sensors import GpsConfig, SensorConfig
@@ -54,10 +54,11 @@ class _Log:
     published estimate (the output predictor's, which lags the filter's corrections)."""
 
     def __init__(self) -> None:
-        self.buf = np.zeros(4096, SAMPLE_DTYPE).view(np.recarray)
-        self.rows = np.zeros(1, dtype=np.int64)
+        self.buf, self.rows = log_buffer(SAMPLE_DTYPE, 4096)
         self.chunks: list[np.ndarray] = []
         self.status: list[tuple[float, np.ndarray]] = []
+        self.fixes, self.fix_rows = log_buffer(FIX_ROW_DTYPE, 64)
+        self.status_buf, self.status_rows = log_buffer(STATUS_ROW_DTYPE, 64)
 
     def begin(self, sim, plan, params) -> None:
         pass
@@ -68,12 +69,14 @@ class _Log:
     def flush_samples(self) -> None:
         self.chunks.append(self.buf[:self.rows[0]].copy())
         self.rows[0] = 0
+        self.status += [(float(r.t), r.pos_h_m.copy(), r.cov_h_m2.copy()) for r in self.status_buf[:self.status_rows[0]]]
+        self.fix_rows[0] = self.status_rows[0] = 0
 
-    def gps_fix(self, time_s, fix_enu_m, truth_enu_m) -> None:
-        pass
+    def fix_buffer(self):
+        return self.fixes, self.fix_rows
 
-    def estimator_status(self, time_s, kf) -> None:
-        self.status.append((time_s, kf.x[:2].copy(), kf.P[:2, :2].copy()))
+    def status_buffer(self):
+        return self.status_buf, self.status_rows
 
     def event(self, event) -> None:
         pass

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from numba.core.registry import CPUDispatcher
 
 import sim.plant.sensors as sensors
 from planner.geodesy import LocalENU
-from sim.plant.faults import ImuBiasStep
+from sim.plant.faults import GpsJump, ImuBiasStep
 from sim.plant.sensors import BaroConfig, Barometer, Gps, GpsConfig, Imu, ImuConfig, MagConfig, Magnetometer
 
 PHYSICS_DT_S = 0.002  # 500 Hz: the IMU (250 Hz) is due every other step
@@ -144,3 +145,33 @@ def test_schedule_and_gps_queue_compiled_equal_uncompiled():
     rec, out = _run_twice(make, step, 3000, seed=6)
     assert sum(o[2] >= 0.0 for o in out) == pytest.approx(6.0 * 7.0, abs=1)
     assert sum(o[4] >= 0 for o in out) >= 6.0 * 7.0 - 3  # all but the last few delivered
+
+
+def test_gps_receiver_compiled_equals_uncompiled():
+    """The receiver's error model (gps_take) and its delivery to compiled callers
+    (gps_deliver), through a jump, an outage and several top-ups of its stream: two
+    receivers from the same seed, one stepped compiled, one uncompiled, their records and
+    outputs equal to the bit."""
+    config = replace(GpsConfig(rate_hz=10.0, latency_s=0.15), outage_start_s=8.0, outage_end_s=11.0)
+    jumps = [GpsJump(3.0, 6.0, (12.0, -3.0, 1.0)), GpsJump(5.0, 9.0, (0.5, 0.5, -2.0))]
+    outputs = {}
+    for name, ctx in (("compiled", contextlib.nullcontext), ("python", uncompiled)):
+        gps = Gps(config, ENU, np.random.default_rng(21), jumps)
+        inputs = np.random.default_rng(22)
+        out = []
+        with ctx():
+            for k in range(10000):  # 20 s: 200 fixes, three top-ups of the stream
+                t = k * PHYSICS_DT_S
+                if not sensors.gps_has_noise(gps.rec) and sensors.schedule_is_due(gps.rec, t):
+                    gps.draw_noise()
+                p, v = inputs.uniform(-500.0, 500.0, 3).tolist(), inputs.normal(0.0, 5.0, 3).tolist()
+                out.append((sensors.gps_take(gps.rec, t, *p, *v), sensors.gps_deliver(gps.rec, t)))
+        outputs[name] = (gps.rec, out)
+    (compiled_rec, compiled_out), (python_rec, python_out) = outputs["compiled"], outputs["python"]
+    _assert_same_record(compiled_rec, python_rec)
+    assert _bits(compiled_out) == _bits(python_out)
+    taken = [row for row, _ in compiled_out if row >= 0]
+    in_outage = sum(row == sensors.GPS_IN_OUTAGE for row, _ in compiled_out)
+    assert in_outage == 30 and len(taken) == 200 - 30  # 3 s of 10 Hz fixes in the outage
+    # Each delivered once, but the last (valid at 19.9 s, due at 20.05 s, after the run).
+    assert sum(row >= 0 for _, row in compiled_out) == len(taken) - 1

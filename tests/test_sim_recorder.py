@@ -115,6 +115,15 @@ def _sample(rec: FlightRecorder, t, truth: VehicleState, estimate: VehicleState,
     rows[0] += 1
 
 
+def _fix(rec: FlightRecorder, t, fix_enu_m, truth_enu_m) -> None:
+    """One GPS fix as the flight hands it over: the next row of the lent fix buffer."""
+    buf, rows = rec.fix_buffer()
+    if rows[0] == len(buf):
+        rec.flush_samples()
+    buf[rows[0]] = (t, fix_enu_m, truth_enu_m)
+    rows[0] += 1
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
@@ -133,7 +142,7 @@ def recording(tmp_path_factory):
             _sample(rec, t, truth, est, np.array([t, 2.0 * t, 3.2]), np.full(4, 3.7), np.array([8.0, 0.0, 0.0]),
                     0.1, 1.5 * t, 2.0 * t)
             if k % 10 == 0:
-                rec.gps_fix(t, np.array([t + 1.0, 2.0 * t, 3.0]), np.array([t, 2.0 * t, 3.1]))
+                _fix(rec, t, np.array([t + 1.0, 2.0 * t, 3.0]), np.array([t, 2.0 * t, 3.1]))
         for t, kind, text in ((1.0, EventKind.ARMED, "armed: take-off"), (5.0, EventKind.REACHED, "reached a")):
             rec.event(MissionEvent(t, kind, text))
         rec.event(MissionEvent(9.0, EventKind.END, "crashed: ground contact", "error"))
@@ -281,7 +290,7 @@ def geo_recording(tmp_path_factory):
             t = k * DT
             _sample(rec, t, state(t, enu[k]), state(t, est[k]), enu[k], np.zeros(4), np.zeros(3), 0.0, 0.0, 0.0)
             if k % 10 == 0:
-                rec.gps_fix(t, enu[k] + [3.0, 4.0, 0.0], enu[k])
+                _fix(rec, t, enu[k] + [3.0, 4.0, 0.0], enu[k])
     return path, sim, plan, rec, read_rrd(path)
 
 

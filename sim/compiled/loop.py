@@ -2,13 +2,15 @@
 barometer, the estimator and the cascade controller, step after step, without returning
 to Python.
 
-:func:`run` advances the simulation until a step at which the Python side has work (a GPS
-fix to take, 5 times a second by default; a motor fault; a navigator tick that raised
-mission events, or one near the ground), or until the noise or wind drawn ahead runs out.
+:func:`run` advances the simulation until a step at which the Python side has work (a motor
+fault; a navigator tick that raised mission events, or one near the ground; a reset of
+the position filter to GPS to note), or until the noise or wind drawn ahead runs out or
+the log's buffers are full.
 Per step:
 
 * sensing (:func:`sense_step`): :func:`sim.plant.sensors.imu_sample`,
-  ``mag_sample``, ``baro_sample``, the GPS fix arriving (``gps_next``), and
+  ``mag_sample``, ``baro_sample``, the GPS receiver (:func:`gps_step`: the fix
+  arriving delivered, the fix due taken, both recorded), and
   :mod:`sim.estimation.estimator` fed in ``NavigationEstimator.update``'s order;
 * the navigator's tick (:func:`sim.navigation.mission.navigator_tick`) and the recorder's sample
   when due (:func:`nav_and_record`);
@@ -54,7 +56,9 @@ from sim.estimation.estimator import KERNEL_SOURCES as ESTIMATOR_SOURCES
 from sim.estimation.estimator import (est_baro, est_gps, est_pos_std_h_m, est_propagate, est_publish, est_set_mag,
                                       est_unaided_s)
 from sim.navigation.mission import RUNNING, navigator_tick, planned_so_far_m, tick_due
-from sim.plant.sensors import baro_sample, gps_next, has_noise, imu_sample, mag_sample, schedule_is_due
+from sim.estimation.position_filter import kf_pos_std_h_m
+from sim.plant.sensors import (GPS_NOT_DUE, baro_sample, gps_deliver, gps_has_noise, gps_take, has_noise, imu_sample,
+                               mag_sample, schedule_is_due)
 from sim.plant.wind import wind_step
 from core import jit, rotations
 from core.jit import call_c2, njit_cached
@@ -88,7 +92,7 @@ FLAG_TRUTH = 5  # fly on the truth: the estimate is the true state at each IMU s
 N_FLAGS = 6
 # Where a step stands (run's phase), and why run returned.
 SENSE, ACT = 0, 1
-STOP, NEED_NOISE, NEED_WIND, TICKED = 0, 1, 2, 3
+STOP, NEED_NOISE, NEED_WIND, TICKED, NEED_ROOM = 0, 1, 2, 3, 4
 
 # What the loop keeps between its calls beside the components' records: when the Python
 # side wants the navigator's ticks back, and the recorder's schedule.
@@ -101,13 +105,14 @@ LOOP_DTYPE = np.dtype([
     ("rec_period_s", "f8"),
     ("rec_samples", "i8"),  # samples recorded
     ("wind_enu_m_s", "f8", (3,)),  # the wind of the last physics step
+    ("gps_resets_noted", "i8"),  # the position filter's resets to GPS the Python side has noted (mission events)
 ], align=True)
 
 
 # Slots of the sensor addresses in MjData.sensordata (int64): the measurands of
 # sim.plant.state.Measurands, then the truth (the body frame's position, attitude, velocity and
-# angular velocity in world axes).
-_SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT, _SD_POS, _SD_QUAT, _SD_VEL, _SD_ANGVEL = range(8)
+# angular velocity in world axes), the GPS antenna's position and velocity.
+_SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT, _SD_POS, _SD_QUAT, _SD_VEL, _SD_ANGVEL, _SD_GPS_POS, _SD_GPS_VEL = range(10)
 # Slots of the addresses (int64): the model, the data, mj_step1, mj_step2.
 _MODEL, _DATA, _STEP1, _STEP2 = 0, 1, 2, 3
 # Slots of the physics parameters (float64).
@@ -125,7 +130,8 @@ def physics_arrays(vehicle) -> tuple:
     # The bindings' addresses of the C structs (what MuJoCo's own C functions receive).
     addresses = np.array([m._address, d._address, _MJ_STEP1_ADDRESS, _MJ_STEP2_ADDRESS], dtype=np.int64)
     sensors = np.array([s["imu_accel"], s["imu_gyro"], s["imu_mag"], s["truth_pos"] + 2, s["truth_pos"],
-                        s["truth_quat"], s["truth_linvel"], s["truth_angvel"]], dtype=np.int64)
+                        s["truth_quat"], s["truth_linvel"], s["truth_angvel"], s["gps_pos"], s["gps_linvel"]],
+                       dtype=np.int64)
     params = np.array([*vehicle.params.drag_cda_body_m2, vehicle.params.air_density_kg_m3, m.opt.timestep])
     return (addresses, a.actuators, d.ctrl, d.qvel, d.xmat[a.body], d.xfrc_applied[a.body], d.sensordata, sensors,
             params)
@@ -165,13 +171,84 @@ def publish_truth(time_s, sensordata, adr, est):
     om[0], om[1], om[2] = rotate_back(R, sensordata[w], sensordata[w + 1], sensordata[w + 2])
 
 
+@njit_cached(*ESTIMATOR_SOURCES, compiled_sensors)
+def _hand_on_fix(time_s, gps, row, estimator, truth, loop, gps_log):
+    """A fix delivered: fused (unless flying on ``truth``) and recorded (with a log)."""
+    f = gps[0].fixes[row]
+    if not truth:
+        est_gps(estimator, f.valid_s, f.antenna_enu_m, f.vel_enu_m_s, time_s)
+    if loop[0].record:
+        fixes, rows = gps_log[0], gps_log[1]
+        b = fixes[rows[0]]
+        b.t = f.valid_s
+        b.fix[:] = f.antenna_enu_m
+        b.truth[:] = f.truth_enu_m
+        rows[0] += 1
+    return not truth
+
+
+@njit_cached(*ESTIMATOR_SOURCES, compiled_sensors)
+def gps_step(time_s, sensordata, adr, gps, estimator, truth, loop, gps_log):
+    """The GPS receiver's part of a step's sensing: the fix arriving now delivered (at most
+    one a step, in order of arrival), then the fix due now taken (:func:`sim.plant.sensors.gps_take`)
+    and delivered at once if it has no latency. Each fix delivered is fused (unless flying
+    on ``truth``) and recorded. At a fix's step, once aligned, the position filter's status
+    is recorded (its horizontal position, covariance and standard deviation, gate
+    rejections, resets to GPS: the log's status rows), and a reset to GPS the Python side has not noted is left to it
+    (``gps_resets_noted`` behind the filter's count: :func:`run` hands the step over).
+
+    Args:
+        gps_log: the log's fix rows (``sim.flight.FIX_ROW_DTYPE``) and their count, its
+            status rows (``sim.flight.STATUS_ROW_DTYPE``) and theirs, each with room for
+            a row (with a log: ``loop[0].record``).
+
+    Returns:
+        Whether a fix was fused.
+    """
+    fused = False
+    row = gps_deliver(gps, time_s)
+    if row >= 0:
+        fused = _hand_on_fix(time_s, gps, row, estimator, truth, loop, gps_log)
+    p, v = adr[_SD_GPS_POS], adr[_SD_GPS_VEL]
+    taken = gps_take(gps, time_s, sensordata[p], sensordata[p + 1], sensordata[p + 2], sensordata[v],
+                     sensordata[v + 1], sensordata[v + 2])
+    if taken == GPS_NOT_DUE:
+        return fused
+    row = gps_deliver(gps, time_s)  # no latency: delivered at once
+    if row >= 0:
+        fused = _hand_on_fix(time_s, gps, row, estimator, truth, loop, gps_log) or fused
+    r = estimator.nav[0]
+    if r.aligned:
+        kf, lp = r.kf, loop[0]
+        if lp.record:
+            status, rows = gps_log[2], gps_log[3]
+            b = status[rows[0]]
+            b.t, b.eph_m = time_s, kf_pos_std_h_m(kf)
+            for i in range(2):
+                b.pos_h_m[i] = kf.x[i]
+                for j in range(2):
+                    b.cov_h_m2[i, j] = kf.P[i, j]
+            b.rejected_gps_pos_h, b.rejected_gps_pos_v = kf.rejected_gps_pos_h, kf.rejected_gps_pos_v
+            b.rejected_gps_vel, b.rejected_baro, b.gps_resets = kf.rejected_gps_vel, kf.rejected_baro, kf.gps_resets
+            rows[0] += 1
+    return fused
+
+
+@njit_cached()
+def gps_reset_to_note(loop, estimator):
+    """Whether the position filter reset to GPS since the Python side last noted it."""
+    r = estimator.nav[0]
+    return r.aligned and r.kf.gps_resets > loop[0].gps_resets_noted
+
+
 @njit_cached(pymath, *ESTIMATOR_SOURCES, compiled_sensors, jit)
-def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth):
+def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth, loop, gps_log):
     """The sensing half of a step: the sensors due (IMU, magnetometer, barometer, the GPS
-    fix arriving), then the estimator fed in the reference's order (magnetometer held,
-    IMU propagation, barometer, GPS fix) and the estimate published if anything was fused
-    (``NavigationEstimator.update``); or, flying on ``truth``, the true state published at
-    the IMU's samples. The sensors' noise blocks must hold what is due (:func:`noise_short`).
+    receiver: :func:`gps_step`), then the estimator fed in the reference's order
+    (magnetometer held, IMU propagation, barometer, GPS fix) and the estimate published if
+    anything was fused (``NavigationEstimator.update``); or, flying on ``truth``, the true
+    state published at the IMU's samples. The sensors' noise blocks must hold what is due
+    (:func:`noise_short`).
 
     Returns:
         Whether an IMU sample was taken (the controller then runs).
@@ -183,10 +260,10 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth):
     have_imu = imu_sample(imu, time_s, sensordata[a:a + 3], sensordata[g:g + 3], accel, gyro)
     if truth:
         # The sensors sample all the same (their noise streams stay those of the flight
-        # on the estimate); the fixes arriving are taken off the receiver's queue.
+        # on the estimate); the fixes are recorded, not fused.
         mag_sample(mag, time_s, sensordata[m:m + 3], mag_out)
         baro_sample(baro, time_s, sensordata[h])
-        gps_next(gps, time_s)
+        gps_step(time_s, sensordata, adr, gps, estimator, truth, loop, gps_log)
         if have_imu:
             publish_truth(time_s, sensordata, adr, est)
         return have_imu
@@ -199,10 +276,7 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth):
     if not math.isnan(alt):
         est_baro(estimator, time_s, alt)
         fused = True
-    row = gps_next(gps, time_s)  # at most one fix per step, as the receiver delivers them
-    if row >= 0:
-        fix = gps[0].fixes[row]
-        est_gps(estimator, fix.valid_s, fix.antenna_enu_m, fix.vel_enu_m_s, time_s)
+    if gps_step(time_s, sensordata, adr, gps, estimator, truth, loop, gps_log):
         fused = True
     if fused:
         est_publish(estimator, est)
@@ -212,10 +286,17 @@ def sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth):
 @njit_cached(compiled_sensors)
 def noise_short(time_s, sensors):
     """Whether a sensor due at ``time_s`` has used up its block of noise."""
-    imu, mag, baro, _ = sensors
+    imu, mag, baro, gps = sensors
     return ((not has_noise(imu) and schedule_is_due(imu, time_s))
             or (not has_noise(mag) and schedule_is_due(mag, time_s))
-            or (not has_noise(baro) and schedule_is_due(baro, time_s)))
+            or (not has_noise(baro) and schedule_is_due(baro, time_s))
+            or (not gps_has_noise(gps) and schedule_is_due(gps, time_s)))
+
+
+@njit_cached()
+def log_full(loop, gps_log):
+    """Whether the log's fix or status rows have no room for a step's row."""
+    return loop[0].record and (gps_log[1][0] >= gps_log[0].shape[0] or gps_log[3][0] >= gps_log[2].shape[0])
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES)
@@ -317,7 +398,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
 
 @njit_cached(*_CONTROLLER_SOURCES, *ESTIMATOR_SOURCES, mission_module, compiled_sensors, drag_module, wind_module, jit)
 def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, navigator, setpoint, est, thrust,
-        imu_out, mag_out, flags, motor_scale, wind, wind_pos, turbulence):
+        imu_out, mag_out, flags, motor_scale, wind, wind_pos, turbulence, gps_log):
     """Step the closed loop until the Python side is needed.
 
     Each physics step has two halves: sensing (:func:`sense_step`) and acting (the
@@ -327,14 +408,17 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
 
     * ``STOP``: at the first step at or after ``until_s``, or at a step whose navigator
       tick is the Python side's or whose sample found the recorder's buffer full
-      (:func:`nav_and_record`), its sensing done: the Python side's work of that step
-      (navigator, GPS fix, faults, emptying the buffer) comes next, then this function
-      again with ``phase=ACT``, which takes the step's sample first if it is still due;
+      (:func:`nav_and_record`), or with a reset to GPS to note (:func:`gps_step`), its
+      sensing done: the Python side's work of that step (navigator, note, faults,
+      emptying the buffer) comes next, then this function again with ``phase=ACT``,
+      which takes the step's sample first if it is still due;
     * ``TICKED``: as ``STOP``, but the navigator's tick was taken here and the Python
       side follows it (its events, notes, progress report);
     * ``NEED_NOISE``: a sensor due has no noise left (the Python side draws the next
       block), before the step's sensing;
-    * ``NEED_WIND``: no wind sample left, before the step's acting.
+    * ``NEED_WIND``: no wind sample left, before the step's acting;
+    * ``NEED_ROOM``: the log's fix or status rows are full (:func:`log_full`), before the
+      step's sensing.
 
     Args:
         phase: where the step at ``time_s`` stands: ``SENSE`` (nothing done) or ``ACT``.
@@ -360,6 +444,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
             still air).
         wind_pos: index of the next wind row.
         turbulence: the turbulence's record (``WindModel.record``), advanced at each step.
+        gps_log: the log's rows of GPS fixes and the filter's status (:func:`gps_step`).
 
     Returns:
         ``(time_s, phase, have_imu, wind_pos, reason)``.
@@ -374,7 +459,9 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
         if phase == SENSE:
             if noise_short(time_s, sensors):
                 return time_s, SENSE, have_imu, wind_pos, NEED_NOISE
-            have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth)
+            if log_full(navigator[4], gps_log):
+                return time_s, SENSE, have_imu, wind_pos, NEED_ROOM
+            have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth, navigator[4], gps_log)
             phase = ACT
             handoff = nav_and_record(time_s, have_imu, truth or estimator.nav[0].aligned, navigator, phys[6], phys[7],
                                      est, setpoint, thrust, estimator.nav, truth)
@@ -383,7 +470,7 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
                 flags[FLAG_RESET_CONTROLLER] = 1
             if handoff >= 0:
                 return time_s, ACT, have_imu, wind_pos, handoff
-            if time_s >= until_s:
+            if time_s >= until_s or gps_reset_to_note(navigator[4], estimator):
                 return time_s, ACT, have_imu, wind_pos, STOP
         if use_wind and wind_pos >= wind.shape[0]:
             return time_s, ACT, have_imu, wind_pos, NEED_WIND

@@ -10,10 +10,11 @@
    output is the initial guess, with ``aligned`` False.
 2. Then, per IMU sample: attitude update, then a position prediction with the specific
    force rotated into ENU; barometer and GPS fixes as they arrive. A GPS fix is
-   converted from longitude/latitude/height to ENU through the same
-   :class:`planner.geodesy.LocalENU` the planner uses (by the caller of the compiled
-   steps: pyproj stays in Python), the antenna's lever arm removed, and placed at its
-   time of validity (latency handled by replay in the position filter).
+   taken in ENU: :meth:`NavigationEstimator.update` converts a :class:`sim.plant.sensors.GpsFix`'s
+   longitude/latitude/height through the same :class:`planner.geodesy.LocalENU` the
+   planner uses (pyproj), the compiled flight loop hands over the receiver's own ENU
+   fix (:func:`sim.plant.sensors.gps_take`). The antenna's lever arm is removed, and the
+   fix placed at its time of validity (latency handled by replay in the position filter).
 3. What is published to the controller is not the position filter's state, which steps
    at each delayed fix's replay, but the output predictor's (PX4 EKF2's): the IMU
    propagated at the current time, pulled towards the filter's state with time constants
@@ -280,8 +281,8 @@ def est_gps(k, time_valid_s, antenna_enu_m, vel_enu_m_s, now_s):
     Args:
         k: the estimator's state.
         time_valid_s: the fix's time of validity, s (in the past: it is replayed).
-        antenna_enu_m: the antenna's position, ENU, m, (3,) (``LocalENU.to_enu`` of the
-            fix's longitude, latitude and height, done by the caller).
+        antenna_enu_m: the antenna's position, ENU, m, (3,) (the receiver's fix, or
+            ``LocalENU.to_enu`` of its longitude, latitude and height).
         vel_enu_m_s: the antenna's velocity, ENU, m/s, (3,).
         now_s: the time it is delivered, s (``SensorReadings.time_s``).
     """

@@ -6,12 +6,11 @@ four from one seeded ``numpy.random.Generator`` (each sensor gets a child genera
 spawned from it, so switching one sensor off or to ideal does not change another's noise).
 No MuJoCo here: the models are plain numpy and numba and can be tested on their own.
 
-The per-sample models (IMU, magnetometer, barometer, the sampling schedule and the GPS
-delivery queue) are written once, as numba-compiled functions over named records
-(``IMU_DTYPE`` etc.); the classes hold the records and call those functions, and the
-compiled flight loop (:mod:`sim.compiled.loop`) calls the same functions on the same
-records. The GPS receiver's error model and its pyproj conversion stay in Python (5
-fixes a second).
+The per-sample models (IMU, magnetometer, barometer, the GPS receiver with its
+sampling schedule and delivery queue) are written once, as numba-compiled functions over
+named records (``IMU_DTYPE`` etc.); the classes hold the records and call those
+functions, and the compiled flight loop (:mod:`sim.compiled.loop`) calls the same
+functions on the same records.
 
 Error models (per axis, independent):
 
@@ -23,8 +22,12 @@ Error models (per axis, independent):
 * GPS: position error = first-order Gauss-Markov process (exact discretisation,
   stationary from the start) + white noise; velocity white noise; fixes are timestamped
   at their time of validity and delivered ``latency_s`` later; none during an outage.
-  Output: longitude, latitude, ellipsoidal height through :class:`planner.geodesy.LocalENU`
-  (CGCS2000), velocity in ENU.
+  The errors are drawn in the local ENU frame, and the fix is that frame's position
+  (what the flight loop fuses). :class:`Gps` gives Python callers the fix as a receiver
+  reports it: longitude, latitude, ellipsoidal height through
+  :class:`planner.geodesy.LocalENU` (CGCS2000, pyproj), velocity in ENU. The loop skips
+  that conversion and the estimator's conversion back: together the identity to well
+  under a micrometre (tests/test_sensors.py), and two pyproj calls, about 50 us a fix.
 * Barometer: altitude of the body origin above the home point + drift (random walk) +
   white noise.
 
@@ -45,7 +48,7 @@ from numpy.typing import NDArray
 
 from core.jit import njit_cached
 from planner.geodesy import LocalENU
-from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep, gps_offset_enu_m
+from sim.plant.faults import FaultConfig, GpsJump, ImuBiasStep
 from sim.plant.state import Measurands
 
 # Unit conversions, exact by definition.
@@ -386,26 +389,56 @@ BARO_DTYPE = np.dtype([
     ("noise", "f8", (BARO_BLOCK, BARO_DRAWS)),
 ], align=True)
 
+# An injected GPS jump (sim.plant.faults.GpsJump), as the receiver's record holds it.
+JUMP_DTYPE = np.dtype([
+    ("start_s", "f8"),  # the fixes valid in [start_s, end_s) are offset
+    ("end_s", "f8"),
+    ("offset_enu_m", "f8", (3,)),
+], align=True)
+MAX_GPS_JUMPS = 16  # jumps a receiver holds at most
+
 # A GPS fix taken and waiting for its delivery.
 FIX_DTYPE = np.dtype([
     ("arrival_s", "f8"),  # delivery time, s
     ("valid_s", "f8"),  # time of validity, s
-    ("antenna_enu_m", "f8", (3,)),  # the fix in ENU (through pyproj, as the estimator converts it)
+    ("antenna_enu_m", "f8", (3,)),  # the fix, ENU, m
     ("vel_enu_m_s", "f8", (3,)),
-    ("lon_deg", "f8"),
-    ("lat_deg", "f8"),
-    ("h_m", "f8"),
+    ("truth_enu_m", "f8", (3,)),  # the antenna's true position at the time of validity (for the recording), m
 ], align=True)
 GPS_QUEUE_CAPACITY = 64  # fixes in flight at once (one at the default rate and latency)
+# Normal draws per fix, in this order: the Gauss-Markov step (3, not at the first fix), the
+# white position noise (3), the velocity noise (3); a stream of GPS_NOISE_BLOCK_FIXES
+# fixes' worth, topped up before it runs short (Gps.draw_noise).
+GPS_DRAWS = 9
+GPS_NOISE_LEN = GPS_DRAWS * GPS_NOISE_BLOCK_FIXES
+# gps_take's answers when it queues no fix.
+GPS_NOT_DUE, GPS_IN_OUTAGE = -2, -1
+_QUEUE_FULL = f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight"
 
-# The receiver's schedule and its queue of fixes (a ring: row = count % capacity). The
-# receiver's error model stays in Python (Gps, 5 times a second, through pyproj).
+# The receiver: its error model's parameters and state, its schedule and its queue of
+# fixes (a ring: row = count % capacity).
 GPS_DTYPE = np.dtype([
     ("schedule", SCHEDULE_DTYPE),
+    # parameters, per axis E, N, U
+    ("gm_std_m", "f8", (3,)),  # the Gauss-Markov position error's stationary standard deviation
+    ("gm_tau_s", "f8"),  # and its correlation time
+    ("white_std_m", "f8", (3,)),  # white position noise per fix
+    ("vel_std_m_s", "f8", (3,)),  # white velocity noise per fix
+    ("latency_s", "f8"),
+    ("outage_start_s", "f8"),  # no fix valid in [start, end) (NaN: no outage)
+    ("outage_end_s", "f8"),
+    ("jumps", JUMP_DTYPE, (MAX_GPS_JUMPS,)),
+    ("n_jumps", "i8"),
+    # state
+    ("gm_m", "f8", (3,)),  # the Gauss-Markov error now, m
+    ("last_error_enu_m", "f8", (3,)),  # the position error of the last fix taken (in the outage too), m
+    ("noise_next", "i8"),  # the next draw of the stream
+    ("noise", "f8", (GPS_NOISE_LEN,)),
     ("fixes", FIX_DTYPE, (GPS_QUEUE_CAPACITY,)),
     ("tail", "i8"),  # fixes queued
     ("head", "i8"),  # fixes delivered (gps_next)
-    ("handed_on", "i8"),  # fixes Gps.deliver has returned to Python callers (<= head)
+    ("handed_on", "i8"),  # fixes handed on after their delivery (<= head): to Python callers (Gps.deliver) or
+    # to the flight's recording (gps_deliver)
 ], align=True)
 
 
@@ -561,19 +594,74 @@ def gps_next(gps, time_s):
 
 
 @njit_cached()
-def gps_push(gps, arrival_s, valid_s, antenna_enu_m, vel_enu_m_s, lon_deg, lat_deg, h_m):
-    """Queue a fix (in order of arrival); False if the queue is full (fixes in flight or
-    not yet handed on to Python callers)."""
+def gps_has_noise(gps):
+    """Whether the receiver's stream holds another fix's draws."""
     r = gps[0]
+    return r.noise_next + GPS_DRAWS <= r.noise.shape[0]
+
+
+@njit_cached()
+def gps_take(gps, time_s, px, py, pz, vx, vy, vz):
+    """Take a fix if one is due and queue it for its delivery ``latency_s`` later.
+
+    The error processes run through an outage: the receiver keeps tracking what it can,
+    and its error on reacquisition is not reset. The slow part is a first-order
+    Gauss-Markov process, exactly discretised, ``x_(k+1) = phi x_k + sigma sqrt(1 - phi^2)
+    w_k``, ``phi = exp(-dt / tau)``; then the white position noise, the jumps active at the
+    fix's time (multipath: the fix and its error step) and the velocity noise. The fix is
+    in the local ENU frame the errors are drawn in (:class:`Gps` gives Python callers its
+    longitude, latitude and height).
+
+    Args:
+        gps: the receiver's record array (``GPS_DTYPE``), its stream holding a fix's draws
+            (:func:`gps_has_noise`).
+        time_s: the physics time, s.
+        px, py, pz, vx, vy, vz: the antenna's true position (m) and velocity (m/s), ENU.
+
+    Returns:
+        The row of the fix queued; ``GPS_NOT_DUE``, or ``GPS_IN_OUTAGE`` (a fix was due,
+        its time of validity in the outage: none queued).
+    """
+    dt = schedule_take(gps, time_s)
+    if dt < 0.0:
+        return GPS_NOT_DUE
+    r = gps[0]
+    i = r.noise_next
+    if i + GPS_DRAWS > r.noise.shape[0]:
+        raise RuntimeError("the GPS receiver's noise stream is used up (Gps.draw_noise)")
+    w, gm, gs, ws, vs, err = r.noise, r.gm_m, r.gm_std_m, r.white_std_m, r.vel_std_m_s, r.last_error_enu_m
+    if dt > 0.0:
+        phi = math.exp(-dt / r.gm_tau_s)
+        sq = math.sqrt(1.0 - phi * phi)
+        for j in range(3):
+            gm[j] = phi * gm[j] + gs[j] * sq * w[i + j]
+        i += 3
+    for j in range(3):
+        err[j] = gm[j] + ws[j] * w[i + j]
+    vel_w = i + 3
+    r.noise_next = i + 6
+    ox, oy, oz, jumped = 0.0, 0.0, 0.0, False
+    for k in range(r.n_jumps):
+        jump = r.jumps[k]
+        if jump.start_s <= time_s < jump.end_s:
+            off = jump.offset_enu_m
+            ox, oy, oz, jumped = ox + off[0], oy + off[1], oz + off[2], True
+    if jumped:
+        err[0], err[1], err[2] = err[0] + ox, err[1] + oy, err[2] + oz
+    if r.outage_start_s <= time_s < r.outage_end_s:
+        return GPS_IN_OUTAGE
     if r.tail - r.handed_on == GPS_QUEUE_CAPACITY:
-        return False
-    f = r.fixes[r.tail % GPS_QUEUE_CAPACITY]
-    f.arrival_s, f.valid_s, f.lon_deg, f.lat_deg, f.h_m = arrival_s, valid_s, lon_deg, lat_deg, h_m
-    for i in range(3):
-        f.antenna_enu_m[i] = antenna_enu_m[i]
-        f.vel_enu_m_s[i] = vel_enu_m_s[i]
+        raise RuntimeError(_QUEUE_FULL)
+    row = r.tail % GPS_QUEUE_CAPACITY
+    f = r.fixes[row]
+    f.arrival_s, f.valid_s = time_s + r.latency_s, time_s
+    p, v = (px, py, pz), (vx, vy, vz)
+    for j in range(3):
+        f.antenna_enu_m[j] = p[j] + err[j]
+        f.vel_enu_m_s[j] = v[j] + vs[j] * w[vel_w + j]
+        f.truth_enu_m[j] = p[j]
     r.tail += 1
-    return True
+    return row
 
 
 @njit_cached()
@@ -585,6 +673,16 @@ def gps_hand_on(gps, time_s):
         return -1
     r.handed_on += 1
     return (r.handed_on - 1) % GPS_QUEUE_CAPACITY
+
+
+@njit_cached()
+def gps_deliver(gps, time_s):
+    """:func:`gps_next` for a compiled caller that hands the fix on itself (the flight loop
+    fuses and records it): its row, or -1."""
+    row = gps_next(gps, time_s)
+    if row >= 0:
+        gps[0].handed_on = gps[0].head
+    return row
 
 
 # -- the classes: the readable API over the records ----------------------------------
@@ -699,105 +797,80 @@ class Barometer(_Noisy):
 class Gps(_Scheduled):
     """GNSS receiver: Gauss-Markov + white position error, velocity noise, latency, outage.
 
-    The fixes taken (:meth:`take`) wait in the record's queue (``GPS_DTYPE``) for their
-    delivery: by :meth:`deliver` here, or by :func:`gps_next` in the compiled loop on the
-    same record (then :meth:`deliver` returns them afterwards, for the recording).
+    The error model is :func:`gps_take`, on the record (``GPS_DTYPE``) that the compiled
+    flight loop steps too. The fixes taken (:meth:`take`) wait in the record's queue for
+    their delivery: by :meth:`deliver` here, or by :func:`gps_next` in compiled code (then
+    :meth:`deliver` returns them afterwards). Python callers get them as a receiver reports
+    them, in longitude, latitude and height (:class:`GpsFix`, through ``enu``).
 
     Args:
         config: error model and timing.
         enu: the local frame of the world (origin at the home point), for the output in
             longitude, latitude and height.
         rng: generator for the draws.
-        jumps: injected jumps (:class:`sim.plant.faults.GpsJump`); empty: none.
+        jumps: injected jumps (:class:`sim.plant.faults.GpsJump`, at most ``MAX_GPS_JUMPS``);
+            empty: none.
     """
 
     def __init__(self, config: GpsConfig, enu: LocalENU, rng: np.random.Generator,
                  jumps: Sequence[GpsJump] = ()) -> None:
+        if len(jumps) > MAX_GPS_JUMPS:
+            raise ValueError(f"at most {MAX_GPS_JUMPS} GPS jumps, got {len(jumps)}")
         super().__init__(GPS_DTYPE, config, rng)
-        c = config
+        c, r = config, self.rec[0]
         self.enu = enu
-        self.jumps = tuple(jumps)
-        # Per axis (E, N, U), as floats: a fix's arithmetic is on floats, elementwise, in
-        # the order numpy's vector expressions took (a 3-vector's numpy operation costs
-        # about 1 us, more than its arithmetic).
-        self._gm_std = (c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m)
-        self._white_std = (c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m)
-        self._vel_std = (c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s)
+        r.gm_std_m = c.pos_gm_std_h_m, c.pos_gm_std_h_m, c.pos_gm_std_v_m
+        r.white_std_m = c.pos_white_std_h_m, c.pos_white_std_h_m, c.pos_white_std_v_m
+        r.vel_std_m_s = c.vel_std_h_m_s, c.vel_std_h_m_s, c.vel_std_v_m_s
+        r.gm_tau_s, r.latency_s = c.pos_gm_tau_s, c.latency_s
+        no_outage = c.outage_start_s is None
+        r.outage_start_s = math.nan if no_outage else c.outage_start_s
+        r.outage_end_s = math.nan if no_outage else c.outage_end_s
+        for k, jump in enumerate(jumps):
+            r.jumps[k] = (jump.start_s, jump.end_s, jump.offset_enu_m)
+        r.n_jumps = len(jumps)
         # The Gauss-Markov error, stationary from the start, m.
-        self._gm = [s * n for s, n in zip(self._gm_std, rng.standard_normal(3).tolist())]
-        # The normal draws of the fixes to come, drawn ahead (see _normals).
-        self._noise, self._noise_pos = np.zeros(0), 0
-        # The position error of the last fix taken (in the outage too), ENU, m.
-        self.last_error_enu_m = np.zeros(3)
-        # The queue's columns, as plain arrays (a record's attributes cost ~1 us each).
-        fixes = self.rec["fixes"][0]
-        self._queue = {name: fixes[name] for name in FIX_DTYPE.names}
-        self._tail = self.rec["tail"]
+        r.gm_m = r.gm_std_m * rng.standard_normal(3)
+        # Views of the stream (a record's attributes cost ~1 us each): empty, drawn before the first fix.
+        self._noise, self._noise_next = self.rec["noise"][0], self.rec["noise_next"]
+        self._noise_next[0] = GPS_NOISE_LEN
+        self._queue = self.rec["fixes"][0]
 
-    def _normals(self, n: int) -> list[float]:
-        """The generator's next ``n`` normal draws, as floats. They are drawn
-        ``GPS_NOISE_BLOCK_FIXES`` fixes' worth at a time: numpy's ``Generator`` fills an
-        array one draw after another, so these are the draws that ``n`` draws at each fix
-        would give (one generator call per fix costs about 1 us)."""
-        i = self._noise_pos
-        if i + n > self._noise.shape[0]:
-            self._noise = np.concatenate((self._noise[i:], self.rng.standard_normal(9 * GPS_NOISE_BLOCK_FIXES)))
-            i = 0
-        self._noise_pos = i + n
-        return self._noise[i:i + n].tolist()
+    def draw_noise(self) -> None:
+        """Top the stream up if it holds less than a fix's draws: what is left moves to the
+        front, the generator's next draws follow (the same stream as one draw after another)."""
+        i = int(self._noise_next[0])
+        left = GPS_NOISE_LEN - i
+        if left < GPS_DRAWS:
+            noise = self._noise
+            noise[:left] = noise[i:]
+            noise[left:] = self.rng.standard_normal(GPS_NOISE_LEN - left)
+            self._noise_next[0] = 0
+
+    @property
+    def last_error_enu_m(self) -> NDArray:
+        """The position error of the last fix taken (in the outage too), ENU, m, (3,)."""
+        return self.rec[0].last_error_enu_m.copy()
+
+    def _fix(self, row: int) -> GpsFix:
+        f = self._queue[row]
+        lon, lat, h = self.enu.to_geodetic(f["antenna_enu_m"]).tolist()
+        return GpsFix(float(f["valid_s"]), float(f["arrival_s"]), lon, lat, h, f["vel_enu_m_s"].copy())
 
     def take(self, m: Measurands) -> GpsFix | None:
         """Take a fix if one is due and queue it for its delivery ``latency_s`` later: the fix,
         or None (none due, or its time of validity in the outage)."""
-        t = m.time_s
-        dt = schedule_take(self.rec, t)
-        if dt < 0.0:
-            return None
-        c = self.config
-        gm, ws, vs = self._gm, self._white_std, self._vel_std
-        # The error processes run through an outage: the receiver keeps tracking what it
-        # can, and its error on reacquisition is not reset. The slow part is a first-order
-        # Gauss-Markov process, exactly discretised: x_(k+1) = phi x_k + sigma sqrt(1 - phi^2) w_k,
-        # phi = exp(-dt / tau). The draws: w (after the first fix), the white position
-        # noise, the velocity noise, three each.
-        if dt > 0.0:
-            w = self._normals(9)
-            phi = math.exp(-dt / c.pos_gm_tau_s)
-            sq, gs = math.sqrt(1.0 - phi * phi), self._gm_std
-            gm = self._gm = [phi * gm[0] + gs[0] * sq * w[0], phi * gm[1] + gs[1] * sq * w[1],
-                             phi * gm[2] + gs[2] * sq * w[2]]
-            w = w[3:]
-        else:
-            w = self._normals(6)
-        err = [gm[0] + ws[0] * w[0], gm[1] + ws[1] * w[1], gm[2] + ws[2] * w[2]]
-        v = m.gps_vel_enu_m_s
-        vel = np.array([v[0] + vs[0] * w[3], v[1] + vs[1] * w[4], v[2] + vs[2] * w[5]])
-        offset = gps_offset_enu_m(self.jumps, t)
-        if offset is not None:  # multipath: the fix (and its error) steps
-            err = [err[0] + offset[0], err[1] + offset[1], err[2] + offset[2]]
-        self.last_error_enu_m = np.array(err)
-        if c.in_outage(t):
-            return None
-        p = m.gps_pos_enu_m
-        lon, lat, h = self.enu.to_geodetic((p[0] + err[0], p[1] + err[1], p[2] + err[2])).tolist()
-        fix = GpsFix(t, t + c.latency_s, lon, lat, h, vel)
-        if not gps_push(self.rec, fix.arrival_s, t, self.enu.to_enu(lon, lat, h), vel, lon, lat, h):
-            raise RuntimeError(f"Gps: more than {GPS_QUEUE_CAPACITY} fixes in flight")
-        return fix
-
-    def queued_antenna_enu_m(self) -> NDArray:
-        """The last fix queued, in ENU (as the estimator converts it), m, (3,)."""
-        return self._queue["antenna_enu_m"][(self._tail[0] - 1) % GPS_QUEUE_CAPACITY].copy()
+        self.draw_noise()
+        p, v = m.gps_pos_enu_m, m.gps_vel_enu_m_s
+        row = gps_take(self.rec, float(m.time_s), float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]),
+                       float(v[2]))
+        return self._fix(row) if row >= 0 else None
 
     def deliver(self, time_s: float) -> GpsFix | None:
         """The next fix delivered by ``time_s``, if any: first one that :func:`gps_next`
         delivered from compiled code since the last call, else the next arriving now."""
         row = gps_hand_on(self.rec, time_s)
-        if row < 0:
-            return None
-        q = self._queue
-        return GpsFix(float(q["valid_s"][row]), float(q["arrival_s"][row]), float(q["lon_deg"][row]),
-                      float(q["lat_deg"][row]), float(q["h_m"][row]), q["vel_enu_m_s"][row].copy())
+        return self._fix(row) if row >= 0 else None
 
     def sample(self, m: Measurands) -> GpsFix | None:
         """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
@@ -837,7 +910,7 @@ class SensorSuite:
 
     def draw_noise(self) -> None:
         """Draw the next block of noise of each sensor whose block is used up."""
-        for sensor in (self.imu, self.mag, self.baro):
+        for sensor in (self.imu, self.mag, self.baro, self.gps):
             sensor.draw_noise()
 
     def update(self, m: Measurands) -> SensorReadings:
