@@ -90,8 +90,10 @@ from sim.track import FlownTrack
 
 APPLICATION_ID = "prim_uav_testbed"
 TIMELINE = "sim_time"
-# Rows per send_columns chunk: 1,000 samples are 20 s of flight at 50 Hz.
-CHUNK_ROWS = 1000
+# Rows per send_columns chunk: 4,096 samples are 82 s of flight at 50 Hz. A chunk costs
+# about 4 ms to send whatever its rows (25 entities), and 2 ms more per 1,000 rows: 1,000-row
+# chunks made the recording a third of a Kaifeng flight's Python side (issue 12).
+CHUNK_ROWS = 4096
 # The vehicle is 0.45 m across in a scene of a kilometre: its body is drawn enlarged so
 # that its attitude can be seen (the pose is true; only the drawing is scaled).
 BODY_DRAW_SCALE = 10.0
@@ -206,6 +208,7 @@ class FlightRecorder:
         # The GPS fixes' and the estimator status's buffers (sim.flight.FlightLog), and theirs.
         self._gps, self._gps_rows = log_buffer(FIX_ROW_DTYPE, CHUNK_ROWS)
         self._status, self._status_rows = log_buffer(STATUS_ROW_DTYPE, CHUNK_ROWS)
+        self._events: list[MissionEvent] = []
         self.samples = 0
         self._closed = False
         # The map and the flown track (geodetic scenarios, from begin()): the world's
@@ -341,9 +344,8 @@ class FlightRecorder:
         return self._status, self._status_rows
 
     def event(self, event: MissionEvent) -> None:
-        """Log one mission event (events are rare: logged at once)."""
-        self._send("events", rr.TimeColumn(TIMELINE, duration=[event.time_s]),
-                   rr.TextLog.columns(text=[f"{event.kind}: {event.message}"], level=[_LEVELS[event.level]]))
+        """Buffer one mission event (sent with the samples' chunk: one send per chunk, not per event)."""
+        self._events.append(event)
 
     def photos(self, photos: list[Photo]) -> None:
         """Log the camera's photos (rendered after the flight): each one's pose, pinhole and
@@ -398,10 +400,18 @@ class FlightRecorder:
         self.rec.send_columns(entity, indexes=[times], columns=columns)
 
     def flush_samples(self) -> None:
-        """Send the samples, fixes and estimator status buffered; the buffers are empty again."""
+        """Send the samples, fixes, estimator status and events buffered; the buffers are empty again."""
         self._flush_rows()
         self._flush_gps()  # the fixes of the same stretch of flight (a viewer draws them with the track)
         self._flush_status()
+        self._flush_events()
+
+    def _flush_events(self) -> None:
+        events, self._events = self._events, []
+        if events:
+            self._send("events", rr.TimeColumn(TIMELINE, duration=[e.time_s for e in events]),
+                       rr.TextLog.columns(text=[f"{e.kind}: {e.message}" for e in events],
+                                          level=[_LEVELS[e.level] for e in events]))
 
     def _flush_rows(self) -> None:
         n = int(self._rows[0])
