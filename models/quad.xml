@@ -224,5 +224,11 @@
     <frameangvel name="truth_angvel" objtype="xbody" objname="quad"/>
     <framepos name="gps_pos" objtype="site" objname="gps"/>
     <framelinvel name="gps_linvel" objtype="site" objname="gps"/>
+
+    <!-- Ground truth of contact: how many contacts any geom of the vehicle has with the
+         world (MuJoCo's contact sensor, its "found" count; a position-stage sensor, so
+         current after mj_step1's collision detection). The mission scores touchdown,
+         crash and a disarm in the air on it; the vehicle's control never reads it. -->
+    <contact name="truth_contact" subtree1="quad" data="found" num="1"/>
   </sensor>
 </mujoco>

@@ -16,10 +16,10 @@ One loop steps it (:func:`sim.compiled.loop.run`), from the first step to the la
 component is a set of numba functions over its own records, which the readable classes
 (``sim.plant.sensors``, ``sim.estimation.estimator``, ``controllers``, ``sim.navigation.mission``) hold, so the loop
 steps the very state those objects show, the GPS receiver's included. It returns to this
-module at the steps where the Python side has work: a motor fault, a navigator tick near
-the ground (where MuJoCo's contacts are asked) or one that raised mission events (their
-messages, the log, notes, progress), a reset of the position filter to GPS (noted as an
-event), and to draw noise and wind ahead and empty the log's full buffers. With ``NUMBA_DISABLE_JIT=1`` the same functions run in the
+module at the steps where the Python side has work: a motor fault, a navigator tick that
+raised mission events (their messages, the log, notes, progress), a reset of the position
+filter to GPS (noted as an event), and to draw noise and wind ahead and empty the log's
+full buffers. With ``NUMBA_DISABLE_JIT=1`` the same functions run in the
 interpreter, for debugging (the same flight to the last bit, far slower).
 
 The controller and the navigator share one time grid from arming, so that each run of the
@@ -50,15 +50,13 @@ from core.jit import without_dispatch
 from sim.estimation.attitude_filter import AttitudeFilterConfig
 from sim.compiled.loop import (ACT, FLAG_ARMED, FLAG_DRAG, FLAG_MOTOR_FAULTS, FLAG_RESET_CONTROLLER, FLAG_TRUTH,
                                FLAG_WIND, LOOP_DTYPE, N_FLAGS, NEED_NOISE, NEED_ROOM, NEED_WIND, SENSE, TICKED,
-                               physics_arrays,
-                               position_trust, record_row)
+                               physics_arrays, record_row)
 from sim.compiled.loop import run as loop_run
 from sim.plant.energy import rotor_disk_area_m2
 from sim.estimation.estimator import EstimatorConfig, NavigationEstimator, est_publish
 from sim.estimation.output_predictor import OutputPredictorConfig
 from sim.plant.faults import MotorFaults, fault_notes
-from sim.navigation.mission import (DWELL, LEG, EventKind, Mission, MissionEvent, MissionRefused, Status, navigator_tick,
-                                    refusal)
+from sim.navigation.mission import DWELL, LEG, EventKind, Mission, MissionEvent, MissionRefused, Status, refusal
 from sim.navigation.plan import FlightPlan
 from sim.estimation.position_filter import PositionFilterConfig
 from sim.scenario import EstimatorKeys, SimScenario
@@ -264,9 +262,9 @@ class _Flight:
     """One flight's objects and bookkeeping, and the Python side of its loop.
 
     :meth:`run` steps :func:`sim.compiled.loop.run` over the components' own records and
-    does, at the steps it hands back, what only Python does: the navigator's ticks near
-    the ground, what follows a tick with events (:meth:`_after_tick`), the note of a reset
-    to GPS, the motor faults, drawing noise and wind, emptying the log's full buffers.
+    does, at the steps it hands back, what only Python does: what follows a navigator
+    tick with events (:meth:`_after_tick`), the note of a reset to GPS, the motor faults,
+    drawing noise and wind, emptying the log's full buffers.
     """
 
     def __init__(self, sim: SimScenario, plan: FlightPlan, options: FlightOptions, log: FlightLog | None,
@@ -331,7 +329,7 @@ class _Flight:
         self.loop = np.zeros(1, LOOP_DTYPE).view(np.recarray)
         self._lp = lp = self.loop[0]  # a view of the one element
         self.phys = physics_arrays(vehicle)  # (self.vehicle keeps the model and data they point into alive)
-        lp.clear_z_m, lp.due_tolerance = vehicle.contact_free_height_m(), _DUE_TOLERANCE
+        lp.due_tolerance = _DUE_TOLERANCE
         lp.rec_next_s, lp.rec_period_s = 0.0, 1.0 / sim.recording.rate_hz
         lp.record = log is not None
         # The log's buffers, which the loop fills (without a log, one row of each, never written).
@@ -473,13 +471,6 @@ class _Flight:
                 raise ValueError("the simulated or estimated state is not finite")
             self._note_gps_reset(t)
             if have_imu:
-                if reason != TICKED and mission.due(t, _DUE_TOLERANCE):
-                    # The navigator's tick the loop left (near the ground: with MuJoCo's contacts).
-                    getattr(position_trust, "py_func", position_trust)(mission.record, est_k.nav, self.truth, t)
-                    navigator_tick(mission.record, mission.targets, mission.segments, mission.queue, t, qpos, qvel,
-                                   est, vehicle.rotor_thrust_n, thrust, vehicle.in_contact(),
-                                   self.truth or self.estimator.aligned, self.sp)
-                    reason = TICKED
                 if reason == TICKED and self._after_tick(t):
                     return
                 if mission.record[0].reset_controller:  # the land detector's ground contact began

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.plant.vehicle import CONTACT_FREE_MARGIN_M, Vehicle
+from sim.plant.vehicle import Vehicle
 
 
 @pytest.fixture(scope="module")
@@ -140,23 +140,41 @@ def test_accelerometer_reads_plus_g_along_body_z_at_rest_on_the_ground(vehicle):
     np.testing.assert_allclose(vehicle.measurands().specific_force_body_m_s2, up_g, atol=1e-4)
 
 
-def test_no_geom_touches_the_ground_above_the_contact_free_height():
-    """The compiled navigator skips MuJoCo's contacts above this height: check it against
-    them, at the worst attitudes (upside down, on its side, on a diagonal)."""
+def _contacts_of(vehicle) -> int:
+    """How many of MuJoCo's contacts involve a geom of the vehicle's body (its contact list)."""
+    d, m, body = vehicle.data, vehicle.model, vehicle.addresses.body
+    return sum(body in (m.geom_bodyid[d.contact[i].geom1], m.geom_bodyid[d.contact[i].geom2]) for i in range(d.ncon))
+
+
+def test_the_contact_sensor_counts_the_vehicles_contacts():
+    """The model's truth_contact sensor (what the mission scores touchdown, crash and a
+    disarm in the air on, in the compiled loop) against MuJoCo's contact list, at every
+    step of a drop from 0.5 m, a hop and the landing after it, stepped as the flight loop
+    does (mj_step2, then mj_step1: collision and the position-stage sensors), and at the
+    worst attitudes just above and on the ground (upside down, on its side, on a diagonal)."""
     vehicle = Vehicle()
     m, d = vehicle.model, vehicle.data
-    h = vehicle.contact_free_height_m()
-    # The farthest point is a propeller's rim: its hub's offset from the origin plus its radius.
-    prop = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "prop0")
-    prop_tip_m = float(np.linalg.norm(m.geom_pos[prop])) + float(m.geom_size[prop, 0])
-    assert prop_tip_m < h - CONTACT_FREE_MARGIN_M < prop_tip_m + 0.1
+    adr = vehicle.addresses.sensors["truth_contact"].start
+    vehicle.reset(pos_enu_m=(0.0, 0.0, 0.5), airborne=True)
+    d.act[:] = 0.0
+    changes, touching = 0, False
+    for k in range(3000):
+        if k:
+            mujoco.mj_step2(m, d)
+        d.ctrl[:] = 3.0 if 1000 < k < 1400 else (8.0 if 1400 <= k < 1500 else 0.0)  # lift off, climb, fall back
+        mujoco.mj_step1(m, d)
+        assert d.sensordata[adr] == _contacts_of(vehicle), k
+        assert vehicle.in_contact() == (_contacts_of(vehicle) > 0)
+        changes += vehicle.in_contact() != touching
+        touching = vehicle.in_contact()
+    assert changes == 3  # touchdown, lift-off, touchdown again
     half = math.sqrt(0.5)
+    counts = []
     for quat in ([1, 0, 0, 0], [0, 1, 0, 0], [half, half, 0, 0], [half, 0, half, 0], [0.88, 0.33, 0.33, 0.0]):
-        vehicle.reset(pos_enu_m=(0.0, 0.0, h - CONTACT_FREE_MARGIN_M + 1e-3))
-        d.qpos[3:7] = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
-        mujoco.mj_forward(m, d)
-        assert d.ncon == 0 and not vehicle.in_contact()
-    vehicle.reset(pos_enu_m=(0.0, 0.0, 0.1))  # and the check can fail: low down it touches
-    d.qpos[3:7] = (half, half, 0.0, 0.0)
-    mujoco.mj_forward(m, d)
-    assert vehicle.in_contact()
+        for z in (0.1, 0.35, 1.0):  # low enough to touch in some attitudes and not in others, and clear
+            vehicle.reset(pos_enu_m=(0.0, 0.0, z))
+            d.qpos[3:7] = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+            mujoco.mj_forward(m, d)
+            assert d.sensordata[adr] == _contacts_of(vehicle), (quat, z)
+            counts.append(_contacts_of(vehicle))
+    assert min(counts) == 0 and max(counts) > 0  # both cases met

@@ -3,9 +3,9 @@ barometer, the estimator and the cascade controller, step after step, without re
 to Python.
 
 :func:`run` advances the simulation until a step at which the Python side has work (a motor
-fault; a navigator tick that raised mission events, or one near the ground; a reset of
-the position filter to GPS to note), or until the noise or wind drawn ahead runs out or
-the log's buffers are full.
+fault; a navigator tick that raised mission events; a reset of the position filter to
+GPS to note), or until the noise or wind drawn ahead runs out or the log's buffers are
+full.
 Per step:
 
 * sensing (:func:`sense_step`): :func:`sim.plant.sensors.imu_sample`,
@@ -98,7 +98,6 @@ STOP, NEED_NOISE, NEED_WIND, TICKED, NEED_ROOM = 0, 1, 2, 3, 4
 # side wants the navigator's ticks back, and the recorder's schedule.
 LOOP_DTYPE = np.dtype([
     ("py_from_s", "f8"),  # from this time on every navigator tick is followed by the Python side's work (notes, progress)
-    ("clear_z_m", "f8"),  # above this height of the body origin no geom can touch the ground, m
     ("due_tolerance", "f8"),  # ticks are due within this fraction of their period
     ("record", "b1"),  # the loop writes the recorder's rows (the flight has a log)
     ("rec_next_s", "f8"),  # the recorder's next sample, s
@@ -111,8 +110,10 @@ LOOP_DTYPE = np.dtype([
 
 # Slots of the sensor addresses in MjData.sensordata (int64): the measurands of
 # sim.plant.state.Measurands, then the truth (the body frame's position, attitude, velocity and
-# angular velocity in world axes), the GPS antenna's position and velocity.
-_SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT, _SD_POS, _SD_QUAT, _SD_VEL, _SD_ANGVEL, _SD_GPS_POS, _SD_GPS_VEL = range(10)
+# angular velocity in world axes), the GPS antenna's position and velocity, the vehicle's
+# contacts with the world (a count).
+(_SD_ACCEL, _SD_GYRO, _SD_MAG, _SD_HEIGHT, _SD_POS, _SD_QUAT, _SD_VEL, _SD_ANGVEL, _SD_GPS_POS, _SD_GPS_VEL,
+ _SD_CONTACT) = range(11)
 # Slots of the addresses (int64): the model, the data, mj_step1, mj_step2.
 _MODEL, _DATA, _STEP1, _STEP2 = 0, 1, 2, 3
 # Slots of the physics parameters (float64).
@@ -130,8 +131,8 @@ def physics_arrays(vehicle) -> tuple:
     # The bindings' addresses of the C structs (what MuJoCo's own C functions receive).
     addresses = np.array([m._address, d._address, _MJ_STEP1_ADDRESS, _MJ_STEP2_ADDRESS], dtype=np.int64)
     sensors = np.array([s["imu_accel"], s["imu_gyro"], s["imu_mag"], s["truth_pos"] + 2, s["truth_pos"],
-                        s["truth_quat"], s["truth_linvel"], s["truth_angvel"], s["gps_pos"], s["gps_linvel"]],
-                       dtype=np.int64)
+                        s["truth_quat"], s["truth_linvel"], s["truth_angvel"], s["gps_pos"], s["gps_linvel"],
+                        s["truth_contact"]], dtype=np.int64)
     params = np.array([*vehicle.params.drag_cda_body_m2, vehicle.params.air_density_kg_m3, m.opt.timestep])
     return (addresses, a.actuators, d.ctrl, d.qvel, d.xmat[a.body], d.xfrc_applied[a.body], d.sensordata, sensors,
             params)
@@ -357,9 +358,9 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
     due) of one step, after its sensing.
 
     The tick is the mission's own (:func:`sim.navigation.mission.navigator_tick`); it is left to the
-    Python side only where an input is Python's: the ground contact (asked of MuJoCo when
-    the body origin is low enough for a geom to touch the ground) and a lost estimate
-    (which stops the flight there).
+    Python side only for a lost estimate (which stops the flight there). The true ground
+    contact it scores is the model's contact sensor (``truth_contact``: MuJoCo's contacts
+    of the step, found by ``mj_step1``).
 
     Args:
         nav: the mission's records, the loop's record, MuJoCo's state arrays, the rotors'
@@ -369,8 +370,9 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
             (:func:`position_trust`).
 
     Returns:
-        ``STOP`` if the Python side must take the step's tick or empty the recorder's full
-        buffer (the step's sample is then taken when :func:`run` resumes the step),
+        ``STOP`` if the estimate is lost (not finite: the step's tick not taken) or the
+        recorder's buffer is full (the step's sample is then taken when :func:`run`
+        resumes the step),
         ``TICKED`` if it must follow the tick taken here (events, notes, progress), -1 if not.
     """
     mission, targets, segments, events, loop, qpos, qvel, act, act_adr, thrust, buf, rows = nav
@@ -381,12 +383,11 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
         for i in range(act_adr.shape[0]):  # the rotors' thrusts now, for the energy and the recording
             thrust[i] = act[act_adr[i]]
     if tick:
-        est_pos = est[0].pos_enu_m
-        if qpos[2] <= lp.clear_z_m or not math.isfinite(est_pos[0]):
+        if not math.isfinite(est[0].pos_enu_m[0]):
             return STOP
         position_trust(mission, estimator_nav, truth, time_s)
-        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, thrust, thrust_cmd, False,
-                       aligned, sp)
+        navigator_tick(mission, targets, segments, events, time_s, qpos, qvel, est, thrust, thrust_cmd,
+                       sensordata[adr[_SD_CONTACT]] > 0.0, aligned, sp)
         m = mission[0]
         if m.status != RUNNING:
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
@@ -406,12 +407,12 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     in the wind of the row ``wind[wind_pos]``, its turbulence shaped at the vehicle's
     airspeed then, :func:`sim.plant.wind.wind_step`). The loop returns, with the reason:
 
-    * ``STOP``: at the first step at or after ``until_s``, or at a step whose navigator
-      tick is the Python side's or whose sample found the recorder's buffer full
-      (:func:`nav_and_record`), or with a reset to GPS to note (:func:`gps_step`), its
-      sensing done: the Python side's work of that step (navigator, note, faults,
-      emptying the buffer) comes next, then this function again with ``phase=ACT``,
-      which takes the step's sample first if it is still due;
+    * ``STOP``: at the first step at or after ``until_s``, or at a step whose estimate is
+      lost or whose sample found the recorder's buffer full (:func:`nav_and_record`), or
+      with a reset to GPS to note (:func:`gps_step`), its sensing done: the Python side's
+      work of that step (note, faults, emptying the buffer) comes next, then this
+      function again with ``phase=ACT``, which takes the step's sample first if it is
+      still due;
     * ``TICKED``: as ``STOP``, but the navigator's tick was taken here and the Python
       side follows it (its events, notes, progress report);
     * ``NEED_NOISE``: a sensor due has no noise left (the Python side draws the next

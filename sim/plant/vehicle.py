@@ -17,7 +17,6 @@ force during the step that just ended, as an integrating IMU would.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,16 +34,13 @@ IMU_SITE = "imu"
 GPS_SITE = "gps"
 DRAG_NUMERIC = "drag_cda_body_m2"
 # The sensors of models/quad.xml read here: the ideal IMU, the body frame's true motion
-# (world axes) and the GPS antenna's.
+# (world axes), the GPS antenna's, and the vehicle's contacts with the world (a count).
 SENSORS = ("imu_accel", "imu_gyro", "imu_mag", "truth_pos", "truth_quat", "truth_linvel", "truth_angvel", "gps_pos",
-           "gps_linvel")
+           "gps_linvel", "truth_contact")
 # Simulated time given to the landed vehicle's contact to settle at reset, s (the
 # contact's time constant is MuJoCo's default 0.02 s).
 _SETTLE_S = 0.3
 AIR_DENSITY_NUMERIC = "air_density_kg_m3"
-# Slack on top of the vehicle's reach in :meth:`Vehicle.contact_free_height_m`, m (the
-# height is compared with the contacts of the same instant: the slack is only for safety).
-CONTACT_FREE_MARGIN_M = 0.5
 
 
 def model_path() -> Path:
@@ -372,38 +368,7 @@ class Vehicle:
             height_enu_m=float(sd[s["truth_pos"].start + 2]),
         )
 
-    def contact_free_height_m(self) -> float:
-        """Height of the body origin above which no geom of the vehicle can touch the
-        world, whatever the attitude, m: the highest horizontal plane it collides with,
-        plus the vehicle's reach from its origin (bounding spheres and contact margins of
-        its geoms), plus :data:`CONTACT_FREE_MARGIN_M`. +inf if it can collide with a world
-        geom other than a horizontal plane; -inf if with none."""
-        m = self.model
-        d = mujoco.MjData(m)
-        mujoco.mj_kinematics(m, d)  # the reference pose: only distances within the vehicle are used
-        body = self.addresses.body
-        root = m.body_rootid[body]
-        geoms = range(m.ngeom)
-        own = [g for g in geoms if m.body_rootid[m.geom_bodyid[g]] == root]
-        reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[body])) + m.geom_rbound[g] + m.geom_margin[g]
-                    for g in own)
-        ground = -math.inf
-        for g in geoms:
-            if m.geom_bodyid[g] != 0 or not any(
-                    (m.geom_contype[g] & m.geom_conaffinity[v]) or (m.geom_contype[v] & m.geom_conaffinity[g])
-                    for v in own):
-                continue
-            normal = d.geom_xmat[g].reshape(3, 3)[:, 2]
-            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or not np.allclose(normal, (0.0, 0.0, 1.0)):
-                return math.inf
-            ground = max(ground, float(d.geom_xpos[g, 2]) + m.geom_margin[g])
-        return ground + reach + CONTACT_FREE_MARGIN_M
-
     def in_contact(self) -> bool:
-        """Whether any vehicle geom touches the world (landed, or crashed)."""
-        d, m, body = self.data, self.model, self.addresses.body
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if body in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]):
-                return True
-        return False
+        """Whether any vehicle geom touches the world (landed, or crashed): the model's
+        ``truth_contact`` sensor, as of the last ``mj_step1`` or ``mj_forward``."""
+        return bool(self.data.sensordata[self.addresses.sensors["truth_contact"].start] > 0.0)
