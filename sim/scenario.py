@@ -87,7 +87,7 @@ from planner.missionfiles import CRUISE_ALTITUDE_RANGE_M, DEFAULT_CRUISE_ALTITUD
 from planner.scenario import (Scenario, ScenarioError, describe, fail, file_name, mapping, naming, number,
                               read_scenario_doc, real, require, scenario_from_doc)
 from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.plant.sensors import (MAX_IMU_BIAS_STEPS, MIN_IMU_RATE_HZ, BaroConfig, GpsConfig, ImuConfig, MagConfig,
+from sim.plant.sensors import (MAX_GPS_JUMPS, MAX_IMU_BIAS_STEPS, MIN_IMU_RATE_HZ, BaroConfig, GpsConfig, ImuConfig, MagConfig,
                                SensorConfig)
 from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
 
@@ -615,14 +615,17 @@ def _faults(value: Any) -> FaultConfig:
         cls, checks, required = _FAULTS[kind]
         d = section(raw, where, {"type": None, **checks}, required)
         del d["type"]
+        held = {"gps_jump": ("MAX_GPS_JUMPS", MAX_GPS_JUMPS, "GPS receiver"),
+                "imu_bias_step": ("MAX_IMU_BIAS_STEPS", MAX_IMU_BIAS_STEPS, "IMU")}.get(kind)
+        if held is not None and len(found[kind]) == held[1]:
+            name, most, sensor = held
+            raise fail(where, f"expected at most {most} {kind} faults "
+                       f"(sim.plant.sensors.{name}: the {sensor}'s record holds that many)")
         if kind == "gps_jump":
             _after_start(d, where)
             d["offset_enu_m"] = d.pop("offset_m")
         elif kind == "imu_bias_step" and not {"accel_m_s2", "gyro_rad_s"} & d.keys():
             raise fail(where, "give accel_m_s2 or gyro_rad_s (or both)")
-        elif kind == "imu_bias_step" and len(found[kind]) == MAX_IMU_BIAS_STEPS:
-            raise fail(where, f"expected at most {MAX_IMU_BIAS_STEPS} imu_bias_step faults "
-                       "(sim.plant.sensors.MAX_IMU_BIAS_STEPS: the IMU's record holds that many)")
         found[kind].append(cls(**d))
     return FaultConfig(tuple(found["gps_jump"]), tuple(found["imu_bias_step"]), tuple(found["motor_loss"]))
 

@@ -12,6 +12,7 @@ from sim.plant.sensors import (
     GPS_NOISE_BLOCK_FIXES,
     GPS_QUEUE_CAPACITY,
     IMU_BLOCK,
+    MAX_GPS_JUMPS,
     MAX_IMU_BIAS_STEPS,
     Barometer,
     BaroConfig,
@@ -253,6 +254,8 @@ def test_gps_fixes_follow_the_error_model_on_the_generators_stream():
         while gps.deliver(fix.arrival_s) is not None:  # the queue emptied: it holds a few fixes only
             pass
     assert taken == n - round((c.outage_end_s - c.outage_start_s) * c.rate_hz)
+    with pytest.raises(ValueError, match="at most"):
+        Gps(c, ENU, np.random.default_rng(0), [jump] * (MAX_GPS_JUMPS + 1))
 
 
 def test_gps_fixes_arrive_after_the_latency_in_order_and_none_in_the_outage():

@@ -16,7 +16,7 @@ from sim.scenario import (
     load_sim_scenario,
 )
 from sim.plant.faults import ImuBiasStep
-from sim.plant.sensors import MAX_IMU_BIAS_STEPS, GpsConfig, Imu, ImuConfig, SensorConfig
+from sim.plant.sensors import MAX_GPS_JUMPS, MAX_IMU_BIAS_STEPS, Gps, GpsConfig, Imu, ImuConfig, SensorConfig
 from sim.plant.vehicle import load_model
 from sim.plant.wind import mil_f_8785c_low_altitude
 
@@ -76,13 +76,18 @@ def test_both_clis_accept_every_shipped_scenario_and_the_library_reads_the_plann
     assert s.targets.names == ("a", "b")
 
 
-def test_the_imu_bias_steps_stop_at_what_the_imu_holds(tmp_path):
+def test_the_imu_bias_steps_and_gps_jumps_stop_at_what_the_sensors_hold(tmp_path):
     step = "  - {type: imu_bias_step, start_s: 1, gyro_rad_s: [0.001, 0, 0]}\n"
     sim = load_sim_scenario(write(tmp_path, TARGETS + "faults:\n" + step * MAX_IMU_BIAS_STEPS))
     assert sim.faults.imu_bias_steps == (ImuBiasStep(1.0, gyro_rad_s=(0.001, 0.0, 0.0)),) * MAX_IMU_BIAS_STEPS
     Imu(sim.sensors.imu, np.random.default_rng(0), sim.faults.imu_bias_steps)  # takes all 16
     err = error_of(tmp_path, TARGETS + "faults:\n" + step * (MAX_IMU_BIAS_STEPS + 1))
     assert err.field == f"faults[{MAX_IMU_BIAS_STEPS}]" and f"at most {MAX_IMU_BIAS_STEPS}" in err.problem
+    jump = "  - {type: gps_jump, start_s: 1, end_s: 2, offset_m: [3, 0, 0]}\n"
+    sim = load_sim_scenario(write(tmp_path, TARGETS + "faults:\n" + jump * MAX_GPS_JUMPS))
+    Gps(sim.sensors.gps, sim.enu, np.random.default_rng(0), sim.faults.gps_jumps)  # takes all 16
+    err = error_of(tmp_path, TARGETS + "faults:\n" + jump * (MAX_GPS_JUMPS + 1))
+    assert err.field == f"faults[{MAX_GPS_JUMPS}]" and f"at most {MAX_GPS_JUMPS} gps_jump" in err.problem
 
 
 def test_sections_map_onto_the_typed_configurations(tmp_path):

@@ -60,7 +60,7 @@ MBAR_TO_PA = 100.0
 # noise to height (Kaifeng is at ~75 m, where rho differs by < 1 %).
 ISA_RHO0_KG_M3 = 1.225
 # The GPS receiver's normal draws are taken from its generator this many fixes' worth at
-# a time (Gps._normals; a count of fixes, chosen: any block gives the same draws).
+# a time (Gps.draw_noise; a count of fixes, chosen: any block gives the same draws).
 GPS_NOISE_BLOCK_FIXES = 64
 # CEP (50 % circle) of a circular 2-D Gaussian is sqrt(2 ln 2) sigma = 1.1774 sigma.
 CEP_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))
@@ -329,7 +329,8 @@ class SensorReadings:
 # NUMBA_DISABLE_JIT=1) to the same bits. The noise is drawn from the sensor's Generator
 # in Python, in blocks (a Generator passed to compiled code costs ~8 us per call): the
 # same stream, in the same order, as one draw per sample. Compiled callers check
-# has_noise() before a sample is due and let the Python side call draw_noise().
+# has_noise() (the GPS receiver's: gps_has_noise()) before a sample is due and let the
+# Python side call draw_noise().
 
 SAMPLE_SLACK_S = 1e-9  # float slack so that 0.004 s steps land on 0.004 s sample times
 
