@@ -488,7 +488,7 @@ class _Flight:
 
     def _note_gps_reset(self, t: float) -> None:
         """A reset of the position filter to GPS since the last one noted, as a mission
-        event at ``t`` (the loop hands over the fix's step that finds it)."""
+        event at ``t``, the step of the reset (the loop hands it over: ``gps_reset_to_note``)."""
         kf, lp = self._kf, self._lp
         if kf.gps_resets > lp.gps_resets_noted:
             lp.gps_resets_noted = n = int(kf.gps_resets)

@@ -195,8 +195,8 @@ def gps_step(time_s, sensordata, adr, gps, estimator, truth, loop, gps_log):
     and delivered at once if it has no latency. Each fix delivered is fused (unless flying
     on ``truth``) and recorded. At a fix's step, once aligned, the position filter's status
     is recorded (its horizontal position, covariance and standard deviation, gate
-    rejections, resets to GPS: the log's status rows), and a reset to GPS the Python side has not noted is left to it
-    (``gps_resets_noted`` behind the filter's count: :func:`run` hands the step over).
+    rejections, resets to GPS: the log's status rows). A reset to GPS that a fix caused is
+    noted by the Python side (:func:`gps_reset_to_note`).
 
     Args:
         gps_log: the log's fix rows (``sim.flight.FIX_ROW_DTYPE``) and their count, its
@@ -237,7 +237,8 @@ def gps_step(time_s, sensordata, adr, gps, estimator, truth, loop, gps_log):
 
 @njit_cached()
 def gps_reset_to_note(loop, estimator):
-    """Whether the position filter reset to GPS since the Python side last noted it."""
+    """Whether the position filter reset to GPS since the Python side last noted it
+    (``gps_resets_noted``): :func:`run` then hands the step over, for the mission event."""
     r = estimator.nav[0]
     return r.aligned and r.kf.gps_resets > loop[0].gps_resets_noted
 
