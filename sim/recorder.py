@@ -19,7 +19,7 @@ Layout (entity paths; world frame ENU, metres, origin at home on the ground)::
     world/vehicle/body          hub, arms and rotor disks, drawn BODY_DRAW_SCALE x enlarged (static)
     world/trajectory            true position (the 3-D view shows all of it up to the cursor)
     world/estimate              the estimated position the controller flew on
-    world/gps                   GPS fixes, back in ENU
+    world/gps                   GPS fixes (the receiver's, ENU)
     plots/position/{east,north,up}      [true, setpoint, estimate], m
     plots/position/{east,north,up}/gps  GPS fix (antenna), m, at the fixes' times of validity
     plots/attitude/{roll,pitch,yaw}     [true, estimate], deg (ZYX Euler angles, ENU/FLU)
@@ -344,8 +344,11 @@ class FlightRecorder:
         return self._status, self._status_rows
 
     def event(self, event: MissionEvent) -> None:
-        """Buffer one mission event (sent with the samples' chunk: one send per chunk, not per event)."""
+        """Buffer one mission event, sent with the samples' chunk (one send per chunk, not
+        per event); at once when streaming to a viewer, which shows it as it happens."""
         self._events.append(event)
+        if self._streaming:
+            self._flush_events()
 
     def photos(self, photos: list[Photo]) -> None:
         """Log the camera's photos (rendered after the flight): each one's pose, pinhole and
@@ -371,7 +374,7 @@ class FlightRecorder:
     # -- writing -----------------------------------------------------------------------
 
     def flush(self) -> None:
-        """Send every buffered sample, fix and estimator status."""
+        """Send every buffered sample, fix, estimator status and event."""
         self.flush_samples()
 
     def close(self) -> None:

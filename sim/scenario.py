@@ -87,8 +87,8 @@ from planner.missionfiles import CRUISE_ALTITUDE_RANGE_M, DEFAULT_CRUISE_ALTITUD
 from planner.scenario import (Scenario, ScenarioError, describe, fail, file_name, mapping, naming, number,
                               read_scenario_doc, real, require, scenario_from_doc)
 from sim.plant.faults import FAULT_TYPES, FaultConfig, GpsJump, ImuBiasStep, MotorLoss
-from sim.plant.sensors import (MAX_GPS_JUMPS, MAX_IMU_BIAS_STEPS, MIN_IMU_RATE_HZ, BaroConfig, GpsConfig, ImuConfig, MagConfig,
-                               SensorConfig)
+from sim.plant.sensors import (MAX_GPS_JUMPS, MAX_IMU_BIAS_STEPS, MIN_IMU_RATE_HZ, BaroConfig, GpsConfig, ImuConfig,
+                               MagConfig, SensorConfig)
 from sim.plant.wind import Gust, Turbulence, WindConfig, horizontal_wind_enu, mil_f_8785c_low_altitude
 
 # Local (x/y) scenarios have no geodetic anchor, but the GPS receiver reports longitude

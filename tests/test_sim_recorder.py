@@ -124,6 +124,15 @@ def _fix(rec: FlightRecorder, t, fix_enu_m, truth_enu_m) -> None:
     rows[0] += 1
 
 
+def _status(rec: FlightRecorder, t, eph_m, counts) -> None:
+    """One status row as the flight hands it over: the next row of the lent status buffer."""
+    buf, rows = rec.status_buffer()
+    if rows[0] == len(buf):
+        rec.flush_samples()
+    buf[rows[0]] = (t, eph_m, (0.0, 0.0), np.eye(2), *counts)
+    rows[0] += 1
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
@@ -143,6 +152,7 @@ def recording(tmp_path_factory):
                     0.1, 1.5 * t, 2.0 * t)
             if k % 10 == 0:
                 _fix(rec, t, np.array([t + 1.0, 2.0 * t, 3.0]), np.array([t, 2.0 * t, 3.1]))
+                _status(rec, t, 0.5 + 0.001 * k, (k // 10, 0, k // 100, 1, k // 500))
         for t, kind, text in ((1.0, EventKind.ARMED, "armed: take-off"), (5.0, EventKind.REACHED, "reached a")):
             rec.event(MissionEvent(t, kind, text))
         rec.event(MissionEvent(9.0, EventKind.END, "crashed: ground contact", "error"))
@@ -194,6 +204,18 @@ def test_gps_fixes_and_their_errors(recording):
     assert err.shape == (math.ceil(N / 10), 3)
     assert np.allclose(err, [1.0, 0.0, -0.1], atol=1e-6)
     assert len(data["/world/gps"].time_s) == math.ceil(N / 10)
+
+
+def test_the_filter_status_is_its_3_sigma_and_its_counters(recording):
+    """Each status row (every 10th sample here): plots/nav_error/filter is 3 eph, and
+    plots/gate_rejections the four rejection counts and the resets, across the chunks."""
+    _, _, data = recording
+    k = np.arange(0, N, 10)
+    sigma3 = np.array(data["/plots/nav_error/filter"].column("Scalars:scalars"))[:, 0]
+    np.testing.assert_allclose(sigma3, 3.0 * (0.5 + 0.001 * k), rtol=1e-6)  # float32 in the file
+    counts = np.array(data["/plots/gate_rejections"].column("Scalars:scalars"))
+    np.testing.assert_array_equal(counts, np.column_stack([k // 10, 0 * k, k // 100, 1 + 0 * k, k // 500]))
+    assert np.allclose(data["/plots/gate_rejections"].time_s, k * DT)
 
 
 def test_events_are_a_text_log_with_levels(recording):

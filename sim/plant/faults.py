@@ -16,7 +16,9 @@ command of ``rotor`` (actuator order, :mod:`sim.plant.vehicle`) by ``thrust_frac
 have their own keys (``wind.gusts``, ``sensors.gps.outage``).
 
 Everything here is precomputed or pure: a flight without faults runs the same
-operations as before, to the bit.
+operations as before, to the bit. The GPS jumps and IMU bias steps are held in the
+sensors' records and applied by their kernels (``sim.plant.sensors.gps_take``,
+``imu_sample``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 FAULT_TYPES = ("gps_jump", "imu_bias_step", "motor_loss")
 
@@ -68,16 +69,6 @@ class FaultConfig:
     @property
     def any(self) -> bool:
         return bool(self.gps_jumps or self.imu_bias_steps or self.motor_losses)
-
-
-def gps_offset_enu_m(jumps: tuple[GpsJump, ...], time_s: float) -> NDArray | None:
-    """The summed offset of the jumps active at ``time_s``, or None when none is."""
-    total = None
-    for j in jumps:
-        if j.start_s <= time_s < j.end_s:
-            off = np.array(j.offset_enu_m, dtype=float)
-            total = off if total is None else total + off
-    return total
 
 
 class MotorFaults:

@@ -801,7 +801,8 @@ class Gps(_Scheduled):
     The error model is :func:`gps_take`, on the record (``GPS_DTYPE``) that the compiled
     flight loop steps too. The fixes taken (:meth:`take`) wait in the record's queue for
     their delivery: by :meth:`deliver` here, or by :func:`gps_next` in compiled code (then
-    :meth:`deliver` returns them afterwards). Python callers get them as a receiver reports
+    :meth:`deliver` returns them afterwards; the flight loop's :func:`gps_deliver` hands
+    them on itself, to its recording). Python callers get them as a receiver reports
     them, in longitude, latitude and height (:class:`GpsFix`, through ``enu``).
 
     Args:
@@ -861,21 +862,26 @@ class Gps(_Scheduled):
     def take(self, m: Measurands) -> GpsFix | None:
         """Take a fix if one is due and queue it for its delivery ``latency_s`` later: the fix,
         or None (none due, or its time of validity in the outage)."""
+        row = self._take(m)
+        return self._fix(row) if row >= 0 else None
+
+    def _take(self, m: Measurands) -> int:
+        """:func:`gps_take` on the measurands: the row queued, or < 0."""
         self.draw_noise()
         p, v = m.gps_pos_enu_m, m.gps_vel_enu_m_s
-        row = gps_take(self.rec, float(m.time_s), float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]),
-                       float(v[2]))
-        return self._fix(row) if row >= 0 else None
+        return gps_take(self.rec, float(m.time_s), float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]),
+                        float(v[2]))
 
     def deliver(self, time_s: float) -> GpsFix | None:
         """The next fix delivered by ``time_s``, if any: first one that :func:`gps_next`
-        delivered from compiled code since the last call, else the next arriving now."""
+        delivered from compiled code since the last call (not those :func:`gps_deliver`
+        handed on), else the next arriving now."""
         row = gps_hand_on(self.rec, time_s)
         return self._fix(row) if row >= 0 else None
 
     def sample(self, m: Measurands) -> GpsFix | None:
         """The fix delivered at ``m.time_s`` (taken ``latency_s`` earlier), else None."""
-        self.take(m)
+        self._take(m)
         return self.deliver(m.time_s)
 
 
