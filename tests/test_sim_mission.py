@@ -90,6 +90,15 @@ def guidance(m: Mission):
     return r.guidance.copy() if r.has_guidance else None
 
 
+def ticks(m: Mission, until_s: float = 200.0):
+    """The navigator's tick times of a scripted flight, DT apart from 0 until the mission
+    ends (or ``until_s``), each with the latest guidance (:func:`guidance`)."""
+    t = 0.0
+    while not m.finished and t < until_s:
+        yield t, guidance(m)
+        t = round(t + DT, 10)
+
+
 def run(m: Mission, offset=lambda t, phase: np.zeros(3), *, until_s: float = 200.0, vel_up=None, nan_at=None,
         contact_at=None, est_offset=lambda t, phase: np.zeros(3)):
     """Fly the scripted vehicle until the mission ends: the estimate sits on the setpoint
@@ -97,9 +106,7 @@ def run(m: Mission, offset=lambda t, phase: np.zeros(3), *, until_s: float = 200
     ground). Returns the true positions (n, 3)."""
     pos = np.array([0.0, 0.0, LANDED_M])
     trail = []
-    t = 0.0
-    while not m.finished and t < until_s:
-        g = guidance(m)
+    for t, g in ticks(m, until_s=until_s):
         sp = g[REF_POS] if g is not None else pos
         target = sp + offset(t, m.phase)
         on_ground = target[2] <= LANDED_M
@@ -115,7 +122,6 @@ def run(m: Mission, offset=lambda t, phase: np.zeros(3), *, until_s: float = 200
         thrust = ON_GROUND_N if on_ground and g is not None and g[REF_VEL, 2] < 0.0 else HOVER_N
         update(m, t, pos, vz, 1.0, contact, t >= ALIGNED_S, estimate(est_pos, (0.0, 0.0, vz)), thrust)
         trail.append(pos)
-        t = round(t + DT, 10)
     return np.array(trail)
 
 
@@ -230,9 +236,7 @@ def test_a_hard_touchdown_is_a_crash():
     # The scripted vehicle drops to the ground as soon as the descent begins, sinking at
     # 3 m/s: true contact at more than MAX_TOUCHDOWN_SPEED_M_S.
     m = mission()
-    t = 0.0
-    while not m.finished and t < 200.0:
-        g = guidance(m)
+    for t, g in ticks(m):
         pos = g[REF_POS] if g is not None else np.array([0.0, 0.0, LANDED_M])
         descending = m.phase is Phase.DESCENT
         if descending:
@@ -240,7 +244,6 @@ def test_a_hard_touchdown_is_a_crash():
         pos[2] = max(pos[2], LANDED_M)
         contact = pos[2] <= LANDED_M and m.phase is not Phase.TAKEOFF
         update(m, t, pos, -3.0 if descending else 0.0, 1.0, contact, t >= ALIGNED_S)
-        t = round(t + DT, 10)
     assert m.status is Status.CRASHED and "hard touchdown at 3.00 m/s" in m.message
 
 
@@ -251,10 +254,8 @@ def test_the_ground_met_in_the_descent_starts_the_final_descent():
     # the final descent begins there.
     high = 4.0
     m = mission()
-    t = 0.0
     phases = []
-    while not m.finished and t < 200.0:
-        g = guidance(m)
+    for t, g in ticks(m):
         pos = g[REF_POS].copy() if g is not None else np.array([0.0, 0.0, LANDED_M])
         est_up = high if m.phase in (Phase.DESCENT, Phase.FINAL) else 0.0
         pos[2] -= est_up
@@ -265,7 +266,6 @@ def test_the_ground_met_in_the_descent_starts_the_final_descent():
         update(m, t, pos, vz, 1.0, on_ground and m.phase not in (Phase.TAKEOFF, Phase.PREFLIGHT), t >= ALIGNED_S,
                estimate(pos + [0.0, 0.0, est_up], (0.0, 0.0, vz)), thrust)
         phases.append((t, m.phase))
-        t = round(t + DT, 10)
     assert m.status is Status.COMPLETED
     landing = [e.time_s for e in m.events if e.kind is EventKind.LANDING][0]
     # The descent leg from 10 m: 0.5 s accelerating to 1.5 m/s at 3 m/s^2 (0.375 m), then
@@ -284,16 +284,13 @@ def test_the_ground_met_in_the_descent_starts_the_final_descent():
 def test_a_disarm_in_the_air_is_a_crash():
     # The land detector fooled: an estimate that stands still at the lowest thrust 5 m up.
     m = mission()
-    t = 0.0
-    while not m.finished and t < 200.0:
-        g = guidance(m)
+    for t, g in ticks(m):
         pos = g[REF_POS] if g is not None else np.array([0.0, 0.0, LANDED_M])
         landing = m.phase in (Phase.DESCENT, Phase.FINAL)
         if landing:
             pos = np.array([40.0, 30.0, 5.0])
         update(m, t, np.maximum(pos, [-1e9, -1e9, LANDED_M]), 0.0, 1.0, pos[2] <= LANDED_M, t >= ALIGNED_S,
                None, ON_GROUND_N if landing else HOVER_N)
-        t = round(t + DT, 10)
     assert m.status is Status.CRASHED and "disarmed in the air, 4.81 m above the ground" in m.message
 
 
@@ -383,14 +380,11 @@ def test_the_motors_stay_off_until_the_estimator_is_aligned_and_settled():
 def test_heading_follows_the_leg_or_stays_fixed():
     m = mission()
     yaws = []
-    t = 0.0
-    while not m.finished and t < 200:
-        g = guidance(m)
+    for t, g in ticks(m):
         pos = g[REF_POS] if g is not None else np.array([0.0, 0.0, LANDED_M])
         on_ground = pos[2] <= LANDED_M
         if update(m, t, pos, 0.0, 1.0, on_ground, t >= ALIGNED_S, None, LOW_N if on_ground else HOVER_N):
             yaws.append((str(m.phase), m.record[0].k, m.record[0].yaw_rad))
-        t = round(t + DT, 10)
     legs = {k: y for phase, k, y in yaws if phase == "leg"}
     assert legs[0] == pytest.approx(0.0) and legs[1] == pytest.approx(math.pi / 2)  # east, then north
     m = mission(config=replace(CONFIG, heading_deg=45.0))
@@ -411,10 +405,8 @@ def test_the_metrics_keep_the_largest_true_tilt_and_the_cruise_altitude_deficit(
     m = mission()
     r = m.record[0]
     sp = new_setpoint()
-    t = 0.0
     sagged = False
-    while not m.finished and t < 200.0:
-        g = guidance(m)
+    for t, g in ticks(m):
         pos = g[REF_POS].copy() if g is not None else np.array([0.0, 0.0, LANDED_M])
         believed = np.array([pos[0], pos[1], max(pos[2], LANDED_M)])  # the estimate: on the setpoint
         quat = np.array([1.0, 0.0, 0.0, 0.0])
@@ -434,7 +426,6 @@ def test_the_metrics_keep_the_largest_true_tilt_and_the_cruise_altitude_deficit(
                        thrust, thrust, on_ground and m.phase not in (Phase.PREFLIGHT, Phase.TAKEOFF),
                        t >= ALIGNED_S, sp)
         m.drain()
-        t = round(t + DT, 10)
     assert sagged and m.status is Status.COMPLETED
     assert m.max_tilt_deg == pytest.approx(20.0, abs=1e-9)
     assert m.max_altitude_deficit_m == pytest.approx(0.7, abs=1e-9)

@@ -4,7 +4,8 @@
 :mod:`sim.estimation.position_filter` (the Kalman filter with its GPS replay) and
 :mod:`sim.estimation.estimator` (the alignment, the published estimate).
 
-Here, what they share: :class:`RecordHolder`, the base of their classes, and the ring
+Here, what they share: :class:`RecordHolder`, the base of their classes,
+:func:`check_config` (their configurations' validation), and the ring
 buffers of the filters' histories (:func:`ring_capacity`, :func:`ring_append`,
 :func:`ring_pop`, :func:`ring_slot`). A ring is an array of entries of its own, not a
 field of the filter's record, so that the record's type (and the compiled code) does not
@@ -15,6 +16,7 @@ overflow raises :class:`BufferOverflowError`, never drops silently.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
@@ -50,6 +52,16 @@ class RecordHolder:
             value = self._r[name]
             return value.copy() if isinstance(value, (np.ndarray, np.void)) else value.item()
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+
+def check_config(config: Any, positive: Collection[str] | None = None) -> None:
+    """Every field of a filter's configuration (a dataclass of floats) must be a finite
+    number, > 0 if named in ``positive`` (all of them when None), else >= 0."""
+    for name in config.__dataclass_fields__:
+        value, strict = getattr(config, name), positive is None or name in positive
+        if not (math.isfinite(value) and (value > 0.0 if strict else value >= 0.0)):
+            raise ValueError(f"{type(config).__name__}.{name} must be a finite number {'>' if strict else '>='} 0, "
+                             f"got {value!r}")
 
 
 def vec3(v: ArrayLike) -> tuple[float, float, float]:

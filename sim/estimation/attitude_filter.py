@@ -51,7 +51,8 @@ from core.jit import njit_cached
 from core.pymath import fma, hypot2
 from core.rotations import (cross3, norm3, quat_exp, quat_mul, quat_normalised, rotate, rotate_back, rotation_rows,
                             shepperd, w_nonnegative)
-from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
+from sim.estimation import (BufferOverflowError, RecordHolder, check_config, ring_append, ring_capacity, ring_pop,
+                            ring_slot, vec3)
 
 # The kernels compile in core.pymath, core.rotations and the rings' functions
 # (sim/estimation/__init__.py): their disk cache depends on those.
@@ -101,10 +102,7 @@ class AttitudeFilterConfig:
     gyro_bias_limit_rad_s: float = math.radians(10.0)
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            value, positive = getattr(self, name), name in _POSITIVE
-            if not (value > 0.0 if positive else value >= 0.0):
-                raise ValueError(f"AttitudeFilterConfig.{name} must be {'>' if positive else '>='} 0, got {value}")
+        check_config(self, _POSITIVE)
 
 
 # AttitudeFilterConfig's fields that must be > 0 (the others: >= 0).

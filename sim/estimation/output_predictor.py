@@ -55,7 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from core.jit import njit_cached
-from sim.estimation import RecordHolder, vec3
+from sim.estimation import RecordHolder, check_config, vec3
 
 _kernel = njit_cached(error_model="numpy")
 
@@ -73,10 +73,7 @@ class OutputPredictorConfig:
     tau_vel_s: float = 0.25
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"OutputPredictorConfig.{name} must be a finite number > 0, got {value!r}")
+        check_config(self)
 
 
 OUTPUT_PREDICTOR_DTYPE = np.dtype([

@@ -75,7 +75,8 @@ from numpy.typing import ArrayLike
 
 import sim.estimation as estimation
 from core.jit import njit_cached
-from sim.estimation import BufferOverflowError, RecordHolder, ring_append, ring_capacity, ring_pop, ring_slot, vec3
+from sim.estimation import (BufferOverflowError, RecordHolder, check_config, ring_append, ring_capacity, ring_pop,
+                            ring_slot, vec3)
 
 # The kernels call the rings' functions: their disk cache depends on sim/estimation/__init__.py.
 _kernel = njit_cached(estimation, error_model="numpy")
@@ -157,10 +158,7 @@ class PositionFilterConfig:
     history_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"PositionFilterConfig.{name} must be a finite number > 0, got {value!r}")
+        check_config(self)
 
 
 # -- the records -------------------------------------------------------------------------
