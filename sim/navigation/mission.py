@@ -1007,10 +1007,6 @@ class Mission:
         """Whether the motors run."""
         return bool(_interpreted(is_armed)(self._m))
 
-    def due(self, time_s: float, due_tolerance: float) -> bool:
-        """Whether the navigator's tick is due at ``time_s`` (within ``due_tolerance`` periods)."""
-        return bool(_interpreted(tick_due)(self.record, time_s, due_tolerance))
-
     @property
     def visits(self) -> list[Visit]:
         """The targets whose dwell is done, in visiting order."""
