@@ -364,7 +364,7 @@ class _Flight:
                 self.log.event(ev)
         self.n_logged = len(self.mission.events)
 
-    def _room_for_a_sample(self) -> None:
+    def _room_for_a_row(self) -> None:
         """Empty the log's buffers if one is full (the loop waits for it with the row due)."""
         fixes, fix_rows, status, status_rows = self.gps_log
         if self.rows[0] == len(self.buffer) or fix_rows[0] == len(fixes) or status_rows[0] == len(status):
@@ -450,7 +450,7 @@ class _Flight:
                 (t, phase, have_imu, wind_pos, reason), step = without_dispatch(loop_run, *args)
             else:
                 t, phase, have_imu, wind_pos, reason = step(*args)
-            self._room_for_a_sample()
+            self._room_for_a_row()
             if self.stop is not None and (why := self.stop()) is not None:
                 mission.interrupt(float(data.time), f"interrupted by {why}")
                 return
@@ -519,7 +519,7 @@ class _Flight:
             if np.all(np.isfinite(data.qpos)):
                 # The final state, so that the recording ends where the summary does (interpreted:
                 # a compiled call from here would compile another signature, for one row).
-                self._room_for_a_sample()
+                self._room_for_a_row()
                 lp.rec_next_s = t  # due now
                 getattr(record_row, "py_func", record_row)(t, self.loop, mission.record, mission.segments,
                                                            data.sensordata, self.phys[7], self.est,

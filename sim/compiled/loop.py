@@ -296,9 +296,12 @@ def noise_short(time_s, sensors):
 
 
 @njit_cached()
-def log_full(loop, gps_log):
-    """Whether the log's fix or status rows have no room for a step's row."""
-    return loop[0].record and (gps_log[1][0] >= gps_log[0].shape[0] or gps_log[3][0] >= gps_log[2].shape[0])
+def log_full(loop, navigator, gps_log):
+    """Whether one of the log's buffers (samples, fixes, status) has no room for a step's
+    row (a step writes at most one row to each)."""
+    buf, rows = navigator[10], navigator[11]
+    return loop[0].record and (rows[0] >= buf.shape[0] or gps_log[1][0] >= gps_log[0].shape[0]
+                               or gps_log[3][0] >= gps_log[2].shape[0])
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES)
@@ -307,16 +310,15 @@ def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, bu
     array of ``sim.flight.SAMPLE_DTYPE``, its first ``rows[0]`` rows filled); ``thrust``
     the rotors' thrusts now, N.
 
-    Returns:
-        False, having changed nothing, if a sample is due and the buffer is full.
+    The buffer has room (:func:`log_full`, before the step's sensing).
     """
     lp = loop[0]
     period = lp.rec_period_s
     if time_s < lp.rec_next_s - lp.due_tolerance * period:
-        return True
+        return
     n = rows[0]
     if n >= buf.shape[0]:
-        return False
+        raise RuntimeError("the recorder's sample buffer is full (log_full: emptied before a step)")
     nxt = lp.rec_next_s + period
     lp.rec_next_s = nxt if nxt > time_s else time_s + period
     m = mission[0]
@@ -336,7 +338,6 @@ def record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, bu
     row.flown = m.flown_m
     rows[0] = n + 1
     lp.rec_samples += 1
-    return True
 
 
 @njit_cached(mission_module, *ESTIMATOR_SOURCES)
@@ -371,9 +372,7 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
             (:func:`position_trust`).
 
     Returns:
-        ``STOP`` if the estimate is lost (not finite: the step's tick not taken) or the
-        recorder's buffer is full (the step's sample is then taken when :func:`run`
-        resumes the step),
+        ``STOP`` if the estimate is lost (not finite: the step's tick not taken),
         ``TICKED`` if it must follow the tick taken here (events, notes, progress), -1 if not.
     """
     mission, targets, segments, events, loop, qpos, qvel, act, act_adr, thrust, buf, rows = nav
@@ -393,8 +392,8 @@ def nav_and_record(time_s, have_imu, aligned, nav, sensordata, adr, est, sp, thr
         if m.status != RUNNING:
             return TICKED  # the flight ends at this step: no sample after the tick that ended it
         ticked = m.n_events > 0 or time_s >= lp.py_from_s
-    if lp.record and not record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, buf, rows):
-        return TICKED if ticked else STOP
+    if lp.record:
+        record_row(time_s, loop, mission, segments, sensordata, adr, est, thrust, buf, rows)
     return TICKED if ticked else -1
 
 
@@ -409,17 +408,15 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     airspeed then, :func:`sim.plant.wind.wind_step`). The loop returns, with the reason:
 
     * ``STOP``: at the first step at or after ``until_s``, or at a step whose estimate is
-      lost or whose sample found the recorder's buffer full (:func:`nav_and_record`), or
-      with a reset to GPS to note (:func:`gps_step`), its sensing done: the Python side's
-      work of that step (note, faults, emptying the buffer) comes next, then this
-      function again with ``phase=ACT``, which takes the step's sample first if it is
-      still due;
+      lost (:func:`nav_and_record`) or with a reset to GPS to note (:func:`gps_step`),
+      its sensing done: the Python side's work of that step (the note, the faults) comes
+      next, then this function again with ``phase=ACT``;
     * ``TICKED``: as ``STOP``, but the navigator's tick was taken here and the Python
       side follows it (its events, notes, progress report);
     * ``NEED_NOISE``: a sensor due has no noise left (the Python side draws the next
       block), before the step's sensing;
     * ``NEED_WIND``: no wind sample left, before the step's acting;
-    * ``NEED_ROOM``: the log's fix or status rows are full (:func:`log_full`), before the
+    * ``NEED_ROOM``: one of the log's buffers is full (:func:`log_full`), before the
       step's sensing.
 
     Args:
@@ -454,14 +451,11 @@ def run(phase, have_imu, until_s, time_s, phys, sensors, estimator, controller, 
     dt = phys[8][_DT]
     use_wind = flags[FLAG_WIND] != 0
     truth = flags[FLAG_TRUTH] != 0
-    if phase == ACT and navigator[4][0].record:  # the sample of the step resumed, if still due
-        mission, _, segments, _, loop, _, _, _, _, rotors, buf, rows = navigator
-        record_row(time_s, loop, mission, segments, phys[6], phys[7], est, rotors, buf, rows)
     while True:
         if phase == SENSE:
             if noise_short(time_s, sensors):
                 return time_s, SENSE, have_imu, wind_pos, NEED_NOISE
-            if log_full(navigator[4], gps_log):
+            if log_full(navigator[4], navigator, gps_log):
                 return time_s, SENSE, have_imu, wind_pos, NEED_ROOM
             have_imu = sense_step(time_s, phys, sensors, estimator, est, imu_out, mag_out, truth, navigator[4], gps_log)
             phase = ACT
